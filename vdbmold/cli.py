@@ -1,0 +1,170 @@
+"""Command line: `vdbmold info MESH`, `vdbmold design MESH -o OUT`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import traceback
+
+from . import __version__, config
+from .errors import VdbmoldError
+
+
+class Progress:
+    """Per-stage progress: a live line on a terminal, plain lines otherwise, nothing if quiet."""
+
+    def __init__(self, quiet: bool, stream=sys.stderr):
+        self.quiet = quiet
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.t0 = time.perf_counter()
+
+    def __call__(self, stage, event, seconds):
+        if self.quiet:
+            return
+        if event == "start":
+            if self.tty:
+                self.stream.write(f"  {stage:<12} ...")
+                self.stream.flush()
+        else:
+            line = f"  {stage:<12} {seconds:7.2f} s"
+            if self.tty:
+                self.stream.write("\r" + line + "\n")
+            else:
+                self.stream.write(line + "\n")
+            self.stream.flush()
+
+    def message(self, text):
+        if not self.quiet:
+            self.stream.write(text + "\n")
+            self.stream.flush()
+
+
+def _add_scale_args(p):
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--size", type=float, metavar="MM", help="scale so the longest side is MM millimetres")
+    g.add_argument("--units", choices=sorted(config.UNIT_SCALE), help="the file's units (default: mm)")
+
+
+def _add_repair_args(p):
+    d = config.DEFAULTS
+    p.add_argument("--max-hole", type=float, default=d["max_hole"], metavar="F",
+                   help=f"largest hole to fill, fraction of the model's diagonal (default {d['max_hole']})")
+    p.add_argument("--debris", type=float, default=d["debris"], metavar="F",
+                   help=f"drop parts smaller than F of the largest (default {d['debris']})")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    d = config.DEFAULTS
+    ap = argparse.ArgumentParser(prog="vdbmold", description="Design two-piece composite molds on voxel grids.")
+    ap.add_argument("--version", action="version", version=f"vdbmold {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    pi = sub.add_parser("info", help="print mesh diagnostics and the repairs vdbmold would make")
+    pi.add_argument("mesh")
+    _add_scale_args(pi)
+    _add_repair_args(pi)
+
+    pd = sub.add_parser("design", help="design a mold into a folder")
+    pd.add_argument("mesh")
+    pd.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder (must be new or empty)")
+    pd.add_argument("--force", action="store_true", help="replace a non-empty OUT")
+    pd.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    _add_scale_args(pd)
+    grid = pd.add_mutually_exclusive_group()
+    grid.add_argument("--voxel-size", type=float, metavar="MM", help="voxel size (overrides --resolution)")
+    grid.add_argument("--resolution", type=int, default=d["resolution"], metavar="N",
+                      help=f"voxels across the mold's longest side (default {d['resolution']})")
+    pd.add_argument("--silicone-thickness", type=float, default=d["silicone_thickness"], metavar="MM",
+                    help=f"minimum silicone thickness r (default {d['silicone_thickness']})")
+    pd.add_argument("--shell-thickness", type=float, default=d["shell_thickness"], metavar="MM",
+                    help=f"rigid shell wall (default {d['shell_thickness']})")
+    _add_repair_args(pd)
+    return ap
+
+
+def cmd_info(args) -> int:
+    from . import load
+
+    m = load.load(args.mesh, size=args.size, units=args.units,
+                  params={"max_hole": args.max_hole, "debris": args.debris})
+    r = m.report
+    lo, hi = r.bounds
+    unit = "mm" if (args.size or args.units) else "units (read as mm)"
+    print(f"{args.mesh}")
+    print(f"  triangles        {r.triangles}")
+    print(f"  vertices         {r.vertices}")
+    print(f"  closed           {'yes' if r.closed else 'no'} ({r.boundary_loops} boundary loops"
+          f"{f', largest {r.largest_hole:.1f} mm across' if r.boundary_loops else ''})")
+    print(f"  non-manifold     {r.nonmanifold_edges} edges")
+    print(f"  orientation      {'consistent' if r.winding_consistent else 'inconsistent'}")
+    print(f"  components       {r.components}")
+    print(f"  genus            {r.genus if r.genus is not None else 'n/a (not closed)'}")
+    print(f"  bounding box     {r.extents[0]:.4g} x {r.extents[1]:.4g} x {r.extents[2]:.4g} {unit}")
+    print(f"                   from ({lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}) to ({hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g})")
+    if m.scale != 1.0:
+        print(f"  scale to mm      x{m.scale:.6g}")
+    for w in m.warnings:
+        print(f"  warning          {w}")
+    if m.repairs:
+        print("  repairs it would make:")
+        for rep in m.repairs:
+            print(f"    - {rep['what']}: {rep['count']} ({rep['detail']})")
+    else:
+        print("  repairs          none needed")
+    return 0
+
+
+def cmd_design(args) -> int:
+    from . import output, pipeline
+
+    output.check_target(args.out, args.force)  # refuse early, before any work
+    progress = Progress(args.quiet)
+    params = {
+        "voxel_size": args.voxel_size,
+        "resolution": args.resolution,
+        "silicone_thickness": args.silicone_thickness,
+        "shell_thickness": args.shell_thickness,
+        "max_hole": args.max_hole,
+        "debris": args.debris,
+    }
+    progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}")
+    design = pipeline.run(args.mesh, params, size=args.size, units=args.units, progress=progress)
+    for w in design.notes:
+        progress.message(f"  note: {w}")
+    for rep in design.mesh.repairs:
+        progress.message(f"  repair: {rep['what']}: {rep['count']} ({rep['detail']})")
+    with design.timed("write"):
+        out = output.write_design(design, args.out, args.force, pipeline.peak_memory_mb())
+    g = design.grid
+    progress.message(f"  grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} at {g.voxel_size:.3g} mm; "
+                     f"solid {design.solid_report['volume_mm3'] / 1000:.1f} cm^3; "
+                     f"peak memory {pipeline.peak_memory_mb():.0f} MB")
+    progress.message(f"wrote {out}/")
+    return 0
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "info":
+            return cmd_info(args)
+        return cmd_design(args)
+    except VdbmoldError as exc:
+        print(f"vdbmold: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("vdbmold: interrupted", file=sys.stderr)
+        return 130
+    except MemoryError:
+        print("vdbmold: error: out of memory; use a larger --voxel-size", file=sys.stderr)
+        return 5
+    except Exception:  # a bug: say so, with the traceback a developer needs
+        traceback.print_exc()
+        print("vdbmold: internal error (a bug); please report it with the traceback above", file=sys.stderr)
+        return 70
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""The design folder (DESIGN.md, "The design folder"): written whole or not at all.
+
+Everything goes into a temporary folder beside OUT first; only when every file is written is
+it renamed to OUT. An existing non-empty OUT is refused unless `force`, and then it is replaced
+only after the new folder is complete, so a failed run never leaves OUT half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, vdb
+from .errors import InputError
+
+FORMAT_VERSION = 1
+
+
+def check_target(out, force: bool) -> Path:
+    """Refuse a target that exists and is not an empty folder, unless forced."""
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise InputError(f"{out} exists and is not a folder; choose another -o")
+        if any(out.iterdir()) and not force:
+            raise InputError(f"{out} is not empty; choose another -o or add --force to replace it")
+    parent = out.resolve().parent
+    if not parent.exists():
+        raise InputError(f"the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InputError(f"cannot write in {parent}")
+    return out
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
+def design_json(design, peak_mb: float) -> dict:
+    """The machine-readable summary of a design (keys of DESIGN.md)."""
+    m = design.mesh
+    r = m.report
+    doc = {
+        "version": FORMAT_VERSION,
+        "vdbmold": __version__,
+        "openvdb": vdb.library_version(),
+        "input": {
+            "path": str(Path(m.path).resolve()),
+            "triangles": r.triangles,
+            "closed": r.closed,
+            "components": r.components,
+            "genus": r.genus,
+            "boundary_loops": r.boundary_loops,
+            "nonmanifold_edges": r.nonmanifold_edges,
+            "winding_consistent": r.winding_consistent,
+            "bounds": r.bounds,
+            "scale_to_mm": m.scale,
+            "repairs": m.repairs,
+            "warnings": m.warnings,
+        },
+        "parameters": dict(design.params, size=design.size, units=design.units),
+        "grid": design.grid.to_dict(),
+        "solid": design.solid_report,
+        "timings": dict(design.timings),
+        "peak_memory_mb": round(peak_mb, 1),
+        "notes": list(design.notes),
+    }
+    return _jsonable(doc)
+
+
+def write_design(design, out, force: bool, peak_mb: float) -> Path:
+    """Write the design folder atomically; returns its path."""
+    out = check_target(out, force)
+    parent = out.resolve().parent
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
+    try:
+        vdb.write_grids(tmp / "object_sdf.vdb",
+                        [("object_sdf", design.object_sdf, "level_set", design.grid)])
+        doc = design_json(design, peak_mb)
+        with open(tmp / "design.json", "w") as f:
+            json.dump(doc, f, indent=1)
+            f.write("\n")
+        os.chmod(tmp, 0o755)
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+            os.rename(out, old / "d")
+            try:
+                os.rename(tmp, out)
+            except OSError:
+                os.rename(old / "d", out)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out

@@ -1,0 +1,54 @@
+"""Validation of design parameters, before any work starts."""
+
+from __future__ import annotations
+
+import math
+
+from . import config
+from .errors import InputError
+
+
+def _num(params, name, lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
+    v = params[name]
+    if v is None:
+        return
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise InputError(f"{name.replace('_', '-')} must be a number, got {v!r}") from None
+    if not math.isfinite(x):
+        raise InputError(f"{name.replace('_', '-')} must be finite, got {v}")
+    if integer and x != int(x):
+        raise InputError(f"{name.replace('_', '-')} must be a whole number, got {v}")
+    ok = True
+    if lo is not None:
+        ok &= x > lo if lo_open else x >= lo
+    if hi is not None:
+        ok &= x < hi if hi_open else x <= hi
+    if not ok:
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        rng = f"{lb}{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}{rb}"
+        raise InputError(f"{name.replace('_', '-')} must be in {rng}, got {v}")
+    params[name] = int(x) if integer else x
+
+
+def validate(params: dict) -> dict:
+    """Defaults filled in, types normalised, ranges checked; returns a new dict."""
+    unknown = set(params) - set(config.DEFAULTS)
+    if unknown:
+        raise InputError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
+    p = dict(config.DEFAULTS)
+    p.update({k: v for k, v in params.items() if v is not None or k == "voxel_size"})
+    _num(p, "silicone_thickness", 0, lo_open=True)
+    _num(p, "shell_thickness", 0, lo_open=True)
+    _num(p, "voxel_size", 0, lo_open=True)
+    _num(p, "resolution", 8, 2000, integer=True)
+    _num(p, "epsilon", 0, lo_open=True)
+    _num(p, "seam_zone", 0, 0.5, hi_open=True)
+    _num(p, "directions", 2, 100000, integer=True)
+    _num(p, "tilt_deg", 0, 45)
+    _num(p, "max_hole", 0, 1, lo_open=True)
+    _num(p, "flat_hole", 0, 1)
+    _num(p, "debris", 0, 1, hi_open=True)
+    return p

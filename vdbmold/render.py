@@ -1,0 +1,85 @@
+"""PNG pictures of meshes and grid slices, so a person can look at what a stage made.
+
+Meshes are drawn with vdbmold's own z-buffer (kernels/raster.py, orthographic, headless);
+slices and the figure layout use matplotlib (Agg backend, no display needed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kernels.raster import zbuffer
+
+
+def view_basis(direction, up=(0.0, 0.0, 1.0)):
+    """Right, up and forward unit vectors of a camera looking along `direction`."""
+    f = np.asarray(direction, dtype=np.float64)
+    f = f / np.linalg.norm(f)
+    u = np.asarray(up, dtype=np.float64)
+    if abs(f @ u) > 0.99:
+        u = np.array([0.0, 1.0, 0.0]) if abs(f[1]) < 0.99 else np.array([1.0, 0.0, 0.0])
+    r = np.cross(f, u)
+    r /= np.linalg.norm(r)
+    return r, np.cross(r, f), f
+
+
+def shade(vertices, faces, direction=(-1.0, -1.5, -0.8), size=480, colors=None, bounds=None):
+    """An RGB image (size, size, 3) float of a mesh seen along `direction` (orthographic).
+
+    colors : (m, 3) per-face RGB in [0, 1], optional (default light grey).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    r, u, fw = view_basis(direction)
+    p = np.stack([v @ r, -(v @ u), v @ fw], axis=1)
+    lo = p[:, :2].min(axis=0) if bounds is None else bounds[0]
+    hi = p[:, :2].max(axis=0) if bounds is None else bounds[1]
+    scale = 0.92 * size / max(float((hi - lo).max()), 1e-9)
+    centre = (lo + hi) / 2
+    px = np.empty_like(p)
+    px[:, :2] = (p[:, :2] - centre) * scale + size / 2
+    px[:, 2] = p[:, 2]
+    depth, ids = zbuffer(np.ascontiguousarray(px[f]), size, size)
+    tri = v[f]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    light = -fw + 0.6 * u + 0.3 * r
+    light /= np.linalg.norm(light)
+    lam = np.abs(n @ light)
+    base = np.full((len(f), 3), 0.82) if colors is None else np.asarray(colors, dtype=np.float64)
+    face_rgb = base * (0.25 + 0.75 * lam[:, None])
+    img = np.ones((size, size, 3))
+    hit = ids >= 0
+    img[hit] = face_rgb[ids[hit]]
+    return img
+
+
+def slice_figure(path, sdf, grid, mesh=None, title="", axis=2, label="phi_M (mm)"):
+    """A PNG with a mid slice of a signed field (diverging colours, zero contour) and a render."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    k = sdf.shape[axis] // 2
+    sl = np.take(sdf, k, axis=axis)
+    axes = [a for a in range(3) if a != axis]
+    ext = [grid.axis(axes[0])[0], grid.axis(axes[0])[-1], grid.axis(axes[1])[0], grid.axis(axes[1])[-1]]
+    ncol = 2 if mesh is not None else 1
+    fig, ax = plt.subplots(1, ncol, figsize=(5.2 * ncol, 4.9), squeeze=False)
+    lim = float(np.abs(sl).max())
+    im = ax[0, 0].imshow(sl.T, origin="lower", extent=ext, cmap="RdBu", vmin=-lim, vmax=lim)
+    ax[0, 0].contour(grid.axis(axes[0]), grid.axis(axes[1]), sl.T, levels=[0.0], colors="k", linewidths=1.2)
+    ax[0, 0].set_xlabel("xyz"[axes[0]] + " (mm)")
+    ax[0, 0].set_ylabel("xyz"[axes[1]] + " (mm)")
+    ax[0, 0].set_title(f"{label}, slice {'xyz'[axis]} = {grid.axis(axis)[k]:.1f} mm", fontsize=10)
+    fig.colorbar(im, ax=ax[0, 0], shrink=0.85)
+    if mesh is not None:
+        ax[0, 1].imshow(shade(*mesh))
+        ax[0, 1].set_axis_off()
+        ax[0, 1].set_title("solid (zero level set of phi_M)", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

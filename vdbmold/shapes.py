@@ -1,0 +1,121 @@
+"""Shapes that vdbmold generates itself: the default model and test primitives.
+
+All return (vertices (n, 3) float64 mm, faces (m, 3) int64), closed, outward-oriented.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+
+def _frames(points):
+    """Rotation-minimising frames along a closed polyline (double reflection, Wang et al. 2008),
+    with the closing twist spread evenly so the tube closes without a seam."""
+    n = len(points)
+    tang = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)
+    tang /= np.linalg.norm(tang, axis=1, keepdims=True)
+    a = np.cross(tang[0], [0.0, 0.0, 1.0])
+    if np.linalg.norm(a) < 1e-6:
+        a = np.cross(tang[0], [1.0, 0.0, 0.0])
+    normals = np.empty_like(points)
+    normals[0] = a / np.linalg.norm(a)
+    for i in range(n):
+        j = (i + 1) % n
+        v1 = points[j] - points[i]
+        c1 = v1 @ v1
+        r_l = normals[i] - (2 / c1) * (v1 @ normals[i]) * v1
+        t_l = tang[i] - (2 / c1) * (v1 @ tang[i]) * v1
+        v2 = tang[j] - t_l
+        c2 = v2 @ v2
+        r = r_l - (2 / c2) * (v2 @ r_l) * v2 if c2 > 1e-20 else r_l
+        if j == 0:
+            closing = r
+        else:
+            normals[j] = r / np.linalg.norm(r)
+    # angle between the transported frame after one loop and the start frame
+    b0 = np.cross(tang[0], normals[0])
+    twist = np.arctan2(closing @ b0, closing @ normals[0])
+    angles = -twist * np.arange(n) / n
+    binormals = np.cross(tang, normals)
+    normals, binormals = (np.cos(angles)[:, None] * normals + np.sin(angles)[:, None] * binormals,
+                          -np.sin(angles)[:, None] * normals + np.cos(angles)[:, None] * binormals)
+    return tang, normals, binormals
+
+
+def tube(points, radius, sides=24):
+    """A closed tube of `radius` around a closed polyline `points` (n, 3)."""
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) < 3:
+        raise InputError("tube needs a closed polyline of at least 3 points, (n, 3)")
+    if radius <= 0 or sides < 3:
+        raise InputError("tube needs radius > 0 and sides >= 3")
+    n = len(points)
+    _, nrm, bin_ = _frames(points)
+    phi = 2 * np.pi * np.arange(sides) / sides
+    ring = np.cos(phi)[None, :, None] * nrm[:, None] + np.sin(phi)[None, :, None] * bin_[:, None]
+    verts = (points[:, None] + radius * ring).reshape(-1, 3)
+    i = np.arange(n)[:, None]
+    j = np.arange(sides)[None, :]
+    a = i * sides + j
+    b = ((i + 1) % n) * sides + j
+    c = ((i + 1) % n) * sides + (j + 1) % sides
+    d = i * sides + (j + 1) % sides
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    # make the orientation outward (positive signed volume)
+    tri = verts[faces]
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6
+    if vol < 0:
+        faces = faces[:, ::-1]
+    return verts, faces.astype(np.int64)
+
+
+def torus_knot_tube(p=2, q=3, size=150.0, tube_ratio=0.18, samples=240, sides=20):
+    """A (p, q) torus knot as a tube, scaled so its longest side is `size` mm.
+
+    The trefoil (2, 3) is vdbmold's default model: it has no parting that releases two plain
+    silicone halves, so it needs membranes.
+    """
+    if np.gcd(p, q) != 1:
+        raise InputError(f"a torus knot needs coprime p and q, got ({p}, {q})")
+    t = 2 * np.pi * np.arange(samples) / samples
+    big, small = 2.0, 1.0
+    rr = big + small * np.cos(q * t)
+    pts = np.column_stack([rr * np.cos(p * t), rr * np.sin(p * t), -small * np.sin(q * t)])
+    v, f = tube(pts, tube_ratio * (big + small), sides)
+    ext = np.ptp(v, axis=0).max()
+    return v * (size / ext), f
+
+
+def torus(major=40.0, minor=12.0, major_sections=96, minor_sections=48, axis=2):
+    """A torus around `axis` (0, 1 or 2) through the origin."""
+    t = 2 * np.pi * np.arange(major_sections) / major_sections
+    circle = np.column_stack([major * np.cos(t), major * np.sin(t), np.zeros_like(t)])
+    v, f = tube(circle, minor, minor_sections)
+    order = {2: [0, 1, 2], 0: [2, 0, 1], 1: [1, 2, 0]}[axis]
+    v = v[:, order]
+    return v, f
+
+
+def linked_rings(major=30.0, minor=8.0, sections=64):
+    """Two tori linked like chain links (one in the xy plane, one in the xz plane)."""
+    v1, f1 = torus(major, minor, sections, sections // 2, axis=2)
+    v2, f2 = torus(major, minor, sections, sections // 2, axis=1)
+    v2 = v2 + np.array([major, 0.0, 0.0])
+    return np.concatenate([v1, v2]), np.concatenate([f1, f2 + len(v1)])
+
+
+def write_stl(path, vertices, faces):
+    """Binary STL, written with numpy only (deterministic bytes)."""
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    rec = np.zeros(len(tri), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["n"] = n
+    rec["v"] = tri
+    header = b"vdbmold generated shape".ljust(80, b" ")
+    with open(path, "wb") as fh:
+        fh.write(header)
+        fh.write(np.uint32(len(tri)).tobytes())
+        fh.write(rec.tobytes())

@@ -1,0 +1,56 @@
+"""The design state: one object that flows through the stages.
+
+Each stage reads what earlier stages produced and adds its own results under new names; it
+never replaces or edits an earlier result. `Design.add` enforces the first rule, and arrays are
+frozen (read-only) when they are added, which enforces the second.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+
+import numpy as np
+
+
+class Design:
+    """Results of the stages run so far, plus parameters, timings and notes."""
+
+    def __init__(self, params: dict):
+        object.__setattr__(self, "_fields", {})
+        object.__setattr__(self, "params", dict(params))
+        object.__setattr__(self, "timings", {})
+        object.__setattr__(self, "notes", [])
+
+    def add(self, **fields) -> None:
+        """Add results; a name that already exists is an error (stages never overwrite)."""
+        for name, value in fields.items():
+            if name in self._fields:
+                raise AttributeError(f"design already has '{name}'; stages add results, never replace them")
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            self._fields[name] = value
+
+    def has(self, name: str) -> bool:
+        return name in self._fields
+
+    def __getattr__(self, name):
+        fields = object.__getattribute__(self, "_fields")
+        if name in fields:
+            return fields[name]
+        raise AttributeError(f"design has no '{name}' yet (which stage makes it?)")
+
+    def __setattr__(self, name, value):
+        raise AttributeError("use Design.add(name=value); results are never reassigned")
+
+    @contextmanager
+    def timed(self, stage: str):
+        """Record the wall time of a stage under `stage`."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[stage] = round(time.perf_counter() - t0, 4)
+
+    def names(self):
+        return list(self._fields)
