@@ -28,7 +28,7 @@ VDB_HALF_WIDTH = 3.0
 #: Seeds of the distance extension: voxels whose |phi| is below this many voxels.
 EXTENSION_SEED_BAND = 1.25
 #: Passes of closest-point propagation after the feature transform (each: 26 neighbours).
-EXTENSION_PASSES = 3
+EXTENSION_PASSES = 2
 #: Below this many silicone voxels the design is refused (nothing meaningful can be cut).
 MIN_SILICONE_VOXELS = 64
 #: Unit guesses: a model whose longest side is outside [LOW, HIGH] units gets a warning.

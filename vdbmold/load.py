@@ -102,6 +102,25 @@ def read_mesh(path):
     return vertices, faces
 
 
+def _duplicate_faces(faces):
+    """Index of the first copy of each distinct face (vertex order ignored), sorted."""
+    srt = np.sort(faces, axis=1)
+    n = int(faces.max()) + 1
+    if n < 2 ** 20:  # one int64 key per face: much faster than a row-wise unique
+        keys = (srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2]
+        _, first = np.unique(keys, return_index=True)
+    else:
+        _, first = np.unique(srt, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _consistent(directed, inverse, counts):
+    """True when every edge shared by two faces is walked once each way."""
+    fwd = np.where(directed[:, 0] < directed[:, 1], 1.0, -1.0)
+    balance = np.bincount(inverse, weights=fwd, minlength=len(counts))
+    return bool(np.all(balance[counts == 2] == 0))
+
+
 def _edge_table(faces):
     """Directed edges, their undirected keys, and per-key counts."""
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
@@ -121,13 +140,13 @@ def _components(n_vertices, faces):
     return n, labels, labels[faces[:, 0]]
 
 
-def boundary_loops(faces):
+def boundary_loops(faces, table=None):
     """Ordered boundary loops, as lists of directed edges (a, b) that belong to a face.
 
     A vertex where several loops touch is walked greedily; every boundary edge ends up in
-    exactly one loop.
+    exactly one loop. `table` is `_edge_table(faces)` when the caller has it.
     """
-    directed, keys, uniq, inverse, counts = _edge_table(faces)
+    directed, keys, uniq, inverse, counts = table if table is not None else _edge_table(faces)
     bnd = directed[counts[inverse] == 1]
     if len(bnd) == 0:
         return []
@@ -176,19 +195,17 @@ def diagnose(vertices, faces) -> MeshReport:
     scale = max(float(np.ptp(vertices, axis=0).max()), 1e-300)
     degenerate = (area2 <= (1e-12 * scale) ** 2) | (faces[:, 0] == faces[:, 1]) | \
         (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
-    srt = np.sort(faces, axis=1)
-    duplicate = len(faces) - len(np.unique(srt, axis=0))
-    directed, keys, uniq, inverse, counts = _edge_table(faces)
+    duplicate = len(faces) - len(_duplicate_faces(faces))
+    table = _edge_table(faces)
+    directed, keys, uniq, inverse, counts = table
     n_boundary_edges = int((counts == 1).sum())
     nonmanifold = int((counts > 2).sum())
-    n = int(faces.max()) + 1
-    dkeys = directed[:, 0] * n + directed[:, 1]
-    consistent = len(np.unique(dkeys)) == len(dkeys)
+    consistent = _consistent(directed, inverse, counts)
     n_comp, vlab, flab = _components(len(vertices), faces)
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
     n_comp_used = len(np.unique(flab))
-    loops = boundary_loops(faces) if n_boundary_edges else []
+    loops = boundary_loops(faces, table) if n_boundary_edges else []
     largest = max((_loop_shape(vertices, lp)[0] for lp in loops), default=0.0)
     closed = n_boundary_edges == 0 and nonmanifold == 0
     genus = None
@@ -279,10 +296,10 @@ def repair(vertices, faces, params: dict):
         note("removed degenerate faces", bad.sum(), "zero-area triangles")
         faces = faces[~bad]
         area2 = area2[~bad]
-    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    first = _duplicate_faces(faces)
     if len(first) < len(faces):
         note("removed duplicate faces", len(faces) - len(first), "triangles listed twice")
-        keep = np.sort(first)
+        keep = first
         faces = faces[keep]
         area2 = area2[keep]
         clean = False
@@ -304,7 +321,8 @@ def repair(vertices, faces, params: dict):
 
     # holes
     # loops of fewer than 3 vertices are slits (an edge used twice the same way), not holes
-    loops = [lp for lp in boundary_loops(faces) if len(np.unique(lp)) >= 3]
+    table = _edge_table(faces)
+    loops = [lp for lp in boundary_loops(faces, table) if len(np.unique(lp)) >= 3]
     if loops:
         clean = False
         shapes = [_loop_shape(vertices, lp) for lp in loops]
@@ -318,14 +336,12 @@ def repair(vertices, faces, params: dict):
                 f"cannot guess the missing side. Scan the object all round, or close the opening "
                 f"in a mesh editor (or allow larger fills with --max-hole {min(0.99, d / diag + 0.05):.2f})")
         vertices, faces = _fill_loops(vertices, faces, loops)
+        table = _edge_table(faces)
         note("filled holes", len(loops), f"largest {max(d for d, _ in shapes):.1f} mm across, "
                                          "each closed by a fan from its centre")
 
     # orientation
-    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    n = int(faces.max()) + 1
-    dkeys = directed[:, 0] * n + directed[:, 1]
-    if len(np.unique(dkeys)) != len(dkeys):
+    if not _consistent(table[0], table[3], table[4]):
         import trimesh
 
         m = trimesh.Trimesh(vertices, faces, process=False)
@@ -333,13 +349,14 @@ def repair(vertices, faces, params: dict):
         faces = np.asarray(m.faces, dtype=np.int64)
         note("made the winding consistent", 1, "faces reoriented to agree with their neighbours")
         clean = False
+        table = _edge_table(faces)
 
     # closed parts that are inside out (negative volume): an inverted part overlapping another
     # would cancel it in the winding number
-    _, _, _, inv_e, counts = _edge_table(faces)
+    _, _, _, inv_e, counts = table
     n_comp, _, flab = _components(len(vertices), faces)
-    edge_open = np.zeros(n_comp, dtype=bool)
-    np.logical_or.at(edge_open, np.repeat(flab, 3), counts[inv_e] != 2)
+    open_edges_per_face = (counts[inv_e] != 2).reshape(-1, 3).sum(axis=1)
+    edge_open = np.bincount(flab, weights=open_edges_per_face, minlength=n_comp) > 0
     tri = vertices[faces]
     vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
     comp_vol = np.bincount(flab, weights=vol6, minlength=n_comp)
