@@ -24,7 +24,7 @@ DEFAULTS = {
 }
 
 #: OpenVDB narrow band half width, in voxels.
-VDB_HALF_WIDTH = 3.0
+VDB_HALF_WIDTH = 2.0
 #: Seeds of the distance extension: voxels whose |phi| is below this many voxels.
 EXTENSION_SEED_BAND = 1.25
 #: Passes of closest-point propagation after the feature transform (each: 26 neighbours).

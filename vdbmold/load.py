@@ -188,6 +188,11 @@ def _loop_shape(vertices, loop):
 
 def diagnose(vertices, faces) -> MeshReport:
     """Diagnostics of a triangle mesh (no repair)."""
+    return _diagnose(vertices, faces)[0]
+
+
+def _diagnose(vertices, faces):
+    """(MeshReport, topology) where topology = (edge table, components) for `repair`."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     tri = vertices[faces]
@@ -219,7 +224,7 @@ def diagnose(vertices, faces) -> MeshReport:
         components=int(n_comp_used), boundary_loops=len(loops), largest_hole=largest,
         nonmanifold_edges=nonmanifold, winding_consistent=bool(consistent),
         degenerate_faces=int(degenerate.sum()), duplicate_faces=int(duplicate), genus=genus,
-        bounds=[lo.tolist(), hi.tolist()], extents=(hi - lo).tolist())
+        bounds=[lo.tolist(), hi.tolist()], extents=(hi - lo).tolist()), (table, (n_comp, vlab, flab))
 
 
 def likely_units(longest: float) -> str | None:
@@ -272,13 +277,15 @@ def _fill_loops(vertices, faces, loops):
     return np.concatenate(new_v), np.concatenate(new_f)
 
 
-def repair(vertices, faces, params: dict):
+def repair(vertices, faces, params: dict, topology=None):
     """Repair a mesh so that it can bound a solid.
 
     Returns (vertices, faces, repairs, clean): `repairs` lists {"what", "count", "detail"};
     `clean` is True when the surface needed nothing but vertex welding and is closed and
-    consistently oriented, i.e. when OpenVDB's own inside/outside can be trusted.
+    consistently oriented. `topology` is what `_diagnose` computed for these faces, reused
+    while the faces are unchanged.
     """
+    n_faces_in = len(faces)
     repairs = []
     clean = True
 
@@ -307,7 +314,10 @@ def repair(vertices, faces, params: dict):
         raise InputError("the mesh has no triangle with a non-zero area")
 
     # debris: components whose area is a small fraction of the largest one
-    n_comp, vlab, flab = _components(len(vertices), faces)
+    if topology is not None and len(faces) == n_faces_in:
+        n_comp, vlab, flab = topology[1]
+    else:
+        n_comp, vlab, flab = _components(len(vertices), faces)
     comp_area = np.bincount(flab, weights=area2 / 2, minlength=n_comp)
     has_faces = np.bincount(flab, minlength=n_comp) > 0
     small = has_faces & (comp_area < params["debris"] * comp_area.max())
@@ -321,7 +331,7 @@ def repair(vertices, faces, params: dict):
 
     # holes
     # loops of fewer than 3 vertices are slits (an edge used twice the same way), not holes
-    table = _edge_table(faces)
+    table = topology[0] if topology is not None and len(faces) == n_faces_in else _edge_table(faces)
     loops = [lp for lp in boundary_loops(faces, table) if len(np.unique(lp)) >= 3]
     if loops:
         clean = False
@@ -337,6 +347,7 @@ def repair(vertices, faces, params: dict):
                 f"in a mesh editor (or allow larger fills with --max-hole {min(0.99, d / diag + 0.05):.2f})")
         vertices, faces = _fill_loops(vertices, faces, loops)
         table = _edge_table(faces)
+        n_comp = None
         note("filled holes", len(loops), f"largest {max(d for d, _ in shapes):.1f} mm across, "
                                          "each closed by a fan from its centre")
 
@@ -350,11 +361,13 @@ def repair(vertices, faces, params: dict):
         note("made the winding consistent", 1, "faces reoriented to agree with their neighbours")
         clean = False
         table = _edge_table(faces)
+        n_comp = None
 
     # closed parts that are inside out (negative volume): an inverted part overlapping another
     # would cancel it in the winding number
     _, _, _, inv_e, counts = table
-    n_comp, _, flab = _components(len(vertices), faces)
+    if n_comp is None or len(flab) != len(faces):
+        n_comp, _, flab = _components(len(vertices), faces)
     open_edges_per_face = (counts[inv_e] != 2).reshape(-1, 3).sum(axis=1)
     edge_open = np.bincount(flab, weights=open_edges_per_face, minlength=n_comp) > 0
     tri = vertices[faces]
@@ -404,11 +417,11 @@ def load(path, size=None, units=None, params=None) -> LoadedMesh:
     # STL has no shared vertices and OBJ splits them at texture and normal seams: weld first,
     # so that the diagnosis is about the surface, not the file format.
     vertices, faces, merged = _weld(vertices, faces)
-    report = diagnose(vertices, faces)
+    report, topology = _diagnose(vertices, faces)
     if min(report.extents) <= 1e-9 * max(max(report.extents), 1e-300):
         raise InputError(f"{path} is flat (zero thickness along one axis): a sheet has no volume "
                          "to cast; give a closed surface that bounds a solid")
-    v, f, repairs, clean = repair(vertices, faces, p)
+    v, f, repairs, clean = repair(vertices, faces, p, topology)
     if merged:
         repairs.insert(0, {"what": "welded vertices", "count": int(merged),
                            "detail": "vertices at identical positions (seams of the file format) merged"})

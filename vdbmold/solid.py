@@ -46,20 +46,6 @@ def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.nda
     return votes >= votes_needed
 
 
-def _interface(inside: np.ndarray) -> np.ndarray:
-    """Voxels with a 6-neighbour on the other side."""
-    out = np.zeros(inside.shape, dtype=bool)
-    for a in range(3):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[a] = slice(0, -1)
-        hi[a] = slice(1, None)
-        diff = inside[tuple(lo)] != inside[tuple(hi)]
-        out[tuple(lo)] |= diff
-        out[tuple(hi)] |= diff
-    return out
-
-
 def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndarray:
     """Signed distance through the whole grid from narrow-band distances and a sign.
 
@@ -71,7 +57,9 @@ def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndar
     mag = np.abs(band)
     # seeds: band voxels within one voxel (26-neighbourhood) of a sign change; a surface
     # without a sign change across it (a dropped crumb, an inner face) seeds nothing.
-    near = ndimage.binary_dilation(_interface(inside), structure=np.ones((3, 3, 3), bool))
+    # (a 5^3 window holding both signs: within two voxels of a sign change; separable filters)
+    u8 = inside.view(np.uint8)
+    near = ndimage.maximum_filter(u8, 5) != ndimage.minimum_filter(u8, 5)
     seeds = near & (mag < config.EXTENSION_SEED_BAND * h)
     if not seeds.any():
         raise StageError("the surface passes between no two voxel centres at this voxel size; "
