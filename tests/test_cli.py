@@ -32,12 +32,20 @@ def default_design(tmp_path_factory):
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
-    assert sorted(p.name for p in out.iterdir()) == ["design.json", "object_sdf.vdb"]
+    assert sorted(p.name for p in out.iterdir()) == ["design.json", "escape.vdb", "object_sdf.vdb",
+                                                    "sides.png", "sides.vdb"]
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
     assert doc["input"]["closed"] and doc["input"]["triangles"] == 9600
-    assert set(doc["timings"]) >= {"load", "grid", "solid"}
+    assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape"}
+    d1, d2 = np.array(doc["directions"]["parting"])
+    assert np.isclose(np.linalg.norm(d1), 1) and np.isclose(np.linalg.norm(d2), 1)
+    assert d1 @ d2 < 0 and 0 < doc["directions"]["hidden_area_fraction"] < 0.3
+    assert doc["escape"]["parting_cut_edges"] > 0 and doc["escape"]["unreached_voxels"] == 0
+    sides, _ = vdb.read_grid(out / "sides.vdb", "sides")
+    assert set(np.unique(sides)) == {0.0, 1.0, 2.0}
+    assert abs((sides == 1).sum() - doc["escape"]["side_voxels"][0]) == 0
     assert doc["parameters"]["silicone_thickness"] == 15.0 and doc["parameters"]["resolution"] == 64
     assert doc["peak_memory_mb"] > 0
     sdf, g = vdb.read_grid(out / "object_sdf.vdb", "object_sdf")
@@ -46,7 +54,7 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     inside = (sdf < 0).sum() * g.voxel_size ** 3
     assert abs(inside / doc["solid"]["volume_mm3"] - 1) < 1e-6
     # not a terminal: plain progress lines, one per stage
-    for stage in ("load", "grid", "solid"):
+    for stage in ("load", "grid", "solid", "parting", "hull", "escape"):
         assert any(line.split()[:1] == [stage] for line in r.stderr.splitlines())
 
 

@@ -80,6 +80,18 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"minimum silicone thickness r (default {d['silicone_thickness']})")
     pd.add_argument("--shell-thickness", type=float, default=d["shell_thickness"], metavar="MM",
                     help=f"rigid shell wall (default {d['shell_thickness']})")
+    pd.add_argument("--directions", type=int, default=d["directions"], metavar="K",
+                    help=f"candidate parting directions (default {d['directions']})")
+    pd.add_argument("--hull-split", choices=config.CHOICES["hull_split"], default=d["hull_split"],
+                    help=f"how the outer boundary is split in two (default {d['hull_split']})")
+    pd.add_argument("--seam-zone", type=float, default=d["seam_zone"], metavar="F",
+                    help=f"no escape targets this close to the seam, fraction of the hull diagonal (default {d['seam_zone']})")
+    pd.add_argument("--epsilon", type=float, default=d["epsilon"], metavar="MM2",
+                    help=f"escape cost 1/(d^2 + epsilon) (default {d['epsilon']})")
+    pd.add_argument("--escape-bias", choices=config.CHOICES["escape_bias"], default=d["escape_bias"],
+                    help=f"start paths at 0 or at the offset bias lambda_w (default {d['escape_bias']})")
+    pd.add_argument("--escape-solver", choices=config.CHOICES["escape_solver"], default=d["escape_solver"],
+                    help=f"weighted fast marching or 26-neighbour Dijkstra (default {d['escape_solver']})")
     _add_repair_args(pd)
     return ap
 
@@ -116,6 +128,10 @@ def cmd_info(args) -> int:
     return 0
 
 
+def _fmt(v):
+    return "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
+
+
 def cmd_design(args) -> int:
     from . import output, pipeline
 
@@ -128,6 +144,12 @@ def cmd_design(args) -> int:
         "shell_thickness": args.shell_thickness,
         "max_hole": args.max_hole,
         "debris": args.debris,
+        "directions": args.directions,
+        "hull_split": args.hull_split,
+        "seam_zone": args.seam_zone,
+        "epsilon": args.epsilon,
+        "escape_bias": args.escape_bias,
+        "escape_solver": args.escape_solver,
     }
     progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}")
     design = pipeline.run(args.mesh, params, size=args.size, units=args.units, progress=progress)
@@ -141,6 +163,14 @@ def cmd_design(args) -> int:
     progress.message(f"  grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} at {g.voxel_size:.3g} mm; "
                      f"solid {design.solid_report['volume_mm3'] / 1000:.1f} cm^3; "
                      f"peak memory {pipeline.peak_memory_mb():.0f} MB")
+    pdir = design.parting
+    progress.message(f"  parting directions {_fmt(pdir.d1)} and {_fmt(pdir.d2)}: "
+                     f"{pdir.hidden_fraction:.1%} of the surface hidden from both "
+                     f"(best single direction: {pdir.best_single_hidden_fraction:.1%})")
+    er = design.escape_report
+    progress.message(f"  silicone {design.hull_report['omega_voxels']} voxels, sides "
+                     f"{er['side_voxels'][0]} / {er['side_voxels'][1]}; parting cut {er['parting_cut_edges']} edges "
+                     f"({er['parting_cut_area_mm2'] / 100:.0f} cm^2)")
     progress.message(f"wrote {out}/")
     return 0
 

@@ -21,8 +21,21 @@ DEFAULTS = {
     "max_hole": 0.3,  # largest hole filled, as a fraction of the bbox diagonal
     "flat_hole": 0.02,  # a larger hole is still filled when it is this flat (rms / diameter)
     "debris": 0.01,  # solid parts below this fraction of the largest one are dropped
+    "samples": 20000,  # surface samples for the visibility of parting directions
+    "hull_split": "greedy",  # greedy | region-grow | normal+distance (hull.SPLITS)
+    "escape_bias": "none",  # none | offset (lambda_w)
+    "escape_solver": "fmm",  # fmm | dijkstra (escape.SOLVERS)
 }
 
+#: Parameters that take one of a few names.
+CHOICES = {
+    "hull_split": ("greedy", "region-grow", "normal+distance"),
+    "escape_bias": ("none", "offset"),
+    "escape_solver": ("fmm", "dijkstra"),
+}
+
+#: A surface this many degrees past parallel to a draw direction still releases along it.
+DRAFT_TOLERANCE_DEG = 3.0
 #: OpenVDB narrow band half width, in voxels.
 VDB_HALF_WIDTH = 2.0
 #: Seeds of the distance extension: voxels whose |phi| is below this many voxels.

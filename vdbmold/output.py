@@ -78,6 +78,9 @@ def design_json(design, peak_mb: float) -> dict:
         "parameters": dict(design.params, size=design.size, units=design.units),
         "grid": design.grid.to_dict(),
         "solid": design.solid_report,
+        "directions": design.parting.to_dict() if design.has("parting") else None,
+        "hull": dict(design.hull_report, split=design.params["hull_split"]) if design.has("hull_report") else None,
+        "escape": design.escape_report if design.has("escape_report") else None,
         "timings": dict(design.timings),
         "peak_memory_mb": round(peak_mb, 1),
         "notes": list(design.notes),
@@ -93,6 +96,16 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
     try:
         vdb.write_grids(tmp / "object_sdf.vdb",
                         [("object_sdf", design.object_sdf, "level_set", design.grid)])
+        if design.has("escape"):
+            e = design.escape
+            vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
+            vdb.write_grids(tmp / "sides.vdb", [("sides", e.side, "int", design.grid)])
+            from . import render
+
+            pd = design.parting
+            render.side_slices(tmp / "sides.png", e.side, design.object_sdf, design.grid, [pd.d1, pd.d2],
+                               title=f"silicone sides ({design.params['hull_split']} split, "
+                                     f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
         doc = design_json(design, peak_mb)
         with open(tmp / "design.json", "w") as f:
             json.dump(doc, f, indent=1)

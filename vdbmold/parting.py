@@ -3,7 +3,8 @@
 k candidate directions (the six axis directions first, then a Fibonacci sphere). For each, the
 part of the object's surface that can be pulled out along it: a surface sample p is visible from
 d when the ray p + t d (t > 0), started a hair off the surface along the normal, escapes. The
-test uses vdbmold's z-buffer seen from d (kernels/raster.py). Surface samples are area-uniform,
+test uses vdbmold's z-buffer seen from d (kernels/raster.py); faces parallel to d (zero draft)
+release, and so do faces up to DRAFT_TOLERANCE_DEG past parallel (silicone bends that much). Surface samples are area-uniform,
 so counts are areas. The pair (d1, d2) that minimises the area hidden from both is found by an
 exhaustive search over packed bit masks (kernels/parting.py); ties go to the more nearly
 opposite pair, then to the earlier candidate (axes first), so a box parts along an axis.
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import config
 from .errors import InputError
 from .kernels.parting import hidden_counts
 from .kernels.raster import visibility, zbuffer
@@ -79,10 +81,11 @@ def visible_from(vertices, faces, points, normals, direction, pixel: float) -> n
     px[:, 2] = proj[:, 2]
     depth, _ = zbuffer(np.ascontiguousarray(px[np.asarray(faces)]), int(size[0]), int(size[1]))
     q = points + 2 * pixel * normals
+    facing = normals @ np.asarray(direction, dtype=np.float64) >= -np.sin(np.radians(config.DRAFT_TOLERANCE_DEG))
     qp = np.stack([(q @ r - lo[0]) / pixel, (q @ u - lo[1]) / pixel, q @ f], axis=1)
     i = np.clip(np.floor(qp[:, 0]).astype(np.int64), 0, size[0] - 1)
     j = np.clip(np.floor(qp[:, 1]).astype(np.int64), 0, size[1] - 1)
-    return qp[:, 2] <= depth[j, i] + 0.5 * pixel
+    return (qp[:, 2] <= depth[j, i] + 0.5 * pixel) & facing
 
 
 def visible_many(vertices, faces, points, normals, directions, pixel: float) -> np.ndarray:
@@ -91,8 +94,12 @@ def visible_many(vertices, faces, points, normals, directions, pixel: float) -> 
     for i, d in enumerate(directions):
         bases[i] = view_basis(-np.asarray(d, dtype=np.float64))
     q = np.ascontiguousarray(points + 2 * pixel * normals)
-    return visibility(np.ascontiguousarray(vertices, dtype=np.float64),
-                      np.ascontiguousarray(faces, dtype=np.int64), q, bases, float(pixel), 0.5 * pixel)
+    vis = visibility(np.ascontiguousarray(vertices, dtype=np.float64),
+                     np.ascontiguousarray(faces, dtype=np.int64), q, bases, float(pixel), 0.5 * pixel)
+    # the offset lets a face slightly past parallel slip out of the silhouette; allow only
+    # config.DRAFT_TOLERANCE_DEG of negative draft
+    facing = np.asarray(directions, dtype=np.float64) @ np.asarray(normals).T
+    return vis & (facing >= -np.sin(np.radians(config.DRAFT_TOLERANCE_DEG)))
 
 
 @dataclass

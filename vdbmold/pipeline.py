@@ -10,9 +10,9 @@ import resource
 
 import numpy as np
 
+from . import config, escape, hull, parting, solid
 from . import load as load_mod
 from . import params as params_mod
-from . import solid
 from .errors import StageError
 from .grid import grid_for_bounds
 from .state import Design
@@ -45,10 +45,76 @@ def stage_solid(design: Design) -> None:
     design.add(object_sdf=sdf, solid_report=report)
 
 
+def stage_parting(design: Design) -> None:
+    """The pair of draw directions (stage 2)."""
+    m = design.mesh
+    pd = parting.parting_directions(m.vertices, m.faces, k=design.params["directions"],
+                                    samples=design.params["samples"])
+    design.add(parting=pd)
+
+
+def stage_hull(design: Design) -> None:
+    """phi_H, Omega, the hull boundary voxels and their split into two sides (stage 3)."""
+    p = design.params
+    g = design.grid
+    r = p["silicone_thickness"]
+    phi_h = hull.hull_field(design.mesh.vertices, g, r)
+    omega = hull.silicone_domain(design.object_sdf, phi_h, g, r, config.MIN_SILICONE_VOXELS)
+    boundary = hull.hull_boundary(omega, phi_h, design.object_sdf, g)
+    pd = design.parting
+    R = float(boundary.object_distance.max())
+    context = {"samples": pd.samples, "visible": [pd.visible[pd.pair[0]], pd.visible[pd.pair[1]]],
+               "h": g.voxel_size, "R": R,
+               "ray_length": float(np.linalg.norm(np.ptp(boundary.point, axis=0)))}
+    side_b = hull.split_hull(boundary, [pd.d1, pd.d2], g, p["hull_split"], context)
+    seam_d = hull.seam_distance(boundary, side_b, g)
+    diag = float(np.linalg.norm(np.ptp(boundary.point, axis=0)))
+    zone = p["seam_zone"] * diag
+    target = seam_d >= zone
+    if p["escape_bias"] == "offset":
+        bias = hull.offset_bias(boundary.object_distance, R, p["epsilon"])
+    else:
+        bias = np.zeros(len(boundary.ijk))
+    design.add(hull_sdf=phi_h, omega=omega, hull_boundary=boundary, hull_side=side_b,
+               seam_distance=seam_d, escape_targets=target, escape_bias=bias,
+               hull_report={"offset_radius_R": R, "hull_bbox_diagonal": diag, "seam_zone_mm": zone,
+                            "boundary_voxels": int(len(boundary.ijk)),
+                            "side_voxels": [int((side_b == 1).sum()), int((side_b == 2).sum())],
+                            "escape_targets": [int((target & (side_b == 1)).sum()),
+                                               int((target & (side_b == 2)).sum())],
+                            "omega_voxels": int(omega.sum())})
+    for s in (1, 2):
+        if not np.any(target & (side_b == s)):
+            raise StageError(f"the seam zone ({p['seam_zone']} of the hull diagonal, {zone:.0f} mm) "
+                             f"leaves side {s} without escape targets; use a smaller --seam-zone")
+
+
+def stage_escape(design: Design) -> None:
+    """Escape distances, exits, sides, parents, and the parting cut (stages 4-5)."""
+    p = design.params
+    b = design.hull_boundary
+    t = design.escape_targets
+    src_ijk = b.ijk[t]
+    esc = escape.escape_distances(design.omega, design.object_sdf, src_ijk, design.hull_side[t],
+                                  design.escape_bias[t], design.grid, p["epsilon"], p["escape_solver"])
+    # exits as hull boundary indices (not target indices)
+    cuts = escape.parting_cut(esc.side)
+    n_cut = int(sum(c.sum() for c in cuts))
+    design.add(escape=esc, exit_target_index=np.flatnonzero(t), parting_cuts=cuts,
+               escape_report={"solver": p["escape_solver"], "bias": p["escape_bias"],
+                              "escape_targets": esc.sources, "unreached_voxels": esc.unreached,
+                              "parting_cut_edges": n_cut,
+                              "parting_cut_area_mm2": n_cut * design.grid.voxel_size ** 2,
+                              "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())]})
+
+
 STAGES = [
     ("load", stage_load),
     ("grid", stage_grid),
     ("solid", stage_solid),
+    ("parting", stage_parting),
+    ("hull", stage_hull),
+    ("escape", stage_escape),
 ]
 
 

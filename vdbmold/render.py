@@ -83,3 +83,41 @@ def slice_figure(path, sdf, grid, mesh=None, title="", axis=2, label="phi_M (mm)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+SIDE_COLORS = np.array([[1.0, 1.0, 1.0], [0.95, 0.55, 0.2], [0.25, 0.5, 0.9], [0.55, 0.55, 0.55]])
+
+
+def side_slices(path, side, object_sdf, grid, directions=None, title="", positions=None):
+    """A PNG with three orthogonal slices of the side labels: side 1 orange, side 2 blue,
+    the object grey, outside the mold white; arrows show the parting directions (projected)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 3, figsize=(15, 5.2))
+    for a, ax in enumerate(axs):
+        k = grid.shape[a] // 2 if positions is None else int(positions[a])
+        lab = np.take(side, k, axis=a).astype(np.int64)
+        obj = np.take(object_sdf, k, axis=a) < 0
+        lab = np.where(obj, 3, lab)
+        other = [b for b in range(3) if b != a]
+        x0, x1 = grid.axis(other[0])[[0, -1]]
+        y0, y1 = grid.axis(other[1])[[0, -1]]
+        ax.imshow(SIDE_COLORS[lab].transpose(1, 0, 2), origin="lower", extent=[x0, x1, y0, y1],
+                  interpolation="nearest")
+        if directions is not None:
+            c = [(x0 + x1) / 2, (y0 + y1) / 2]
+            L = 0.3 * min(x1 - x0, y1 - y0)
+            for d, col in zip(directions, ("#c05000", "#1040a0")):
+                ax.annotate("", xy=(c[0] + L * d[other[0]], c[1] + L * d[other[1]]), xytext=c,
+                            arrowprops=dict(arrowstyle="->", color=col, lw=2))
+        ax.set_xlabel("xyz"[other[0]] + " (mm)")
+        ax.set_ylabel("xyz"[other[1]] + " (mm)")
+        ax.set_title(f"{'xyz'[a]} = {grid.axis(a)[k]:.1f} mm", fontsize=10)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

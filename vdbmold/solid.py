@@ -46,6 +46,25 @@ def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.nda
     return votes >= votes_needed
 
 
+def gradient_at(field: np.ndarray, idx: np.ndarray, h: float) -> np.ndarray:
+    """Unit gradient of `field` at voxels `idx` (n, 3) by central differences (one-sided at
+    the grid border); zero where the difference vanishes. (n, 3) float64."""
+    shape = field.shape
+    grad = np.empty((len(idx), 3), dtype=np.float64)
+    for a in range(3):
+        up = idx.copy()
+        dn = idx.copy()
+        up[:, a] = np.minimum(up[:, a] + 1, shape[a] - 1)
+        dn[:, a] = np.maximum(dn[:, a] - 1, 0)
+        span = (up[:, a] - dn[:, a]).astype(np.float64) * h
+        grad[:, a] = (field[tuple(up.T)].astype(np.float64) - field[tuple(dn.T)]) / np.maximum(span, h)
+    norm = np.linalg.norm(grad, axis=1)
+    ok = norm > 1e-12
+    grad[ok] /= norm[ok, None]
+    grad[~ok] = 0.0
+    return grad
+
+
 def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndarray:
     """Signed distance through the whole grid from narrow-band distances and a sign.
 
@@ -67,19 +86,7 @@ def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndar
     signed = np.where(inside, -mag, mag)
     si = np.nonzero(seeds)
     idx = np.stack(si, axis=1)
-    # central differences at the seeds (one-sided at the grid border)
-    grad = np.empty((len(idx), 3), dtype=np.float64)
-    for a in range(3):
-        up = idx.copy()
-        dn = idx.copy()
-        up[:, a] = np.minimum(up[:, a] + 1, grid.shape[a] - 1)
-        dn[:, a] = np.maximum(dn[:, a] - 1, 0)
-        span = (up[:, a] - dn[:, a]).astype(np.float64) * h
-        grad[:, a] = (signed[tuple(up.T)] - signed[tuple(dn.T)]) / np.maximum(span, h)
-    norm = np.linalg.norm(grad, axis=1)
-    ok = norm > 1e-6
-    grad[ok] /= norm[ok, None]
-    grad[~ok] = 0.0
+    grad = gradient_at(signed, idx, h)
     x = grid.index_to_world(idx)
     cp = x - signed[si][:, None].astype(np.float64) * grad
     # Every voxel: the nearest seed (feature transform), then the distance to its closest point.

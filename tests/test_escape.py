@@ -1,0 +1,149 @@
+"""Outer boundary, hull split, escape distances and the parting cut."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from vdbmold import escape, hull, pipeline, shapes
+from vdbmold.errors import InputError, StageError
+from vdbmold.grid import Grid, grid_for_bounds
+
+
+def _ball(h, radius=30.0):
+    n = int(round(2 * (radius + 5) / h))
+    g = Grid(h, (-(radius + 5),) * 3, (n + 1,) * 3)
+    X, Y, Z = g.centers()
+    r = np.sqrt(X ** 2 + Y ** 2 + Z ** 2)
+    omega = np.broadcast_to(r < radius, g.shape).copy()
+    outside = ~omega
+    touch = np.zeros_like(omega)
+    for a in range(3):
+        for s in (1, -1):
+            touch |= np.roll(outside, s, axis=a)
+    src = np.argwhere(omega & touch)
+    return g, np.broadcast_to(r, g.shape), omega, src
+
+
+@pytest.mark.parametrize("solver", ["fmm", "dijkstra"])
+def test_constant_cost_escape_distance_is_the_distance_to_the_sphere(solver):
+    g, r, omega, src = _ball(1.0)
+    phi = np.zeros(g.shape, np.float32)  # cost 1 / (0 + 1) = 1 everywhere
+    e = escape.escape_distances(omega, phi, src, np.ones(len(src), np.int8), np.zeros(len(src)), g, 1.0, solver)
+    inner = omega & (r < 20)
+    exact = (30 - r)[inner] - 0.5  # sources sit about half a voxel inside the sphere
+    rel = np.abs(e.distance[inner] - exact) / exact
+    # first-order fast marching and the 26-neighbour metric are both within a few percent
+    assert rel.max() < 0.08, rel.max()
+    assert np.median(rel) < 0.03
+    assert e.unreached == 0
+
+
+def test_labels_follow_the_paths_and_solvers_agree():
+    g, r, omega, src = _ball(1.5)
+    side = np.where(g.index_to_world(src)[:, 2] > 0, 1, 2).astype(np.int8)
+    X, Y, Z = g.centers()
+    phi = np.broadcast_to(np.float32(1) + np.abs(Z).astype(np.float32), g.shape).copy()
+    res = {s: escape.escape_distances(omega, phi, src, side, np.zeros(len(src)), g, 0.25, s) for s in ("fmm", "dijkstra")}
+    for e in res.values():
+        # every voxel's path ends at the exit it is labelled with
+        for ijk in np.argwhere(omega)[::997]:
+            path = escape.path_to_exit(e.parent, ijk)
+            end = tuple(path[-1])
+            assert e.exit[tuple(ijk)] == e.exit[end]
+            assert np.array_equal(src[e.exit[end]], np.array(end))
+            assert e.side[tuple(ijk)] == side[e.exit[end]]
+        zz = np.broadcast_to(Z, g.shape)[omega]
+        assert np.all(e.side[omega][zz > 2 * g.voxel_size] == 1)
+        assert np.all(e.side[omega][zz < -2 * g.voxel_size] == 2)
+    agree = (res["fmm"].side == res["dijkstra"].side)[omega].mean()
+    assert agree > 0.98
+
+
+def test_parting_cut_flags_edges_between_sides():
+    side = np.zeros((4, 3, 2), np.int8)
+    side[:2] = 1
+    side[2:] = 2
+    side[:, 0, 0] = 0  # not in Omega
+    cx, cy, cz = escape.parting_cut(side)
+    assert cx.shape == (3, 3, 2) and cx.sum() == 5 and cx[1].sum() == 5
+    assert cy.sum() == 0 and cz.sum() == 0
+
+
+def test_bad_escape_arguments():
+    g, r, omega, src = _ball(3.0)
+    phi = np.zeros(g.shape, np.float32)
+    with pytest.raises(InputError, match="escape-solver"):
+        escape.escape_distances(omega, phi, src, np.ones(len(src)), np.zeros(len(src)), g, 1.0, "astar")
+    with pytest.raises(InputError, match="epsilon"):
+        escape.escape_distances(omega, phi, src, np.ones(len(src)), np.zeros(len(src)), g, 0.0)
+    with pytest.raises(StageError, match="seam-zone"):
+        escape.escape_distances(omega, phi, src[:0], np.ones(0), np.zeros(0), g, 1.0)
+
+
+def test_hull_of_a_sphere_is_the_sphere_offset_by_r():
+    m = trimesh.creation.icosphere(5, radius=25.0)
+    g = grid_for_bounds(m.bounds, 20.0, voxel_size=1.5)
+    phi_h = hull.hull_field(m.vertices, g, 10.0)
+    X, Y, Z = g.centers()
+    exact = np.sqrt(X ** 2 + Y ** 2 + Z ** 2) - 35.0
+    assert np.abs(phi_h - exact).max() < 0.4 * 1.5
+
+
+def test_hull_of_a_box_has_rounded_corners():
+    m = trimesh.creation.box(extents=(40.0, 30.0, 20.0))
+    g = grid_for_bounds(m.bounds, 12.0, voxel_size=1.0)
+    phi_h = hull.hull_field(m.vertices, g, 8.0)
+    X, Y, Z = (np.broadcast_to(c, g.shape) for c in g.centers())
+    q = np.stack([np.abs(X) - 20, np.abs(Y) - 15, np.abs(Z) - 10])
+    exact = np.linalg.norm(np.maximum(q, 0), axis=0) + np.minimum(q.max(axis=0), 0) - 8.0
+    assert np.abs(phi_h - exact).max() < 0.4
+
+
+def test_offset_bias():
+    d = np.array([0.0, 1.0, 5.0, 20.0])
+    lam = hull.offset_bias(d, 20.0, 0.25)
+    assert lam[-1] == pytest.approx(0.0) and np.all(np.diff(lam) < 0)
+    s = np.linspace(5.0, 20.0, 20001)
+    assert lam[2] == pytest.approx(np.trapz(1 / (s ** 2 + 0.25), s), rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def torus_design():
+    v, f = shapes.torus(40.0, 12.0, 64, 32, axis=1)
+    import tempfile
+    from pathlib import Path
+
+    p = Path(tempfile.mkdtemp()) / "torus.stl"
+    shapes.write_stl(p, v, f)
+    return {s: pipeline.run(p, {"voxel_size": 2.5, "directions": 64, "samples": 4000, "hull_split": s})
+            for s in hull.SPLITS}
+
+
+@pytest.mark.parametrize("split", list(hull.SPLITS))
+def test_torus_parted_along_its_axis_splits_at_its_mid_plane(torus_design, split):
+    d = torus_design[split]
+    assert np.allclose(np.abs(d.parting.d1), [0, 1, 0])
+    side = d.escape.side
+    g = d.grid
+    y = np.broadcast_to(g.centers()[1], g.shape)
+    up = 1 if d.parting.d1[1] > 0 else 2
+    om = d.omega
+    far = np.abs(y) > 3 * g.voxel_size
+    wrong = ((side == up) != (y > 0))[om & far].mean()
+    assert wrong < 0.01, wrong
+    # the parting cut lies on the mid-plane y = 0
+    ys = []
+    for axis, cut in enumerate(d.parting_cuts):
+        ijk = np.argwhere(cut).astype(np.float64)
+        ijk[:, axis] += 0.5  # edge midpoints
+        ys.append(g.index_to_world(ijk)[:, 1])
+    ys = np.concatenate(ys)
+    assert np.mean(np.abs(ys) < 2 * g.voxel_size) > 0.9, np.mean(np.abs(ys) < 2 * g.voxel_size)
+
+
+def test_seam_zone_excludes_targets_near_the_seam(torus_design):
+    d = torus_design["greedy"]
+    zone = d.hull_report["seam_zone_mm"]
+    assert np.all(d.seam_distance[d.escape_targets] >= zone)
+    assert np.all(d.seam_distance[~d.escape_targets] < zone)
+    assert 0 < d.escape_targets.sum() < len(d.escape_targets)
