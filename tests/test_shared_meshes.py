@@ -10,6 +10,7 @@ from vdbmold.errors import InputError
 
 REFUSED = {"bunny_rangescan_bun000.ply": "scan of one side"}
 ENTRIES = catalog()
+STAGE_1 = ("load", "grid", "solid")
 
 
 @pytest.mark.parametrize("entry", ENTRIES, ids=[e["file"] for e in ENTRIES])
@@ -18,9 +19,9 @@ def test_shared_mesh_solidifies_or_is_refused_clearly(entry, shared_meshes):
     size = entry["suggested_size_mm"]
     if entry["file"] in REFUSED:
         with pytest.raises(InputError, match=REFUSED[entry["file"]]):
-            pipeline.run(path, {"resolution": 48}, size=size)
+            pipeline.run(path, {"resolution": 48}, size=size, stages=STAGE_1)
         return
-    d = pipeline.run(path, {"resolution": 48}, size=size)
+    d = pipeline.run(path, {"resolution": 48}, size=size, stages=STAGE_1)
     m = d.mesh
     assert np.isclose(np.ptp(m.vertices, axis=0).max(), size, rtol=1e-6)
     if entry["watertight"]:

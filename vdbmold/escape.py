@@ -39,15 +39,7 @@ class Escape:
     unreached: int  # Omega voxels no target reaches (separate pockets), given side 0
 
 
-def _dijkstra(grid_id, nodes, phi, eps, h, src, d0, lab):
-    return dijkstra26(grid_id, nodes, phi, eps, h, src, d0, lab)
-
-
-def _fmm(grid_id, nodes, phi, eps, h, src, d0, lab):
-    return fast_marching(grid_id, nodes, 1.0 / (phi * phi + eps), h, src, d0, lab)
-
-
-SOLVERS = {"fmm": _fmm, "dijkstra": _dijkstra}
+SOLVERS = {"fmm": fast_marching, "dijkstra": dijkstra26}
 BIASES = ("none", "offset")
 
 
@@ -65,32 +57,30 @@ def escape_distances(omega, phi_m, source_ijk, source_side, source_bias, grid: G
         raise InputError(f"epsilon must be > 0, got {eps}")
     if len(source_ijk) == 0:
         raise StageError("no escape targets are left outside the seam zone; use a smaller --seam-zone")
-    nodes = np.argwhere(omega).astype(np.int64)
-    grid_id = np.full(grid.shape, -1, dtype=np.int32)
-    grid_id[tuple(nodes.T)] = np.arange(len(nodes), dtype=np.int32)
-    src = grid_id[tuple(np.asarray(source_ijk).T)].astype(np.int64)
-    if np.any(src < 0):
-        raise StageError("an escape target lies outside the silicone volume (internal error)")
-    phi = phi_m[tuple(nodes.T)].astype(np.float64)
+    domain = np.ascontiguousarray(omega, dtype=bool).copy()
+    # the kernels skip bounds checks: keep the grid border out of the domain
+    domain[[0, -1], :, :] = False
+    domain[:, [0, -1], :] = False
+    domain[:, :, [0, -1]] = False
+    src_ijk = np.asarray(source_ijk, dtype=np.int64).reshape(-1, 3)
+    src = np.ravel_multi_index(tuple(src_ijk.T), grid.shape).astype(np.int64)
+    if not np.all(domain.ravel()[src]):
+        raise StageError("an escape target lies outside the silicone volume or on the grid border "
+                         "(internal error)")
+    flat = domain.ravel()
+    phi = np.ascontiguousarray(phi_m, dtype=np.float32).ravel()
     lab = np.arange(len(src), dtype=np.int32)
-    dist, exit_, parent = SOLVERS[solver](grid_id, nodes, phi, float(eps), float(grid.voxel_size),
-                                          src, np.asarray(source_bias, dtype=np.float64), lab)
-    reached = exit_ >= 0
-    side_n = np.zeros(len(nodes), dtype=np.int8)
-    side_n[reached] = np.asarray(source_side, dtype=np.int8)[exit_[reached]]
-    # per grid voxel
+    dist, exit_, parent = SOLVERS[solver](flat, np.asarray(grid.shape, dtype=np.int64), phi, float(eps),
+                                          float(grid.voxel_size), src,
+                                          np.asarray(source_bias, dtype=np.float64), lab)
     shape = grid.shape
-    distance = np.zeros(shape, dtype=np.float32)
-    distance[tuple(nodes.T)] = np.where(reached, dist, 0.0)
-    exit_g = np.full(shape, -1, dtype=np.int32)
-    exit_g[tuple(nodes.T)] = exit_
-    side = np.zeros(shape, dtype=np.int8)
-    side[tuple(nodes.T)] = side_n
-    lin = np.ravel_multi_index(tuple(nodes.T), shape).astype(np.int64)
-    par = np.full(shape, -1, dtype=np.int32)
-    par[tuple(nodes.T)] = np.where(parent >= 0, lin[np.maximum(parent, 0)], -1)
-    return Escape(distance=distance, exit=exit_g, side=side, parent=par, sources=int(len(src)),
-                  unreached=int((~reached).sum()))
+    reached = exit_ >= 0
+    side = np.zeros(len(flat), dtype=np.int8)
+    side[reached] = np.asarray(source_side, dtype=np.int8)[exit_[reached]]
+    distance = np.where(reached, dist, 0.0).astype(np.float32).reshape(shape)
+    unreached = int((flat & ~reached).sum()) + int(omega.sum() - flat.sum())
+    return Escape(distance=distance, exit=exit_.reshape(shape), side=side.reshape(shape),
+                  parent=parent.reshape(shape), sources=int(len(src)), unreached=unreached)
 
 
 def parting_cut(side: np.ndarray):

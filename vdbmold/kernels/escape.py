@@ -1,8 +1,10 @@
 """Shortest-path kernels on the voxel grid: an indexed binary heap, 26-neighbour Dijkstra,
 weighted fast marching, and competitive region growing on the hull's boundary voxels.
 
-Voxels of the domain are numbered 0..n-1 (`node`, a compact index); `grid_id` maps a grid voxel
-to its node or -1. Every solver carries, with the front, the label (exit id) of the source each
+The solvers work on the flat (C-order) grid: a voxel's neighbours are fixed index offsets, so
+no indirection and no bounds checks (domain voxels never touch the grid border). The region
+growing on hull voxels uses a compact numbering instead (`grid_id` maps a voxel to its node or
+-1). Every solver carries, with the front, the label (exit id) of the source each
 node's path started from and a parent pointer (the node it was reached from), so that labels
 and paths are exact by construction, not looked up afterwards.
 """
@@ -22,111 +24,119 @@ LENGTHS26 = np.sqrt((_OFF ** 2).sum(axis=1)).astype(np.float64)
 OFFSETS6 = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)], dtype=np.int64)
 
 
+# The heap keeps each entry's key beside it (hk), so sifting reads contiguous memory;
+# pos[v] is v's place in the heap, -1 when never queued, -2 once finished.
+
 @njit(**NUMBA)
-def _sift_up(heap, pos, key, i):
-    node = heap[i]
-    k = key[node]
+def _sift_up(hk, hv, pos, i, k, node):
     while i > 0:
         p = (i - 1) >> 1
-        q = heap[p]
-        if key[q] <= k:
+        if hk[p] <= k:
             break
-        heap[i] = q
-        pos[q] = i
+        hk[i] = hk[p]
+        hv[i] = hv[p]
+        pos[hv[i]] = i
         i = p
-    heap[i] = node
+    hk[i] = k
+    hv[i] = node
     pos[node] = i
 
 
 @njit(**NUMBA)
-def _sift_down(heap, pos, key, i, size):
-    node = heap[i]
-    k = key[node]
+def _sift_down(hk, hv, pos, i, size, k, node):
     while True:
         c = 2 * i + 1
         if c >= size:
             break
-        if c + 1 < size and key[heap[c + 1]] < key[heap[c]]:
+        if c + 1 < size and hk[c + 1] < hk[c]:
             c += 1
-        q = heap[c]
-        if key[q] >= k:
+        if hk[c] >= k:
             break
-        heap[i] = q
-        pos[q] = i
+        hk[i] = hk[c]
+        hv[i] = hv[c]
+        pos[hv[i]] = i
         i = c
-    heap[i] = node
+    hk[i] = k
+    hv[i] = node
     pos[node] = i
 
 
 @njit(**NUMBA)
-def _push_or_decrease(heap, pos, key, node, size):
-    """Insert `node` (key already lowered) or restore order after its key decreased."""
-    if pos[node] < 0:
-        heap[size] = node
-        pos[node] = size
-        _sift_up(heap, pos, key, size)
+def _push_or_decrease(hk, hv, pos, node, k, size):
+    """Insert `node` with key k, or lower its key to k. Returns the new heap size."""
+    p = pos[node]
+    if p < 0:
+        _sift_up(hk, hv, pos, size, k, node)
         return size + 1
-    _sift_up(heap, pos, key, pos[node])
+    _sift_up(hk, hv, pos, p, k, node)
     return size
 
 
 @njit(**NUMBA)
-def _pop(heap, pos, key, size):
-    top = heap[0]
-    pos[top] = -2  # done
+def _pop(hk, hv, pos, size):
+    """Remove the smallest entry; returns (node, new size)."""
+    top = hv[0]
+    pos[top] = -2
     size -= 1
     if size > 0:
-        heap[0] = heap[size]
-        pos[heap[0]] = 0
-        _sift_down(heap, pos, key, 0, size)
+        _sift_down(hk, hv, pos, 0, size, hk[size], hv[size])
     return top, size
 
 
 @njit(**NUMBA)
-def dijkstra26(grid_id, nodes_ijk, phi, eps, h, src_node, src_dist, src_label):
-    """Multi-source Dijkstra on the 26-neighbour graph of the domain.
-
-    Edge (u, v) costs h * |offset| / (phi_mid^2 + eps), phi_mid = (phi_u + phi_v) / 2.
-    grid_id : (nx, ny, nz) int32; nodes_ijk : (n, 3) int64; phi : (n,) float64 (per node)
-    src_node, src_dist, src_label : (s,) sources, their starting distances and labels.
-    Returns dist (n,) float64 (inf = unreached), label (n,) int32, parent (n,) int32 (-1 at a
-    source or unreached).
-    """
-    n = nodes_ijk.shape[0]
-    nx, ny, nz = grid_id.shape
-    dist = np.full(n, INF)
-    label = np.full(n, -1, dtype=np.int32)
-    parent = np.full(n, -1, dtype=np.int32)
-    heap = np.empty(n, dtype=np.int32)
-    pos = np.full(n, -1, dtype=np.int32)
+def _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label):
     size = 0
-    for s in range(src_node.shape[0]):
-        u = src_node[s]
+    for s in range(src.shape[0]):
+        u = src[s]
         if src_dist[s] < dist[u]:
             dist[u] = src_dist[s]
             label[u] = src_label[s]
-            size = _push_or_decrease(heap, pos, dist, u, size)
+            size = _push_or_decrease(hk, hv, pos, u, dist[u], size)
+    return size
+
+
+@njit(**NUMBA)
+def dijkstra26(domain, shape, phi, eps, h, src, src_dist, src_label):
+    """Multi-source Dijkstra on the 26-neighbour graph of the domain voxels.
+
+    Works on the flat (C-order) grid directly: domain (N,) bool — no domain voxel may lie on the
+    grid border; phi (N,) float32; src (s,) int64 flat indices with starting distances and labels.
+    Edge (u, v) costs h * |offset| / (phi_mid^2 + eps), phi_mid = (phi_u + phi_v) / 2.
+    Returns dist (N,) float64 (inf outside or unreached), label (N,) int32, parent (N,) int32
+    (flat index of the previous voxel on the path, -1 at sources and outside).
+    """
+    n = domain.shape[0]
+    sy = shape[2]
+    sx = shape[1] * shape[2]
+    off = np.empty(26, dtype=np.int64)
+    wl = np.empty(26, dtype=np.float64)
+    for o in range(26):
+        off[o] = OFFSETS26[o, 0] * sx + OFFSETS26[o, 1] * sy + OFFSETS26[o, 2]
+        wl[o] = h * LENGTHS26[o]
+    dist = np.full(n, INF)
+    label = np.full(n, -1, dtype=np.int32)
+    parent = np.full(n, -1, dtype=np.int32)
+    pos = np.full(n, -1, dtype=np.int32)
+    cap = int(domain.sum()) + 1
+    hk = np.empty(cap)
+    hv = np.empty(cap, dtype=np.int32)
+    size = _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label)
     while size > 0:
-        u, size = _pop(heap, pos, dist, size)
-        i, j, k = nodes_ijk[u, 0], nodes_ijk[u, 1], nodes_ijk[u, 2]
+        u, size = _pop(hk, hv, pos, size)
         du = dist[u]
         pu = phi[u]
+        lu = label[u]
         for o in range(26):
-            a = i + OFFSETS26[o, 0]
-            b = j + OFFSETS26[o, 1]
-            c = k + OFFSETS26[o, 2]
-            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                continue
-            v = grid_id[a, b, c]
-            if v < 0 or pos[v] == -2:
+            v = u + off[o]
+            if not domain[v] or pos[v] == -2:
                 continue
             pm = 0.5 * (pu + phi[v])
-            nd = du + h * LENGTHS26[o] / (pm * pm + eps)
+            nd = du + wl[o] / (pm * pm + eps)
             if nd < dist[v]:
                 dist[v] = nd
-                label[v] = label[u]
+                label[v] = lu
                 parent[v] = u
-                size = _push_or_decrease(heap, pos, dist, v, size)
+                size = _push_or_decrease(hk, hv, pos, v, nd, size)
     return dist, label, parent
 
 
@@ -150,64 +160,70 @@ def _solve_eikonal(t1, t2, t3, f):
 
 
 @njit(**NUMBA)
-def fast_marching(grid_id, nodes_ijk, cost, h, src_node, src_dist, src_label):
-    """Weighted fast marching, |grad T| = cost (first-order upwind, 6 neighbours).
+def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
+    """Weighted fast marching, |grad T| = 1 / (phi^2 + eps), first-order upwind, 6 neighbours.
 
-    cost : (n,) float64 per node, 1/mm. The label and parent of a node are those of its upwind
-    neighbour with the smallest arrival time.
+    Same grid conventions as `dijkstra26`. The label and parent of a voxel are those of its
+    accepted neighbour with the smallest arrival time.
     """
-    n = nodes_ijk.shape[0]
-    nx, ny, nz = grid_id.shape
+    n = domain.shape[0]
+    sy = shape[2]
+    sx = shape[1] * shape[2]
+    step = np.array([sx, sy, 1], dtype=np.int64)
     T = np.full(n, INF)
     label = np.full(n, -1, dtype=np.int32)
     parent = np.full(n, -1, dtype=np.int32)
-    heap = np.empty(n, dtype=np.int32)
     pos = np.full(n, -1, dtype=np.int32)
-    size = 0
-    for s in range(src_node.shape[0]):
-        u = src_node[s]
-        if src_dist[s] < T[u]:
-            T[u] = src_dist[s]
-            label[u] = src_label[s]
-            size = _push_or_decrease(heap, pos, T, u, size)
-    tt = np.empty(3)
+    cap = int(domain.sum()) + 1
+    hk = np.empty(cap)
+    hv = np.empty(cap, dtype=np.int32)
+    size = _init_sources(T, label, hk, hv, pos, src, src_dist, src_label)
     while size > 0:
-        u, size = _pop(heap, pos, T, size)
-        i, j, k = nodes_ijk[u, 0], nodes_ijk[u, 1], nodes_ijk[u, 2]
-        for o in range(6):
-            a = i + OFFSETS6[o, 0]
-            b = j + OFFSETS6[o, 1]
-            c = k + OFFSETS6[o, 2]
-            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                continue
-            v = grid_id[a, b, c]
-            if v < 0 or pos[v] == -2:
-                continue
-            # the smallest accepted neighbour value along each axis
-            best_nb = -1
-            best_t = INF
-            for ax in range(3):
-                m = INF
-                for sgn in (-1, 1):
-                    p0 = a + (sgn if ax == 0 else 0)
-                    p1 = b + (sgn if ax == 1 else 0)
-                    p2 = c + (sgn if ax == 2 else 0)
-                    if p0 < 0 or p1 < 0 or p2 < 0 or p0 >= nx or p1 >= ny or p2 >= nz:
-                        continue
-                    w = grid_id[p0, p1, p2]
-                    if w >= 0 and pos[w] == -2 and T[w] < m:
+        u, size = _pop(hk, hv, pos, size)
+        for ax in range(3):
+            for sgn in (-1, 1):
+                v = u + sgn * step[ax]
+                if not domain[v] or pos[v] == -2:
+                    continue
+                best_nb = -1
+                best_t = INF
+                t0 = INF
+                t1 = INF
+                t2 = INF
+                for bx in range(3):
+                    m = INF
+                    w = v - step[bx]
+                    if domain[w] and pos[w] == -2:
                         m = T[w]
                         if m < best_t:
                             best_t = m
                             best_nb = w
-                tt[ax] = m
-            tt.sort()
-            nt = _solve_eikonal(tt[0], tt[1], tt[2], h * cost[v])
-            if nt < T[v]:
-                T[v] = nt
-                label[v] = label[best_nb]
-                parent[v] = best_nb
-                size = _push_or_decrease(heap, pos, T, v, size)
+                    w = v + step[bx]
+                    if domain[w] and pos[w] == -2 and T[w] < m:
+                        m = T[w]
+                        if m < best_t:
+                            best_t = m
+                            best_nb = w
+                    if bx == 0:
+                        t0 = m
+                    elif bx == 1:
+                        t1 = m
+                    else:
+                        t2 = m
+                # sort three values
+                if t0 > t1:
+                    t0, t1 = t1, t0
+                if t1 > t2:
+                    t1, t2 = t2, t1
+                if t0 > t1:
+                    t0, t1 = t1, t0
+                pv = phi[v]
+                nt = _solve_eikonal(t0, t1, t2, h / (pv * pv + eps))
+                if nt < T[v]:
+                    T[v] = nt
+                    label[v] = label[best_nb]
+                    parent[v] = best_nb
+                    size = _push_or_decrease(hk, hv, pos, v, nt, size)
     return T, label, parent
 
 
@@ -226,24 +242,25 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
     side = np.zeros(n, dtype=np.int8)
     # one heap per side, keys = -score; nodes may wait in several heaps
     key = np.full((n_sides, n), INF)
-    heap = np.empty((n_sides, n), dtype=np.int32)
+    hk = np.empty((n_sides, n))
+    hv = np.empty((n_sides, n), dtype=np.int32)
     pos = np.full((n_sides, n), -1, dtype=np.int32)
     size = np.zeros(n_sides, dtype=np.int64)
     for s in range(seed_node.shape[0]):
         u = seed_node[s]
         sd = seed_side[s] - 1
         key[sd, u] = 0.0 if by_distance else -1e30
-        size[sd] = _push_or_decrease(heap[sd], pos[sd], key[sd], u, size[sd])
+        size[sd] = _push_or_decrease(hk[sd], hv[sd], pos[sd], u, key[sd, u], size[sd])
     while True:
         best = -1
         bk = INF
         for sd in range(n_sides):
-            if size[sd] > 0 and key[sd, heap[sd, 0]] < bk:
-                bk = key[sd, heap[sd, 0]]
+            if size[sd] > 0 and hk[sd, 0] < bk:
+                bk = hk[sd, 0]
                 best = sd
         if best < 0:
             break
-        u, size[best] = _pop(heap[best], pos[best], key[best], size[best])
+        u, size[best] = _pop(hk[best], hv[best], pos[best], size[best])
         if side[u] != 0:
             continue
         side[u] = best + 1
@@ -260,5 +277,5 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
             kv = key[best, u] + LENGTHS26[o] if by_distance else -score[v, best]
             if kv < key[best, v]:
                 key[best, v] = kv
-                size[best] = _push_or_decrease(heap[best], pos[best], key[best], v, size[best])
+                size[best] = _push_or_decrease(hk[best], hv[best], pos[best], v, kv, size[best])
     return side
