@@ -22,7 +22,7 @@ DEFAULTS = {
     "flat_hole": 0.02,  # a larger hole is still filled when it is this flat (rms / diameter)
     "debris": 0.01,  # solid parts below this fraction of the largest one are dropped
     "samples": 20000,  # surface samples for the visibility of parting directions
-    "hull_split": "greedy",  # greedy | region-grow | normal+distance (hull.SPLITS)
+    "hull_split": "region-grow",  # greedy | region-grow | normal+distance (docs/parting_strategies.md)
     "escape_bias": "none",  # none | offset (lambda_w)
     "escape_solver": "fmm",  # fmm | dijkstra (escape.SOLVERS)
 }

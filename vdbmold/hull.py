@@ -115,8 +115,14 @@ def split_greedy(boundary: Boundary, dirs, grid: Grid, context) -> np.ndarray:
 
 
 def _ray_seeds(boundary: Boundary, dirs, context):
-    """Boundary voxels hit by rays from visible object samples along each direction."""
+    """Boundary voxels hit by rays from visible object samples along each direction.
+
+    H is convex, so a ray from inside leaves it exactly once: the exit is found by bisection
+    on phi_H (trilinear) along the ray, then snapped to the nearest boundary voxel.
+    """
     pts, nrm, _ = context["samples"]
+    grid = context["grid"]
+    phi_h = context["phi_h"]
     tree = cKDTree(boundary.point)
     seeds, sides = [], []
     reach = context["ray_length"]
@@ -124,15 +130,17 @@ def _ray_seeds(boundary: Boundary, dirs, context):
         p = pts[vis]
         if len(p) == 0:
             continue
-        # march along d to the hull: the first boundary point within a voxel of the ray
-        t = np.linspace(0.0, reach, int(np.ceil(reach / (0.5 * context["h"]))) + 1)
-        hit = np.full(len(p), -1, dtype=np.int64)
-        for tk in t:
-            q = p + tk * d
-            dd, ii = tree.query(q, distance_upper_bound=context["h"])
-            new = (hit < 0) & np.isfinite(dd)
-            hit[new] = ii[new]
-        hit = np.unique(hit[hit >= 0])
+        lo = np.zeros(len(p))
+        hi = np.full(len(p), reach)
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            q = grid.world_to_index(p + mid[:, None] * d)
+            val = ndimage.map_coordinates(phi_h, q.T, order=1, mode="nearest")
+            inside = val < 0
+            lo = np.where(inside, mid, lo)
+            hi = np.where(inside, hi, mid)
+        dd, hit = tree.query(p + hi[:, None] * d, distance_upper_bound=2 * grid.voxel_size)
+        hit = np.unique(hit[np.isfinite(dd)])
         seeds.append(hit)
         sides.append(np.full(len(hit), s, dtype=np.int8))
     seeds = np.concatenate(seeds) if seeds else np.zeros(0, np.int64)
@@ -203,14 +211,15 @@ def split_hull(boundary: Boundary, dirs, grid: Grid, strategy: str, context) -> 
     return side
 
 
-def seam_distance(boundary: Boundary, side, grid: Grid) -> np.ndarray:
-    """Distance (mm) from each boundary voxel to the nearest voxel of the other side."""
+def seam_distance(boundary: Boundary, side, grid: Grid, upper: float = np.inf) -> np.ndarray:
+    """Distance (mm) from each boundary voxel to the nearest voxel of the other side; inf where
+    it is `upper` or more (a bounded search is much faster when only the seam zone matters)."""
     x = grid.index_to_world(boundary.ijk)
     out = np.empty(len(x))
     for s in (1, 2):
         mine = side == s
         tree = cKDTree(x[~mine])
-        out[mine], _ = tree.query(x[mine])
+        out[mine], _ = tree.query(x[mine], distance_upper_bound=upper)
     return out
 
 

@@ -64,12 +64,12 @@ def stage_hull(design: Design) -> None:
     pd = design.parting
     R = float(boundary.object_distance.max())
     context = {"samples": pd.samples, "visible": [pd.visible[pd.pair[0]], pd.visible[pd.pair[1]]],
-               "h": g.voxel_size, "R": R,
+               "h": g.voxel_size, "R": R, "grid": g, "phi_h": phi_h,
                "ray_length": float(np.linalg.norm(np.ptp(boundary.point, axis=0)))}
     side_b = hull.split_hull(boundary, [pd.d1, pd.d2], g, p["hull_split"], context)
-    seam_d = hull.seam_distance(boundary, side_b, g)
     diag = float(np.linalg.norm(np.ptp(boundary.point, axis=0)))
     zone = p["seam_zone"] * diag
+    seam_d = hull.seam_distance(boundary, side_b, g, upper=zone)
     target = seam_d >= zone
     if p["escape_bias"] == "offset":
         bias = hull.offset_bias(boundary.object_distance, R, p["epsilon"])
