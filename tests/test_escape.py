@@ -147,3 +147,11 @@ def test_seam_zone_excludes_targets_near_the_seam(torus_design):
     assert np.all(d.seam_distance[d.escape_targets] >= zone)
     assert np.all(d.seam_distance[~d.escape_targets] < zone)
     assert 0 < d.escape_targets.sum() < len(d.escape_targets)
+
+
+def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
+    m = trimesh.creation.icosphere(3, radius=20.0)
+    p = tmp_path / "s.stl"
+    m.export(p)
+    with pytest.raises(StageError, match=r"--voxel-size 0\.\d+"):
+        pipeline.run(p, {"voxel_size": 4.0, "silicone_thickness": 0.5, "directions": 16, "samples": 500})
