@@ -32,13 +32,13 @@ def default_design(tmp_path_factory):
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
-    assert sorted(p.name for p in out.iterdir()) == ["design.json", "escape.vdb", "object_sdf.vdb",
-                                                    "sides.png", "sides.vdb"]
+    assert sorted(p.name for p in out.iterdir()) == ["design.json", "escape.vdb", "membranes.ply", "membranes.png",
+                                                    "object_sdf.vdb", "parting.ply", "sides.png", "sides.vdb"]
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
     assert doc["input"]["closed"] and doc["input"]["triangles"] == 9600
-    assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape"}
+    assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"}
     d1, d2 = np.array(doc["directions"]["parting"])
     assert np.isclose(np.linalg.norm(d1), 1) and np.isclose(np.linalg.norm(d2), 1)
     assert d1 @ d2 < 0 and 0 < doc["directions"]["hidden_area_fraction"] < 0.3
@@ -53,8 +53,14 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     assert np.allclose(g.origin, doc["grid"]["origin"])
     inside = (sdf < 0).sum() * g.voxel_size ** 3
     assert abs(inside / doc["solid"]["volume_mm3"] - 1) < 1e-6
+    # the cut mesh: every face tagged parting so far, its area in design.json
+    import trimesh
+
+    c = trimesh.load(out / "membranes.ply", process=False)
+    assert len(c.faces) == doc["metrics"]["cut_mesh_faces"] > 0
+    assert abs(c.area / doc["metrics"]["parting_area"] - 1) < 1e-3
     # not a terminal: plain progress lines, one per stage
-    for stage in ("load", "grid", "solid", "parting", "hull", "escape"):
+    for stage in ("load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"):
         assert any(line.split()[:1] == [stage] for line in r.stderr.splitlines())
 
 

@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"start paths at 0 or at the offset bias lambda_w (default {d['escape_bias']})")
     pd.add_argument("--escape-solver", choices=config.CHOICES["escape_solver"], default=d["escape_solver"],
                     help=f"weighted fast marching or 26-neighbour Dijkstra (default {d['escape_solver']})")
+    pd.add_argument("--smoothing-iterations", type=int, default=d["smoothing_iterations"], metavar="N",
+                    help=f"smoothing iterations of the cut mesh (default {d['smoothing_iterations']})")
     _add_repair_args(pd)
     return ap
 
@@ -150,6 +152,7 @@ def cmd_design(args) -> int:
         "epsilon": args.epsilon,
         "escape_bias": args.escape_bias,
         "escape_solver": args.escape_solver,
+        "smoothing_iterations": args.smoothing_iterations,
     }
     progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}")
     design = pipeline.run(args.mesh, params, size=args.size, units=args.units, progress=progress)

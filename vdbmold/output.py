@@ -81,6 +81,10 @@ def design_json(design, peak_mb: float) -> dict:
         "directions": design.parting.to_dict() if design.has("parting") else None,
         "hull": dict(design.hull_report, split=design.params["hull_split"]) if design.has("hull_report") else None,
         "escape": design.escape_report if design.has("escape_report") else None,
+        "metrics": {"parting_area": design.membrane_report["parting_area_mm2"],
+                    "membrane_area": design.membrane_report["membrane_area_mm2"],
+                    "membrane_count": design.membrane_report["membrane_count"],
+                    "cut_mesh_faces": design.membrane_report["faces"]} if design.has("membrane_report") else None,
         "timings": dict(design.timings),
         "peak_memory_mb": round(peak_mb, 1),
         "notes": list(design.notes),
@@ -106,6 +110,14 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
             render.side_slices(tmp / "sides.png", e.side, design.object_sdf, design.grid, [pd.d1, pd.d2],
                                title=f"silicone sides ({design.params['hull_split']} split, "
                                      f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
+        if design.has("cut_mesh"):
+            from . import membranes, render
+
+            c = design.cut_mesh
+            membranes.write_ply(tmp / "membranes.ply", c)
+            membranes.write_ply(tmp / "parting.ply", c.part(membranes.TAG_PARTING))
+            render.cut_mesh_figure(tmp / "membranes.png", c, design.mesh.vertices, design.mesh.faces,
+                                   [design.parting.d1, design.parting.d2])
         doc = design_json(design, peak_mb)
         with open(tmp / "design.json", "w") as f:
             json.dump(doc, f, indent=1)

@@ -52,6 +52,7 @@ def validate(params: dict) -> dict:
     _num(p, "flat_hole", 0, 1)
     _num(p, "debris", 0, 1, hi_open=True)
     _num(p, "samples", 100, 10 ** 7, integer=True)
+    _num(p, "smoothing_iterations", 0, 1000, integer=True)
     for name, allowed in config.CHOICES.items():
         if p[name] not in allowed:
             raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got '{p[name]}'")

@@ -10,7 +10,7 @@ import resource
 
 import numpy as np
 
-from . import config, escape, hull, parting, solid
+from . import config, escape, hull, membranes, parting, smoothing, solid
 from . import load as load_mod
 from . import params as params_mod
 from .errors import StageError
@@ -108,6 +108,27 @@ def stage_escape(design: Design) -> None:
                               "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())]})
 
 
+def stage_membranes(design: Design) -> None:
+    """The cut mesh C from the cut edges (stage 7)."""
+    cuts = design.parting_cuts
+    tags = tuple(np.where(c, membranes.TAG_PARTING, 0).astype(np.int8) for c in cuts)
+    c = membranes.extract(cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
+                          tags=tags, side=design.escape.side)
+    design.add(cut_mesh_raw=c)
+
+
+def stage_smoothing(design: Design) -> None:
+    """Constrained smoothing of C (stage 8)."""
+    c = smoothing.smooth(design.cut_mesh_raw, design.grid, design.object_sdf, design.hull_sdf,
+                         iterations=design.params["smoothing_iterations"])
+    parting_area = c.part(membranes.TAG_PARTING).area() if len(c.faces) else 0.0
+    design.add(cut_mesh=c, membrane_report={
+        "faces": int(len(c.faces)), "vertices": int(len(c.vertices)),
+        "parting_area_mm2": parting_area,
+        "membrane_area_mm2": c.part(membranes.TAG_MEMBRANE).area() if np.any(c.tags == membranes.TAG_MEMBRANE) else 0.0,
+        "membrane_count": 0})
+
+
 STAGES = [
     ("load", stage_load),
     ("grid", stage_grid),
@@ -115,6 +136,8 @@ STAGES = [
     ("parting", stage_parting),
     ("hull", stage_hull),
     ("escape", stage_escape),
+    ("membranes", stage_membranes),
+    ("smoothing", stage_smoothing),
 ]
 
 

@@ -121,3 +121,32 @@ def side_slices(path, side, object_sdf, grid, directions=None, title="", positio
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+TAG_COLORS = {1: (0.95, 0.6, 0.25), 2: (0.85, 0.15, 0.2)}
+
+
+def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=420):
+    """A PNG: the cut mesh C (parting orange, membranes red) with the object (grey), from two
+    sides, looking across the first parting direction."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    v = np.concatenate([obj_vertices, cut_mesh.vertices])
+    f = np.concatenate([obj_faces, cut_mesh.faces + len(obj_vertices)])
+    col = np.concatenate([np.tile([0.7, 0.7, 0.72], (len(obj_faces), 1)),
+                          np.array([TAG_COLORS.get(int(t), (0.5, 0.5, 0.5)) for t in cut_mesh.tags]).reshape(-1, 3)])
+    d = np.asarray(directions[0], dtype=np.float64)
+    side = np.cross(d, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    views = [side + 0.8 * d, -side - 0.8 * d]  # from above the parting and from below it
+    fig, axs = plt.subplots(1, 2, figsize=(10, 5))
+    for ax, view in zip(axs, views):
+        ax.imshow(shade(v, f, direction=-view, size=size, colors=col))
+        ax.set_axis_off()
+    fig.suptitle("cut mesh C over the object: parting surface orange, membranes red", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
