@@ -32,8 +32,9 @@ def default_design(tmp_path_factory):
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
-    assert sorted(p.name for p in out.iterdir()) == ["design.json", "escape.vdb", "membranes.ply", "membranes.png",
-                                                    "object_sdf.vdb", "parting.ply", "sides.png", "sides.vdb"]
+    assert sorted(p.name for p in out.iterdir()) == ["cuts.vdb", "design.json", "escape.vdb", "membranes.ply",
+                                                    "membranes.png", "object_sdf.vdb", "parting.ply", "sides.png",
+                                                    "sides.vdb"]
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
@@ -58,9 +59,10 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
 
     c = trimesh.load(out / "membranes.ply", process=False)
     assert len(c.faces) == doc["metrics"]["cut_mesh_faces"] > 0
-    assert abs(c.area / doc["metrics"]["parting_area"] - 1) < 1e-3
+    assert abs(c.area / (doc["metrics"]["parting_area"] + doc["metrics"]["membrane_area"]) - 1) < 1e-3
     # not a terminal: plain progress lines, one per stage
-    for stage in ("load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"):
+    assert [p["betti"] for p in doc["metrics"]["pieces"]] == [[1, 0, 0], [1, 0, 0]]
+    for stage in ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "membranes", "smoothing", "release"):
         assert any(line.split()[:1] == [stage] for line in r.stderr.splitlines())
 
 

@@ -7,6 +7,8 @@ import sys
 import time
 import traceback
 
+import numpy as np
+
 from . import __version__, config
 from .errors import VdbmoldError
 
@@ -61,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"vdbmold {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
 
+    pc = sub.add_parser("check", help="release check of a design folder: is each silicone piece a ball?")
+    pc.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
+
     pi = sub.add_parser("info", help="print mesh diagnostics and the repairs vdbmold would make")
     pi.add_argument("mesh")
     _add_scale_args(pi)
@@ -92,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"start paths at 0 or at the offset bias lambda_w (default {d['escape_bias']})")
     pd.add_argument("--escape-solver", choices=config.CHOICES["escape_solver"], default=d["escape_solver"],
                     help=f"weighted fast marching or 26-neighbour Dijkstra (default {d['escape_solver']})")
+    pd.add_argument("--no-membranes", action="store_true",
+                    help="no additional membranes: the parting cut alone (for comparison)")
     pd.add_argument("--smoothing-iterations", type=int, default=d["smoothing_iterations"], metavar="N",
                     help=f"smoothing iterations of the cut mesh (default {d['smoothing_iterations']})")
     _add_repair_args(pd)
@@ -153,6 +160,7 @@ def cmd_design(args) -> int:
         "escape_bias": args.escape_bias,
         "escape_solver": args.escape_solver,
         "smoothing_iterations": args.smoothing_iterations,
+        "membranes": not args.no_membranes,
     }
     progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}")
     design = pipeline.run(args.mesh, params, size=args.size, units=args.units, progress=progress)
@@ -174,8 +182,44 @@ def cmd_design(args) -> int:
     progress.message(f"  silicone {design.hull_report['omega_voxels']} voxels, sides "
                      f"{er['side_voxels'][0]} / {er['side_voxels'][1]}; parting cut {er['parting_cut_edges']} edges "
                      f"({er['parting_cut_area_mm2'] / 100:.0f} cm^2)")
+    mr = design.membrane_report
+    progress.message(f"  membranes: {design.cuts_report.get('membrane_edges', 0)} edges in {mr['membrane_count']} patch(es), "
+                     f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "
+                     + ", ".join(f"{p['side']}: Betti {tuple(p['betti'])}{' (ball)' if p['ball'] else ' NOT A BALL'}"
+                                 for p in design.pieces))
     progress.message(f"wrote {out}/")
     return 0
+
+
+def cmd_check(args) -> int:
+    from pathlib import Path
+
+    from . import release, vdb
+    from .errors import InputError
+
+    out = Path(args.design)
+    for name in ("sides.vdb", "cuts.vdb"):
+        if not (out / name).exists():
+            raise InputError(f"{out / name} is missing: give a folder written by 'vdbmold design'")
+    side, g = vdb.read_grid(out / "sides.vdb", "sides")
+    packed, g2 = vdb.read_grid(out / "cuts.vdb", "cuts")
+    shape = tuple(max(a, b) for a, b in zip(side.shape, packed.shape))
+    s = np.zeros(shape, np.int8)
+    s[tuple(slice(0, n) for n in side.shape)] = np.rint(side).astype(np.int8)
+    p = np.zeros(shape, np.uint8)
+    p[tuple(slice(0, n) for n in packed.shape)] = np.rint(packed).astype(np.uint8)
+    cuts, mem = release.unpack_cuts(p)
+    pieces = release.check_pieces(s, cuts)
+    ok = True
+    for piece in pieces:
+        b = piece["betti"]
+        ball = b == [1, 0, 0]
+        ok &= ball
+        print(f"piece {piece['side']}: {piece['voxels']} voxels, Betti numbers {tuple(b)} -> "
+              + ("a topological ball: it releases" if ball else
+                 f"NOT a ball ({b[0]} component(s), {b[1]} tunnel(s), {b[2]} cavit(y/ies)): it may not release"))
+    print(f"membrane edges: {int(sum(m.sum() for m in mem))}")
+    return 0 if ok else 1
 
 
 def main(argv=None) -> int:
@@ -183,6 +227,8 @@ def main(argv=None) -> int:
     try:
         if args.command == "info":
             return cmd_info(args)
+        if args.command == "check":
+            return cmd_check(args)
         return cmd_design(args)
     except VdbmoldError as exc:
         print(f"vdbmold: error: {exc}", file=sys.stderr)

@@ -25,7 +25,8 @@ DEFAULTS = {
     "hull_split": "region-grow",  # greedy | region-grow | normal+distance (docs/parting_strategies.md)
     "escape_bias": "none",  # none | offset (lambda_w)
     "escape_solver": "fmm",  # fmm | dijkstra (escape.SOLVERS)
-    "smoothing_iterations": 10,  # of the cut mesh C (the paper's two alternating steps each)
+    "smoothing_iterations": 10,
+    "membranes": True,  # additional membranes (False: --no-membranes, the parting cut alone)  # of the cut mesh C (the paper's two alternating steps each)
 }
 
 #: Parameters that take one of a few names.

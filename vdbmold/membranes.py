@@ -168,6 +168,26 @@ def _cell_touch(mask, cell_ijk):
     return out
 
 
+def patch_count(mesh: CutMesh) -> int:
+    """Connected patches (faces sharing an edge) of a cut mesh."""
+    if len(mesh.faces) == 0:
+        return 0
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = mesh.faces
+    e = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    n = len(mesh.vertices)
+    key = e[:, 0] * n + e[:, 1]
+    face = np.repeat(np.arange(len(f)), 3)
+    order = np.argsort(key, kind="stable")
+    k = key[order]
+    same = k[1:] == k[:-1]
+    a, b = face[order][:-1][same], face[order][1:][same]
+    g = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(len(f), len(f)))
+    return int(connected_components(g, directed=False)[0])
+
+
 def write_ply(path, mesh: CutMesh) -> None:
     """Binary PLY with a per-face `tag` (1 parting, 2 membrane) and per-vertex `class`."""
     v = np.asarray(mesh.vertices, dtype="<f4")

@@ -84,7 +84,11 @@ def design_json(design, peak_mb: float) -> dict:
         "metrics": {"parting_area": design.membrane_report["parting_area_mm2"],
                     "membrane_area": design.membrane_report["membrane_area_mm2"],
                     "membrane_count": design.membrane_report["membrane_count"],
-                    "cut_mesh_faces": design.membrane_report["faces"]} if design.has("membrane_report") else None,
+                    "cut_mesh_faces": design.membrane_report["faces"],
+                    "membrane_edges": design.cuts_report.get("membrane_edges", 0),
+                    "pieces": [{"volume": p["volume"], "betti": p["betti"]} for p in design.pieces]
+                    if design.has("pieces") else None} if design.has("membrane_report") else None,
+        "membrane_test": design.cuts_report if design.has("cuts_report") else None,
         "timings": dict(design.timings),
         "peak_memory_mb": round(peak_mb, 1),
         "notes": list(design.notes),
@@ -104,6 +108,11 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
             e = design.escape
             vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
             vdb.write_grids(tmp / "sides.vdb", [("sides", e.side, "int", design.grid)])
+        if design.has("cuts"):
+            from . import release
+
+            vdb.write_grids(tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int",
+                                                design.grid)])
             from . import render
 
             pd = design.parting

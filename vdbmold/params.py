@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from . import config
 from .errors import InputError
 
@@ -53,6 +55,9 @@ def validate(params: dict) -> dict:
     _num(p, "debris", 0, 1, hi_open=True)
     _num(p, "samples", 100, 10 ** 7, integer=True)
     _num(p, "smoothing_iterations", 0, 1000, integer=True)
+    if not isinstance(p["membranes"], (bool, np.bool_)):
+        raise InputError(f"membranes must be true or false, got {p['membranes']!r}")
+    p["membranes"] = bool(p["membranes"])
     for name, allowed in config.CHOICES.items():
         if p[name] not in allowed:
             raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got '{p[name]}'")

@@ -10,7 +10,7 @@ import resource
 
 import numpy as np
 
-from . import config, escape, hull, membranes, parting, smoothing, solid
+from . import config, cuts, escape, hull, membranes, parting, release, smoothing, solid
 from . import load as load_mod
 from . import params as params_mod
 from .errors import StageError
@@ -108,10 +108,27 @@ def stage_escape(design: Design) -> None:
                               "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())]})
 
 
+def stage_cuts(design: Design) -> None:
+    """Additional membranes where the silicone would wrap the object (stage 6)."""
+    pc = design.parting_cuts
+    if design.params["membranes"]:
+        e = design.escape
+        exit_points = design.hull_boundary.point[design.exit_target_index]
+        extra, report = cuts.additional_membranes(e.side, e.exit, e.parent, exit_points, design.object_sdf,
+                                                  design.hull_sdf, pc, design.grid)
+    else:
+        extra = tuple(np.zeros_like(c) for c in pc)
+        report = {"candidates": 0, "membrane_edges": 0, "skipped": "--no-membranes"}
+    all_cuts = tuple(p | m for p, m in zip(pc, extra))
+    tags = tuple(np.where(p, membranes.TAG_PARTING, np.where(m, membranes.TAG_MEMBRANE, 0)).astype(np.int8)
+                 for p, m in zip(pc, extra))
+    design.add(membrane_cuts=extra, cuts=all_cuts, cut_tags=tags, cuts_report=report)
+
+
 def stage_membranes(design: Design) -> None:
     """The cut mesh C from the cut edges (stage 7)."""
-    cuts = design.parting_cuts
-    tags = tuple(np.where(c, membranes.TAG_PARTING, 0).astype(np.int8) for c in cuts)
+    cuts = design.cuts
+    tags = design.cut_tags
     c = membranes.extract(cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
                           tags=tags, side=design.escape.side)
     design.add(cut_mesh_raw=c)
@@ -121,12 +138,28 @@ def stage_smoothing(design: Design) -> None:
     """Constrained smoothing of C (stage 8)."""
     c = smoothing.smooth(design.cut_mesh_raw, design.grid, design.object_sdf, design.hull_sdf,
                          iterations=design.params["smoothing_iterations"])
-    parting_area = c.part(membranes.TAG_PARTING).area() if len(c.faces) else 0.0
+    parting_area = c.part(membranes.TAG_PARTING).area() if np.any(c.tags == membranes.TAG_PARTING) else 0.0
+    has_mem = np.any(c.tags == membranes.TAG_MEMBRANE)
     design.add(cut_mesh=c, membrane_report={
         "faces": int(len(c.faces)), "vertices": int(len(c.vertices)),
         "parting_area_mm2": parting_area,
-        "membrane_area_mm2": c.part(membranes.TAG_MEMBRANE).area() if np.any(c.tags == membranes.TAG_MEMBRANE) else 0.0,
-        "membrane_count": 0})
+        "membrane_area_mm2": c.part(membranes.TAG_MEMBRANE).area() if has_mem else 0.0,
+        "membrane_count": membranes.patch_count(c.part(membranes.TAG_MEMBRANE)) if has_mem else 0})
+
+
+def stage_release(design: Design) -> None:
+    """The release check: Betti numbers of each silicone piece with its cuts as gaps."""
+    pieces = release.check_pieces(design.escape.side, design.cuts)
+    h3 = design.grid.voxel_size ** 3
+    for p in pieces:
+        p["volume"] = p["voxels"] * h3
+        p["ball"] = p["betti"] == [1, 0, 0]
+    design.add(pieces=pieces)
+    for p in pieces:
+        if not p["ball"]:
+            b0, b1, b2 = p["betti"]
+            design.notes.append(f"silicone piece {p['side']} is not a topological ball: {b0} component(s), "
+                                f"{b1} tunnel(s), {b2} cavit(y/ies); it may not release")
 
 
 STAGES = [
@@ -136,8 +169,10 @@ STAGES = [
     ("parting", stage_parting),
     ("hull", stage_hull),
     ("escape", stage_escape),
+    ("cuts", stage_cuts),
     ("membranes", stage_membranes),
     ("smoothing", stage_smoothing),
+    ("release", stage_release),
 ]
 
 

@@ -142,9 +142,15 @@ def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=42
     side = np.cross(d, [0.3, 0.5, 0.8])
     side /= np.linalg.norm(side)
     views = [side + 0.8 * d, -side - 0.8 * d]  # from above the parting and from below it
-    fig, axs = plt.subplots(1, 2, figsize=(10, 5))
-    for ax, view in zip(axs, views):
-        ax.imshow(shade(v, f, direction=-view, size=size, colors=col))
+    mem = cut_mesh.tags == 2
+    panels = [(v, f, col, views[0], "C from above the parting"), (v, f, col, views[1], "C from below")]
+    if mem.any():  # the membranes alone: the parting surface hides most of them
+        keep = np.concatenate([np.ones(len(obj_faces), bool), mem])
+        panels.append((v, f[keep], col[keep], d + 0.3 * side, "membranes alone, along the first direction"))
+    fig, axs = plt.subplots(1, len(panels), figsize=(5 * len(panels), 5))
+    for ax, (pv, pf, pc, view, title) in zip(axs, panels):
+        ax.imshow(shade(pv, pf, direction=-view, size=size, colors=pc))
+        ax.set_title(title, fontsize=10)
         ax.set_axis_off()
     fig.suptitle("cut mesh C over the object: parting surface orange, membranes red", fontsize=11)
     fig.tight_layout()

@@ -1,0 +1,131 @@
+"""Betti numbers of pieces with cuts, the membrane test, and `vdbmold check`."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vdbmold import pipeline, shapes
+from vdbmold.errors import InputError
+from vdbmold.release import betti_numbers, pack_cuts, unpack_cuts
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def no_cuts(shape):
+    return tuple(np.zeros([s - (1 if i == a else 0) for i, s in enumerate(shape)], bool) for a in range(3))
+
+
+def _xyz(n=22):
+    return np.meshgrid(*[np.arange(n) - (n - 1) / 2] * 3, indexing="ij")
+
+
+@pytest.mark.parametrize("name,expected", [("ball", (1, 0, 0)), ("shell", (1, 0, 1)), ("torus", (1, 1, 0)),
+                                           ("two balls", (2, 0, 0)), ("double torus", (1, 2, 0))])
+def test_betti_numbers_of_primitives(name, expected):
+    X, Y, Z = _xyz()
+    r2 = X ** 2 + Y ** 2 + Z ** 2
+    if name == "ball":
+        m = r2 < 64
+    elif name == "shell":
+        m = (r2 < 81) & (r2 > 16)
+    elif name == "torus":
+        m = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
+    elif name == "two balls":
+        m = ((X - 5) ** 2 + Y ** 2 + Z ** 2 < 12) | ((X + 5) ** 2 + Y ** 2 + Z ** 2 < 12)
+    else:
+        m = ((np.sqrt((X - 4.5) ** 2 + Y ** 2) - 3.5) ** 2 + Z ** 2 < 3) | \
+            ((np.sqrt((X + 4.5) ** 2 + Y ** 2) - 3.5) ** 2 + Z ** 2 < 3)
+    assert betti_numbers(m, no_cuts(m.shape)) == expected
+
+
+def test_cuts_are_gaps():
+    X, Y, Z = _xyz()
+    torus = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
+    cuts = no_cuts(torus.shape)
+    # a membrane across the ring (cut the y-edges crossing the plane y = 0 for x > 0) opens the tunnel
+    cuts[1][11:, 10, :] = True
+    assert betti_numbers(torus, cuts) == (1, 0, 0)
+    # two such cuts split it in two
+    cuts[1][:11, 10, :] = True
+    assert betti_numbers(torus, cuts) == (2, 0, 0)
+    # a slit from the surface that ends inside a ball changes nothing
+    ball = X ** 2 + Y ** 2 + Z ** 2 < 64
+    c = no_cuts(ball.shape)
+    c[2][:14, 8:14, 10] = True
+    assert betti_numbers(ball, c) == (1, 0, 0)
+    # a slit wholly inside is a flat cavity: a ball minus a disk is a sphere up to homotopy
+    c = no_cuts(ball.shape)
+    c[2][8:14, 8:14, 10] = True
+    assert betti_numbers(ball, c) == (1, 0, 1)
+
+
+def test_bad_input_and_packing():
+    with pytest.raises(InputError):
+        betti_numbers(np.ones((3, 3)), no_cuts((3, 3, 3)))
+    with pytest.raises(InputError):
+        betti_numbers(np.ones((3, 3, 3), bool), no_cuts((4, 4, 4)))
+    rng = np.random.default_rng(0)
+    cuts = tuple(rng.random(s.shape) < 0.3 for s in no_cuts((5, 6, 7)))
+    tags = tuple(np.where(c & (rng.random(c.shape) < 0.5), 2, np.where(c, 1, 0)) for c in cuts)
+    back, mem = unpack_cuts(pack_cuts(cuts, tags))
+    assert all(np.array_equal(a, b) for a, b in zip(cuts, back))
+    assert all(np.array_equal(m, t == 2) for m, t in zip(mem, tags))
+
+
+@pytest.fixture(scope="module")
+def rings_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("r") / "rings.stl"
+    shapes.write_stl(p, *shapes.linked_rings(30.0, 8.0, 48))
+    return p
+
+
+FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000}
+
+
+def test_linked_rings_need_membranes_and_then_release(rings_file):
+    without = pipeline.run(rings_file, dict(FAST, membranes=False))
+    assert any(p["betti"][1] > 0 for p in without.pieces), [p["betti"] for p in without.pieces]
+    with_m = pipeline.run(rings_file, FAST)
+    assert all(p["betti"] == [1, 0, 0] for p in with_m.pieces), [p["betti"] for p in with_m.pieces]
+    assert with_m.cuts_report["membrane_edges"] > 0 and with_m.membrane_report["membrane_area_mm2"] > 0
+
+
+def test_knot_needs_membranes_and_then_releases():
+    path = ROOT / "data" / "trefoil_tube.stl"
+    without = pipeline.run(path, dict(FAST, membranes=False))
+    assert any(p["betti"][1] > 0 for p in without.pieces)
+    with_m = pipeline.run(path, FAST)
+    assert all(p["betti"] == [1, 0, 0] for p in with_m.pieces), [p["betti"] for p in with_m.pieces]
+
+
+@pytest.mark.parametrize("shape", ["sphere", "torus along its axis"])
+def test_shapes_that_release_without_membranes_get_none(tmp_path, shape):
+    import trimesh
+
+    p = tmp_path / "m.stl"
+    if shape == "sphere":
+        trimesh.creation.icosphere(3, radius=40.0).export(p)
+    else:
+        shapes.write_stl(p, *shapes.torus(40.0, 12.0, 64, 32))
+    d = pipeline.run(p, FAST)
+    assert d.cuts_report["membrane_edges"] == 0
+    assert all(q["betti"] == [1, 0, 0] for q in d.pieces)
+
+
+def test_check_command(tmp_path, rings_file):
+    out = tmp_path / "o"
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "design", str(rings_file), "-o", str(out), "--voxel-size", "2.5",
+                        "--directions", "64", "--quiet"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0 and r.stdout.count("a topological ball") == 2, r.stdout
+    out2 = tmp_path / "o2"
+    subprocess.run([sys.executable, "-m", "vdbmold", "design", str(rings_file), "-o", str(out2), "--voxel-size", "2.5",
+                    "--directions", "64", "--quiet", "--no-membranes"], check=True, cwd=ROOT)
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(out2)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 1 and "NOT a ball" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "missing" in r.stderr

@@ -1,0 +1,165 @@
+"""Kernels of the membrane stage: the loop test of Alderighi et al. on voxel escape paths."""
+
+import numpy as np
+from numba import njit, prange
+
+from ..config import NUMBA, NUMBA_PARALLEL
+
+
+@njit(**NUMBA)
+def _trilinear(f, nx, ny, nz, ox, oy, oz, h, x, y, z):
+    """Trilinear value of the flat C-order field f at a point (clamped to the grid)."""
+    gx = min(max((x - ox) / h, 0.0), nx - 1.000001)
+    gy = min(max((y - oy) / h, 0.0), ny - 1.000001)
+    gz = min(max((z - oz) / h, 0.0), nz - 1.000001)
+    i = int(gx)
+    j = int(gy)
+    k = int(gz)
+    fx = gx - i
+    fy = gy - j
+    fz = gz - k
+    sy = nz
+    sx = ny * nz
+    b = i * sx + j * sy + k
+    c00 = f[b] * (1 - fx) + f[b + sx] * fx
+    c01 = f[b + 1] * (1 - fx) + f[b + sx + 1] * fx
+    c10 = f[b + sy] * (1 - fx) + f[b + sx + sy] * fx
+    c11 = f[b + sy + 1] * (1 - fx) + f[b + sx + sy + 1] * fx
+    c0 = c00 * (1 - fy) + c10 * fy
+    c1 = c01 * (1 - fy) + c11 * fy
+    return c0 * (1 - fz) + c1 * fz
+
+
+@njit(**NUMBA)
+def _project(f, nx, ny, nz, ox, oy, oz, h, p):
+    """Two Newton steps of p onto the zero level of f (in place)."""
+    for _ in range(2):
+        v = _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2])
+        gx = (_trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0] + 0.5 * h, p[1], p[2])
+              - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0] - 0.5 * h, p[1], p[2])) / h
+        gy = (_trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1] + 0.5 * h, p[2])
+              - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1] - 0.5 * h, p[2])) / h
+        gz = (_trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2] + 0.5 * h)
+              - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2] - 0.5 * h)) / h
+        g2 = gx * gx + gy * gy + gz * gz
+        if g2 < 1e-12:
+            return
+        p[0] -= v * gx / g2
+        p[1] -= v * gy / g2
+        p[2] -= v * gz / g2
+
+
+@njit(**NUMBA)
+def _append_path(buf, n, start, parent, nx, ny, nz, ox, oy, oz, h, reverse):
+    """Voxel centres from `start` along parent pointers (to the exit voxel), appended to buf
+    (reversed when `reverse`). Returns the new count, or -1 when buf is too small."""
+    m = 0
+    cur = start
+    while cur >= 0:
+        m += 1
+        cur = parent[cur]
+    if n + m > buf.shape[0]:
+        return -1
+    cur = start
+    sy = nz
+    sx = ny * nz
+    for s in range(m):
+        i = cur // sx
+        j = (cur % sx) // sy
+        k = cur % sy
+        idx = n + (m - 1 - s if reverse else s)
+        buf[idx, 0] = ox + h * i
+        buf[idx, 1] = oy + h * j
+        buf[idx, 2] = oz + h * k
+        cur = parent[cur]
+    return n + m
+
+
+@njit(**NUMBA)
+def _loop_hits_object(u, v, parent, exit_pt, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf):
+    """The loop test for one edge (u, v): 1 when the fan spanning the loop u -> w_u (path),
+    w_u -> w_v (on dH), w_v -> v (path), v -> u meets the object, 0 when not, -1 when the loop
+    does not fit in buf (then the edge is not cut)."""
+    n = _append_path(buf, 0, u, parent, nx, ny, nz, ox, oy, oz, h, False)
+    if n < 0:
+        return -1
+    # exit-to-exit segment, sampled every half voxel and projected onto dH
+    wu = exit_pt[0]
+    wv = exit_pt[1]
+    dx = wv[0] - wu[0]
+    dy = wv[1] - wu[1]
+    dz = wv[2] - wu[2]
+    L = np.sqrt(dx * dx + dy * dy + dz * dz)
+    steps = int(np.ceil(L / (0.5 * h))) + 1
+    if n + steps + 1 > buf.shape[0]:
+        return -1
+    p = np.empty(3)
+    for s in range(steps + 1):
+        t = s / steps
+        p[0] = wu[0] + t * dx
+        p[1] = wu[1] + t * dy
+        p[2] = wu[2] + t * dz
+        _project(phi_h, nx, ny, nz, ox, oy, oz, h, p)
+        buf[n, 0] = p[0]
+        buf[n, 1] = p[1]
+        buf[n, 2] = p[2]
+        n += 1
+    n = _append_path(buf, n, v, parent, nx, ny, nz, ox, oy, oz, h, True)
+    if n < 0:
+        return -1
+    # fan from the centroid: march each ray centroid -> loop point by sphere tracing on phi_M
+    cx = 0.0
+    cy = 0.0
+    cz = 0.0
+    for s in range(n):
+        cx += buf[s, 0]
+        cy += buf[s, 1]
+        cz += buf[s, 2]
+    cx /= n
+    cy /= n
+    cz /= n
+    for s in range(2 * n):
+        # rays to every loop point and to the midpoint of every loop edge (rays < h apart)
+        a = s // 2
+        if s % 2 == 0:
+            qx = buf[a, 0]
+            qy = buf[a, 1]
+            qz = buf[a, 2]
+        else:
+            b = (a + 1) % n
+            qx = 0.5 * (buf[a, 0] + buf[b, 0])
+            qy = 0.5 * (buf[a, 1] + buf[b, 1])
+            qz = 0.5 * (buf[a, 2] + buf[b, 2])
+        rx = qx - cx
+        ry = qy - cy
+        rz = qz - cz
+        rl = np.sqrt(rx * rx + ry * ry + rz * rz)
+        if rl == 0.0:
+            continue
+        rx /= rl
+        ry /= rl
+        rz /= rl
+        t = 0.0
+        while t < rl:
+            d = _trilinear(phi_m, nx, ny, nz, ox, oy, oz, h, cx + t * rx, cy + t * ry, cz + t * rz)
+            if d < 0.0:
+                return 1
+            t += max(d, 0.25 * h)
+    return 0
+
+
+@njit(**NUMBA_PARALLEL)
+def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h, shape, origin, h, max_loop):
+    """The loop test for every candidate edge (in parallel). Returns (c,) int8: 1 cut, 0 not,
+    -1 loop too long for max_loop points (not cut)."""
+    c = cand_u.shape[0]
+    out = np.zeros(c, dtype=np.int8)
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for t in prange(c):
+        buf = np.empty((max_loop, 3))
+        pts = np.empty((2, 3))
+        pts[0] = exit_points[exit_u[t]]
+        pts[1] = exit_points[exit_v[t]]
+        out[t] = _loop_hits_object(cand_u[t], cand_v[t], parent, pts, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf)
+    return out
