@@ -129,3 +129,73 @@ def test_check_command(tmp_path, rings_file):
     assert r.returncode == 1 and "NOT a ball" in r.stdout
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "missing" in r.stderr
+
+
+def _two_sides(n=14):
+    side = np.zeros((n, n, n), np.int8)
+    side[1:-1, 1:-1, 1:7] = 1
+    side[1:-1, 1:-1, 7:-1] = 2
+    return side
+
+
+def test_label_islands_are_flipped():
+    from vdbmold.release import flip_label_islands
+
+    side = _two_sides()
+    side[5, 5, 3] = 2  # a one-voxel island of side 2 inside side 1
+    side[2:4, 2:4, 10:12] = 1  # a small island of side 1 inside side 2
+    out, islands, voxels = flip_label_islands(side)
+    assert (islands, voxels) == (2, 9)
+    assert np.array_equal(out, _two_sides())
+
+
+def test_crumbs_are_reconnected_with_the_fewest_edges():
+    from vdbmold.release import parting_of, restore_crumbs
+
+    side = _two_sides()
+    parting = parting_of(side)
+    mem = no_cuts(side.shape)
+    # wall off a 2 x 2 x 2 crumb in a corner of piece 1 (it touches the border of Omega)
+    mem[0][2, 1:3, 1:3] = True  # x-edges between x = 2 and 3
+    mem[1][1:3, 2, 1:3] = True
+    mem[2][1:3, 1:3, 2] = True
+    assert betti_numbers(side == 1, tuple(p | m for p, m in zip(parting, mem)))[0] == 2
+    mem2, restored = restore_crumbs(side, parting, mem)
+    assert restored == 1
+    assert betti_numbers(side == 1, tuple(p | m for p, m in zip(parting, mem2))) == (1, 0, 0)
+
+
+def test_membrane_islands_touching_nothing_are_removed():
+    from vdbmold.release import parting_of, remove_membrane_islands
+
+    side = _two_sides(18)
+    parting = parting_of(side)
+    mem = no_cuts(side.shape)
+    mem[2][8:10, 8:10, 3] = True  # a 2 x 2 floating patch inside piece 1
+    mem[2][3:5, 3:5, 3] = True  # another, next to the "object"
+    near = np.zeros(side.shape, bool)
+    near[3:5, 3:5, 4] = True
+    out, removed = remove_membrane_islands(side, parting, mem, near, max_edges=4)
+    assert removed == 1
+    assert out[2][8:10, 8:10, 3].sum() == 0 and out[2][3:5, 3:5, 3].sum() == 4
+
+
+def test_make_release_reports_steps_and_what_it_could_not_fix():
+    from vdbmold.release import make_release
+
+    X, Y, Z = _xyz()
+    torus = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
+    side = np.where(torus, 1, 0).astype(np.int8)
+    side[1:4, 1:4, 1:4] = 2  # a second piece somewhere
+    near = np.zeros(side.shape, bool)
+    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near)
+    assert not rep["balls"] and rep["unresolved"] == [{"side": 1, "betti": [1, 1, 0]}]
+    assert [st["step"] for st in rep["steps"]][:3] == ["loop test", "label islands flipped", "crumbs reconnected"]
+    # a retest that cuts the ring fixes it
+    def retest(side, parting, membrane):
+        extra = no_cuts(side.shape)
+        extra[1][11:, 10, :] = True
+        return extra
+
+    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, retest)
+    assert rep["balls"] and rep["steps"][-1]["tunnels_closed"] == 1

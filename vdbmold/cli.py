@@ -183,7 +183,7 @@ def cmd_design(args) -> int:
                      f"{er['side_voxels'][0]} / {er['side_voxels'][1]}; parting cut {er['parting_cut_edges']} edges "
                      f"({er['parting_cut_area_mm2'] / 100:.0f} cm^2)")
     mr = design.membrane_report
-    progress.message(f"  membranes: {design.cuts_report.get('membrane_edges', 0)} edges in {mr['membrane_count']} patch(es), "
+    progress.message(f"  membranes: {int(sum(m.sum() for m in design.membrane_cuts))} edges in {mr['membrane_count']} patch(es), "
                      f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "
                      + ", ".join(f"{p['side']}: Betti {tuple(p['betti'])}{' (ball)' if p['ball'] else ' NOT A BALL'}"
                                  for p in design.pieces))

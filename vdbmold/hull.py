@@ -30,7 +30,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from .errors import InputError, StageError
 from .grid import Grid
-from .kernels.escape import OFFSETS26, grow_regions
+from .kernels.escape import grow_regions
 from .solid import gradient_at, solidify
 
 
@@ -231,14 +231,3 @@ def offset_bias(object_distance, R: float, eps: float) -> np.ndarray:
     se = np.sqrt(eps)
     d = np.clip(object_distance, 0.0, R)
     return (np.arctan(R / se) - np.arctan(d / se)) / se
-
-
-def neighbours_of(ijk, gid):
-    """(b, 26) indices of each voxel's neighbours in `gid` (-1 where none); for tests."""
-    out = np.full((len(ijk), 26), -1, dtype=np.int64)
-    shape = np.array(gid.shape)
-    for o, off in enumerate(OFFSETS26):
-        q = ijk + off
-        ok = np.all((q >= 0) & (q < shape), axis=1)
-        out[ok, o] = gid[tuple(q[ok].T)]
-    return out

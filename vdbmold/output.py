@@ -85,10 +85,11 @@ def design_json(design, peak_mb: float) -> dict:
                     "membrane_area": design.membrane_report["membrane_area_mm2"],
                     "membrane_count": design.membrane_report["membrane_count"],
                     "cut_mesh_faces": design.membrane_report["faces"],
-                    "membrane_edges": design.cuts_report.get("membrane_edges", 0),
+                    "membrane_edges": int(sum(m.sum() for m in design.membrane_cuts)) if design.has("membrane_cuts") else 0,
                     "pieces": [{"volume": p["volume"], "betti": p["betti"]} for p in design.pieces]
                     if design.has("pieces") else None} if design.has("membrane_report") else None,
         "membrane_test": design.cuts_report if design.has("cuts_report") else None,
+        "release": design.release_report if design.has("release_report") else None,
         "timings": dict(design.timings),
         "peak_memory_mb": round(peak_mb, 1),
         "notes": list(design.notes),
@@ -107,7 +108,8 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
         if design.has("escape"):
             e = design.escape
             vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
-            vdb.write_grids(tmp / "sides.vdb", [("sides", e.side, "int", design.grid)])
+            sides = design.sides if design.has("sides") else e.side
+            vdb.write_grids(tmp / "sides.vdb", [("sides", sides, "int", design.grid)])
         if design.has("cuts"):
             from . import release
 
@@ -116,7 +118,7 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
             from . import render
 
             pd = design.parting
-            render.side_slices(tmp / "sides.png", e.side, design.object_sdf, design.grid, [pd.d1, pd.d2],
+            render.side_slices(tmp / "sides.png", sides, design.object_sdf, design.grid, [pd.d1, pd.d2],
                                title=f"silicone sides ({design.params['hull_split']} split, "
                                      f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
         if design.has("cut_mesh"):

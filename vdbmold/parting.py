@@ -19,7 +19,7 @@ import numpy as np
 from . import config
 from .errors import InputError
 from .kernels.parting import hidden_counts
-from .kernels.raster import visibility, zbuffer
+from .kernels.raster import visibility
 from .render import view_basis
 
 
@@ -65,39 +65,20 @@ def sample_surface(vertices, faces, n: int, seed: int = 0):
     return pts, nrm, total / max(len(fid), 1)
 
 
-def visible_from(vertices, faces, points, normals, direction, pixel: float) -> np.ndarray:
-    """Samples that escape along `direction`: (n,) bool.
+def visible_many(vertices, faces, points, normals, directions, pixel: float) -> np.ndarray:
+    """Which samples escape along each direction: (k, n) bool, all views in parallel.
 
     pixel : z-buffer pixel size, mm. A sample is offset by two pixels along its normal, so that
-    faces parallel to the direction (zero draft) count as releasing.
+    faces parallel to the direction (zero draft) count as releasing; the offset would also let a
+    face slightly past parallel slip out of the silhouette, so at most
+    config.DRAFT_TOLERANCE_DEG of negative draft is allowed.
     """
-    v = np.asarray(vertices, dtype=np.float64)
-    r, u, f = view_basis(-np.asarray(direction, dtype=np.float64))  # look against d
-    proj = np.stack([v @ r, v @ u, v @ f], axis=1)
-    lo = proj[:, :2].min(axis=0) - 4 * pixel
-    size = np.ceil((proj[:, :2].max(axis=0) + 4 * pixel - lo) / pixel).astype(np.int64) + 1
-    px = np.empty_like(proj)
-    px[:, :2] = (proj[:, :2] - lo) / pixel
-    px[:, 2] = proj[:, 2]
-    depth, _ = zbuffer(np.ascontiguousarray(px[np.asarray(faces)]), int(size[0]), int(size[1]))
-    q = points + 2 * pixel * normals
-    facing = normals @ np.asarray(direction, dtype=np.float64) >= -np.sin(np.radians(config.DRAFT_TOLERANCE_DEG))
-    qp = np.stack([(q @ r - lo[0]) / pixel, (q @ u - lo[1]) / pixel, q @ f], axis=1)
-    i = np.clip(np.floor(qp[:, 0]).astype(np.int64), 0, size[0] - 1)
-    j = np.clip(np.floor(qp[:, 1]).astype(np.int64), 0, size[1] - 1)
-    return (qp[:, 2] <= depth[j, i] + 0.5 * pixel) & facing
-
-
-def visible_many(vertices, faces, points, normals, directions, pixel: float) -> np.ndarray:
-    """`visible_from` for many directions at once, in parallel: (k, n) bool."""
     bases = np.empty((len(directions), 3, 3))
     for i, d in enumerate(directions):
         bases[i] = view_basis(-np.asarray(d, dtype=np.float64))
     q = np.ascontiguousarray(points + 2 * pixel * normals)
     vis = visibility(np.ascontiguousarray(vertices, dtype=np.float64),
                      np.ascontiguousarray(faces, dtype=np.int64), q, bases, float(pixel), 0.5 * pixel)
-    # the offset lets a face slightly past parallel slip out of the silhouette; allow only
-    # config.DRAFT_TOLERANCE_DEG of negative draft
     facing = np.asarray(directions, dtype=np.float64) @ np.asarray(normals).T
     return vis & (facing >= -np.sin(np.radians(config.DRAFT_TOLERANCE_DEG)))
 

@@ -97,10 +97,9 @@ def stage_escape(design: Design) -> None:
     src_ijk = b.ijk[t]
     esc = escape.escape_distances(design.omega, design.object_sdf, src_ijk, design.hull_side[t],
                                   design.escape_bias[t], design.grid, p["epsilon"], p["escape_solver"])
-    # exits as hull boundary indices (not target indices)
-    cuts = escape.parting_cut(esc.side)
-    n_cut = int(sum(c.sum() for c in cuts))
-    design.add(escape=esc, exit_target_index=np.flatnonzero(t), parting_cuts=cuts,
+    pcuts = escape.parting_cut(esc.side)
+    n_cut = int(sum(c.sum() for c in pcuts))
+    design.add(escape=esc, exit_points=b.point[t], parting_cuts=pcuts,
                escape_report={"solver": p["escape_solver"], "bias": p["escape_bias"],
                               "escape_targets": esc.sources, "unreached_voxels": esc.unreached,
                               "parting_cut_edges": n_cut,
@@ -113,24 +112,45 @@ def stage_cuts(design: Design) -> None:
     pc = design.parting_cuts
     if design.params["membranes"]:
         e = design.escape
-        exit_points = design.hull_boundary.point[design.exit_target_index]
-        extra, report = cuts.additional_membranes(e.side, e.exit, e.parent, exit_points, design.object_sdf,
+        extra, report = cuts.additional_membranes(e.side, e.exit, e.parent, design.exit_points, design.object_sdf,
                                                   design.hull_sdf, pc, design.grid)
     else:
         extra = tuple(np.zeros_like(c) for c in pc)
         report = {"candidates": 0, "membrane_edges": 0, "skipped": "--no-membranes"}
-    all_cuts = tuple(p | m for p, m in zip(pc, extra))
+    design.add(loop_test_cuts=extra, cuts_report=report)
+
+
+def stage_release(design: Design) -> None:
+    """The release check, and the repair of what the loop criterion missed."""
+    e = design.escape
+    near = design.object_sdf < 1.5 * design.grid.voxel_size
+    retest = None
+    if design.params["membranes"]:
+        def retest(side, parting, membrane):
+            extra, _ = cuts.additional_membranes(side, e.exit, e.parent, design.exit_points, design.object_sdf,
+                                                 design.hull_sdf, parting, design.grid, prefilter=1.0)
+            return extra
+    side, parting, membrane, pieces, report = release.make_release(e.side, design.loop_test_cuts, near, retest)
+    h3 = design.grid.voxel_size ** 3
+    for p in pieces:
+        p["volume"] = p["voxels"] * h3
+        p["ball"] = p["betti"] == [1, 0, 0]
+    all_cuts = tuple(p | m for p, m in zip(parting, membrane))
     tags = tuple(np.where(p, membranes.TAG_PARTING, np.where(m, membranes.TAG_MEMBRANE, 0)).astype(np.int8)
-                 for p, m in zip(pc, extra))
-    design.add(membrane_cuts=extra, cuts=all_cuts, cut_tags=tags, cuts_report=report)
+                 for p, m in zip(parting, membrane))
+    design.add(sides=side, cuts=all_cuts, cut_tags=tags, membrane_cuts=membrane, pieces=pieces, release_report=report)
+    for p in pieces:
+        if not p["ball"]:
+            b0, b1, b2 = p["betti"]
+            design.notes.append(f"silicone piece {p['side']} is not a topological ball: {b0} component(s), "
+                                f"{b1} tunnel(s), {b2} cavit(y/ies); it may not release"
+                                + ("" if design.params["membranes"] else " (membranes were switched off)"))
 
 
 def stage_membranes(design: Design) -> None:
     """The cut mesh C from the cut edges (stage 7)."""
-    cuts = design.cuts
-    tags = design.cut_tags
-    c = membranes.extract(cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
-                          tags=tags, side=design.escape.side)
+    c = membranes.extract(design.cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
+                          tags=design.cut_tags, side=design.sides)
     design.add(cut_mesh_raw=c)
 
 
@@ -147,21 +167,6 @@ def stage_smoothing(design: Design) -> None:
         "membrane_count": membranes.patch_count(c.part(membranes.TAG_MEMBRANE)) if has_mem else 0})
 
 
-def stage_release(design: Design) -> None:
-    """The release check: Betti numbers of each silicone piece with its cuts as gaps."""
-    pieces = release.check_pieces(design.escape.side, design.cuts)
-    h3 = design.grid.voxel_size ** 3
-    for p in pieces:
-        p["volume"] = p["voxels"] * h3
-        p["ball"] = p["betti"] == [1, 0, 0]
-    design.add(pieces=pieces)
-    for p in pieces:
-        if not p["ball"]:
-            b0, b1, b2 = p["betti"]
-            design.notes.append(f"silicone piece {p['side']} is not a topological ball: {b0} component(s), "
-                                f"{b1} tunnel(s), {b2} cavit(y/ies); it may not release")
-
-
 STAGES = [
     ("load", stage_load),
     ("grid", stage_grid),
@@ -170,9 +175,9 @@ STAGES = [
     ("hull", stage_hull),
     ("escape", stage_escape),
     ("cuts", stage_cuts),
+    ("release", stage_release),
     ("membranes", stage_membranes),
     ("smoothing", stage_smoothing),
-    ("release", stage_release),
 ]
 
 

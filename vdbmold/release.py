@@ -133,3 +133,198 @@ def unpack_cuts(packed):
     cuts = tuple(((packed[_sl(a, True)] >> a) & 1).astype(bool) for a in range(3))
     mem = tuple(((packed[_sl(a, True)] >> (3 + a)) & 1).astype(bool) for a in range(3))
     return cuts, mem
+
+
+# --- closing what the loop criterion misses ------------------------------------------------
+
+
+def parting_of(side):
+    """The parting cut of a side labelling (edges between voxels of different sides)."""
+    return tuple((side[_sl(a, True)] > 0) & (side[_sl(a, False)] > 0) & (side[_sl(a, True)] != side[_sl(a, False)])
+                 for a in range(3))
+
+
+def flip_label_islands(side):
+    """Voxels of a side that are not in that side's largest 6-connected region go to the other
+    side. Returns (new side, islands flipped, voxels flipped)."""
+    side = side.copy()
+    islands = voxels = 0
+    for s in (1, 2):
+        lab, n = ndimage.label(side == s)
+        if n <= 1:
+            continue
+        sizes = np.bincount(lab.ravel())[1:]
+        keep = int(np.argmax(sizes)) + 1
+        small = (lab > 0) & (lab != keep)
+        islands += n - 1
+        voxels += int(small.sum())
+        side[small] = 3 - s
+    return side, islands, voxels
+
+
+def restore_crumbs(side, parting, membrane):
+    """Where membranes cut a piece into several components, un-cut the fewest membrane edges
+    that join every component to the largest one. Returns (new membrane cuts, edges restored)."""
+    membrane = tuple(np.array(m, dtype=bool) for m in membrane)
+    restored = 0
+    for s in (1, 2):
+        piece = side == s
+        for _ in range(10000):
+            cuts = tuple(p | m for p, m in zip(parting, membrane))
+            L = links(piece, cuts)
+            lab, n = _components(piece, L)
+            if n <= 1:
+                break
+            sizes = np.bincount(lab[piece], minlength=n + 1)
+            main = int(np.argmax(sizes[1:])) + 1
+            joined = False
+            for a in range(3):
+                la, lb = lab[_sl(a, True)], lab[_sl(a, False)]
+                # a membrane edge between the main component and another one
+                cand = membrane[a] & piece[_sl(a, True)] & piece[_sl(a, False)] & (la != lb) & \
+                    ((la == main) | (lb == main))
+                if cand.any():
+                    # one edge per component that touches the main one
+                    other = np.where(la == main, lb, la)[cand]
+                    idx = np.argwhere(cand)
+                    _, first = np.unique(other, return_index=True)
+                    membrane[a][tuple(idx[first].T)] = False
+                    restored += len(first)
+                    joined = True
+                    break
+            if not joined:
+                break
+    return membrane, restored
+
+
+def _components(piece, L):
+    """Labels (1..n, 0 outside the piece) of the graph of linked voxels, and n."""
+    V = int(piece.sum())
+    ids = np.full(piece.shape, -1, dtype=np.int64)
+    ids[piece] = np.arange(V)
+    rows = np.concatenate([ids[_sl(a, True)][L[a]] for a in range(3)])
+    cols = np.concatenate([ids[_sl(a, False)][L[a]] for a in range(3)])
+    g = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(V, V))
+    n, lab = connected_components(g, directed=False)
+    out = np.zeros(piece.shape, dtype=np.int64)
+    out[piece] = lab + 1
+    return out, int(n)
+
+
+def remove_membrane_islands(side, parting, membrane, near_object, max_edges):
+    """Drop membrane patches of at most `max_edges` cut edges that touch neither the object
+    (no edge with an end in `near_object`) nor the parting cut. Patches are the components of
+    the membrane edges, two edges joined when they share a grid cell (their dual faces meet).
+    Returns (new membrane cuts, patches removed)."""
+    shape = side.shape
+    cell_shape = tuple(n - 1 for n in shape)
+    mem_cells = np.zeros(cell_shape, dtype=bool)
+    part_cells = np.zeros(cell_shape, dtype=bool)
+    for a in range(3):
+        for cut, target in ((membrane[a], mem_cells), (parting[a], part_cells)):
+            for du in (0, 1):
+                for dv in (0, 1):
+                    c = _edge_cells(cut, a, du, dv, shape)
+                    target |= c
+    lab, n = ndimage.label(mem_cells, structure=np.ones((3, 3, 3), bool))
+    if n == 0:
+        return membrane, 0
+    touches = np.zeros(n + 1, dtype=bool)
+    touches[np.unique(lab[mem_cells & part_cells])] = True
+    count = np.zeros(n + 1, dtype=np.int64)
+    edge_lab = []
+    for a in range(3):
+        idx = np.argwhere(membrane[a])
+        # the label of an edge: of any of its cells (all four are in the same component)
+        c = idx.copy()
+        u, v = (a + 1) % 3, (a + 2) % 3
+        c[:, u] -= 1
+        c[:, v] -= 1
+        c = np.clip(c, 0, np.array(cell_shape) - 1)
+        la = lab[tuple(c.T)]
+        np.add.at(count, la, 1)
+        end0 = near_object[tuple(idx.T)]
+        e1 = idx.copy()
+        e1[:, a] += 1
+        end1 = near_object[tuple(e1.T)]
+        touches[np.unique(la[end0 | end1])] = True
+        edge_lab.append((idx, la))
+    drop = (~touches) & (count <= max_edges)
+    drop[0] = False
+    out = tuple(np.array(m, dtype=bool) for m in membrane)
+    for a, (idx, la) in enumerate(edge_lab):
+        d = drop[la]
+        out[a][tuple(idx[d].T)] = False
+    return out, int(drop.sum())
+
+
+def _edge_cells(cut, a, du, dv, shape):
+    """Cells (cell grid) that have a cut edge of axis a at cell offset (-du, -dv)."""
+    u, v = (a + 1) % 3, (a + 2) % 3
+    cell_shape = [n - 1 for n in shape]
+    out = np.zeros(cell_shape, dtype=bool)
+    idx = np.argwhere(cut)
+    c = idx.copy()
+    c[:, u] -= du
+    c[:, v] -= dv
+    ok = np.all((c >= 0) & (c < np.array(cell_shape)), axis=1)
+    out[tuple(c[ok].T)] = True
+    return out
+
+
+def _tunnels(pieces):
+    return sum(p["betti"][1] for p in pieces)
+
+
+def _is_ball(pieces):
+    return all(p["betti"] == [1, 0, 0] for p in pieces)
+
+
+def make_release(side, membrane, near_object, retest=None, max_island_edges=4):
+    """Check the pieces and repair what the loop criterion missed, step by step.
+
+    side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays
+    near_object : voxels next to the object; retest : optional callable(side, parting, membrane)
+    returning extra membrane cuts (the loop test again, with a looser prefilter).
+    Steps: flip one-voxel (and larger) label islands to the surrounding side; restore the fewest
+    membrane edges that reconnect crumbs; drop membrane islands that touch nothing (kept if
+    dropping them opens a tunnel); where tunnels remain, the loop test again with a looser
+    prefilter, then crumbs again. Returns (side, parting, membrane, pieces, report).
+    """
+    steps = []
+    parting = parting_of(side)
+    membrane = tuple(np.asarray(m, bool) & ~p for m, p in zip(membrane, parting))
+
+    def record(name, **extra):
+        pieces = check_pieces(side, tuple(p | m for p, m in zip(parting, membrane)))
+        before = steps[-1]["tunnels"] if steps else None
+        steps.append(dict(step=name, betti=[p["betti"] for p in pieces], tunnels=_tunnels(pieces),
+                          tunnels_closed=None if before is None else before - _tunnels(pieces), **extra))
+        return pieces
+
+    pieces = record("loop test")
+    if not _is_ball(pieces):
+        side, islands, voxels = flip_label_islands(side)
+        parting = parting_of(side)
+        membrane = tuple(m & ~p for m, p in zip(membrane, parting))
+        pieces = record("label islands flipped", islands=islands, voxels=voxels)
+    if not _is_ball(pieces):
+        membrane, restored = restore_crumbs(side, parting, membrane)
+        pieces = record("crumbs reconnected", membrane_edges_restored=restored)
+    if not _is_ball(pieces) and retest is not None:
+        extra = retest(side, parting, membrane)
+        membrane = tuple(m | (e & ~p) for m, e, p in zip(membrane, extra, parting))
+        membrane, restored = restore_crumbs(side, parting, membrane)
+        pieces = record("loop test with a looser prefilter", membrane_edges_added=int(sum(e.sum() for e in extra)),
+                        membrane_edges_restored=restored)
+    # membrane islands that touch neither the object nor another patch, unless they are needed
+    trimmed, removed = remove_membrane_islands(side, parting, membrane, near_object, max_island_edges)
+    if removed:
+        trial = check_pieces(side, tuple(p | m for p, m in zip(parting, trimmed)))
+        if _tunnels(trial) <= _tunnels(pieces) and sum(p["betti"][0] for p in trial) <= sum(p["betti"][0] for p in pieces):
+            membrane = trimmed
+            pieces = record("membrane islands removed", patches=removed)
+    report = {"steps": steps, "balls": _is_ball(pieces)}
+    if not _is_ball(pieces):
+        report["unresolved"] = [{"side": p["side"], "betti": p["betti"]} for p in pieces if p["betti"] != [1, 0, 0]]
+    return side, parting, membrane, pieces, report

@@ -39,7 +39,7 @@ def shade(vertices, faces, direction=(-1.0, -1.5, -0.8), size=480, colors=None, 
     px = np.empty_like(p)
     px[:, :2] = (p[:, :2] - centre) * scale + size / 2
     px[:, 2] = p[:, 2]
-    depth, ids = zbuffer(np.ascontiguousarray(px[f]), size, size)
+    depth, ids = zbuffer(np.ascontiguousarray(px), np.ascontiguousarray(f), size, size)
     tri = v[f]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)

@@ -12,40 +12,9 @@ from ..config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA)
-def zbuffer(tri_px, width, height):
-    """Returns (depth (height, width) float64, +inf where empty; ids (height, width) int32, -1)."""
-    depth = np.full((height, width), np.inf)
-    ids = np.full((height, width), -1, dtype=np.int32)
-    for t in range(tri_px.shape[0]):
-        ax, ay, az = tri_px[t, 0, 0], tri_px[t, 0, 1], tri_px[t, 0, 2]
-        bx, by, bz = tri_px[t, 1, 0], tri_px[t, 1, 1], tri_px[t, 1, 2]
-        cx, cy, cz = tri_px[t, 2, 0], tri_px[t, 2, 1], tri_px[t, 2, 2]
-        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if area == 0.0:
-            continue
-        x0 = max(int(np.floor(min(ax, bx, cx) - 0.5)), 0)
-        x1 = min(int(np.ceil(max(ax, bx, cx) - 0.5)), width - 1)
-        y0 = max(int(np.floor(min(ay, by, cy) - 0.5)), 0)
-        y1 = min(int(np.ceil(max(ay, by, cy) - 0.5)), height - 1)
-        for j in range(y0, y1 + 1):
-            py = j + 0.5
-            for i in range(x0, x1 + 1):
-                px = i + 0.5
-                w0 = ((bx - ax) * (py - ay) - (by - ay) * (px - ax)) / area
-                w1 = ((cx - bx) * (py - by) - (cy - by) * (px - bx)) / area
-                w2 = ((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) / area
-                if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
-                    continue
-                z = w1 * az + w2 * bz + w0 * cz
-                if z < depth[j, i]:
-                    depth[j, i] = z
-                    ids[j, i] = t
-    return depth, ids
-
-
-@njit(**NUMBA)
-def _zbuffer_into(px, faces, depth):
-    """z-buffer of triangles given by projected vertices px (n, 3) and faces, into depth."""
+def _zbuffer_into(px, faces, depth, ids, with_ids):
+    """z-buffer of triangles given by projected vertices px (n, 3) and faces, into depth (and
+    the nearest triangle's index into ids when with_ids)."""
     height, width = depth.shape
     for t in range(faces.shape[0]):
         a = faces[t, 0]
@@ -78,6 +47,18 @@ def _zbuffer_into(px, faces, depth):
                 z = w1 * az + w2 * bz + w0 * cz
                 if z < depth[j, i]:
                     depth[j, i] = z
+                    if with_ids:
+                        ids[j, i] = t
+
+
+@njit(**NUMBA)
+def zbuffer(px, faces, width, height):
+    """Depth (height, width) float64 (+inf where empty) and the nearest triangle's index
+    (int32, -1 where empty), for vertices px (n, 3) in pixel coordinates and faces (m, 3)."""
+    depth = np.full((height, width), np.inf)
+    ids = np.full((height, width), -1, dtype=np.int32)
+    _zbuffer_into(px, faces, depth, ids, True)
+    return depth, ids
 
 
 @njit(**NUMBA_PARALLEL)
@@ -120,7 +101,7 @@ def visibility(vertices, faces, points, bases, pixel, slack):
             px[v, 0] = (px[v, 0] - lox) / pixel
             px[v, 1] = (px[v, 1] - loy) / pixel
         depth = np.full((height, width), np.inf)
-        _zbuffer_into(px, faces, depth)
+        _zbuffer_into(px, faces, depth, np.empty((0, 0), dtype=np.int32), False)
         for p in range(s):
             x = points[p, 0] * r[0] + points[p, 1] * r[1] + points[p, 2] * r[2]
             y = points[p, 0] * u[0] + points[p, 1] * u[1] + points[p, 2] * u[2]

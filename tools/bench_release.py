@@ -1,0 +1,63 @@
+"""Release check on the shared models: Betti numbers of both silicone pieces with and without
+the additional membranes, membrane edges / area / patches, and stage seconds, per voxel size.
+
+    .venv/bin/python tools/bench_release.py --voxel-sizes 2 1.5 1 --out docs/release.json
+"""
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SHARED = ROOT.parent / "shared" / "data"
+
+from vdbmold import pipeline, shapes  # noqa: E402
+
+MODELS = [("linked rings (generated)", None, None), ("torus_oded.obj", 120, "torus parted along its axis"),
+          ("eight_genus2.off", 120, None), ("sphere_oded.obj", 100, None),
+          ("stanford_bunny_closed_hr.obj", 150, None), ("knot_tube.obj", 150, None),
+          ("trefoil_knot.obj", 150, None), ("torus_chain_3links.ply", 150, None),
+          ("fertility_genus4.off", 150, None)]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--voxel-sizes", nargs="*", type=float, default=[2.0, 1.5, 1.0])
+    ap.add_argument("--models", nargs="*", help="names from the list above (default: all)")
+    ap.add_argument("--out", default="release.json")
+    args = ap.parse_args(argv)
+    rings = Path(tempfile.mkdtemp()) / "linked_rings.stl"
+    shapes.write_stl(rings, *shapes.linked_rings(30.0, 8.0, 64))
+    rows = []
+    md = ["| model | voxel (mm) | pieces without membranes | pieces with membranes | membrane edges | membrane area (cm^2) | patches | membrane test s | total s |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for name, size, _ in MODELS:
+        if args.models and name not in args.models:
+            continue
+        path = rings if size is None else SHARED / "meshes" / name
+        for h in args.voxel_sizes:
+            without = pipeline.run(path, {"voxel_size": h, "membranes": False}, size=size)
+            t = time.perf_counter()
+            d = pipeline.run(path, {"voxel_size": h}, size=size)
+            total = time.perf_counter() - t
+            r = {"model": name, "voxel_size": h, "without": [p["betti"] for p in without.pieces],
+                 "with": [p["betti"] for p in d.pieces], "membrane_edges": d.cuts_report["membrane_edges"],
+                 "candidates": d.cuts_report["candidates"],
+                 "membrane_area_mm2": d.membrane_report["membrane_area_mm2"],
+                 "membrane_patches": d.membrane_report["membrane_count"], "cuts_s": d.timings["cuts"],
+                 "total_s": total, "timings": d.timings}
+            rows.append(r)
+            md.append(f"| {name} | {h:g} | {r['without'][0]} {r['without'][1]} | {r['with'][0]} {r['with'][1]} | "
+                      f"{r['membrane_edges']} | {r['membrane_area_mm2'] / 100:.1f} | {r['membrane_patches']} | "
+                      f"{r['cuts_s']:.1f} | {total:.1f} |")
+            print(md[-1], flush=True)
+    Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
+    Path(args.out).with_suffix(".md").write_text("\n".join(md) + "\n")
+
+
+if __name__ == "__main__":
+    main()
