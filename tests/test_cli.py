@@ -33,8 +33,8 @@ def default_design(tmp_path_factory):
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
     assert sorted(p.name for p in out.iterdir()) == ["cuts.vdb", "design.json", "escape.vdb", "membranes.ply",
-                                                    "membranes.png", "object_sdf.vdb", "parting.ply", "sides.png",
-                                                    "sides.vdb"]
+                                                    "membranes.png", "object_sdf.vdb", "parting.ply", "pouring.png",
+                                                    "sides.png", "sides.vdb"]
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
@@ -62,7 +62,18 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     assert abs(c.area / (doc["metrics"]["parting_area"] + doc["metrics"]["membrane_area"]) - 1) < 1e-3
     # not a terminal: plain progress lines, one per stage
     assert [p["betti"] for p in doc["metrics"]["pieces"]] == [[1, 0, 0], [1, 0, 0]]
-    for stage in ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "membranes", "smoothing", "release"):
+    dirs = doc["directions"]
+    for key in ("resin", "resin_unconstrained"):
+        assert np.isclose(np.linalg.norm(dirs[key]["up"]), 1) and dirs[key]["score"] >= 0
+    assert len(dirs["silicone"]) == 2
+    b = np.add(*[s["up"] for s in dirs["silicone"]])
+    assert np.degrees(np.arccos(np.clip(np.dot(b / np.linalg.norm(b), dirs["resin"]["up"]), -1, 1))) <= 10.01
+    assert dirs["resin"]["score"] >= dirs["resin_unconstrained"]["score"]
+    kinds = [(v["part"], v["kind"]) for v in doc["vents"]]
+    for part in ("resin", "silicone_1", "silicone_2"):
+        assert (part, "pour hole") in kinds
+    for stage in ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing",
+                  "pouring"):
         assert any(line.split()[:1] == [stage] for line in r.stderr.splitlines())
 
 

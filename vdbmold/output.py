@@ -78,7 +78,9 @@ def design_json(design, peak_mb: float) -> dict:
         "parameters": dict(design.params, size=design.size, units=design.units),
         "grid": design.grid.to_dict(),
         "solid": design.solid_report,
-        "directions": design.parting.to_dict() if design.has("parting") else None,
+        "directions": dict(design.parting.to_dict(), **{k: design.pouring[k] for k in ("silicone", "resin", "resin_unconstrained") if k in design.pouring})
+        if design.has("pouring") else (design.parting.to_dict() if design.has("parting") else None),
+        "vents": design.pouring["vents"] if design.has("pouring") else None,
         "hull": dict(design.hull_report, split=design.params["hull_split"]) if design.has("hull_report") else None,
         "escape": design.escape_report if design.has("escape_report") else None,
         "metrics": {"parting_area": design.membrane_report["parting_area_mm2"],
@@ -129,6 +131,10 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
             membranes.write_ply(tmp / "parting.ply", c.part(membranes.TAG_PARTING))
             render.cut_mesh_figure(tmp / "membranes.png", c, design.mesh.vertices, design.mesh.faces,
                                    [design.parting.d1, design.parting.d2])
+        if design.has("pouring"):
+            from . import render
+
+            render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
         doc = design_json(design, peak_mb)
         with open(tmp / "design.json", "w") as f:
             json.dump(doc, f, indent=1)

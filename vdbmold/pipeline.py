@@ -10,7 +10,7 @@ import resource
 
 import numpy as np
 
-from . import config, cuts, escape, hull, membranes, parting, release, smoothing, solid
+from . import config, cuts, escape, hull, membranes, parting, pouring, release, smoothing, solid
 from . import load as load_mod
 from . import params as params_mod
 from .errors import StageError
@@ -167,6 +167,14 @@ def stage_smoothing(design: Design) -> None:
         "membrane_count": membranes.patch_count(c.part(membranes.TAG_MEMBRANE)) if has_mem else 0})
 
 
+def stage_pouring(design: Design) -> None:
+    """Pouring directions for the silicone and the resin, and the vents (stage 10)."""
+    m = design.mesh
+    plan = pouring.pouring_plan(m.vertices, m.faces, design.sides, design.grid, design.params["tilt_deg"],
+                                design.params["directions"])
+    design.add(pouring=plan)
+
+
 STAGES = [
     ("load", stage_load),
     ("grid", stage_grid),
@@ -178,6 +186,7 @@ STAGES = [
     ("release", stage_release),
     ("membranes", stage_membranes),
     ("smoothing", stage_smoothing),
+    ("pouring", stage_pouring),
 ]
 
 

@@ -156,3 +156,48 @@ def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=42
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def pouring_figure(path, plan, tilt_deg):
+    """A PNG: the object coloured by the pockets that trap air with the chosen resin direction
+    up (pour hole black dot, vents red dots), and the resin score over the sphere of directions."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .pouring import pocket_vertices
+
+    surf = plan["resin_surface"]
+    up = np.asarray(plan["resin"]["up"])
+    vcol = np.full((len(surf.points), 3), 0.75)
+    palette = plt.cm.tab10(np.arange(10))[:, :3]
+    for i, p in enumerate(plan["resin_pockets"]):
+        vcol[pocket_vertices(surf, up, p)] = palette[i % 10]
+    fcol = vcol[surf.faces].mean(axis=1)
+    side = np.cross(up, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    view = side - 0.4 * up  # from the side, a little from above
+    fig = plt.figure(figsize=(12, 5))
+    ax = fig.add_subplot(1, 2, 1)
+    ax.imshow(shade(surf.points, surf.faces, direction=-view, size=420, colors=fcol))
+    ax.set_axis_off()
+    ax.set_title(f"resin poured with up = ({up[0]:+.2f}, {up[1]:+.2f}, {up[2]:+.2f}): "
+                 f"{len(plan['resin_pockets'])} pocket(s), {plan['resin']['score']:.0f} mm^2", fontsize=10)
+    d = np.asarray(plan["score_map"]["directions"])
+    sc = np.asarray(plan["score_map"]["resin"])
+    ax2 = fig.add_subplot(1, 2, 2)
+    lon = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
+    lat = np.degrees(np.arcsin(np.clip(d[:, 2], -1, 1)))
+    s = ax2.scatter(lon, lat, c=sc, cmap="viridis", s=28)
+    for key, mark in (("resin", "*"), ("resin_unconstrained", "x")):
+        g = np.asarray(plan[key]["up"])
+        ax2.scatter([np.degrees(np.arctan2(g[1], g[0]))], [np.degrees(np.arcsin(g[2]))], marker=mark, c="red", s=120)
+    ax2.set_xlabel("longitude of the up direction (deg)")
+    ax2.set_ylabel("latitude (deg)")
+    ax2.set_title(f"trapped resin area (mm^2) per direction, tilt {tilt_deg:g} deg; * chosen, x unconstrained",
+                  fontsize=10)
+    fig.colorbar(s, ax=ax2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -119,3 +119,61 @@ def write_stl(path, vertices, faces):
         fh.write(header)
         fh.write(np.uint32(len(tri)).tobytes())
         fh.write(rec.tobytes())
+
+
+def implicit_mesh(sdf, lo, hi, h=1.0):
+    """Closed mesh of {sdf < 0}: sdf(X, Y, Z) on a grid of spacing h over [lo, hi] (padded),
+    by marching cubes (scikit-image), oriented outward."""
+    from skimage import measure
+
+    lo = np.asarray(lo, dtype=np.float64) - 2 * h
+    hi = np.asarray(hi, dtype=np.float64) + 2 * h
+    axes = [np.arange(lo[a], hi[a] + h / 2, h) for a in range(3)]
+    X, Y, Z = np.meshgrid(*axes, indexing="ij")
+    f = sdf(X, Y, Z)
+    v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h))
+    v = v + lo
+    tri = v[faces]
+    vol = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() / 6
+    if vol < 0:
+        faces = faces[:, ::-1]
+    return v, faces.astype(np.int64)
+
+
+def _box(X, Y, Z, c, half):
+    q = np.stack([np.abs(X - c[0]) - half[0], np.abs(Y - c[1]) - half[1], np.abs(Z - c[2]) - half[2]])
+    return np.linalg.norm(np.maximum(q, 0), axis=0) + np.minimum(q.max(axis=0), 0)
+
+
+def crown(prongs=5, radius=30.0, wall=6.0, height=20.0, prong_height=15.0, prong_radius=4.0, h=1.0):
+    """A ring (a tube wall) with `prongs` round prongs standing on its top rim, base at z = 0."""
+    if prongs < 1:
+        raise InputError(f"a crown needs at least one prong, got {prongs}")
+
+    def sdf(X, Y, Z):
+        r = np.sqrt(X ** 2 + Y ** 2)
+        ring = np.maximum(np.abs(r - radius) - wall / 2, np.abs(Z - height / 2) - height / 2)
+        d = ring
+        for k in range(prongs):
+            a = 2 * np.pi * k / prongs
+            px, py = radius * np.cos(a), radius * np.sin(a)
+            rr = np.sqrt((X - px) ** 2 + (Y - py) ** 2)
+            top = height + prong_height
+            prong = np.maximum(rr - prong_radius, np.abs(Z - (height + top) / 2 + 1.0) - (top - height) / 2 - 1.0)
+            d = np.minimum(d, prong)
+        return d
+
+    ext = radius + wall + prong_radius
+    return implicit_mesh(sdf, (-ext, -ext, 0.0), (ext, ext, height + prong_height), h)
+
+
+def u_shape(width=60.0, height=50.0, thickness=12.0, depth=20.0, h=1.0):
+    """A U standing upright (arms along +z), base at z = 0."""
+
+    def sdf(X, Y, Z):
+        base = _box(X, Y, Z, (0, 0, thickness / 2), (width / 2, depth / 2, thickness / 2))
+        left = _box(X, Y, Z, (-(width - thickness) / 2, 0, height / 2), (thickness / 2, depth / 2, height / 2))
+        right = _box(X, Y, Z, ((width - thickness) / 2, 0, height / 2), (thickness / 2, depth / 2, height / 2))
+        return np.minimum(base, np.minimum(left, right))
+
+    return implicit_mesh(sdf, (-width / 2, -depth / 2, 0.0), (width / 2, depth / 2, height), h)
