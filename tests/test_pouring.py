@@ -85,3 +85,15 @@ def test_best_directions_for_the_crown_put_the_prongs_down():
 def test_bad_input():
     with pytest.raises(InputError):
         pouring.surface(np.zeros((3, 2)), np.zeros((1, 3), int))
+
+
+@pytest.mark.parametrize("k", [3, 5])
+def test_gudhi_pockets_equal_the_sweep_pockets(k):
+    v, f = shapes.crown(prongs=k)
+    s = pouring.surface(v, f)
+    a, top_a = pouring.pockets(s, [0, 0, 1], 10.0)
+    b, top_b = pouring.gudhi_pockets(s, [0, 0, 1], 10.0)
+    assert len(a) == len(b) == k - 1
+    # flat prong tops: which of the equally high vertices is "the" maximum is a tie-break
+    assert np.allclose(sorted(p["position"][2] for p in a), sorted(p["position"][2] for p in b))
+    assert np.allclose(sorted(p["area"] for p in a), sorted(p["area"] for p in b), rtol=0.05)

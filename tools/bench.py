@@ -6,6 +6,7 @@ JSON (one record per run, plus medians when --repeat > 1) and prints a table.
     .venv/bin/python tools/bench.py                         # every shared model, default grid
     .venv/bin/python tools/bench.py --models knot_tube.obj bunny_zipper_subdiv_1M.ply \\
         --resolutions 128 256 --repeat 3 --out bench.json
+    .venv/bin/python tools/bench.py --stages load,grid,solid ...   # stage 1 only
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ import json, sys, time
 from vdbmold import pipeline
 from vdbmold.errors import VdbmoldError
 path, size, res = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+stages = sys.argv[4].split(",") if len(sys.argv) > 4 and sys.argv[4] else None
 t0 = time.perf_counter()
 try:
-    d = pipeline.run(path, {"resolution": res}, size=size)
+    d = pipeline.run(path, {"resolution": res}, size=size, stages=stages)
     rec = {"ok": True, "timings": d.timings, "grid": list(d.grid.shape), "voxel_size": d.grid.voxel_size,
            "triangles": d.mesh.report.triangles}
 except VdbmoldError as exc:
@@ -39,8 +41,8 @@ print("BENCH" + json.dumps(rec))
 """
 
 
-def run_one(path, size, res):
-    r = subprocess.run([sys.executable, "-c", CHILD, str(path), str(size), str(res)],
+def run_one(path, size, res, stages=""):
+    r = subprocess.run([sys.executable, "-c", CHILD, str(path), str(size), str(res), stages],
                        capture_output=True, text=True, cwd=ROOT)
     for line in r.stdout.splitlines():
         if line.startswith("BENCH"):
@@ -53,6 +55,8 @@ def main(argv=None):
     ap.add_argument("--models", nargs="*", help="files in the shared catalog, or paths (default: all)")
     ap.add_argument("--resolutions", nargs="*", type=int, default=[200], help="voxels across the mold")
     ap.add_argument("--repeat", type=int, default=1, help="runs per case; medians are reported")
+    ap.add_argument("--stages", default="", help="comma-separated stages to run (default: all), "
+                    "e.g. load,grid,solid for stage 1")
     ap.add_argument("--out", default="bench.json")
     args = ap.parse_args(argv)
 
@@ -67,7 +71,7 @@ def main(argv=None):
     records = []
     for name, path, size in cases:
         for res in args.resolutions:
-            runs = [run_one(path, size, res) for _ in range(args.repeat)]
+            runs = [run_one(path, size, res, args.stages) for _ in range(args.repeat)]
             ok = [r for r in runs if r.get("ok")]
             rec = {"model": name, "size_mm": size, "resolution": res, "runs": runs}
             if ok:

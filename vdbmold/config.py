@@ -42,8 +42,8 @@ DRAFT_TOLERANCE_DEG = 3.0
 VDB_HALF_WIDTH = 2.0
 #: Seeds of the distance extension: voxels whose |phi| is below this many voxels.
 EXTENSION_SEED_BAND = 1.25
-#: Passes of closest-point propagation after the feature transform (each: 26 neighbours).
-EXTENSION_PASSES = 2
+#: Passes of closest-point propagation after the feature transform (each: 6 neighbours).
+EXTENSION_PASSES = 3
 #: Below this many silicone voxels the design is refused (nothing meaningful can be cut).
 MIN_SILICONE_VOXELS = 64
 #: Unit guesses: a model whose longest side is outside [LOW, HIGH] units gets a warning.

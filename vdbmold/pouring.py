@@ -8,8 +8,9 @@ higher one; the pocket is the part of the surface above that saddle around the m
 pocket counts when it is at least MIN_POCKET_AREA and tilting the mold by alpha cannot drain it
 (its depth exceeds its max-to-saddle horizontal distance x tan alpha). The score of g is the
 area of the pockets that count; the global maximum is the pour hole; every counted maximum
-gets a vent. The search over directions uses an equivalent union-find sweep
-(kernels/pouring.py, tested pair for pair against GUDHI) on a decimated copy of the surface.
+gets a vent. The reported pockets and vents come from GUDHI; the search over hundreds of
+directions uses an equivalent union-find sweep (kernels/pouring.py, tested pair for pair
+against GUDHI, and it also yields each pocket's area) on a decimated copy of the surface.
 
 Resin fills the object's shape (its cavity boundary is the object's surface). Silicone fills
 each piece's shape (the boundary of the piece). The two silicone directions are searched as a
@@ -190,6 +191,27 @@ def piece_surface(side, s, grid):
     return v + np.asarray(grid.origin), f.astype(np.int64)
 
 
+def gudhi_pockets(surf: Surface, g, tilt_deg: float):
+    """`pockets` with the pairs from GUDHI (lower-star persistence of -height) and each pocket's
+    area from the vertices above its saddle; used for the reported vents."""
+    g = np.asarray(g, dtype=np.float64)
+    g = g / np.linalg.norm(g)
+    h = surf.points @ g
+    t = np.tan(np.radians(tilt_deg))
+    out = []
+    for a, b in gudhi_pairs(surf, g):
+        dx = surf.points[a] - surf.points[b]
+        depth = h[a] - h[b]
+        horiz = np.sqrt(max(dx @ dx - (dx @ g) ** 2, 0.0))
+        if depth <= horiz * t:
+            continue
+        pk = {"max_vertex": int(a), "saddle_vertex": int(b), "position": surf.points[a].tolist(), "depth": float(depth)}
+        pk["area"] = float(surf.area[pocket_vertices(surf, g, pk)].sum())
+        if pk["area"] >= MIN_POCKET_AREA:
+            out.append(pk)
+    return out, surf.points[int(np.argmax(h))].tolist()
+
+
 def pocket_vertices(surf: Surface, g, pocket):
     """Vertices of one pocket: connected to its maximum through vertices above its saddle."""
     h = surf.points @ np.asarray(g, dtype=np.float64)
@@ -213,12 +235,12 @@ def pouring_plan(object_vertices, object_faces, side, grid, tilt_deg: float, k: 
     res = best_directions(resin, pieces, tilt_deg, k)
     vents = []
     up = res["resin"]["up"]
-    pk, top = pockets(resin, up, tilt_deg)
+    pk, top = gudhi_pockets(resin, up, tilt_deg)
     vents.append({"position": top, "part": "resin", "kind": "pour hole"})
     vents += [{"position": p["position"], "part": "resin", "kind": "vent", "area": p["area"]} for p in pk]
     for i, surf in enumerate(pieces):
         g = res["silicone"][i]["up"]
-        ppk, ptop = pockets(surf, g, tilt_deg)
+        ppk, ptop = gudhi_pockets(surf, g, tilt_deg)
         vents.append({"position": ptop, "part": f"silicone_{i + 1}", "kind": "pour hole"})
         vents += [{"position": p["position"], "part": f"silicone_{i + 1}", "kind": "vent", "area": p["area"]}
                   for p in ppk]

@@ -313,10 +313,18 @@ def make_release(side, membrane, near_object, retest=None, max_island_edges=4):
         pieces = record("crumbs reconnected", membrane_edges_restored=restored)
     if not _is_ball(pieces) and retest is not None:
         extra = retest(side, parting, membrane)
-        membrane = tuple(m | (e & ~p) for m, e, p in zip(membrane, extra, parting))
-        membrane, restored = restore_crumbs(side, parting, membrane)
-        pieces = record("loop test with a looser prefilter", membrane_edges_added=int(sum(e.sum() for e in extra)),
-                        membrane_edges_restored=restored)
+        trial = tuple(m | (e & ~p) for m, e, p in zip(membrane, extra, parting))
+        trial, restored = restore_crumbs(side, parting, trial)
+        tp = check_pieces(side, tuple(p | m for p, m in zip(parting, trial)))
+        # more membranes can also open new tunnels (a partial cut ringed by silicone): keep them
+        # only when they leave fewer tunnels and no more components
+        if _tunnels(tp) < _tunnels(pieces) and sum(p["betti"][0] for p in tp) <= sum(p["betti"][0] for p in pieces):
+            membrane = trial
+            pieces = record("loop test with a looser prefilter", membrane_edges_added=int(sum(e.sum() for e in extra)),
+                            membrane_edges_restored=restored)
+        else:
+            steps.append({"step": "loop test with a looser prefilter", "kept": False,
+                          "betti": [p["betti"] for p in tp], "reason": "it closed no tunnel"})
     # membrane islands that touch neither the object nor another patch, unless they are needed
     trimmed, removed = remove_membrane_islands(side, parting, membrane, near_object, max_island_edges)
     if removed:

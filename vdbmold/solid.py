@@ -11,11 +11,13 @@ Method
    voxels on fertility, armadillo and the goblet at 128 voxels across, every one confirmed
    wrong by exact generalized winding numbers); its error count is reported for clean meshes.
 3. Through the whole grid: the closest point on the surface of every seed voxel (|phi| below
-   EXTENSION_SEED_BAND voxels, next to a sign change) is p = x - phi * grad(phi); every voxel
-   then takes the distance to the closest point of its nearest seed (Euclidean feature
-   transform, scipy). This is the closest-point extension of a level set; it is exact for
-   planes and spheres and within a small fraction of a voxel elsewhere (tests/test_solid.py
-   measures it against analytic distances on a sphere and a torus).
+   EXTENSION_SEED_BAND voxels, within two voxels of a sign change) is p = x - phi * grad(phi);
+   every voxel then takes the closest point of its nearest seed (Euclidean feature transform,
+   scipy), and EXTENSION_PASSES passes over the 6 face neighbours let it take a neighbour's
+   closest point when that one is nearer (kernels/solid.py, `refine_nearest`). This is the
+   closest-point extension of a level set: exact next to the surface, within a third of a voxel
+   far from it (tests/test_solid.py measures it against analytic distances on a sphere, a
+   torus and a box).
 """
 
 from __future__ import annotations
