@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data"
 
 from vdbmold import pipeline  # noqa: E402
+from vdbmold.escape import parting_cut  # noqa: E402
 from vdbmold.state import Design  # noqa: E402
 
 DEFAULT_MODELS = ["torus_oded.obj", "eight_genus2.off", "fertility_genus4.off", "knot_tube.obj",
@@ -34,17 +35,10 @@ DEFAULT_MODELS = ["torus_oded.obj", "eight_genus2.off", "fertility_genus4.off", 
 
 
 def seam_length(boundary, side, grid):
+    """Boundary-voxel pairs of different sides (6-neighbours) x voxel size, mm."""
     gid = np.full(grid.shape, 0, dtype=np.int8)
     gid[tuple(boundary.ijk.T)] = side
-    n = 0
-    for a in range(3):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[a] = slice(0, -1)
-        hi[a] = slice(1, None)
-        s0, s1 = gid[tuple(lo)], gid[tuple(hi)]
-        n += int(((s0 > 0) & (s1 > 0) & (s0 != s1)).sum())
-    return n * grid.voxel_size
+    return sum(int(c.sum()) for c in parting_cut(gid)) * grid.voxel_size
 
 
 def pieces(side):

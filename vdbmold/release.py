@@ -20,6 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError
+from .escape import parting_cut
 
 
 def _sl(a, lo):
@@ -65,19 +66,7 @@ def betti_numbers(piece, cuts):
             & s12[_sl(0, True)] & s12[_sl(0, False)])
     C = int(cube.sum())
     chi = V - E + F - C
-    # b0: components of the graph of linked voxels
-    ids = np.full(piece.shape, -1, dtype=np.int64)
-    ids[piece] = np.arange(V)
-    rows, cols = [], []
-    for a in range(3):
-        ia = ids[_sl(a, True)][L[a]]
-        ib = ids[_sl(a, False)][L[a]]
-        rows.append(ia)
-        cols.append(ib)
-    rows = np.concatenate(rows)
-    cols = np.concatenate(cols)
-    g = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(V, V))
-    b0 = int(connected_components(g, directed=False)[0])
+    b0 = _components(piece, L)[1]  # components of the graph of linked voxels
     b2 = _cavities(piece, L, sq, cube)
     return (b0, b0 + b2 - chi, b2)
 
@@ -139,9 +128,8 @@ def unpack_cuts(packed):
 
 
 def parting_of(side):
-    """The parting cut of a side labelling (edges between voxels of different sides)."""
-    return tuple((side[_sl(a, True)] > 0) & (side[_sl(a, False)] > 0) & (side[_sl(a, True)] != side[_sl(a, False)])
-                 for a in range(3))
+    """The parting cut of a side labelling (escape.parting_cut: edges between different sides)."""
+    return parting_cut(side)
 
 
 def flip_label_islands(side):
