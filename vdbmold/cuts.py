@@ -25,7 +25,6 @@ def membrane_candidates(side, exit_, exit_points, parting_cuts, grid: Grid, pref
     out = []
     h = grid.voxel_size
     shape = grid.shape
-    lin = np.arange(np.prod(shape), dtype=np.int64).reshape(shape)
     for a in range(3):
         lo = [slice(None)] * 3
         hi = [slice(None)] * 3
@@ -38,7 +37,11 @@ def membrane_candidates(side, exit_, exit_points, parting_cuts, grid: Grid, pref
         d = np.linalg.norm(exit_points[e0[idx]] - exit_points[e1[idx]], axis=1)
         far = d > prefilter * h
         ijk = tuple(x[far] for x in idx)
-        out.append((ijk, lin[tuple(lo)][ijk], lin[tuple(hi)][ijk], e0[ijk], e1[ijk]))
+        u = np.ravel_multi_index(ijk, shape).astype(np.int64)
+        nxt = list(ijk)
+        nxt[a] = nxt[a] + 1
+        v = np.ravel_multi_index(tuple(nxt), shape).astype(np.int64)
+        out.append((ijk, u, v, e0[ijk], e1[ijk]))
     return out
 
 

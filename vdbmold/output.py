@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, vdb
+from . import __version__, membranes, release, render, vdb
 from .errors import InputError
 
 FORMAT_VERSION = 1
@@ -46,10 +46,8 @@ def _jsonable(x):
         return _jsonable(x.tolist())
     if isinstance(x, (np.integer,)):
         return int(x)
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None  # JSON has no NaN or infinity
     return x
 
 
@@ -109,31 +107,23 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
                         [("object_sdf", design.object_sdf, "level_set", design.grid)])
         if design.has("escape"):
             e = design.escape
-            vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
             sides = design.sides if design.has("sides") else e.side
-            vdb.write_grids(tmp / "sides.vdb", [("sides", sides, "int", design.grid)])
-        if design.has("cuts"):
-            from . import release
-
-            vdb.write_grids(tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int",
-                                                design.grid)])
-            from . import render
-
             pd = design.parting
+            vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
+            vdb.write_grids(tmp / "sides.vdb", [("sides", sides, "int", design.grid)])
             render.side_slices(tmp / "sides.png", sides, design.object_sdf, design.grid, [pd.d1, pd.d2],
                                title=f"silicone sides ({design.params['hull_split']} split, "
                                      f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
+        if design.has("cuts"):
+            vdb.write_grids(tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int",
+                                                design.grid)])
         if design.has("cut_mesh"):
-            from . import membranes, render
-
             c = design.cut_mesh
             membranes.write_ply(tmp / "membranes.ply", c)
             membranes.write_ply(tmp / "parting.ply", c.part(membranes.TAG_PARTING))
             render.cut_mesh_figure(tmp / "membranes.png", c, design.mesh.vertices, design.mesh.faces,
                                    [design.parting.d1, design.parting.d2])
         if design.has("pouring"):
-            from . import render
-
             render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
         doc = design_json(design, peak_mb)
         with open(tmp / "design.json", "w") as f:
