@@ -4,8 +4,8 @@ k candidate directions (the six axis directions first, then a Fibonacci sphere).
 part of the object's surface that can be pulled out along it: a surface sample p is visible from
 d when the ray p + t d (t > 0), started a hair off the surface along the normal, escapes. The
 test uses vdbmold's z-buffer seen from d (kernels/raster.py); faces parallel to d (zero draft)
-release, and so do faces up to DRAFT_TOLERANCE_DEG past parallel (silicone bends that much). Surface samples are area-uniform,
-so counts are areas. The pair (d1, d2) that minimises the area hidden from both is found by an
+release, and so do faces up to DRAFT_TOLERANCE_DEG past parallel (silicone bends that much).
+Surface samples are area-uniform, so counts are areas. The pair (d1, d2) that minimises the area hidden from both is found by an
 exhaustive search over packed bit masks (kernels/parting.py); ties go to the more nearly
 opposite pair, then to the earlier candidate (axes first), so a box parts along an axis.
 """

@@ -21,7 +21,6 @@ _OFF = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1,
                  if (a, b, c) != (0, 0, 0)], dtype=np.int64)
 OFFSETS26 = _OFF
 LENGTHS26 = np.sqrt((_OFF ** 2).sum(axis=1)).astype(np.float64)
-OFFSETS6 = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)], dtype=np.int64)
 
 
 # The heap keeps each entry's key beside it (hk), so sifting reads contiguous memory;
