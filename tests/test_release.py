@@ -127,6 +127,18 @@ def test_check_command(tmp_path, rings_file):
                     "--directions", "64", "--quiet", "--no-membranes"], check=True, cwd=ROOT)
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(out2)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 1 and "NOT a ball" in r.stdout
+    # each ring of silicone is located: where a cut would open it, inside the mold's box
+    assert r.stdout.count("a tunnel or cavity closes at") >= 1, r.stdout
+    import json
+
+    doc = json.loads((out2 / "design.json").read_text())
+    lo = np.array(doc["grid"]["origin"])
+    rows = [q for q in doc["metrics"]["pieces"] if q["betti"] != [1, 0, 0]]
+    assert rows and all(q["tunnels_at"] for q in rows)
+    for q in rows:
+        w = q["tunnels_at"][0]
+        assert w["edges"] > 0 and w["area_mm2"] == pytest.approx(w["edges"] * 2.5 ** 2)
+        assert np.all(np.array(w["at_mm"]) >= lo - 1e-6)
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "missing" in r.stderr
 
@@ -180,7 +192,7 @@ def test_membrane_islands_touching_nothing_are_removed():
     assert out[2][8:10, 8:10, 3].sum() == 0 and out[2][3:5, 3:5, 3].sum() == 4
 
 
-def test_make_release_reports_steps_and_what_it_could_not_fix():
+def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
     from vdbmold.release import make_release
 
     X, Y, Z = _xyz()
@@ -188,14 +200,74 @@ def test_make_release_reports_steps_and_what_it_could_not_fix():
     side = np.where(torus, 1, 0).astype(np.int8)
     side[1:4, 1:4, 1:4] = 2  # a second piece somewhere
     near = np.zeros(side.shape, bool)
-    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near)
+    # without the last step the ring is reported, not fixed
+    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, cut_tunnels=False)
     assert not rep["balls"] and rep["unresolved"] == [{"side": 1, "betti": [1, 1, 0]}]
-    assert [st["step"] for st in rep["steps"]][:3] == ["loop test", "label islands flipped", "crumbs reconnected"]
-    # a retest that cuts the ring fixes it
+    assert [st["step"] for st in rep["steps"]] == ["loop test", "label islands flipped", "crumbs reconnected"]
+    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, voxel_size=2.0, origin=(-10.0, 0.0, 0.0))
+    last = rep["steps"][-1]
+    assert rep["balls"] and last["step"] == "tunnels cut at their thinnest section" and last["tunnels_closed"] == 1
+    assert len(last["cuts"]) == 1 and last["cuts"][0]["edges"] == sum(x.sum() for x in m)
+    # the cut is one cross-section of the ring: about its area (pi * 6 voxels^2)
+    assert 10 <= last["cuts"][0]["edges"] <= 30
+    assert last["cuts"][0]["area_mm2"] == 4.0 * last["cuts"][0]["edges"]
+    # a retest that closes nothing is recorded and dropped; the ring is still cut afterwards
+    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, retest=lambda *a: no_cuts(side.shape))
+    loose = [st for st in rep["steps"] if st["step"] == "loop test with a looser prefilter"]
+    assert loose and loose[0]["kept"] is False and loose[0]["tunnels_closed"] == 0
+    assert rep["balls"] and rep["steps"][-1]["tunnels_closed"] == 1
+
+    # a retest that cuts the ring fixes it before the last step is needed
     def retest(side, parting, membrane):
         extra = no_cuts(side.shape)
         extra[1][11:, 10, :] = True
         return extra
 
-    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, retest)
-    assert rep["balls"] and rep["steps"][-1]["tunnels_closed"] == 1
+    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, retest=retest)
+    assert rep["balls"] and rep["steps"][-1]["step"] == "loop test with a looser prefilter"
+    assert rep["steps"][-1]["tunnels_closed"] == 1
+
+
+@pytest.mark.parametrize("name", ["ball", "torus", "shell", "noise", "two_blobs"])
+def test_cut_to_ball_leaves_balls_and_cuts_nothing_in_a_ball(name):
+    from scipy import ndimage
+    from vdbmold.release import cut_to_ball
+
+    n = 24
+    x = np.arange(n) - n / 2 + 0.5
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    R = np.sqrt(X ** 2 + Y ** 2 + Z ** 2)
+    piece = {"ball": R < 9,
+             "torus": (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 9,
+             "shell": (R < 10) & (R > 6),
+             "noise": ndimage.gaussian_filter(np.random.default_rng(3).random((n, n, n)), 1.5) > 0.5,
+             "two_blobs": (np.abs(X) > 4) & (R < 10)}[name]
+    cuts = no_cuts(piece.shape)
+    before = betti_numbers(piece, cuts)
+    new = cut_to_ball(piece, cuts)
+    after = betti_numbers(piece, tuple(c | d for c, d in zip(cuts, new)))
+    assert after == (before[0], 0, 0)  # as many components as before, each a ball
+    for a in range(3):  # new cuts only between two voxels of the piece
+        sl0 = [slice(None)] * 3
+        sl1 = [slice(None)] * 3
+        sl0[a] = slice(0, -1)
+        sl1[a] = slice(1, None)
+        assert not (new[a] & ~(piece[tuple(sl0)] & piece[tuple(sl1)])).any()
+    if before == (1, 0, 0) or name == "two_blobs":
+        assert sum(d.sum() for d in new) == 0
+
+
+def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
+    from vdbmold.release import cut_to_ball, patch_summary
+
+    n = 48
+    x = np.arange(n) - n / 2 + 0.5
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    minor = 4.5 + 2 * np.cos(np.arctan2(Y, X))  # thick at +x, thin (2.5) at -x
+    piece = (np.sqrt(X ** 2 + Y ** 2) - 14) ** 2 + Z ** 2 < minor ** 2
+    new = cut_to_ball(piece, no_cuts(piece.shape))
+    patches = patch_summary(new, piece.shape, 1.0, (x[0],) * 3)
+    assert len(patches) == 1
+    at = np.array(patches[0]["at_mm"])
+    assert np.allclose(at, [-14, 0, 0], atol=1.5)
+    assert patches[0]["edges"] <= 1.3 * np.pi * 2.5 ** 2

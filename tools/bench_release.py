@@ -21,7 +21,9 @@ MODELS = [("linked rings (generated)", None, None), ("torus_oded.obj", 120, "tor
           ("eight_genus2.off", 120, None), ("sphere_oded.obj", 100, None),
           ("stanford_bunny_closed_hr.obj", 150, None), ("knot_tube.obj", 150, None),
           ("trefoil_knot.obj", 150, None), ("torus_chain_3links.ply", 150, None),
-          ("fertility_genus4.off", 150, None)]
+          ("fertility_genus4.off", 150, None), ("hand_closed.obj", 150, None),
+          ("stanford_armadillo_86k.obj", 150, None), ("victorian_goblet.stl", 100, None),
+          ("stanford_dragon_100k.ply", 200, None), ("birdbath_sfm_scan.ply", 200, None)]
 
 
 def main(argv=None):
@@ -33,8 +35,10 @@ def main(argv=None):
     rings = Path(tempfile.mkdtemp()) / "linked_rings.stl"
     shapes.write_stl(rings, *shapes.linked_rings(30.0, 8.0, 64))
     rows = []
-    md = ["| model | voxel (mm) | pieces without membranes | pieces with membranes | membrane edges | membrane area (cm^2) | patches | membrane test s | total s |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    md = ["| model | voxel (mm) | pieces without membranes | after the loop test | pieces at the end | loop-test membrane edges "
+          "| closed by the looser loop test | tunnels cut at their thinnest section (cuts, edges) | membrane area (cm^2) | patches | membrane test s "
+          "| release s | total s |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, size, _ in MODELS:
         if args.models and name not in args.models:
             continue
@@ -44,16 +48,26 @@ def main(argv=None):
             t = time.perf_counter()
             d = pipeline.run(path, {"voxel_size": h}, size=size)
             total = time.perf_counter() - t
+            steps = d.release_report["steps"]
+            cut = [st for st in steps if st["step"] == "tunnels cut at their thinnest section"]
+            loose = [st for st in steps if st["step"] == "loop test with a looser prefilter" and st.get("kept", True)]
             r = {"model": name, "voxel_size": h, "without": [p["betti"] for p in without.pieces],
+                 "after_loop_test": steps[0]["betti"],
+                 "looser_loop_test_closed": loose[0]["tunnels_closed"] if loose else 0,
+                 "targeted": ({"tunnels": cut[0]["tunnels_closed"], "cuts": len(cut[0]["cuts"]),
+                               "edges": cut[0]["membrane_edges_added"]} if cut else None),
                  "with": [p["betti"] for p in d.pieces], "membrane_edges": d.cuts_report["membrane_edges"],
                  "candidates": d.cuts_report["candidates"],
                  "membrane_area_mm2": d.membrane_report["membrane_area_mm2"],
                  "membrane_patches": d.membrane_report["membrane_count"], "cuts_s": d.timings["cuts"],
                  "total_s": total, "timings": d.timings}
             rows.append(r)
-            md.append(f"| {name} | {h:g} | {r['without'][0]} {r['without'][1]} | {r['with'][0]} {r['with'][1]} | "
-                      f"{r['membrane_edges']} | {r['membrane_area_mm2'] / 100:.1f} | {r['membrane_patches']} | "
-                      f"{r['cuts_s']:.1f} | {total:.1f} |")
+            t = r["targeted"]
+            md.append(f"| {name} | {h:g} | {r['without'][0]} {r['without'][1]} | "
+                      f"{r['after_loop_test'][0]} {r['after_loop_test'][1]} | {r['with'][0]} {r['with'][1]} | "
+                      f"{r['membrane_edges']} | {r['looser_loop_test_closed']} | " + (f"{t['tunnels']} ({t['cuts']}, {t['edges']})" if t else "-")
+                      + f" | {r['membrane_area_mm2'] / 100:.1f} | {r['membrane_patches']} | "
+                      f"{r['cuts_s']:.1f} | {d.timings['release']:.1f} | {total:.1f} |")
             print(md[-1], flush=True)
     Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
     Path(args.out).with_suffix(".md").write_text("\n".join(md) + "\n")

@@ -124,13 +124,16 @@ def stage_release(design: Design) -> None:
     """The release check, and the repair of what the loop criterion missed."""
     e = design.escape
     near = design.object_sdf < 1.5 * design.grid.voxel_size
+    g = design.grid
     retest = None
     if design.params["membranes"]:
         def retest(side, parting, membrane):
             extra, _ = cuts.additional_membranes(side, e.exit, e.parent, design.exit_points, design.object_sdf,
-                                                 design.hull_sdf, parting, design.grid, prefilter=1.0)
+                                                 design.hull_sdf, parting, g, prefilter=1.0)
             return extra
-    side, parting, membrane, pieces, report = release.make_release(e.side, design.loop_test_cuts, near, retest)
+    side, parting, membrane, pieces, report = release.make_release(
+        e.side, design.loop_test_cuts, near, retest, cut_tunnels=design.params["membranes"], voxel_size=g.voxel_size,
+        origin=g.origin)
     h3 = design.grid.voxel_size ** 3
     for p in pieces:
         p["volume"] = p["voxels"] * h3
@@ -142,8 +145,14 @@ def stage_release(design: Design) -> None:
     for p in pieces:
         if not p["ball"]:
             b0, b1, b2 = p["betti"]
+            where = ""
+            if b1 or b2:
+                p["tunnels_at"] = release.locate_tunnels(side == p["side"], all_cuts, g.voxel_size, g.origin)[:10]
+                w = p["tunnels_at"][0]
+                where = (f"; the largest closes at ({w['at_mm'][0]:.1f}, {w['at_mm'][1]:.1f}, {w['at_mm'][2]:.1f}) mm, "
+                         f"where a cut of {w['area_mm2'] / 100:.2f} cm^2 would open it")
             design.notes.append(f"silicone piece {p['side']} is not a topological ball: {b0} component(s), "
-                                f"{b1} tunnel(s), {b2} cavit(y/ies); it may not release"
+                                f"{b1} tunnel(s), {b2} cavit(y/ies){where}; it may not release"
                                 + ("" if design.params["membranes"] else " (membranes were switched off)"))
 
 

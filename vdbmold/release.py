@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError
 from .escape import parting_cut
+from .kernels.release import grow_ball
 
 
 def _sl(a, lo):
@@ -199,48 +200,57 @@ def _components(piece, L):
     return out, int(n)
 
 
-def remove_membrane_islands(side, parting, membrane, near_object, max_edges):
-    """Drop membrane patches of at most `max_edges` cut edges that touch neither the object
-    (no edge with an end in `near_object`) nor the parting cut. Patches are the components of
-    the membrane edges, two edges joined when they share a grid cell (their dual faces meet).
-    Returns (new membrane cuts, patches removed)."""
-    shape = side.shape
+def edge_patches(edges, shape):
+    """Patches of a set of cut edges: two edges are in one patch when they share a grid cell
+    (their dual faces meet). Returns (cell labels, number of patches, per axis (edge indices,
+    patch label of each edge))."""
     cell_shape = tuple(n - 1 for n in shape)
-    mem_cells = np.zeros(cell_shape, dtype=bool)
-    part_cells = np.zeros(cell_shape, dtype=bool)
+    cells = np.zeros(cell_shape, dtype=bool)
     for a in range(3):
-        for cut, target in ((membrane[a], mem_cells), (parting[a], part_cells)):
-            for du in (0, 1):
-                for dv in (0, 1):
-                    c = _edge_cells(cut, a, du, dv, shape)
-                    target |= c
-    lab, n = ndimage.label(mem_cells, structure=np.ones((3, 3, 3), bool))
-    if n == 0:
-        return membrane, 0
-    touches = np.zeros(n + 1, dtype=bool)
-    touches[np.unique(lab[mem_cells & part_cells])] = True
-    count = np.zeros(n + 1, dtype=np.int64)
-    edge_lab = []
+        for du in (0, 1):
+            for dv in (0, 1):
+                cells |= _edge_cells(edges[a], a, du, dv, shape)
+    lab, n = ndimage.label(cells, structure=np.ones((3, 3, 3), bool))
+    per_axis = []
     for a in range(3):
-        idx = np.argwhere(membrane[a])
-        # the label of an edge: of any of its cells (all four are in the same component)
+        idx = np.argwhere(edges[a])
+        # the label of an edge: of any of its cells (all four are in the same patch)
         c = idx.copy()
         u, v = (a + 1) % 3, (a + 2) % 3
         c[:, u] -= 1
         c[:, v] -= 1
         c = np.clip(c, 0, np.array(cell_shape) - 1)
-        la = lab[tuple(c.T)]
+        per_axis.append((idx, lab[tuple(c.T)]))
+    return lab, n, per_axis
+
+
+def remove_membrane_islands(side, parting, membrane, near_object, max_edges):
+    """Drop membrane patches of at most `max_edges` cut edges that touch neither the object
+    (no edge with an end in `near_object`) nor the parting cut.
+    Returns (new membrane cuts, patches removed)."""
+    shape = side.shape
+    lab, n, per_axis = edge_patches(membrane, shape)
+    if n == 0:
+        return membrane, 0
+    part_cells = np.zeros(lab.shape, dtype=bool)
+    for a in range(3):
+        for du in (0, 1):
+            for dv in (0, 1):
+                part_cells |= _edge_cells(parting[a], a, du, dv, shape)
+    touches = np.zeros(n + 1, dtype=bool)
+    touches[np.unique(lab[(lab > 0) & part_cells])] = True
+    count = np.zeros(n + 1, dtype=np.int64)
+    for a, (idx, la) in enumerate(per_axis):
         np.add.at(count, la, 1)
         end0 = near_object[tuple(idx.T)]
         e1 = idx.copy()
         e1[:, a] += 1
         end1 = near_object[tuple(e1.T)]
         touches[np.unique(la[end0 | end1])] = True
-        edge_lab.append((idx, la))
     drop = (~touches) & (count <= max_edges)
     drop[0] = False
     out = tuple(np.array(m, dtype=bool) for m in membrane)
-    for a, (idx, la) in enumerate(edge_lab):
+    for a, (idx, la) in enumerate(per_axis):
         d = drop[la]
         out[a][tuple(idx[d].T)] = False
     return out, int(drop.sum())
@@ -260,6 +270,79 @@ def _edge_cells(cut, a, du, dv, shape):
     return out
 
 
+THIN_POWER = 1.0  # see tools/bench_release.py: 2 and 3 find synthetic necks better but cut real pieces more
+
+
+def cut_to_ball(piece, cuts):
+    """New cut edges that make each component of a piece (bool voxels, with `cuts` as gaps) a
+    topological ball, placed across the thinnest sections of its rings (kernels.release).
+    Returns the three new-cut arrays (empty where the piece already is a ball)."""
+    piece = np.asarray(piece, dtype=bool)
+    out = tuple(np.zeros(np.shape(c), dtype=bool) for c in cuts)
+    if not piece.any():
+        return out
+    idx = np.argwhere(piece)
+    lo = idx.min(axis=0)
+    hi = idx.max(axis=0) + 1
+    box = tuple(slice(l, h) for l, h in zip(lo, hi))
+    # the piece's box with one empty voxel of margin on every side
+    P = np.zeros(tuple(hi - lo + 2), dtype=np.uint8)
+    inner = (slice(1, -1),) * 3
+    P[inner] = piece[box]
+    packed = np.zeros(P.shape, dtype=np.uint8)
+    packed[inner] = pack_cuts(cuts)[box]
+    # a step through a voxel costs 1 / thickness^THIN_POWER: fronts run fast through thick
+    # silicone and crawl through thin necks, so two fronts that go round a ring meet in its neck
+    thick = ndimage.distance_transform_edt(P)
+    cost = np.where(P > 0, 1.0 / np.maximum(thick, 1.0) ** THIN_POWER, 0.0).ravel()
+    L = links(P.astype(bool), unpack_cuts(packed)[0])
+    lab, n = _components(P.astype(bool), L)
+    # a seed per component, the thickest voxel of each, the largest component first
+    flat_lab = lab.ravel()
+    flat_thick = thick.ravel()
+    order = np.lexsort((-flat_thick, flat_lab))
+    order = order[flat_lab[order] > 0]
+    starts = np.searchsorted(flat_lab[order], np.arange(1, n + 1))
+    seeds = order[starts]
+    sizes = np.bincount(flat_lab, minlength=n + 1)[1:]
+    seeds = seeds[np.argsort(-sizes, kind="stable")].astype(np.int64)
+    new, reached = grow_ball(P.ravel(), packed.ravel().copy(), cost, np.array(P.shape, np.int64), seeds)
+    assert reached == int(P.sum()), "the region growing must reach every voxel of the piece"
+    new = new.reshape(P.shape)[inner]
+    for a in range(3):
+        # edges from a voxel of the box to its +a neighbour, both in the box
+        tgt = tuple(slice(l, h - (1 if ax == a else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))
+        out[a][tgt] |= ((new[_sl(a, True)] >> a) & 1).astype(bool)
+    return out
+
+
+def locate_tunnels(piece, cuts, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
+    """Where the tunnels and cavities of a piece close: the cuts `cut_to_ball` would make, as
+    `patch_summary` rows (largest first; empty for a ball)."""
+    return patch_summary(cut_to_ball(piece, cuts), np.shape(piece), voxel_size, origin)
+
+
+def patch_summary(edges, shape, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
+    """Per patch of cut edges: edge count, area (voxel_size^2 per edge) and the centre of its
+    edge midpoints in world coordinates, largest patch first."""
+    lab, n, per_axis = edge_patches(edges, shape)
+    if n == 0:
+        return []
+    count = np.zeros(n + 1)
+    csum = np.zeros((n + 1, 3))
+    for a, (idx, la) in enumerate(per_axis):
+        mid = idx.astype(float)
+        mid[:, a] += 0.5
+        np.add.at(count, la, 1)
+        np.add.at(csum, la, mid)
+    out = []
+    for k in np.argsort(-count[1:], kind="stable") + 1:
+        c = np.asarray(origin, float) + voxel_size * csum[k] / count[k]
+        out.append({"edges": int(count[k]), "area_mm2": float(count[k] * voxel_size ** 2),
+                    "at_mm": [round(float(x), 2) for x in c]})
+    return out
+
+
 def _tunnels(pieces):
     return sum(p["betti"][1] for p in pieces)
 
@@ -268,23 +351,28 @@ def _is_ball(pieces):
     return all(p["betti"] == [1, 0, 0] for p in pieces)
 
 
-def make_release(side, membrane, near_object, retest=None, max_island_edges=4):
+def make_release(side, membrane, near_object, retest=None, cut_tunnels=True, max_island_edges=4, voxel_size=1.0,
+                 origin=(0.0, 0.0, 0.0)):
     """Check the pieces and repair what the loop criterion missed, step by step.
 
-    side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays
+    side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays;
     near_object : voxels next to the object; retest : optional callable(side, parting, membrane)
-    returning extra membrane cuts (the loop test again, with a looser prefilter).
-    Steps: flip one-voxel (and larger) label islands to the surrounding side; restore the fewest
-    membrane edges that reconnect crumbs; drop membrane islands that touch nothing (kept if
-    dropping them opens a tunnel); where tunnels remain, the loop test again with a looser
-    prefilter, then crumbs again. Returns (side, parting, membrane, pieces, report).
+    returning extra membrane cuts (the loop test again, with a looser prefilter);
+    cut_tunnels : whether the last step may add cuts.
+    Steps, each only while a piece is not a ball: flip label islands to the surrounding side;
+    restore the fewest membrane edges that reconnect crumbs; the loop test with a looser
+    prefilter (kept only if it closes tunnels); drop membrane islands that touch nothing (kept
+    where dropping them opens a tunnel); then cut every remaining tunnel across its thinnest
+    section (`cut_to_ball`) and report where. Returns (side, parting, membrane,
+    pieces, report).
     """
     steps = []
     parting = parting_of(side)
     membrane = tuple(np.asarray(m, bool) & ~p for m, p in zip(membrane, parting))
 
-    def record(name, **extra):
-        pieces = check_pieces(side, tuple(p | m for p, m in zip(parting, membrane)))
+    def record(name, known=None, **extra):
+        # `known`: the pieces' Betti numbers when already computed (or unchanged by the step)
+        pieces = known if known is not None else check_pieces(side, tuple(p | m for p, m in zip(parting, membrane)))
         before = steps[-1]["tunnels"] if steps else None
         steps.append(dict(step=name, betti=[p["betti"] for p in pieces], tunnels=_tunnels(pieces),
                           tunnels_closed=None if before is None else before - _tunnels(pieces), **extra))
@@ -295,10 +383,10 @@ def make_release(side, membrane, near_object, retest=None, max_island_edges=4):
         side, islands, voxels = flip_label_islands(side)
         parting = parting_of(side)
         membrane = tuple(m & ~p for m, p in zip(membrane, parting))
-        pieces = record("label islands flipped", islands=islands, voxels=voxels)
+        pieces = record("label islands flipped", known=pieces if islands == 0 else None, islands=islands, voxels=voxels)
     if not _is_ball(pieces):
         membrane, restored = restore_crumbs(side, parting, membrane)
-        pieces = record("crumbs reconnected", membrane_edges_restored=restored)
+        pieces = record("crumbs reconnected", known=pieces if restored == 0 else None, membrane_edges_restored=restored)
     if not _is_ball(pieces) and retest is not None:
         extra = retest(side, parting, membrane)
         trial = tuple(m | (e & ~p) for m, e, p in zip(membrane, extra, parting))
@@ -308,18 +396,29 @@ def make_release(side, membrane, near_object, retest=None, max_island_edges=4):
         # only when they leave fewer tunnels and no more components
         if _tunnels(tp) < _tunnels(pieces) and sum(p["betti"][0] for p in tp) <= sum(p["betti"][0] for p in pieces):
             membrane = trial
-            pieces = record("loop test with a looser prefilter", membrane_edges_added=int(sum(e.sum() for e in extra)),
-                            membrane_edges_restored=restored)
+            pieces = record("loop test with a looser prefilter", known=tp,
+                            membrane_edges_added=int(sum(e.sum() for e in extra)), membrane_edges_restored=restored)
         else:
             steps.append({"step": "loop test with a looser prefilter", "kept": False,
-                          "betti": [p["betti"] for p in tp], "reason": "it closed no tunnel"})
+                          "betti": [p["betti"] for p in pieces], "tunnels": _tunnels(pieces), "tunnels_closed": 0,
+                          "betti_with_them": [p["betti"] for p in tp], "reason": "it closed no tunnel"})
     # membrane islands that touch neither the object nor another patch, unless they are needed
     trimmed, removed = remove_membrane_islands(side, parting, membrane, near_object, max_island_edges)
     if removed:
         trial = check_pieces(side, tuple(p | m for p, m in zip(parting, trimmed)))
         if _tunnels(trial) <= _tunnels(pieces) and sum(p["betti"][0] for p in trial) <= sum(p["betti"][0] for p in pieces):
             membrane = trimmed
-            pieces = record("membrane islands removed", patches=removed)
+            pieces = record("membrane islands removed", known=trial, patches=removed)
+    if cut_tunnels and not _is_ball(pieces):
+        added = [np.zeros_like(m) for m in membrane]
+        for p in pieces:
+            if p["betti"][1] or p["betti"][2]:
+                new = cut_to_ball(side == p["side"], tuple(q | m for q, m in zip(parting, membrane)))
+                for a in range(3):
+                    added[a] |= new[a]
+        membrane = tuple(m | n for m, n in zip(membrane, added))
+        pieces = record("tunnels cut at their thinnest section", membrane_edges_added=int(sum(n.sum() for n in added)),
+                        cuts=patch_summary(added, side.shape, voxel_size, origin))
     report = {"steps": steps, "balls": _is_ball(pieces)}
     if not _is_ball(pieces):
         report["unresolved"] = [{"side": p["side"], "betti": p["betti"]} for p in pieces if p["betti"] != [1, 0, 0]]
