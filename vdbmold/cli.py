@@ -10,7 +10,7 @@ import traceback
 import numpy as np
 
 from . import __version__, config
-from .errors import VdbmoldError
+from .errors import InputError, VdbmoldError
 
 
 class Progress:
@@ -57,21 +57,8 @@ def _add_repair_args(p):
                    help=f"drop parts smaller than F of the largest (default {d['debris']})")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _add_design_args(pd):
     d = config.DEFAULTS
-    ap = argparse.ArgumentParser(prog="vdbmold", description="Design two-piece composite molds on voxel grids.")
-    ap.add_argument("--version", action="version", version=f"vdbmold {__version__}")
-    sub = ap.add_subparsers(dest="command", required=True)
-
-    pc = sub.add_parser("check", help="release check of a design folder: is each silicone piece a ball?")
-    pc.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
-
-    pi = sub.add_parser("info", help="print mesh diagnostics and the repairs vdbmold would make")
-    pi.add_argument("mesh")
-    _add_scale_args(pi)
-    _add_repair_args(pi)
-
-    pd = sub.add_parser("design", help="design a mold into a folder")
     pd.add_argument("mesh")
     pd.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder (must be new or empty)")
     pd.add_argument("--force", action="store_true", help="replace a non-empty OUT")
@@ -102,6 +89,30 @@ def build_parser() -> argparse.ArgumentParser:
     pd.add_argument("--smoothing-iterations", type=int, default=d["smoothing_iterations"], metavar="N",
                     help=f"smoothing iterations of the cut mesh (default {d['smoothing_iterations']})")
     _add_repair_args(pd)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="vdbmold", description="Design two-piece composite molds on voxel grids.")
+    ap.add_argument("--version", action="version", version=f"vdbmold {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    pc = sub.add_parser("check", help="release check of a design folder: is each silicone piece a ball?")
+    pc.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
+
+    pi = sub.add_parser("info", help="print mesh diagnostics and the repairs vdbmold would make")
+    pi.add_argument("mesh")
+    _add_scale_args(pi)
+    _add_repair_args(pi)
+
+    pd = sub.add_parser("design", help="design a mold into a folder")
+    _add_design_args(pd)
+
+    pm = sub.add_parser("compare", help="the voxel design beside the tetrahedral reference (the paper's method)")
+    _add_design_args(pm)
+    pm.add_argument("--tet-edge", type=float, metavar="MM",
+                    help="target tet edge length (default: the voxel size)")
+    pm.add_argument("--samples", type=int, default=100000, metavar="N",
+                    help="sample points for the side agreement and surface distances (default 100000)")
     return ap
 
 
@@ -141,12 +152,8 @@ def _fmt(v):
     return "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
 
 
-def cmd_design(args) -> int:
-    from . import output, pipeline
-
-    output.check_target(args.out, args.force)  # refuse early, before any work
-    progress = Progress(args.quiet)
-    params = {
+def _design_params(args) -> dict:
+    return {
         "voxel_size": args.voxel_size,
         "resolution": args.resolution,
         "silicone_thickness": args.silicone_thickness,
@@ -162,6 +169,14 @@ def cmd_design(args) -> int:
         "smoothing_iterations": args.smoothing_iterations,
         "membranes": not args.no_membranes,
     }
+
+
+def cmd_design(args) -> int:
+    from . import output, pipeline
+
+    output.check_target(args.out, args.force)  # refuse early, before any work
+    progress = Progress(args.quiet)
+    params = _design_params(args)
     progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}")
     design = pipeline.run(args.mesh, params, size=args.size, units=args.units, progress=progress)
     for w in design.notes:
@@ -187,6 +202,13 @@ def cmd_design(args) -> int:
                      f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "
                      + ", ".join(f"{p['side']}: Betti {tuple(p['betti'])}{' (ball)' if p['ball'] else ' NOT A BALL'}"
                                  for p in design.pieces))
+    cut_step = [st for st in design.release_report["steps"] if st["step"] == "tunnels cut at their thinnest section"]
+    if cut_step and cut_step[0]["cuts"]:
+        c = cut_step[0]["cuts"]
+        progress.message(f"  release: {cut_step[0]['tunnels_closed']} tunnel(s) the loop test missed, cut at their thinnest "
+                         f"section: {len(c)} cut(s), {sum(x['area_mm2'] for x in c) / 100:.1f} cm^2, the largest "
+                         f"{c[0]['area_mm2'] / 100:.1f} cm^2 at ({c[0]['at_mm'][0]:.1f}, {c[0]['at_mm'][1]:.1f}, "
+                         f"{c[0]['at_mm'][2]:.1f}) mm")
     progress.message(f"wrote {out}/")
     return 0
 
@@ -195,7 +217,6 @@ def cmd_check(args) -> int:
     from pathlib import Path
 
     from . import release, vdb
-    from .errors import InputError
 
     out = Path(args.design)
     for name in ("sides.vdb", "cuts.vdb"):
@@ -218,8 +239,50 @@ def cmd_check(args) -> int:
         print(f"piece {piece['side']}: {piece['voxels']} voxels, Betti numbers {tuple(b)} -> "
               + ("a topological ball: it releases" if ball else
                  f"NOT a ball ({b[0]} component(s), {b[1]} tunnel(s), {b[2]} cavit(y/ies)): it may not release"))
+        if b[1] or b[2]:
+            for w in release.locate_tunnels(s == piece["side"], cuts, g.voxel_size, g.origin)[:10]:
+                print(f"  a tunnel or cavity closes at ({w['at_mm'][0]:.1f}, {w['at_mm'][1]:.1f}, {w['at_mm'][2]:.1f}) mm: "
+                      f"a cut of {w['area_mm2'] / 100:.2f} cm^2 there ({w['edges']} edges) would open it")
     print(f"membrane edges: {int(sum(m.sum() for m in mem))}")
     return 0 if ok else 1
+
+
+def cmd_compare(args) -> int:
+    from . import compare, output, pipeline
+
+    output.check_target(args.out, args.force)
+    if args.samples < 1000:
+        raise InputError(f"--samples must be at least 1000, not {args.samples}")
+    if args.tet_edge is not None and not args.tet_edge > 0:
+        raise InputError(f"--tet-edge must be a positive length in mm, not {args.tet_edge}")
+    progress = Progress(args.quiet)
+    progress.message(f"vdbmold {__version__}: the voxel design and the tetrahedral reference for {args.mesh}")
+    design, res, doc = compare.run(args.mesh, _design_params(args), size=args.size, units=args.units,
+                                   tet_edge=args.tet_edge, samples=args.samples, progress=progress)
+    with output.atomic_folder(args.out, args.force) as tmp:
+        (tmp / "voxel").mkdir()
+        output.write_design_files(design, tmp / "voxel", pipeline.peak_memory_mb())
+        compare.write_outputs(tmp, design, res, doc)
+        output.write_json(tmp / "compare.json", doc)
+    v = doc["voxel"]
+    progress.message(f"  voxel: {v['matched_s']:.1f} s (escape to smoothing), pieces "
+                     + ", ".join(str(tuple(p["betti"])) for p in v["pieces"])
+                     + f", membranes {v['membrane_area_mm2'] / 100:.1f} cm^2 in {v['membrane_patches']} patch(es)")
+    if res is None:
+        progress.message(f"  tet: FAILED: {doc['tet']['failed']}")
+        progress.message(f"wrote {args.out}/ (the voxel design in {args.out}/voxel/)")
+        return 1
+    t, a = doc["tet"], doc["agreement"]
+    progress.message(f"  tet: {t['tets']} tets, median edge {t['median_edge_length_mm']:.2f} mm, {t['matched_s']:.1f} s, "
+                     "pieces " + ", ".join(str(tuple(p["betti"])) for p in t["pieces"])
+                     + f", membranes {t['membrane_area_mm2'] / 100:.1f} cm^2 in {t['membrane_patches']} patch(es)")
+    sd, ps = a["sides"], a["parting_surfaces_away_from_seam"]
+    progress.message(f"  sides agree on {sd['fraction']:.1%} of Omega; parting surfaces away from the seam: Chamfer "
+                     + (f"{ps['chamfer_mm']:.2f} mm, Hausdorff {ps['hausdorff_mm']:.1f} mm" if ps["chamfer_mm"] is not None
+                        else "n/a")
+                     + f"; the tet reference took {a['tet_over_voxel_time']}x the voxel time")
+    progress.message(f"wrote {args.out}/")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -229,6 +292,8 @@ def main(argv=None) -> int:
             return cmd_info(args)
         if args.command == "check":
             return cmd_check(args)
+        if args.command == "compare":
+            return cmd_compare(args)
         return cmd_design(args)
     except VdbmoldError as exc:
         print(f"vdbmold: error: {exc}", file=sys.stderr)

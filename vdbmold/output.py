@@ -7,6 +7,7 @@ only after the new folder is complete, so a failed run never leaves OUT half-wri
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -46,6 +47,8 @@ def _jsonable(x):
         return _jsonable(x.tolist())
     if isinstance(x, (np.integer,)):
         return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
     if isinstance(x, (float, np.floating)):
         return float(x) if np.isfinite(x) else None  # JSON has no NaN or infinity
     return x
@@ -86,7 +89,8 @@ def design_json(design, peak_mb: float) -> dict:
                     "membrane_count": design.membrane_report["membrane_count"],
                     "cut_mesh_faces": design.membrane_report["faces"],
                     "membrane_edges": int(sum(m.sum() for m in design.membrane_cuts)) if design.has("membrane_cuts") else 0,
-                    "pieces": [{"volume": p["volume"], "betti": p["betti"]} for p in design.pieces]
+                    "pieces": [{k: p[k] for k in ("side", "volume", "betti", "tunnels_at") if k in p}
+                               for p in design.pieces]
                     if design.has("pieces") else None} if design.has("membrane_report") else None,
         "membrane_test": design.cuts_report if design.has("cuts_report") else None,
         "release": design.release_report if design.has("release_report") else None,
@@ -97,38 +101,15 @@ def design_json(design, peak_mb: float) -> dict:
     return _jsonable(doc)
 
 
-def write_design(design, out, force: bool, peak_mb: float) -> Path:
-    """Write the design folder atomically; returns its path."""
+@contextlib.contextmanager
+def atomic_folder(out, force: bool):
+    """Yield a temporary folder beside OUT; when the block ends without an error, it becomes
+    OUT (replacing an old OUT only then); on an error it is removed and OUT is untouched."""
     out = check_target(out, force)
     parent = out.resolve().parent
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
     try:
-        vdb.write_grids(tmp / "object_sdf.vdb",
-                        [("object_sdf", design.object_sdf, "level_set", design.grid)])
-        if design.has("escape"):
-            e = design.escape
-            sides = design.sides if design.has("sides") else e.side
-            pd = design.parting
-            vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
-            vdb.write_grids(tmp / "sides.vdb", [("sides", sides, "int", design.grid)])
-            render.side_slices(tmp / "sides.png", sides, design.object_sdf, design.grid, [pd.d1, pd.d2],
-                               title=f"silicone sides ({design.params['hull_split']} split, "
-                                     f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
-        if design.has("cuts"):
-            vdb.write_grids(tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int",
-                                                design.grid)])
-        if design.has("cut_mesh"):
-            c = design.cut_mesh
-            membranes.write_ply(tmp / "membranes.ply", c)
-            membranes.write_ply(tmp / "parting.ply", c.part(membranes.TAG_PARTING))
-            render.cut_mesh_figure(tmp / "membranes.png", c, design.mesh.vertices, design.mesh.faces,
-                                   [design.parting.d1, design.parting.d2])
-        if design.has("pouring"):
-            render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
-        doc = design_json(design, peak_mb)
-        with open(tmp / "design.json", "w") as f:
-            json.dump(doc, f, indent=1)
-            f.write("\n")
+        yield tmp
         os.chmod(tmp, 0o755)
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
@@ -144,4 +125,44 @@ def write_design(design, out, force: bool, peak_mb: float) -> Path:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return out
+
+
+def write_design_files(design, folder, peak_mb: float) -> None:
+    """The design folder's files, written into an existing folder."""
+    tmp = Path(folder)
+    vdb.write_grids(tmp / "object_sdf.vdb",
+                    [("object_sdf", design.object_sdf, "level_set", design.grid)])
+    if design.has("escape"):
+        e = design.escape
+        sides = design.sides if design.has("sides") else e.side
+        pd = design.parting
+        vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
+        vdb.write_grids(tmp / "sides.vdb", [("sides", sides, "int", design.grid)])
+        render.side_slices(tmp / "sides.png", sides, design.object_sdf, design.grid, [pd.d1, pd.d2],
+                           title=f"silicone sides ({design.params['hull_split']} split, "
+                                 f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
+    if design.has("cuts"):
+        vdb.write_grids(tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int",
+                                            design.grid)])
+    if design.has("cut_mesh"):
+        c = design.cut_mesh
+        membranes.write_ply(tmp / "membranes.ply", c)
+        membranes.write_ply(tmp / "parting.ply", c.part(membranes.TAG_PARTING))
+        render.cut_mesh_figure(tmp / "membranes.png", c, design.mesh.vertices, design.mesh.faces,
+                               [design.parting.d1, design.parting.d2])
+    if design.has("pouring"):
+        render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
+    write_json(tmp / "design.json", design_json(design, peak_mb))
+
+
+def write_json(path, doc) -> None:
+    with open(path, "w") as f:
+        json.dump(_jsonable(doc), f, indent=1)
+        f.write("\n")
+
+
+def write_design(design, out, force: bool, peak_mb: float) -> Path:
+    """Write the design folder atomically; returns its path."""
+    with atomic_folder(out, force) as tmp:
+        write_design_files(design, tmp, peak_mb)
+    return Path(out)

@@ -201,3 +201,35 @@ def pouring_figure(path, plan, tilt_deg):
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def compare_figure(path, obj_vertices, obj_faces, surfaces, titles, direction, size=420):
+    """A PNG: two surfaces (e.g. the voxel and the tetrahedral parting surface) over the object,
+    each from the same two views, in the same frame, one row per surface."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = np.asarray(direction, dtype=np.float64)
+    side = np.cross(d, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    views = [side + 0.8 * d, -side - 0.8 * d]
+    allv = np.concatenate([obj_vertices] + [s[0] for s in surfaces if len(s[0])])
+    fig, axs = plt.subplots(len(surfaces), 2, figsize=(9, 4.5 * len(surfaces)), squeeze=False)
+    for row, ((sv, sf), title) in enumerate(zip(surfaces, titles)):
+        v = np.concatenate([obj_vertices, sv]) if len(sv) else np.asarray(obj_vertices)
+        f = np.concatenate([obj_faces, np.asarray(sf) + len(obj_vertices)]) if len(sf) else np.asarray(obj_faces)
+        col = np.concatenate([np.tile([0.7, 0.7, 0.72], (len(obj_faces), 1)),
+                              np.tile(TAG_COLORS[1], (len(sf), 1))])
+        for c, view in enumerate(views):
+            r, u, fw = view_basis(-view)
+            p = np.stack([allv @ r, -(allv @ u)], axis=1)
+            ax = axs[row, c]
+            ax.imshow(shade(v, f, direction=-view, size=size, colors=col, bounds=(p.min(axis=0), p.max(axis=0))))
+            ax.set_title(f"{title}, {'above' if c == 0 else 'below'}", fontsize=9)
+            ax.set_axis_off()
+    fig.suptitle("parting surfaces (orange) over the object", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

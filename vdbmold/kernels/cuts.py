@@ -76,16 +76,29 @@ def _append_path(buf, n, start, parent, nx, ny, nz, ox, oy, oz, h, reverse):
 
 
 @njit(**NUMBA)
-def _loop_hits_object(u, v, parent, exit_pt, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf):
-    """The loop test for one edge (u, v): 1 when the fan spanning the loop u -> w_u (path),
-    w_u -> w_v (on dH), w_v -> v (path), v -> u meets the object, 0 when not, -1 when the loop
-    does not fit in buf (then the edge is not cut)."""
-    n = _append_path(buf, 0, u, parent, nx, ny, nz, ox, oy, oz, h, False)
-    if n < 0:
+def _append_node_path(buf, n, start, parent, coords, reverse):
+    """The same along the parent pointers of a graph whose node positions are `coords`."""
+    m = 0
+    cur = start
+    while cur >= 0:
+        m += 1
+        cur = parent[cur]
+    if n + m > buf.shape[0]:
         return -1
-    # exit-to-exit segment, sampled every half voxel and projected onto dH
-    wu = exit_pt[0]
-    wv = exit_pt[1]
+    cur = start
+    for s in range(m):
+        idx = n + (m - 1 - s if reverse else s)
+        buf[idx, 0] = coords[cur, 0]
+        buf[idx, 1] = coords[cur, 1]
+        buf[idx, 2] = coords[cur, 2]
+        cur = parent[cur]
+    return n + m
+
+
+@njit(**NUMBA)
+def _append_hull_segment(buf, n, wu, wv, phi_h, nx, ny, nz, ox, oy, oz, h):
+    """The exit-to-exit segment wu -> wv, sampled every half voxel and projected onto dH,
+    appended to buf. Returns the new count, or -1 when buf is too small."""
     dx = wv[0] - wu[0]
     dy = wv[1] - wu[1]
     dz = wv[2] - wu[2]
@@ -104,10 +117,14 @@ def _loop_hits_object(u, v, parent, exit_pt, phi_m, phi_h, nx, ny, nz, ox, oy, o
         buf[n, 1] = p[1]
         buf[n, 2] = p[2]
         n += 1
-    n = _append_path(buf, n, v, parent, nx, ny, nz, ox, oy, oz, h, True)
-    if n < 0:
-        return -1
-    # fan from the centroid: march each ray centroid -> loop point by sphere tracing on phi_M
+    return n
+
+
+@njit(**NUMBA)
+def _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
+    """Does the fan from the centroid of the closed loop buf[:n] meet the object? Each ray
+    centroid -> loop point is marched by sphere tracing on phi_M, up to end_margin before the
+    loop (a loop through nodes on M itself, as tet paths are, touches M at its ends)."""
     cx = 0.0
     cy = 0.0
     cz = 0.0
@@ -140,12 +157,54 @@ def _loop_hits_object(u, v, parent, exit_pt, phi_m, phi_h, nx, ny, nz, ox, oy, o
         ry /= rl
         rz /= rl
         t = 0.0
-        while t < rl:
+        while t < rl - end_margin:
             d = _trilinear(phi_m, nx, ny, nz, ox, oy, oz, h, cx + t * rx, cy + t * ry, cz + t * rz)
             if d < 0.0:
-                return 1
+                return True
             t += max(d, 0.25 * h)
-    return 0
+    return False
+
+
+@njit(**NUMBA)
+def _loop_hits_object(u, v, parent, exit_pt, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf):
+    """The loop test for one voxel edge (u, v): 1 when the fan spanning the loop u -> w_u
+    (path), w_u -> w_v (on dH), w_v -> v (path), v -> u meets the object, 0 when not, -1 when
+    the loop does not fit in buf (then the edge is not cut)."""
+    n = _append_path(buf, 0, u, parent, nx, ny, nz, ox, oy, oz, h, False)
+    if n < 0:
+        return -1
+    n = _append_hull_segment(buf, n, exit_pt[0], exit_pt[1], phi_h, nx, ny, nz, ox, oy, oz, h)
+    if n < 0:
+        return -1
+    n = _append_path(buf, n, v, parent, nx, ny, nz, ox, oy, oz, h, True)
+    if n < 0:
+        return -1
+    return 1 if _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, 0.0) else 0
+
+
+@njit(**NUMBA_PARALLEL)
+def loop_test_graph(cand_u, cand_v, parent, coords, exit_u, exit_v, phi_m, phi_h, shape, origin, h, max_loop,
+                    end_margin):
+    """The loop test on any graph (the tetrahedral reference): paths follow `parent` through
+    node positions `coords`; exit_u/exit_v (c, 3) are the exit points; phi_M and phi_H are
+    sampled on the voxel grid (flat fields, shape, origin, h); rays stop end_margin (mm) short
+    of the loop. With voxel-centre nodes and no margin, the same answers as `loop_test`."""
+    c = cand_u.shape[0]
+    out = np.zeros(c, dtype=np.int8)
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for t in prange(c):
+        buf = np.empty((max_loop, 3))
+        n = _append_node_path(buf, 0, cand_u[t], parent, coords, False)
+        if n >= 0:
+            n = _append_hull_segment(buf, n, exit_u[t], exit_v[t], phi_h, nx, ny, nz, ox, oy, oz, h)
+        if n >= 0:
+            n = _append_node_path(buf, n, cand_v[t], parent, coords, True)
+        if n < 0:
+            out[t] = -1
+        elif _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
+            out[t] = 1
+    return out
 
 
 @njit(**NUMBA_PARALLEL)

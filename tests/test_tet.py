@@ -1,0 +1,194 @@
+"""The tetrahedral reference (vdbmold.tet) and `vdbmold compare`."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vdbmold import cuts, pipeline, shapes, tet
+from vdbmold.errors import InputError, StageError
+from vdbmold.kernels.cuts import loop_test, loop_test_graph
+
+
+def kuhn_mesh(n):
+    """The (n+1)^3 lattice of unit cubes, each split into six tets around its main diagonal."""
+    idx = np.arange((n + 1) ** 3).reshape(n + 1, n + 1, n + 1)
+    nodes = np.stack(np.meshgrid(*[np.arange(n + 1.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    corners = {}
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                corners[(dx, dy, dz)] = idx[dx:n + dx, dy:n + dy, dz:n + dz].ravel()
+    tets = []
+    for perm in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
+        c = [0, 0, 0]
+        path = [corners[tuple(c)]]
+        for a in perm:
+            c[a] = 1
+            path.append(corners[tuple(c)])
+        tets.append(np.stack(path, 1))
+    return tet._topology(nodes, np.concatenate(tets))
+
+
+def node_side(mesh, inside):
+    return np.where(inside(mesh.nodes), 1, 2).astype(np.int8)
+
+
+@pytest.mark.parametrize("name,expected", [("ball", (1, 0, 0)), ("torus", (1, 1, 0)), ("shell", (1, 0, 1)),
+                                           ("two balls", (2, 0, 0))])
+def test_tet_betti_numbers_of_primitives(name, expected):
+    n = 16
+    m = kuhn_mesh(n)
+    c = np.full(3, n / 2)
+
+    def inside(p):
+        q = p - c
+        r = np.linalg.norm(q, axis=1)
+        if name == "ball":
+            return r < 5
+        if name == "shell":
+            return (r < 7) & (r > 4)
+        if name == "two balls":
+            return (np.linalg.norm(q - [4, 0, 0], axis=1) < 2.5) | (np.linalg.norm(q + [4, 0, 0], axis=1) < 2.5)
+        return (np.hypot(q[:, 0], q[:, 1]) - 4.5) ** 2 + q[:, 2] ** 2 < 2.2 ** 2
+
+    side = node_side(m, inside)
+    assert tet.betti_numbers(m, side, np.zeros(len(m.edges), bool), 1) == expected
+
+
+def test_tet_betti_of_the_complement_and_cut_edges():
+    n = 12
+    m = kuhn_mesh(n)
+    c = np.full(3, n / 2)
+    # side 2 (outside a ball, out to the box) is a shell around a cavity... but the cavity is
+    # side 1, not empty space: as a piece on its own it is (1, 0, 1)
+    side = node_side(m, lambda p: np.linalg.norm(p - c, axis=1) < 3)
+    assert tet.betti_numbers(m, side, np.zeros(len(m.edges), bool), 2) == (1, 0, 1)
+    # one cut edge inside the ball opens a cavity in piece 1 (its open star is gone)
+    cut = np.zeros(len(m.edges), bool)
+    mid = 0.5 * (m.nodes[m.edges[:, 0]] + m.nodes[m.edges[:, 1]])
+    cut[np.argmin(np.linalg.norm(mid - c, axis=1))] = True
+    assert tet.betti_numbers(m, side, cut, 1) == (1, 0, 1)
+    # a slab of cut edges across the ball splits it in two
+    slab = (m.nodes[m.edges[:, 0], 0] <= 6) != (m.nodes[m.edges[:, 1], 0] <= 6)
+    assert tet.betti_numbers(m, side, slab, 1) == (2, 0, 0)
+
+
+def test_marching_tets_and_dual_faces_on_a_plane():
+    m = kuhn_mesh(8)
+    side = np.where(m.nodes[:, 2] < 3.5, 1, 2).astype(np.int8)
+    v, f = tet.parting_surface(m, side)
+    assert np.allclose(v[:, 2], 3.5) or np.ptp(v[:, 2]) < 1.01
+    assert abs(tet.area(v, f) - 64.0) < 1e-6  # the plane z = 3.5 across the 8 x 8 box, exactly
+    cut = side[m.edges[:, 0]] != side[m.edges[:, 1]]
+    cv, cf = tet.cut_surface(m, cut)  # the same surface from the cut edges alone
+    assert abs(tet.area(cv, cf) - 64.0) < 1e-6
+    dv, df, _ = tet.dual_faces(m, cut)  # the barycentric dual zig-zags: larger, never smaller
+    assert tet.area(dv, df) > 64.0
+    assert tet.patches(m, cut) == 1
+    # a membrane: the same cut inside one piece, only over half the box (x < 4): its surface
+    # covers that half, less the rim tets its cut edges do not split
+    half = cut & (m.nodes[m.edges[:, 0], 0] < 4) & (m.nodes[m.edges[:, 1], 0] < 4)
+    hv, hf = tet.cut_surface(m, half)
+    assert tet.area(hv, hf) == pytest.approx(24.0)  # x in [0, 3]: the cubes from 3 to 4 are its rim
+
+
+def test_graph_loop_test_equals_the_voxel_loop_test():
+    path = Path(__file__).parent.parent / "data" / "trefoil_tube.stl"
+    d = pipeline.run(path, {"voxel_size": 4.0}, stages=["load", "grid", "solid", "parting", "hull", "escape"])
+    g = d.grid
+    e = d.escape
+    cand = cuts.membrane_candidates(e.side, e.exit, d.exit_points, d.parting_cuts, g)
+    u = np.concatenate([c[1] for c in cand])
+    v = np.concatenate([c[2] for c in cand])
+    eu = np.concatenate([c[3] for c in cand])
+    ev = np.concatenate([c[4] for c in cand])
+    assert len(u) > 50
+    phi_m = np.ascontiguousarray(d.object_sdf, np.float32).ravel()
+    phi_h = np.ascontiguousarray(d.hull_sdf, np.float32).ravel()
+    par = np.ascontiguousarray(e.parent, np.int32).ravel()
+    shape = np.array(g.shape, np.int64)
+    origin = np.array(g.origin, float)
+    max_loop = 8 * int(sum(g.shape))
+    a = loop_test(u, v, eu.astype(np.int64), ev.astype(np.int64), par, d.exit_points, phi_m, phi_h, shape, origin,
+                  g.voxel_size, max_loop)
+    coords = np.stack(np.meshgrid(*[g.axis(k) for k in range(3)], indexing="ij"), -1).reshape(-1, 3)
+    b = loop_test_graph(u, v, par, np.ascontiguousarray(coords), np.ascontiguousarray(d.exit_points[eu]),
+                        np.ascontiguousarray(d.exit_points[ev]), phi_m, phi_h, shape, origin, g.voxel_size, max_loop,
+                        0.0)
+    assert (a == 1).sum() > 0
+    assert np.array_equal(a, b)
+
+
+@pytest.fixture(scope="module")
+def torus_design(tmp_path_factory):
+    p = tmp_path_factory.mktemp("torus") / "torus.stl"
+    shapes.write_stl(p, *shapes.torus(25.0, 9.0, 48, 24))
+    return p, pipeline.run(p, {"voxel_size": 3.0}, stages=[s for s, _ in pipeline.STAGES if s != "pouring"])
+
+
+def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):
+    _, d = torus_design
+    res = tet.reference(d)
+    r = res.report
+    assert r["unreached_nodes"] == 0 and r["tets"] > 1000
+    assert 2.0 < r["median_edge_length_mm"] < 4.5
+    assert [p["betti"] for p in res.pieces] == [[1, 0, 0], [1, 0, 0]]
+    # the torus parts along its axis: the parting surface is its mid-plane, through the hole too
+    v, f = res.parting_surface
+    axis = np.asarray(d.parting.d1)
+    assert tet.area(v, f) > 0
+    assert np.median(np.abs(v @ axis - d.mesh.vertices.mean(axis=0) @ axis)) < 3.0
+    assert r["membrane_area_mm2"] < 50.0
+
+
+def test_reference_refuses_bad_arguments(torus_design):
+    _, d = torus_design
+    with pytest.raises(InputError, match="edge length"):
+        tet.reference(d, edge_length=-1.0)
+    partial = pipeline.run(torus_design[0], {"voxel_size": 3.0}, stages=["load", "grid", "solid"])
+    with pytest.raises(InputError, match="hull stage"):
+        tet.reference(partial)
+
+
+def test_tetgen_failure_is_a_stage_error_not_a_crash(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # two overlapping spheres in one surface: TetGen aborts its process on them
+    import trimesh
+
+    a = trimesh.creation.icosphere(3, radius=20.0)
+    v = np.vstack([a.vertices, a.vertices + [15.0, 0, 0]])
+    f = np.vstack([a.faces, a.faces + len(a.vertices)])
+    hull = trimesh.creation.icosphere(3, radius=50.0)
+    hull = (hull.vertices + [7.5, 0, 0], hull.faces)
+    with pytest.raises(StageError, match="TetGen could not"):
+        tet.mesh_omega(v, f, hull[0], hull[1], [[0.0, 0, 0]], 3.0)
+    assert not list(tmp_path.iterdir())  # nothing left in the working folder
+
+
+def test_compare_cli_writes_both_results(torus_design, tmp_path):
+    path, _ = torus_design
+    out = tmp_path / "cmp"
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "--voxel-size", "3", "-o", str(out),
+                        "--samples", "20000"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((out / "compare.json").read_text())
+    assert (out / "voxel" / "design.json").exists() and (out / "compare.png").exists()
+    assert (out / "tet_parting.ply").exists()
+    a = doc["agreement"]
+    assert a["sides"]["fraction"] > 0.9
+    assert a["parting_surfaces_away_from_seam"]["chamfer_mm"] < 2 * 3.0
+    assert a["releases"] == {"voxel": True, "tet": True}
+    for side in ("voxel", "tet"):
+        assert set(doc[side]["timings_s"]) and set(doc[side]["peak_memory_mb"])
+    assert doc["tet"]["timings_s"].keys() >= {"tetrahedralise", "escape", "membranes", "release"}
+    # an existing folder is refused, and a bad option is refused before any work
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "not empty" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"),
+                        "--tet-edge", "-2"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--tet-edge" in r.stderr and "Traceback" not in r.stderr
