@@ -211,21 +211,6 @@ def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
     # the cut is one cross-section of the ring: about its area (pi * 6 voxels^2)
     assert 10 <= last["cuts"][0]["edges"] <= 30
     assert last["cuts"][0]["area_mm2"] == 4.0 * last["cuts"][0]["edges"]
-    # a retest that closes nothing is recorded and dropped; the ring is still cut afterwards
-    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, retest=lambda *a: no_cuts(side.shape))
-    loose = [st for st in rep["steps"] if st["step"] == "loop test with a looser prefilter"]
-    assert loose and loose[0]["kept"] is False and loose[0]["tunnels_closed"] == 0
-    assert rep["balls"] and rep["steps"][-1]["tunnels_closed"] == 1
-
-    # a retest that cuts the ring fixes it before the last step is needed
-    def retest(side, parting, membrane):
-        extra = no_cuts(side.shape)
-        extra[1][11:, 10, :] = True
-        return extra
-
-    s, p, m, pieces, rep = make_release(side, no_cuts(side.shape), near, retest=retest)
-    assert rep["balls"] and rep["steps"][-1]["step"] == "loop test with a looser prefilter"
-    assert rep["steps"][-1]["tunnels_closed"] == 1
 
 
 @pytest.mark.parametrize("name", ["ball", "torus", "shell", "noise", "two_blobs"])

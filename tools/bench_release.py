@@ -36,9 +36,9 @@ def main(argv=None):
     shapes.write_stl(rings, *shapes.linked_rings(30.0, 8.0, 64))
     rows = []
     md = ["| model | voxel (mm) | pieces without membranes | after the loop test | pieces at the end | loop-test membrane edges "
-          "| closed by the looser loop test | tunnels cut at their thinnest section (cuts, edges) | membrane area (cm^2) | patches | membrane test s "
+          "| tunnels cut at their thinnest section (cuts, edges) | membrane area (cm^2) | patches | membrane test s "
           "| release s | total s |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, size, _ in MODELS:
         if args.models and name not in args.models:
             continue
@@ -50,10 +50,8 @@ def main(argv=None):
             total = time.perf_counter() - t
             steps = d.release_report["steps"]
             cut = [st for st in steps if st["step"] == "tunnels cut at their thinnest section"]
-            loose = [st for st in steps if st["step"] == "loop test with a looser prefilter" and st.get("kept", True)]
             r = {"model": name, "voxel_size": h, "without": [p["betti"] for p in without.pieces],
                  "after_loop_test": steps[0]["betti"],
-                 "looser_loop_test_closed": loose[0]["tunnels_closed"] if loose else 0,
                  "targeted": ({"tunnels": cut[0]["tunnels_closed"], "cuts": len(cut[0]["cuts"]),
                                "edges": cut[0]["membrane_edges_added"]} if cut else None),
                  "with": [p["betti"] for p in d.pieces], "membrane_edges": d.cuts_report["membrane_edges"],
@@ -65,7 +63,7 @@ def main(argv=None):
             t = r["targeted"]
             md.append(f"| {name} | {h:g} | {r['without'][0]} {r['without'][1]} | "
                       f"{r['after_loop_test'][0]} {r['after_loop_test'][1]} | {r['with'][0]} {r['with'][1]} | "
-                      f"{r['membrane_edges']} | {r['looser_loop_test_closed']} | " + (f"{t['tunnels']} ({t['cuts']}, {t['edges']})" if t else "-")
+                      f"{r['membrane_edges']} | " + (f"{t['tunnels']} ({t['cuts']}, {t['edges']})" if t else "-")
                       + f" | {r['membrane_area_mm2'] / 100:.1f} | {r['membrane_patches']} | "
                       f"{r['cuts_s']:.1f} | {d.timings['release']:.1f} | {total:.1f} |")
             print(md[-1], flush=True)

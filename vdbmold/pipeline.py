@@ -125,14 +125,8 @@ def stage_release(design: Design) -> None:
     e = design.escape
     near = design.object_sdf < 1.5 * design.grid.voxel_size
     g = design.grid
-    retest = None
-    if design.params["membranes"]:
-        def retest(side, parting, membrane):
-            extra, _ = cuts.additional_membranes(side, e.exit, e.parent, design.exit_points, design.object_sdf,
-                                                 design.hull_sdf, parting, g, prefilter=1.0)
-            return extra
     side, parting, membrane, pieces, report = release.make_release(
-        e.side, design.loop_test_cuts, near, retest, cut_tunnels=design.params["membranes"], voxel_size=g.voxel_size,
+        e.side, design.loop_test_cuts, near, cut_tunnels=design.params["membranes"], voxel_size=g.voxel_size,
         origin=g.origin)
     h3 = design.grid.voxel_size ** 3
     for p in pieces:

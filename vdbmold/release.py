@@ -351,19 +351,20 @@ def _is_ball(pieces):
     return all(p["betti"] == [1, 0, 0] for p in pieces)
 
 
-def make_release(side, membrane, near_object, retest=None, cut_tunnels=True, max_island_edges=4, voxel_size=1.0,
+def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges=4, voxel_size=1.0,
                  origin=(0.0, 0.0, 0.0)):
     """Check the pieces and repair what the loop criterion missed, step by step.
 
     side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays;
-    near_object : voxels next to the object; retest : optional callable(side, parting, membrane)
-    returning extra membrane cuts (the loop test again, with a looser prefilter);
-    cut_tunnels : whether the last step may add cuts.
+    near_object : voxels next to the object; cut_tunnels : whether the last step may add cuts.
     Steps, each only while a piece is not a ball: flip label islands to the surrounding side;
-    restore the fewest membrane edges that reconnect crumbs; the loop test with a looser
-    prefilter (kept only if it closes tunnels); drop membrane islands that touch nothing (kept
-    where dropping them opens a tunnel); then cut every remaining tunnel across its thinnest
-    section (`cut_to_ball`) and report where. Returns (side, parting, membrane,
+    restore the fewest membrane edges that reconnect crumbs; drop membrane islands that touch
+    nothing (kept where dropping them opens a tunnel); then cut every remaining tunnel across
+    its thinnest section (`cut_to_ball`) and report where. (A second loop test with a looser
+    prefilter before the last step closed 125 of the 240 tunnels it met on the shared models at
+    2, 1.5 and 1 mm, 124 of them on the birdbath scan; but the last step alone made less membrane
+    there (10.3 instead of 13.3 cm^2 at 1 mm) and the stage took 77 instead of 129 s over all
+    those runs (tools/bench_release.py): dropped.) Returns (side, parting, membrane,
     pieces, report).
     """
     steps = []
@@ -387,21 +388,6 @@ def make_release(side, membrane, near_object, retest=None, cut_tunnels=True, max
     if not _is_ball(pieces):
         membrane, restored = restore_crumbs(side, parting, membrane)
         pieces = record("crumbs reconnected", known=pieces if restored == 0 else None, membrane_edges_restored=restored)
-    if not _is_ball(pieces) and retest is not None:
-        extra = retest(side, parting, membrane)
-        trial = tuple(m | (e & ~p) for m, e, p in zip(membrane, extra, parting))
-        trial, restored = restore_crumbs(side, parting, trial)
-        tp = check_pieces(side, tuple(p | m for p, m in zip(parting, trial)))
-        # more membranes can also open new tunnels (a partial cut ringed by silicone): keep them
-        # only when they leave fewer tunnels and no more components
-        if _tunnels(tp) < _tunnels(pieces) and sum(p["betti"][0] for p in tp) <= sum(p["betti"][0] for p in pieces):
-            membrane = trial
-            pieces = record("loop test with a looser prefilter", known=tp,
-                            membrane_edges_added=int(sum(e.sum() for e in extra)), membrane_edges_restored=restored)
-        else:
-            steps.append({"step": "loop test with a looser prefilter", "kept": False,
-                          "betti": [p["betti"] for p in pieces], "tunnels": _tunnels(pieces), "tunnels_closed": 0,
-                          "betti_with_them": [p["betti"] for p in tp], "reason": "it closed no tunnel"})
     # membrane islands that touch neither the object nor another patch, unless they are needed
     trimmed, removed = remove_membrane_islands(side, parting, membrane, near_object, max_island_edges)
     if removed:
