@@ -24,7 +24,7 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import membranes, pipeline, render, tet
+from . import membranes, parting, pipeline, render, tet
 from .errors import StageError
 
 #: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
@@ -32,21 +32,15 @@ VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
 TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
 
 
-def sample_surface(vertices, faces, n, rng):
-    """n area-uniform points on a triangle mesh."""
-    v = np.asarray(vertices, float)
+def sample_surface(vertices, faces, n, seed):
+    """n area-uniform points on a triangle mesh (none for an empty or zero-area mesh)."""
     f = np.asarray(faces, np.int64)
     if len(f) == 0:
         return np.zeros((0, 3))
-    tri = v[f]
-    a = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    if a.sum() <= 0:
+    tri = np.asarray(vertices, float)[f]
+    if not np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() > 0:
         return np.zeros((0, 3))
-    idx = rng.choice(len(f), size=n, p=a / a.sum())
-    r1 = np.sqrt(rng.random(n))
-    r2 = rng.random(n)
-    t = tri[idx]
-    return (1 - r1)[:, None] * t[:, 0] + (r1 * (1 - r2))[:, None] * t[:, 1] + (r1 * r2)[:, None] * t[:, 2]
+    return parting.sample_surface(vertices, f, n, seed)[0]
 
 
 def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
@@ -128,8 +122,8 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
                       pieces=res.pieces)
     rng = np.random.default_rng(seed)
     vp = design.cut_mesh.part(membranes.TAG_PARTING)
-    a = sample_surface(vp.vertices, vp.faces, samples, rng)
-    b = sample_surface(*res.parting_surface, samples, rng)
+    a = sample_surface(vp.vertices, vp.faces, samples, seed)
+    b = sample_surface(*res.parting_surface, samples, seed + 1)
     band = 0.5 * design.params["silicone_thickness"]
     a_keep = tet._sample(design.hull_sdf, g, a) < -band if len(a) else None
     b_keep = tet._sample(design.hull_sdf, g, b) < -band if len(b) else None

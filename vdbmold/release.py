@@ -19,7 +19,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import InputError
+from .errors import InputError, StageError
 from .escape import parting_cut
 from .kernels.release import grow_ball
 
@@ -270,7 +270,10 @@ def _edge_cells(cut, a, du, dv, shape):
     return out
 
 
-THIN_POWER = 1.0  # see tools/bench_release.py: 2 and 3 find synthetic necks better but cut real pieces more
+# Measured at 1.5 mm (membrane edges the last release step added, goblet / dragon): power 0:
+# 18698 / 3925, 1: 3 / 1571, 2: 619 / 2223, 3: 1615 / 2618. Higher powers find the neck of a
+# synthetic ring more surely but cut real pieces more.
+THIN_POWER = 1.0
 
 
 def cut_to_ball(piece, cuts):
@@ -307,7 +310,8 @@ def cut_to_ball(piece, cuts):
     sizes = np.bincount(flat_lab, minlength=n + 1)[1:]
     seeds = seeds[np.argsort(-sizes, kind="stable")].astype(np.int64)
     new, reached = grow_ball(P.ravel(), packed.ravel().copy(), cost, np.array(P.shape, np.int64), seeds)
-    assert reached == int(P.sum()), "the region growing must reach every voxel of the piece"
+    if reached != int(P.sum()):  # a bug, not bad input: the growing reaches every linked voxel
+        raise StageError(f"internal error: the release cut reached {reached} of {int(P.sum())} voxels")
     new = new.reshape(P.shape)[inner]
     for a in range(3):
         # edges from a voxel of the box to its +a neighbour, both in the box
