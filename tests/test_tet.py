@@ -192,3 +192,23 @@ def test_compare_cli_writes_both_results(torus_design, tmp_path):
     r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"),
                         "--tet-edge", "-2"], capture_output=True, text=True)
     assert r.returncode == 2 and "--tet-edge" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"),
+                        "--tet-edge", "fine"], capture_output=True, text=True)
+    assert r.returncode == 2 and "'paper'" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_compare_at_the_papers_resolution(torus_design, monkeypatch):
+    from vdbmold import compare
+
+    path, _ = torus_design
+    seen = {}
+
+    def reference(design, edge_length=None, **kw):  # the tet edge compare asks for, without meshing
+        seen["edge"] = edge_length
+        raise StageError("stopped by the test")
+
+    monkeypatch.setattr(tet, "reference", reference)
+    d, res, doc = compare.run(path, {"voxel_size": 4.0, "directions": 64}, tet_edge="paper", samples=5000)
+    diag = float(np.linalg.norm(np.ptp(d.mesh.vertices, axis=0)))
+    assert seen["edge"] == pytest.approx(0.0065 * diag)
+    assert res is None and doc["tet"] == {"failed": "stopped by the test"} and doc["voxel"]["pieces"]

@@ -109,8 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     pm = sub.add_parser("compare", help="the voxel design beside the tetrahedral reference (the paper's method)")
     _add_design_args(pm)
-    pm.add_argument("--tet-edge", type=float, metavar="MM",
-                    help="target tet edge length (default: the voxel size)")
+    pm.add_argument("--tet-edge", metavar="MM",
+                    help="target tet edge length in mm, or 'paper' for 0.0065 of the bounding-box diagonal "
+                         "(default: the voxel size)")
     pm.add_argument("--samples", type=int, default=100000, metavar="N",
                     help="sample points for the side agreement and surface distances (default 100000)")
     return ap
@@ -253,12 +254,18 @@ def cmd_compare(args) -> int:
     output.check_target(args.out, args.force)
     if args.samples < 1000:
         raise InputError(f"--samples must be at least 1000, not {args.samples}")
-    if args.tet_edge is not None and not args.tet_edge > 0:
-        raise InputError(f"--tet-edge must be a positive length in mm, not {args.tet_edge}")
+    tet_edge = args.tet_edge
+    if tet_edge is not None and tet_edge != "paper":
+        try:
+            tet_edge = float(tet_edge)
+        except ValueError:
+            tet_edge = float("nan")
+        if not tet_edge > 0:
+            raise InputError(f"--tet-edge must be a positive length in mm or 'paper', not {args.tet_edge}")
     progress = Progress(args.quiet)
     progress.message(f"vdbmold {__version__}: the voxel design and the tetrahedral reference for {args.mesh}")
     design, res, doc = compare.run(args.mesh, _design_params(args), size=args.size, units=args.units,
-                                   tet_edge=args.tet_edge, samples=args.samples, progress=progress)
+                                   tet_edge=tet_edge, samples=args.samples, progress=progress)
     with output.atomic_folder(args.out, args.force) as tmp:
         (tmp / "voxel").mkdir()
         output.write_design_files(design, tmp / "voxel", pipeline.peak_memory_mb())

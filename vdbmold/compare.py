@@ -28,6 +28,7 @@ from . import membranes, parting, pipeline, render, tet
 from .errors import StageError
 
 #: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
+PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
 VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
 TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
 
@@ -85,7 +86,8 @@ def side_agreement(design, res: tet.TetResult, n, rng):
 
 def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000, progress=None, seed=0,
         tet_timeout_s=3600.0):
-    """Both methods on one input. Returns (voxel design, tet result or None, compare dict)."""
+    """Both methods on one input; tet_edge: mm, None for the voxel size, or "paper".
+    Returns (voxel design, tet result or None, compare dict)."""
     memory = {}
 
     def watch(stage, event, seconds):
@@ -111,6 +113,8 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
     doc = {"input": str(input_path), "voxel": voxel, "tet": None}
     try:
         t0 = time.perf_counter()
+        if tet_edge == "paper":  # the paper's resolution: 0.0065 of the object's bounding-box diagonal
+            tet_edge = PAPER_EDGE * float(np.linalg.norm(np.ptp(design.mesh.vertices, axis=0)))
         res = tet.reference(design, tet_edge, progress=progress, timeout_s=tet_timeout_s)
         total = time.perf_counter() - t0
     except StageError as exc:
