@@ -256,3 +256,36 @@ def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
     at = np.array(patches[0]["at_mm"])
     assert np.allclose(at, [-14, 0, 0], atol=1.5)
     assert patches[0]["edges"] <= 1.3 * np.pi * 2.5 ** 2
+
+
+def test_trim_cuts_takes_back_the_cuts_a_ball_does_not_need():
+    from vdbmold.release import trim_cuts
+
+    n = 40
+    x = np.arange(n) - n / 2 + 0.5
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    ring = (np.sqrt(X ** 2 + Y ** 2) - 12) ** 2 + Z ** 2 < 16
+    j = n // 2 - 1  # y-edges between y = -0.5 and +0.5: across the ring at +x and at -x
+
+    def across(piece, side_of_x, outside=0.0):
+        c = no_cuts(piece.shape)
+        c[1][:, j, :] = (piece[:, j, :] & piece[:, j + 1, :] & (np.sign(X[:, j, :]) == side_of_x)
+                         & (np.abs(X[:, j, :]) > outside))
+        return c
+
+    none = no_cuts(ring.shape)
+    # a cut across the ring at +x opens it; a slit through half its section at -x changes nothing
+    plus = across(ring, 1)
+    slit = across(ring, -1)
+    slit[1][:] &= Z[:, :-1, :] > 0
+    assert betti_numbers(ring, slit) == (1, 1, 0) and betti_numbers(ring, plus) == (1, 0, 0)
+    both = tuple(p | q for p, q in zip(plus, slit))
+    kept, dropped = trim_cuts(ring, none, both, 1, min_edges=1)
+    assert dropped == 1 and all(np.array_equal(k, p) for k, p in zip(kept, plus))
+    # a ring filled by a thin disk is a ball already: cuts across the ring outside the disk
+    # (as the growing makes when its fronts go round the ring first) are not needed
+    drum = ring | ((np.sqrt(X ** 2 + Y ** 2) < 12) & (np.abs(Z) < 1))
+    assert betti_numbers(drum, none) == (1, 0, 0)
+    kept, dropped = trim_cuts(drum, none, tuple(p | m for p, m in zip(across(drum, 1, 12), across(drum, -1, 12))),
+                              1, min_edges=1)
+    assert dropped == 2 and sum(k.sum() for k in kept) == 0
