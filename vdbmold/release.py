@@ -377,9 +377,13 @@ def trim_cuts(piece, cuts, new, b0, tries=TRIM_TRIES, min_edges=TRIM_MIN_EDGES):
 
 
 def locate_tunnels(piece, cuts, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
-    """Where the tunnels and cavities of a piece close: the cuts `cut_to_ball` would make, as
-    `patch_summary` rows (largest first; empty for a ball)."""
-    return patch_summary(cut_to_ball(piece, cuts), np.shape(piece), voxel_size, origin)
+    """Where the tunnels and cavities of a piece close: the cuts the release stage's last step
+    would make (`cut_to_ball`, then `trim_cuts`), as `patch_summary` rows (largest first; empty
+    for a ball)."""
+    piece = np.asarray(piece, dtype=bool)
+    b0 = _components(piece, links(piece, cuts))[1] if piece.any() else 0
+    new, _ = trim_cuts(piece, cuts, cut_to_ball(piece, cuts), b0)
+    return patch_summary(new, np.shape(piece), voxel_size, origin)
 
 
 def patch_summary(edges, shape, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
