@@ -50,14 +50,21 @@ def _project(f, nx, ny, nz, ox, oy, oz, h, p):
 
 
 @njit(**NUMBA)
-def _append_path(buf, n, start, parent, nx, ny, nz, ox, oy, oz, h, reverse):
-    """Voxel centres from `start` along parent pointers (to the exit voxel), appended to buf
-    (reversed when `reverse`). Returns the new count, or -1 when buf is too small."""
+def _path_length(parent, start):
+    """Nodes on the path from `start` along parent pointers to its source (-1 ends it)."""
     m = 0
     cur = start
     while cur >= 0:
         m += 1
         cur = parent[cur]
+    return m
+
+
+@njit(**NUMBA)
+def _append_path(buf, n, start, parent, nx, ny, nz, ox, oy, oz, h, reverse):
+    """Voxel centres from `start` along parent pointers (to the exit voxel), appended to buf
+    (reversed when `reverse`). Returns the new count, or -1 when buf is too small."""
+    m = _path_length(parent, start)
     if n + m > buf.shape[0]:
         return -1
     cur = start
@@ -78,11 +85,7 @@ def _append_path(buf, n, start, parent, nx, ny, nz, ox, oy, oz, h, reverse):
 @njit(**NUMBA)
 def _append_node_path(buf, n, start, parent, coords, reverse):
     """The same along the parent pointers of a graph whose node positions are `coords`."""
-    m = 0
-    cur = start
-    while cur >= 0:
-        m += 1
-        cur = parent[cur]
+    m = _path_length(parent, start)
     if n + m > buf.shape[0]:
         return -1
     cur = start
