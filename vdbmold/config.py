@@ -26,7 +26,23 @@ DEFAULTS = {
     "escape_bias": "none",  # none | offset (lambda_w)
     "escape_solver": "fmm",  # fmm | dijkstra (escape.SOLVERS)
     "smoothing_iterations": 10,
-    "membranes": True,  # additional membranes (False: --no-membranes, the parting cut alone)  # of the cut mesh C (the paper's two alternating steps each)
+    "membranes": True,  # additional membranes (False: --no-membranes, the parting cut alone)
+    # fabrication (stage 9, vdbmold/parts)
+    "parts": True,  # build the printable and castable parts (False: --no-parts, the analysis only)
+    "booleans": "auto",  # auto | exact | voxel (parts/__init__.py)
+    "fab_voxel_size": None,  # mm; the fabrication grid (default: the analysis voxel)
+    "membrane_wall": 1.0,  # mm, the metamold wall that forms each membrane slit (printable)
+    "registration": True,  # noise on the silicone-to-silicone parting surface (the paper's Perlin noise)
+    "registration_amplitude": 1.0,  # mm
+    "registration_feature": 15.0,  # mm, the noise's lattice spacing
+    "seed": 0,  # the registration noise's seed
+    "pour_diameter": 5.0,  # mm, resin and silicone pour holes
+    "vent_diameter": 1.5,  # mm
+    "bolt_diameter": 4.0,  # mm (M4); the holes get FIT_CLEARANCE
+    "flange_width": 14.0,  # mm, the rim the bolts go through
+    "plate_thickness": 3.0,  # mm, the material-saving metamold
+    "silicone_density": 1.15,  # g/ml (platinum-cure mould silicones: 1.08-1.24)
+    "resin_density": 1.10,  # g/ml (casting polyurethanes: about 1.05-1.15)
 }
 
 #: Parameters that take one of a few names.
@@ -34,6 +50,7 @@ CHOICES = {
     "hull_split": ("greedy", "region-grow", "normal+distance"),
     "escape_bias": ("none", "offset"),
     "escape_solver": ("fmm", "dijkstra"),
+    "booleans": ("auto", "exact", "voxel"),
 }
 
 #: A surface this many degrees past parallel to a draw direction still releases along it.
@@ -52,3 +69,56 @@ UNIT_WARN_HIGH = 5000.0
 UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 #: Largest grid accepted without --force-grid (voxels), about 3.2 GB of working arrays.
 MAX_GRID_VOXELS = 400 ** 3
+
+# --- fabrication (vdbmold/parts) -----------------------------------------------------------
+#: Gaussian (voxels) of the constrained smoothing of the side field (parts/fields.py).
+SIDE_FIELD_SMOOTHING = 1.0
+#: Gaussian (voxels) of the shell split beyond H (parts/fields.py, split_field).
+SHELL_SPLIT_SMOOTHING = 2.0
+SHELL_SPLIT_COARSENING = 2
+#: Every voxel keeps its label's sign with at least this margin (voxels).
+SIDE_FIELD_SIGN_MARGIN = 0.02
+#: The registration noise tilts the parting surface by at most this share of its draft margin.
+REGISTRATION_DRAFT_SAFETY = 0.8
+#: Exact path: the piece region reaches this many voxels beyond H (H itself is exact) ...
+REGION_HULL_MARGIN = 2.0
+#: ... and this many voxels into the object (the object's own mesh is subtracted next).
+REGION_OBJECT_LAYER = 0.25
+#: A membrane's rim is carried this many voxels over the surface it ends on (parts/silicone.py).
+SLIT_EXTENSION_VOXELS = 2.0
+#: Vents and pour holes tilt at most this far from straight up to miss the object.
+VENT_MAX_TILT_DEG = 45.0
+VENT_ROUTE_CANDIDATES = 2000
+#: Channels reach this far (mm) beyond the prism wall; the pins stand this much further out.
+CHANNEL_BEYOND_WALL = 3.0
+PIN_HANDLE = 6.0
+#: Radial clearance (mm) of a channel pin in its holes, and the depth of its socket in the object.
+CHANNEL_PIN_CLEARANCE = 0.1
+SOCKET_DEPTH = 2.0
+#: Flange: bolts about every BOLT_SPACING mm of rim, at least MIN_BOLTS; radial clearance of
+#: bolt holes and alignment sockets (mm).
+BOLT_SPACING = 60.0
+MIN_BOLTS = 4
+FIT_CLEARANCE = 0.15
+#: Alignment pins: diameter (mm), height as a share of the shell wall, largest tilt from normal.
+PIN_DIAMETER = 4.0
+PIN_LENGTH_SHARE = 0.6
+PIN_MAX_TILT_DEG = 35.0
+#: Bodies dropped from a part: silicone crumbs below CRUMB_VOXELS fab voxels (a slit cut them
+#: off next to the object), slivers of printed parts below SLIVER_VOXELS (a boolean left them
+#: where two surfaces meet exactly). Both are reported.
+CRUMB_VOXELS = 1.0
+SLIVER_VOXELS = 0.05
+#: OpenVDB volume-to-mesh adaptivity for the fields' surfaces (0: one quad per voxel edge;
+#: 0.1 merges flat regions, about ten times fewer faces, surfaces within a few % of a voxel).
+MESH_ADAPTIVITY = 0.1
+#: Part checks: overlap (share of the smaller volume), fill of H, container cavity mismatch.
+OVERLAP_TOLERANCE = 1e-3
+FILL_TOLERANCE = 0.01
+CONTAINER_TOLERANCE = 0.03
+#: Wall minimums (mm): warn below them, with where.
+MIN_SILICONE_WALL = 3.0
+MIN_PRINTED_WALL = 0.8
+#: Inward rays per part for the wall thickness; input surface samples for the fidelity.
+THICKNESS_SAMPLES = 4000
+FIDELITY_SAMPLES = 20000

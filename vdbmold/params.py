@@ -41,7 +41,7 @@ def validate(params: dict) -> dict:
     if unknown:
         raise InputError(f"unknown parameter(s): {', '.join(sorted(unknown))}")
     p = dict(config.DEFAULTS)
-    p.update({k: v for k, v in params.items() if v is not None or k == "voxel_size"})
+    p.update({k: v for k, v in params.items() if v is not None or k in ("voxel_size", "fab_voxel_size")})
     _num(p, "silicone_thickness", 0, lo_open=True)
     _num(p, "shell_thickness", 0, lo_open=True)
     _num(p, "voxel_size", 0, lo_open=True)
@@ -55,9 +55,26 @@ def validate(params: dict) -> dict:
     _num(p, "debris", 0, 1, hi_open=True)
     _num(p, "samples", 100, 10 ** 7, integer=True)
     _num(p, "smoothing_iterations", 0, 1000, integer=True)
-    if not isinstance(p["membranes"], (bool, np.bool_)):
-        raise InputError(f"membranes must be true or false, got {p['membranes']!r}")
-    p["membranes"] = bool(p["membranes"])
+    _num(p, "fab_voxel_size", 0, lo_open=True)
+    _num(p, "membrane_wall", 0.2, 20)
+    _num(p, "registration_amplitude", 0, 20)
+    _num(p, "registration_feature", 1, 1000)
+    _num(p, "seed", 0, 2 ** 32 - 1, integer=True)
+    _num(p, "pour_diameter", 1, 50)
+    _num(p, "vent_diameter", 0.5, 20)
+    _num(p, "bolt_diameter", 1, 30)
+    _num(p, "flange_width", 0, 200)
+    _num(p, "plate_thickness", 0.5, 50)
+    _num(p, "silicone_density", 0.1, 10)
+    _num(p, "resin_density", 0.1, 10)
+    for name in ("membranes", "parts", "registration"):
+        if not isinstance(p[name], (bool, np.bool_)):
+            raise InputError(f"{name} must be true or false, got {p[name]!r}")
+        p[name] = bool(p[name])
+    if p["flange_width"] and p["flange_width"] < 2 * p["bolt_diameter"] + 2:
+        raise InputError(f"flange-width must be at least twice the bolt diameter plus 2 mm "
+                         f"({2 * p['bolt_diameter'] + 2:g} mm for {p['bolt_diameter']:g} mm bolts), "
+                         f"got {p['flange_width']:g}")
     for name, allowed in config.CHOICES.items():
         if p[name] not in allowed:
             raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got '{p[name]}'")

@@ -1,0 +1,319 @@
+"""Stage 9, fabrication: every part a maker prints and casts (the paper's section 5, figures 9-10).
+
+It reads the analysis (side labels, cut mesh C, directions, vents) and never the other way round.
+
+    fields.py    the side field G that cuts everything (parting surface + registration noise,
+                 extended through the object and out to the prism), the fabrication grid
+    prism.py     the outer boundary H as an exact convex mesh; the prism P along the resin direction
+    silicone.py  the two silicone pieces, with the membranes as slits
+    channels.py  resin pour hole and vents (and the pins that form them), silicone pour holes and vents
+    shell.py     the two shell halves: flange, bolts, alignment pins, pull directions
+    metamold.py  the two metamolds (a block, and a material-saving plate)
+    checks.py    the checks on the parts themselves (also run by `vdbmold check`)
+    export.py    STL, 3MF, GLB
+    meshes.py    manifold3d glue, marching cubes, the counts a slicer checks
+
+Booleans (`--booleans auto|exact|voxel`). *exact*: manifold3d on closed meshes, the input's own
+mesh among them, so the cavity keeps every detail of the input. *voxel*: the object enters as its
+signed distance phi_M, combined with the hull and the side field by min/max on the fabrication
+grid, and the surface is extracted (marching cubes); the slits, channels and holes, thinner than
+the grid resolves, are then cut exactly from that surface. Only the silicone pieces touch the
+input; the shells and metamolds are made from the pieces and other closed meshes, exactly. *auto*
+takes the exact path where the input is a closed manifold and the piece passes its checks, and
+the voxel path where not (a scan, a self-intersecting input, a failed or invalid exact result);
+design.json says per part which path made it and why.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import config, hull
+from ..errors import StageError
+from ..grid import Grid
+from . import channels as ch_mod
+from . import checks, fields, metamold, prism, shell, silicone
+from .meshes import NotManifold, TriMesh, counts, drop_small_bodies, field_manifold, from_manifold, to_manifold, _manifold3d
+
+COLOURS = {
+    "object": (0.85, 0.85, 0.82, 1.0),
+    "silicone_1": (0.95, 0.55, 0.20, 1.0),
+    "silicone_2": (0.25, 0.50, 0.90, 1.0),
+    "shell_1": (0.70, 0.70, 0.72, 0.55),
+    "shell_2": (0.55, 0.58, 0.62, 0.55),
+    "metamold_1": (0.45, 0.75, 0.45, 1.0),
+    "metamold_2": (0.75, 0.45, 0.75, 1.0),
+    "pin": (0.95, 0.85, 0.20, 1.0),
+}
+
+
+@dataclass
+class Part:
+    """One physical part."""
+
+    name: str
+    role: str
+    material: str  # "silicone" | "printed"
+    mesh: TriMesh
+    manifold: object = None
+    path: str = "exact"  # which boolean path made it
+    why: str = ""
+    info: dict = field(default_factory=dict)
+
+
+class _Clock:
+    def __init__(self):
+        self.t = {}
+
+    def __call__(self, name):
+        clock = self
+
+        class _T:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *a):
+                clock.t[name] = round(clock.t.get(name, 0.0) + time.perf_counter() - self.t0, 3)
+
+        return _T()
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else v
+
+
+def _union(ms):
+    mf = _manifold3d()
+    ms = [m for m in ms if m is not None and not m.is_empty()]
+    return mf.Manifold.batch_boolean(ms, mf.OpType.Add) if ms else mf.Manifold()
+
+
+def build(design):
+    """Every part of the mold from the analysis on `design`. Returns (parts: dict name -> Part,
+    report: dict)."""
+    p = design.params
+    g = design.grid
+    h = g.voxel_size
+    mf = _manifold3d()
+    clock = _Clock()
+    mesh = design.mesh
+    phi_m, phi_h = design.object_sdf, design.hull_sdf
+    report = {"booleans": p["booleans"]}
+    hf = float(p["fab_voxel_size"] or h)
+    pd = design.parting
+    d1, d2 = np.asarray(pd.d1, float), np.asarray(pd.d2, float)
+    sep = _unit(d2 - d1) if np.linalg.norm(d2 - d1) > 1e-6 else _unit(d2)
+    W = p["flange_width"]
+    crumb = config.CRUMB_VOXELS * hf ** 3
+    sliver = config.SLIVER_VOXELS * hf ** 3
+
+    # --- the object as an exact mesh, where it is one
+    M, m_why = None, ""
+    if p["booleans"] in ("auto", "exact"):
+        try:
+            M = to_manifold(mesh)
+        except NotManifold as exc:
+            m_why = f"the input mesh is not a closed manifold ({exc})"
+            if p["booleans"] == "exact":
+                raise StageError(f"--booleans exact: {m_why}; use --booleans voxel or auto") from None
+    else:
+        m_why = "--booleans voxel"
+
+    # --- the side field, with the registration noise
+    with clock("side field"):
+        g0 = fields.side_distance(design.sides, g)
+        if p["registration"] and p["registration_amplitude"] > 0:
+            gk, reg = fields.registration(g0, phi_m, phi_h, g, sep, p["registration_amplitude"],
+                                          p["registration_feature"], p["seed"])
+        else:
+            gk, reg = g0, {"off": True}
+        report["registration"] = reg
+
+    # --- H, the prism along the resin direction, and the fabrication grid over both
+    with clock("hull and prism"):
+        H = prism.hull_manifold(mesh.vertices, p["silicone_thickness"], 0.1 * hf)
+        Hmesh = from_manifold(H)
+        u = _unit(design.pouring["resin"]["up"])
+        P = prism.prism(Hmesh.vertices, u, p["shell_thickness"])
+        corners = P.corners()
+        sg = fields.extend_grid(g, corners.min(axis=0) - W, corners.max(axis=0) + W, hf)
+        report["fab_grid"] = sg.to_dict()
+    with clock("fields"):
+        G = fields.split_field(gk, phi_h, g, sg, p["shell_thickness"])
+        sdf_p = P.sdf_grid(sg)
+        big = float(np.abs(phi_m).max())
+        if fields.offset_in(g, sg) is not None or M is not None:
+            S_m = fields.resample(phi_m, g, sg, big)
+        else:  # the voxel path on a finer grid: the object's own distance there
+            S_m = _object_sdf_on(mesh, g, sg, p, big)
+        clip = sdf_p - np.float32(W + 2 * hf)
+        F = field_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg)
+        P_fl = P.manifold + F
+
+    # --- resin channels, formed by pins
+    with clock("channels"):
+        def object_inside(pts, radius):
+            from scipy import ndimage
+            val = ndimage.map_coordinates(phi_m, g.world_to_index(pts).T, order=1, mode="constant", cval=big)
+            return val < radius
+
+        resin = ch_mod.resin_channels(mesh.vertices, design.pouring, P, object_inside, p, 0.5 * h)
+        r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in resin]
+        resin_cut = _union([ch_mod.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(resin, r_pin)])
+
+    # --- slits
+    with clock("slits"):
+        slit_solids = {}
+        for k in (1, 2):
+            mask = silicone.membrane_faces_of(design.cut_mesh, design.cuts, design.sides, k)
+            patches = silicone.slit_sheet(design.cut_mesh, mask, gk if k == 1 else -gk, phi_m, phi_h, g)
+            slit_solids[k] = silicone.slit_manifold(patches, p["membrane_wall"])
+
+    # --- each side's region Z_k: the piece inside H, the shell half outside it
+    parts, Z, bases = {}, {}, {}
+    with clock("pieces"):
+        for k in (1, 2):
+            Gk = G if k == 1 else -G
+            piece = base = None
+            path, why = "exact", ""
+            if M is not None:
+                try:
+                    zone = field_manifold(silicone.region_field(Gk, S_m, clip, hf, exact=True), sg)
+                    z0 = zone - M - slit_solids[k]
+                    base, piece = H ^ z0, H ^ (z0 - resin_cut)
+                    problems = _piece_problems(base, piece, crumb)
+                    if problems and p["booleans"] == "auto":
+                        why = "the exact result failed its checks (" + "; ".join(problems) + ")"
+                        piece = None
+                    else:
+                        why = "the input is a closed manifold" + (
+                            "; it failed its checks (" + "; ".join(problems) + ")" if problems else "")
+                        Z[k] = z0 - resin_cut
+                except NotManifold as exc:
+                    why, piece = f"the exact booleans failed ({exc})", None
+            else:
+                why = m_why
+            if piece is None:
+                path = "voxel"
+                zone = field_manifold(silicone.region_field(Gk, S_m, clip, hf, exact=False), sg)
+                z0 = zone - slit_solids[k]
+                base, piece = H ^ z0, H ^ (z0 - resin_cut)
+                Z[k] = z0 - resin_cut
+            bases[k] = base
+            parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,
+                                                  path, why), piece, crumb)
+
+    # --- shells: pull directions, flange fasteners
+    with clock("shells"):
+        from scipy import ndimage
+        c = Hmesh.vertices[Hmesh.faces].mean(axis=1)
+        side_h = ndimage.map_coordinates(G, sg.world_to_index(c).T, order=1, mode="nearest")
+        hn, ha = Hmesh.face_normals(), Hmesh.face_areas()
+        pulls = {k: shell.pull_direction(hn[(side_h < 0) == (k == 1)], ha[(side_h < 0) == (k == 1)]) for k in (1, 2)}
+        shell_sep = _unit(pulls[2][0] - pulls[1][0])
+        fast = shell.fasteners(sdf_p, G, sg, W, p["shell_thickness"], shell_sep, p)
+        B = shell.bolt_holes(fast, config.FIT_CLEARANCE)
+        pins, sockets = shell.pins_and_sockets(fast, config.FIT_CLEARANCE)
+        resin_holes = _union([ch_mod.channel_hole(c, c.diameter / 2) for c in resin])
+    with clock("silicone channels"):
+        sil = {}
+        for k in (1, 2):
+            up = design.pouring["silicone"][k - 1]["up"]
+            pockets = [v["position"] for v in design.pouring.get("vents", [])
+                       if v.get("part") == f"silicone_{k}" and v.get("kind") == "vent"]
+
+            def piece_inside(pts, radius, k=k):
+                q = np.rint(g.world_to_index(pts)).astype(np.int64)
+                ok = np.all((q >= 0) & (q < np.asarray(g.shape)), axis=1)
+                out = np.zeros(len(pts), dtype=bool)
+                out[ok] = design.sides[tuple(q[ok].T)] == k
+                return out
+
+            sil[k] = ch_mod.silicone_channels(k, parts[f"silicone_{k}"].mesh.vertices, up, pockets, P, piece_inside,
+                                              p, 0.5 * h)
+        sil_holes = {k: _union([ch_mod.channel_hole(c, c.diameter / 2) for c in sil[k]]) for k in (1, 2)}
+    with clock("shells"):
+        shells = {1: (((P_fl ^ Z[1]) - H) + pins) - B - resin_holes - sil_holes[1],
+                  2: (((P_fl ^ Z[2]) - H) - sockets) - B - resin_holes - sil_holes[2]}
+        for k in (1, 2):
+            parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
+                                               "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
+    with clock("metamolds"):
+        sockets_in_object = _union([ch_mod.channel_hole(c, c.diameter / 2, below=config.SOCKET_DEPTH)
+                                    for c in resin])
+        for k in (1, 2):
+            # metamold k stands in for the other shell half: its sockets (k = 1) or pins (k = 2)
+            holes = B + sockets_in_object + sil_holes[k] + (sockets if k == 1 else mf.Manifold())
+            mm = metamold.metamold(P_fl, Z[k], holes, pins if k == 2 else mf.Manifold())
+            parts[f"metamold_{k}"] = _finish(Part(f"metamold_{k}", f"metamold {k}", "printed", None, None, "exact",
+                                                  "the prism less shell half and silicone piece"), mm, sliver)
+            Gk = G if k == 1 else -G
+            pl = metamold.plate(mm, Gk, clip, sg, p["plate_thickness"])
+            parts[f"metamold_{k}_plate"] = _finish(
+                Part(f"metamold_{k}_plate", f"metamold {k}, material-saving plate", "printed", None, None, "exact",
+                     "the block metamold within the plate thickness of its piece's side"), pl, sliver)
+    with clock("pins"):
+        for i, (c, r) in enumerate(zip(resin, r_pin), start=1):
+            pin = ch_mod.cylinder(c.start - config.SOCKET_DEPTH * c.direction, c.end + config.PIN_HANDLE * c.direction, r)
+            parts[f"pin_{i}"] = _finish(Part(f"pin_{i}", f"channel pin {i} (resin {c.kind})", "printed", None, None,
+                                             "exact", "a cylinder"), pin, sliver)
+
+    report["channels"] = [c.to_dict() for c in resin] + [c.to_dict() for k in (1, 2) for c in sil[k]]
+    report["fasteners"] = [f.to_dict() for f in fast]
+    report["pull"] = {f"shell_{k}": {"direction": pulls[k][0].tolist(), "negative_draft_mm2": round(pulls[k][1], 2),
+                                     "worst_draft_deg": round(pulls[k][2], 2)} for k in (1, 2)}
+    report["shell_separation"] = shell_sep.tolist()
+    report["prism"] = {"up": P.up.tolist(), "low_mm": P.low, "high_mm": P.high,
+                       "height_mm": round(P.high - P.low, 2), "base_vertices": int(len(P.base))}
+    report["_internal"] = {"H": H, "M": M, "bases": bases, "slits": slit_solids, "resin": resin, "sil": sil,
+                           "resin_holes": resin_holes, "sil_holes": sil_holes, "P_fl": P_fl, "resin_cut": resin_cut,
+                           "Z": Z, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
+    report["timings"] = clock.t
+    return parts, report
+
+
+def _object_sdf_on(mesh, g, sg, p, big):
+    """phi_M on the fabrication grid `sg` (finer than the analysis grid), computed over the box of
+    the analysis grid and embedded; `big` elsewhere."""
+    from ..solid import solidify
+
+    lo = np.asarray(g.origin)
+    hi = lo + g.voxel_size * (np.asarray(g.shape) - 1)
+    i0 = np.clip(np.floor(sg.world_to_index(lo)).astype(np.int64), 0, np.asarray(sg.shape) - 1)
+    i1 = np.clip(np.ceil(sg.world_to_index(hi)).astype(np.int64) + 1, 1, np.asarray(sg.shape))
+    sub = Grid(sg.voxel_size, tuple(float(x) for x in sg.index_to_world(i0[None])[0]), tuple(int(x) for x in i1 - i0))
+    sdf, _ = solidify(mesh.vertices, mesh.faces, sub, mesh.clean, p["debris"])
+    out = np.full(sg.shape, big, dtype=np.float32)
+    out[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] = sdf
+    return out
+
+
+def _finish(part, m, min_volume):
+    """Set a part's manifold and its mesh, the mesh without bodies below `min_volume` (reported)."""
+    mesh, n, vol = drop_small_bodies(from_manifold(m), min_volume)
+    if n:
+        part.info["dropped_bodies"] = n
+        part.info["dropped_volume_mm3"] = round(vol, 4)
+    part.mesh, part.manifold = mesh, m
+    return part
+
+
+def _piece_problems(base, piece, crumb):
+    """Why a piece is not acceptable: not one closed manifold body, or (channels plugged) not a ball."""
+    out = []
+    if base.is_empty() or piece.is_empty():
+        return ["empty"]
+    bm = drop_small_bodies(from_manifold(base), crumb)[0]
+    c = counts(bm)
+    if c.bodies != 1:
+        out.append(f"{c.bodies} bodies")
+    if c.euler != 2:
+        out.append(f"Euler characteristic {c.euler} with the channels plugged, not 2")
+    fc, fp = checks.part_problems(drop_small_bodies(from_manifold(piece), crumb)[0])
+    out += fp
+    return out

@@ -1,0 +1,161 @@
+"""Pour holes, vents and the pins that form them (paper figure 9's pipes).
+
+Resin: the pour hole starts at the top of the object cavity along the resin direction u, the
+vents at the pocket maxima the pouring stage reports; each runs straight up (along u, or tilted
+up to VENT_MAX_TILT_DEG where the object is in the way) to beyond the prism's wall, through the
+silicone and the shell. The silicone channels are formed by pins, printed apart: while silicone
+piece k is cast, each pin goes through its hole in the shell (or metamold), across the empty
+cavity, into a socket in the metamold's object; after curing it is pulled out. In the final
+mold the channels are open.
+
+Silicone: while piece k is cast the container stands with directions.silicone[k].up up; its
+pour hole starts at the piece's highest point, its vents at its pocket maxima, and each is a
+hole through the container's wall (shell k or metamold k) only: the silicone that cures in it
+is trimmed.
+
+A channel is a straight cylinder; `clear` says whether its axis misses the cavity it must not
+cross (the object for resin channels, the piece itself for silicone ones).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import config
+from ..parting import candidate_directions
+
+
+@dataclass
+class Channel:
+    kind: str  # "pour hole" | "vent"
+    part: str  # "resin" | "silicone_1" | "silicone_2"
+    start: np.ndarray  # (3,) mm, on the cavity surface
+    direction: np.ndarray  # (3,) unit, pointing away from the cavity (up while pouring)
+    length: float  # mm, from start to beyond the prism wall
+    diameter: float  # mm
+    clear: bool = True
+    tilt_deg: float = 0.0
+    through: list = field(default_factory=list)  # parts it passes through (filled in later)
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.start + self.length * self.direction
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "part": self.part, "position": self.start.tolist(),
+                "direction": self.direction.tolist(), "diameter_mm": self.diameter,
+                "length_mm": round(self.length, 2), "clear": bool(self.clear),
+                "tilt_deg": round(self.tilt_deg, 1), "through": list(self.through)}
+
+
+def exit_length(start, direction, prism, beyond: float) -> float:
+    """Length from `start` along `direction` to `beyond` mm past the prism's wall."""
+    n, o = prism.normals, prism.offsets
+    nd = n @ direction
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(nd > 1e-12, (o - n @ start) / nd, np.inf)
+    return float(max(np.min(t), 0.0) + beyond)
+
+
+def _blocked(start, direction, length, radius, inside, step):
+    """Whether the cylinder's axis from `start` passes where `inside(points)` (the cavity it must
+    not cross), after leaving its own start by one radius plus a step."""
+    t = np.arange(radius + 2 * step, length, step)
+    if len(t) == 0:
+        return False
+    return bool(np.any(inside(start[None, :] + t[:, None] * direction[None, :], radius)))
+
+
+def route(start, up, prism, radius, inside, step, beyond):
+    """The straightest clear direction from `start`: `up` itself, else the candidate within
+    VENT_MAX_TILT_DEG of it with the smallest tilt. Returns (direction, length, clear, tilt)."""
+    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    L = exit_length(start, up, prism, beyond)
+    if not _blocked(start, up, L, radius, inside, step):
+        return up, L, True, 0.0
+    dirs = candidate_directions(config.VENT_ROUTE_CANDIDATES)
+    cosang = dirs @ up
+    keep = cosang >= np.cos(np.radians(config.VENT_MAX_TILT_DEG))
+    order = np.argsort(-cosang[keep], kind="stable")
+    for d in dirs[keep][order]:
+        L = exit_length(start, d, prism, beyond)
+        if not _blocked(start, d, L, radius, inside, step):
+            return d, L, True, float(np.degrees(np.arccos(np.clip(d @ up, -1, 1))))
+    return up, exit_length(start, up, prism, beyond), False, 0.0
+
+
+def resin_channels(object_vertices, pouring, prism, object_inside, params, step):
+    """The resin pour hole and vents (list of Channel)."""
+    v = np.asarray(object_vertices, dtype=np.float64)
+    u = np.asarray(pouring["resin"]["up"], dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    beyond = config.CHANNEL_BEYOND_WALL
+    out = []
+    top = v[int(np.argmax(v @ u))]
+    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond)
+    out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(v)
+    seen = [top]
+    for vent in pouring.get("vents", []):
+        if vent.get("part") != "resin" or vent.get("kind") != "vent":
+            continue
+        _, i = tree.query(np.asarray(vent["position"], dtype=np.float64))
+        p = v[int(i)]
+        if min(np.linalg.norm(p - s) for s in seen) < params["pour_diameter"]:
+            continue  # the same maximum as a channel already there
+        seen.append(p)
+        d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, object_inside, step, beyond)
+        out.append(Channel("vent", "resin", p, d, L, params["vent_diameter"], ok, tilt))
+    return out
+
+
+def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step):
+    """Pour hole and vents for casting silicone piece k (list of Channel)."""
+    v = np.asarray(piece_vertices, dtype=np.float64)
+    u = np.asarray(up, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    beyond = config.CHANNEL_BEYOND_WALL
+    name = f"silicone_{k}"
+    top = v[int(np.argmax(v @ u))]
+    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, piece_inside, step, beyond)
+    out = [Channel("pour hole", name, top, d, L, params["pour_diameter"], ok, tilt)]
+    if len(pocket_positions):
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(v)
+        for pos in pocket_positions:
+            _, i = tree.query(np.asarray(pos, dtype=np.float64))
+            p = v[int(i)]
+            if np.linalg.norm(p - top) < params["pour_diameter"]:
+                continue
+            d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, piece_inside, step, beyond)
+            out.append(Channel("vent", name, p, d, L, params["vent_diameter"], ok, tilt))
+    return out
+
+
+def cylinder(start, end, radius, segments: int = 32):
+    """A manifold3d cylinder from `start` to `end` (mm)."""
+    from .meshes import _manifold3d
+
+    mf = _manifold3d()
+    a = np.asarray(start, dtype=np.float64)
+    b = np.asarray(end, dtype=np.float64)
+    axis = b - a
+    L = float(np.linalg.norm(axis))
+    z = axis / L
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    c = mf.Manifold.cylinder(L, float(radius), float(radius), int(segments), False)
+    m = np.column_stack([x, y, z, a])  # 3 x 4: columns are the images of x, y, z, and the shift
+    return c.transform(m.tolist())
+
+
+def channel_hole(ch: Channel, radius: float, below: float = 0.0):
+    """The channel's cylinder of `radius`, from `below` mm under its start to its end."""
+    return cylinder(ch.start - below * ch.direction, ch.end, radius)

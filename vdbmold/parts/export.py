@@ -1,0 +1,185 @@
+"""Files for printers, slicers and viewers: STL, 3MF and a glTF binary scene (GLB).
+
+All three are written here, byte for byte the same for the same mesh (no time stamps, no ids):
+- STL: binary, little-endian, one facet per triangle with its unit normal, in mm.
+- 3MF (3MF core specification 1.3): a zip whose entries carry a fixed date; one <object> per
+  part, unit millimeter, placed by a build item.
+- GLB (glTF 2.0): one mesh and one named node per part, positions (float32), vertex normals,
+  uint32 indices, and a PBR material with the part's colour; in place, in mm.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import struct
+import zipfile
+
+import numpy as np
+
+from .meshes import TriMesh
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def stl_bytes(mesh: TriMesh, name: str = "vdbmold") -> bytes:
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    n = mesh.face_normals().astype("<f4")
+    rec = np.zeros(len(f), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+    rec["n"] = n
+    rec["v"] = v[f].astype("<f4")
+    header = f"binary STL {name} (mm) written by vdbmold".encode()[:80].ljust(80, b" ")
+    return header + struct.pack("<I", len(f)) + rec.tobytes()
+
+
+def write_stl(path, mesh: TriMesh, name: str = "vdbmold") -> None:
+    with open(path, "wb") as fh:
+        fh.write(stl_bytes(mesh, name))
+
+
+_CONTENT_TYPES = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+                  '<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">'
+                  '<Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/>'
+                  '<Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/>'
+                  '</Types>\n')
+_RELS = ('<?xml version="1.0" encoding="UTF-8"?>\n'
+         '<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
+         '<Relationship Target="/3D/3dmodel.model" Id="rel0" '
+         'Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>\n')
+
+
+def _fmt(x: np.ndarray) -> np.ndarray:
+    return np.char.mod("%.6g", x)
+
+
+def threemf_bytes(objects) -> bytes:
+    """objects : list of (name, TriMesh) placed as they are (mm)."""
+    out = io.StringIO()
+    out.write('<?xml version="1.0" encoding="UTF-8"?>\n'
+              '<model unit="millimeter" xml:lang="en-US" '
+              'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">\n'
+              '<metadata name="Application">vdbmold</metadata>\n<resources>\n')
+    for i, (name, m) in enumerate(objects, start=1):
+        out.write(f'<object id="{i}" name="{name}" type="model"><mesh><vertices>\n')
+        v = _fmt(np.asarray(m.vertices, dtype=np.float64))
+        out.write("\n".join(f'<vertex x="{a}" y="{b}" z="{c}"/>' for a, b, c in v))
+        out.write("\n</vertices><triangles>\n")
+        out.write("\n".join(f'<triangle v1="{a}" v2="{b}" v3="{c}"/>' for a, b, c in np.asarray(m.faces)))
+        out.write("\n</triangles></mesh></object>\n")
+    out.write("</resources>\n<build>\n")
+    for i in range(1, len(objects) + 1):
+        out.write(f'<item objectid="{i}"/>\n')
+    out.write("</build>\n</model>\n")
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name, text in (("[Content_Types].xml", _CONTENT_TYPES), ("_rels/.rels", _RELS),
+                           ("3D/3dmodel.model", out.getvalue())):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, text.encode("utf-8"))
+    return buf.getvalue()
+
+
+def write_3mf(path, objects) -> None:
+    with open(path, "wb") as fh:
+        fh.write(threemf_bytes(objects))
+
+
+def _vertex_normals(v, f):
+    t = v[f]
+    fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    vn = np.zeros_like(v)
+    for c in range(3):
+        np.add.at(vn, f[:, c], fn)
+    ln = np.linalg.norm(vn, axis=1, keepdims=True)
+    return np.where(ln > 0, vn / np.maximum(ln, 1e-300), 0.0)
+
+
+def glb_bytes(objects) -> bytes:
+    """objects : list of (name, TriMesh, rgba (4,) floats in [0, 1])."""
+    bin_parts, views, accessors, meshes, nodes, materials = [], [], [], [], [], []
+    offset = 0
+
+    def add_view(data: bytes, target: int):
+        nonlocal offset
+        pad = (-len(data)) % 4
+        bin_parts.append(data + b"\x00" * pad)
+        views.append({"buffer": 0, "byteOffset": offset, "byteLength": len(data), "target": target})
+        offset += len(data) + pad
+        return len(views) - 1
+
+    for i, (name, m, rgba) in enumerate(objects):
+        v = np.asarray(m.vertices, dtype=np.float64)
+        f = np.asarray(m.faces, dtype=np.int64)
+        pos = v.astype("<f4")
+        nrm = _vertex_normals(v, f).astype("<f4")
+        idx = f.astype("<u4")
+        pv = add_view(pos.tobytes(), 34962)
+        accessors.append({"bufferView": pv, "componentType": 5126, "count": int(len(pos)), "type": "VEC3",
+                          "min": [float(x) for x in pos.min(axis=0)], "max": [float(x) for x in pos.max(axis=0)]})
+        pa = len(accessors) - 1
+        nv = add_view(nrm.tobytes(), 34962)
+        accessors.append({"bufferView": nv, "componentType": 5126, "count": int(len(nrm)), "type": "VEC3"})
+        na = len(accessors) - 1
+        iv = add_view(idx.tobytes(), 34963)
+        accessors.append({"bufferView": iv, "componentType": 5125, "count": int(idx.size), "type": "SCALAR"})
+        ia = len(accessors) - 1
+        materials.append({"name": name, "pbrMetallicRoughness": {
+            "baseColorFactor": [float(c) for c in rgba], "metallicFactor": 0.0, "roughnessFactor": 0.7},
+            "doubleSided": True, **({"alphaMode": "BLEND"} if rgba[3] < 1 else {})})
+        meshes.append({"name": name, "primitives": [{"attributes": {"POSITION": pa, "NORMAL": na}, "indices": ia,
+                                                     "material": i}]})
+        nodes.append({"name": name, "mesh": i})
+    doc = {"asset": {"version": "2.0", "generator": "vdbmold"}, "scene": 0,
+           "scenes": [{"name": "mold", "nodes": list(range(len(nodes)))}], "nodes": nodes, "meshes": meshes,
+           "materials": materials, "accessors": accessors, "bufferViews": views,
+           "buffers": [{"byteLength": offset}]}
+    js = json.dumps(doc, separators=(",", ":")).encode()
+    js += b" " * ((-len(js)) % 4)
+    binary = b"".join(bin_parts)
+    total = 12 + 8 + len(js) + 8 + len(binary)
+    return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
+            + struct.pack("<I4s", len(binary), b"BIN\x00") + binary)
+
+
+def write_glb(path, objects) -> None:
+    with open(path, "wb") as fh:
+        fh.write(glb_bytes(objects))
+
+
+def print_pose(mesh: TriMesh):
+    """A rigid placement of a printed part on its flat base: the largest planar face that the
+    part can rest on (a face of its convex hull) goes down onto z = 0, centred at x = y = 0.
+    Returns (placed TriMesh, 3x4 transform, the base's outward normal in the design's frame)."""
+    n = mesh.face_normals()
+    a = mesh.face_areas()
+    v = mesh.vertices
+    key = np.round(n, 3)
+    uk, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    best, best_area = None, -1.0
+    for j in np.argsort(-np.bincount(inv, weights=a))[:24]:
+        d = uk[j] / max(np.linalg.norm(uk[j]), 1e-12)
+        support = float((v @ d).max())
+        on = (inv == j) & (np.abs(v[mesh.faces[:, 0]] @ d - support) < 1e-3 * max(1.0, abs(support)))
+        area = float(a[on].sum())
+        if area > best_area:
+            best, best_area = d, area
+    down = best
+    # rotation taking `down` to -z (Rodrigues)
+    z = np.array([0.0, 0.0, -1.0])
+    c = float(down @ z)
+    axis = np.cross(down, z)
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        R = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    else:
+        k = axis / s
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + s * K + (1 - c) * (K @ K)
+    w = v @ R.T
+    lo, hi = w.min(axis=0), w.max(axis=0)
+    t = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+    return TriMesh(w + t, mesh.faces.copy()), np.column_stack([R, t]), down

@@ -1,0 +1,134 @@
+"""The rigid shell: P minus H in two halves, with a flange, bolts and alignment pins.
+
+- The split: Q_1 = {G < 0} (fields.py): inside H the parting surface, outside it the seam
+  between the pieces' outer faces extruded along H's normals out to P's wall and beyond.
+  shell_1 = (P u F) n Q_1 - H, shell_2 = (P u F) - Q_1 - H: the halves are exact complements,
+  each one body lying against its own silicone piece.
+- The flange F: a rim outside P along the split, `flange` mm wide and one shell wall thick on
+  each side of the split: {0 < sdf_P < flange, |G| / |grad G| < wall}.
+- Bolts: through-holes across the flange, normal to the split, spread evenly around the prism
+  axis (about one per BOLT_SPACING mm of rim, at least four), in the middle of the flange.
+- Alignment pins: between the bolts, on shell 1's half of the flange, pointing into sockets in
+  shell 2's half along the direction the halves separate, where the flange is within
+  PIN_MAX_TILT_DEG of normal to it; the sockets are one clearance wider and half a millimetre
+  deeper.
+- Pull directions: each half leaves its silicone piece along the direction that minimises the
+  area of its inner face (its part of dH) with negative draft, and among those the one with the
+  largest worst-case draft; the area left with negative draft is reported (zero is the goal).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import config
+from ..parting import candidate_directions
+from .channels import cylinder
+from .meshes import _manifold3d
+
+
+@dataclass
+class Fastener:
+    kind: str  # "bolt" | "pin"
+    position: np.ndarray
+    axis: np.ndarray
+    diameter: float
+    length: float
+
+    def to_dict(self):
+        return {"kind": self.kind, "position": self.position.tolist(), "axis": self.axis.tolist(),
+                "diameter_mm": self.diameter, "length_mm": round(self.length, 2)}
+
+
+def flange_field(sdf_p, G, grid, width: float, wall: float):
+    """The flange as a signed field (negative inside)."""
+    gr = np.stack(np.gradient(G, grid.voxel_size), axis=0)
+    gnorm = np.sqrt((gr * gr).sum(axis=0))
+    del gr
+    dist = np.abs(G) / np.maximum(gnorm, np.float32(1e-3))
+    # it reaches two voxels into P, so that P u F has no coincident faces
+    inner = np.float32(2 * grid.voxel_size)
+    return np.maximum(np.maximum(-sdf_p - inner, sdf_p - np.float32(width)), dist - np.float32(wall)).astype(np.float32)
+
+
+def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params):
+    """Bolt and pin positions on the split, in the middle of the flange, spread evenly along
+    the split line (ordered by angle around the direction the halves separate along)."""
+    h = grid.voxel_size
+    gr = np.gradient(G, h)
+    gn = np.sqrt(gr[0] ** 2 + gr[1] ** 2 + gr[2] ** 2)
+    band = (np.abs(sdf_p - width / 2) < 0.75 * h) & (np.abs(G) < 0.75 * h * gn)
+    idx = np.argwhere(band)
+    if len(idx) < 8:
+        return []
+    x = grid.index_to_world(idx)
+    n = np.stack([gr[a][tuple(idx.T)] for a in range(3)], axis=1).astype(np.float64)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    gv = G[tuple(idx.T)].astype(np.float64) / np.maximum(gn[tuple(idx.T)], 1e-6)
+    x = x - gv[:, None] * n  # onto the split (one Newton step on G)
+    sep = np.asarray(separation, dtype=np.float64)
+    sep /= np.linalg.norm(sep)
+    from .prism import orthonormal_basis
+
+    e1, e2, _ = orthonormal_basis(sep)
+    c = x.mean(axis=0)
+    ang = np.arctan2((x - c) @ e2, (x - c) @ e1)
+    # the split line, as the mean candidate per degree of angle; its length, and arc length
+    bins = np.floor((ang + np.pi) / (2 * np.pi) * 360).astype(np.int64) % 360
+    have = np.unique(bins)
+    line = np.stack([x[bins == b].mean(axis=0) for b in have])
+    seg = np.linalg.norm(np.diff(np.concatenate([line, line[:1]]), axis=0), axis=1)
+    s_line = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    length = float(seg.sum())
+    # each candidate takes the arc length of its bin
+    s = s_line[np.searchsorted(have, bins)]
+    nb = max(config.MIN_BOLTS, int(round(length / config.BOLT_SPACING)))
+    out = []
+    bolt_len = 2 * wall + 2.0
+    for i in range(nb):
+        for kind, at in (("bolt", i / nb), ("pin", (i + 0.5) / nb)):
+            j = int(np.argmin(np.abs(s - at * length)))
+            if kind == "bolt":
+                out.append(Fastener("bolt", x[j], n[j], params["bolt_diameter"], bolt_len))
+                continue
+            axis = sep if sep @ n[j] > 0 else -sep  # pins point from side 1 into side 2 (G increases)
+            if abs(axis @ n[j]) >= np.cos(np.radians(config.PIN_MAX_TILT_DEG)):
+                out.append(Fastener("pin", x[j], axis, config.PIN_DIAMETER, config.PIN_LENGTH_SHARE * wall))
+    return out
+
+
+def bolt_holes(fast, clearance: float):
+    mf = _manifold3d()
+    holes = [cylinder(f.position - 0.5 * f.length * f.axis, f.position + 0.5 * f.length * f.axis,
+                      f.diameter / 2 + clearance) for f in fast if f.kind == "bolt"]
+    return mf.Manifold.batch_boolean(holes, mf.OpType.Add) if holes else mf.Manifold()
+
+
+def pins_and_sockets(fast, clearance: float):
+    """(pins, sockets) as manifolds: a pin stands `length` into side 2 from the split, rooted one
+    millimetre into side 1; its socket is one clearance wider and half a millimetre deeper."""
+    mf = _manifold3d()
+    pins, sockets = [], []
+    for f in fast:
+        if f.kind != "pin":
+            continue
+        pins.append(cylinder(f.position - 1.0 * f.axis, f.position + f.length * f.axis, f.diameter / 2))
+        sockets.append(cylinder(f.position - 0.01 * f.axis, f.position + (f.length + 0.5) * f.axis,
+                                f.diameter / 2 + clearance))
+    if not pins:
+        return mf.Manifold(), mf.Manifold()
+    return mf.Manifold.batch_boolean(pins, mf.OpType.Add), mf.Manifold.batch_boolean(sockets, mf.OpType.Add)
+
+
+def pull_direction(normals, areas, tol_deg: float = config.DRAFT_TOLERANCE_DEG, k: int = 2000):
+    """The direction a part leaves a surface along (its faces' outward normals (m, 3) and
+    areas (m,)), with the area that has negative draft: (direction, area mm^2, worst draft deg)."""
+    dirs = candidate_directions(k)
+    d = normals @ dirs.T  # (m, k)
+    neg = d < -np.sin(np.radians(tol_deg))
+    bad = (neg * areas[:, None]).sum(axis=0)
+    worst = d.min(axis=0)
+    best = int(np.lexsort((-worst, bad))[0])
+    return dirs[best], float(bad[best]), float(np.degrees(np.arcsin(np.clip(worst[best], -1, 1))))
