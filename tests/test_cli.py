@@ -123,3 +123,77 @@ def test_info_prints_diagnostics(capsys):
 def test_info_on_a_missing_file_is_a_clean_error(capsys):
     assert main(["info", "/nonexistent/x.stl"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def _refused_early(r, match):
+    """Exit status 2, one line saying why, no traceback, and no stage started."""
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2, r.stderr
+    assert len(lines) == 1 and lines[0].startswith("vdbmold: error:") and match in lines[0], r.stderr
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr
+
+
+def test_output_under_a_regular_file_is_refused_before_any_stage(tmp_path):
+    # os.access says a regular file is writable (and as root says yes to everything): the
+    # folder cannot be made there all the same
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    for out in (blocker / "mold", blocker / "deeper" / "mold"):
+        r = run_cli("design", DEFAULT_MODEL, "-o", out, "--resolution", "32")
+        _refused_early(r, "not a folder" if out.parent == blocker else "does not exist")
+    r = run_cli("compare", DEFAULT_MODEL, "-o", blocker / "cmp", "--resolution", "32")
+    _refused_early(r, "not a folder")
+    assert blocker.read_text() == "not a folder" and [p.name for p in tmp_path.iterdir()] == ["a_file"]
+
+
+def _as_nobody():
+    os.setgid(65534)
+    os.setuid(65534)
+
+
+def test_output_in_a_folder_that_cannot_be_written_is_refused_before_any_stage():
+    """A folder without write permission, tried by a user the permission applies to: as root
+    (whom os.access, and chmod, do not stop) the command runs as 'nobody' instead."""
+    import shutil
+    import tempfile
+
+    base = Path(tempfile.mkdtemp(prefix="vdbmold-ro-"))  # under /tmp, reachable by nobody
+    try:
+        os.chmod(base, 0o755)
+        locked = base / "locked"
+        locked.mkdir()
+        cache = base / "cache"
+        cache.mkdir()
+        os.chmod(cache, 0o777)
+        os.chmod(locked, 0o555)
+        env = dict(os.environ, MPLCONFIGDIR=str(cache), NUMBA_CACHE_DIR=str(cache), HOME=str(cache))
+        kw = {}
+        if os.geteuid() == 0:
+            kw["preexec_fn"] = _as_nobody
+        r = subprocess.run([sys.executable, "-m", "vdbmold", "design", str(DEFAULT_MODEL), "-o", str(locked / "mold"),
+                            "--resolution", "32"], capture_output=True, text=True, env=env, cwd=base, **kw)
+        _refused_early(r, f"cannot write in {locked}")
+        assert list(locked.iterdir()) == []
+    finally:
+        os.chmod(base / "locked", 0o755)
+        shutil.rmtree(base)
+
+
+def test_check_target_tries_to_write(tmp_path, monkeypatch):
+    """The check creates and removes a folder in the parent: whatever makes that fail (a
+    read-only mount: EROFS) is refused, and nothing is left behind when it works."""
+    import errno
+    import tempfile
+
+    from vdbmold import output
+    from vdbmold.errors import InputError
+
+    assert output.check_target(tmp_path / "new", force=False) == tmp_path / "new"
+    assert list(tmp_path.iterdir()) == []
+
+    def read_only(*a, **k):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    with pytest.raises(InputError, match="cannot write in .*Read-only file system"):
+        output.check_target(tmp_path / "new", force=False)

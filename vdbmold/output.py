@@ -23,18 +23,32 @@ FORMAT_VERSION = 1
 
 
 def check_target(out, force: bool) -> Path:
-    """Refuse a target that exists and is not an empty folder, unless forced."""
+    """Refuse a target that exists and is not an empty folder (unless forced), or whose
+    parent folder cannot be written, before any stage runs.
+
+    Whether the parent can be written is found out by trying: a temporary folder is created
+    in it and removed again (the design folder is written there the same way). `os.access`
+    is not enough: as root it says yes on a read-only mount, under an immutable folder, or
+    for a folder whose name passes through a regular file."""
     out = Path(out)
-    if out.exists():
-        if not out.is_dir():
+    try:
+        exists = out.exists()
+        if exists and not out.is_dir():
             raise InputError(f"{out} exists and is not a folder; choose another -o")
-        if any(out.iterdir()) and not force:
+        if exists and any(out.iterdir()) and not force:
             raise InputError(f"{out} is not empty; choose another -o or add --force to replace it")
+    except OSError as exc:
+        raise InputError(f"cannot use {out} as the output folder ({exc.strerror or exc}); choose another -o") from exc
     parent = out.resolve().parent
     if not parent.exists():
-        raise InputError(f"the folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise InputError(f"cannot write in {parent}")
+        raise InputError(f"the folder {parent} does not exist; create it or choose another -o")
+    if not parent.is_dir():
+        raise InputError(f"{parent} is not a folder, so {out} cannot be written there; choose another -o")
+    try:
+        probe = tempfile.mkdtemp(prefix=f".{out.name}.probe-", dir=parent)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise InputError(f"cannot write in {parent} ({exc.strerror or exc}); choose another -o") from exc
     return out
 
 
