@@ -131,18 +131,33 @@ def torus_design(tmp_path_factory):
 
 
 def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):
+    """What the paper's method promises on a torus parted along its axis: every node reached,
+    the sides of the voxel pipeline, the parting surface on the mid-plane, next to no membrane, one
+    connected piece per side (every node is joined to its exits by its escape path, which
+    never crosses a cut). Not balls: the nodes on the torus where the parting line meets it
+    escape to both sides at nearly the same cost, their labels interleave, and one-node fingers
+    of a side on the torus are tunnels of the other piece. Which nodes those are depends on the
+    last bits of the input, so the pieces were (1, 0, 0) (1, 0, 0) on one processor and
+    (1, 2, 0) (1, 1, 0) on another (OpenBLAS's dot product kernels differ; the torus's vertices
+    by 1e-15 mm, then TetGen's mesh). The Betti numbers are reported, not asserted."""
     _, d = torus_design
     res = tet.reference(d)
     r = res.report
     assert r["unreached_nodes"] == 0 and r["tets"] > 1000
     assert 2.0 < r["median_edge_length_mm"] < 4.5
-    assert [p["betti"] for p in res.pieces] == [[1, 0, 0], [1, 0, 0]]
+    from vdbmold import compare
+
+    agree = compare.side_agreement(d, res, 20000, np.random.default_rng(0))
+    assert agree["fraction"] > 0.9 and agree["samples"] >= 20000
     # the torus parts along its axis: the parting surface is its mid-plane, through the hole too
     v, f = res.parting_surface
     axis = np.asarray(d.parting.d1)
     assert tet.area(v, f) > 0
     assert np.median(np.abs(v @ axis - d.mesh.vertices.mean(axis=0) @ axis)) < 3.0
     assert r["membrane_area_mm2"] < 50.0
+    for p in res.pieces:
+        b0, b1, b2 = p["betti"]
+        assert b0 == 1 and b1 >= 0 and b2 >= 0 and p["nodes"] > 1000
 
 
 def test_reference_refuses_bad_arguments(torus_design):
@@ -181,7 +196,10 @@ def test_compare_cli_writes_both_results(torus_design, tmp_path):
     a = doc["agreement"]
     assert a["sides"]["fraction"] > 0.9
     assert a["parting_surfaces_away_from_seam"]["chamfer_mm"] < 2 * 3.0
-    assert a["releases"] == {"voxel": True, "tet": True}
+    # the voxel pipeline's release stage makes balls; the tet reference reports what it has
+    assert a["releases"]["voxel"] is True and [p["betti"] for p in doc["voxel"]["pieces"]] == [[1, 0, 0]] * 2
+    assert a["releases"]["tet"] == all(p["betti"] == [1, 0, 0] for p in doc["tet"]["pieces"])
+    assert [p["betti"][0] for p in doc["tet"]["pieces"]] == [1, 1]
     for side in ("voxel", "tet"):
         assert set(doc[side]["timings_s"]) and set(doc[side]["peak_memory_mb"])
     assert doc["tet"]["timings_s"].keys() >= {"tetrahedralise", "escape", "membranes", "release"}

@@ -19,6 +19,16 @@ a comparison measures the discretisation and not different inputs:
   the midpoints of their cut edges in every tet they split in two (barycentric dual faces where
   three or more groups meet), from which their area comes;
 - the release check on the tet complex: the Betti numbers of each piece with its cuts as gaps.
+
+What the method does not promise is that the pieces are balls: it has no repair of its labels.
+Where the parting line meets M, a node on M escapes to both sides at nearly the same cost (the
+torus of tests/test_tet.py at 3 mm: within 1-4 %, against ~10 % a few mm out in the silicone,
+and less than the graph distance's own error on unstructured tets), so its side is decided by
+the mesh's irregularity and by rounding: the labels interleave along the line, and a one-node
+finger of one side on M is a tunnel of the other piece, since M is a hole of the complex. Which
+nodes those are changes with the last bits of the input (TetGen meshes a torus whose vertices
+differ by 1e-15 mm into another mesh), so on such models the Betti numbers change between
+processors. They are reported as they are (docs/compare.md).
 """
 
 from __future__ import annotations
