@@ -40,3 +40,23 @@ def test_vdb_file_round_trip(tmp_path):
     assert g2.voxel_size == g.voxel_size
     assert np.allclose(g2.origin, g.origin)
     assert np.array_equal(a, b[: g.shape[0], : g.shape[1], : g.shape[2]])
+
+
+def test_vdb_files_of_the_same_grids_are_the_same_bytes(tmp_path):
+    """OpenVDB stamps every file with a random UUID; vdbmold replaces it with one derived from
+    the content, so the same grids give the same file, and other grids another UUID."""
+    import uuid
+
+    g = Grid(0.75, (1.0, -2.0, 3.5), (7, 9, 11))
+    a = np.random.default_rng(1).normal(size=g.shape).astype(np.float32)
+    for name in ("a.vdb", "b.vdb"):
+        vdb.write_grids(tmp_path / name, [("phi", a, "level_set", g), ("f", a, "float", g)])
+    data = (tmp_path / "a.vdb").read_bytes()
+    assert data == (tmp_path / "b.vdb").read_bytes()
+    stamp = data[21:57].decode()
+    assert str(uuid.UUID(stamp)) == stamp  # still a UUID where OpenVDB reads one
+    b, _ = vdb.read_grid(tmp_path / "a.vdb", "f")
+    assert np.array_equal(a, b[: g.shape[0], : g.shape[1], : g.shape[2]])
+    a[3, 4, 5] += 1.0
+    vdb.write_grids(tmp_path / "c.vdb", [("phi", a, "level_set", g), ("f", a, "float", g)])
+    assert (tmp_path / "c.vdb").read_bytes()[21:57].decode() != stamp

@@ -141,6 +141,36 @@ def write_grids(path, grids) -> None:
         g.prune()
         out.append(g)
     vdb.write(str(path), grids=out)
+    _stamp_content_uuid(path)
+
+
+# The .vdb header (io/Archive.cc, writeHeader): magic (int64), file format version (uint32),
+# library major and minor version (uint32 each), has-grid-offsets flag (char), then the file's
+# UUID as 36 ASCII characters, which OpenVDB draws at random for every file it writes.
+_VDB_MAGIC = 0x56444220
+_UUID_AT = 8 + 4 + 4 + 4 + 1
+_UUID_LEN = 36
+
+
+def _stamp_content_uuid(path) -> None:
+    """Replace the random UUID of a .vdb file written by OpenVDB with one derived from the
+    file's content, so that the same grids make the same bytes (OpenVDB uses the UUID to tell
+    whether two files are the same: equal content, equal UUID, is what it means). A header
+    that is not the expected one is left alone."""
+    import hashlib
+    import uuid
+
+    with open(path, "r+b") as f:
+        data = bytearray(f.read())
+        head = bytes(data[_UUID_AT:_UUID_AT + _UUID_LEN])
+        if (len(data) < _UUID_AT + _UUID_LEN or int.from_bytes(data[:8], "little") != _VDB_MAGIC
+                or head.count(b"-") != 4):
+            return
+        data[_UUID_AT:_UUID_AT + _UUID_LEN] = b"0" * _UUID_LEN
+        digest = hashlib.sha256(data).digest()
+        stamp = str(uuid.UUID(bytes=digest[:16], version=4)).encode()  # the random UUID's format
+        f.seek(_UUID_AT)
+        f.write(stamp)
 
 
 def read_grid(path, name: str):
