@@ -39,6 +39,17 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
     assert doc["input"]["closed"] and doc["input"]["triangles"] == 9600
+    # the versions of the libraries that shaped the result, as installed
+    import platform
+    from importlib import metadata
+
+    from vdbmold import output
+
+    v = doc["versions"]
+    assert set(v) == set(output.VERSIONED) | {"openvdb", "python"}
+    assert v["openvdb"] == vdb.library_version() and v["python"] == platform.python_version()
+    for name in output.VERSIONED:
+        assert v[name] == metadata.version(name)
     assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"}
     d1, d2 = np.array(doc["directions"]["parting"])
     assert np.isclose(np.linalg.norm(d1), 1) and np.isclose(np.linalg.norm(d2), 1)

@@ -21,6 +21,11 @@ from .errors import InputError
 
 FORMAT_VERSION = 1
 
+#: the distributions whose versions shape a design (design.json "versions"): the pipeline's
+#: numerics, the mesh libraries, the compiler of the kernels, the pictures' renderer
+VERSIONED = ("numpy", "scipy", "scikit-image", "trimesh", "manifold3d", "gudhi", "numba", "llvmlite",
+             "matplotlib", "networkx")
+
 
 def check_target(out, force: bool) -> Path:
     """Refuse a target that exists and is not an empty folder (unless forced), or whose
@@ -52,6 +57,23 @@ def check_target(out, force: bool) -> Path:
     return out
 
 
+def library_versions() -> dict:
+    """Versions of the libraries that shaped a result, from the installed metadata (nothing is
+    imported for it), OpenVDB's from the library itself, and Python's."""
+    import platform
+    from importlib import metadata
+
+    out = {}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    out["openvdb"] = vdb.library_version()
+    out["python"] = platform.python_version()
+    return out
+
+
 def _jsonable(x):
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}
@@ -76,6 +98,7 @@ def design_json(design, peak_mb: float) -> dict:
         "version": FORMAT_VERSION,
         "vdbmold": __version__,
         "openvdb": vdb.library_version(),
+        "versions": library_versions(),
         "input": {
             "path": str(Path(m.path).resolve()),
             "triangles": r.triangles,
