@@ -181,6 +181,13 @@ def test_output_in_a_folder_that_cannot_be_written_is_refused_before_any_stage()
         kw = {}
         if os.geteuid() == 0:
             kw["preexec_fn"] = _as_nobody
+            try:  # nobody must reach the interpreter and the package (not under a 0700 folder)
+                pre = subprocess.run([sys.executable, "-c", "import vdbmold.cli"], capture_output=True, text=True,
+                                     env=env, cwd=base, **kw)
+            except PermissionError as exc:
+                pytest.skip(f"user nobody cannot run {sys.executable}: {exc}")
+            if pre.returncode != 0:
+                pytest.skip(f"user nobody cannot import vdbmold here: {pre.stderr.strip().splitlines()[-1:]}")
         r = subprocess.run([sys.executable, "-m", "vdbmold", "design", str(DEFAULT_MODEL), "-o", str(locked / "mold"),
                             "--resolution", "32"], capture_output=True, text=True, env=env, cwd=base, **kw)
         _refused_early(r, f"cannot write in {locked}")

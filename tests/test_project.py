@@ -42,3 +42,37 @@ def test_numba_flags_live_in_config():
         assert "fastmath=" not in text and "cache=" not in text, p
         for m in re.finditer(r"@n?jit\(([^)]*)\)", text):
             assert m.group(1).startswith("**"), (p, m.group(0))
+
+
+def _lock():
+    pins = {}
+    for line in (ROOT / "requirements.lock").read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and version and re.fullmatch(r"[A-Za-z0-9._-]+", name), line
+            pins[re.sub(r"[-_.]+", "-", name).lower()] = version
+    return pins
+
+
+def test_the_environment_is_the_lock():
+    """tools/setup.sh installs exactly requirements.lock: every package of the environment is
+    pinned there, at the version installed (vdbmold itself aside)."""
+    import os
+    from importlib import metadata
+
+    import pytest
+
+    if os.environ.get("VDBMOLD_LOCKING"):
+        pytest.skip("tools/lock.sh runs the suite on a fresh environment that is not the lock yet")
+    pins = _lock()
+    installed = {re.sub(r"[-_.]+", "-", d.metadata["Name"]).lower(): d.version for d in metadata.distributions()}
+    installed.pop("vdbmold", None)
+    assert {"numpy", "scipy", "numba", "trimesh", "manifold3d", "gudhi", "pip", "setuptools"} <= set(pins)
+    assert installed == pins
+
+
+def test_readme_says_how_to_refresh_the_lock():
+    text = (ROOT / "README.md").read_text()
+    assert "requirements.lock" in text and "bash tools/lock.sh" in text
+    assert (ROOT / "tools" / "lock.sh").exists()
