@@ -11,7 +11,9 @@ def _readme_commands():
     return re.findall(r"```\n(bash tools/setup.sh[^\n]*)\n```", text)
 
 
-def test_readme_has_the_two_commands_and_ci_runs_the_test_one():
+def test_readme_has_the_two_commands_and_ci_runs_both():
+    """CI runs the README's two commands as they stand, in order, each on a line of its own,
+    and checks the design folder the first one writes before the tests."""
     cmds = _readme_commands()
     assert len(cmds) == 2, cmds
     setup_and_run, test = cmds
@@ -19,7 +21,12 @@ def test_readme_has_the_two_commands_and_ci_runs_the_test_one():
     model = re.search(r"design (data/\S+)", setup_and_run).group(1)
     assert (ROOT / model).exists()
     assert "pytest" in test
-    assert test in (ROOT / ".ci" / "run").read_text()
+    lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert setup_and_run in lines and test in lines
+    out = re.search(r" -o (\S+)", setup_and_run).group(1)
+    check = f".venv/bin/python .ci/check_design.py {out}"
+    assert lines.index(setup_and_run) < lines.index(check) < lines.index(test)
+    assert (ROOT / ".ci" / "check_design.py").exists()
 
 
 def test_readme_picture_exists():
