@@ -209,3 +209,22 @@ def write_ply(path, mesh: CutMesh) -> None:
         fh.write(header)
         fh.write(vrec.tobytes())
         fh.write(frec.tobytes())
+
+
+def read_ply(path) -> CutMesh:
+    """Read back a PLY written by `write_ply` (the cut mesh C with its tags and classes)."""
+    with open(path, "rb") as fh:
+        data = fh.read()
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise InputError(f"{path} is not a PLY file")
+    header = data[:end].decode("ascii", "replace").splitlines()
+    counts = {ln.split()[1]: int(ln.split()[2]) for ln in header if ln.startswith("element ")}
+    if "property uchar class" not in header or "property uchar tag" not in header:
+        raise InputError(f"{path} has no per-face tag or per-vertex class: not a vdbmold cut mesh")
+    nv, nf = counts.get("vertex", 0), counts.get("face", 0)
+    body = data[end + len(b"end_header\n"):]
+    vrec = np.frombuffer(body, dtype=[("p", "<f4", 3), ("c", "u1")], count=nv)
+    frec = np.frombuffer(body, dtype=[("n", "u1"), ("i", "<i4", 3), ("t", "u1")], count=nf, offset=vrec.nbytes)
+    return CutMesh(vrec["p"].astype(np.float64), frec["i"].astype(np.int64), frec["t"].astype(np.int8),
+                   vrec["c"].astype(np.int8), np.zeros((nv, 3), np.int64))

@@ -23,14 +23,15 @@ def view_basis(direction, up=(0.0, 0.0, 1.0)):
     return r, np.cross(r, f), f
 
 
-def shade(vertices, faces, direction=(-1.0, -1.5, -0.8), size=480, colors=None, bounds=None):
+def shade(vertices, faces, direction=(-1.0, -1.5, -0.8), size=480, colors=None, bounds=None, up=(0.0, 0.0, 1.0)):
     """An RGB image (size, size, 3) float of a mesh seen along `direction` (orthographic).
 
     colors : (m, 3) per-face RGB in [0, 1], optional (default light grey).
+    up : (3,) the direction drawn upwards in the image (as near as the view allows).
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    r, u, fw = view_basis(direction)
+    r, u, fw = view_basis(direction, up)
     p = np.stack([v @ r, -(v @ u), v @ fw], axis=1)
     lo = p[:, :2].min(axis=0) if bounds is None else bounds[0]
     hi = p[:, :2].max(axis=0) if bounds is None else bounds[1]
@@ -230,6 +231,99 @@ def compare_figure(path, obj_vertices, obj_faces, surfaces, titles, direction, s
             ax.set_title(f"{title}, {'above' if c == 0 else 'below'}", fontsize=9)
             ax.set_axis_off()
     fig.suptitle("parting surfaces (orange) over the object", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+# --- pictures of the design report (vdbmold/report.py) -----------------------------------------
+
+OBJECT_RGB = (0.72, 0.72, 0.75)
+LINE_RGB = (0.8, 0.05, 0.1)
+PIECE_RGB = {1: (0.95, 0.6, 0.3), 2: (0.4, 0.6, 0.92)}
+
+
+def tubes(a, b, radius):
+    """Thin triangular prisms along segments a[i] -> b[i] ((n, 3) mm each): a line drawing that
+    the z-buffer hides correctly behind surfaces. Returns (vertices (6n, 3), faces (6n, 3))."""
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 3)
+    d = b - a
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    helper = np.where(np.abs(d[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(d, helper)
+    e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-12)
+    e2 = np.cross(d, e1)
+    ring = [radius * (np.cos(t) * e1 + np.sin(t) * e2) for t in (0.0, 2.0944, 4.1888)]
+    v = np.concatenate([np.stack([a + o for o in ring], axis=1), np.stack([b + o for o in ring], axis=1)], axis=1)
+    quads = [(0, 1, 4), (0, 4, 3), (1, 2, 5), (1, 5, 4), (2, 0, 3), (2, 3, 5)]
+    base = 6 * np.arange(len(a))[:, None, None]
+    f = (np.asarray(quads)[None] + base).reshape(-1, 3)
+    return v.reshape(-1, 3), f
+
+
+def balls(centres, radius):
+    """Small spheres (markers for pour holes and vents). Returns (vertices, faces)."""
+    import trimesh
+
+    s = trimesh.creation.icosphere(2, radius=radius)
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    v = (np.asarray(s.vertices)[None] + c[:, None]).reshape(-1, 3)
+    f = (np.asarray(s.faces)[None] + len(s.vertices) * np.arange(len(c))[:, None, None]).reshape(-1, 3)
+    return v, f
+
+
+def combine(*parts):
+    """One mesh from (vertices, faces, rgb) parts: (vertices, faces, per-face colours)."""
+    vs, fs, cs, n = [], [], [], 0
+    for v, f, rgb in parts:
+        if len(f) == 0:
+            continue
+        vs.append(np.asarray(v, dtype=np.float64))
+        fs.append(np.asarray(f, dtype=np.int64) + n)
+        cs.append(np.tile(np.asarray(rgb, dtype=np.float64), (len(f), 1)))
+        n += len(v)
+    if not fs:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.zeros((0, 3))
+    return np.concatenate(vs), np.concatenate(fs), np.concatenate(cs)
+
+
+def side_view(up, tilt=0.35, turn_deg=0.0):
+    """A view direction that looks across `up` (a little from above), so that `up` is drawn
+    upwards; `turn_deg` walks the viewer round `up`."""
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    s = np.cross(up, [0.3, 0.5, 0.8])
+    s /= np.linalg.norm(s)
+    t = np.radians(turn_deg)
+    s = np.cos(t) * s + np.sin(t) * np.cross(up, s)
+    return -(s + tilt * up)
+
+
+def panels_figure(path, panels, suptitle="", size=420):
+    """A PNG of several renders side by side.
+
+    panels : list of dicts with `mesh` (vertices, faces, face colours), `direction` (view),
+    optional `up` (drawn upwards, and marked with an arrow when `arrow` is a label) and `title`.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.9), squeeze=False)
+    for ax, p in zip(axs[0], panels):
+        v, f, c = p["mesh"]
+        up = p.get("up", (0.0, 0.0, 1.0))
+        ax.imshow(shade(v, f, direction=p["direction"], size=size, colors=c, up=up))
+        if p.get("arrow"):
+            ax.annotate("", xy=(0.06 * size, 0.08 * size), xytext=(0.06 * size, 0.3 * size),
+                        arrowprops=dict(arrowstyle="-|>", color="k", lw=2.5))
+            ax.text(0.1 * size, 0.12 * size, p["arrow"], fontsize=9, va="top")
+        ax.set_title(p.get("title", ""), fontsize=9)
+        ax.set_axis_off()
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
