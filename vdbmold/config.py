@@ -52,3 +52,8 @@ UNIT_WARN_HIGH = 5000.0
 UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 #: Largest grid accepted without --force-grid (voxels), about 3.2 GB of working arrays.
 MAX_GRID_VOXELS = 400 ** 3
+#: Density of mixed silicone rubber (g/ml) the report states masses for, unless design.json's
+#: fabrication gives one: typical of platinum-cure mold silicones (1.07-1.2 on their datasheets).
+SILICONE_DENSITY_G_ML = 1.1
+#: Extra silicone and resin the instructions tell a maker to mix, for what stays in the cup.
+MIX_ALLOWANCE = 0.1
