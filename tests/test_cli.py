@@ -1,40 +1,21 @@
 """`vdbmold info` and `vdbmold design` end to end, as a user runs them."""
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import DEFAULT_MODEL, run_cli
 from vdbmold import vdb
 from vdbmold.cli import main
-
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_MODEL = ROOT / "data" / "trefoil_tube.stl"
-
-
-def run_cli(*args):
-    env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "vdbmold", *map(str, args)], capture_output=True,
-                          text=True, env=env, cwd=ROOT)
-
-
-@pytest.fixture(scope="module")
-def default_design(tmp_path_factory):
-    out = tmp_path_factory.mktemp("d") / "trefoil"
-    r = run_cli("design", DEFAULT_MODEL, "-o", out, "--resolution", "64")
-    assert r.returncode == 0, r.stderr
-    return out, r
 
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
-    assert sorted(p.name for p in out.iterdir()) == ["cuts.vdb", "design.json", "escape.vdb", "membranes.ply",
-                                                    "membranes.png", "object_sdf.vdb", "parting.ply", "pouring.png",
-                                                    "sides.png", "sides.vdb"]
+    assert sorted(p.name for p in out.iterdir()) == ["INSTRUCTIONS.md", "cuts.vdb", "design.json", "escape.vdb",
+                                                    "figures", "membranes.ply", "membranes.png", "object_sdf.vdb",
+                                                    "parting.ply", "pouring.png", "report.html", "sides.png",
+                                                    "sides.vdb"]
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
@@ -123,3 +104,127 @@ def test_info_prints_diagnostics(capsys):
 def test_info_on_a_missing_file_is_a_clean_error(capsys):
     assert main(["info", "/nonexistent/x.stl"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [None, "design", "report", "check", "info", "compare"])
+def test_help_says_what_it_does_with_an_example(command):
+    r = run_cli(*([command] if command else []), "--help")
+    assert r.returncode == 0
+    assert "example" in r.stdout and "vdbmold " + (command or "design") in r.stdout.split("example", 1)[1]
+
+
+def test_errors_are_one_line_and_the_traceback_only_with_debug(tmp_path):
+    r = run_cli("report", tmp_path)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "not a design folder" in r.stderr
+    for args in (["--debug", "report", tmp_path], ["report", tmp_path, "--debug"]):
+        r = run_cli(*args)
+        assert r.returncode == 2 and "Traceback" in r.stderr and "InputError" in r.stderr
+        assert r.stderr.strip().splitlines()[-1].startswith("vdbmold: error: ")
+
+
+def test_a_bug_is_one_line_too_and_debug_shows_where(monkeypatch, capsys):
+    from vdbmold import cli
+
+    def broken(args):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(cli, "cmd_info", broken)
+    assert cli.main(["info", str(DEFAULT_MODEL)]) == 70
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 1
+    assert "internal error" in err and "ZeroDivisionError" in err and "--debug" in err
+    assert cli.main(["--debug", "info", str(DEFAULT_MODEL)]) == 70
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "in broken" in err
+
+
+def _params(argv):
+    from vdbmold import cli
+
+    args = cli.build_parser().parse_args(argv)
+    args.argv = argv
+    return cli.design_params(args)
+
+
+def test_config_file_gives_any_parameter_and_options_override_it(tmp_path):
+    f = tmp_path / "mold.toml"
+    f.write_text('resolution = 90\nsilicone-thickness = 11.5\nhull_split = "greedy"\ntilt_deg = 12.0\n'
+                 'membranes = false\nsize = 120.0\n')
+    base = ["design", str(DEFAULT_MODEL), "-o", str(tmp_path / "o"), "--config", str(f)]
+    p, size, units = _params(base)
+    assert (p["resolution"], p["silicone_thickness"], p["hull_split"], p["tilt_deg"], p["membranes"]) == \
+        (90, 11.5, "greedy", 12.0, False)
+    assert size == 120.0 and units is None and p["shell_thickness"] == 5.0  # not in the file: the default
+    p, size, units = _params(base + ["--resolution", "50", "--hull-split", "region-grow", "--units", "cm"])
+    assert (p["resolution"], p["hull_split"], p["silicone_thickness"]) == (50, "region-grow", 11.5)
+    assert size is None and units == "cm"  # --units on the command line replaces the file's --size
+    p, _, _ = _params(base + ["--voxel-size", "2"])
+    assert p["voxel_size"] == 2.0 and p["resolution"] == 200  # the file's resolution gives way too
+    p, _, _ = _params(["design", str(DEFAULT_MODEL), "-o", "x"])
+    assert p["resolution"] == 200 and p["membranes"] is True  # no file: the defaults
+
+
+def test_config_file_with_an_unknown_name_is_one_clear_error(tmp_path):
+    f = tmp_path / "mold.toml"
+    f.write_text("resolution = 40\nsilicon_thickness = 12\n")
+    r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "o", "--config", f)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "unknown parameter(s) silicon_thickness" in r.stderr and r.stderr.strip().count("\n") == 0
+    f.write_text("resolution = 40\nsilicone-thickness = [12]\n")
+    r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "o", "--config", f)
+    assert r.returncode == 2 and "single value" in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_design_json_as_config_reproduces_the_design(tmp_path):
+    f = tmp_path / "mold.toml"
+    f.write_text('resolution = 36\nsilicone_thickness = 12.0\nhull-split = "greedy"\n')
+    r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "a", "--config", f, "--quiet")
+    assert r.returncode == 0, r.stderr
+    a = json.loads((tmp_path / "a" / "design.json").read_text())
+    assert (a["parameters"]["resolution"], a["parameters"]["hull_split"]) == (36, "greedy")
+    r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "b", "--config", tmp_path / "a" / "design.json", "--quiet")
+    assert r.returncode == 0, r.stderr
+    b = json.loads((tmp_path / "b" / "design.json").read_text())
+    assert b["parameters"] == a["parameters"]
+    for key in ("grid", "directions", "vents", "metrics", "release"):
+        assert b[key] == a[key], key
+
+
+class _Stream:
+    def __init__(self, tty):
+        self.tty, self.text = tty, ""
+
+    def isatty(self):
+        return self.tty
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_shows_a_bar_on_a_terminal_only():
+    from vdbmold.cli import Progress
+
+    for tty in (True, False):
+        s = _Stream(tty)
+        p = Progress(False, stream=s, total=4)
+        for i, stage in enumerate(("load", "grid", "solid", "parting")):
+            p(stage, "start", None)
+            p(stage, "done", 0.5 * i)
+        lines = [ln for ln in s.text.replace("\r", "\n").splitlines() if ln.strip()]
+        if tty:
+            assert "[#####---------------]  25%  grid" in s.text and "\r" in s.text
+        else:
+            assert "%" not in s.text and "\r" not in s.text
+            assert [ln.split() for ln in lines] == [["load", "0.00", "s"], ["grid", "0.50", "s"],
+                                                     ["solid", "1.00", "s"], ["parting", "1.50", "s"]]
+    s = _Stream(True)
+    p = Progress(True, stream=s, total=4)
+    p("load", "start", None)
+    p("load", "done", 1.0)
+    p.message("hello")
+    assert s.text == ""

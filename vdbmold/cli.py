@@ -1,9 +1,15 @@
-"""Command line: `vdbmold info MESH`, `vdbmold design MESH -o OUT`."""
+"""Command line: `vdbmold design MESH -o OUT`, `vdbmold report OUT`, `info`, `check`, `compare`.
+
+Errors are one line on stderr (the traceback too with --debug) and an exit code: 2 bad input,
+3 a stage found no solution, 4 a broken environment, 1 another failure, 70 a bug.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
+import threading
 import time
 import traceback
 
@@ -14,28 +20,66 @@ from .errors import InputError, VdbmoldError
 
 
 class Progress:
-    """Per-stage progress: a live line on a terminal, plain lines otherwise, nothing if quiet."""
+    """Per-stage progress: on a terminal a live line (a bar of the stages done, the share of them,
+    the running stage and its time so far); plain lines, one per stage, when the output is not a
+    terminal; nothing if quiet.
 
-    def __init__(self, quiet: bool, stream=sys.stderr):
+    It is the `progress(stage, event, seconds)` callback of pipeline.run: event "start" (seconds
+    None) or "done".
+    """
+
+    BAR = 20
+
+    def __init__(self, quiet: bool, stream=sys.stderr, total: int | None = None):
         self.quiet = quiet
         self.stream = stream
         self.tty = stream.isatty()
+        self.total = total
+        self.done = 0
         self.t0 = time.perf_counter()
+        self._stage = None
+        self._t_stage = 0.0
+        self._lock = threading.Lock()
+        self._stop = None
+
+    def _line(self):
+        elapsed = time.perf_counter() - self._t_stage
+        if self.total:
+            frac = min(self.done / self.total, 1.0)
+            n = int(round(self.BAR * frac))
+            return f"  [{'#' * n}{'-' * (self.BAR - n)}] {frac:4.0%}  {self._stage:<12} {elapsed:6.1f} s"
+        return f"  {self._stage:<12} ... {elapsed:6.1f} s"
+
+    def _tick(self, stop):
+        while not stop.wait(0.5):
+            with self._lock:
+                if self._stop is stop:
+                    self.stream.write("\r" + self._line())
+                    self.stream.flush()
 
     def __call__(self, stage, event, seconds):
         if self.quiet:
             return
         if event == "start":
+            self._stage, self._t_stage = stage, time.perf_counter()
             if self.tty:
-                self.stream.write(f"  {stage:<12} ...")
-                self.stream.flush()
+                with self._lock:
+                    self.stream.write("\r" + self._line())
+                    self.stream.flush()
+                    self._stop = threading.Event()
+                threading.Thread(target=self._tick, args=(self._stop,), daemon=True).start()
+            return
+        self.done += 1
+        line = f"  {stage:<12} {seconds:7.2f} s"
+        if self.tty:
+            with self._lock:
+                if self._stop is not None:
+                    self._stop.set()
+                    self._stop = None
+                self.stream.write("\r" + line + " " * max(0, len(self._line()) - len(line)) + "\n")
         else:
-            line = f"  {stage:<12} {seconds:7.2f} s"
-            if self.tty:
-                self.stream.write("\r" + line + "\n")
-            else:
-                self.stream.write(line + "\n")
-            self.stream.flush()
+            self.stream.write(line + "\n")
+        self.stream.flush()
 
     def message(self, text):
         if not self.quiet:
@@ -59,8 +103,12 @@ def _add_repair_args(p):
 
 def _add_design_args(pd):
     d = config.DEFAULTS
-    pd.add_argument("mesh")
+    pd.add_argument("mesh", help="the object: OBJ, STL, PLY, OFF, GLB or GLTF")
     pd.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder (must be new or empty)")
+    pd.add_argument("--config", metavar="FILE",
+                    help="read parameters from FILE: a TOML file of parameter names (as the options below, "
+                         "dashes or underscores) or a design.json, whose parameters reproduce that design; "
+                         "options given here override the file")
     pd.add_argument("--force", action="store_true", help="replace a non-empty OUT")
     pd.add_argument("--quiet", action="store_true", help="print nothing but errors")
     _add_scale_args(pd)
@@ -91,23 +139,94 @@ def _add_design_args(pd):
     _add_repair_args(pd)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="vdbmold", description="Design two-piece composite molds on voxel grids.")
-    ap.add_argument("--version", action="version", version=f"vdbmold {__version__}")
-    sub = ap.add_subparsers(dest="command", required=True)
+EPILOG = """examples:
+  vdbmold design data/trefoil_tube.stl -o trefoil_mold        design a mold (about 30 s)
+  vdbmold design knot.obj -o knot_mold --size 150 --resolution 120
+  vdbmold design knot.obj -o again --config knot_mold/design.json   the same design again
+  vdbmold report trefoil_mold                                  rebuild trefoil_mold/report.html
+  vdbmold info scan.ply --units cm                             what is wrong with a mesh
 
-    pc = sub.add_parser("check", help="release check of a design folder: is each silicone piece a ball?")
+Open OUT/report.html in a browser for the pictures, the casting instructions and a 3D view;
+OUT/INSTRUCTIONS.md has the instructions as text. Lengths are in mm throughout.
+Exit status: 0 ok, 1 failed, 2 bad input, 3 a stage found no solution, 4 broken environment."""
+
+HELP = {
+    "design": ("design a two-piece composite mold into a folder",
+               "Design a two-piece composite mold for MESH into the folder OUT: the parting directions, the "
+               "silicone pieces with their membranes (cuts that let them release the object), the pouring "
+               "directions and vents, the grids and meshes, design.json (every number and parameter), "
+               "report.html (pictures, metrics, 3D view) and INSTRUCTIONS.md (what to print, what to pour).",
+               "examples:\n"
+               "  vdbmold design data/trefoil_tube.stl -o trefoil_mold\n"
+               "  vdbmold design bunny.stl -o bunny_mold --size 120 --silicone-thickness 10\n"
+               "  vdbmold design bunny.stl -o quick --resolution 80        a coarse grid, fast\n"
+               "  vdbmold design bunny.stl -o again --config bunny_mold/design.json\n"
+               "  vdbmold design bunny.stl -o tuned --config mold.toml --resolution 150\n"
+               "\n"
+               "mold.toml holds parameter names and values, e.g.  silicone-thickness = 12.0"),
+    "report": ("rebuild report.html and INSTRUCTIONS.md of a design folder",
+               "Rebuild OUT/report.html (one self-contained page: pictures, casting instructions, release "
+               "proof, metrics, parameters, an interactive 3D view; it works offline) and OUT/INSTRUCTIONS.md "
+               "from the files of a folder written by 'vdbmold design'. Pictures go to OUT/figures/.",
+               "example:\n  vdbmold report trefoil_mold && xdg-open trefoil_mold/report.html"),
+    "check": ("release check of a design folder: is each silicone piece a ball?",
+              "Recompute the release check of a design folder from its grids: each silicone piece, with its "
+              "membranes as cuts, must be a topological ball (Betti numbers 1, 0, 0). Exit status 1 when one "
+              "is not, with where each tunnel closes and the cut that would open it.",
+              "example:\n  vdbmold check trefoil_mold"),
+    "info": ("print mesh diagnostics and the repairs vdbmold would make",
+             "Print a mesh's triangles, closedness, boundary loops, components, genus, bounding box (in the "
+             "file's units, or mm after --size / --units), the likely units and the repairs 'design' would make.",
+             "examples:\n  vdbmold info data/trefoil_tube.stl\n  vdbmold info scan.ply --units cm"),
+    "compare": ("the voxel design beside the tetrahedral reference (the paper's method)",
+                "Design the mold on voxels and, beside it, with the paper's method on a tetrahedral mesh (TetGen) "
+                "of the same silicone volume; write both and compare.json (side agreement, parting-surface "
+                "distances in mm, membrane areas, Betti numbers, seconds and MB per stage).",
+                "example:\n  vdbmold compare data/trefoil_tube.stl -o cmp --resolution 80"),
+}
+
+
+def _common():
+    """Options every subcommand takes (also accepted before the subcommand)."""
+    c = argparse.ArgumentParser(add_help=False)
+    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="on an error, print the traceback too")
+    return c
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="vdbmold", formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 description="Design two-piece composite molds (silicone pieces in a 3D-printed shell, "
+                                             "and the metamolds to cast them) on voxel grids.",
+                                 epilog=EPILOG)
+    ap.add_argument("--version", action="version", version=f"vdbmold {__version__}")
+    ap.add_argument("--debug", action="store_true", help="on an error, print the traceback too")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    ap.subcommands = {}
+
+    def add(name):
+        short, desc, epilog = HELP[name]
+        p = sub.add_parser(name, help=short, description=textwrap.fill(desc, 79), epilog=epilog, parents=[_common()],
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        ap.subcommands[name] = p
+        return p
+
+    pd = add("design")
+    _add_design_args(pd)
+
+    pr = add("report")
+    pr.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
+    pr.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+    pc = add("check")
     pc.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
 
-    pi = sub.add_parser("info", help="print mesh diagnostics and the repairs vdbmold would make")
-    pi.add_argument("mesh")
+    pi = add("info")
+    pi.add_argument("mesh", help="the mesh file: OBJ, STL, PLY, OFF, GLB or GLTF")
     _add_scale_args(pi)
     _add_repair_args(pi)
 
-    pd = sub.add_parser("design", help="design a mold into a folder")
-    _add_design_args(pd)
-
-    pm = sub.add_parser("compare", help="the voxel design beside the tetrahedral reference (the paper's method)")
+    pm = add("compare")
     _add_design_args(pm)
     pm.add_argument("--tet-edge", metavar="MM",
                     help="target tet edge length in mm, or 'paper' for 0.0065 of the bounding-box diagonal "
@@ -172,20 +291,84 @@ def _design_params(args) -> dict:
     }
 
 
+#: Parameters whose command-line option has another name (the option sets the opposite).
+_DEST = {"membranes": "no_membranes"}
+#: Options of which only one is given: one of them on the command line overrides both from a file.
+_EXCLUSIVE = (("voxel_size", "resolution"), ("size", "units"))
+
+
+def _explicit(argv) -> set:
+    """The option names (argparse dests) that `argv` gives explicitly, as opposed to defaults."""
+    unset = object()
+    ap = build_parser()
+    for p in ap.subcommands.values():
+        for a in p._actions:
+            if a.dest != "help" and a.default is not argparse.SUPPRESS:
+                a.default = unset
+    return {k for k, v in vars(ap.parse_args(argv)).items() if v is not unset}
+
+
+def design_params(args):
+    """(params, size, units) of design/compare: the defaults, then the --config file, then the
+    options given on the command line (which override the file)."""
+    params = _design_params(args)
+    params["size"], params["units"] = args.size, args.units
+    if getattr(args, "config", None):
+        from . import configfile
+
+        given = _explicit(args.argv)
+        blocked = set()
+        for group in _EXCLUSIVE:
+            if any(_DEST.get(k, k) in given for k in group):
+                blocked.update(group)
+        for k, v in configfile.read(args.config).items():
+            if k in params and (k in blocked or _DEST.get(k, k) in given):
+                continue
+            params[k] = v
+    size, units = params.pop("size"), params.pop("units")
+    return params, size, units
+
+
+def _write_report(folder, progress, debug):
+    """The report into a finished design folder; returns the exception if it failed (the design is
+    kept either way: `vdbmold report` can rebuild its report)."""
+    from . import report
+
+    progress("report", "start", None)
+    t = time.perf_counter()
+    try:
+        report.write(folder)
+    except Exception as exc:  # noqa: BLE001 -- a failed report must not throw the design away
+        if debug:
+            traceback.print_exc()
+        return exc
+    finally:
+        progress("report", "done", time.perf_counter() - t)
+    return None
+
+
 def cmd_design(args) -> int:
+    from pathlib import Path
+
     from . import output, pipeline
 
     output.check_target(args.out, args.force)  # refuse early, before any work
-    progress = Progress(args.quiet)
-    params = _design_params(args)
-    progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}")
-    design = pipeline.run(args.mesh, params, size=args.size, units=args.units, progress=progress)
+    params, size, units = design_params(args)
+    progress = Progress(args.quiet, total=len(pipeline.STAGES) + 2)  # the stages, then write and report
+    progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}"
+                     + (f" (parameters from {args.config}, overridden by the options given)" if args.config else ""))
+    design = pipeline.run(args.mesh, params, size=size, units=units, progress=progress)
     for w in design.notes:
         progress.message(f"  note: {w}")
     for rep in design.mesh.repairs:
         progress.message(f"  repair: {rep['what']}: {rep['count']} ({rep['detail']})")
-    with design.timed("write"):
-        out = output.write_design(design, args.out, args.force, pipeline.peak_memory_mb())
+    with output.atomic_folder(args.out, args.force) as tmp:
+        progress("write", "start", None)
+        with design.timed("write"):
+            output.write_design_files(design, tmp, pipeline.peak_memory_mb())
+        progress("write", "done", design.timings["write"])
+        report_error = _write_report(tmp, progress, getattr(args, "debug", False))
+    out = Path(args.out)
     g = design.grid
     progress.message(f"  grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} at {g.voxel_size:.3g} mm; "
                      f"solid {design.solid_report['volume_mm3'] / 1000:.1f} cm^3; "
@@ -201,8 +384,8 @@ def cmd_design(args) -> int:
     mr = design.membrane_report
     progress.message(f"  membranes: {int(sum(m.sum() for m in design.membrane_cuts))} edges in {mr['membrane_count']} patch(es), "
                      f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "
-                     + ", ".join(f"{p['side']}: Betti {tuple(p['betti'])}{' (ball)' if p['ball'] else ' NOT A BALL'}"
-                                 for p in design.pieces))
+                     + ", ".join(f"{p['side']}: Betti {tuple(p['betti'])}{' (ball)' if p['ball'] else ' NOT A BALL'}, "
+                                 f"{p['volume'] / 1000:.0f} ml" for p in design.pieces))
     cut_step = [st for st in design.release_report["steps"] if st["step"] == "tunnels cut at their thinnest section"]
     if cut_step and cut_step[0]["cuts"]:
         c = cut_step[0]["cuts"]
@@ -210,7 +393,29 @@ def cmd_design(args) -> int:
                          f"section: {len(c)} cut(s), {sum(x['area_mm2'] for x in c) / 100:.1f} cm^2, the largest "
                          f"{c[0]['area_mm2'] / 100:.1f} cm^2 at ({c[0]['at_mm'][0]:.1f}, {c[0]['at_mm'][1]:.1f}, "
                          f"{c[0]['at_mm'][2]:.1f}) mm")
-    progress.message(f"wrote {out}/")
+    if report_error is not None:
+        progress.message(f"wrote {out}/ without its report")
+        print(f"vdbmold: error: the design is complete in {out}/, but its report failed: {_one_line(report_error)}; "
+              f"'vdbmold report {out} --debug' shows why", file=sys.stderr)
+        return 1
+    progress.message(f"wrote {out}/: open {out / 'report.html'} for the pictures and the casting instructions")
+    return 0
+
+
+def cmd_report(args) -> int:
+    from . import report
+    from .folder import DesignFolder
+
+    DesignFolder(args.design)  # one clear line, before any progress, when it is not a design folder
+    progress = Progress(args.quiet, total=1)
+    progress("report", "start", None)
+    t = time.perf_counter()
+    try:
+        r = report.write(args.design)
+    finally:
+        progress("report", "done", time.perf_counter() - t)
+    progress.message(f"wrote {r['report']} ({r['bytes'] / 1e6:.1f} MB), {r['instructions']} and "
+                     f"{len(r['figures'])} picture(s) in {args.design}/figures/")
     return 0
 
 
@@ -262,9 +467,10 @@ def cmd_compare(args) -> int:
             tet_edge = float("nan")
         if not tet_edge > 0:
             raise InputError(f"--tet-edge must be a positive length in mm or 'paper', not {args.tet_edge}")
+    params, size, units = design_params(args)
     progress = Progress(args.quiet)
     progress.message(f"vdbmold {__version__}: the voxel design and the tetrahedral reference for {args.mesh}")
-    design, res, doc = compare.run(args.mesh, _design_params(args), size=args.size, units=args.units,
+    design, res, doc = compare.run(args.mesh, params, size=size, units=units,
                                    tet_edge=tet_edge, samples=args.samples, progress=progress)
     with output.atomic_folder(args.out, args.force) as tmp:
         (tmp / "voxel").mkdir()
@@ -292,28 +498,46 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+COMMANDS = {"info": "cmd_info", "check": "cmd_check", "compare": "cmd_compare", "design": "cmd_design",
+            "report": "cmd_report"}
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
+    debug = bool(getattr(args, "debug", False))
     try:
-        if args.command == "info":
-            return cmd_info(args)
-        if args.command == "check":
-            return cmd_check(args)
-        if args.command == "compare":
-            return cmd_compare(args)
-        return cmd_design(args)
+        return globals()[COMMANDS[args.command]](args)
     except VdbmoldError as exc:
-        print(f"vdbmold: error: {exc}", file=sys.stderr)
+        if debug:
+            traceback.print_exc()
+        print(f"vdbmold: error: {_one_line(exc)}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("vdbmold: interrupted", file=sys.stderr)
         return 130
     except MemoryError:
+        if debug:
+            traceback.print_exc()
         print("vdbmold: error: out of memory; use a larger --voxel-size", file=sys.stderr)
         return 5
-    except Exception:  # a bug: say so, with the traceback a developer needs
-        traceback.print_exc()
-        print("vdbmold: internal error (a bug); please report it with the traceback above", file=sys.stderr)
+    except OSError as exc:  # the disk, the file system, permissions: not a bug of vdbmold
+        if debug:
+            traceback.print_exc()
+        print(f"vdbmold: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: one line, and the traceback a developer needs with --debug
+        if debug:
+            traceback.print_exc()
+            print("vdbmold: internal error (a bug); please report it with the traceback above", file=sys.stderr)
+        else:
+            print(f"vdbmold: internal error (a bug): {type(exc).__name__}: {_one_line(exc)}; "
+                  "run again with --debug for the traceback, and please report it", file=sys.stderr)
         return 70
 
 
