@@ -49,7 +49,7 @@
   let parts = [];
   let centre = new T.Vector3();
   let radius = 100;
-  let home = null;
+  let home = null;  // true once the scene is built
 
   function size() {
     const w = Math.max(root.clientWidth - 4, 200);
@@ -71,6 +71,28 @@
       p.node.position.copy(p.home).addScaledVector(p.away, t * p.layer * 0.45 * radius);
     }
     draw();
+  }
+
+  // the parts in the order a maker meets them, then any others
+  const ORDER = ['object', 'silicone_1', 'silicone_2', 'shell_1', 'shell_2', 'metamold_1', 'metamold_2'];
+  function rank(name) {
+    const i = ORDER.findIndex(function (n) { return name.indexOf(n) === 0; });
+    return i < 0 ? ORDER.length : i;
+  }
+
+  // put the camera where the whole scene (as exploded now) fits the view
+  function frame() {
+    const box = new T.Box3();
+    for (const p of parts) if (p.node.visible) box.expandByObject(p.node);
+    if (box.isEmpty()) return;
+    const s = box.getBoundingSphere(new T.Sphere());
+    const fit = Math.min(Math.tan(camera.fov * Math.PI / 360), Math.tan(camera.fov * Math.PI / 360) * camera.aspect);
+    const dist = 1.05 * s.radius / Math.sin(Math.atan(fit));
+    camera.position.copy(s.center).add(new T.Vector3(1.1, -1.6, 1.0).normalize().multiplyScalar(dist));
+    camera.up.set(0, 0, 1);
+    camera.lookAt(s.center);
+    controls.target.copy(s.center);
+    controls.update();
   }
 
   function partsOf(gltfScene) {
@@ -115,12 +137,7 @@
     }
     camera.near = radius / 100;
     camera.far = radius * 100;
-    camera.position.copy(centre).add(new T.Vector3(1.1, -1.6, 1.0).normalize().multiplyScalar(2.5 * radius));
-    camera.up.set(0, 0, 1);
-    camera.lookAt(centre);
-    controls.target.copy(centre);
-    controls.update();
-    home = camera.position.clone();
+    parts.sort(function (a, b) { return rank(a.name) - rank(b.name) || (a.name < b.name ? -1 : 1); });
     for (const p of parts) {
       const label = document.createElement('label');
       const box = document.createElement('input');
@@ -139,6 +156,9 @@
     window.vdbmoldViewer.parts = parts.map(function (p) { return p.name; });
     size();
     explode(parseFloat(slider.value));
+    frame();
+    home = true;
+    draw();
     status.textContent = '';
     window.vdbmoldViewer.ready = true;
   }
@@ -147,11 +167,10 @@
   slider.addEventListener('input', function () { explode(parseFloat(slider.value)); });
   root.querySelector('button.reset').addEventListener('click', function () {
     if (!home) return;
-    camera.position.copy(home);
-    controls.target.copy(centre);
-    controls.update();
     slider.value = slider.defaultValue;
     explode(parseFloat(slider.value));
+    frame();
+    draw();
   });
   window.addEventListener('resize', function () { size(); draw(); });
 
