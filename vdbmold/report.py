@@ -93,7 +93,7 @@ def _sizes(folder):
     pts = ov[0] if ov is not None else np.zeros((2, 3))
     diag = float(np.linalg.norm(np.ptp(pts, axis=0))) or 100.0
     h = float(folder.get("grid", "voxel_size", default=diag / 100))
-    return diag, max(0.5 * h, 0.003 * diag), max(1.5 * h, 0.014 * diag)
+    return diag, max(0.6 * h, 0.004 * diag), max(1.5 * h, 0.014 * diag)
 
 
 def _markers(folder, part, radius):
@@ -134,7 +134,7 @@ def make_figures(folder: DesignFolder, dest: Path) -> dict:
         pv, pf, src = pm
         rgb = render.PIECE_RGB[k]
         sa, sb = folder.slits(k)
-        piece = render.combine((pv, pf, rgb), (*render.tubes(sa, sb, line_r), render.LINE_RGB))
+        piece = render.combine((pv, pf, rgb), (*render.tubes(sa, sb, 1.5 * line_r), render.LINE_RGB))
         s = render.side_view(dk)
         panels = [dict(mesh=piece, direction=-dk + 0.3 * s, up=-s, title="outside"),
                   dict(mesh=piece, direction=dk + 0.3 * s, up=-s, title="its parting face: slit rims red")]

@@ -80,18 +80,42 @@
     return i < 0 ? ORDER.length : i;
   }
 
-  // put the camera where the whole scene (as exploded now) fits the view
+  // put the camera where every visible part (as exploded now) fits the view: the parts' vertices
+  // (a few thousand of them), projected on the camera's axes, give the distance each one needs
   function frame() {
-    const box = new T.Box3();
-    for (const p of parts) if (p.node.visible) box.expandByObject(p.node);
-    if (box.isEmpty()) return;
-    const s = box.getBoundingSphere(new T.Sphere());
-    const fit = Math.min(Math.tan(camera.fov * Math.PI / 360), Math.tan(camera.fov * Math.PI / 360) * camera.aspect);
-    const dist = 1.05 * s.radius / Math.sin(Math.atan(fit));
-    camera.position.copy(s.center).add(new T.Vector3(1.1, -1.6, 1.0).normalize().multiplyScalar(dist));
+    const all = new T.Box3();
+    const corners = [];
+    for (const p of parts) {
+      if (!p.node.visible) continue;
+      p.node.updateMatrixWorld(true);
+      p.node.traverse(function (o) {
+        if (!o.isMesh) return;
+        const pos = o.geometry.attributes.position;
+        const step = Math.max(1, Math.floor(pos.count / 4000));
+        for (let i = 0; i < pos.count; i += step) {
+          const q = new T.Vector3().fromBufferAttribute(pos, i).applyMatrix4(o.matrixWorld);
+          corners.push(q);
+          all.expandByPoint(q);
+        }
+      });
+    }
+    if (all.isEmpty()) return;
+    const c = all.getCenter(new T.Vector3());
+    const back = new T.Vector3(1.1, -1.6, 1.0).normalize();  // from the target to the camera
+    const right = new T.Vector3().crossVectors(new T.Vector3(0, 0, 1), back).normalize().negate();
+    const up = new T.Vector3().crossVectors(back, right).negate();
+    const tanV = Math.tan(camera.fov * Math.PI / 360);
+    const tanH = tanV * camera.aspect;
+    let dist = 0;
+    for (const q of corners) {
+      const d = q.clone().sub(c);
+      const z = d.dot(back);
+      dist = Math.max(dist, z + Math.abs(d.dot(right)) / tanH, z + Math.abs(d.dot(up)) / tanV);
+    }
+    camera.position.copy(c).addScaledVector(back, 1.08 * dist);
     camera.up.set(0, 0, 1);
-    camera.lookAt(s.center);
-    controls.target.copy(s.center);
+    camera.lookAt(c);
+    controls.target.copy(c);
     controls.update();
   }
 
