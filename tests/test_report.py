@@ -44,8 +44,10 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     doc = json.loads((out / "design.json").read_text())
     for k, v in doc["parameters"].items():  # every effective parameter, with its value
         assert f"<code>{k}</code></td><td>" in page, k
-    for f in ("object_parting.png", "silicone_1.png", "silicone_2.png", "resin.png"):
+    for f in ("object_parting.png", "silicone_1.png", "silicone_2.png", "resin.png", "direction_maps.png"):
         assert (out / "figures" / f).stat().st_size > 10000
+    maps = doc["pouring_maps"]  # the direction maps come from design.json alone
+    assert len(maps["silicone"]) == 2 and len(maps["resin"]) == len(maps["directions"]) == doc["directions"]["candidates"]
     assert any(ln.split()[:1] == ["report"] for ln in r.stderr.splitlines())
 
 
@@ -104,8 +106,8 @@ def test_report_command_rebuilds_the_report_from_the_folder_alone(default_design
     assert r.returncode == 0, r.stderr
     assert "wrote" in r.stdout + r.stderr
     assert (out / "report.html").stat().st_size > 1e6 and (out / "INSTRUCTIONS.md").exists()
-    assert sorted(p.name for p in (out / "figures").iterdir()) == ["object_parting.png", "resin.png",
-                                                                   "silicone_1.png", "silicone_2.png"]
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["direction_maps.png", "object_parting.png",
+                                                                   "resin.png", "silicone_1.png", "silicone_2.png"]
     assert (out / "INSTRUCTIONS.md").read_text() == (default_design[0] / "INSTRUCTIONS.md").read_text()
 
 

@@ -82,6 +82,9 @@ def design_json(design, peak_mb: float) -> dict:
         "directions": dict(design.parting.to_dict(), **{k: design.pouring[k] for k in ("silicone", "resin", "resin_unconstrained") if k in design.pouring})
         if design.has("pouring") else (design.parting.to_dict() if design.has("parting") else None),
         "vents": design.pouring["vents"] if design.has("pouring") else None,
+        # trapped area (mm^2) per candidate up direction: the report's direction maps
+        "pouring_maps": dict(design.pouring["score_map"], tilt_deg=design.params["tilt_deg"])
+        if design.has("pouring") else None,
         "hull": dict(design.hull_report, split=design.params["hull_split"]) if design.has("hull_report") else None,
         "escape": design.escape_report if design.has("escape_report") else None,
         "metrics": {"parting_area": design.membrane_report["parting_area_mm2"],

@@ -300,11 +300,31 @@ def side_view(up, tilt=0.35, turn_deg=0.0):
     return -(s + tilt * up)
 
 
+def frame_bounds(points, direction, up, margin):
+    """The square frame (lo (2,), hi (2,)) of `shade` that holds `points` seen along `direction`
+    with `margin` mm around them (a close-up)."""
+    r, u, _ = view_basis(direction, up)
+    p = np.stack([np.asarray(points) @ r, -(np.asarray(points) @ u)], axis=1)
+    c = (p.min(axis=0) + p.max(axis=0)) / 2
+    half = float(np.ptp(p, axis=0).max()) / 2 + margin
+    return c - half, c + half
+
+
+def principal_normal(vertices, faces):
+    """The unit normal most of the faces of a (thin, unoriented) surface share: the main axis of
+    their area-weighted normals."""
+    tri = np.asarray(vertices)[np.asarray(faces)]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    w, vec = np.linalg.eigh(n.T @ n)
+    return vec[:, -1]
+
+
 def panels_figure(path, panels, suptitle="", size=420):
     """A PNG of several renders side by side.
 
     panels : list of dicts with `mesh` (vertices, faces, face colours), `direction` (view),
-    optional `up` (drawn upwards, and marked with an arrow when `arrow` is a label) and `title`.
+    optional `up` (drawn upwards, and marked with an arrow when `arrow` is a label), `bounds`
+    (the frame, from `frame_bounds`) and `title`.
     """
     import matplotlib
 
@@ -315,7 +335,7 @@ def panels_figure(path, panels, suptitle="", size=420):
     for ax, p in zip(axs[0], panels):
         v, f, c = p["mesh"]
         up = p.get("up", (0.0, 0.0, 1.0))
-        ax.imshow(shade(v, f, direction=p["direction"], size=size, colors=c, up=up))
+        ax.imshow(shade(v, f, direction=p["direction"], size=size, colors=c, up=up, bounds=p.get("bounds")))
         if p.get("arrow"):
             ax.annotate("", xy=(0.06 * size, 0.08 * size), xytext=(0.06 * size, 0.3 * size),
                         arrowprops=dict(arrowstyle="-|>", color="k", lw=2.5))
@@ -324,6 +344,36 @@ def panels_figure(path, panels, suptitle="", size=420):
         ax.set_axis_off()
     if suptitle:
         fig.suptitle(suptitle, fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def direction_maps_figure(path, directions, maps, tilt_deg):
+    """A PNG: the trapped area (mm^2) for every up direction on the sphere (longitude, latitude),
+    one panel per pour; the chosen direction starred.
+
+    directions : (k, 3) unit vectors; maps : list of (title, (k,) scores, chosen up (3,)).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = np.asarray(directions, dtype=np.float64)
+    lon = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
+    lat = np.degrees(np.arcsin(np.clip(d[:, 2], -1, 1)))
+    fig, axs = plt.subplots(1, len(maps), figsize=(5.2 * len(maps), 4.0), squeeze=False)
+    for ax, (title, score, up) in zip(axs[0], maps):
+        s = ax.scatter(lon, lat, c=np.asarray(score, dtype=np.float64), cmap="viridis", s=22)
+        g = np.asarray(up, dtype=np.float64)
+        ax.scatter([np.degrees(np.arctan2(g[1], g[0]))], [np.degrees(np.arcsin(np.clip(g[2], -1, 1)))],
+                   marker="*", c="red", s=160, edgecolors="k")
+        ax.set_xlabel("longitude of the up direction (deg)")
+        ax.set_ylabel("latitude (deg)")
+        ax.set_title(title, fontsize=10)
+        fig.colorbar(s, ax=ax, label="trapped area (mm^2)")
+    fig.suptitle(f"air trapped for every pouring direction (tilt {tilt_deg:g} deg); * the chosen one", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)

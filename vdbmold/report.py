@@ -141,8 +141,14 @@ def make_figures(folder: DesignFolder, dest: Path) -> dict:
         if c is not None and len(sa):
             mem = np.flatnonzero(c.tags == TAG_MEMBRANE)
             sides = face_sides(c.vertices[c.faces[mem]].mean(axis=1), *folder.sides)
-            slits = render.combine(grey, (c.vertices, c.faces[mem[sides == k]], render.LINE_RGB))
-            panels.append(dict(mesh=slits, direction=dk + 0.3 * s, up=-s, title="its slits (red) on the object"))
+            mf = c.faces[mem[sides == k]]
+            if len(mf):
+                slits = render.combine(grey, (c.vertices, mf, render.LINE_RGB))
+                n = render.principal_normal(c.vertices, mf)  # see the slits face on, a little from the side
+                view = -(n + 0.35 * render.side_view(n))
+                panels.append(dict(mesh=slits, direction=view, up=render.side_view(n), title="its slits (red), close up",
+                                   bounds=render.frame_bounds(c.vertices[np.unique(mf)], view, render.side_view(n),
+                                                              0.12 * diag)))
         up = folder.get("directions", "silicone", k - 1, "up")
         if up is not None:
             holes, vents = _markers(folder, f"silicone_{k}", mark_r)
@@ -162,6 +168,17 @@ def make_figures(folder: DesignFolder, dest: Path) -> dict:
                  title="walked a quarter round"),
         ], "the resin pour: pour hole black, vents red (the air pockets of the cavity)")
         out["resin"] = f"{FIGURES}/resin.png"
+    pm = folder.get("pouring_maps", default={})
+    if isinstance(pm, dict) and pm.get("directions"):
+        maps = [(f"silicone piece {k}", sc, folder.get("directions", "silicone", k - 1, "up"))
+                for k, sc in enumerate(pm.get("silicone") or [], 1)]
+        maps.append(("the resin", pm.get("resin"), folder.get("directions", "resin", "up")))
+        maps = [m for m in maps if m[1] is not None and m[2] is not None
+                and len(m[1]) == len(pm["directions"])]
+        if maps:
+            render.direction_maps_figure(dest / "direction_maps.png", pm["directions"], maps,
+                                         pm.get("tilt_deg", folder.get("parameters", "tilt_deg", default=10.0)))
+            out["direction_maps"] = f"{FIGURES}/direction_maps.png"
     return out
 
 
@@ -502,6 +519,9 @@ def render_html(folder: DesignFolder, figures: dict, ins, glb: bytes, source: st
         _figure(folder, "pouring.png" if folder.has("pouring.png") else None,
                 "Air traps: the pockets of the cavity with the resin's up direction (left) and the trapped area "
                 "for every direction (right, mm^2)."),
+        _figure(folder, figures.get("direction_maps"),
+                "Direction maps: the air trapped (mm^2) with each up direction, for each silicone piece and the "
+                "resin; the star is the direction chosen."),
         _figure(folder, figures.get("resin"), "The resin pour: pour hole and vents."),
     ]
     sections = [
