@@ -43,7 +43,8 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     assert 'id="vdbmold-glb"' in page and "VDBMOLD_THREE" in page
     doc = json.loads((out / "design.json").read_text())
     for k, v in doc["parameters"].items():  # every effective parameter, with its value
-        assert f"<code>{k}</code></td><td>" in page, k
+        shown = "null (not set)" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
+        assert f"<code>{k}</code></td><td>{shown}</td>" in page, k
     for f in ("object_parting.png", "silicone_1.png", "silicone_2.png", "resin.png", "direction_maps.png"):
         assert (out / "figures" / f).stat().st_size > 10000
     maps = doc["pouring_maps"]  # the direction maps come from design.json alone
@@ -67,7 +68,7 @@ def test_instructions_have_the_numbered_steps_and_the_volumes_of_design_json(def
         ml = p["volume"] / 1000
         assert f"Silicone piece {p['side']}: {ml:.0f} ml = {ml * 1.1:.0f} g at 1.10 g/ml" in md
     assert f"Resin: {doc['solid']['volume_mm3'] / 1000:.0f} ml" in md
-    for k, s in enumerate(doc["directions"]["silicone"], 1):
+    for s in doc["directions"]["silicone"]:
         assert f"up = {instructions.vec(s['up'])}" in md
     assert f"up = {instructions.vec(doc['directions']['resin']['up'])}" in md
     for v in doc["vents"]:

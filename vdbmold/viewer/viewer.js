@@ -183,7 +183,7 @@
     frame();
     home = true;
     draw();
-    status.textContent = '';
+    status.textContent = parts.length ? '' : 'this design folder has no meshes to show';
     window.vdbmoldViewer.ready = true;
   }
 
