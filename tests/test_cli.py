@@ -179,11 +179,11 @@ def test_config_file_with_an_unknown_name_is_one_clear_error(tmp_path):
 
 def test_design_json_as_config_reproduces_the_design(tmp_path):
     f = tmp_path / "mold.toml"
-    f.write_text('resolution = 36\nsilicone_thickness = 12.0\nhull-split = "greedy"\n')
+    f.write_text('resolution = 36\nsilicone_thickness = 12.0\nhull-split = "greedy"\ndirections = 64\n')
     r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "a", "--config", f, "--quiet")
     assert r.returncode == 0, r.stderr
     a = json.loads((tmp_path / "a" / "design.json").read_text())
-    assert (a["parameters"]["resolution"], a["parameters"]["hull_split"]) == (36, "greedy")
+    assert (a["parameters"]["resolution"], a["parameters"]["hull_split"], a["parameters"]["directions"]) == (36, "greedy", 64)
     r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "b", "--config", tmp_path / "a" / "design.json", "--quiet")
     assert r.returncode == 0, r.stderr
     b = json.loads((tmp_path / "b" / "design.json").read_text())
