@@ -353,7 +353,8 @@ def _parts_section(folder):
     for name, p in parts.items():
         b = p.get("boolean") if isinstance(p.get("boolean"), dict) else {}
         ch = p.get("checks") if isinstance(p.get("checks"), dict) else {}
-        checks = ", ".join(f"{k} {v}" for k, v in ch.items()) if ch else "n/a"
+        checks = ", ".join(f"{k} {('yes' if v else 'NO') if isinstance(v, bool) else v}" for k, v in ch.items()) \
+            if ch else "n/a"
         pull = p.get("pull_direction")
         rows.append([f"<code>{E(name)}</code>", E(str(p.get("role", ""))), E(str(p.get("file", ""))),
                      E(str(p.get("material", ""))), _f(p.get("volume_cm3"), "{:.1f}", "cm^3"),
