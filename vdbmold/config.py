@@ -122,3 +122,9 @@ MIN_PRINTED_WALL = 0.8
 #: Inward rays per part for the wall thickness; input surface samples for the fidelity.
 THICKNESS_SAMPLES = 4000
 FIDELITY_SAMPLES = 20000
+
+#: Density of mixed silicone rubber (g/ml) the report states masses for, unless design.json's
+#: fabrication gives one: typical of platinum-cure mold silicones (1.07-1.2 on their datasheets).
+SILICONE_DENSITY_G_ML = 1.1
+#: Extra silicone and resin the instructions tell a maker to mix, for what stays in the cup.
+MIX_ALLOWANCE = 0.1
