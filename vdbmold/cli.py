@@ -137,6 +137,38 @@ def _add_design_args(pd):
     pd.add_argument("--smoothing-iterations", type=int, default=d["smoothing_iterations"], metavar="N",
                     help=f"smoothing iterations of the cut mesh (default {d['smoothing_iterations']})")
     _add_repair_args(pd)
+    fab = pd.add_argument_group("the parts (shells, silicone pieces, metamolds, pins)")
+    fab.add_argument("--no-parts", action="store_true", help="stop after the analysis: no printable parts")
+    fab.add_argument("--booleans", choices=config.CHOICES["booleans"], default=d["booleans"],
+                     help="exact (manifold3d, the input's own mesh), voxel (the object as its signed distance on the "
+                          "fabrication grid) or auto: exact where the input is a closed manifold and the result "
+                          f"passes its checks (default {d['booleans']})")
+    fab.add_argument("--fab-voxel-size", type=float, metavar="MM",
+                     help="voxel of the fabrication grid (default: the analysis voxel)")
+    fab.add_argument("--membrane-wall", type=float, default=d["membrane_wall"], metavar="MM",
+                     help=f"thickness of the metamold walls that form the membrane slits (default {d['membrane_wall']})")
+    fab.add_argument("--no-registration", action="store_true",
+                     help="no registration noise on the parting surface between the silicone pieces")
+    fab.add_argument("--registration-amplitude", type=float, default=d["registration_amplitude"], metavar="MM",
+                     help=f"height of the registration bumps (default {d['registration_amplitude']})")
+    fab.add_argument("--registration-feature", type=float, default=d["registration_feature"], metavar="MM",
+                     help=f"spacing of the registration bumps (default {d['registration_feature']})")
+    fab.add_argument("--seed", type=int, default=d["seed"], metavar="N",
+                     help=f"seed of the registration noise (default {d['seed']})")
+    fab.add_argument("--pour-diameter", type=float, default=d["pour_diameter"], metavar="MM",
+                     help=f"resin and silicone pour holes (default {d['pour_diameter']})")
+    fab.add_argument("--vent-diameter", type=float, default=d["vent_diameter"], metavar="MM",
+                     help=f"vents (default {d['vent_diameter']})")
+    fab.add_argument("--bolt-diameter", type=float, default=d["bolt_diameter"], metavar="MM",
+                     help=f"bolts through the shell flange (default {d['bolt_diameter']}, M4)")
+    fab.add_argument("--flange-width", type=float, default=d["flange_width"], metavar="MM",
+                     help=f"width of the flange the bolts go through (default {d['flange_width']})")
+    fab.add_argument("--plate-thickness", type=float, default=d["plate_thickness"], metavar="MM",
+                     help=f"the material-saving metamolds' plate (default {d['plate_thickness']})")
+    fab.add_argument("--silicone-density", type=float, default=d["silicone_density"], metavar="G_ML",
+                     help=f"for the silicone masses (default {d['silicone_density']} g/ml)")
+    fab.add_argument("--resin-density", type=float, default=d["resin_density"], metavar="G_ML",
+                     help=f"for the resin mass (default {d['resin_density']} g/ml)")
 
 
 EPILOG = """examples:
@@ -288,11 +320,26 @@ def _design_params(args) -> dict:
         "escape_solver": args.escape_solver,
         "smoothing_iterations": args.smoothing_iterations,
         "membranes": not args.no_membranes,
+        "parts": not args.no_parts,
+        "booleans": args.booleans,
+        "fab_voxel_size": args.fab_voxel_size,
+        "membrane_wall": args.membrane_wall,
+        "registration": not args.no_registration,
+        "registration_amplitude": args.registration_amplitude,
+        "registration_feature": args.registration_feature,
+        "seed": args.seed,
+        "pour_diameter": args.pour_diameter,
+        "vent_diameter": args.vent_diameter,
+        "bolt_diameter": args.bolt_diameter,
+        "flange_width": args.flange_width,
+        "plate_thickness": args.plate_thickness,
+        "silicone_density": args.silicone_density,
+        "resin_density": args.resin_density,
     }
 
 
 #: Parameters whose command-line option has another name (the option sets the opposite).
-_DEST = {"membranes": "no_membranes"}
+_DEST = {"membranes": "no_membranes", "parts": "no_parts", "registration": "no_registration"}
 #: Options of which only one is given: one of them on the command line overrides both from a file.
 _EXCLUSIVE = (("voxel_size", "resolution"), ("size", "units"))
 
@@ -393,6 +440,25 @@ def cmd_design(args) -> int:
                          f"section: {len(c)} cut(s), {sum(x['area_mm2'] for x in c) / 100:.1f} cm^2, the largest "
                          f"{c[0]['area_mm2'] / 100:.1f} cm^2 at ({c[0]['at_mm'][0]:.1f}, {c[0]['at_mm'][1]:.1f}, "
                          f"{c[0]['at_mm'][2]:.1f}) mm")
+    failed = []
+    if design.has("fabrication_json"):
+        fab, pj = design.fabrication_json, design.parts_json
+        printed = sum(e["volume_cm3"] for n, e in pj.items() if e["material"] == "printed" and not n.endswith("_plate"))
+        progress.message(
+            f"  parts: silicone {pj['silicone_1']['silicone_ml']:.0f} + {pj['silicone_2']['silicone_ml']:.0f} ml "
+            f"({pj['silicone_1']['boolean']['path']} / {pj['silicone_2']['boolean']['path']} booleans), resin "
+            f"{fab['resin_ml']:.0f} ml; printed parts {printed:.0f} cm^3 (plates instead of blocks: "
+            f"{sum(pj[n]['volume_cm3'] for n in ('shell_1', 'shell_2', 'metamold_1_plate', 'metamold_2_plate')):.0f} cm^3); "
+            f"{len(fab['closure']['bolts'])} bolts of {fab['closure']['bolt_diameter_mm']:g} mm; "
+            f"fabrication {sum(fab['timings'].values()):.1f} s")
+        failed = [c for c in fab["checks"] if not c["ok"]]
+        progress.message(f"  checks on the parts: {len(fab['checks']) - len(failed)} of {len(fab['checks'])} passed")
+    if failed:
+        for c in failed:
+            print(f"vdbmold: check failed: {c['name']}: {c['detail']}", file=sys.stderr)
+        print(f"vdbmold: error: {len(failed)} check(s) on the parts failed; the design is in {out}/ for a look, "
+              "but do not print it as it is", file=sys.stderr)
+        return 3
     if report_error is not None:
         progress.message(f"wrote {out}/ without its report")
         print(f"vdbmold: error: the design is complete in {out}/, but its report failed: {_one_line(report_error)}; "

@@ -112,15 +112,25 @@ SLIVER_VOXELS = 0.05
 #: OpenVDB volume-to-mesh adaptivity for the fields' surfaces (0: one quad per voxel edge;
 #: 0.1 merges flat regions, about ten times fewer faces, surfaces within a few % of a voxel).
 MESH_ADAPTIVITY = 0.1
+#: Marching-cubes surfaces are simplified within this many voxels (manifold3d's simplify).
+MC_SIMPLIFY = 0.02
 #: Part checks: overlap (share of the smaller volume), fill of H, container cavity mismatch.
 OVERLAP_TOLERANCE = 1e-3
 FILL_TOLERANCE = 0.01
 CONTAINER_TOLERANCE = 0.03
+#: Enclosed voids smaller than this share of a piece are clearance gaps, not cavities.
+CAVITY_MIN_SHARE = 0.01
+#: Channel bores are counted in a sleeve this much (mm) wider than the channel.
+BORE_SLEEVE = 0.3
 #: Wall minimums (mm): warn below them, with where.
 MIN_SILICONE_WALL = 3.0
 MIN_PRINTED_WALL = 0.8
+#: Warn when more than this share of a part's surface is thinner than its minimum.
+WALL_WARN_SHARE = 0.01
 #: Inward rays per part for the wall thickness; input surface samples for the fidelity.
 THICKNESS_SAMPLES = 4000
+#: Walls are probed this deep (mm); thicker ones count as this thick.
+WALL_PROBE = 25.0
 FIDELITY_SAMPLES = 20000
 
 #: Density of mixed silicone rubber (g/ml) the report states masses for, unless design.json's

@@ -134,6 +134,8 @@ def design_json(design, peak_mb: float) -> dict:
                     if design.has("pieces") else None} if design.has("membrane_report") else None,
         "membrane_test": design.cuts_report if design.has("cuts_report") else None,
         "release": design.release_report if design.has("release_report") else None,
+        "parts": design.parts_json if design.has("parts_json") else None,
+        "fabrication": design.fabrication_json if design.has("fabrication_json") else None,
         "timings": dict(design.timings),
         "peak_memory_mb": round(peak_mb, 1),
         "notes": list(design.notes),
@@ -192,6 +194,17 @@ def write_design_files(design, folder, peak_mb: float) -> None:
                                [design.parting.d1, design.parting.d2])
     if design.has("pouring"):
         render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
+    if design.has("parts"):
+        from .parts import COLOURS, export
+        from .parts.meshes import TriMesh
+
+        obj = TriMesh(np.asarray(design.mesh.vertices, np.float64), np.asarray(design.mesh.faces, np.int64))
+        export.write_parts(tmp, design.parts, obj, COLOURS)
+        dirs = {"silicone_1": design.parting.d1, "silicone_2": design.parting.d2}
+        dirs.update({f"shell_{k}": design.parts_report["pull"][f"shell_{k}"]["direction"] for k in (1, 2)})
+        meshes = {"object": (obj.vertices, obj.faces)}
+        meshes.update({n: (pt.mesh.vertices, pt.mesh.faces) for n, pt in design.parts.items() if not n.startswith("pin_")})
+        render.parts_figure(tmp / "parts.png", meshes, COLOURS, dirs)
     write_json(tmp / "design.json", design_json(design, peak_mb))
 
 

@@ -178,6 +178,30 @@ def stage_pouring(design: Design) -> None:
     design.add(pouring=plan)
 
 
+def stage_parts(design) -> None:
+    """The printable and castable parts, and the checks on them (stage 9, vdbmold/parts)."""
+    if not design.params["parts"]:
+        return
+    from . import parts
+
+    built, report = parts.build(design)
+    chk, det = parts.verify(design, built, report)
+    pj, fj = parts.describe(design, built, report, chk, det)
+    design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj)
+    for c in chk:
+        if not c["ok"]:
+            design.notes.append(f"check failed: {c['name']}: {c['detail']}")
+    for name, w in det.get("walls", {}).items():
+        if w.get("share_below_minimum", 0) > config.WALL_WARN_SHARE:
+            design.notes.append(f"{name}: {w['share_below_minimum']:.1%} of its surface is thinner than "
+                                f"{w['minimum_mm']:g} mm (thinnest {w['thinnest_mm']:.2f} mm at "
+                                f"({', '.join(f'{x:.1f}' for x in w['thinnest_at'])}) mm)")
+    for c in report["channels"]:
+        if not c["clear"]:
+            design.notes.append(f"the {c['part']} {c['kind']} at ({', '.join(f'{x:.1f}' for x in c['position'])}) mm "
+                                "finds no straight way out within 45 degrees of up; drill it by hand")
+
+
 STAGES = [
     ("load", stage_load),
     ("grid", stage_grid),
@@ -190,6 +214,7 @@ STAGES = [
     ("membranes", stage_membranes),
     ("smoothing", stage_smoothing),
     ("pouring", stage_pouring),
+    ("parts", stage_parts),
 ]
 
 

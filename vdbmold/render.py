@@ -377,3 +377,79 @@ def direction_maps_figure(path, directions, maps, tilt_deg):
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def _scene(items):
+    """Concatenate (vertices, faces, rgb) items into one mesh with per-face colours."""
+    vs, fs, cs, off = [], [], [], 0
+    for v, f, rgb in items:
+        vs.append(np.asarray(v, dtype=np.float64))
+        fs.append(np.asarray(f, dtype=np.int64) + off)
+        cs.append(np.tile(np.asarray(rgb[:3], dtype=np.float64), (len(f), 1)))
+        off += len(v)
+    return np.concatenate(vs), np.concatenate(fs), np.concatenate(cs)
+
+
+def parts_figure(path, meshes, colours, directions, size=460):
+    """A PNG of the parts: the mold exploded (the object, the silicone pieces moved off it along
+    their parting directions, the shell halves further along their pull directions); each silicone
+    piece alone, seen on its parting face; each casting container (shell k + metamold k) opened.
+
+    meshes : name -> (vertices, faces); directions : {"silicone_k": d, "shell_k": d} unit vectors."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    allv = np.concatenate([np.asarray(v) for v, _ in meshes.values()])
+    span = float(np.linalg.norm(np.ptp(allv, axis=0)))
+    E = 0.22 * span
+    d1 = np.asarray(directions["silicone_1"], dtype=np.float64)
+    sep = np.asarray(directions["silicone_2"], dtype=np.float64) - d1
+    sep = sep / max(np.linalg.norm(sep), 1e-12)
+    side = np.cross(sep, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    view = -(side + 0.35 * np.cross(sep, side))  # from the side of the separation axis
+
+    def moved(name, t):
+        v, f = meshes[name]
+        return np.asarray(v) + t, f, colours.get(name, colours.get(name.replace("_plate", ""), (0.6, 0.6, 0.6)))
+
+    panels = []
+    items = [moved("object", 0)] if "object" in meshes else []
+    for k in (1, 2):
+        if f"silicone_{k}" in meshes:
+            items.append(moved(f"silicone_{k}", E * np.asarray(directions[f"silicone_{k}"])))
+        if f"shell_{k}" in meshes:
+            items.append(moved(f"shell_{k}", 1.9 * E * np.asarray(directions[f"shell_{k}"])))
+    if items:
+        panels.append((_scene(items), view, "the mold, exploded: object, silicone pieces, shell halves"))
+    for k in (1, 2):
+        n = f"silicone_{k}"
+        if n in meshes:
+            d = np.asarray(directions[n], dtype=np.float64)
+            panels.append((_scene([moved(n, 0)]), d + 0.25 * side,
+                           f"silicone piece {k} alone, on its parting face (slits and channels)"))
+    for k in (1, 2):
+        sh, mm = f"shell_{k}", f"metamold_{k}"
+        if sh in meshes and mm in meshes:
+            D = np.asarray(directions[sh], dtype=np.float64)
+            panels.append((_scene([moved(mm, 0), moved(sh, 1.2 * E * D)]), view,
+                           f"casting silicone {k}: metamold {k}, shell half {k} lifted off"))
+    plates = [n for n in ("metamold_1_plate", "metamold_2_plate") if n in meshes]
+    if plates:
+        panels.append((_scene([moved(n, (i * 2 - 1) * 0.6 * E * sep) for i, n in enumerate(plates)]), view,
+                       "the material-saving metamolds (plates)"))
+    cols = 3
+    rows = (len(panels) + cols - 1) // cols
+    fig, axs = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
+    for ax in axs.ravel():
+        ax.set_axis_off()
+    for ax, ((v, f, c), d, title) in zip(axs.ravel(), panels):
+        ax.imshow(shade(v, f, direction=d, size=size, colors=c))
+        ax.set_title(title, fontsize=9)
+    fig.suptitle("the parts (silicone orange and blue, shells grey, metamolds green and purple, object light grey)",
+                 fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -152,7 +152,7 @@ def build(design):
         else:  # the voxel path on a finer grid: the object's own distance there
             S_m = _object_sdf_on(mesh, g, sg, p, big)
         clip = sdf_p - np.float32(W + 2 * hf)
-        F = field_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg)
+        F = _cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg, "dual")
         P_fl = P.manifold + F
 
     # --- resin channels, formed by pins
@@ -162,7 +162,8 @@ def build(design):
             val = ndimage.map_coordinates(phi_m, g.world_to_index(pts).T, order=1, mode="constant", cval=big)
             return val < radius
 
-        resin = ch_mod.resin_channels(mesh.vertices, design.pouring, P, object_inside, p, 0.5 * h)
+        outer = to_manifold(from_manifold(P_fl))  # evaluated once: rays are cheap on it
+        resin = ch_mod.resin_channels(mesh.vertices, design.pouring, P, object_inside, p, 0.5 * h, outer, W + 2 * hf)
         r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in resin]
         resin_cut = _union([ch_mod.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(resin, r_pin)])
 
@@ -174,17 +175,27 @@ def build(design):
             patches = silicone.slit_sheet(design.cut_mesh, mask, gk if k == 1 else -gk, phi_m, phi_h, g)
             slit_solids[k] = silicone.slit_manifold(patches, p["membrane_wall"])
 
-    # --- each side's region Z_k: the piece inside H, the shell half outside it
+    # --- each side's region Z_k: the piece inside H, the shell half outside it. E_1 = {G < 0} by
+    # marching cubes (the topology of the pieces), E_2 its complement in a box: one surface
+    # between them, so the pieces, the shells and the metamolds fit by construction.
     parts, Z, bases = {}, {}, {}
     with clock("pieces"):
+        E1 = field_manifold(np.maximum(G, clip), sg, method="mc")
+        E = {1: E1, 2: _box(sg) - E1}
+        objects = {}
+
+        def object_solid(path):  # the object's voxel interior, as the path needs it
+            if path not in objects:
+                layer = config.REGION_OBJECT_LAYER * hf if path == "exact" else 0.0
+                objects[path] = _cropped_manifold(S_m + np.float32(layer), sg, "mc")
+            return objects[path]
+
         for k in (1, 2):
-            Gk = G if k == 1 else -G
             piece = base = None
             path, why = "exact", ""
             if M is not None:
                 try:
-                    zone = field_manifold(silicone.region_field(Gk, S_m, clip, hf, exact=True), sg)
-                    z0 = zone - M - slit_solids[k]
+                    z0 = E[k] - object_solid("exact") - M - slit_solids[k]
                     base, piece = H ^ z0, H ^ (z0 - resin_cut)
                     problems = _piece_problems(base, piece, crumb)
                     if problems and p["booleans"] == "auto":
@@ -200,8 +211,7 @@ def build(design):
                 why = m_why
             if piece is None:
                 path = "voxel"
-                zone = field_manifold(silicone.region_field(Gk, S_m, clip, hf, exact=False), sg)
-                z0 = zone - slit_solids[k]
+                z0 = E[k] - object_solid("voxel") - slit_solids[k]
                 base, piece = H ^ z0, H ^ (z0 - resin_cut)
                 Z[k] = z0 - resin_cut
             bases[k] = base
@@ -235,7 +245,7 @@ def build(design):
                 return out
 
             sil[k] = ch_mod.silicone_channels(k, parts[f"silicone_{k}"].mesh.vertices, up, pockets, P, piece_inside,
-                                              p, 0.5 * h)
+                                              p, 0.5 * h, outer, W + 2 * hf)
         sil_holes = {k: _union([ch_mod.channel_hole(c, c.diameter / 2) for c in sil[k]]) for k in (1, 2)}
     with clock("shells"):
         shells = {1: (((P_fl ^ Z[1]) - H) + pins) - B - resin_holes - sil_holes[1],
@@ -293,6 +303,25 @@ def _object_sdf_on(mesh, g, sg, p, big):
     return out
 
 
+def _box(grid):
+    """A cube strictly containing the grid (two voxels beyond it)."""
+    mf = _manifold3d()
+    lo = np.asarray(grid.origin) - 2 * grid.voxel_size
+    size = grid.voxel_size * (np.asarray(grid.shape) + 3)
+    return mf.Manifold.cube(size.tolist()).translate(lo.tolist())
+
+
+def _cropped_manifold(field, grid, method):
+    """field_manifold over the box of the field's negative voxels (plus two), not the whole grid."""
+    neg = np.argwhere(field < 0)
+    if len(neg) == 0:
+        return _manifold3d().Manifold()
+    lo = np.maximum(neg.min(axis=0) - 2, 0)
+    hi = np.minimum(neg.max(axis=0) + 3, np.asarray(grid.shape))
+    sub = Grid(grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo))
+    return field_manifold(field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]], sub, method=method)
+
+
 def _finish(part, m, min_volume):
     """Set a part's manifold and its mesh, the mesh without bodies below `min_volume` (reported)."""
     mesh, n, vol = drop_small_bodies(from_manifold(m), min_volume)
@@ -317,3 +346,154 @@ def _piece_problems(base, piece, crumb):
     fc, fp = checks.part_problems(drop_small_bodies(from_manifold(piece), crumb)[0])
     out += fp
     return out
+
+
+def _exclusion(report, wall, h):
+    """A function telling which points lie near a slit or a channel (left out of the fidelity)."""
+    from scipy.spatial import cKDTree
+
+    I = report["_internal"]
+    pts = [from_manifold(I["slits"][k]).vertices for k in (1, 2) if not I["slits"][k].is_empty()]
+    tree = cKDTree(np.concatenate(pts)) if pts else None
+    chans = [(c.start, c.direction, c.diameter / 2) for c in I["resin"]]
+
+    def exclude(x):
+        out = np.zeros(len(x), dtype=bool)
+        if tree is not None:
+            d, _ = tree.query(x, distance_upper_bound=wall + 2 * h)
+            out |= np.isfinite(d)
+        for a, u, r in chans:
+            v = x - a
+            t = v @ u
+            perp = np.linalg.norm(v - t[:, None] * u, axis=1)
+            out |= (perp < r + 2 * h) & (t > -r - 2 * h)
+        return out
+
+    return exclude
+
+
+def verify(design, parts, report):
+    """Every check of the parts (checks.py) and the measures reported with them.
+    Returns (checks list, details dict)."""
+    p = design.params
+    g = design.grid
+    h = g.voxel_size
+    I = report["_internal"]
+    meshes = {n: pt.mesh for n, pt in parts.items()}
+    channels = report["channels"]
+    obj = TriMesh(np.asarray(design.mesh.vertices, np.float64), np.asarray(design.mesh.faces, np.int64))
+    chk, det = checks.fabrication_checks(meshes, channels, obj, h, {n: pt.path for n, pt in parts.items()})
+    # the release proof on the pieces as built: channels plugged, one body, Euler 2
+    for k in (1, 2):
+        base = drop_small_bodies(from_manifold(I["bases"][k]), config.CRUMB_VOXELS * h ** 3)[0]
+        c = counts(base)
+        det.setdefault(f"silicone_{k}", {})["euler_channels_plugged"] = c.euler
+        chk.append({"name": f"silicone_{k} with its channels plugged is one body with Euler characteristic 2",
+                    "ok": c.bodies == 1 and c.euler == 2, "detail": f"{c.bodies} body(ies), Euler characteristic {c.euler}"})
+    # the pieces, the object, the slits and the channels fill H
+    H = I["H"]
+    vH = H.volume()
+    s = parts["silicone_1"].manifold.volume() + parts["silicone_2"].manifold.volume()
+    M = I["M"] if I["M"] is not None else _cropped_manifold(design.object_sdf, design.grid, "mc")  # voxel path
+    rest = (H ^ _union([M, I["slits"][1], I["slits"][2], I["resin_cut"]])).volume()
+    gap = vH - s - rest
+    det["fill"] = {"hull_cm3": round(vH / 1000, 3), "silicone_cm3": round(s / 1000, 3),
+                   "object_slits_channels_cm3": round(rest / 1000, 3), "unfilled_share": round(gap / vH, 5)}
+    chk.append({"name": "the silicone pieces, the object, the slits and the channels fill H",
+                "ok": abs(gap) <= config.FILL_TOLERANCE * vH,
+                "detail": f"{gap / vH:+.3%} of H's {vH / 1000:.1f} cm^3 left over"})
+    # walls
+    walls = {}
+    for name, pt in parts.items():
+        if name.startswith("pin_"):
+            continue
+        th, pts = checks.thickness(pt.mesh, config.THICKNESS_SAMPLES)
+        minimum = config.MIN_SILICONE_WALL if pt.material == "silicone" else config.MIN_PRINTED_WALL
+        walls[name] = checks.wall_report(th, pts, minimum)
+    det["walls"] = walls
+    # fidelity of the cavity
+    det["fidelity"] = checks.fidelity(obj, [parts["silicone_1"].mesh, parts["silicone_2"].mesh], g,
+                                      _exclusion(report, p["membrane_wall"], h), config.FIDELITY_SAMPLES)
+    det["fidelity"]["paths"] = sorted({parts[f"silicone_{k}"].path for k in (1, 2)})
+    return chk, det
+
+
+PRINTED_ORDER = ("shell_1", "shell_2", "metamold_1", "metamold_2", "metamold_1_plate", "metamold_2_plate")
+
+
+def describe(design, parts, report, chk, det):
+    """design.json's `parts` and `fabrication` (DESIGN.md, "The design folder")."""
+    from .export import print_pose
+
+    p = design.params
+    out = {}
+    for name, pt in parts.items():
+        m = pt.mesh
+        c = counts(m)
+        bb = m.bounds()
+        e = {"file": f"{name}.stl", "role": pt.role, "material": pt.material,
+             "volume_cm3": round(c.volume / 1000, 3), "bbox_mm": [[round(x, 2) for x in bb[0]], [round(x, 2) for x in bb[1]]],
+             "faces": int(len(m.faces)), "boolean": {"path": pt.path, "why": pt.why},
+             "checks": c.to_dict()}
+        e.update(pt.info)
+        if pt.material == "silicone":
+            ml = c.volume / 1000
+            e["silicone_ml"] = round(ml, 2)
+            e["silicone_g"] = round(ml * p["silicone_density"], 1)
+            k = int(name[-1])
+            e["pour_up"] = list(design.pouring["silicone"][k - 1]["up"])
+            e["pull_direction"] = list(design.parting.d1 if k == 1 else design.parting.d2)
+            e.update({key: v for key, v in det.get(name, {}).items()})
+        else:
+            placed, _, down = print_pose(m)
+            size = np.ptp(placed.vertices, axis=0)
+            e["print_file"] = "pins.3mf" if name.startswith("pin_") else f"{name}.3mf"
+            e["print_volume_cm3"] = round(c.volume / 1000, 3)
+            e["print_size_mm"] = [round(float(x), 1) for x in size]
+            e["print_orientation"] = {"base_normal": [round(float(x), 4) for x in down],
+                                      "note": "the part lies on this face of its own (outward normal, design frame)"}
+        if name.startswith("shell_"):
+            pull = report["pull"][name]
+            e["pull_direction"] = pull["direction"]
+            e["negative_draft_mm2"] = pull["negative_draft_mm2"]
+            e["worst_draft_deg"] = pull["worst_draft_deg"]
+        if name.startswith("metamold_"):
+            k = int(name.split("_")[1])
+            e["pull_direction"] = list(-np.asarray(design.parting.d1 if k == 1 else design.parting.d2, float))
+            e["demould"] = ("pull the channel pins, unbolt and lift shell %d off, then peel silicone piece %d off "
+                            "this metamold the way it will come off the cast: it opens along its slits and the "
+                            "membrane walls slide out" % (k, k))
+        if "walls" in det and name in det["walls"]:
+            e["walls"] = det["walls"][name]
+        out[name] = e
+    obj_cm3 = counts(TriMesh(np.asarray(design.mesh.vertices, float), np.asarray(design.mesh.faces, np.int64))).volume / 1000 \
+        if design.mesh.clean else design.solid_report["volume_mm3"] / 1000
+    channels_cm3 = sum(np.pi * (c["diameter_mm"] / 2) ** 2 * c["length_mm"] for c in report["channels"]
+                       if c["part"] == "resin") / 1000
+    walls = det.get("walls", {})
+    sil = [w for n, w in walls.items() if n.startswith("silicone") and w.get("thinnest_mm") is not None]
+    prn = [w for n, w in walls.items() if not n.startswith("silicone") and w.get("thinnest_mm") is not None]
+    thin_s = min(sil, key=lambda w: w["thinnest_mm"]) if sil else {}
+    thin_p = min(prn, key=lambda w: w["thinnest_mm"]) if prn else {}
+    fab = {
+        "silicone_density_g_ml": p["silicone_density"], "resin_density_g_ml": p["resin_density"],
+        "resin_ml": round(obj_cm3, 2), "resin_with_channels_ml": round(obj_cm3 + channels_cm3, 2),
+        "resin_g": round(obj_cm3 * p["resin_density"], 1),
+        "resin_up": list(design.pouring["resin"]["up"]),
+        "pour_holes": [c for c in report["channels"] if c["kind"] == "pour hole"],
+        "vents": [c for c in report["channels"] if c["kind"] == "vent"],
+        "closure": {"kind": "bolts", "bolt_diameter_mm": p["bolt_diameter"], "flange_width_mm": p["flange_width"],
+                    "bolts": [f for f in report["fasteners"] if f["kind"] == "bolt"],
+                    "pins": [f for f in report["fasteners"] if f["kind"] == "pin"],
+                    "bolt_length_mm": round(2 * p["shell_thickness"] + 10, 1)},
+        "shell_separation": report["shell_separation"], "prism": report["prism"],
+        "registration": report["registration"], "membrane_wall_mm": p["membrane_wall"],
+        "thinnest": {"silicone_mm": thin_s.get("thinnest_mm"), "silicone_at": thin_s.get("thinnest_at"),
+                     "silicone_p1_mm": thin_s.get("p1_mm"), "printed_mm": thin_p.get("thinnest_mm"),
+                     "printed_at": thin_p.get("thinnest_at"), "printed_p1_mm": thin_p.get("p1_mm")},
+        "fidelity": det.get("fidelity"), "fill": det.get("fill"), "overlaps_mm3": det.get("overlaps_mm3"),
+        "containers": det.get("containers"), "assembly": det.get("assembly"),
+        "checks": chk, "ok": all(c["ok"] for c in chk),
+        "grid": report["fab_grid"], "timings": report["timings"],
+    }
+    return out, fab

@@ -50,13 +50,21 @@ class Channel:
                 "tilt_deg": round(self.tilt_deg, 1), "through": list(self.through)}
 
 
-def exit_length(start, direction, prism, beyond: float) -> float:
-    """Length from `start` along `direction` to `beyond` mm past the prism's wall."""
+def exit_length(start, direction, prism, beyond: float, outer=None, reach: float = 0.0) -> float:
+    """Length from `start` along `direction` to `beyond` mm past the prism's wall, or past the
+    last wall of `outer` (a manifold: the prism with its flange) within `reach` mm beyond the
+    prism."""
     n, o = prism.normals, prism.offsets
     nd = n @ direction
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(nd > 1e-12, (o - n @ start) / nd, np.inf)
-    return float(max(np.min(t), 0.0) + beyond)
+    L = float(max(np.min(t), 0.0))
+    if outer is not None and reach > 0:
+        far = L + reach + beyond
+        hits = outer.ray_cast(np.asarray(start).tolist(), (np.asarray(start) + far * np.asarray(direction)).tolist())
+        if hits:
+            L = max(L, hits[-1].distance * far)
+    return L + beyond
 
 
 def _blocked(start, direction, length, radius, inside, step):
@@ -68,11 +76,11 @@ def _blocked(start, direction, length, radius, inside, step):
     return bool(np.any(inside(start[None, :] + t[:, None] * direction[None, :], radius)))
 
 
-def route(start, up, prism, radius, inside, step, beyond):
+def route(start, up, prism, radius, inside, step, beyond, outer=None, reach=0.0):
     """The straightest clear direction from `start`: `up` itself, else the candidate within
     VENT_MAX_TILT_DEG of it with the smallest tilt. Returns (direction, length, clear, tilt)."""
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
-    L = exit_length(start, up, prism, beyond)
+    L = exit_length(start, up, prism, beyond, outer, reach)
     if not _blocked(start, up, L, radius, inside, step):
         return up, L, True, 0.0
     dirs = candidate_directions(config.VENT_ROUTE_CANDIDATES)
@@ -80,13 +88,13 @@ def route(start, up, prism, radius, inside, step, beyond):
     keep = cosang >= np.cos(np.radians(config.VENT_MAX_TILT_DEG))
     order = np.argsort(-cosang[keep], kind="stable")
     for d in dirs[keep][order]:
-        L = exit_length(start, d, prism, beyond)
+        L = exit_length(start, d, prism, beyond, outer, reach)
         if not _blocked(start, d, L, radius, inside, step):
             return d, L, True, float(np.degrees(np.arccos(np.clip(d @ up, -1, 1))))
-    return up, exit_length(start, up, prism, beyond), False, 0.0
+    return up, exit_length(start, up, prism, beyond, outer, reach), False, 0.0
 
 
-def resin_channels(object_vertices, pouring, prism, object_inside, params, step):
+def resin_channels(object_vertices, pouring, prism, object_inside, params, step, outer=None, reach=0.0):
     """The resin pour hole and vents (list of Channel)."""
     v = np.asarray(object_vertices, dtype=np.float64)
     u = np.asarray(pouring["resin"]["up"], dtype=np.float64)
@@ -94,7 +102,7 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step)
     beyond = config.CHANNEL_BEYOND_WALL
     out = []
     top = v[int(np.argmax(v @ u))]
-    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond)
+    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond, outer, reach)
     out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
     from scipy.spatial import cKDTree
 
@@ -108,12 +116,13 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step)
         if min(np.linalg.norm(p - s) for s in seen) < params["pour_diameter"]:
             continue  # the same maximum as a channel already there
         seen.append(p)
-        d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, object_inside, step, beyond)
+        d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, object_inside, step, beyond, outer, reach)
         out.append(Channel("vent", "resin", p, d, L, params["vent_diameter"], ok, tilt))
     return out
 
 
-def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step):
+def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step, outer=None,
+                      reach=0.0):
     """Pour hole and vents for casting silicone piece k (list of Channel)."""
     v = np.asarray(piece_vertices, dtype=np.float64)
     u = np.asarray(up, dtype=np.float64)
@@ -121,7 +130,7 @@ def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_insi
     beyond = config.CHANNEL_BEYOND_WALL
     name = f"silicone_{k}"
     top = v[int(np.argmax(v @ u))]
-    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, piece_inside, step, beyond)
+    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, piece_inside, step, beyond, outer, reach)
     out = [Channel("pour hole", name, top, d, L, params["pour_diameter"], ok, tilt)]
     if len(pocket_positions):
         from scipy.spatial import cKDTree
@@ -132,7 +141,7 @@ def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_insi
             p = v[int(i)]
             if np.linalg.norm(p - top) < params["pour_diameter"]:
                 continue
-            d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, piece_inside, step, beyond)
+            d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, piece_inside, step, beyond, outer, reach)
             out.append(Channel("vent", name, p, d, L, params["vent_diameter"], ok, tilt))
     return out
 

@@ -81,8 +81,13 @@ def container(walls, plugs, open_holes, piece: TriMesh, grid: Grid) -> dict:
         plugged |= voxelize(m, grid)
     cav = enclosed(plugged)
     want = voxelize(piece, grid)
-    sym = int((cav ^ want).sum())
     lab, ncav = ndimage.label(cav)
+    if ncav > 1:  # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
+        sizes = np.bincount(lab.ravel())[1:]
+        keep = np.nonzero(sizes >= config.CAVITY_MIN_SHARE * max(int(want.sum()), 1))[0] + 1
+        cav = np.isin(lab, keep)
+        ncav = len(keep)
+    sym = int((cav ^ want).sum())
     opened = plugged.copy()
     for m in open_holes:
         opened &= ~voxelize(m, grid)
@@ -115,9 +120,13 @@ def assembly(walls, plugs, object_mesh: TriMesh, grid: Grid) -> dict:
             "object_cm3": round(object_mesh.volume() / 1000, 3), "voxel_mm": grid.voxel_size}
 
 
-def thickness(manifold, mesh: TriMesh, samples: int, seed: int = 0):
+def thickness(mesh: TriMesh, samples: int, seed: int = 0):
     """Local thickness at sample points of the surface: the distance along the inward normal to
-    the opposite side. Returns (thickness (s,), points (s, 3)), mm."""
+    the opposite side (rays cast by manifold3d), at most WALL_PROBE.
+    Returns (thickness (s,), points (s, 3)), mm."""
+    from .meshes import to_manifold
+
+    manifold = to_manifold(mesh)  # a fresh, evaluated manifold: rays on it are cheap
     a = mesh.face_areas()
     if len(a) == 0 or a.sum() <= 0:
         return np.zeros(0), np.zeros((0, 3))
@@ -126,8 +135,8 @@ def thickness(manifold, mesh: TriMesh, samples: int, seed: int = 0):
     pick.sort()
     n = mesh.face_normals()[pick]
     c = mesh.vertices[mesh.faces[pick]].mean(axis=1)
-    span = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
-    out = np.full(len(pick), np.nan)
+    span = config.WALL_PROBE  # walls thicker than this are thick enough, and long rays are slow
+    out = np.full(len(pick), span)
     for i, (p, d) in enumerate(zip(c, n)):
         o = p - 1e-4 * d
         hits = manifold.ray_cast(o.tolist(), (o - span * d).tolist())
@@ -135,8 +144,7 @@ def thickness(manifold, mesh: TriMesh, samples: int, seed: int = 0):
             if hit.distance * span > 1e-6:
                 out[i] = hit.distance * span
                 break
-    ok = np.isfinite(out)
-    return out[ok], c[ok]
+    return out, c
 
 
 def wall_report(th, pts, minimum: float) -> dict:
@@ -174,3 +182,131 @@ def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 2
             "p99_mm": round(float(np.percentile(np.minimum(best, band), 99)), 4),
             "max_mm": round(float(np.max(np.minimum(best, band))), 4),
             "beyond_band": int(far.sum()), "band_mm": round(band, 3)}
+
+
+def bores(manifold, channel) -> int:
+    """How many times a channel passes through a solid: the pieces of the solid within a sleeve
+    a little wider than the channel (each pass leaves one ring of the solid in the sleeve)."""
+    from .channels import cylinder
+
+    a = np.asarray(channel["position"], dtype=np.float64)
+    d = np.asarray(channel["direction"], dtype=np.float64)
+    sleeve = cylinder(a - config.SOCKET_DEPTH * d, a + float(channel["length_mm"]) * d,
+                      channel["diameter_mm"] / 2 + config.BORE_SLEEVE)
+    rings = (manifold ^ sleeve).decompose()
+    return sum(1 for r in rings if r.volume() > 1e-6)
+
+
+def overlap(a, b) -> float:
+    """Volume (mm^3) of the intersection of two manifolds."""
+    return float(max((a ^ b).volume(), 0.0))
+
+
+def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None, voxel: float,
+                       paths: dict | None = None) -> tuple:
+    """The checks that need only the parts' meshes (and the channels of design.json), so that
+    `vdbmold design` and `vdbmold check OUT` run the same ones.
+
+    meshes : name -> TriMesh (silicone_k, shell_k, metamold_k, metamold_k_plate, pin_i)
+    paths : name -> boolean path ("exact" / "voxel"); a voxel-path piece may overlap the input's
+        exact surface by up to half a voxel (its cavity is phi_M's zero level).
+    Returns (checks: list of {name, ok, detail}, details: dict)."""
+    paths = paths or {}
+    from .channels import channel_hole
+    from .meshes import NotManifold, to_manifold
+
+    out, details = [], {}
+
+    def add(name, ok, detail):
+        out.append({"name": name, "ok": bool(ok), "detail": detail})
+
+    mans = {}
+    for name, m in meshes.items():
+        c, bad = part_problems(m)
+        add(f"{name} is closed, manifold, oriented outward, one body", not bad,
+            "ok" if not bad else "; ".join(bad))
+        try:
+            mans[name] = to_manifold(m)
+        except NotManifold as exc:
+            mans[name] = None
+            add(f"{name} is accepted by manifold3d", False, str(exc))
+    # release: each piece a ball, each channel through it one bore
+    for k in (1, 2):
+        n = f"silicone_{k}"
+        if n not in meshes or mans.get(n) is None:
+            continue
+        c = counts(meshes[n])
+        nb = sum(bores(mans[n], ch) for ch in channels if ch["part"] == "resin")
+        ok = c.bodies == 1 and c.euler + 2 * nb == 2
+        details[n] = {"euler": c.euler, "bores": nb, "genus_with_channels_plugged": (2 - c.euler - 2 * nb) // 2}
+        add(f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)", ok,
+            f"one body, Euler characteristic {c.euler}, {nb} bore(s)" if ok else
+            f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
+            f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels")
+    # overlaps
+    pairs = [("silicone_1", "silicone_2"), ("silicone_1", "shell_1"), ("silicone_1", "shell_2"),
+             ("silicone_2", "shell_1"), ("silicone_2", "shell_2"), ("shell_1", "shell_2"),
+             ("silicone_1", "metamold_1"), ("silicone_2", "metamold_2"), ("shell_1", "metamold_1"),
+             ("shell_2", "metamold_2")]
+    if object_mesh is not None:
+        try:
+            mans["object"] = to_manifold(object_mesh)
+            pairs += [("silicone_1", "object"), ("silicone_2", "object")]
+        except NotManifold:
+            pass
+    ov = {}
+    for a, b in pairs:
+        if mans.get(a) is None or mans.get(b) is None:
+            continue
+        v = overlap(mans[a], mans[b])
+        small = min(abs(mans[a].volume()), abs(mans[b].volume()))
+        tol = config.OVERLAP_TOLERANCE * small
+        if b == "object" and paths.get(a) == "voxel":
+            tol = 0.5 * voxel * mans["object"].surface_area()
+        ov[f"{a} & {b}"] = round(v, 3)
+        add(f"{a} and {b} do not overlap", v <= tol,
+            f"intersection {v:.3f} mm^3 (tolerance {tol:.3g} mm^3)")
+    details["overlaps_mm3"] = ov
+    # containers: shell k + metamold k (block and plate) hold exactly piece k
+    resin_plugs = [channel_hole_mesh(ch, ch["diameter_mm"] / 2) for ch in channels if ch["part"] == "resin"]
+    details["containers"] = {}
+    for k in (1, 2):
+        sil = [ch for ch in channels if ch["part"] == f"silicone_{k}"]
+        plugs = resin_plugs + [channel_hole_mesh(ch, ch["diameter_mm"] / 2) for ch in sil]
+        pour = [channel_hole_mesh(ch, ch["diameter_mm"] / 2) for ch in sil if ch["kind"] == "pour hole"]
+        for form in ("", "_plate"):
+            walls = [meshes.get(f"shell_{k}"), meshes.get(f"metamold_{k}{form}")]
+            piece = meshes.get(f"silicone_{k}")
+            if any(w is None for w in walls) or piece is None:
+                continue
+            grid = check_grid(walls, voxel)
+            r = container(walls, plugs, pour, piece, grid)
+            details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
+            add(f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
+                r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
+                f"{r['cavities']} cavity(ies), {r['cavity_cm3']} cm^3 for a {r['piece_cm3']} cm^3 piece, "
+                f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)")
+            add(f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
+                r["open_through_pour_hole"], "yes" if r["open_through_pour_hole"] else
+                "the cavity stays closed with the pour hole open")
+    # the final mold
+    walls = [meshes.get(n) for n in ("shell_1", "shell_2", "silicone_1", "silicone_2")]
+    if object_mesh is not None and all(w is not None for w in walls):
+        grid = check_grid(walls, voxel)
+        r = assembly(walls, resin_plugs, object_mesh, grid)
+        details["assembly"] = r
+        add("the closed mold encloses the object's cavity (resin channels plugged)", r["enclosed_when_plugged"],
+            f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object")
+        add("the object's cavity reaches the outside through the resin pour hole", r["open_through_pour_hole"],
+            "yes" if r["open_through_pour_hole"] else "no: the resin cannot get in")
+    return out, details
+
+
+def channel_hole_mesh(ch: dict, radius: float) -> TriMesh:
+    """A channel (design.json form) as a closed cylinder mesh, from its socket to its end."""
+    from .channels import cylinder
+    from .meshes import from_manifold
+
+    a = np.asarray(ch["position"], dtype=np.float64)
+    d = np.asarray(ch["direction"], dtype=np.float64)
+    return from_manifold(cylinder(a - config.SOCKET_DEPTH * d, a + float(ch["length_mm"]) * d, radius))

@@ -183,3 +183,38 @@ def print_pose(mesh: TriMesh):
     lo, hi = w.min(axis=0), w.max(axis=0)
     t = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
     return TriMesh(w + t, mesh.faces.copy()), np.column_stack([R, t]), down
+
+
+def write_parts(folder, parts, object_mesh, colours, pin_gap: float = 5.0) -> list:
+    """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base (the
+    pins together on one plate), `object.stl`, and `assembly.glb`. Returns the files written."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    written = []
+    write_stl(folder / "object.stl", object_mesh, "object")
+    written.append("object.stl")
+    for name, pt in parts.items():
+        write_stl(folder / f"{name}.stl", pt.mesh, name)
+        written.append(f"{name}.stl")
+        if pt.material == "printed" and not name.startswith("pin_"):
+            placed, _, _ = print_pose(pt.mesh)
+            write_3mf(folder / f"{name}.3mf", [(name, placed)])
+            written.append(f"{name}.3mf")
+    pins = [(n, pt.mesh) for n, pt in parts.items() if n.startswith("pin_")]
+    if pins:
+        plate, x = [], 0.0
+        for n, m in pins:  # each pin lying along x, side by side
+            placed, _, _ = print_pose(m)
+            w = float(np.ptp(placed.vertices[:, 0]))
+            plate.append((n, TriMesh(placed.vertices + np.array([x + w / 2, 0.0, 0.0]), placed.faces)))
+            x += w + pin_gap
+        write_3mf(folder / "pins.3mf", plate)
+        written.append("pins.3mf")
+    scene = [("object", object_mesh, colours["object"])]
+    scene += [(n, pt.mesh, colours.get(n.rsplit("_plate", 1)[0], colours["pin"] if n.startswith("pin_") else
+                                       (0.6, 0.6, 0.6, 1.0)))
+              for n, pt in parts.items() if not n.endswith("_plate")]
+    write_glb(folder / "assembly.glb", scene)
+    written.append("assembly.glb")
+    return written

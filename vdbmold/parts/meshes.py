@@ -85,38 +85,59 @@ class NotManifold(StageError):
     """A mesh or boolean result that manifold3d cannot take as a closed oriented 2-manifold."""
 
 
-def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0,
+def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual",
                   adaptivity: float | None = None) -> TriMesh:
     """The closed surface {field = level} of a signed field (negative inside) on `grid`,
-    outward-oriented, by OpenVDB's volume-to-mesh (a dual method, watertight; `adaptivity` > 0
-    merges voxels where the surface is flat, config.MESH_ADAPTIVITY by default).
+    outward-oriented. The field is padded by one voxel of 'outside' so that the surface closes at
+    the grid's border.
 
-    The field is padded by one voxel of 'outside' so that the surface closes at the grid's
-    border."""
-    from .. import vdb
-
+    method "mc": marching cubes (Lewiner et al. 2003, scikit-image), whose surface has the
+    topology of the trilinear interpolant: where the sign pattern at the voxel centres is
+    ambiguous (a face whose diagonals have the same sign), the interpolant decides, the same way
+    for a field and its negation, so the two sides of a surface are cut consistently. Used where
+    the topology matters (the silicone pieces).
+    method "dual": OpenVDB's volume-to-mesh (a dual method, watertight, several times faster;
+    `adaptivity` > 0 merges voxels where the surface is flat, config.MESH_ADAPTIVITY by default);
+    its ambiguous cells may join differently, so it serves surfaces whose topology is not subtle
+    (flange, plates)."""
     f = np.asarray(field, dtype=np.float32) - np.float32(level)
     if not np.any(f < 0):
         return TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
     h = grid.voxel_size
     outside = float(max(np.abs(f).max(), h)) + h
-    f = np.pad(f, 1, constant_values=outside)
-    padded = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
-    ad = config.MESH_ADAPTIVITY if adaptivity is None else adaptivity
-    v, faces = vdb.level_set_to_mesh(f, padded, 0.0, ad)
+    if method == "mc":
+        from skimage import measure
+
+        tiny = np.float32(1e-4 * h)
+        f = np.where(np.abs(f) < tiny, tiny, f)  # a surface through a voxel centre makes degenerate faces
+        f = np.pad(f, 1, constant_values=outside)
+        v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h), allow_degenerate=False)
+        v = v.astype(np.float64) - h + np.asarray(grid.origin)
+    elif method == "dual":
+        from .. import vdb
+
+        f = np.pad(f, 1, constant_values=outside)
+        padded = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
+        v, faces = vdb.level_set_to_mesh(f, padded, 0.0, config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
+    else:
+        raise ValueError(f"unknown meshing method {method!r}")
     m = TriMesh(np.asarray(v, dtype=np.float64), np.asarray(faces, dtype=np.int64))
     if m.volume() < 0:
         m = TriMesh(m.vertices, m.faces[:, ::-1].copy())
     return m
 
 
-def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, adaptivity: float | None = None):
-    """`field_surface` as a manifold3d.Manifold (empty Manifold for an empty field)."""
+def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual"):
+    """`field_surface` as a manifold3d.Manifold (empty Manifold for an empty field); marching-cubes
+    surfaces are simplified within MC_SIMPLIFY voxels (their flat parts have a face per voxel)."""
     mf = _manifold3d()
-    s = field_surface(field, grid, level, adaptivity)
+    s = field_surface(field, grid, level, method)
     if len(s.faces) == 0:
         return mf.Manifold()
-    return to_manifold(s)
+    m = to_manifold(s)
+    if method == "mc":
+        m = m.simplify(config.MC_SIMPLIFY * grid.voxel_size)
+    return m
 
 
 @dataclass
