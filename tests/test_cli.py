@@ -1,6 +1,10 @@
 """`vdbmold info` and `vdbmold design` end to end, as a user runs them."""
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest

@@ -13,6 +13,7 @@ A new output file is covered as soon as the design folder holds it.
 
 import json
 import os
+import re
 import subprocess
 import sys
 import zipfile
@@ -23,7 +24,9 @@ DEFAULT_MODEL = ROOT / "data" / "trefoil_tube.stl"
 RESOLUTION = 72
 
 #: design.json keys (top level) that legitimately differ between two runs of one design
-VOLATILE_KEYS = ("timings", "peak_memory_mb")
+VOLATILE_KEYS = ("timings", "parts_timings", "peak_memory_mb")
+#: report.html marks the figures of the run (seconds, memory) so; they are left out of the comparison
+RUN_FIGURE = re.compile(rb'<span class="run">.*?</span>')
 ZIP_SUFFIXES = (".3mf", ".zip")
 
 
@@ -66,6 +69,8 @@ def _same(a, b, rel):
         return _design_json(a) == _design_json(b)
     if a.suffix.lower() in ZIP_SUFFIXES:
         return _zip_content(a) == _zip_content(b)
+    if rel == "report.html":
+        return RUN_FIGURE.sub(b"", a.read_bytes()) == RUN_FIGURE.sub(b"", b.read_bytes())
     return a.read_bytes() == b.read_bytes()
 
 

@@ -444,13 +444,16 @@ def cmd_design(args) -> int:
     if design.has("fabrication_json"):
         fab, pj = design.fabrication_json, design.parts_json
         printed = sum(e["volume_cm3"] for n, e in pj.items() if e["material"] == "printed" and not n.endswith("_plate"))
+        plates = [n for n in ("metamold_1_plate", "metamold_2_plate") if n in pj]
+        with_plates = (f" (with the plates instead of the blocks: "
+                       f"{printed - sum(pj[n.replace('_plate', '')]['volume_cm3'] - pj[n]['volume_cm3'] for n in plates):.0f}"
+                       " cm^3)") if plates else ""
         progress.message(
             f"  parts: silicone {pj['silicone_1']['silicone_ml']:.0f} + {pj['silicone_2']['silicone_ml']:.0f} ml "
             f"({pj['silicone_1']['boolean']['path']} / {pj['silicone_2']['boolean']['path']} booleans), resin "
-            f"{fab['resin_ml']:.0f} ml; printed parts {printed:.0f} cm^3 (plates instead of blocks: "
-            f"{sum(pj[n]['volume_cm3'] for n in ('shell_1', 'shell_2', 'metamold_1_plate', 'metamold_2_plate')):.0f} cm^3); "
+            f"{fab['resin_ml']:.0f} ml; printed parts {printed:.0f} cm^3{with_plates}; "
             f"{len(fab['closure']['bolts'])} bolts of {fab['closure']['bolt_diameter_mm']:g} mm; "
-            f"fabrication {sum(fab['timings'].values()):.1f} s")
+            f"fabrication {design.timings.get('parts', 0.0):.1f} s")
         failed = [c for c in fab["checks"] if not c["ok"]]
         progress.message(f"  checks on the parts: {len(fab['checks']) - len(failed)} of {len(fab['checks'])} passed")
     if failed:

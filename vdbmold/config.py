@@ -76,16 +76,31 @@ SIDE_FIELD_SMOOTHING = 1.0
 #: Gaussian (voxels) of the shell split beyond H (parts/fields.py, split_field).
 SHELL_SPLIT_SMOOTHING = 2.0
 SHELL_SPLIT_COARSENING = 2
+#: ... except within this many voxels outside H, where the side field is the labels' own.
+SEAM_KEEP_VOXELS = 1.5
 #: Every voxel keeps its label's sign with at least this margin (voxels).
 SIDE_FIELD_SIGN_MARGIN = 0.02
+#: At the corners of ambiguous cells a side's own voxels get the sign margin, the other side's
+#: this many voxels (parts/fields.py, separated).
+AMBIGUITY_LARGE = 0.5
 #: The registration noise tilts the parting surface by at most this share of its draft margin.
 REGISTRATION_DRAFT_SAFETY = 0.8
 #: Exact path: the piece region reaches this many voxels beyond H (H itself is exact) ...
 REGION_HULL_MARGIN = 2.0
+#: For cutting the metamold, the piece reaches this many voxels beyond H into the shell's place.
+PIECE_OVERLAP = 0.1
 #: ... and this many voxels into the object (the object's own mesh is subtracted next).
 REGION_OBJECT_LAYER = 0.25
 #: A membrane's rim is carried this many voxels over the surface it ends on (parts/silicone.py).
 SLIT_EXTENSION_VOXELS = 2.0
+#: A membrane slit's width comes from the doubled lattice's values; at most this ratio to the
+#: depth of the voxels beside it (a slit about a voxel wide).
+SLIT_RATIO_MAX = 20.0
+#: Zones (voxels round the membranes) where the pieces' fields take the voxel complex's signs,
+#: tried in turn until the piece's doubled voxels are a ball (parts/__init__.py).
+COMPLEX_REACH = (2, 4, 8, 16, 1000)
+#: Slit vertices this many voxels from the piece's boundary take the sheet between them with them.
+SLIT_BOUNDARY_REACH = 1.0
 #: Vents and pour holes tilt at most this far from straight up to miss the object.
 VENT_MAX_TILT_DEG = 45.0
 VENT_ROUTE_CANDIDATES = 2000
@@ -114,6 +129,14 @@ SLIVER_VOXELS = 0.05
 MESH_ADAPTIVITY = 0.1
 #: Marching-cubes surfaces are simplified within this many voxels (manifold3d's simplify).
 MC_SIMPLIFY = 0.02
+#: The mesher of the pieces' doubled fields: marching cubes ("mc"). OpenVDB's dual mesher ("dual0",
+#: adaptivity 0, then simplified) is four times faster but changed a piece's genus on the
+#: armadillo at 2 mm although the field has no ambiguous cells; its adaptive mode ("dual") too.
+PIECE_MESHER = "mc"
+#: A second marching-cubes surface on the same lattice is moved by this many voxels (parts/__init__.py).
+LATTICE_NUDGE = 1e-3
+#: Every part is simplified within this many mm before it is written (parts/__init__.py, _finish).
+PART_TOLERANCE = 1e-3
 #: Part checks: overlap (share of the smaller volume), fill of H, container cavity mismatch.
 OVERLAP_TOLERANCE = 1e-3
 FILL_TOLERANCE = 0.01

@@ -137,6 +137,7 @@ def design_json(design, peak_mb: float) -> dict:
         "parts": design.parts_json if design.has("parts_json") else None,
         "fabrication": design.fabrication_json if design.has("fabrication_json") else None,
         "timings": dict(design.timings),
+        "parts_timings": dict(design.parts_report["timings"]) if design.has("parts_report") else None,
         "peak_memory_mb": round(peak_mb, 1),
         "notes": list(design.notes),
     }

@@ -186,6 +186,17 @@ def stage_parts(design) -> None:
 
     built, report = parts.build(design)
     chk, det = parts.verify(design, built, report)
+    # the plates are an offer: where one fails its checks (a plate thinner than the grid resolves
+    # can have holes), it is left out, and said so
+    bad_plates = sorted({n for c in chk if not c["ok"] for n in built if n.endswith("_plate") and n in c["name"]})
+    if bad_plates:
+        for n in bad_plates:
+            del built[n]
+            why = "; ".join(c["detail"] for c in chk if not c["ok"] and n in c["name"])
+            design.notes.append(f"{n} (the material-saving form) left out: {why}; use the block metamold, a finer "
+                                f"--voxel-size or a thicker --plate-thickness")
+        chk = [c for c in chk if not any(n in c["name"] for n in bad_plates)]
+        report["plates_left_out"] = bad_plates
     pj, fj = parts.describe(design, built, report, chk, det)
     design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj)
     for c in chk:

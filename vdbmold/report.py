@@ -281,7 +281,7 @@ def metric_rows(folder, ins):
     rows.append(("voxel size", _f(g("grid", "voxel_size"), "{:.3g}", "mm"),
                  "grid " + "x".join(str(n) for n in g("grid", "shape", default=[]))))
     rows.append(("silicone voxels", f"{g('hull', 'omega_voxels', default='n/a')}", "hull stage"))
-    rows.append(("peak memory", _f(g("peak_memory_mb"), "{:.0f}", "MB"), "design run"))
+    rows.append(("peak memory", _run(_f(g("peak_memory_mb"), "{:.0f}", "MB")), "design run"))
     return rows
 
 
@@ -433,12 +433,24 @@ def _params_section(folder):
             "reads them back and makes the same design.</p>" + _table(["parameter", "value", "unit", "meaning"], rows))
 
 
+def _run(text: str) -> str:
+    """A figure of this run (seconds, memory), not of the design: marked, so that two runs of the
+    same design compare equal without it (tests/test_determinism.py)."""
+    return f'<span class="run">{text}</span>'
+
+
 def _timings_section(folder):
     t = folder.get("timings", default={}) or {}
-    rows = [[E(k), _f(v, "{:.2f}", "s")] for k, v in t.items()]
+    rows = [[E(k), _run(_f(v, "{:.2f}", "s"))] for k, v in t.items()]
     total = sum(float(v) for v in t.values() if isinstance(v, (int, float)))
-    rows.append(["<b>total</b>", f"<b>{total:.1f} s</b>"])
-    return _table(["stage", "time"], rows, num=(1,)) + f"<p>Peak memory {_f(folder.get('peak_memory_mb'), '{:.0f}', 'MB')}.</p>"
+    rows.append(["<b>total</b>", f"<b>{_run(f'{total:.1f} s')}</b>"])
+    sub = folder.get("parts_timings", default={}) or {}
+    text = ""
+    if sub:
+        text = ("<p>Of the parts stage: " + ", ".join(f"{E(k)} {_run(_f(v, '{:.2f}', 's'))}" for k, v in sub.items())
+                + ".</p>")
+    return (_table(["stage", "time"], rows, num=(1,)) + text
+            + f"<p>Peak memory {_run(_f(folder.get('peak_memory_mb'), '{:.0f}', 'MB'))}.</p>")
 
 
 def _files_section(folder):
@@ -466,7 +478,7 @@ def _summary(folder, ins):
     cells.append(("resin", _f(fx["resin_ml"], "{:.0f}", "ml")))
     cells.append(("parts", "built" if folder.parts_built else '<span class="bad">not built</span>'))
     t = folder.get("timings", default={}) or {}
-    cells.append(("design time", f"{sum(float(v) for v in t.values() if isinstance(v, (int, float))):.1f} s"))
+    cells.append(("design time", _run(f"{sum(float(v) for v in t.values() if isinstance(v, (int, float))):.1f} s")))
     return '<div class="summary">' + "".join(f"<div>{E(k)}<b>{v}</b></div>" for k, v in cells) + "</div>"
 
 

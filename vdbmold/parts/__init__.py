@@ -36,7 +36,8 @@ from ..errors import StageError
 from ..grid import Grid
 from . import channels as ch_mod
 from . import checks, fields, metamold, prism, shell, silicone
-from .meshes import NotManifold, TriMesh, counts, drop_small_bodies, field_manifold, from_manifold, to_manifold, _manifold3d
+from ..membranes import TAG_MEMBRANE
+from .meshes import NotManifold, TriMesh, counts, drop_small_bodies, slicer_mesh, field_manifold, from_manifold, to_manifold, _manifold3d
 
 COLOURS = {
     "object": (0.85, 0.85, 0.82, 1.0),
@@ -152,7 +153,7 @@ def build(design):
         else:  # the voxel path on a finer grid: the object's own distance there
             S_m = _object_sdf_on(mesh, g, sg, p, big)
         clip = sdf_p - np.float32(W + 2 * hf)
-        F = _cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg, "dual")
+        F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg, "dual"), hf, 2)
         P_fl = P.manifold + F
 
     # --- resin channels, formed by pins
@@ -167,56 +168,111 @@ def build(design):
         r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in resin]
         resin_cut = _union([ch_mod.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(resin, r_pin)])
 
-    # --- slits
-    with clock("slits"):
-        slit_solids = {}
-        for k in (1, 2):
-            mask = silicone.membrane_faces_of(design.cut_mesh, design.cuts, design.sides, k)
-            patches = silicone.slit_sheet(design.cut_mesh, mask, gk if k == 1 else -gk, phi_m, phi_h, g)
-            slit_solids[k] = silicone.slit_manifold(patches, p["membrane_wall"])
+    # --- the membrane cut edges of each piece (the voxel of their lower end, per axis)
+    side = design.sides
+    mem_edges = {}
+    for k in (1, 2):
+        mem_edges[k] = []
+        for a in range(3):
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            lo[a], hi[a] = slice(0, -1), slice(1, None)
+            m = np.asarray(design.membrane_cuts[a], bool) & (side[tuple(lo)] == k) & (side[tuple(hi)] == k)
+            mem_edges[k].append(np.argwhere(m))
 
-    # --- each side's region Z_k: the piece inside H, the shell half outside it. E_1 = {G < 0} by
-    # marching cubes (the topology of the pieces), E_2 its complement in a box: one surface
-    # between them, so the pieces, the shells and the metamolds fit by construction.
-    parts, Z, bases = {}, {}, {}
+    # --- the pieces: one field each, max(g_k, -phi_M - layer, phi_H), on the analysis lattice
+    # refined twice, with the membranes cut into it (fields.cut_membranes) and its ambiguous cells
+    # kept apart (fields.separate), by marching cubes: a single field whose negative voxels are the
+    # voxel piece, so the piece has the voxel complex's topology, cut for cut (two regions meshed
+    # apart and intersected meet in slivers the voxels never saw). Its outer face is H's surface
+    # on that lattice (H_v), which the shells are cut with too. Exact path: the object's own mesh
+    # is subtracted from a region reaching a quarter voxel into it. Then the channels.
+    unreached = (side == 0) & (phi_h < 0) & (phi_m > 0)
+    report["unreached_voxels"] = int(unreached.sum())
+    box_lo, box_hi = _box_around(phi_h < 3 * h, g.shape)
+    crop = tuple(slice(a, b) for a, b in zip(box_lo, box_hi))
+    g2 = Grid(h / 2, tuple(float(x) for x in g.index_to_world(box_lo[None])[0]),
+              tuple(int(2 * (b - a) - 1) for a, b in zip(box_lo, box_hi)))
+    parts, bases, bigs, regions = {}, {}, {}, {}
+    report["ambiguous_voxels"], report["slit_points"], report["complex_reach"] = {}, {}, {}
     with clock("pieces"):
-        E1 = field_manifold(np.maximum(G, clip), sg, method="mc")
-        E = {1: E1, 2: _box(sg) - E1}
-        objects = {}
+        H_v = _nudged(field_manifold(fields.doubled(phi_h[crop]), g2, method=config.PIECE_MESHER), h, 1)
+        # each piece on its own box (the box of its voxels, three more), on the same lattice
+        boxes = {}
+        for k in (1, 2):
+            lo, hi = _box_around(side == k, g.shape, pad=3)
+            boxes[k] = (tuple(slice(a, b) for a, b in zip(lo, hi)),
+                        Grid(h / 2, tuple(float(x) for x in g.index_to_world(lo[None])[0]),
+                             tuple(int(2 * (b - a) - 1) for a, b in zip(lo, hi))),
+                        [e - lo for e in mem_edges[k]])
 
-        def object_solid(path):  # the object's voxel interior, as the path needs it
-            if path not in objects:
-                layer = config.REGION_OBJECT_LAYER * hf if path == "exact" else 0.0
-                objects[path] = _cropped_manifold(S_m + np.float32(layer), sg, "mc")
-            return objects[path]
+        def piece_field(k, path, beyond=0.0):
+            c = boxes[k][0]
+            layer = np.float32(config.REGION_OBJECT_LAYER * h if path == "exact" else 0.0)
+            F = np.maximum(np.maximum((gk if k == 1 else -gk)[c], -phi_m[c] - layer), phi_h[c] - np.float32(beyond))
+            # silicone voxels no escape path reached (pockets the object closes off) are not silicone
+            F[unreached[c]] = np.maximum(F[unreached[c]], np.float32(0.5 * h))
+            return F
+
+        def doubled_field(F, k, reach):
+            D = fields.doubled(F)
+            fields.enforce_complex(D, F, boxes[k][2], h, reach)
+            fields.cut_membranes(D, F, boxes[k][2], h, p["membrane_wall"])
+            return D
+
+        # the voxel complex's signs near the membranes, over a wider zone until the piece's doubled
+        # voxels are a ball too (a loop can pass a membrane's end through the smooth field's cells
+        # at the parting surface, which the complex leaves out): found on the voxel path's field
+        reach_of, voxel_D = {}, {}
+        for k in (1, 2):
+            F = piece_field(k, "voxel")
+            for reach in config.COMPLEX_REACH:
+                D = doubled_field(F, k, reach)
+                b0, chi = fields.complex_counts(D < 0)
+                if b0 - chi == 0 or not any(len(e) for e in boxes[k][2]):
+                    break
+            reach_of[k], voxel_D[k] = reach, D
+            report["complex_reach"][k] = {"voxels": reach, "tunnels_left": b0 - chi}
+
+        def region(k, path, beyond=0.0):
+            D = voxel_D.pop(k) if (path == "voxel" and beyond == 0.0 and k in voxel_D) else \
+                doubled_field(piece_field(k, path, beyond), k, reach_of[k])
+            D, report["ambiguous_voxels"][f"{k} {path} {beyond:g}"] = fields.separate(D, h / 2)
+            out = _nudged(field_manifold(D, boxes[k][1], method=config.PIECE_MESHER), h, 1)
+            del D
+            if path == "exact":
+                out = out - M
+            regions[(k, path, beyond)] = out
+            return out
 
         for k in (1, 2):
-            piece = base = None
+            piece = None
             path, why = "exact", ""
             if M is not None:
                 try:
-                    z0 = E[k] - object_solid("exact") - M - slit_solids[k]
-                    base, piece = H ^ z0, H ^ (z0 - resin_cut)
-                    problems = _piece_problems(base, piece, crumb)
+                    base = region(k, "exact")
+                    piece = _clean_cut(base, resin_cut, h)
+                    problems, pmesh = _piece_problems(base, piece, crumb)
                     if problems and p["booleans"] == "auto":
                         why = "the exact result failed its checks (" + "; ".join(problems) + ")"
                         piece = None
                     else:
                         why = "the input is a closed manifold" + (
                             "; it failed its checks (" + "; ".join(problems) + ")" if problems else "")
-                        Z[k] = z0 - resin_cut
                 except NotManifold as exc:
                     why, piece = f"the exact booleans failed ({exc})", None
             else:
                 why = m_why
             if piece is None:
                 path = "voxel"
-                z0 = E[k] - object_solid("voxel") - slit_solids[k]
-                base, piece = H ^ z0, H ^ (z0 - resin_cut)
-                Z[k] = z0 - resin_cut
+                base = region(k, "voxel")
+                piece = _clean_cut(base, resin_cut, h)
+                pmesh = None
             bases[k] = base
+            # the piece reaching a little beyond H_v into the shell's place: the metamold is cut with it
+            bigs[k] = region(k, path, config.PIECE_OVERLAP * h) - resin_cut
             parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,
-                                                  path, why), piece, crumb)
+                                                  path, why), piece, crumb, pmesh)
 
     # --- shells: pull directions, flange fasteners
     with clock("shells"):
@@ -248,8 +304,10 @@ def build(design):
                                               p, 0.5 * h, outer, W + 2 * hf)
         sil_holes = {k: _union([ch_mod.channel_hole(c, c.diameter / 2) for c in sil[k]]) for k in (1, 2)}
     with clock("shells"):
-        shells = {1: (((P_fl ^ Z[1]) - H) + pins) - B - resin_holes - sil_holes[1],
-                  2: (((P_fl ^ Z[2]) - H) - sockets) - B - resin_holes - sil_holes[2]}
+        Q1 = field_manifold(np.maximum(G, clip), sg, method="mc")
+        outer = {1: Q1 - H_v, 2: (_box(sg) - Q1) - H_v}  # each half's place beyond H
+        shells = {1: _clean_cut(((P_fl ^ outer[1]) + pins) - B - sil_holes[1], resin_holes, h),
+                  2: _clean_cut(((P_fl ^ outer[2]) - sockets) - B - sil_holes[2], resin_holes, h)}
         for k in (1, 2):
             parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
                                                "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
@@ -259,11 +317,17 @@ def build(design):
         for k in (1, 2):
             # metamold k stands in for the other shell half: its sockets (k = 1) or pins (k = 2)
             holes = B + sockets_in_object + sil_holes[k] + (sockets if k == 1 else mf.Manifold())
-            mm = metamold.metamold(P_fl, Z[k], holes, pins if k == 2 else mf.Manifold())
+            mm = metamold.metamold(P_fl, outer[k], bigs[k], holes, pins if k == 2 else mf.Manifold())
+            mm, walls = _walls_at_the_hull(mm, phi_h, g, h)
+            if walls is not None:  # membrane walls standing on dH belong to the shell half there
+                shells[k] = shells[k] + walls
+                parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
+                                                   "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
+                parts[f"shell_{k}"].info["membrane_walls"] = len(walls.decompose())
             parts[f"metamold_{k}"] = _finish(Part(f"metamold_{k}", f"metamold {k}", "printed", None, None, "exact",
                                                   "the prism less shell half and silicone piece"), mm, sliver)
             Gk = G if k == 1 else -G
-            pl = metamold.plate(mm, Gk, clip, sg, p["plate_thickness"])
+            pl = metamold.plate(mm, Gk, clip, sg, p["plate_thickness"], (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
             parts[f"metamold_{k}_plate"] = _finish(
                 Part(f"metamold_{k}_plate", f"metamold {k}, material-saving plate", "printed", None, None, "exact",
                      "the block metamold within the plate thickness of its piece's side"), pl, sliver)
@@ -280,9 +344,9 @@ def build(design):
     report["shell_separation"] = shell_sep.tolist()
     report["prism"] = {"up": P.up.tolist(), "low_mm": P.low, "high_mm": P.high,
                        "height_mm": round(P.high - P.low, 2), "base_vertices": int(len(P.base))}
-    report["_internal"] = {"H": H, "M": M, "bases": bases, "slits": slit_solids, "resin": resin, "sil": sil,
+    report["_internal"] = {"H": H_v, "H_exact": H, "M": M, "bases": bases, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
                            "resin_holes": resin_holes, "sil_holes": sil_holes, "P_fl": P_fl, "resin_cut": resin_cut,
-                           "Z": Z, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
+                           "regions": regions, "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
     report["timings"] = clock.t
     return parts, report
 
@@ -303,12 +367,32 @@ def _object_sdf_on(mesh, g, sg, p, big):
     return out
 
 
+def _box_around(mask, shape, pad: int = 2):
+    """Index box (lo, hi) of a mask's True voxels, `pad` voxels wider, within the grid."""
+    idx = np.argwhere(mask)
+    lo = np.maximum(idx.min(axis=0) - pad, 0)
+    hi = np.minimum(idx.max(axis=0) + 1 + pad, np.asarray(shape))
+    return lo, hi
+
+
 def _box(grid):
     """A cube strictly containing the grid (two voxels beyond it)."""
     mf = _manifold3d()
     lo = np.asarray(grid.origin) - 2 * grid.voxel_size
     size = grid.voxel_size * (np.asarray(grid.shape) + 3)
     return mf.Manifold.cube(size.tolist()).translate(lo.tolist())
+
+
+#: Directions of the nudges that move each field surface off the lattice of E_1 (and of each other).
+_NUDGE = np.array([[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0],
+                   [2.828, 1.0, -1.618]])
+
+
+def _nudged(m, h, which: int):
+    """A field surface moved by LATTICE_NUDGE voxels off the lattice: two surfaces extracted on
+    one lattice meet in degenerate ways (vertices on the same grid edges, edges in the same grid
+    faces), which leaves touching slivers in a boolean; a thousandth of a voxel is enough."""
+    return m.translate((config.LATTICE_NUDGE * h * _NUDGE[which]).tolist())
 
 
 def _cropped_manifold(field, grid, method):
@@ -322,9 +406,46 @@ def _cropped_manifold(field, grid, method):
     return field_manifold(field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]], sub, method=method)
 
 
-def _finish(part, m, min_volume):
-    """Set a part's manifold and its mesh, the mesh without bodies below `min_volume` (reported)."""
-    mesh, n, vol = drop_small_bodies(from_manifold(m), min_volume)
+def _walls_at_the_hull(block, phi_h, grid, h):
+    """A membrane that reaches dH (a slit through to the piece's outer face) has its wall standing
+    on the shell's inner face, not on the metamold: such walls come out of the block as bodies of
+    their own. Returns (the block without them, the walls grown a little into the shell's place to
+    join it, or None)."""
+    from scipy import ndimage
+
+    bodies = block.decompose()
+    if len(bodies) < 2:
+        return block, None
+    bodies.sort(key=lambda b: -b.volume())
+    keep, walls = [bodies[0]], []
+    for b in bodies[1:]:
+        v = from_manifold(b).vertices
+        q = grid.world_to_index(v).T
+        ph = ndimage.map_coordinates(phi_h, q, order=1, mode="nearest")
+        if ph.max() > -2 * h:
+            gx = [ndimage.map_coordinates(np.gradient(phi_h, axis=a), q, order=1, mode="nearest").mean() for a in range(3)]
+            n = np.asarray(gx)
+            n = n / max(np.linalg.norm(n), 1e-12)
+            shift = (3 * config.PIECE_OVERLAP + 0.1) * h
+            walls.append(b + b.translate((shift * n).tolist()))
+        else:
+            keep.append(b)
+    mf = _manifold3d()
+    out = keep[0] if len(keep) == 1 else mf.Manifold.compose(keep)
+    return out, (mf.Manifold.batch_boolean(walls, mf.OpType.Add) if walls else None)
+
+
+def _clean_cut(a, b, h):
+    """a - b (kept as a function: the place to mend a degenerate cut, should one show)."""
+    return a - b
+
+
+def _finish(part, m, min_volume, mesh=None):
+    """Set a part's manifold and its mesh (as a slicer reads it, meshes.slicer_mesh), the mesh
+    without bodies below `min_volume` (reported); `mesh` when it was made already."""
+    if mesh is None:
+        mesh = slicer_mesh(m.simplify(config.PART_TOLERANCE))
+    mesh, n, vol = drop_small_bodies(mesh, min_volume)
     if n:
         part.info["dropped_bodies"] = n
         part.info["dropped_volume_mm3"] = round(vol, 4)
@@ -333,19 +454,21 @@ def _finish(part, m, min_volume):
 
 
 def _piece_problems(base, piece, crumb):
-    """Why a piece is not acceptable: not one closed manifold body, or (channels plugged) not a ball."""
+    """Why a piece is not acceptable: not one closed manifold body, or (channels plugged) not a
+    ball. Returns (problems, the piece's mesh as a slicer reads it)."""
     out = []
     if base.is_empty() or piece.is_empty():
-        return ["empty"]
-    bm = drop_small_bodies(from_manifold(base), crumb)[0]
-    c = counts(bm)
+        return ["empty"], None
+    bm = drop_small_bodies(slicer_mesh(base), crumb)[0]
+    c = counts(bm, welded=True)
     if c.bodies != 1:
         out.append(f"{c.bodies} bodies")
     if c.euler != 2:
         out.append(f"Euler characteristic {c.euler} with the channels plugged, not 2")
-    fc, fp = checks.part_problems(drop_small_bodies(from_manifold(piece), crumb)[0])
+    pm = slicer_mesh(piece.simplify(config.PART_TOLERANCE))
+    fc, fp = checks.part_problems(drop_small_bodies(pm, crumb)[0])
     out += fp
-    return out
+    return out, pm
 
 
 def _exclusion(report, wall, h):
@@ -353,8 +476,9 @@ def _exclusion(report, wall, h):
     from scipy.spatial import cKDTree
 
     I = report["_internal"]
-    pts = [from_manifold(I["slits"][k]).vertices for k in (1, 2) if not I["slits"][k].is_empty()]
-    tree = cKDTree(np.concatenate(pts)) if pts else None
+    c = I["cut_mesh"]
+    mem = c.vertices[np.unique(c.faces[c.tags == TAG_MEMBRANE])] if len(c.faces) else np.zeros((0, 3))
+    tree = cKDTree(mem) if len(mem) else None
     chans = [(c.start, c.direction, c.diameter / 2) for c in I["resin"]]
 
     def exclude(x):
@@ -382,11 +506,15 @@ def verify(design, parts, report):
     meshes = {n: pt.mesh for n, pt in parts.items()}
     channels = report["channels"]
     obj = TriMesh(np.asarray(design.mesh.vertices, np.float64), np.asarray(design.mesh.faces, np.int64))
-    chk, det = checks.fabrication_checks(meshes, channels, obj, h, {n: pt.path for n, pt in parts.items()})
-    # the release proof on the pieces as built: channels plugged, one body, Euler 2
+    # the release proof on the pieces as built: channels plugged, one body, Euler 2; each channel
+    # through a piece (a straight bore) takes 2 from it with them open
+    plugged, bores_of = {}, {}
     for k in (1, 2):
-        base = drop_small_bodies(from_manifold(I["bases"][k]), config.CRUMB_VOXELS * h ** 3)[0]
-        c = counts(base)
+        plugged[k] = counts(drop_small_bodies(slicer_mesh(I["bases"][k]), config.CRUMB_VOXELS * h ** 3)[0])
+        bores_of[f"silicone_{k}"] = max((plugged[k].euler - counts(parts[f"silicone_{k}"].mesh).euler) // 2, 0)
+    chk, det = checks.fabrication_checks(meshes, channels, obj, h, {n: pt.path for n, pt in parts.items()}, bores_of)
+    for k in (1, 2):
+        c = plugged[k]
         det.setdefault(f"silicone_{k}", {})["euler_channels_plugged"] = c.euler
         chk.append({"name": f"silicone_{k} with its channels plugged is one body with Euler characteristic 2",
                     "ok": c.bodies == 1 and c.euler == 2, "detail": f"{c.bodies} body(ies), Euler characteristic {c.euler}"})
@@ -395,13 +523,14 @@ def verify(design, parts, report):
     vH = H.volume()
     s = parts["silicone_1"].manifold.volume() + parts["silicone_2"].manifold.volume()
     M = I["M"] if I["M"] is not None else _cropped_manifold(design.object_sdf, design.grid, "mc")  # voxel path
-    rest = (H ^ _union([M, I["slits"][1], I["slits"][2], I["resin_cut"]])).volume()
-    gap = vH - s - rest
+    rest = (H ^ _union([M, I["resin_cut"]])).volume()
+    gap = vH - s - rest  # the slits, and any gap between the pieces
     det["fill"] = {"hull_cm3": round(vH / 1000, 3), "silicone_cm3": round(s / 1000, 3),
-                   "object_slits_channels_cm3": round(rest / 1000, 3), "unfilled_share": round(gap / vH, 5)}
-    chk.append({"name": "the silicone pieces, the object, the slits and the channels fill H",
+                   "object_channels_cm3": round(rest / 1000, 3), "slits_and_gaps_cm3": round(gap / 1000, 3),
+                   "unfilled_share": round(gap / vH, 5)}
+    chk.append({"name": "the silicone pieces, the object, the channels and the slits fill H",
                 "ok": abs(gap) <= config.FILL_TOLERANCE * vH,
-                "detail": f"{gap / vH:+.3%} of H's {vH / 1000:.1f} cm^3 left over"})
+                "detail": f"the slits and any gaps are {gap / vH:+.3%} of H's {vH / 1000:.1f} cm^3"})
     # walls
     walls = {}
     for name, pt in parts.items():
@@ -494,6 +623,6 @@ def describe(design, parts, report, chk, det):
         "fidelity": det.get("fidelity"), "fill": det.get("fill"), "overlaps_mm3": det.get("overlaps_mm3"),
         "containers": det.get("containers"), "assembly": det.get("assembly"),
         "checks": chk, "ok": all(c["ok"] for c in chk),
-        "grid": report["fab_grid"], "timings": report["timings"],
+        "grid": report["fab_grid"],
     }
     return out, fab

@@ -70,17 +70,17 @@ def enclosed(solid: np.ndarray) -> np.ndarray:
     return (lab > 0) & ~np.isin(lab, border)
 
 
-def container(walls, plugs, open_holes, piece: TriMesh, grid: Grid) -> dict:
-    """Does walls + plugs enclose exactly `piece`; and does the cavity reach the outside once the
-    holes in `open_holes` (meshes of the pour hole) are opened (removed from the plugs)?"""
+def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
+    """Do the walls and the plugs (voxelised, bool arrays on `grid`) enclose exactly the piece's
+    voxels; and does the cavity reach the outside once `open_holes` (the pour hole) are opened?"""
     solid = np.zeros(grid.shape, dtype=bool)
     for m in walls:
-        solid |= voxelize(m, grid)
+        solid |= m
     plugged = solid.copy()
     for m in plugs:
-        plugged |= voxelize(m, grid)
+        plugged |= m
     cav = enclosed(plugged)
-    want = voxelize(piece, grid)
+    want = piece
     lab, ncav = ndimage.label(cav)
     if ncav > 1:  # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
         sizes = np.bincount(lab.ravel())[1:]
@@ -90,7 +90,7 @@ def container(walls, plugs, open_holes, piece: TriMesh, grid: Grid) -> dict:
     sym = int((cav ^ want).sum())
     opened = plugged.copy()
     for m in open_holes:
-        opened &= ~voxelize(m, grid)
+        opened &= ~m
     still = enclosed(opened)
     reach = int((want & ~still).sum()) > 0.99 * int(want.sum()) if want.any() else False
     h3 = grid.voxel_size ** 3
@@ -99,17 +99,16 @@ def container(walls, plugs, open_holes, piece: TriMesh, grid: Grid) -> dict:
             "open_through_pour_hole": bool(reach), "voxel_mm": grid.voxel_size}
 
 
-def assembly(walls, plugs, object_mesh: TriMesh, grid: Grid) -> dict:
-    """The final mold: the object's cavity is enclosed with the resin channels plugged, and
-    reaches the outside with them open."""
+def assembly(walls, plugs, obj, object_mesh: TriMesh, grid: Grid) -> dict:
+    """The final mold (voxelised walls, plugs and object on `grid`): the object's cavity is
+    enclosed with the resin channels plugged, and reaches the outside with them open."""
     solid = np.zeros(grid.shape, dtype=bool)
     for m in walls:
-        solid |= voxelize(m, grid)
-    obj = voxelize(object_mesh, grid)
+        solid |= m
     obj = ndimage.binary_erosion(obj)  # its interior, clear of the walls' voxelisation
     plugged = solid.copy()
     for m in plugs:
-        plugged |= voxelize(m, grid)
+        plugged |= m
     cav_plugged = enclosed(plugged)
     cav_open = enclosed(solid)
     n_obj = max(int(obj.sum()), 1)
@@ -203,84 +202,97 @@ def overlap(a, b) -> float:
 
 
 def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None, voxel: float,
-                       paths: dict | None = None) -> tuple:
+                       paths: dict | None = None, bores_of: dict | None = None) -> tuple:
     """The checks that need only the parts' meshes (and the channels of design.json), so that
     `vdbmold design` and `vdbmold check OUT` run the same ones.
 
     meshes : name -> TriMesh (silicone_k, shell_k, metamold_k, metamold_k_plate, pin_i)
+    voxel : mm, the grid the parts are voxelised on (overlaps, containers, the final mold)
     paths : name -> boolean path ("exact" / "voxel"); a voxel-path piece may overlap the input's
         exact surface by up to half a voxel (its cavity is phi_M's zero level).
+    bores_of : name -> the channel bores through each silicone piece, as the design counted them
+        (the Euler characteristics with the channels plugged and open); else counted here, by the
+        rings of the piece in a sleeve round each channel.
     Returns (checks: list of {name, ok, detail}, details: dict)."""
-    paths = paths or {}
-    from .channels import channel_hole
     from .meshes import NotManifold, to_manifold
 
+    paths = paths or {}
     out, details = [], {}
 
     def add(name, ok, detail):
         out.append({"name": name, "ok": bool(ok), "detail": detail})
 
-    mans = {}
     for name, m in meshes.items():
         c, bad = part_problems(m)
-        add(f"{name} is closed, manifold, oriented outward, one body", not bad,
-            "ok" if not bad else "; ".join(bad))
-        try:
-            mans[name] = to_manifold(m)
-        except NotManifold as exc:
-            mans[name] = None
-            add(f"{name} is accepted by manifold3d", False, str(exc))
+        add(f"{name} is closed, manifold, oriented outward, one body", not bad, "ok" if not bad else "; ".join(bad))
     # release: each piece a ball, each channel through it one bore
     for k in (1, 2):
         n = f"silicone_{k}"
-        if n not in meshes or mans.get(n) is None:
+        if n not in meshes:
             continue
         c = counts(meshes[n])
-        nb = sum(bores(mans[n], ch) for ch in channels if ch["part"] == "resin")
+        if bores_of and n in bores_of:
+            nb = int(bores_of[n])
+        else:
+            try:
+                man = to_manifold(meshes[n])
+                nb = sum(bores(man, ch) for ch in channels if ch["part"] == "resin")
+            except NotManifold:
+                nb = 0
         ok = c.bodies == 1 and c.euler + 2 * nb == 2
         details[n] = {"euler": c.euler, "bores": nb, "genus_with_channels_plugged": (2 - c.euler - 2 * nb) // 2}
         add(f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)", ok,
             f"one body, Euler characteristic {c.euler}, {nb} bore(s)" if ok else
             f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
             f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels")
-    # overlaps
+    # everything on one grid, each part voxelised once
+    everything = [m for m in meshes.values()] + ([object_mesh] if object_mesh is not None else [])
+    grid = check_grid(everything, voxel)
+    cache = {}
+
+    def vox(key, mesh=None):
+        if key not in cache:
+            cache[key] = voxelize(meshes[key] if mesh is None else mesh, grid)
+        return cache[key]
+
+    h3 = voxel ** 3
+    # overlaps: voxel centres inside two parts
     pairs = [("silicone_1", "silicone_2"), ("silicone_1", "shell_1"), ("silicone_1", "shell_2"),
              ("silicone_2", "shell_1"), ("silicone_2", "shell_2"), ("shell_1", "shell_2"),
              ("silicone_1", "metamold_1"), ("silicone_2", "metamold_2"), ("shell_1", "metamold_1"),
              ("shell_2", "metamold_2")]
     if object_mesh is not None:
-        try:
-            mans["object"] = to_manifold(object_mesh)
-            pairs += [("silicone_1", "object"), ("silicone_2", "object")]
-        except NotManifold:
-            pass
+        pairs += [("silicone_1", "object"), ("silicone_2", "object")]
     ov = {}
     for a, b in pairs:
-        if mans.get(a) is None or mans.get(b) is None:
+        if a not in meshes or (b not in meshes and b != "object"):
             continue
-        v = overlap(mans[a], mans[b])
-        small = min(abs(mans[a].volume()), abs(mans[b].volume()))
+        va = vox(a)
+        vb = vox("object", object_mesh) if b == "object" else vox(b)
+        v = float((va & vb).sum() * h3)
+        small = min(float(va.sum()), float(vb.sum())) * h3
         tol = config.OVERLAP_TOLERANCE * small
-        if b == "object" and paths.get(a) == "voxel":
-            tol = 0.5 * voxel * mans["object"].surface_area()
+        if b == "object":
+            tol = max(tol, (0.5 * voxel * object_mesh.area()) if paths.get(a) == "voxel" else 0.0)
         ov[f"{a} & {b}"] = round(v, 3)
         add(f"{a} and {b} do not overlap", v <= tol,
-            f"intersection {v:.3f} mm^3 (tolerance {tol:.3g} mm^3)")
+            f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)")
     details["overlaps_mm3"] = ov
     # containers: shell k + metamold k (block and plate) hold exactly piece k
-    resin_plugs = [channel_hole_mesh(ch, ch["diameter_mm"] / 2) for ch in channels if ch["part"] == "resin"]
+    resin = [ch for ch in channels if ch["part"] == "resin"]
+    resin_plugs = [vox(f"plug {i}", channel_hole_mesh(ch, ch["diameter_mm"] / 2)) for i, ch in enumerate(resin)]
     details["containers"] = {}
     for k in (1, 2):
         sil = [ch for ch in channels if ch["part"] == f"silicone_{k}"]
-        plugs = resin_plugs + [channel_hole_mesh(ch, ch["diameter_mm"] / 2) for ch in sil]
-        pour = [channel_hole_mesh(ch, ch["diameter_mm"] / 2) for ch in sil if ch["kind"] == "pour hole"]
+        plugs = resin_plugs + [vox(f"plug {k} {i}", channel_hole_mesh(ch, ch["diameter_mm"] / 2))
+                               for i, ch in enumerate(sil)]
+        pour = [vox(f"plug {k} {i}", channel_hole_mesh(ch, ch["diameter_mm"] / 2))
+                for i, ch in enumerate(sil) if ch["kind"] == "pour hole"]
         for form in ("", "_plate"):
-            walls = [meshes.get(f"shell_{k}"), meshes.get(f"metamold_{k}{form}")]
-            piece = meshes.get(f"silicone_{k}")
-            if any(w is None for w in walls) or piece is None:
+            names = [f"shell_{k}", f"metamold_{k}{form}", f"silicone_{k}"]
+            if any(n not in meshes for n in names):
                 continue
-            grid = check_grid(walls, voxel)
-            r = container(walls, plugs, pour, piece, grid)
+            r = container([vox(names[0]), vox(names[1])], plugs, pour, vox(names[2]), grid)
             details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
             add(f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
                 r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
@@ -290,10 +302,9 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
                 r["open_through_pour_hole"], "yes" if r["open_through_pour_hole"] else
                 "the cavity stays closed with the pour hole open")
     # the final mold
-    walls = [meshes.get(n) for n in ("shell_1", "shell_2", "silicone_1", "silicone_2")]
-    if object_mesh is not None and all(w is not None for w in walls):
-        grid = check_grid(walls, voxel)
-        r = assembly(walls, resin_plugs, object_mesh, grid)
+    names = ("shell_1", "shell_2", "silicone_1", "silicone_2")
+    if object_mesh is not None and all(n in meshes for n in names):
+        r = assembly([vox(n) for n in names], resin_plugs, vox("object", object_mesh), object_mesh, grid)
         details["assembly"] = r
         add("the closed mold encloses the object's cavity (resin channels plugged)", r["enclosed_when_plugged"],
             f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object")

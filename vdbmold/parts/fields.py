@@ -17,7 +17,9 @@ one description and fit each other by construction.
    H (faded to zero over `fade` mm, so the parting line and the seam stay put), the surface is
    displaced by amplitude x noise. Where the surface is steep with respect to the direction the
    pieces separate along, the amplitude is scaled down so that no face is tilted past
-   perpendicular to it: the noise creates no undercut between the pieces.
+   perpendicular to it: the noise creates no undercut between the pieces. Every voxel keeps its
+   side (the same clamp as step 2), so the surface moves only between the voxel centres it
+   passes between - up to about a voxel - and the pieces keep their proven topology.
 4. Beyond H (the shell halves), G(x) = g(pi_H(x)), pi_H the closest point of H: the split
    between the shell halves is the seam between the pieces' outer faces, extruded along H's
    normals out to the prism's wall.
@@ -95,8 +97,15 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin ** 2, 1e-12)), np.inf)
     a = np.minimum(amplitude, config.REGISTRATION_DRAFT_SAFETY * allowed / max(slope, 1e-12))
     a *= w[zone]
-    out[zone] = (g[zone] + a * n).astype(np.float32)
+    moved = (g[zone] + a * n).astype(np.float32)
+    # every voxel keeps its side: the surface moves between the voxel centres it already passed
+    # between (up to about a voxel), never across one, so the pieces keep the proven topology
+    eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
+    side1 = g[zone] < 0
+    moved = np.where(side1, np.minimum(moved, -eps), np.maximum(moved, eps))
+    out[zone] = moved
     report.update({"displaced_voxels": int(len(ijk)), "max_displacement_mm": round(float(np.abs(a * n).max()), 3),
+                   "clamped_share": round(float(np.mean(moved != (g[zone] + a * n).astype(np.float32))), 4),
                    "noise_slope_per_mm": round(slope, 4),
                    "steep_share": round(float(np.mean(a < 0.5 * amplitude * w[zone])), 4)})
     return out, report
@@ -154,8 +163,9 @@ def resample(field: np.ndarray, src: Grid, dst: Grid, fill: float) -> np.ndarray
 
 
 def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: float) -> np.ndarray:
-    """G on the fabrication grid (step 4): g inside H; outside H, g at the nearest voxel of H
-    (for a convex H, the closest point), smoothed by SHELL_SPLIT_SMOOTHING voxels next to H so
+    """G on the fabrication grid (step 4): g inside H and within SEAM_KEEP_VOXELS outside it;
+    further out, g at the nearest voxel of H (for a convex H, the closest point), smoothed by
+    SHELL_SPLIT_SMOOTHING voxels (blended in over the next SEAM_KEEP_VOXELS) so
     that the voxel steps of the seam do not become ridges of the extruded split, and by three
     times that from `wall` mm out (the flange), blended in between. The extension is computed
     on every SHELL_SPLIT_COARSENING-th voxel and interpolated: it is smooth there anyway."""
@@ -177,4 +187,190 @@ def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: f
     far = ndimage.gaussian_filter(Gc, 3 * sig, mode="nearest")
     w = _smoothstep((dist * (c * fab.voxel_size) / max(wall, fab.voxel_size)).astype(np.float32))
     blend = np.ascontiguousarray((1 - w) * near + w * far, dtype=np.float32)
-    return upsample_where(blend, float(c), ~inside, G)
+    # next to H keep g itself (the labels extended by nearest label): a cell that straddles dH
+    # must see values that agree with the labels inside, or it grows slivers of a side there
+    ph = resample(phi_h, grid, fab, fill=np.float32(1e6))
+    h = fab.voxel_size
+    keep = np.float32(config.SEAM_KEEP_VOXELS * h)
+    a = _smoothstep((ph - keep) / keep).astype(np.float32)
+    smooth = upsample_where(blend, float(c), ~inside, np.zeros_like(G))
+    out = ~inside
+    G[out] = (1 - a[out]) * G[out] + a[out] * smooth[out]
+    return G
+
+
+def ambiguous_corners(negative: np.ndarray) -> np.ndarray:
+    """Voxels at the corners of the grid's ambiguous cells for a sign pattern (True: negative):
+    faces whose diagonals have the same sign and differ from each other (checkerboards), and
+    2x2x2 cells where exactly two opposite corners differ from the other six. There the surface
+    of a field can join the diagonal voxels or not; everywhere else its topology is the voxels'."""
+    s = np.asarray(negative, dtype=bool)
+    mark = np.zeros(s.shape, dtype=bool)
+    n = s.shape
+
+    def sl(offset):
+        return tuple(slice(o, n[a] - 1 + o) for a, o in enumerate(offset))
+
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        def corner(da, db):
+            off = [0, 0, 0]
+            off[a], off[b] = da, db
+            return tuple(off)
+
+        # faces in the (a, b) plane: every third index spans the whole axis
+        c00, c10, c01, c11 = (corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1))
+        other = 3 - a - b
+
+        def fsl(offset):
+            return tuple(slice(offset[ax], n[ax] - 1 + offset[ax]) if ax != other else slice(None) for ax in range(3))
+
+        A, B, C, D = (s[fsl(c)] for c in (c00, c10, c01, c11))
+        chk = (A == D) & (B == C) & (A != B)
+        for c in (c00, c10, c01, c11):
+            mark[fsl(c)] |= chk
+    corners = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+    cnt = sum(s[sl(c)].astype(np.int8) for c in corners)
+    for c in corners[:4]:
+        o = tuple(1 - x for x in c)
+        pair = s[sl(c)] & s[sl(o)]
+        pair_other = ~s[sl(c)] & ~s[sl(o)]
+        diag = (pair & (cnt == 2)) | (pair_other & (cnt == 6))
+        if diag.any():
+            for cc in corners:
+                mark[sl(cc)] |= diag
+    return mark
+
+
+def separate(F: np.ndarray, h: float):
+    """The field F (negative inside a region) with its region kept apart across every ambiguous
+    face or cell: at their corners the region's own voxels get a small value and the others a
+    large one, so that marching cubes joins the region's voxels only along grid edges (the
+    6-connected voxel complex the release check proved a ball). Where the two sides' fields are
+    both so separated, they leave a void between them rather than a handle in one of them.
+    Returns (field, number of voxels changed)."""
+    neg = F < 0
+    mark = ambiguous_corners(neg)
+    out = F.copy()
+    out[mark] = np.where(neg[mark], -np.float32(config.SIDE_FIELD_SIGN_MARGIN * h),
+                         np.float32(config.AMBIGUITY_LARGE * h))
+    return out, int(mark.sum())
+
+
+def doubled(F: np.ndarray) -> np.ndarray:
+    """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
+    points, their trilinear interpolation at the others."""
+    out = np.asarray(F, dtype=np.float32)
+    for a in range(3):
+        n = out.shape[a]
+        shape = list(out.shape)
+        shape[a] = 2 * n - 1
+        up = np.empty(shape, dtype=np.float32)
+        even = [slice(None)] * 3
+        odd = [slice(None)] * 3
+        even[a] = slice(0, None, 2)
+        odd[a] = slice(1, None, 2)
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[a] = slice(0, -1)
+        hi[a] = slice(1, None)
+        up[tuple(even)] = out
+        up[tuple(odd)] = 0.5 * (out[tuple(lo)] + out[tuple(hi)])
+        out = up
+    return out
+
+
+def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: float) -> int:
+    """Realise membrane cuts in a piece's field on the doubled lattice (in place): every cell of
+    the voxel complex that holds a cut edge - the edge, the four squares and the four cubes
+    around it - gets a positive value, so that marching cubes makes a slit there: the piece
+    keeps the complex's topology, cut for cut. The value sets the slit's width along the edge:
+    `wall` where the lattice allows (up to about a voxel).
+
+    membrane_edges : three (k_a, 3) int arrays, the voxel (lower end) of each cut edge per axis.
+    Returns the number of doubled points set."""
+    ratio = min(wall / max(h - wall, 1e-9), config.SLIT_RATIO_MAX)
+    shape = np.asarray(D.shape)
+    count = 0
+    for a, ijk in enumerate(membrane_edges):
+        if len(ijk) == 0:
+            continue
+        e = np.eye(3, dtype=np.int64)[a]
+        u = F[tuple(ijk.T)]
+        v = F[tuple((ijk + e).T)]
+        value = (np.maximum(np.abs(u), np.abs(v)) * ratio + 0.01 * h).astype(np.float32)
+        b, c = [x for x in range(3) if x != a]
+        eb, ec = np.eye(3, dtype=np.int64)[b], np.eye(3, dtype=np.int64)[c]
+        base = 2 * ijk + e
+        offsets = [np.zeros(3, np.int64)] + [s * eb for s in (1, -1)] + [s * ec for s in (1, -1)] + \
+                  [sb * eb + sc * ec for sb in (1, -1) for sc in (1, -1)]
+        for off in offsets:
+            q = base + off
+            ok = np.all((q >= 0) & (q < shape), axis=1)
+            np.maximum.at(D, tuple(q[ok].T), value[ok])
+            count += int(ok.sum())
+    return count
+
+
+def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reach: int = 2) -> int:
+    """Near the membranes (within `reach` voxels of a cut edge), the doubled field's signs made
+    those of the piece's voxel complex exactly (in place): a doubled point is inside when the cell
+    it stands for - voxel, edge, square or cube - has all its voxels in the piece (F < 0) and no
+    cut edge (the cut stars are set by cut_membranes, after this). There the parting surface
+    passes through the cells' middles instead of where the smooth field puts it, and the two
+    pieces leave a hair's breadth between them: the price of cutting exactly what the release
+    check cut. Elsewhere the smooth field is left as it is. Returns the points changed."""
+    ends = [e for e in membrane_edges if len(e)]
+    if not ends:
+        return 0
+    n = np.asarray(F.shape)
+    zone = np.zeros(F.shape, dtype=bool)
+    for a, ijk in enumerate(membrane_edges):
+        if len(ijk):
+            zone[tuple(ijk.T)] = True
+            zone[tuple((ijk + np.eye(3, dtype=np.int64)[a]).T)] = True
+    zone = ndimage.binary_dilation(zone, np.ones((3, 3, 3), bool), iterations=reach)
+    N = F < 0
+    eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
+    changed = 0
+    for px in (0, 1):
+        for py in (0, 1):
+            for pz in (0, 1):
+                par = (px, py, pz)
+                # the cells of this parity: all their corner voxels in the piece, and in the zone
+                sl = [slice(0, n[a] - par[a]) for a in range(3)]
+                member = np.ones(tuple(n[a] - par[a] for a in range(3)), dtype=bool)
+                inzone = np.zeros_like(member)
+                for dx in range(px + 1):
+                    for dy in range(py + 1):
+                        for dz in range(pz + 1):
+                            s = (slice(dx, dx + n[0] - px), slice(dy, dy + n[1] - py), slice(dz, dz + n[2] - pz))
+                            member &= N[s]
+                            inzone |= zone[s]
+                dsl = tuple(slice(par[a], None, 2) for a in range(3))
+                view = D[dsl]
+                old = view[inzone]
+                new = np.where(member[inzone], np.minimum(old, -eps), np.maximum(old, eps))
+                changed += int((np.sign(new) != np.sign(old)).sum())
+                view[inzone] = new
+                D[dsl] = view
+    return changed
+
+
+def complex_counts(inside: np.ndarray):
+    """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
+    between 6-neighbours, the squares of four and the cubes of eight), by counting."""
+    s = np.asarray(inside, dtype=bool)
+    V = int(s.sum())
+    E = sum(int((s[tuple(slice(0, -1) if x == a else slice(None) for x in range(3))]
+                 & s[tuple(slice(1, None) if x == a else slice(None) for x in range(3))]).sum()) for a in range(3))
+    F = 0
+    for a, b in ((0, 1), (0, 2), (1, 2)):
+        def q(da, db):
+            return s[tuple(slice(da, s.shape[x] - 1 + da) if x == a else
+                           (slice(db, s.shape[x] - 1 + db) if x == b else slice(None)) for x in range(3))]
+        F += int((q(0, 0) & q(1, 0) & q(0, 1) & q(1, 1)).sum())
+    C = s[:-1, :-1, :-1].copy()
+    for d in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1), (1, 1, 1)):
+        C &= s[d[0]:s.shape[0] - 1 + d[0], d[1]:s.shape[1] - 1 + d[1], d[2]:s.shape[2] - 1 + d[2]]
+    _, n = ndimage.label(s)
+    return int(n), V - E + F - int(C.sum())

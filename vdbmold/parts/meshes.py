@@ -113,12 +113,13 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
         f = np.pad(f, 1, constant_values=outside)
         v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h), allow_degenerate=False)
         v = v.astype(np.float64) - h + np.asarray(grid.origin)
-    elif method == "dual":
+    elif method in ("dual", "dual0"):
         from .. import vdb
 
         f = np.pad(f, 1, constant_values=outside)
         padded = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
-        v, faces = vdb.level_set_to_mesh(f, padded, 0.0, config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
+        ad = 0.0 if method == "dual0" else (config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
+        v, faces = vdb.level_set_to_mesh(f, padded, 0.0, ad)
     else:
         raise ValueError(f"unknown meshing method {method!r}")
     m = TriMesh(np.asarray(v, dtype=np.float64), np.asarray(faces, dtype=np.int64))
@@ -135,7 +136,7 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     if len(s.faces) == 0:
         return mf.Manifold()
     m = to_manifold(s)
-    if method == "mc":
+    if method in ("mc", "dual0"):
         m = m.simplify(config.MC_SIMPLIFY * grid.voxel_size)
     return m
 
@@ -158,76 +159,30 @@ class MeshCounts:
                 "area_cm2": round(self.area / 100.0, 3)}
 
 
-def counts(mesh: TriMesh) -> MeshCounts:
+def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     """Closedness, manifoldness, orientation, bodies and Euler characteristic of a mesh, as a
-    slicer sees it: vertices at the same (float32) position are one vertex."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    slicer sees it: vertices at the same (float32) position are one vertex (`welded`: they are
+    already). Counted once per mesh (cached on it), in one pass (kernels.fabrication)."""
+    from ..kernels.fabrication import mesh_topology
 
-    mesh = weld(mesh)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    nv_used = np.unique(f).size
+    cached = getattr(mesh, "_counts", None)
+    if cached is not None:
+        return cached
+    original = mesh
+    if not (welded or getattr(mesh, "_welded", False)):
+        mesh = weld(mesh)
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(f) == 0:
         return MeshCounts(False, False, False, 0, 0, 0.0, 0.0)
-    n = int(f.max()) + 1
-    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    und = np.sort(directed, axis=1)
-    key = und[:, 0] * n + und[:, 1]
-    uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
-    closed = bool(np.all(cnt == 2))
-    # orientation: each undirected edge appears once as (a, b) and once as (b, a)
-    dkey = directed[:, 0] * n + directed[:, 1]
-    oriented_edges = closed and np.unique(dkey).size == len(dkey)
-    # vertex manifoldness: the faces around each vertex are one fan (edge-connected)
-    manifold = closed and _vertex_fans_ok(f, n)
-    face = np.tile(np.arange(len(f)), 3)
-    order = np.argsort(inv, kind="stable")
-    si = inv[order]
-    same = si[1:] == si[:-1]
-    a, b = face[order][:-1][same], face[order][1:][same]
-    g = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(len(f), len(f)))
-    bodies = int(connected_components(g, directed=False)[0])
-    E = len(uk)
+    problems, unpaired, bodies, euler, fan_root = mesh_topology(f, len(mesh.vertices))
+    closed = unpaired == 0 and problems == 0
+    n_fans = len(np.unique(fan_root))
+    n_used = int(np.count_nonzero(np.bincount(f.ravel(), minlength=len(mesh.vertices))))
     vol = mesh.volume()
-    return MeshCounts(closed=closed, manifold=bool(manifold), oriented=bool(oriented_edges and vol > 0),
-                      bodies=bodies, euler=int(nv_used - E + len(f)), volume=vol, area=mesh.area())
-
-
-def _vertex_fans_ok(f, n) -> bool:
-    """Every vertex's incident faces are connected through edges at that vertex (one fan)."""
-    m = len(f)
-    # corner (face, vertex, prev, next): the two edges at the vertex within that face
-    corners_v = f.ravel()
-    nxt = f[:, [1, 2, 0]].ravel()
-    prv = f[:, [2, 0, 1]].ravel()
-    # link graph per vertex: nodes are neighbours; each corner links prev-next. A manifold
-    # vertex's link is one cycle: #edges (corners) == #distinct neighbours and connected.
-    deg = np.bincount(corners_v, minlength=n)
-    nb_key = np.unique(np.concatenate([corners_v * n + nxt, corners_v * n + prv]))
-    nb_count = np.bincount(nb_key // n, minlength=n)
-    used = deg > 0
-    if np.any(nb_count[used] != deg[used]):
-        return False
-    # connectivity of each link cycle: union-find over corners sharing a neighbour
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    key_next = corners_v * n + nxt
-    key_prev = corners_v * n + prv
-    # corner i's 'next' neighbour equals corner j's 'prev' neighbour at the same vertex
-    order_p = np.argsort(key_prev, kind="stable")
-    pos = np.searchsorted(key_prev[order_p], key_next)
-    pos = np.clip(pos, 0, len(key_prev) - 1)
-    match = key_prev[order_p][pos] == key_next
-    i = np.nonzero(match)[0]
-    j = order_p[pos[match]]
-    g = coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(3 * m, 3 * m))
-    ncomp, lab = connected_components(g, directed=False)
-    comps_per_vertex = np.zeros(n, np.int64)
-    first = np.unique(np.stack([corners_v, lab], axis=1), axis=0)
-    np.add.at(comps_per_vertex, first[:, 0], 1)
-    return bool(np.all(comps_per_vertex[used] == 1))
+    out = MeshCounts(closed=bool(closed), manifold=bool(closed and n_fans == n_used), oriented=bool(closed and vol > 0),
+                     bodies=int(bodies), euler=int(euler), volume=vol, area=mesh.area())
+    original._counts = out
+    return out
 
 
 def concat(meshes) -> TriMesh:
@@ -244,24 +199,14 @@ def concat(meshes) -> TriMesh:
 def face_components(faces):
     """(number, label per face) of the face-connected components (faces sharing an edge by
     vertex index)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ..kernels.fabrication import face_labels
 
-    f = np.asarray(faces, dtype=np.int64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
     if len(f) == 0:
         return 0, np.zeros(0, np.int64)
-    n = int(f.max()) + 1
-    und = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    _, inv = np.unique(und[:, 0] * n + und[:, 1], return_inverse=True)
-    inv = inv.ravel()
-    face = np.tile(np.arange(len(f)), 3)
-    order = np.argsort(inv, kind="stable")
-    si = inv[order]
-    same = si[1:] == si[:-1]
-    a, b = face[order][:-1][same], face[order][1:][same]
-    g = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(len(f), len(f)))
-    ncomp, lab = connected_components(g, directed=False)
-    return int(ncomp), lab
+    lab = face_labels(f, int(f.max()) + 1)
+    uniq, lab = np.unique(lab, return_inverse=True)
+    return int(len(uniq)), lab.ravel()
 
 
 def drop_small_bodies(mesh: TriMesh, min_volume: float):
@@ -282,7 +227,9 @@ def drop_small_bodies(mesh: TriMesh, min_volume: float):
     used = np.unique(f)
     remap = np.full(len(mesh.vertices), -1, np.int64)
     remap[used] = np.arange(len(used))
-    return TriMesh(mesh.vertices[used], remap[f]), int(small.sum()), float(np.abs(vol[small]).sum())
+    out = TriMesh(mesh.vertices[used], remap[f])
+    out._welded = getattr(mesh, "_welded", False)
+    return out, int(small.sum()), float(np.abs(vol[small]).sum())
 
 
 def weld(mesh: TriMesh) -> TriMesh:
@@ -290,3 +237,75 @@ def weld(mesh: TriMesh) -> TriMesh:
     v32 = np.asarray(mesh.vertices, dtype=np.float32)
     u, first, inv = np.unique(v32.view(np.dtype((np.void, 12))).ravel(), return_index=True, return_inverse=True)
     return TriMesh(np.asarray(mesh.vertices, dtype=np.float64)[first], inv.ravel()[mesh.faces])
+
+
+def unpinch(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
+    """Distinct vertices that a float32 STL would store at one position (a boolean can leave two
+    sheets of the surface closer than float32 keeps apart): all but one of each group moved
+    `step` mm inward along their normal (or along a fixed direction where the normal vanishes)."""
+    v32 = np.asarray(mesh.vertices, dtype=np.float32)
+    _, inv, cnt = np.unique(v32.view(np.dtype((np.void, 12))).ravel(), return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    shared = np.nonzero(cnt[inv] > 1)[0]
+    if len(shared) == 0:
+        return mesh
+    shared = shared[np.argsort(inv[shared], kind="stable")]
+    first = np.ones(len(shared), dtype=bool)
+    first[1:] = inv[shared][1:] != inv[shared][:-1]
+    move = shared[~first]
+    t = mesh.vertices[mesh.faces]
+    fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    vn = np.zeros_like(mesh.vertices)
+    for c in range(3):
+        np.add.at(vn, mesh.faces[:, c], fn)
+    ln = np.linalg.norm(vn, axis=1, keepdims=True)
+    vn = np.where(ln > 1e-12, vn / np.maximum(ln, 1e-300), np.array([0.577, 0.577, 0.577]))
+    # within a group the k-th moved vertex moves k steps, so that no two land on one position
+    k = np.arange(len(shared)) - np.maximum.accumulate(np.where(first, np.arange(len(shared)), 0))
+    v = mesh.vertices.copy()
+    v[move] -= (step * k[~first])[:, None] * vn[move]
+    return TriMesh(v, mesh.faces)
+
+
+def slicer_mesh(m) -> TriMesh:
+    """A manifold as the mesh a slicer would read from its STL (vertices joined where their
+    float32 positions are equal), made sound for it: vertices that float32 would merge moved
+    apart first (unpinch), then, where joining makes two parts of the surface touch at a vertex,
+    the vertex split again per fan (split_pinches)."""
+    out = split_pinches(weld(unpinch(from_manifold(m))))
+    out._welded = True  # positions are distinct in float32: counts() need not weld again
+    return out
+
+
+def split_pinches(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
+    """A vertex whose faces form more than one fan (two parts of the surface touching at a point)
+    split into one vertex per fan, each moved `step` mm inward along its fan's normal, so that a
+    slicer, which joins vertices by position, sees a manifold surface."""
+    from ..kernels.fabrication import mesh_topology
+
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    if len(f) == 0:
+        return mesh
+    n = len(mesh.vertices)
+    *_, fan_root = mesh_topology(f, n)
+    corners_v = f.ravel()
+    n_fans = len(np.unique(fan_root))
+    if n_fans == int(np.count_nonzero(np.bincount(corners_v, minlength=n))):
+        return mesh
+    pairs = np.unique(np.stack([corners_v, fan_root], axis=1), axis=0)
+    per_vertex = np.bincount(pairs[:, 0], minlength=n)
+    t = mesh.vertices[f]
+    fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    v = [mesh.vertices]
+    faces = corners_v.copy()
+    extra = n
+    for vert in np.nonzero(per_vertex > 1)[0]:
+        fans = pairs[pairs[:, 0] == vert, 1]
+        for fan in fans[1:]:
+            corners = np.nonzero((corners_v == vert) & (fan_root == fan))[0]
+            normal = fn[corners // 3].sum(axis=0)
+            normal /= max(np.linalg.norm(normal), 1e-300)
+            v.append((mesh.vertices[vert] - step * normal)[None])
+            faces[corners] = extra
+            extra += 1
+    return TriMesh(np.concatenate(v), faces.reshape(-1, 3))

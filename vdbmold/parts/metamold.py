@@ -26,13 +26,15 @@ import numpy as np
 from .meshes import field_manifold
 
 
-def metamold(P_fl, Z_k, holes, pins):
-    """The block metamold: P_fl - Z_k + pins - holes (Z_k: side k's region, piece k inside H and
-    shell k's place outside it; no surface of one coincides with one of the other)."""
-    return ((P_fl - Z_k) + pins) - holes
+def metamold(P_fl, outer_k, piece_big, holes, pins):
+    """The block metamold: P_fl less shell k's place beyond H (`outer_k`) and piece k, the piece
+    reaching a little beyond H into that place (`piece_big`): no surface of the one coincides
+    with one of the other, so the difference is clean; plus the pins, less the holes."""
+    return ((P_fl - outer_k - piece_big) + pins) - holes
 
 
-def plate(block, G_k, clip, grid, thickness: float):
-    """The material-saving form of a block metamold: its part within `thickness` of side k."""
+def plate(block, G_k, clip, grid, thickness: float, nudge=(0.0, 0.0, 0.0)):
+    """The material-saving form of a block metamold: its part within `thickness` of side k
+    (`nudge`: a translation of that surface off the grid's lattice, mm)."""
     field = np.maximum(G_k - np.float32(thickness), clip)
-    return block ^ field_manifold(field, grid)
+    return block ^ field_manifold(field, grid).translate(list(nudge))

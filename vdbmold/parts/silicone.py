@@ -17,7 +17,9 @@ piece_k = H  n  {G_k < 0, phi_M > -delta}  -  M  -  slits_k  -  channels
   meets the parting surface its rim vertices are moved onto {G_k = 0} and a strip is added
   beyond it along grad G_k (into the other piece, which the slit does not touch); where it
   meets the object, a strip into the object along -grad phi_M; where it meets H, out along
-  grad phi_H. A free rim (the membrane ends inside the silicone) stays as it is.
+  grad phi_H - each strip as far as it keeps leaving the piece (at most SLIT_EXTENSION_VOXELS),
+  so that it never comes out through a thin object or layer into the same piece again. A free
+  rim (the membrane ends inside the silicone) stays as it is.
 - channels: the resin pour hole and vents, as the pins form them.
 """
 
@@ -132,23 +134,77 @@ def slit_sheet(cut_mesh, mem_mask, g_k, phi_m, phi_h, grid):
             ev = np.unique(ext_edges)
             new_id = np.full(len(v), -1, np.int64)
             new_id[ev] = len(v) + np.arange(len(ev))
-            v = np.concatenate([v, v[ev] + L * dirn[ev]])
+            reach = _reach(v[ev], dirn[ev], L, g_k, phi_m, phi_h, grid)
+            v = np.concatenate([v, v[ev] + reach[:, None] * dirn[ev]])
             a2, b2 = new_id[a], new_id[b]
             # the strip continues the patch's orientation: edge a -> b in the face, b -> a here
             f = np.concatenate([f, np.stack([b, a, a2], axis=1), np.stack([b, a2, b2], axis=1)])
-        out.append((v, f))
+        out.append((v, f, _to_boundary(v, g_k, phi_m, phi_h, grid)))
     return out
 
 
+def _to_boundary(points, g_k, phi_m, phi_h, grid):
+    """For points within a voxel of the piece's boundary (the object, the parting surface or H),
+    the point on that boundary straight across (along the gradient of the piece's field
+    max(g_k, -phi_M, phi_H)) and a little beyond; NaN for the others. A membrane that runs along
+    the object or the parting surface at less than a voxel leaves a thin sheet of the piece
+    between its slit and that surface - which the voxels never had, and which a slit of its own
+    thickness would turn into a bridge, a handle: the slit takes that sheet with it."""
+    from scipy import ndimage
+
+    q = grid.world_to_index(points).T
+    vals = np.stack([ndimage.map_coordinates(f, q, order=1, mode="nearest") * s
+                     for f, s in ((g_k, 1.0), (phi_m, -1.0), (phi_h, 1.0))], axis=1)
+    which = np.argmax(vals, axis=1)
+    F = vals[np.arange(len(points)), which]
+    out = np.full((len(points), 3), np.nan)
+    near = (F > -config.SLIT_BOUNDARY_REACH * grid.voxel_size) & (F < 0)
+    for j, (fld, sgn) in enumerate(((g_k, 1.0), (phi_m, -1.0), (phi_h, 1.0))):
+        sel = near & (which == j)
+        if sel.any():
+            _, gr = trilinear(fld, grid, points[sel])
+            gr = sgn * gr
+            ln = np.linalg.norm(gr, axis=1, keepdims=True)
+            ok = ln[:, 0] > 1e-9
+            step = (-F[sel][:, None] + 0.5 * grid.voxel_size) * gr / np.maximum(ln, 1e-12)
+            out[np.nonzero(sel)[0][ok]] = points[sel][ok] + step[ok]
+    return out
+
+
+def _reach(points, dirs, length, g_k, phi_m, phi_h, grid, steps: int = 8):
+    """How far each rim strip goes: along its direction while it keeps leaving the piece (the
+    piece's field max(g_k, -phi_M, phi_H) rises), at most `length`: past a thin object or a thin
+    layer of the other piece it would come out into the same piece again and pierce it."""
+    from scipy import ndimage
+
+    t = np.linspace(0.0, length, steps + 1)
+    vals = []
+    for ti in t:
+        q = grid.world_to_index(points + ti * dirs).T
+        f = np.maximum(np.maximum(ndimage.map_coordinates(g_k, q, order=1, mode="nearest"),
+                                  -ndimage.map_coordinates(phi_m, q, order=1, mode="nearest")),
+                       ndimage.map_coordinates(phi_h, q, order=1, mode="nearest"))
+        vals.append(f)
+    vals = np.stack(vals, axis=1)  # (n, steps + 1)
+    falling = np.diff(vals, axis=1) < 0
+    first = np.where(falling.any(axis=1), np.argmax(falling, axis=1), steps)
+    return t[first]
+
+
 def slit_manifold(patches, wall: float):
-    """The union of per-triangle prisms (+-wall/2 along vertex normals) of the patches."""
+    """The union of per-triangle prisms (+-wall/2 along vertex normals) of the patches, each
+    grown over to the boundary points of its vertices that have one (_to_boundary)."""
     mf = _manifold3d()
     parts = []
-    for v, f in patches:
+    for v, f, across in patches:
         vn, _ = _vertex_normals(v, f)
         top = v[f] + 0.5 * wall * vn[f]
         bot = v[f] - 0.5 * wall * vn[f]
-        for pts in np.concatenate([top, bot], axis=1):
+        far = across[f]  # (m, 3, 3), NaN where a vertex has no boundary near
+        for pts, extra in zip(np.concatenate([top, bot], axis=1), far):
+            extra = extra[np.isfinite(extra[:, 0])]
+            if len(extra):
+                pts = np.concatenate([pts, extra])
             hull = mf.Manifold.hull_points(pts)
             if not hull.is_empty():
                 parts.append(hull)
@@ -164,3 +220,34 @@ def region_field(G_k, phi_m, clip, h, exact: bool):
     voxel path: phi_M itself."""
     layer = np.float32(config.REGION_OBJECT_LAYER * h) if exact else np.float32(0.0)
     return np.maximum(np.maximum(G_k, clip), -phi_m - layer)
+
+
+def patch_manifolds(patches, wall: float):
+    """One slit manifold per membrane patch."""
+    return [slit_manifold([pt], wall) for pt in patches]
+
+
+def choose_slits(region, slits, h: float):
+    """The slits that do their job on the real geometry: each patch's effect on the region's
+    Euler characteristic, measured in a box around it (chi is additive, so the box sees the whole
+    change): a slit that opens a tunnel raises it by 2, one that cuts nothing leaves it, and one
+    that runs along the object or the parting surface closer than the voxels resolve pierces a
+    thin sheet and makes a bridge, a handle (chi - 2): that one is left out, with its wall in the
+    metamold. Returns (union of the kept slits, report)."""
+    from .meshes import counts, from_manifold
+
+    mf = _manifold3d()
+    kept, dropped = [], []
+    for i, s in enumerate(slits):
+        if s.is_empty():
+            continue
+        lo, hi = np.asarray(s.bounding_box()[:3]), np.asarray(s.bounding_box()[3:])
+        box = mf.Manifold.cube((hi - lo + 4 * h).tolist()).translate((lo - 2 * h).tolist())
+        before = region ^ box
+        after = before - s
+        d = counts(from_manifold(after)).euler - counts(from_manifold(before)).euler if not before.is_empty() else 0
+        (dropped if d < 0 else kept).append((i, d))
+    report = {"patches": len(slits), "kept": len(kept), "opens_tunnels": sum(1 for _, d in kept if d > 0),
+              "left_out": [i for i, _ in dropped]}
+    use = [slits[i] for i, _ in kept]
+    return (mf.Manifold.batch_boolean(use, mf.OpType.Add) if use else mf.Manifold()), report
