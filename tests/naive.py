@@ -41,3 +41,28 @@ def axis_winding(points, triangles, axis):
             if depth <= p[axis]:
                 out[i] += -1 if area2 > 0 else 1
     return out
+
+
+def splat(points, vectors, origin, h, shape):
+    """Trilinear splat of vectors (n, 3) at points (n, 3) onto voxel centres, one point at a time."""
+    out = np.zeros((3,) + tuple(shape))
+    for p, a in zip(points, vectors):
+        x = np.clip((np.asarray(p) - origin) / h, 0, np.asarray(shape) - 1.000001)
+        i0 = np.floor(x).astype(int)
+        fr = x - i0
+        for di in (0, 1):
+            for dj in (0, 1):
+                for dk in (0, 1):
+                    w = (fr[0] if di else 1 - fr[0]) * (fr[1] if dj else 1 - fr[1]) * (fr[2] if dk else 1 - fr[2])
+                    out[:, i0[0] + di, i0[1] + dj, i0[2] + dk] += w * np.asarray(a)
+    return out
+
+
+def bbox_voxels(triangles, origin, h, shape):
+    """Voxels whose centre lies in a triangle's bounding box grown to whole voxels."""
+    out = np.zeros(tuple(shape), bool)
+    for t in triangles:
+        lo = np.maximum(np.floor((t.min(axis=0) - origin) / h).astype(int), 0)
+        hi = np.minimum(np.ceil((t.max(axis=0) - origin) / h).astype(int), np.asarray(shape) - 1)
+        out[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1, lo[2]:hi[2] + 1] = True
+    return out
