@@ -177,3 +177,59 @@ def u_shape(width=60.0, height=50.0, thickness=12.0, depth=20.0, h=1.0):
         return np.minimum(base, np.minimum(left, right))
 
     return implicit_mesh(sdf, (-width / 2, -depth / 2, 0.0), (width / 2, depth / 2, height), h)
+
+
+def vessel(height=90.0, radius=32.0, wall=4.0, base=6.0, h=1.0):
+    """A vase standing on a flat base at z = 0: a belly, a narrower neck and a flared lip, open at
+    the top, a wall `wall` mm thick and a solid bottom `base` mm thick (a solid of revolution)."""
+    if not (0 < wall < radius and 0 < base < height):
+        raise InputError("a vessel needs 0 < wall < radius and 0 < base < height")
+
+    def outer(z):
+        t = np.clip(z / height, 0.0, 1.0)
+        # belly at a third of the height, neck at 80 %, lip flaring at the top
+        return radius * (0.72 + 0.28 * np.sin(np.pi * np.clip(t / 0.8, 0, 1)) ** 1.5
+                         + 0.35 * np.clip((t - 0.8) / 0.2, 0, 1) ** 2)
+
+    def sdf(X, Y, Z):
+        r = np.sqrt(X ** 2 + Y ** 2)
+        ro = outer(Z)
+        body = np.maximum(np.maximum(r - ro, -Z), Z - height)
+        cavity = np.maximum(r - (ro - wall), base - Z)
+        return np.maximum(body, -cavity)
+
+    ext = radius * 1.4
+    # the lattice is shifted off the flat faces (z = 0, base, height): no degenerate triangles
+    return implicit_mesh(sdf, (-ext, -ext, -0.37 * h), (ext, ext, height), h)
+
+
+def _smooth_union(a, b, k):
+    """Polynomial smooth minimum of two distance fields (blend width k mm)."""
+    hh = np.clip(0.5 + 0.5 * (b - a) / k, 0.0, 1.0)
+    return b * (1 - hh) + a * hh - k * hh * (1 - hh)
+
+
+def critter(h=1.0):
+    """A small animal sitting on a flat base at z = 0 (about 100 x 50 x 85 mm): a body, a head
+    that overhangs it, two ears and a tail, blended smoothly; undercuts under the head and the
+    tail, and nothing hidden from a scanner above the table but the base."""
+
+    def capsule(X, Y, Z, a, b, r):
+        a = np.asarray(a, float)
+        b = np.asarray(b, float)
+        ab = b - a
+        t = np.clip(((X - a[0]) * ab[0] + (Y - a[1]) * ab[1] + (Z - a[2]) * ab[2]) / (ab @ ab), 0, 1)
+        return np.sqrt((X - a[0] - t * ab[0]) ** 2 + (Y - a[1] - t * ab[1]) ** 2 + (Z - a[2] - t * ab[2]) ** 2) - r
+
+    def sdf(X, Y, Z):
+        body = (np.sqrt((X / 34.0) ** 2 + (Y / 22.0) ** 2 + ((Z - 22.0) / 26.0) ** 2) - 1.0) * 22.0
+        head = np.sqrt((X - 30.0) ** 2 + Y ** 2 + (Z - 52.0) ** 2) - 15.0
+        ears = np.minimum(capsule(X, Y, Z, (30, 6, 60), (36, 10, 82), 4.5),
+                          capsule(X, Y, Z, (30, -6, 60), (36, -10, 82), 4.5))
+        tail = np.sqrt((X + 36.0) ** 2 + Y ** 2 + (Z - 24.0) ** 2) - 7.0
+        d = _smooth_union(body, head, 6.0)
+        d = _smooth_union(d, ears, 3.0)
+        d = _smooth_union(d, tail, 4.0)
+        return np.maximum(d, -Z)
+
+    return implicit_mesh(sdf, (-46.0, -26.0, -0.37 * h), (48.0, 26.0, 88.0), h)
