@@ -32,13 +32,14 @@ def default_design(tmp_path_factory):
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
-    assert sorted(p.name for p in out.iterdir()) == ["cuts.vdb", "design.json", "escape.vdb", "membranes.ply",
-                                                    "membranes.png", "object_sdf.vdb", "parting.ply", "pouring.png",
-                                                    "sides.png", "sides.vdb"]
+    assert sorted(p.name for p in out.iterdir()) == ["cuts.vdb", "design.json", "escape.vdb", "invented.png",
+                                                    "membranes.ply", "membranes.png", "object_sdf.vdb", "parting.ply",
+                                                    "pouring.png", "sides.png", "sides.vdb"]
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
     assert doc["input"]["closed"] and doc["input"]["triangles"] == 9600
+    assert doc["input"]["invented_share"] == 0.0  # a closed mesh: nothing invented
     assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"}
     d1, d2 = np.array(doc["directions"]["parting"])
     assert np.isclose(np.linalg.norm(d1), 1) and np.isclose(np.linalg.norm(d2), 1)
@@ -114,10 +115,17 @@ def test_bad_parameters_are_refused_before_work(tmp_path, args, match):
     assert re.search(match, r.stderr)
 
 
+def test_retired_hole_options_say_what_replaced_them(tmp_path):
+    r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "o", "--max-hole", "0.5")
+    assert r.returncode == 2 and "--max-invented" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_info_prints_diagnostics(capsys):
     assert main(["info", str(DEFAULT_MODEL)]) == 0
     out = capsys.readouterr().out
     assert "triangles        9600" in out and "genus            1" in out and "closed           yes" in out
+    assert "invented         0.0%" in out and "design           would go ahead" in out
 
 
 def test_info_on_a_missing_file_is_a_clean_error(capsys):

@@ -73,30 +73,31 @@ def test_missing_folder_and_unsupported(tmp_path):
         load.load(tmp_path / "x.step")
 
 
-def test_holes_are_filled_and_reported():
-    s = trimesh.creation.icosphere(3, radius=30.0)
-    keep = s.triangles_center[:, 2] < 27.0  # a cap cut off: one hole ~ 28 mm across
-    v, f, repairs, clean = load.repair(s.vertices, s.faces[keep], dict(load.config.DEFAULTS))
+def test_small_holes_get_a_fan_and_openings_are_left_to_the_winding_number():
+    s = trimesh.creation.icosphere(4, radius=30.0)
+    c = s.triangles_center
+    cap = c[:, 2] > 27.0  # a cap cut off: an opening ~ 28 mm across
+    dropout = np.zeros(len(c), bool)  # a dropout of two triangles, a few mm across
+    dropout[np.argsort(np.linalg.norm(c - (3.0, 29.0, 5.0), axis=1))[:2]] = True
+    v, f, repairs, clean = load.repair(s.vertices, s.faces[~cap & ~dropout], dict(load.config.DEFAULTS))
     assert not clean
     what = {r["what"]: r for r in repairs}
-    assert what["filled holes"]["count"] == 1
-    assert load.diagnose(v, f).closed
+    assert what["filled small holes"]["count"] == 1
+    assert what["left openings to the winding number"]["count"] == 1
+    r = load.diagnose(v, f)
+    assert not r.closed and r.boundary_loops == 1  # no fan across the large opening
     m = trimesh.Trimesh(v, f)
-    assert m.is_winding_consistent and m.volume > 0
+    assert m.is_winding_consistent
 
 
-def test_one_sided_scan_is_refused():
+def test_a_scan_stored_facing_inward_is_turned_outward():
     s = trimesh.creation.icosphere(3, radius=30.0)
-    half = s.triangles_center[:, 2] > -5.0 + 8.0 * np.sin(s.triangles_center[:, 0] / 9.0)  # a wavy rim
-    with pytest.raises(InputError, match="scan of one side"):
-        load.repair(s.vertices, s.faces[half], dict(load.config.DEFAULTS))
-
-
-def test_flat_opening_is_filled_like_a_scan_base():
-    s = trimesh.creation.icosphere(3, radius=30.0)
-    dome = s.triangles_center[:, 2] > -10.0  # a big but flat opening (a scan on a table)
-    v, f, repairs, _ = load.repair(s.vertices, s.faces[dome], dict(load.config.DEFAULTS))
-    assert load.diagnose(v, f).closed
+    dome = s.faces[s.triangles_center[:, 2] > -10.0][:, ::-1]  # an open dome facing inward
+    v, f, repairs, _ = load.repair(s.vertices, dome, dict(load.config.DEFAULTS))
+    assert {r["what"] for r in repairs} >= {"turned open parts outward"}
+    tri = v[f]
+    flux = np.einsum("ij,ij->", tri.mean(axis=1), np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    assert flux > 0
 
 
 def test_debris_inverted_parts_and_duplicates():

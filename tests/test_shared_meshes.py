@@ -34,3 +34,12 @@ def test_shared_mesh_solidifies_or_is_refused_clearly(entry, shared_meshes):
         # the voxel solid's volume is the mesh's, within what 48 voxels across can resolve
         tm = trimesh.Trimesh(m.vertices, m.faces, process=False)
         assert abs(vol / tm.volume - 1) < 0.12, (vol, tm.volume)
+
+
+def test_info_says_what_it_found_on_the_single_range_scan(shared_meshes, capsys):
+    from vdbmold.cli import main
+
+    assert main(["info", str(MESHES / "bunny_rangescan_bun000.ply"), "--size", "150", "--resolution", "64"]) == 0
+    out = capsys.readouterr().out
+    assert "left openings to the winding number" in out and "invented" in out
+    assert "would refuse" in out and "scan of one side" in out

@@ -22,7 +22,7 @@ def test_million_triangle_scan_solidifies(shared_meshes):
     d = pipeline.run(MESHES / "bunny_zipper_subdiv_1M.ply", {"resolution": 256}, size=150,
                      stages=["load", "grid", "solid"])
     assert d.mesh.report.triangles == 1111216
-    assert [r["what"] for r in d.mesh.repairs] == ["filled holes"]
+    assert [r["what"] for r in d.mesh.repairs] == ["left openings to the winding number"]
     assert abs(d.solid_report["volume_mm3"] / 675.5e3 - 1) < 0.01
 
 
@@ -49,3 +49,24 @@ def test_compare_meets_the_expected_agreement_on_fertility(shared_meshes):
     assert a["parting_surfaces_away_from_seam"]["chamfer_mm"] < 2 * 3.0
     assert a["tet_over_voxel_time"] > 5  # the voxel stages are faster by a large factor
     assert a["releases"]["voxel"]
+
+
+def test_ten_overlapping_scans_of_the_bunny_design_like_the_closed_bunny(shared_meshes, tmp_path):
+    import trimesh
+
+    from vdbmold import load, scan_sim
+
+    v, f = load.read_mesh(MESHES / "stanford_bunny_closed_hr.obj")
+    v, f, _ = load._weld(v, f)
+    v = v * 150 / np.ptp(v, axis=0).max()
+    v = np.column_stack([v[:, 0], -v[:, 2], v[:, 1]])  # the bunny's up (y) is z: it sits on the table
+    trimesh.Trimesh(v, f, process=False).export(tmp_path / "closed.ply")
+    sv, sf, _ = scan_sim.range_scans(v, f, scans=10, triangles=30000, seed=0)
+    trimesh.Trimesh(sv, sf, process=False).export(tmp_path / "scans.ply")
+    p = {"voxel_size": 1.5}
+    closed = pipeline.run(tmp_path / "closed.ply", p)
+    scans = pipeline.run(tmp_path / "scans.ply", p)
+    assert abs(scans.solid_report["volume_mm3"] / trimesh.Trimesh(v, f).volume - 1) < 0.03
+    assert abs(scans.parting.hidden_fraction - closed.parting.hidden_fraction) < 0.03
+    assert 0.03 < scans.solid_report["invented_share"] < 0.2  # the base
+    assert all(p["betti"] == [1, 0, 0] for p in scans.pieces), [p["betti"] for p in scans.pieces]

@@ -49,12 +49,24 @@ def _add_scale_args(p):
     g.add_argument("--units", choices=sorted(config.UNIT_SCALE), help="the file's units (default: mm)")
 
 
+class _Retired(argparse.Action):
+    """An option that was retired: one line saying what replaced it."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string} was retired: large openings are no longer filled by fans; the solid "
+                     "closes them with the winding number, and --max-invented F sets how much of its surface "
+                     f"may be invented (default {config.DEFAULTS['max_invented']})")
+
+
 def _add_repair_args(p):
     d = config.DEFAULTS
-    p.add_argument("--max-hole", type=float, default=d["max_hole"], metavar="F",
-                   help=f"largest hole to fill, fraction of the model's diagonal (default {d['max_hole']})")
+    p.add_argument("--max-invented", type=float, default=d["max_invented"], metavar="F",
+                   help="refuse when more than F of the solid's surface lies where no input triangle is "
+                        f"(closed openings, a base never scanned; default {d['max_invented']})")
     p.add_argument("--debris", type=float, default=d["debris"], metavar="F",
                    help=f"drop parts smaller than F of the largest (default {d['debris']})")
+    for old in ("--max-hole", "--flat-hole"):
+        p.add_argument(old, action=_Retired, help=argparse.SUPPRESS)
 
 
 def _add_design_args(pd):
@@ -99,10 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
     pc = sub.add_parser("check", help="release check of a design folder: is each silicone piece a ball?")
     pc.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
 
-    pi = sub.add_parser("info", help="print mesh diagnostics and the repairs vdbmold would make")
+    pi = sub.add_parser("info", help="print mesh diagnostics, the repairs and what design would do")
     pi.add_argument("mesh")
     _add_scale_args(pi)
     _add_repair_args(pi)
+    ig = pi.add_mutually_exclusive_group()
+    ig.add_argument("--voxel-size", type=float, metavar="MM", help="voxel size of the solid (as design)")
+    ig.add_argument("--resolution", type=int, default=config.DEFAULTS["resolution"], metavar="N",
+                    help=f"voxels across the mold's longest side (as design; default {config.DEFAULTS['resolution']})")
 
     pd = sub.add_parser("design", help="design a mold into a folder")
     _add_design_args(pd)
@@ -118,10 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_info(args) -> int:
-    from . import load
+    """Diagnosis, repairs, and what design would do: never refuses a readable mesh."""
+    from . import load, pipeline, solid
+    from . import params as params_mod
+    from .errors import StageError
+    from .state import Design
 
-    m = load.load(args.mesh, size=args.size, units=args.units,
-                  params={"max_hole": args.max_hole, "debris": args.debris})
+    m = load.load(args.mesh, size=args.size, units=args.units, params={"debris": args.debris}, strict=False)
     r = m.report
     lo, hi = r.bounds
     unit = "mm" if (args.size or args.units) else "units (read as mm)"
@@ -146,6 +165,33 @@ def cmd_info(args) -> int:
             print(f"    - {rep['what']}: {rep['count']} ({rep['detail']})")
     else:
         print("  repairs          none needed")
+    if m.refusal:
+        print(f"  design           would refuse: {m.refusal}")
+        return 0
+    # the solid, on the grid design would use with these options
+    p = params_mod.validate({"voxel_size": args.voxel_size, "resolution": args.resolution,
+                             "debris": args.debris, "max_invented": args.max_invented})
+    design = Design(p)
+    design.add(mesh=m)
+    pipeline.stage_grid(design)
+    g = design.grid
+    try:
+        s = solid.make_solid(m.vertices, m.faces, g, m.clean, m.closed, p["debris"])
+    except StageError as exc:
+        print(f"  design           would stop at the solid: {exc}")
+        return 0
+    sr = s.report
+    print(f"  solid            {sr['volume_mm3'] / 1000:.1f} cm^3 at {g.voxel_size:.3g} mm voxels, sign from "
+          + ("winding numbers of the closed surface" if m.closed else "the generalized winding number of all parts"))
+    print(f"  invented         {sr['invented_share']:.1%} of the solid's surface ({sr['invented_area_mm2'] / 100:.1f} cm^2) "
+          f"lies farther than {sr['invented_tolerance_mm']:.2g} mm from every input triangle")
+    notes = []
+    try:
+        pipeline.check_invented(sr, p["max_invented"], notes)
+    except InputError as exc:
+        print(f"  design           would refuse: {exc}")
+        return 0
+    print("  design           would go ahead" + (f", with a note: {notes[0]}" if notes else ""))
     return 0
 
 
@@ -159,7 +205,7 @@ def _design_params(args) -> dict:
         "resolution": args.resolution,
         "silicone_thickness": args.silicone_thickness,
         "shell_thickness": args.shell_thickness,
-        "max_hole": args.max_hole,
+        "max_invented": args.max_invented,
         "debris": args.debris,
         "directions": args.directions,
         "hull_split": args.hull_split,
@@ -187,8 +233,9 @@ def cmd_design(args) -> int:
     with design.timed("write"):
         out = output.write_design(design, args.out, args.force, pipeline.peak_memory_mb())
     g = design.grid
+    sr = design.solid_report
     progress.message(f"  grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} at {g.voxel_size:.3g} mm; "
-                     f"solid {design.solid_report['volume_mm3'] / 1000:.1f} cm^3; "
+                     f"solid {sr['volume_mm3'] / 1000:.1f} cm^3, {sr['invented_share']:.1%} of its surface invented; "
                      f"peak memory {pipeline.peak_memory_mb():.0f} MB")
     pdir = design.parting
     progress.message(f"  parting directions {_fmt(pdir.d1)} and {_fmt(pdir.d2)}: "

@@ -18,8 +18,7 @@ DEFAULTS = {
     "seam_zone": 0.15,  # fraction of the hull bbox diagonal
     "directions": 256,  # candidate parting directions on the sphere
     "tilt_deg": 10.0,  # alpha, pouring tilt
-    "max_hole": 0.3,  # largest hole filled, as a fraction of the bbox diagonal
-    "flat_hole": 0.02,  # a larger hole is still filled when it is this flat (rms / diameter)
+    "max_invented": 0.3,  # refuse when more of the solid's surface than this was invented (INVENTED_*)
     "debris": 0.01,  # solid parts below this fraction of the largest one are dropped
     "samples": 20000,  # surface samples for the visibility of parting directions
     "hull_split": "region-grow",  # greedy | region-grow | normal+distance (docs/parting_strategies.md)
@@ -52,3 +51,48 @@ UNIT_WARN_HIGH = 5000.0
 UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 #: Largest grid accepted without --force-grid (voxels), about 3.2 GB of working arrays.
 MAX_GRID_VOXELS = 400 ** 3
+
+# --- open and overlapping scans (solid.py, winding.py) ---
+#: Layers of a soup closer than about this (mm) count as one surface seen twice (overlapping
+#: range scans: misalignment and noise are a fraction of a millimetre); the blur width of the
+#: layer count (winding.layer_counts).
+LAYER_SIGMA_MM = 1.0
+#: Largest grid for the layer count (cells); a larger model gets a coarser one.
+LAYER_GRID_CELLS = 200 ** 3
+#: Most layers counted at one place (more are rounded down to this).
+LAYER_MAX = 16
+#: Voxels next to an input triangle whose smoothed winding number (winding.poisson_winding) is
+#: within this of 1/2 get the exact value from the tree: the smoothing is about a voxel wide, so
+#: this catches the voxels on the surface itself and inside walls thinner than ~2 voxels.
+NEAR_AMBIGUITY = 0.3
+#: Threads of the discrete sine transforms (scipy.fft; -1: all cores; each 1-D transform is
+#: computed whole by one thread, so the result does not depend on the count).
+FFT_WORKERS = -1
+#: A point of the solid's surface is "invented" when no input triangle lies within this many
+#: voxels of it (the solid's surface follows a seen surface within a fraction of a voxel; 1.5
+#: leaves room for the smoothing of open scans) ...
+INVENTED_TOLERANCE_VOXELS = 1.5
+#: ... and never within less than this (mm): overlapping scans spread over their misalignment.
+INVENTED_TOLERANCE_MM = 1.0
+#: Up to this share of the solid's surface invented, openings are closed silently (the holes of
+#: a good scan); above it with a note (a scan of an object on a table misses its base: the shared
+#: multi-scan bunny 7 %, the vessel 9 %). Above DEFAULTS["max_invented"] design refuses (a single
+#: range scan: 35-45 %).
+INVENTED_WARN = 0.05
+#: Faces of the first zero level of an open soup farther than this many voxels from every input
+#: triangle are the caps added before the second solve (solid.solidify_open; less than the
+#: invented tolerance, so that the ring between a cap and its rim stays narrow).
+CAP_TOLERANCE_VOXELS = 1.5
+#: A hole at most this wide (mm) in a part of at least SMALL_HOLE_PART_RATIO x its width^2 of
+#: area is a dropout of the scan and gets a fan (load.repair): the winding number would close it
+#: too, but a rim ragged with hundreds of them lowers the field near it by a few hundredths,
+#: which moves the closing of a vessel's missing base up by a millimetre (-3 % of its volume).
+SMALL_HOLE_MM = 5.0
+SMALL_HOLE_PART_RATIO = 25.0
+#: Flat caps (solid.flat_caps): an opening at least this many voxels across ...
+FLAT_CAP_MIN_VOXELS = 8
+#: ... whose rim lies within this fraction of its width of a plane (rms) ...
+FLAT_CAP_FLATNESS = 0.03
+#: ... gets a flat cap where the winding number on the cap is within this of 1/2 (the field
+#: would close it there too; across a scan's rim inside the object it reads about 1).
+FLAT_CAP_AGREEMENT = 0.15

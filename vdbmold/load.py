@@ -4,9 +4,12 @@ Reads OBJ, STL (ascii and binary), PLY, OFF, GLB/GLTF through trimesh. Diagnosti
 with plain numpy on the face array (fast on million-triangle scans): closedness, boundary loops,
 non-manifold edges, orientation consistency, components, genus. Repairs, each counted and
 reported: merging duplicate vertices, dropping degenerate and duplicate faces, dropping debris
-(components far smaller than the main one), filling holes (a fan from each boundary loop's
-centroid) and making the winding consistent. An opening too large and too curved to be a hole
-(a scan of one side only) is refused with an explanation instead of being guessed at.
+(components far smaller than the main one), making the winding consistent, turning inside-out
+closed parts and inward-facing open parts outward, and a fan across each small hole of a larger
+part (the dropouts of a scan). Other openings are left as they are: no fan is laid across a
+scan's rim (across the rims of overlapping scans a fan is a wall through the object). The solid stage
+closes them with the generalized winding number of all parts together, and measures what that
+invented; it refuses a scan of one side only (solid.py, pipeline.stage_solid).
 """
 
 from __future__ import annotations
@@ -59,6 +62,8 @@ class LoadedMesh:
     repairs: list = field(default_factory=list)  # [{"what", "count", "detail"}]
     clean: bool = True  # closed, consistent and needed no repair that changes the surface
     warnings: list = field(default_factory=list)
+    closed: bool = True  # after the repairs no opening is left (solid.solidify takes it; else solidify_open)
+    refusal: str | None = None  # load(strict=False): why `design` would refuse it, else None
 
 
 def read_mesh(path):
@@ -192,7 +197,8 @@ def diagnose(vertices, faces) -> MeshReport:
 
 
 def _diagnose(vertices, faces):
-    """(MeshReport, topology) where topology = (edge table, components) for `repair`."""
+    """(MeshReport, topology) where topology = (edge table, components, boundary loops) for
+    `repair`."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     tri = vertices[faces]
@@ -224,7 +230,7 @@ def _diagnose(vertices, faces):
         components=int(n_comp_used), boundary_loops=len(loops), largest_hole=largest,
         nonmanifold_edges=nonmanifold, winding_consistent=bool(consistent),
         degenerate_faces=int(degenerate.sum()), duplicate_faces=int(duplicate), genus=genus,
-        bounds=[lo.tolist(), hi.tolist()], extents=(hi - lo).tolist()), (table, (n_comp, vlab, flab))
+        bounds=[lo.tolist(), hi.tolist()], extents=(hi - lo).tolist()), (table, (n_comp, vlab, flab), loops)
 
 
 def likely_units(longest: float) -> str | None:
@@ -269,8 +275,7 @@ def _fill_loops(vertices, faces, loops):
     new_f = [faces]
     n = len(vertices)
     for loop in loops:
-        c = vertices[loop[:, 0]].mean(axis=0)
-        new_v.append(c[None])
+        new_v.append(vertices[loop[:, 0]].mean(axis=0)[None])
         # loop edges (a, b) are edges of existing faces; the patch walks them as (b, a)
         new_f.append(np.column_stack([loop[:, 1], loop[:, 0], np.full(len(loop), n)]))
         n += 1
@@ -278,12 +283,19 @@ def _fill_loops(vertices, faces, loops):
 
 
 def repair(vertices, faces, params: dict, topology=None):
+    """Repair a mesh so that it can bound a solid: `_repair` without its last value."""
+    return _repair(vertices, faces, params, topology)[:4]
+
+
+def _repair(vertices, faces, params: dict, topology=None):
     """Repair a mesh so that it can bound a solid.
 
-    Returns (vertices, faces, repairs, clean): `repairs` lists {"what", "count", "detail"};
+    Returns (vertices, faces, repairs, clean, closed): `repairs` lists {"what", "count", "detail"};
     `clean` is True when the surface needed nothing but vertex welding and is closed and
-    consistently oriented. `topology` is what `_diagnose` computed for these faces, reused
-    while the faces are unchanged.
+    consistently oriented; `closed` when no opening is left (slits, edges used twice the same
+    way, do not count: the ray-stab vote of `solid.solidify` survives them). Openings other than
+    small holes stay open (see the module's docstring). `topology` is what
+    `_diagnose` computed for these faces, reused while the faces are unchanged.
     """
     n_faces_in = len(faces)
     repairs = []
@@ -329,28 +341,37 @@ def repair(vertices, faces, params: dict, topology=None):
         faces = faces[~drop]
         clean = False
 
-    # holes
-    # loops of fewer than 3 vertices are slits (an edge used twice the same way), not holes
-    table = topology[0] if topology is not None and len(faces) == n_faces_in else _edge_table(faces)
-    loops = [lp for lp in boundary_loops(faces, table) if len(np.unique(lp)) >= 3]
+    # openings (loops of fewer than 3 vertices are slits, an edge used twice the same way, not
+    # openings). Small holes in a large part (dropouts of a scan) get a fan; every other opening
+    # (a scan's rim, a base never seen) is left to the winding number in the solid stage.
+    if topology is not None and len(faces) == n_faces_in:
+        table, loops = topology[0], topology[2]
+    else:
+        table = _edge_table(faces)
+        loops = boundary_loops(faces, table)
+    loops = [lp for lp in loops if len(np.unique(lp)) >= 3]
+    closed = True
     if loops:
         clean = False
-        shapes = [_loop_shape(vertices, lp) for lp in loops]
-        limit = params["max_hole"] * diag
-        too_big = [(d, f) for d, f in shapes if d > limit and f > params["flat_hole"]]
-        if too_big:
-            d, f = max(too_big)
-            raise InputError(
-                f"the surface is open: it has an opening {d:.0f} mm across ({d / diag:.0%} of the "
-                f"model's size) whose rim is not flat, as in a scan of one side only; vdbmold "
-                f"cannot guess the missing side. Scan the object all round, or close the opening "
-                f"in a mesh editor (or allow larger fills with --max-hole {min(0.99, d / diag + 0.05):.2f})")
-        vertices, faces = _fill_loops(vertices, faces, loops)
-        table = _edge_table(faces)
-        n_comp = None
-        note("filled holes", len(loops), f"largest {max(d for d, _ in shapes):.1f} mm across, "
-                                         "each closed by a fan from its centre")
-
+        if len(flab) != len(faces):
+            n_comp, vlab, flab = _components(len(vertices), faces)
+        tri = vertices[faces]
+        part_area = np.bincount(flab, weights=np.linalg.norm(
+            np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2, minlength=n_comp)
+        width = np.array([_loop_shape(vertices, lp)[0] for lp in loops])
+        part = np.array([vlab[lp[0, 0]] for lp in loops])
+        small = (width <= config.SMALL_HOLE_MM) & (part_area[part] >= config.SMALL_HOLE_PART_RATIO * width ** 2)
+        if small.any():
+            vertices, faces = _fill_loops(vertices, faces, [lp for lp, s in zip(loops, small) if s])
+            table = _edge_table(faces)
+            n_comp = None
+            note("filled small holes", int(small.sum()),
+                 f"holes up to {config.SMALL_HOLE_MM:g} mm across in larger parts, each closed by a fan from its centre")
+        if (~small).any():
+            closed = False
+            note("left openings to the winding number", int((~small).sum()),
+                 f"boundary loops, the widest {width[~small].max():.1f} mm across; no triangle is added: the "
+                 "solid's sign comes from the generalized winding number of all parts together, which spans them")
     # orientation
     if not _consistent(table[0], table[3], table[4]):
         import trimesh
@@ -382,6 +403,21 @@ def repair(vertices, faces, params: dict, topology=None):
              f"{int(flip.sum())} triangles of closed parts with negative volume reversed")
         clean = False
 
+    # open parts facing inward (a range scan stored facing away from its scanner): the winding
+    # number needs every part facing outward
+    if edge_open.any():
+        from .winding import outward_flips
+
+        open_parts = np.nonzero(edge_open & (np.bincount(flab, minlength=n_comp) > 0))[0]
+        turn = open_parts[outward_flips(vertices, faces, flab, open_parts)]
+        if len(turn):
+            flip = np.isin(flab, turn)
+            faces = faces.copy()
+            faces[flip] = faces[flip][:, ::-1]
+            note("turned open parts outward", len(turn),
+                 f"{int(flip.sum())} triangles of open parts that faced inward reversed")
+            clean = False
+
     if (counts > 2).any():
         clean = False
         note("found non-manifold edges", int((counts > 2).sum()),
@@ -390,10 +426,10 @@ def repair(vertices, faces, params: dict, topology=None):
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
     remap = np.cumsum(used) - 1
-    return vertices[used], remap[faces], repairs, clean
+    return vertices[used], remap[faces], repairs, clean, closed
 
 
-def load(path, size=None, units=None, params=None) -> LoadedMesh:
+def load(path, size=None, units=None, params=None, strict: bool = True) -> LoadedMesh:
     """Read, scale to mm, diagnose and repair a mesh file.
 
     Parameters
@@ -401,7 +437,9 @@ def load(path, size=None, units=None, params=None) -> LoadedMesh:
     path : str or Path
     size : float, mm, optional — the longest side after scaling
     units : {"mm", "cm", "m", "in"}, optional
-    params : dict, optional — `max_hole`, `flat_hole`, `debris` (config.DEFAULTS)
+    params : dict, optional — `debris` (config.DEFAULTS)
+    strict : bool — raise InputError for a readable mesh that cannot bound a solid (flat, no
+        area); when False, return it unrepaired with the reason in `refusal` (`vdbmold info`)
     """
     p = dict(config.DEFAULTS)
     p.update(params or {})
@@ -418,13 +456,18 @@ def load(path, size=None, units=None, params=None) -> LoadedMesh:
     # so that the diagnosis is about the surface, not the file format.
     vertices, faces, merged = _weld(vertices, faces)
     report, topology = _diagnose(vertices, faces)
-    if min(report.extents) <= 1e-9 * max(max(report.extents), 1e-300):
-        raise InputError(f"{path} is flat (zero thickness along one axis): a sheet has no volume "
-                         "to cast; give a closed surface that bounds a solid")
-    v, f, repairs, clean = repair(vertices, faces, p, topology)
-    if merged:
-        repairs.insert(0, {"what": "welded vertices", "count": int(merged),
-                           "detail": "vertices at identical positions (seams of the file format) merged"})
+    welded = [{"what": "welded vertices", "count": int(merged),
+               "detail": "vertices at identical positions (seams of the file format) merged"}] if merged else []
+    try:
+        if min(report.extents) <= 1e-9 * max(max(report.extents), 1e-300):
+            raise InputError(f"{path} is flat (zero thickness along one axis): a sheet has no volume "
+                             "to cast; give a closed surface that bounds a solid")
+        v, f, repairs, clean, closed = _repair(vertices, faces, p, topology)
+    except InputError as exc:
+        if strict:
+            raise
+        return LoadedMesh(vertices=vertices, faces=faces, path=str(path), scale=s, report=report,
+                          repairs=welded, clean=False, warnings=warns, closed=report.closed, refusal=str(exc))
     return LoadedMesh(vertices=v, faces=f, path=str(path), scale=s, report=report,
-                      repairs=repairs, clean=clean and report.closed and report.winding_consistent,
-                      warnings=warns)
+                      repairs=welded + repairs, clean=clean and report.closed and report.winding_consistent,
+                      warnings=warns, closed=closed)

@@ -75,6 +75,9 @@ def design_json(design, peak_mb: float) -> dict:
             "scale_to_mm": m.scale,
             "repairs": m.repairs,
             "warnings": m.warnings,
+            # the share of the solid's surface that no input triangle lies near (solid.make_solid)
+            "invented_share": design.solid_report.get("invented_share") if design.has("solid_report") else None,
+            "invented_area": design.solid_report.get("invented_area_mm2") if design.has("solid_report") else None,
         },
         "parameters": dict(design.params, size=design.size, units=design.units),
         "grid": design.grid.to_dict(),
@@ -132,6 +135,9 @@ def write_design_files(design, folder, peak_mb: float) -> None:
     tmp = Path(folder)
     vdb.write_grids(tmp / "object_sdf.vdb",
                     [("object_sdf", design.object_sdf, "level_set", design.grid)])
+    if design.has("object_surface"):
+        render.invented_figure(tmp / "invented.png", *design.object_surface, design.invented_faces,
+                               design.solid_report["invented_share"])
     if design.has("escape"):
         e = design.escape
         sides = design.sides if design.has("sides") else e.side
@@ -148,7 +154,7 @@ def write_design_files(design, folder, peak_mb: float) -> None:
         c = design.cut_mesh
         membranes.write_ply(tmp / "membranes.ply", c)
         membranes.write_ply(tmp / "parting.ply", c.part(membranes.TAG_PARTING))
-        render.cut_mesh_figure(tmp / "membranes.png", c, design.mesh.vertices, design.mesh.faces,
+        render.cut_mesh_figure(tmp / "membranes.png", c, *design.object_surface,
                                [design.parting.d1, design.parting.d2])
     if design.has("pouring"):
         render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])

@@ -13,7 +13,7 @@ import numpy as np
 from . import config, cuts, escape, hull, membranes, parting, pouring, release, smoothing, solid
 from . import load as load_mod
 from . import params as params_mod
-from .errors import StageError
+from .errors import InputError, StageError
 from .grid import grid_for_bounds
 from .state import Design
 
@@ -37,19 +37,39 @@ def stage_grid(design: Design) -> None:
 
 
 def stage_solid(design: Design) -> None:
-    """phi_M, the object's signed distance through the whole grid."""
+    """phi_M through the whole grid, its zero level (the surface the analysis sees), and what
+    of that surface was invented (closing openings no input triangle covers)."""
     m = design.mesh
-    sdf, report = solid.solidify(m.vertices, m.faces, design.grid, m.clean, design.params["debris"])
-    if report["volume_mm3"] <= 0:
+    s = solid.make_solid(m.vertices, m.faces, design.grid, m.clean, m.closed, design.params["debris"])
+    r = s.report
+    if r["volume_mm3"] <= 0:
         raise StageError("the solid has no volume at this voxel size; use a smaller --voxel-size")
-    design.add(object_sdf=sdf, solid_report=report)
+    check_invented(r, design.params["max_invented"], design.notes)
+    design.add(object_sdf=s.sdf, solid_report=r, object_surface=s.surface, invented_faces=s.invented)
+
+
+def check_invented(report: dict, max_invented: float, notes: list) -> None:
+    """Refuse (InputError) a solid more of whose surface was invented than `max_invented`; note a
+    warning above config.INVENTED_WARN."""
+    share = report["invented_share"]
+    area = report["invented_area_mm2"]
+    if share > max_invented:
+        raise InputError(
+            f"the surface is open: closing it would invent {share:.0%} of the solid's surface "
+            f"({area / 100:.0f} cm^2 where no input triangle lies, more than the {max_invented:.0%} allowed), "
+            f"as in a scan of one side only; vdbmold cannot guess the missing side. Scan the object all "
+            f"round, or close the opening in a mesh editor (or allow it with --max-invented "
+            f"{min(1.0, share + 0.05):.2f})")
+    if share > config.INVENTED_WARN:
+        notes.append(f"{share:.0%} of the solid's surface ({area / 100:.0f} cm^2) was invented where no "
+                     "input triangle lies (openings closed by the winding number); see invented.png")
 
 
 def stage_parting(design: Design) -> None:
-    """The pair of draw directions (stage 2)."""
-    m = design.mesh
-    pd = parting.parting_directions(m.vertices, m.faces, k=design.params["directions"],
-                                    samples=design.params["samples"])
+    """The pair of draw directions (stage 2), on the solid's surface: stacked scans and inner
+    triangles of the input are not part of it."""
+    sv, sf = design.object_surface
+    pd = parting.parting_directions(sv, sf, k=design.params["directions"], samples=design.params["samples"])
     design.add(parting=pd)
 
 
@@ -172,8 +192,8 @@ def stage_smoothing(design: Design) -> None:
 
 def stage_pouring(design: Design) -> None:
     """Pouring directions for the silicone and the resin, and the vents (stage 10)."""
-    m = design.mesh
-    plan = pouring.pouring_plan(m.vertices, m.faces, design.sides, design.grid, design.params["tilt_deg"],
+    sv, sf = design.object_surface  # the solid's surface: inner triangles of a scan trap no air
+    plan = pouring.pouring_plan(sv, sf, design.sides, design.grid, design.params["tilt_deg"],
                                 design.params["directions"])
     design.add(pouring=plan)
 

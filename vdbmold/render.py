@@ -123,6 +123,30 @@ def side_slices(path, side, object_sdf, grid, directions=None, title="", positio
     plt.close(fig)
 
 
+INVENTED_COLOR = (0.85, 0.2, 0.6)
+
+
+def invented_figure(path, vertices, faces, invented, share, size=420):
+    """A PNG: the solid's surface from above and from below, the faces that no input triangle
+    lies near (invented when the openings were closed) in magenta."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    col = np.where(np.asarray(invented, dtype=bool)[:, None], INVENTED_COLOR, (0.76, 0.76, 0.79))
+    views = [((-1.0, -1.5, -0.8), "from above"), ((1.0, 1.5, 0.9), "from below")]
+    fig, axs = plt.subplots(1, 2, figsize=(10, 5))
+    for ax, (view, title) in zip(axs, views):
+        ax.imshow(shade(vertices, faces, direction=view, size=size, colors=col))
+        ax.set_title(title, fontsize=10)
+        ax.set_axis_off()
+    fig.suptitle(f"the solid's surface: {share:.1%} invented (magenta: no input triangle near)", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
 TAG_COLORS = {1: (0.95, 0.6, 0.25), 2: (0.85, 0.15, 0.2)}
 
 

@@ -479,11 +479,14 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
         return out
 
     m = design.mesh
+    # a clean closed input is meshed as it is; any other (open scans, repaired parts) as the
+    # solid's surface, the zero level of phi_M that the voxel stages saw
+    ov, of = (m.vertices, m.faces) if m.clean else design.object_surface
 
     def build():
         hv, hf = vdb.level_set_to_mesh(design.hull_sdf, g, adaptivity=0.5)
-        holes = hole_points(m.vertices, m.faces, design.object_sdf, g)
-        return mesh_omega(m.vertices, m.faces, hv, hf, holes, L, timeout_s)
+        holes = hole_points(ov, of, design.object_sdf, g)
+        return mesh_omega(ov, of, hv, hf, holes, L, timeout_s)
 
     mesh = stage("tetrahedralise", build)
     b = design.hull_boundary
