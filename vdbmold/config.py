@@ -96,3 +96,11 @@ FLAT_CAP_FLATNESS = 0.03
 #: ... gets a flat cap where the winding number on the cap is within this of 1/2 (the field
 #: would close it there too; across a scan's rim inside the object it reads about 1).
 FLAT_CAP_AGREEMENT = 0.15
+#: The solid's surface (the zero level of phi_M that parting and pouring analyse) is extracted
+#: with this OpenVDB adaptivity. Measured: 0.1 gives 4-60x fewer triangles on the shared closed
+#: models at 200 voxels and parting 1.5-3x faster, but even 0.01 cuts a box's corners by nearly
+#: two voxels at 2 mm (3.7 mm from the box; 1.1 mm without), so the surface stays exact.
+SURFACE_ADAPTIVITY = 0.0
+#: A flat cap's plane is moved out to this percentile of its rim's distances along the normal:
+#: near the outermost points (the table under a ragged base), not at a single outlier.
+FLAT_CAP_PERCENTILE = 90.0

@@ -135,7 +135,7 @@ def invented_figure(path, vertices, faces, invented, share, size=420):
     import matplotlib.pyplot as plt
 
     col = np.where(np.asarray(invented, dtype=bool)[:, None], INVENTED_COLOR, (0.76, 0.76, 0.79))
-    views = [((-1.0, -1.5, -0.8), "from above"), ((1.0, 1.5, 0.9), "from below")]
+    views = [((-1.0, -1.5, -0.8), "from above (+z)"), ((1.0, 1.5, 0.9), "from below (-z)")]
     fig, axs = plt.subplots(1, 2, figsize=(10, 5))
     for ax, (view, title) in zip(axs, views):
         ax.imshow(shade(vertices, faces, direction=view, size=size, colors=col))

@@ -265,8 +265,9 @@ def flat_caps(vertices, faces, tree, grid: Grid):
 
     An opening qualifies when its rim is at least config.FLAT_CAP_MIN_VOXELS voxels across and
     its points lie within config.FLAT_CAP_FLATNESS of its width of their best plane. The cap is a
-    fan from the rim's centroid moved out to the rim's outermost point along the plane's normal
-    (a ragged rim's lowest notch is where the table was), oriented like the surface around it.
+    fan from the rim's centroid moved out along the plane's normal to the rim's outermost points
+    (a ragged rim's notches go up from the table; config.FLAT_CAP_PERCENTILE of the rim lies
+    inside the cap's plane), oriented like the surface around it.
     It is kept only where the winding number on it is near 1/2 (config.FLAT_CAP_AGREEMENT): a fan
     across the rim of one of several overlapping scans would cut through the solid (w near 1 on
     it) and is never made.
@@ -289,7 +290,7 @@ def flat_caps(vertices, faces, tree, grid: Grid):
         area_vector = np.cross(p - p[nxt], c - p[nxt]).sum(axis=0)
         if area_vector @ normal < 0:
             normal = -normal
-        apex = c + normal * float(np.max((p - c) @ normal))
+        apex = c + normal * float(np.percentile((p - c) @ normal, config.FLAT_CAP_PERCENTILE))
         cap_v = np.concatenate([apex[None], p])
         tri_f = np.column_stack([nxt + 1, np.arange(len(lp)) + 1, np.zeros(len(lp), np.int64)])
         cen = cap_v[tri_f].mean(axis=1)
@@ -365,7 +366,8 @@ class Solid:
 
 def make_solid(vertices, faces, grid: Grid, clean: bool, closed: bool,
                debris: float = config.DEFAULTS["debris"]) -> Solid:
-    """The solid of a repaired input mesh: `solidify` when it is closed, `solidify_open` when not.
+    """The solid of a repaired input mesh: `solidify` when it is closed, `solidify_open` when not,
+    and its surface: the zero level of phi_M (OpenVDB, adaptivity config.SURFACE_ADAPTIVITY).
 
     The report gains `invented_share`: the share of the solid's surface area farther than
     `invented_tolerance_mm` (config.INVENTED_TOLERANCE_VOXELS voxels, at least
@@ -375,9 +377,9 @@ def make_solid(vertices, faces, grid: Grid, clean: bool, closed: bool,
     near = Proximity(vertices, faces, min(tol, config.CAP_TOLERANCE_VOXELS * grid.voxel_size) / 2)
     if closed:
         sdf, report = solidify(vertices, faces, grid, clean, debris)
-        surface = vdb.level_set_to_mesh(sdf, grid)
     else:
-        sdf, surface, report = solidify_open(vertices, faces, grid, debris, near)
+        sdf, _, report = solidify_open(vertices, faces, grid, debris, near)
+    surface = vdb.level_set_to_mesh(sdf, grid, adaptivity=config.SURFACE_ADAPTIVITY)
     sv, sf = surface
     invented = invented_faces(sv, sf, vertices, faces, tol, near)
     tri = sv[sf]
