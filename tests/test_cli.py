@@ -122,7 +122,7 @@ def test_retired_hole_options_say_what_replaced_them(tmp_path):
 
 
 def test_info_prints_diagnostics(capsys):
-    assert main(["info", str(DEFAULT_MODEL)]) == 0
+    assert main(["info", str(DEFAULT_MODEL), "--resolution", "64"]) == 0
     out = capsys.readouterr().out
     assert "triangles        9600" in out and "genus            1" in out and "closed           yes" in out
     assert "invented         0.0%" in out and "design           would go ahead" in out

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import load, pipeline, scan_sim, shapes, solid
+from vdbmold import load, parting, pipeline, scan_sim, shapes, solid
 from vdbmold.cli import main
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds
@@ -52,8 +52,11 @@ def test_overlapping_scans_become_the_closed_models_solid(critter, designs):
 
 def test_the_analysis_sees_the_solid_not_the_stacked_scans(designs):
     closed, scans = designs
-    # parting: the hidden area of the scans' solid is the closed model's, within a few points
+    # parting: the hidden area of the scans' solid is the closed model's, within a few points;
+    # on the scans' own triangles, stacked and inner ones hide each other
     assert abs(scans.parting.hidden_fraction - closed.parting.hidden_fraction) < 0.03
+    raw = parting.parting_directions(scans.mesh.vertices, scans.mesh.faces, k=128)
+    assert raw.hidden_fraction > 0.1 > scans.parting.hidden_fraction
     # the samples lie on the solid's surface, not on stacked or stray inner triangles
     pts = scans.parting.samples[0]
     g = scans.grid
