@@ -173,11 +173,11 @@ def cmd_info(args) -> int:
                              "debris": args.debris, "max_invented": args.max_invented})
     design = Design(p)
     design.add(mesh=m)
-    pipeline.stage_grid(design)
-    g = design.grid
     try:
+        pipeline.stage_grid(design)
+        g = design.grid
         s = solid.make_solid(m.vertices, m.faces, g, m.clean, m.closed, p["debris"])
-    except StageError as exc:
+    except (InputError, StageError) as exc:
         print(f"  design           would stop at the solid: {exc}")
         return 0
     sr = s.report

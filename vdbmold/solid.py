@@ -311,20 +311,21 @@ def invented_tolerance(grid: Grid) -> float:
 
 def _surface_samples(vertices, faces, spacing):
     """Points on a triangle soup no farther than about `spacing` from any of its points: the
-    vertices, the centroids, and for triangles larger than spacing^2, stratified extra points."""
+    vertices and the centroids (enough for a triangle whose longest edge L is at most twice
+    `spacing`), and on longer ones a barycentric lattice of n steps, n = L / (2 spacing) rounded
+    up (deterministic, no gaps)."""
     tri = vertices[faces]
-    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2
-    extra = np.ceil(area / spacing ** 2).astype(np.int64) - 1
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    steps = np.ceil(longest / (2 * spacing)).astype(np.int64)
     pts = [vertices, tri.mean(axis=1)]
-    big = np.nonzero(extra > 0)[0]
-    if len(big):
-        fid = np.repeat(big, np.minimum(extra[big], 10000))
-        rng = np.random.default_rng(0)
-        u = rng.random((len(fid), 2))
-        flip = u.sum(axis=1) > 1
-        u[flip] = 1 - u[flip]
-        t = tri[fid]
-        pts.append(t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0]))
+    for n in np.unique(steps[steps > 1]):
+        a, b = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = a + b <= n
+        u = np.stack([a[keep], b[keep]], axis=1) / n  # (k, 2) barycentric lattice
+        t = tri[steps == n]
+        e1 = t[:, 1] - t[:, 0]
+        e2 = t[:, 2] - t[:, 0]
+        pts.append((t[:, None, 0] + u[None, :, :1] * e1[:, None] + u[None, :, 1:] * e2[:, None]).reshape(-1, 3))
     return np.concatenate(pts)
 
 
