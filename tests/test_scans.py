@@ -107,7 +107,7 @@ def test_a_vessel_missing_its_base_is_capped():
     g = grid_for_bounds(np.array([v.min(0), v.max(0)]), 10.0, voxel_size=1.5)
     s = solid.make_solid(m_v, m_f, g, clean=False, closed=False)
     assert abs(s.report["volume_mm3"] / trimesh.Trimesh(v, f).volume - 1) < 0.03
-    assert s.report["flat_caps"]["area_mm2"] > 0.6 * np.pi * 23.0 ** 2  # the base, 23 mm in radius
+    assert abs(s.report["flat_caps"]["area_mm2"] / (np.pi * 23.0 ** 2) - 1) < 0.1  # the base, 23 mm in radius
     assert load.diagnose(*s.surface).closed
     # the base is what was invented: its share of the surface, no more
     base = np.pi * 23.0 ** 2 / trimesh.Trimesh(v, f).area

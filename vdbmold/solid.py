@@ -205,7 +205,9 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
         flat_tree = winding.WindingTree(fv, ff)
         w += winding.poisson_winding(flat_tree, grid)
         trees.append(flat_tree)
-        report["flat_caps"] = {"triangles": int(len(ff)), "area_mm2": _area(fv, ff)}
+        t = fv[ff]  # (a ragged rim's fan folds over itself: its net area is the cap's)
+        report["flat_caps"] = {"triangles": int(len(ff)), "area_mm2": float(np.linalg.norm(
+            np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]).sum(axis=0)) / 2)}
     cv, cf = vdb.level_set_to_mesh(np.float32(0.5) - w, grid)
     if len(cf):
         caps = invented_faces(cv, cf, v, f, tol, near_input)
