@@ -75,18 +75,19 @@ INVENTED_TOLERANCE_VOXELS = 1.5
 #: ... and never within less than this (mm): overlapping scans spread over their misalignment.
 INVENTED_TOLERANCE_MM = 1.0
 #: Up to this share of the solid's surface invented, openings are closed silently (the holes of
-#: a good scan); above it with a note (a scan of an object on a table misses its base: the shared
-#: multi-scan bunny 7 %, the vessel 9 %). Above DEFAULTS["max_invented"] design refuses (a single
-#: range scan: 35-45 %).
+#: a good scan: the shared bunny with holes 1 %); above it with a note (an object scanned on a
+#: table misses its base: measured 4-5 % for the critter and the vessel, 11 % for ten scans of the
+#: bunny, 20 % for the shared birdbath). Above DEFAULTS["max_invented"] design refuses (a single
+#: range scan: 39 % simulated, 42 % for the shared bun000).
 INVENTED_WARN = 0.05
 #: Faces of the first zero level of an open soup farther than this many voxels from every input
-#: triangle are the caps added before the second solve (solid.solidify_open; less than the
-#: invented tolerance, so that the ring between a cap and its rim stays narrow).
+#: triangle are the caps added before the second solve (solid.solidify_open): as the invented
+#: tolerance (0.5 was tried: caps overlapping their rim's triangles closed a vessel worse).
 CAP_TOLERANCE_VOXELS = 1.5
 #: A hole at most this wide (mm) in a part of at least SMALL_HOLE_PART_RATIO x its width^2 of
-#: area is a dropout of the scan and gets a fan (load.repair): the winding number would close it
-#: too, but a rim ragged with hundreds of them lowers the field near it by a few hundredths,
-#: which moves the closing of a vessel's missing base up by a millimetre (-3 % of its volume).
+#: area is a dropout of the scan and gets a fan (load.repair; it is no scan's rim): the winding
+#: number would close it too, but a rim ragged with hundreds of them lowers the field near it by
+#: a few hundredths, which moves the closing of a base nearby up (a vessel's, by about 1 mm).
 SMALL_HOLE_MM = 5.0
 SMALL_HOLE_PART_RATIO = 25.0
 #: Flat caps (solid.flat_caps): an opening at least this many voxels across ...
