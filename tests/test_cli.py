@@ -16,10 +16,15 @@ from vdbmold.cli import main
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
-    assert sorted(p.name for p in out.iterdir()) == ["INSTRUCTIONS.md", "cuts.vdb", "design.json", "escape.vdb",
-                                                    "figures", "membranes.ply", "membranes.png", "object_sdf.vdb",
-                                                    "parting.ply", "pouring.png", "report.html", "sides.png",
-                                                    "sides.vdb"]
+    names = sorted(p.name for p in out.iterdir())
+    need = ["INSTRUCTIONS.md", "assembly.glb", "cuts.vdb", "design.json", "escape.vdb", "figures", "invented.png",
+            "membranes.ply", "membranes.png", "metamold_1.3mf", "metamold_1.stl", "metamold_2.3mf", "metamold_2.stl",
+            "object.stl", "object_sdf.vdb", "parting.ply", "parts.png", "pins.3mf", "pouring.png", "report.html",
+            "shell_1.3mf", "shell_1.stl", "shell_2.3mf", "shell_2.stl", "sides.png", "sides.vdb", "silicone_1.stl",
+            "silicone_2.stl"]
+    assert set(need) <= set(names), sorted(set(need) - set(names))
+    optional = {"metamold_1_plate.stl", "metamold_1_plate.3mf", "metamold_2_plate.stl", "metamold_2_plate.3mf"}
+    assert set(names) - set(need) - optional <= {n for n in names if n.startswith("pin_") and n.endswith(".stl")}, names
     doc = json.loads((out / "design.json").read_text())
     for key in ("version", "input", "parameters", "grid", "timings", "peak_memory_mb", "solid"):
         assert key in doc
@@ -35,6 +40,7 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     assert v["openvdb"] == vdb.library_version() and v["python"] == platform.python_version()
     for name in output.VERSIONED:
         assert v[name] == metadata.version(name)
+    assert doc["input"]["invented_share"] == 0.0  # a closed mesh: nothing invented
     assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"}
     d1, d2 = np.array(doc["directions"]["parting"])
     assert np.isclose(np.linalg.norm(d1), 1) and np.isclose(np.linalg.norm(d2), 1)
@@ -110,10 +116,17 @@ def test_bad_parameters_are_refused_before_work(tmp_path, args, match):
     assert re.search(match, r.stderr)
 
 
+def test_retired_hole_options_say_what_replaced_them(tmp_path):
+    r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "o", "--max-hole", "0.5")
+    assert r.returncode == 2 and "--max-invented" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_info_prints_diagnostics(capsys):
-    assert main(["info", str(DEFAULT_MODEL)]) == 0
+    assert main(["info", str(DEFAULT_MODEL), "--resolution", "64"]) == 0
     out = capsys.readouterr().out
     assert "triangles        9600" in out and "genus            1" in out and "closed           yes" in out
+    assert "invented         0.0%" in out and "design           would go ahead" in out
 
 
 def test_info_on_a_missing_file_is_a_clean_error(capsys):
