@@ -202,10 +202,9 @@ def write_design_files(design, folder, peak_mb: float) -> None:
     if design.has("pouring"):
         render.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
     if design.has("parts"):
-        from .parts import COLOURS, export
-        from .parts.meshes import TriMesh
+        from .parts import COLOURS, export, object_mesh
 
-        obj = TriMesh(np.asarray(design.mesh.vertices, np.float64), np.asarray(design.mesh.faces, np.int64))
+        obj = object_mesh(design)
         export.write_parts(tmp, design.parts, obj, COLOURS)
         dirs = {"silicone_1": design.parting.d1, "silicone_2": design.parting.d2}
         dirs.update({f"shell_{k}": design.parts_report["pull"][f"shell_{k}"]["direction"] for k in (1, 2)})

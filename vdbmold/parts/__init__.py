@@ -94,6 +94,14 @@ def _union(ms):
     return mf.Manifold.batch_boolean(ms, mf.OpType.Add) if ms else mf.Manifold()
 
 
+def object_mesh(design) -> TriMesh:
+    """The object as the parts see it: the input's own mesh when it is clean (closed, consistent,
+    nothing repaired but welds), else the surface of its solid (phi_M's zero level)."""
+    m = design.mesh
+    v, f = (m.vertices, m.faces) if m.clean or not design.has("object_surface") else design.object_surface
+    return TriMesh(np.asarray(v, np.float64), np.asarray(f, np.int64))
+
+
 def build(design):
     """Every part of the mold from the analysis on `design`. Returns (parts: dict name -> Part,
     report: dict)."""
@@ -115,15 +123,17 @@ def build(design):
 
     # --- the object as an exact mesh, where it is one
     M, m_why = None, ""
-    if p["booleans"] in ("auto", "exact"):
+    if p["booleans"] == "voxel":
+        m_why = "--booleans voxel"
+    elif not mesh.clean and p["booleans"] == "auto":
+        m_why = "the input needed repairs that change its surface (a scan): the object is its solid's voxels"
+    else:
         try:
-            M = to_manifold(mesh)
+            M = to_manifold(TriMesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64)))
         except NotManifold as exc:
             m_why = f"the input mesh is not a closed manifold ({exc})"
             if p["booleans"] == "exact":
                 raise StageError(f"--booleans exact: {m_why}; use --booleans voxel or auto") from None
-    else:
-        m_why = "--booleans voxel"
 
     # --- the side field, with the registration noise
     with clock("side field"):
@@ -148,10 +158,6 @@ def build(design):
         G = fields.split_field(gk, phi_h, g, sg, p["shell_thickness"])
         sdf_p = P.sdf_grid(sg)
         big = float(np.abs(phi_m).max())
-        if fields.offset_in(g, sg) is not None or M is not None:
-            S_m = fields.resample(phi_m, g, sg, big)
-        else:  # the voxel path on a finer grid: the object's own distance there
-            S_m = _object_sdf_on(mesh, g, sg, p, big)
         clip = sdf_p - np.float32(W + 2 * hf)
         F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg, "dual"), hf, 2)
         P_fl = P.manifold + F
@@ -164,86 +170,37 @@ def build(design):
             return val < radius
 
         outer = to_manifold(from_manifold(P_fl))  # evaluated once: rays are cheap on it
-        resin = ch_mod.resin_channels(mesh.vertices, design.pouring, P, object_inside, p, 0.5 * h, outer, W + 2 * hf)
+        resin = ch_mod.resin_channels(object_mesh(design).vertices, design.pouring, P, object_inside, p, 0.5 * h,
+                                      outer, W + 2 * hf)
         r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in resin]
         resin_cut = _union([ch_mod.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(resin, r_pin)])
 
-    # --- the membrane cut edges of each piece (the voxel of their lower end, per axis)
-    side = design.sides
-    mem_edges = {}
-    for k in (1, 2):
-        mem_edges[k] = []
-        for a in range(3):
-            lo = [slice(None)] * 3
-            hi = [slice(None)] * 3
-            lo[a], hi[a] = slice(0, -1), slice(1, None)
-            m = np.asarray(design.membrane_cuts[a], bool) & (side[tuple(lo)] == k) & (side[tuple(hi)] == k)
-            mem_edges[k].append(np.argwhere(m))
-
-    # --- the pieces: one field each, max(g_k, -phi_M - layer, phi_H), on the analysis lattice
-    # refined twice, with the membranes cut into it (fields.cut_membranes) and its ambiguous cells
-    # kept apart (fields.separate), by marching cubes: a single field whose negative voxels are the
-    # voxel piece, so the piece has the voxel complex's topology, cut for cut (two regions meshed
-    # apart and intersected meet in slivers the voxels never saw). Its outer face is H's surface
-    # on that lattice (H_v), which the shells are cut with too. Exact path: the object's own mesh
-    # is subtracted from a region reaching a quarter voxel into it. Then the channels.
-    unreached = (side == 0) & (phi_h < 0) & (phi_m > 0)
+    # --- the pieces (silicone.py): one field each on the doubled analysis lattice, membranes cut in
+    unreached = (design.sides == 0) & (phi_h < 0) & (phi_m > 0)
     report["unreached_voxels"] = int(unreached.sum())
-    box_lo, box_hi = _box_around(phi_h < 3 * h, g.shape)
+    box_lo, box_hi = silicone.box_around(phi_h < 3 * h, g.shape)
     crop = tuple(slice(a, b) for a, b in zip(box_lo, box_hi))
-    g2 = Grid(h / 2, tuple(float(x) for x in g.index_to_world(box_lo[None])[0]),
-              tuple(int(2 * (b - a) - 1) for a, b in zip(box_lo, box_hi)))
-    parts, bases, bigs, regions = {}, {}, {}, {}
-    report["ambiguous_voxels"], report["slit_points"], report["complex_reach"] = {}, {}, {}
+    parts, bases, bigs = {}, {}, {}
+    report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
-        H_v = _nudged(field_manifold(fields.doubled(phi_h[crop]), g2, method=config.PIECE_MESHER), h, 1)
-        # each piece on its own box (the box of its voxels, three more), on the same lattice
-        boxes = {}
+        # H's surface on the doubled lattice: the pieces' outer face, and the shells' inner face
+        H_v = _nudged(field_manifold(fields.doubled(phi_h[crop]), silicone.doubled_grid(g, box_lo, box_hi),
+                                     method=config.PIECE_MESHER), h, 1)
+        pfs, voxel_D = {}, {}
         for k in (1, 2):
-            lo, hi = _box_around(side == k, g.shape, pad=3)
-            boxes[k] = (tuple(slice(a, b) for a, b in zip(lo, hi)),
-                        Grid(h / 2, tuple(float(x) for x in g.index_to_world(lo[None])[0]),
-                             tuple(int(2 * (b - a) - 1) for a, b in zip(lo, hi))),
-                        [e - lo for e in mem_edges[k]])
-
-        def piece_field(k, path, beyond=0.0):
-            c = boxes[k][0]
-            layer = np.float32(config.REGION_OBJECT_LAYER * h if path == "exact" else 0.0)
-            F = np.maximum(np.maximum((gk if k == 1 else -gk)[c], -phi_m[c] - layer), phi_h[c] - np.float32(beyond))
-            # silicone voxels no escape path reached (pockets the object closes off) are not silicone
-            F[unreached[c]] = np.maximum(F[unreached[c]], np.float32(0.5 * h))
-            return F
-
-        def doubled_field(F, k, reach):
-            D = fields.doubled(F)
-            fields.enforce_complex(D, F, boxes[k][2], h, reach)
-            fields.cut_membranes(D, F, boxes[k][2], h, p["membrane_wall"])
-            return D
-
-        # the voxel complex's signs near the membranes, over a wider zone until the piece's doubled
-        # voxels are a ball too (a loop can pass a membrane's end through the smooth field's cells
-        # at the parting surface, which the complex leaves out): found on the voxel path's field
-        reach_of, voxel_D = {}, {}
-        for k in (1, 2):
-            F = piece_field(k, "voxel")
-            for reach in config.COMPLEX_REACH:
-                D = doubled_field(F, k, reach)
-                b0, chi = fields.complex_counts(D < 0)
-                if b0 - chi == 0 or not any(len(e) for e in boxes[k][2]):
-                    break
-            reach_of[k], voxel_D[k] = reach, D
-            report["complex_reach"][k] = {"voxels": reach, "tunnels_left": b0 - chi}
+            pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
+                                           p["membrane_wall"])
+            voxel_D[k], left = silicone.find_reach(pfs[k])
+            report["complex_reach"][k] = {"voxels": pfs[k].reach, "tunnels_left": int(left)}
 
         def region(k, path, beyond=0.0):
+            pf = pfs[k]
             D = voxel_D.pop(k) if (path == "voxel" and beyond == 0.0 and k in voxel_D) else \
-                doubled_field(piece_field(k, path, beyond), k, reach_of[k])
-            D, report["ambiguous_voxels"][f"{k} {path} {beyond:g}"] = fields.separate(D, h / 2)
-            out = _nudged(field_manifold(D, boxes[k][1], method=config.PIECE_MESHER), h, 1)
-            del D
-            if path == "exact":
-                out = out - M
-            regions[(k, path, beyond)] = out
-            return out
+                pf.doubled(pf.field(path == "exact", beyond), pf.reach)
+            # off the lattice: the shells' split is meshed on a lattice that shares these points
+            out, report["ambiguous_points"][f"{k} {path} {beyond:g}"] = silicone.region(pf, D)
+            out = _nudged(out, h, 1)
+            return out - M if path == "exact" else out
 
         for k in (1, 2):
             piece = None
@@ -346,33 +303,14 @@ def build(design):
                        "height_mm": round(P.high - P.low, 2), "base_vertices": int(len(P.base))}
     report["_internal"] = {"H": H_v, "H_exact": H, "M": M, "bases": bases, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
                            "resin_holes": resin_holes, "sil_holes": sil_holes, "P_fl": P_fl, "resin_cut": resin_cut,
-                           "regions": regions, "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
+                           "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
     report["timings"] = clock.t
     return parts, report
 
 
-def _object_sdf_on(mesh, g, sg, p, big):
-    """phi_M on the fabrication grid `sg` (finer than the analysis grid), computed over the box of
-    the analysis grid and embedded; `big` elsewhere."""
-    from ..solid import solidify
-
-    lo = np.asarray(g.origin)
-    hi = lo + g.voxel_size * (np.asarray(g.shape) - 1)
-    i0 = np.clip(np.floor(sg.world_to_index(lo)).astype(np.int64), 0, np.asarray(sg.shape) - 1)
-    i1 = np.clip(np.ceil(sg.world_to_index(hi)).astype(np.int64) + 1, 1, np.asarray(sg.shape))
-    sub = Grid(sg.voxel_size, tuple(float(x) for x in sg.index_to_world(i0[None])[0]), tuple(int(x) for x in i1 - i0))
-    sdf, _ = solidify(mesh.vertices, mesh.faces, sub, mesh.clean, p["debris"])
-    out = np.full(sg.shape, big, dtype=np.float32)
-    out[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]] = sdf
-    return out
-
-
-def _box_around(mask, shape, pad: int = 2):
-    """Index box (lo, hi) of a mask's True voxels, `pad` voxels wider, within the grid."""
-    idx = np.argwhere(mask)
-    lo = np.maximum(idx.min(axis=0) - pad, 0)
-    hi = np.minimum(idx.max(axis=0) + 1 + pad, np.asarray(shape))
-    return lo, hi
+#: Directions of the nudges that move each field surface off the lattice of E_1 (and of each other).
+_NUDGE = np.array([[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0],
+                   [2.828, 1.0, -1.618]])
 
 
 def _box(grid):
@@ -381,11 +319,6 @@ def _box(grid):
     lo = np.asarray(grid.origin) - 2 * grid.voxel_size
     size = grid.voxel_size * (np.asarray(grid.shape) + 3)
     return mf.Manifold.cube(size.tolist()).translate(lo.tolist())
-
-
-#: Directions of the nudges that move each field surface off the lattice of E_1 (and of each other).
-_NUDGE = np.array([[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0],
-                   [2.828, 1.0, -1.618]])
 
 
 def _nudged(m, h, which: int):
@@ -505,7 +438,7 @@ def verify(design, parts, report):
     I = report["_internal"]
     meshes = {n: pt.mesh for n, pt in parts.items()}
     channels = report["channels"]
-    obj = TriMesh(np.asarray(design.mesh.vertices, np.float64), np.asarray(design.mesh.faces, np.int64))
+    obj = object_mesh(design)
     # the release proof on the pieces as built: channels plugged, one body, Euler 2; each channel
     # through a piece (a straight bore) takes 2 from it with them open
     plugged, bores_of = {}, {}
@@ -595,8 +528,7 @@ def describe(design, parts, report, chk, det):
         if "walls" in det and name in det["walls"]:
             e["walls"] = det["walls"][name]
         out[name] = e
-    obj_cm3 = counts(TriMesh(np.asarray(design.mesh.vertices, float), np.asarray(design.mesh.faces, np.int64))).volume / 1000 \
-        if design.mesh.clean else design.solid_report["volume_mm3"] / 1000
+    obj_cm3 = counts(object_mesh(design)).volume / 1000 if design.mesh.clean else design.solid_report["volume_mm3"] / 1000
     channels_cm3 = sum(np.pi * (c["diameter_mm"] / 2) ** 2 * c["length_mm"] for c in report["channels"]
                        if c["part"] == "resin") / 1000
     walls = det.get("walls", {})
