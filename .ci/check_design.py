@@ -15,7 +15,13 @@ from pathlib import Path
 
 #: the files of the design folder (README, DESIGN.md "The design folder"); add new ones here
 EXPECTED = ["design.json", "object_sdf.vdb", "escape.vdb", "sides.vdb", "cuts.vdb", "membranes.ply",
-            "parting.ply", "sides.png", "membranes.png", "pouring.png"]
+            "parting.ply", "sides.png", "membranes.png", "pouring.png", "report.html", "INSTRUCTIONS.md",
+            # the parts (the fabrication stage; the plates may be left out, with a note, where they fail)
+            "object.stl", "silicone_1.stl", "silicone_2.stl", "shell_1.stl", "shell_2.stl", "shell_1.3mf",
+            "shell_2.3mf", "metamold_1.stl", "metamold_2.stl", "metamold_1.3mf", "metamold_2.3mf", "pins.3mf",
+            "assembly.glb", "parts.png"]
+#: the parts a design names in design.json `parts` must all be there, each with faces
+PART_KEYS = ("file", "role", "material", "volume_cm3", "checks", "boolean")
 GRIDS = {"object_sdf.vdb": "object_sdf", "escape.vdb": "escape", "sides.vdb": "sides", "cuts.vdb": "cuts"}
 
 
@@ -65,6 +71,23 @@ def problems(folder: Path):
             m = trimesh.load(folder / name, process=False)
             if len(getattr(m, "faces", [])) == 0:
                 out.append(f"{name}: no faces")
+    parts = doc.get("parts") or {}
+    if not parts:
+        out.append("design.json: no parts (the fabrication stage did not run)")
+    for name, e in parts.items():
+        missing = [k for k in PART_KEYS if k not in e]
+        if missing:
+            out.append(f"design.json parts.{name}: no {', '.join(missing)}")
+            continue
+        f = folder / e["file"]
+        c = e["checks"]
+        if not f.is_file() or f.stat().st_size <= 84:
+            out.append(f"{e['file']} is missing or holds no triangles")
+        elif not (c.get("closed") and c.get("manifold") and c.get("bodies") == 1):
+            out.append(f"{e['file']}: not one closed manifold body ({c})")
+    if not (doc.get("fabrication") or {}).get("ok"):
+        failed = [c["name"] for c in (doc.get("fabrication") or {}).get("checks", []) if not c.get("ok")]
+        out.append(f"design.json: fabrication checks failed: {'; '.join(failed) or 'none recorded'}")
     for name in EXPECTED:
         if name.endswith(".png") and (folder / name).is_file():
             if (folder / name).read_bytes()[:8] != b"\x89PNG\r\n\x1a\n":
@@ -84,7 +107,8 @@ def main(argv):
     for p in found:
         print(f"check_design: {folder}: {p}", file=sys.stderr)
     if not found:
-        print(f"check_design: {folder}: {len(EXPECTED)} files, both pieces balls, versions recorded: ok")
+        print(f"check_design: {folder}: {len(EXPECTED)} files, both pieces balls, every part one closed "
+              f"manifold body, the parts' checks passed, versions recorded: ok")
     return 1 if found else 0
 
 

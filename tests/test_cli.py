@@ -83,10 +83,10 @@ def test_refuses_to_overwrite_and_force_replaces(default_design, tmp_path):
     out = tmp_path / "o"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    r = run_cli("design", DEFAULT_MODEL, "-o", out, "--resolution", "32")
+    r = run_cli("design", DEFAULT_MODEL, "-o", out, "--resolution", "32", "--no-parts")
     assert r.returncode == 2 and "not empty" in r.stderr and "Traceback" not in r.stderr
     assert (out / "keep.txt").read_text() == "mine"
-    r = run_cli("design", DEFAULT_MODEL, "-o", out, "--resolution", "32", "--force", "--quiet")
+    r = run_cli("design", DEFAULT_MODEL, "-o", out, "--resolution", "32", "--force", "--quiet", "--no-parts")
     assert r.returncode == 0 and r.stderr == "" and r.stdout == ""
     assert (out / "design.json").exists() and not (out / "keep.txt").exists()
 
@@ -288,7 +288,7 @@ def test_config_file_with_an_unknown_name_is_one_clear_error(tmp_path):
 
 def test_design_json_as_config_reproduces_the_design(tmp_path):
     f = tmp_path / "mold.toml"
-    f.write_text('resolution = 36\nsilicone_thickness = 12.0\nhull-split = "greedy"\ndirections = 64\n')
+    f.write_text('resolution = 36\nsilicone_thickness = 12.0\nhull-split = "greedy"\ndirections = 64\nparts = false\n')
     r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "a", "--config", f, "--quiet")
     assert r.returncode == 0, r.stderr
     a = json.loads((tmp_path / "a" / "design.json").read_text())

@@ -115,7 +115,7 @@ def torus_design():
 
     p = Path(tempfile.mkdtemp()) / "torus.stl"
     shapes.write_stl(p, v, f)
-    return {s: pipeline.run(p, {"voxel_size": 2.5, "directions": 64, "samples": 4000, "hull_split": s})
+    return {s: pipeline.run(p, {"voxel_size": 2.5, "directions": 64, "samples": 4000, "hull_split": s, "parts": False})
             for s in hull.SPLITS}
 
 
@@ -154,4 +154,5 @@ def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
     p = tmp_path / "s.stl"
     m.export(p)
     with pytest.raises(StageError, match=r"--voxel-size 0\.\d+"):
-        pipeline.run(p, {"voxel_size": 4.0, "silicone_thickness": 0.5, "directions": 16, "samples": 500})
+        pipeline.run(p, {"voxel_size": 4.0, "silicone_thickness": 0.5, "directions": 16, "samples": 500,
+                          "parts": False})

@@ -82,7 +82,7 @@ def rings_file(tmp_path_factory):
     return p
 
 
-FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000}
+FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000, "parts": False}
 
 
 def test_linked_rings_need_membranes_and_then_release(rings_file):
@@ -124,7 +124,7 @@ def test_check_command(tmp_path, rings_file):
     assert r.returncode == 0 and r.stdout.count("a topological ball") == 2, r.stdout
     out2 = tmp_path / "o2"
     subprocess.run([sys.executable, "-m", "vdbmold", "design", str(rings_file), "-o", str(out2), "--voxel-size", "2.5",
-                    "--directions", "64", "--quiet", "--no-membranes"], check=True, cwd=ROOT)
+                    "--directions", "64", "--quiet", "--no-membranes", "--no-parts"], check=True, cwd=ROOT)
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(out2)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 1 and "NOT a ball" in r.stdout
     # each ring of silicone is located: where a cut would open it, inside the mold's box

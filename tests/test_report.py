@@ -35,7 +35,9 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     for section in ("3D view", "Casting instructions", "Pictures", "Release proof", "Metrics", "Parts",
                     "Time per stage", "Parameters", "Files"):
         assert f">{section}</h2>" in page, section
-    assert "Parts not built" in page  # today's folders: no printable parts yet
+    assert "Parts not built" not in page  # the fabrication stage ran: its parts are in the page
+    for name in doc_parts(out):
+        assert f"<code>{name}</code>" in page, name
     # nothing to fetch: every src is inline, no address anywhere in an attribute
     assert not re.search(r"""(src|href)\s*=\s*["']?(https?:|//|file:)""", page)
     srcs = re.findall(r"""<img src="([^"]{0,30})""", page)
@@ -64,22 +66,43 @@ def test_instructions_have_the_numbered_steps_and_the_volumes_of_design_json(def
              "Demould the silicone pieces", "Put both silicone pieces in their shells", "Close the mold",
              "Mix and pour the resin", "Demould the cast"]
     assert titles == order
-    for p in doc["metrics"]["pieces"]:
-        ml = p["volume"] / 1000
-        assert f"Silicone piece {p['side']}: {ml:.0f} ml = {ml * 1.1:.0f} g at 1.10 g/ml" in md
-    assert f"Resin: {doc['solid']['volume_mm3'] / 1000:.0f} ml" in md
+    for k in (1, 2):  # the volumes and masses of the parts as built
+        part = doc["parts"][f"silicone_{k}"]
+        assert (f"Silicone piece {k}: {part['silicone_ml']:.0f} ml = {part['silicone_g']:.0f} g at "
+                f"{doc['fabrication']['silicone_density_g_ml']:.2f} g/ml (from silicone_{k}.stl)") in md
+    assert f"Resin: {doc['fabrication']['resin_ml']:.0f} ml (from design.json fabrication)" in md
     for s in doc["directions"]["silicone"]:
         assert f"up = {instructions.vec(s['up'])}" in md
     assert f"up = {instructions.vec(doc['directions']['resin']['up'])}" in md
-    for v in doc["vents"]:
-        assert instructions.pos(v["position"]) in md
-    assert "Parts not built" in md
+    for c in doc["fabrication"]["pour_holes"] + doc["fabrication"]["vents"]:  # the channels as built
+        assert instructions.pos(c["position"]) in md
+    assert "Parts not built" not in md
     for link in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (out / link).is_file(), link
     # the report shows the same steps
     page = (out / "report.html").read_text()
     for t in order:
         assert f"<b>{t}.</b>" in page
+
+
+def doc_parts(out):
+    return json.loads((out / "design.json").read_text())["parts"]
+
+
+def test_a_folder_without_parts_says_so_and_uses_the_voxel_volumes(default_design, tmp_path):
+    out = _copy(default_design[0], tmp_path / "analysis_only")
+    doc = json.loads((out / "design.json").read_text())
+    doc.pop("parts"), doc.pop("fabrication")
+    (out / "design.json").write_text(json.dumps(doc))
+    for f in [*out.glob("*.stl"), *out.glob("*.3mf"), out / "assembly.glb", out / "parts.png"]:
+        f.unlink()  # what `vdbmold design --no-parts` leaves
+    report.write(out)
+    md, page = (out / "INSTRUCTIONS.md").read_text(), (out / "report.html").read_text()
+    assert "Parts not built" in md and "Parts not built" in page
+    for p in doc["metrics"]["pieces"]:
+        ml = p["volume"] / 1000
+        assert f"Silicone piece {p['side']}: {ml:.0f} ml = {ml * 1.1:.0f} g at 1.10 g/ml (from the voxel design)" in md
+    assert f"Resin: {doc['solid']['volume_mm3'] / 1000:.0f} ml" in md
 
 
 def test_direction_words():

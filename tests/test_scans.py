@@ -31,7 +31,7 @@ def critter(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def designs(critter):
-    p = {"voxel_size": 2.0, "directions": 128}
+    p = {"voxel_size": 2.0, "directions": 128, "parts": False}
     return pipeline.run(critter["closed"], p), pipeline.run(critter["scans"], p)
 
 

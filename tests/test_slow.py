@@ -12,9 +12,9 @@ pytestmark = pytest.mark.slow
 @pytest.mark.parametrize("name,size", [("knot_tube.obj", 150), ("fertility_genus4.off", 150),
                                        ("torus_chain_3links.ply", 150)])
 def test_membranes_release_at_one_and_a_half_millimetres(name, size, shared_meshes):
-    without = pipeline.run(MESHES / name, {"voxel_size": 1.5, "membranes": False}, size=size)
+    without = pipeline.run(MESHES / name, {"voxel_size": 1.5, "membranes": False, "parts": False}, size=size)
     assert any(p["betti"][1] > 0 for p in without.pieces)
-    d = pipeline.run(MESHES / name, {"voxel_size": 1.5}, size=size)
+    d = pipeline.run(MESHES / name, {"voxel_size": 1.5, "parts": False}, size=size)
     assert all(p["betti"] == [1, 0, 0] for p in d.pieces), [p["betti"] for p in d.pieces]
 
 
@@ -28,7 +28,7 @@ def test_million_triangle_scan_solidifies(shared_meshes):
 
 @pytest.mark.parametrize("name,size", [("victorian_goblet.stl", 100), ("stanford_dragon_100k.ply", 200)])
 def test_tunnels_the_loop_test_misses_are_cut_and_located(name, size, shared_meshes):
-    d = pipeline.run(MESHES / name, {"voxel_size": 1.5}, size=size)
+    d = pipeline.run(MESHES / name, {"voxel_size": 1.5, "parts": False}, size=size)
     assert all(p["betti"] == [1, 0, 0] for p in d.pieces), [p["betti"] for p in d.pieces]
     steps = d.release_report["steps"]
     # the loop test alone leaves tunnels on the dragon; on the goblet it depends on which of its
@@ -68,7 +68,7 @@ def test_ten_overlapping_scans_of_the_bunny_design_like_the_closed_bunny(shared_
     trimesh.Trimesh(v, f, process=False).export(tmp_path / "closed.ply")
     sv, sf, _ = scan_sim.range_scans(v, f, scans=10, triangles=30000, seed=0)
     trimesh.Trimesh(sv, sf, process=False).export(tmp_path / "scans.ply")
-    p = {"voxel_size": 1.5}
+    p = {"voxel_size": 1.5, "parts": False}
     closed = pipeline.run(tmp_path / "closed.ply", p)
     scans = pipeline.run(tmp_path / "scans.ply", p)
     assert abs(scans.solid_report["volume_mm3"] / trimesh.Trimesh(v, f).volume - 1) < 0.03

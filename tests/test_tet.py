@@ -127,7 +127,7 @@ def test_graph_loop_test_equals_the_voxel_loop_test():
 def torus_design(tmp_path_factory):
     p = tmp_path_factory.mktemp("torus") / "torus.stl"
     shapes.write_stl(p, *shapes.torus(25.0, 9.0, 48, 24))
-    return p, pipeline.run(p, {"voxel_size": 3.0}, stages=[s for s, _ in pipeline.STAGES if s != "pouring"])
+    return p, pipeline.run(p, {"voxel_size": 3.0}, stages=[s for s, _ in pipeline.STAGES if s not in ("pouring", "parts")])
 
 
 def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):

@@ -566,7 +566,45 @@ def cmd_check(args) -> int:
                 print(f"  a tunnel or cavity closes at ({w['at_mm'][0]:.1f}, {w['at_mm'][1]:.1f}, {w['at_mm'][2]:.1f}) mm: "
                       f"a cut of {w['area_mm2'] / 100:.2f} cm^2 there ({w['edges']} edges) would open it")
     print(f"membrane edges: {int(sum(m.sum() for m in mem))}")
+    part_failures = _check_parts(out)
+    if part_failures:
+        return 3
     return 0 if ok else 1
+
+
+def _check_parts(out) -> int:
+    """The checks on the parts of a design folder, from their STL files (parts/checks.py): one line
+    each; returns how many failed (0 when the folder has no parts)."""
+    import json
+
+    from .parts import checks
+    from .parts.export import read_stl
+
+    doc = json.loads((out / "design.json").read_text())
+    pj = doc.get("parts") or {}
+    fab = doc.get("fabrication") or {}
+    if not pj:
+        print("parts: none in this folder (designed with --no-parts, or before they were built)")
+        return 0
+    meshes = {}
+    for name, e in pj.items():
+        f = out / e["file"]
+        if not f.exists():
+            raise InputError(f"{f} is missing: the folder's design.json lists it among the parts")
+        meshes[name] = read_stl(f)
+    obj = read_stl(out / "object.stl") if (out / "object.stl").exists() else None
+    channels = list(fab.get("pour_holes", [])) + list(fab.get("vents", []))
+    pour = min((c["diameter_mm"] for c in channels if c["kind"] == "pour hole"), default=5.0)
+    voxel = checks.check_voxel(float(doc["grid"]["voxel_size"]), pour)
+    bores = {n: e["bores"] for n, e in pj.items() if "bores" in e}
+    paths = {n: e.get("boolean", {}).get("path") for n, e in pj.items()}
+    results, _ = checks.fabrication_checks(meshes, channels, obj, voxel, paths, bores)
+    failed = 0
+    for c in results:
+        failed += not c["ok"]
+        print(f"{'ok    ' if c['ok'] else 'FAILED'} {c['name']}: {c['detail']}")
+    print(f"parts: {len(results) - failed} of {len(results)} checks passed")
+    return failed
 
 
 def cmd_compare(args) -> int:

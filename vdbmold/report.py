@@ -281,7 +281,7 @@ def metric_rows(folder, ins):
     rows.append(("voxel size", _f(g("grid", "voxel_size"), "{:.3g}", "mm"),
                  "grid " + "x".join(str(n) for n in g("grid", "shape", default=[]))))
     rows.append(("silicone voxels", f"{g('hull', 'omega_voxels', default='n/a')}", "hull stage"))
-    rows.append(("peak memory", _run(_f(g("peak_memory_mb"), "{:.0f}", "MB")), "design run"))
+    rows.append(("peak memory", _f(g("peak_memory_mb"), "{:.0f}", "MB"), "design run"))
     return rows
 
 
@@ -433,6 +433,10 @@ def _params_section(folder):
             "reads them back and makes the same design.</p>" + _table(["parameter", "value", "unit", "meaning"], rows))
 
 
+#: metric rows that measure the run, not the design (marked as such: the determinism test skips them)
+RUN_METRICS = ("peak memory",)
+
+
 def _run(text: str) -> str:
     """A figure of this run (seconds, memory), not of the design: marked, so that two runs of the
     same design compare equal without it (tests/test_determinism.py)."""
@@ -543,8 +547,8 @@ def render_html(folder: DesignFolder, figures: dict, ins, glb: bytes, source: st
         ("pictures", "Pictures", "".join(pics)),
         ("directions", "Directions", _table(["what", "unit vector (model axes)", "in words"], dirs)),
         ("release", "Release proof", _release_section(folder)),
-        ("metrics", "Metrics", _table(["quantity", "value", "from"], [[E(a), E(b), E(c)]
-                                                                       for a, b, c in metric_rows(folder, ins)])),
+        ("metrics", "Metrics", _table(["quantity", "value", "from"], [
+            [E(a), _run(E(b)) if a in RUN_METRICS else E(b), E(c)] for a, b, c in metric_rows(folder, ins)])),
         ("parts", "Parts", _parts_section(folder)),
         ("timings", "Time per stage", _timings_section(folder)),
         ("parameters", "Parameters", _params_section(folder)),

@@ -445,7 +445,8 @@ def verify(design, parts, report):
     for k in (1, 2):
         plugged[k] = counts(drop_small_bodies(slicer_mesh(I["bases"][k]), config.CRUMB_VOXELS * h ** 3)[0])
         bores_of[f"silicone_{k}"] = max((plugged[k].euler - counts(parts[f"silicone_{k}"].mesh).euler) // 2, 0)
-    chk, det = checks.fabrication_checks(meshes, channels, obj, h, {n: pt.path for n, pt in parts.items()}, bores_of)
+    chk, det = checks.fabrication_checks(meshes, channels, obj, checks.check_voxel(h, p["pour_diameter"]),
+                                         {n: pt.path for n, pt in parts.items()}, bores_of)
     for k in (1, 2):
         c = plugged[k]
         det.setdefault(f"silicone_{k}", {})["euler_channels_plugged"] = c.euler

@@ -16,8 +16,7 @@
 - Walls: the local thickness of each part from rays cast inward from its surface (manifold3d),
   against the minimums in config.
 - Fidelity of the cavity: the distance from the input surface to the pieces' inner faces
-  (samples of the input's triangles, away from slits and channels), from each piece's signed
-  distance (OpenVDB, exact at voxel centres, interpolated).
+  (samples of the input's triangles, away from slits and channels), point to triangle.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from .. import config, vdb
+from .. import config
 from ..grid import Grid
 from ..solid import winding_inside
 from .meshes import TriMesh, counts
@@ -53,6 +52,12 @@ def voxelize(mesh: TriMesh, grid: Grid) -> np.ndarray:
     if len(mesh.faces) == 0:
         return np.zeros(grid.shape, dtype=bool)
     return winding_inside(mesh.vertices, mesh.faces, grid)
+
+
+def check_voxel(h: float, pour_diameter: float) -> float:
+    """The voxel the parts are checked on: the analysis voxel, or finer where the pour hole would
+    be less than three voxels wide (its openness is checked)."""
+    return float(min(h, pour_diameter / 3.0))
 
 
 def check_grid(meshes, voxel: float) -> Grid:
@@ -155,8 +160,65 @@ def wall_report(th, pts, minimum: float) -> dict:
             "minimum_mm": minimum, "share_below_minimum": round(float(np.mean(th < minimum)), 4)}
 
 
+def closest_distance(points, mesh: TriMesh, candidates: int = 16) -> np.ndarray:
+    """Distance (mm) from each point to a triangle mesh: the exact point-triangle distance to each
+    of the `candidates` triangles with the nearest centroids, the least of them (exact where the
+    nearest triangle is among them, which holds unless triangles are far larger than their
+    neighbours; never below the true distance)."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, dtype=np.float64)
+    t = mesh.vertices[mesh.faces]
+    k = int(min(candidates, len(t)))
+    _, idx = cKDTree(t.mean(axis=1)).query(p, k=k)
+    idx = np.asarray(idx).reshape(len(p), k)
+    best = np.full(len(p), np.inf)
+    for j in range(k):
+        tri = t[idx[:, j]]
+        best = np.minimum(best, np.linalg.norm(p - _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1))
+    return best
+
+
+def _closest_on_triangles(p, a, b, c):
+    """The closest point of each triangle (a, b, c) to each p, row by row (Ericson, Real-Time
+    Collision Detection, 5.1.5: by the Voronoi region of the triangle that p projects into)."""
+    def dot(u, v):
+        return np.einsum("ij,ij->i", u, v)
+
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp = p - b
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    cp = p - c
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + v[:, None] * ab + w[:, None] * ac  # inside the face
+        # edges (checked before vertices, which override them)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        out = np.where(on_bc[:, None], b + np.nan_to_num(t_bc)[:, None] * (c - b), out)
+        t_ac = d2 / (d2 - d6)
+        on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        out = np.where(on_ac[:, None], a + np.nan_to_num(t_ac)[:, None] * ac, out)
+        t_ab = d1 / (d1 - d3)
+        on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        out = np.where(on_ab[:, None], a + np.nan_to_num(t_ab)[:, None] * ab, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    return out
+
+
 def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 20000, seed: int = 0) -> dict:
-    """Distance (mm) from samples of the input surface to the nearest piece surface.
+    """Distance (mm) from samples of the input surface to the nearest piece surface (exact
+    point-to-triangle distances, closest_distance), capped at three voxels (`beyond_band` counts
+    the samples farther: where no piece is).
 
     exclude : callable(points (s, 3)) -> bool (s,), the samples to leave out (slits, channels)."""
     a = object_mesh.face_areas()
@@ -171,9 +233,8 @@ def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 2
     pts = pts[keep]
     best = np.full(len(pts), np.inf)
     for m in pieces:
-        sdf = vdb.mesh_to_level_set(m.vertices, m.faces, grid, 3.0)
-        d = np.abs(ndimage.map_coordinates(sdf, grid.world_to_index(pts).T, order=1, mode="nearest"))
-        best = np.minimum(best, d)
+        if len(m.faces):
+            best = np.minimum(best, closest_distance(pts, m))
     band = 2.9 * grid.voxel_size
     far = best >= band
     return {"samples": int(len(pts)), "excluded": int((~keep).sum()),

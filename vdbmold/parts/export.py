@@ -33,6 +33,22 @@ def stl_bytes(mesh: TriMesh, name: str = "vdbmold") -> bytes:
     return header + struct.pack("<I", len(f)) + rec.tobytes()
 
 
+def read_stl(path) -> TriMesh:
+    """An STL file (binary or ASCII) as a triangle soup (three vertices per face; counts() joins
+    them by position, as a slicer does)."""
+    import trimesh
+
+    from ..errors import InputError
+
+    try:
+        m = trimesh.load(str(path), file_type="stl", process=False, force="mesh")
+    except Exception as exc:  # noqa: BLE001 - a file we cannot read is the user's problem, said so
+        raise InputError(f"{path}: not a readable STL file ({exc})") from None
+    if len(m.faces) == 0:
+        raise InputError(f"{path}: not a readable STL file (no triangles in it)")
+    return TriMesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64))
+
+
 def write_stl(path, mesh: TriMesh, name: str = "vdbmold") -> None:
     with open(path, "wb") as fh:
         fh.write(stl_bytes(mesh, name))

@@ -1,0 +1,486 @@
+"""Stage 9, the parts (vdbmold/parts): exact answers on primitives, the kernels against naive
+versions, the fields' topology on synthetic voxel sets, the file formats, and whole designs of a
+sphere, a torus and two linked rings at a coarse grid with every check of the parts."""
+
+import io
+import json
+import shutil
+import struct
+import xml.etree.ElementTree as ET
+import zipfile
+
+import numpy as np
+import pytest
+import trimesh
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from conftest import run_cli
+from vdbmold import config, pipeline, release, shapes
+from vdbmold.errors import InputError, StageError
+from vdbmold.grid import Grid
+from vdbmold.parts import channels, checks, export, fields, prism
+from vdbmold.parts.meshes import (NotManifold, TriMesh, counts, drop_small_bodies, face_components, field_manifold,
+                                  from_manifold, split_pinches, to_manifold, weld)
+
+FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000}
+R_SPHERE = 20.0
+
+
+def _tm(m):
+    return TriMesh(np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64))
+
+
+# --- naive versions of the kernels -----------------------------------------------------------
+
+
+def naive_counts(faces, n_vertices):
+    """(closed, manifold, bodies, euler) of an indexed mesh, the slow obvious way."""
+    f = np.asarray(faces)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    und = np.sort(directed, axis=1)
+    edges, edge_of, per_edge = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    _, per_directed = np.unique(directed, axis=0, return_counts=True)
+    closed = bool(np.all(per_edge == 2) and np.all(per_directed == 1))
+    used = np.unique(f)
+    euler = len(used) - len(edges) + len(f)
+    # faces sharing an edge
+    face_of = np.tile(np.arange(len(f)), 3)
+    order = np.argsort(edge_of.ravel(), kind="stable")
+    e_sorted, f_sorted = edge_of.ravel()[order], face_of[order]
+    same = e_sorted[1:] == e_sorted[:-1]
+    a, b = f_sorted[:-1][same], f_sorted[1:][same]
+    adj = coo_matrix((np.ones(len(a)), (a, b)), shape=(len(f), len(f)))
+    bodies = connected_components(adj, directed=False)[0]
+    # one fan per vertex: its faces connected through edges at the vertex
+    manifold = closed
+    for v in used:
+        fs = np.nonzero((f == v).any(axis=1))[0]
+        idx = {x: i for i, x in enumerate(fs)}
+        parent = list(range(len(fs)))
+
+        def find(x):
+            while parent[x] != x:
+                x = parent[x]
+            return x
+
+        for i, fi in enumerate(fs):
+            for j, fj in enumerate(fs[i + 1:], start=i + 1):
+                if len(set(f[fi]) & set(f[fj])) >= 2:
+                    parent[find(i)] = find(j)
+        if len({find(i) for i in range(len(fs))}) > 1:
+            manifold = False
+        del idx
+    return closed, manifold, int(bodies), int(euler)
+
+
+def _box(lo, size):
+    m = trimesh.creation.box(extents=size)
+    m.apply_translation(np.asarray(lo, float) + np.asarray(size, float) / 2)
+    return _tm(m)
+
+
+def _join(*ms):
+    off, vs, fs = 0, [], []
+    for m in ms:
+        vs.append(m.vertices)
+        fs.append(m.faces + off)
+        off += len(m.vertices)
+    return TriMesh(np.concatenate(vs), np.concatenate(fs))
+
+
+def _bowtie():
+    """Two cubes touching at one corner (a vertex with two fans)."""
+    return weld(_join(_box((0, 0, 0), (1, 1, 1)), _box((1, 1, 1), (1, 1, 1))))
+
+
+MESHES = {
+    "box": lambda: _box((0, 0, 0), (2, 3, 4)),
+    "torus": lambda: _tm(trimesh.creation.torus(10.0, 3.0, major_sections=24, minor_sections=12)),
+    "two boxes": lambda: _join(_box((0, 0, 0), (1, 1, 1)), _box((3, 0, 0), (1, 1, 1))),
+    "open box": lambda: TriMesh(_box((0, 0, 0), (1, 1, 1)).vertices, _box((0, 0, 0), (1, 1, 1)).faces[2:]),
+    "bowtie": _bowtie,
+    "flipped box": lambda: TriMesh(_box((0, 0, 0), (1, 1, 1)).vertices, _box((0, 0, 0), (1, 1, 1)).faces[:, ::-1]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MESHES))
+def test_counts_match_a_naive_count(name):
+    m = MESHES[name]()
+    c = counts(m, welded=True)
+    closed, manifold, bodies, euler = naive_counts(m.faces, len(m.vertices))
+    assert (c.closed, c.manifold, c.bodies, c.euler) == (closed, manifold, bodies, euler)
+    assert c.oriented == (closed and m.volume() > 0)
+    n, lab = face_components(m.faces)
+    assert n == bodies and len(np.unique(lab)) == n
+
+
+def test_exact_counts_of_primitives():
+    assert (counts(MESHES["box"]()).euler, counts(MESHES["box"]()).volume) == (2, pytest.approx(24.0))
+    t = counts(MESHES["torus"]())
+    assert (t.closed, t.manifold, t.bodies, t.euler) == (True, True, 1, 0)
+    b = counts(_bowtie(), welded=True)
+    assert (b.closed, b.manifold, b.bodies) == (True, False, 2)
+    assert not counts(MESHES["flipped box"]()).oriented
+
+
+def test_split_pinches_makes_touching_bodies_a_slicers_manifold():
+    m = split_pinches(_bowtie())
+    c = counts(m, welded=True)
+    assert (c.closed, c.manifold, c.bodies, c.euler) == (True, True, 2, 4)
+    assert c.volume == pytest.approx(2.0, abs=1e-3)  # one corner moved 1e-4 mm in
+    assert len(m.vertices) == len(_bowtie().vertices) + 1
+
+
+def test_drop_small_bodies_reports_what_it_drops():
+    m = _join(_box((0, 0, 0), (10, 10, 10)), _box((20, 0, 0), (1, 1, 1)))
+    out, n, vol = drop_small_bodies(m, 2.0)
+    assert (n, vol) == (1, pytest.approx(1.0))
+    assert counts(out).bodies == 1 and out.volume() == pytest.approx(1000.0)
+    same, n, _ = drop_small_bodies(m, 0.5)
+    assert n == 0 and len(same.faces) == len(m.faces)
+
+
+def _naive_point_triangle(p, a, b, c):
+    """Distance from p to triangle abc: to the plane where p projects inside, else to the edges."""
+    n = np.cross(b - a, c - a)
+    n = n / np.linalg.norm(n)
+    q = p - np.dot(p - a, n) * n
+    inside = all(np.dot(np.cross(y - x, q - x), n) >= 0 for x, y in ((a, b), (b, c), (c, a)))
+    if inside:
+        return abs(np.dot(p - a, n))
+
+    def seg(x, y):
+        t = np.clip(np.dot(p - x, y - x) / np.dot(y - x, y - x), 0, 1)
+        return np.linalg.norm(p - (x + t * (y - x)))
+
+    return min(seg(a, b), seg(b, c), seg(c, a))
+
+
+def test_closest_distance_matches_brute_force():
+    m = _tm(trimesh.creation.icosphere(2, 10.0))
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(150, 3)) * 9
+    got = checks.closest_distance(pts, m, candidates=len(m.faces))
+    want = [min(_naive_point_triangle(p, *m.vertices[f]) for f in m.faces) for p in pts]
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    # the few-candidate default is exact here too (triangles of one size), and never below
+    fast = checks.closest_distance(pts, m)
+    assert np.all(fast >= got - 1e-12) and np.allclose(fast, got, atol=1e-9)
+
+
+# --- the fields on the voxel lattice --------------------------------------------------------
+
+
+def test_doubled_keeps_the_values_and_interpolates_linear_fields_exactly():
+    rng = np.random.default_rng(0)
+    F = rng.normal(size=(5, 6, 7)).astype(np.float32)
+    D = fields.doubled(F)
+    assert D.shape == (9, 11, 13)
+    np.testing.assert_array_equal(D[::2, ::2, ::2], F)
+    np.testing.assert_allclose(D[1::2, ::2, ::2], 0.5 * (F[:-1] + F[1:]), rtol=1e-6)
+    i, j, k = np.meshgrid(*(np.arange(n, dtype=np.float32) for n in (5, 6, 7)), indexing="ij")
+    L = fields.doubled(1.5 * i - 2 * j + 0.25 * k)
+    ii, jj, kk = np.meshgrid(*(np.arange(n, dtype=np.float32) / 2 for n in D.shape), indexing="ij")
+    np.testing.assert_allclose(L, 1.5 * ii - 2 * jj + 0.25 * kk, atol=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_complex_counts_agree_with_the_release_proofs_betti_numbers(seed):
+    rng = np.random.default_rng(seed)
+    s = ndimage.gaussian_filter(rng.random((14, 13, 12)), 1.2) > 0.5
+    b0, b1, b2 = release.betti_numbers(s, tuple(np.zeros(tuple(n - (a == x) for x, n in enumerate(s.shape)), bool)
+                                                for a in range(3)))
+    assert fields.complex_counts(s) == (b0, b0 - b1 + b2)
+
+
+def _square_ring(n=24):
+    x = np.arange(n)
+    X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
+    ring = (X >= 4) & (X <= 19) & (Y >= 4) & (Y <= 19) & (Z >= 8) & (Z <= 15) & \
+        ~((X >= 9) & (X <= 14) & (Y >= 9) & (Y <= 14))
+    F = np.where(ring, -(ndimage.distance_transform_edt(ring) - 0.5), ndimage.distance_transform_edt(~ring) - 0.5)
+    return ring, F.astype(np.float32)
+
+
+def _genus_counts(m):
+    c = counts(from_manifold(m))
+    return c.bodies, c.euler
+
+
+def test_a_membrane_slit_makes_a_ring_a_ball():
+    ring, F = _square_ring()
+    g = Grid(1.0, (0.0, 0.0, 0.0), F.shape)
+    assert _genus_counts(field_manifold(F, g, method="mc")) == (1, 0)
+    # cut the y-edges across the ring's left arm: the voxel complex becomes a ball ...
+    cy = np.zeros((24, 23, 24), bool)
+    cy[4:9, 11, 8:16] = True
+    cuts = (np.zeros((23, 24, 24), bool), cy, np.zeros((24, 24, 23), bool))
+    assert release.betti_numbers(ring, cuts) == (1, 0, 0)
+    # ... and so does the piece's surface on the doubled lattice, slit and all
+    D = fields.doubled(F)
+    edges = [np.zeros((0, 3), np.int64), np.argwhere(cy), np.zeros((0, 3), np.int64)]
+    assert fields.cut_membranes(D, F, edges, 1.0, 0.5) > 0
+    m = field_manifold(D, Grid(0.5, g.origin, D.shape), method="mc")
+    assert _genus_counts(m) == (1, 2)
+    assert m.volume() < ring.sum() and m.volume() > 0.9 * ring.sum() - 0.5 * 40 * 1.0
+
+
+def test_a_staircase_membrane_cuts_the_ring_too():
+    ring, F = _square_ring()
+    cx, cy = np.zeros((23, 24, 24), bool), np.zeros((24, 23, 24), bool)
+    for x in range(4, 9):
+        y = 10 + (x - 4) // 2
+        cy[x, y, 8:16] = True
+        if x < 8 and 10 + (x + 1 - 4) // 2 != y:
+            cx[x, y + 1, 8:16] = True
+    assert release.betti_numbers(ring, (cx, cy, np.zeros((24, 24, 23), bool))) == (1, 0, 0)
+    D = fields.doubled(F)
+    fields.cut_membranes(D, F, [np.argwhere(cx), np.argwhere(cy), np.zeros((0, 3), np.int64)], 1.0, 0.5)
+    assert _genus_counts(field_manifold(D, Grid(0.5, (0.0, 0.0, 0.0), D.shape), method="mc")) == (1, 2)
+
+
+def test_separate_keeps_voxels_that_touch_across_an_edge_apart():
+    inside = np.zeros((8, 8, 8), bool)
+    inside[3, 3, 2:6] = True
+    inside[4, 4, 2:6] = True  # two rods sharing only grid edges (checkerboard faces)
+    F = np.where(inside, -0.5, 0.5).astype(np.float32)
+    out, changed = fields.separate(F, 1.0)
+    assert changed > 0
+    assert np.all((out < 0) == inside)  # the signs are the voxels' own
+    m = field_manifold(out, Grid(1.0, (0.0, 0.0, 0.0), F.shape), method="mc")
+    assert counts(from_manifold(m)).bodies == 2
+
+
+def test_ambiguous_corners_are_only_where_the_voxels_are_ambiguous():
+    s = np.zeros((6, 6, 6), bool)
+    s[1:4, 1:4, 1:4] = True  # a cube of voxels: nothing ambiguous
+    assert not fields.ambiguous_corners(s).any()
+    s[4, 4, 4] = True  # touches the cube at one corner only: one ambiguous cell
+    mark = fields.ambiguous_corners(s)
+    assert mark.sum() == 8 and mark[3:5, 3:5, 3:5].all()
+
+
+# --- exact primitives ---------------------------------------------------------------------------
+
+
+def test_the_hull_of_a_cube_is_its_rounded_offset():
+    a, r = 20.0, 5.0
+    box = _box((0, 0, 0), (a, a, a))
+    H = prism.hull_manifold(box.vertices, r, 0.01)
+    want = a ** 3 + 6 * a ** 2 * r + 3 * np.pi * a * r ** 2 + 4 / 3 * np.pi * r ** 3
+    assert H.volume() == pytest.approx(want, rel=5e-3)
+    assert H.volume() <= want  # inscribed polygons
+    c = counts(from_manifold(H))
+    assert (c.closed, c.manifold, c.bodies, c.euler) == (True, True, 1, 2)
+
+
+def test_a_cylinder_is_closed_and_has_its_volume():
+    m = channels.cylinder(np.zeros(3), np.array([0.0, 0.0, 30.0]), 2.5, segments=64)
+    c = counts(from_manifold(m))
+    assert (c.closed, c.manifold, c.oriented, c.bodies, c.euler) == (True, True, True, 1, 2)
+    assert c.volume == pytest.approx(np.pi * 2.5 ** 2 * 30.0, rel=2e-3)
+
+
+def test_the_prism_contains_the_hull_and_stands_on_its_axis():
+    H = _tm(trimesh.creation.icosphere(2, 30.0))
+    P = prism.prism(H.vertices, np.array([0.0, 0.0, 1.0]), 5.0)
+    assert np.all(P.sdf(H.vertices) <= -5.0 + 1e-6)
+    assert P.high - P.low == pytest.approx(60.0 + 10.0, abs=1e-6)
+
+
+def test_to_manifold_refuses_an_open_mesh_and_says_why():
+    with pytest.raises(NotManifold, match="manifold3d refuses it"):
+        to_manifold(MESHES["open box"]())
+    with pytest.raises(NotManifold, match="no triangles"):
+        to_manifold(TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64)))
+
+
+# --- files ----------------------------------------------------------------------------------------
+
+
+def test_stl_round_trip_and_repeatable_bytes(tmp_path):
+    m = MESHES["torus"]()
+    export.write_stl(tmp_path / "a.stl", m)
+    back = export.read_stl(tmp_path / "a.stl")
+    assert len(back.faces) == len(m.faces)
+    np.testing.assert_allclose(back.vertices[back.faces], m.vertices[m.faces], atol=1e-4)
+    c = counts(back)
+    assert (c.closed, c.manifold, c.euler) == (True, True, 0)
+    assert export.stl_bytes(m) == (tmp_path / "a.stl").read_bytes()
+    assert struct.unpack("<I", export.stl_bytes(m)[80:84])[0] == len(m.faces)
+
+
+def test_read_stl_refuses_what_is_not_an_stl(tmp_path):
+    (tmp_path / "x.stl").write_text("not a mesh at all")
+    with pytest.raises(InputError, match="not a readable STL"):
+        export.read_stl(tmp_path / "x.stl")
+
+
+def test_3mf_and_glb_hold_every_object():
+    a, b = MESHES["box"](), MESHES["torus"]()
+    objs = [("a", a, (1.0, 0.0, 0.0, 1.0)), ("b", b, (0.0, 1.0, 0.0, 0.5))]
+    data = export.threemf_bytes([o[:2] for o in objs])
+    assert data == export.threemf_bytes([o[:2] for o in objs])
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        assert {"[Content_Types].xml", "_rels/.rels", "3D/3dmodel.model"} <= set(z.namelist())
+        root = ET.fromstring(z.read("3D/3dmodel.model"))
+    ns = {"m": "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"}
+    got = [(len(o.findall(".//m:vertex", ns)), len(o.findall(".//m:triangle", ns))) for o in root.findall(".//m:object", ns)]
+    assert sorted(got) == sorted([(len(a.vertices), len(a.faces)), (len(b.vertices), len(b.faces))])
+    glb = export.glb_bytes(objs)
+    magic, version, length = struct.unpack("<4sII", glb[:12])
+    assert (magic, version, length) == (b"glTF", 2, len(glb))
+    n = struct.unpack("<I", glb[12:16])[0]
+    doc = json.loads(glb[20:20 + n])
+    assert [m["name"] for m in doc["meshes"]] == ["a", "b"]
+
+
+def test_print_pose_lays_a_part_on_a_face_of_its_own():
+    m = _box((3, -2, 5), (10, 20, 4))
+    placed, _, down = export.print_pose(m)
+    assert placed.vertices[:, 2].min() == pytest.approx(0.0, abs=1e-9)
+    assert np.ptp(placed.vertices[:, 2]) == pytest.approx(4.0, abs=1e-6)  # the largest face down
+    assert abs(abs(down[2]) - 1.0) < 1e-9
+
+
+# --- whole designs ------------------------------------------------------------------------------
+
+
+def _write(tmp_path_factory, name, v, f):
+    p = tmp_path_factory.mktemp(name) / f"{name}.stl"
+    shapes.write_stl(p, v, f)
+    return p
+
+
+@pytest.fixture(scope="module")
+def sphere_file(tmp_path_factory):
+    m = trimesh.creation.icosphere(4, R_SPHERE)
+    return _write(tmp_path_factory, "sphere", m.vertices, m.faces)
+
+
+@pytest.fixture(scope="module")
+def sphere(sphere_file):
+    return pipeline.run(sphere_file, FAST)
+
+
+@pytest.fixture(scope="module")
+def sphere_voxel(sphere_file):
+    return pipeline.run(sphere_file, dict(FAST, booleans="voxel"))
+
+
+def _failed(d):
+    return [f"{c['name']}: {c['detail']}" for c in d.fabrication_json["checks"] if not c["ok"]]
+
+
+def test_every_part_of_a_sphere_is_sound(sphere):
+    pj, fj = sphere.parts_json, sphere.fabrication_json
+    assert _failed(sphere) == [] and fj["ok"]
+    assert {"silicone_1", "silicone_2", "shell_1", "shell_2", "metamold_1", "metamold_2", "pin_1"} <= set(pj)
+    for name, e in pj.items():
+        c = e["checks"]
+        assert (c["closed"], c["manifold"], c["oriented"], c["bodies"]) == (True, True, True, 1), name
+    for k in (1, 2):
+        assert pj[f"silicone_{k}"]["boolean"]["path"] == "exact"  # a clean closed input
+        assert pj[f"silicone_{k}"]["euler_channels_plugged"] == 2
+        assert pj[f"silicone_{k}"]["silicone_g"] == pytest.approx(pj[f"silicone_{k}"]["silicone_ml"] * 1.15, abs=0.1)
+
+
+def test_the_silicone_of_a_sphere_is_the_shell_between_two_spheres(sphere):
+    """H is the sphere grown by the silicone thickness (inscribed polygons): the pieces, the slits
+    and the channels fill the space between it and the object."""
+    t = sphere.params["silicone_thickness"]
+    want = 4 / 3 * np.pi * ((R_SPHERE + t) ** 3 - R_SPHERE ** 3) / 1000
+    fill = sphere.fabrication_json["fill"]
+    assert fill["hull_cm3"] == pytest.approx(4 / 3 * np.pi * (R_SPHERE + t) ** 3 / 1000, rel=0.03)
+    assert fill["silicone_cm3"] == pytest.approx(want, rel=0.04)
+    assert abs(fill["unfilled_share"]) <= config.FILL_TOLERANCE
+    # resin in the cast: the sphere's volume (the icosphere's, exactly) and the pour channel
+    assert sphere.fabrication_json["resin_ml"] == pytest.approx(counts(_tm(trimesh.creation.icosphere(4, R_SPHERE))).volume
+                                                               / 1000, abs=0.01)
+
+
+def test_the_exact_cavity_is_the_input_and_the_voxel_one_within_a_voxel(sphere, sphere_voxel):
+    h = sphere.grid.voxel_size
+    ex, vx = sphere.fabrication_json["fidelity"], sphere_voxel.fabrication_json["fidelity"]
+    assert ex["paths"] == ["exact"] and vx["paths"] == ["voxel"]
+    assert ex["mean_mm"] < 0.02 * h and ex["beyond_band"] == 0
+    assert vx["mean_mm"] < 0.1 * h and vx["max_mm"] < 0.5 * h and vx["beyond_band"] == 0
+    assert _failed(sphere_voxel) == []
+    for k in (1, 2):
+        a, b = sphere.parts_json[f"silicone_{k}"], sphere_voxel.parts_json[f"silicone_{k}"]
+        assert b["boolean"] == {"path": "voxel", "why": "--booleans voxel"}
+        # the two paths differ only at the cavity: by less than a tenth of a voxel over its area
+        cavity = 4 * np.pi * R_SPHERE ** 2 / 2
+        assert abs(a["volume_cm3"] - b["volume_cm3"]) * 1000 < 0.1 * h * cavity
+
+
+def test_the_sphere_mold_holds_its_casts(sphere):
+    """Shell k with metamold k holds piece k's cavity and nothing else, open at its pour hole; the
+    mold of shells and pieces holds the object's, open at the resin's."""
+    fj = sphere.fabrication_json
+    assert {c["part"] for c in fj["pour_holes"]} == {"resin", "silicone_1", "silicone_2"}
+    assert all(c["clear"] for c in fj["pour_holes"])
+    assert len(fj["closure"]["bolts"]) >= config.MIN_BOLTS
+    for k in (1, 2):
+        c = fj["containers"][f"shell_{k} + metamold_{k}"]
+        assert c["cavities"] == 1 and c["open_through_pour_hole"]
+        assert c["mismatch_share"] <= config.CONTAINER_TOLERANCE
+        assert c["piece_cm3"] == pytest.approx(sphere.parts_json[f"silicone_{k}"]["volume_cm3"], rel=0.03)
+    a = fj["assembly"]
+    assert a["enclosed_when_plugged"] and a["open_through_pour_hole"]
+    assert a["cavity_cm3"] == pytest.approx(a["object_cm3"], rel=0.03)
+
+
+@pytest.mark.parametrize("name", ["torus", "linked_rings"])
+def test_the_pieces_around_handles_are_balls(tmp_path_factory, name):
+    v, f = shapes.torus(30.0, 10.0) if name == "torus" else shapes.linked_rings()
+    d = pipeline.run(_write(tmp_path_factory, name, v, f), FAST)
+    assert _failed(d) == []
+    for k in (1, 2):
+        assert d.parts_json[f"silicone_{k}"]["euler_channels_plugged"] == 2
+    if name == "linked_rings":  # membranes: cut into the pieces as slits
+        assert d.membrane_report["membrane_area_mm2"] > 0
+        assert d.fabrication_json["fill"]["slits_and_gaps_cm3"] > 0
+
+
+def test_a_scan_takes_the_voxel_path_and_exact_refuses_it(tmp_path_factory):
+    m = trimesh.creation.icosphere(4, R_SPHERE)
+    f = m.faces[m.vertices[m.faces].mean(axis=1)[:, 2] < 0.9 * R_SPHERE]  # a hole on top
+    p = _write(tmp_path_factory, "open_sphere", m.vertices, f)
+    d = pipeline.run(p, FAST)
+    assert _failed(d) == []
+    for k in (1, 2):
+        b = d.parts_json[f"silicone_{k}"]["boolean"]
+        assert b["path"] == "voxel" and "repairs" in b["why"]
+    with pytest.raises(StageError, match="--booleans voxel"):
+        pipeline.run(p, dict(FAST, booleans="exact"))
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"booleans": "fast"}, "booleans must be one of"),
+    ({"pour_diameter": 0}, "pour-diameter must be in"),
+    ({"membrane_wall": 0.1}, "membrane-wall must be in"),
+    ({"bolt_diameter": 6, "flange_width": 10}, "flange-width must be at least"),
+    ({"plate_thickness": -1}, "plate-thickness must be in"),
+    ({"seed": 1.5}, "seed must be a whole number"),
+    ({"registration": "yes"}, "registration must be true or false"),
+])
+def test_bad_fabrication_parameters_are_refused_by_name(sphere_file, bad, message):
+    with pytest.raises(InputError, match=message):
+        pipeline.run(sphere_file, dict(FAST, **bad))
+
+
+def test_check_reads_the_parts_back_and_finds_a_broken_one(default_design, tmp_path):
+    folder, _ = default_design
+    r = run_cli("check", folder)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "parts:" in r.stdout and "FAILED" not in r.stdout
+    broken = tmp_path / "broken"
+    shutil.copytree(folder, broken)
+    m = export.read_stl(broken / "silicone_1.stl")
+    export.write_stl(broken / "silicone_1.stl", TriMesh(m.vertices, m.faces[: len(m.faces) // 2]))
+    r = run_cli("check", broken)
+    assert r.returncode == 3
+    assert "FAILED silicone_1" in r.stdout
