@@ -433,6 +433,16 @@ def test_the_sphere_mold_holds_its_casts(sphere):
     assert a["cavity_cm3"] == pytest.approx(a["object_cm3"], rel=0.03)
 
 
+def test_shell_metamold_and_piece_fill_the_prism(sphere):
+    """Casting piece k, shell half k and metamold k hold it: the three fill the prism with its
+    flange, but for the bolt holes, the pins' sockets and the channels (a few cm^3)."""
+    P_fl = sphere.parts_report["_internal"]["P_fl"].volume() / 1000
+    for k in (1, 2):
+        v = sum(sphere.parts_json[f"{n}_{k}"]["volume_cm3"] for n in ("shell", "metamold", "silicone"))
+        assert v == pytest.approx(P_fl, rel=0.02)
+        assert v < P_fl
+
+
 @pytest.mark.parametrize("name", ["torus", "linked_rings"])
 def test_the_pieces_around_handles_are_balls(tmp_path_factory, name):
     v, f = shapes.torus(30.0, 10.0) if name == "torus" else shapes.linked_rings()

@@ -272,9 +272,9 @@ def test_report_in_headless_chromium(default_design, parts_design, tmp_path):
         # playwright gives every launch a fresh, empty profile (--user-data-dir) of its own
         browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_FLAGS)
         try:
+            built = ["object"] + [n for n in doc_parts(default_design[0]) if not n.endswith("_plate")]
             for folder, name, want_parts in (
-                    (default_design[0], "report_screenshot.png", ["object", "silicone_1", "silicone_2", "membranes",
-                                                                  "parting"]),
+                    (default_design[0], "report_screenshot.png", built),
                     (parts_design, "report_parts_screenshot.png", ["object", "silicone_1", "silicone_2", "shell_1",
                                                                    "shell_2"])):
                 others, errors, images, parts, share, hidden = _page_checks(browser, folder / "report.html",

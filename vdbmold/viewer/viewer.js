@@ -15,19 +15,23 @@
   const status = root.querySelector('.status');
   window.vdbmoldViewer = { ready: false, parts: [] };
 
-  // colour, opacity and explode layer by part name (DESIGN.md, "The design folder")
+  // colour, opacity, explode layer and shown at first, by part name (DESIGN.md, "The design
+  // folder"). The metamolds start hidden: they cast the silicone and are not part of the closed
+  // mold, whose place they share; their boxes show them.
   const STYLE = [
-    [/^object/, 0xa8a8b2, 1.0, 0],
-    [/^silicone_1/, 0xf0903a, 0.6, 1],
-    [/^silicone_2/, 0x4a84e0, 0.6, 1],
-    [/^shell/, 0xd9d6cc, 0.35, 2],
-    [/^metamold/, 0x52b060, 0.85, 3],
-    [/^parting/, 0xf2a050, 1.0, 0],
-    [/^membranes/, 0xd8202e, 1.0, 0],
+    [/^object/, 0xa8a8b2, 1.0, 0, true],
+    [/^silicone_1/, 0xf0903a, 0.6, 1, true],
+    [/^silicone_2/, 0x4a84e0, 0.6, 1, true],
+    [/^shell/, 0xd9d6cc, 0.35, 2, true],
+    [/^metamold_1/, 0x52b060, 0.85, 3, false],
+    [/^metamold_2/, 0xb070b8, 0.85, 3, false],
+    [/^pin/, 0xf0d030, 1.0, 2, true],
+    [/^parting/, 0xf2a050, 1.0, 0, true],
+    [/^membranes/, 0xd8202e, 1.0, 0, true],
   ];
   function style(name) {
-    for (const s of STYLE) if (s[0].test(name)) return { color: s[1], opacity: s[2], layer: s[3] };
-    return { color: 0x999999, opacity: 1.0, layer: 1 };
+    for (const s of STYLE) if (s[0].test(name)) return { color: s[1], opacity: s[2], layer: s[3], shown: s[4] };
+    return { color: 0x999999, opacity: 1.0, layer: 1, shown: true };
   }
 
   function decode(b64) {
@@ -146,6 +150,7 @@
       });
       const box = new T.Box3().setFromObject(node);
       all.union(box);
+      node.visible = s.shown;
       parts.push({ name: name, node: node, layer: s.layer, box: box, home: node.position.clone(),
         away: new T.Vector3(), color: s.color });
     }
@@ -166,7 +171,7 @@
       const label = document.createElement('label');
       const box = document.createElement('input');
       box.type = 'checkbox';
-      box.checked = true;
+      box.checked = p.node.visible;
       box.dataset.part = p.name;
       box.addEventListener('change', function () { p.node.visible = box.checked; draw(); });
       const swatch = document.createElement('span');
