@@ -7,6 +7,7 @@ adds its own with `design.add(...)`. STAGES lists them in pipeline order (DESIGN
 from __future__ import annotations
 
 import resource
+import time
 
 import numpy as np
 
@@ -205,7 +206,9 @@ def stage_parts(design) -> None:
     from . import parts
 
     built, report = parts.build(design)
+    t0 = time.perf_counter()
     chk, det = parts.verify(design, built, report)
+    report["timings"]["checks"] = round(time.perf_counter() - t0, 3)
     # the plates are an offer: where one fails its checks (a plate thinner than the grid resolves
     # can have holes), it is left out, and said so
     bad_plates = sorted({n for c in chk if not c["ok"] for n in built if n.endswith("_plate") and n in c["name"]})
@@ -217,7 +220,9 @@ def stage_parts(design) -> None:
                                 f"--voxel-size or a thicker --plate-thickness")
         chk = [c for c in chk if not any(n in c["name"] for n in bad_plates)]
         report["plates_left_out"] = bad_plates
+    t0 = time.perf_counter()
     pj, fj = parts.describe(design, built, report, chk, det)
+    report["timings"]["describe"] = round(time.perf_counter() - t0, 3)
     design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj)
     for c in chk:
         if not c["ok"]:

@@ -194,13 +194,14 @@ def build(design):
             report["complex_reach"][k] = {"voxels": pfs[k].reach, "tunnels_left": int(left)}
 
         def region(k, path, beyond=0.0):
-            pf = pfs[k]
-            D = voxel_D.pop(k) if (path == "voxel" and beyond == 0.0 and k in voxel_D) else \
-                pf.doubled(pf.field(path == "exact", beyond), pf.reach)
-            # off the lattice: the shells' split is meshed on a lattice that shares these points
-            out, report["ambiguous_points"][f"{k} {path} {beyond:g}"] = silicone.region(pf, D)
-            out = _nudged(out, h, 1)
-            return out - M if path == "exact" else out
+            with clock("piece regions"):
+                pf = pfs[k]
+                D = voxel_D.pop(k) if (path == "voxel" and beyond == 0.0 and k in voxel_D) else \
+                    pf.doubled(pf.field(path == "exact", beyond), pf.reach)
+                # off the lattice: the shells' split is meshed on a lattice that shares these points
+                out, report["ambiguous_points"][f"{k} {path} {beyond:g}"] = silicone.region(pf, D)
+                out = _nudged(out, h, 1)
+                return out - M if path == "exact" else out
 
         for k in (1, 2):
             piece = None
@@ -209,7 +210,8 @@ def build(design):
                 try:
                     base = region(k, "exact")
                     piece = _clean_cut(base, resin_cut, h)
-                    problems, pmesh = _piece_problems(base, piece, crumb)
+                    with clock("piece checks"):
+                        problems, pmesh = _piece_problems(base, piece, crumb)
                     if problems and p["booleans"] == "auto":
                         why = "the exact result failed its checks (" + "; ".join(problems) + ")"
                         piece = None
