@@ -159,15 +159,21 @@ def _naive_point_triangle(p, a, b, c):
 
 
 def test_closest_distance_matches_brute_force():
-    m = _tm(trimesh.creation.icosphere(2, 10.0))
+    # a fine sphere beside a cylinder whose triangles run its whole length (as an exact object
+    # mesh's do): nearest centroids would miss the long triangles next to a point at mid-height
+    fine = trimesh.creation.icosphere(3, 10.0)
+    long = trimesh.creation.cylinder(radius=4.0, height=80.0, sections=12)
+    long.apply_translation([20.0, 0.0, 0.0])
+    m = _tm(trimesh.util.concatenate([fine, long]))
     rng = np.random.default_rng(3)
-    pts = rng.normal(size=(150, 3)) * 9
-    got = checks.closest_distance(pts, m, candidates=len(m.faces))
+    pts = np.concatenate([rng.normal(size=(120, 3)) * 9,
+                          [20.0, 0.0, 0.0] + rng.normal(size=(80, 3)) * [6.0, 6.0, 30.0]])
+    got = checks.closest_distance(pts, m)
     want = [min(_naive_point_triangle(p, *m.vertices[f]) for f in m.faces) for p in pts]
     np.testing.assert_allclose(got, want, atol=1e-9)
-    # the few-candidate default is exact here too (triangles of one size), and never below
-    fast = checks.closest_distance(pts, m)
-    assert np.all(fast >= got - 1e-12) and np.allclose(fast, got, atol=1e-9)
+    capped = checks.closest_distance(pts, m, cap=3.0)  # exact below the cap, at least the cap above it
+    np.testing.assert_allclose(np.minimum(capped, 3.0), np.minimum(want, 3.0), atol=1e-9)
+    assert np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0) and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
 
 
 # --- the fields on the voxel lattice --------------------------------------------------------

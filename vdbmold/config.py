@@ -84,11 +84,11 @@ SIDE_FIELD_SIGN_MARGIN = 0.02
 AMBIGUITY_LARGE = 0.5
 #: The registration noise tilts the parting surface by at most this share of its draft margin.
 REGISTRATION_DRAFT_SAFETY = 0.8
-#: Exact path: the piece region reaches this many voxels beyond H (H itself is exact) ...
-REGION_HULL_MARGIN = 2.0
-#: For cutting the metamold, the piece reaches this many voxels beyond H into the shell's place.
-PIECE_OVERLAP = 0.1
-#: ... and this many voxels into the object (the object's own mesh is subtracted next).
+#: The pieces' fields reach this many voxels beyond H: the metamold is cut with them as they are,
+#: the pieces are them within H's surface (parts/silicone.py). Well above MC_SIMPLIFY.
+PIECE_OVERLAP = 0.3
+#: Exact path: the piece region reaches this many voxels into the object (the object's own mesh
+#: is subtracted next).
 REGION_OBJECT_LAYER = 0.25
 #: A membrane's rim is carried this many voxels over the surface it ends on (parts/silicone.py).
 SLIT_EXTENSION_VOXELS = 2.0
@@ -126,8 +126,13 @@ SLIVER_VOXELS = 0.05
 #: OpenVDB volume-to-mesh adaptivity for the fields' surfaces (0: one quad per voxel edge;
 #: 0.1 merges flat regions, about ten times fewer faces, surfaces within a few % of a voxel).
 MESH_ADAPTIVITY = 0.1
-#: Marching-cubes surfaces are simplified within this many voxels (manifold3d's simplify).
-MC_SIMPLIFY = 0.02
+#: Marching-cubes surfaces are simplified within this many voxels (manifold3d's simplify; the
+#: pieces' doubled lattice is half the analysis voxel). Knot at 1 mm: 0.02 left 436 k faces per
+#: silicone piece and 120 s of parts, 0.15 leaves 105 k and 80 s, the cavity's mean distance
+#: from the input 0.036 -> 0.042 mm. Keep it well below PIECE_OVERLAP (in analysis voxels).
+MC_SIMPLIFY = 0.15
+#: ... and within this many where that changes a surface's Euler characteristic (parts/meshes.py).
+MC_SIMPLIFY_SAFE = 0.02
 #: The mesher of the pieces' doubled fields: marching cubes ("mc"). OpenVDB's dual mesher ("dual0",
 #: adaptivity 0, then simplified) is four times faster but changed a piece's genus on the
 #: armadillo at 2 mm although the field has no ambiguous cells; its adaptive mode ("dual") too.

@@ -184,8 +184,8 @@ def build(design):
     report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
         # H's surface on the doubled lattice: the pieces' outer face, and the shells' inner face
-        H_v = _nudged(field_manifold(fields.doubled(phi_h[crop]), silicone.doubled_grid(g, box_lo, box_hi),
-                                     method=config.PIECE_MESHER), h, 1)
+        dgrid = silicone.doubled_grid(g, box_lo, box_hi)
+        H_v = _nudged(field_manifold(fields.doubled(phi_h[crop]), dgrid, method=config.PIECE_MESHER), h, 1)
         pfs, voxel_D = {}, {}
         for k in (1, 2):
             pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
@@ -193,13 +193,18 @@ def build(design):
             voxel_D[k], left = silicone.find_reach(pfs[k])
             report["complex_reach"][k] = {"voxels": pfs[k].reach, "tunnels_left": int(left)}
 
-        def region(k, path, beyond=0.0):
+        def region(k, path):
+            """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is
+            cut with it, and the piece is it within H_v, whose faces it shares with the shells."""
             with clock("piece regions"):
                 pf = pfs[k]
-                D = voxel_D.pop(k) if (path == "voxel" and beyond == 0.0 and k in voxel_D) else \
-                    pf.doubled(pf.field(path == "exact", beyond), pf.reach)
+                D = voxel_D.pop(k) if (path == "voxel" and k in voxel_D) else pf.doubled(pf.field(path == "exact"), pf.reach)
+                if path == "exact" and p["booleans"] == "auto" and any(len(e) for e in pf.edges):
+                    b0, chi = fields.complex_counts(D < 0)  # a second before the seconds of meshing it
+                    if b0 - chi != 0:
+                        raise _NotABall(f"its doubled voxels have {b0 - chi} tunnels")
                 # off the lattice: the shells' split is meshed on a lattice that shares these points
-                out, report["ambiguous_points"][f"{k} {path} {beyond:g}"] = silicone.region(pf, D)
+                out, report["ambiguous_points"][f"{k} {path}"] = silicone.region(pf, D)
                 out = _nudged(out, h, 1)
                 return out - M if path == "exact" else out
 
@@ -208,7 +213,8 @@ def build(design):
             path, why = "exact", ""
             if M is not None:
                 try:
-                    base = region(k, "exact")
+                    big = region(k, "exact")
+                    base = big ^ H_v
                     piece = _clean_cut(base, resin_cut, h)
                     with clock("piece checks"):
                         problems, pmesh = _piece_problems(base, piece, crumb)
@@ -220,16 +226,18 @@ def build(design):
                             "; it failed its checks (" + "; ".join(problems) + ")" if problems else "")
                 except NotManifold as exc:
                     why, piece = f"the exact booleans failed ({exc})", None
+                except _NotABall as exc:
+                    why, piece = f"the exact region is not a ball ({exc})", None
             else:
                 why = m_why
             if piece is None:
                 path = "voxel"
-                base = region(k, "voxel")
+                big = region(k, "voxel")
+                base = big ^ H_v
                 piece = _clean_cut(base, resin_cut, h)
                 pmesh = None
             bases[k] = base
-            # the piece reaching a little beyond H_v into the shell's place: the metamold is cut with it
-            bigs[k] = region(k, path, config.PIECE_OVERLAP * h) - resin_cut
+            bigs[k] = big - resin_cut
             parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,
                                                   path, why), piece, crumb, pmesh)
 
@@ -277,7 +285,7 @@ def build(design):
             # metamold k stands in for the other shell half: its sockets (k = 1) or pins (k = 2)
             holes = B + sockets_in_object + sil_holes[k] + (sockets if k == 1 else mf.Manifold())
             mm = metamold.metamold(P_fl, outer[k], bigs[k], holes, pins if k == 2 else mf.Manifold())
-            mm, walls = _walls_at_the_hull(mm, phi_h, g, h)
+            mm, walls, slivers = _walls_at_the_hull(mm, phi_h, g, h)
             if walls is not None:  # membrane walls standing on dH belong to the shell half there
                 shells[k] = shells[k] + walls
                 parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
@@ -285,6 +293,8 @@ def build(design):
                 parts[f"shell_{k}"].info["membrane_walls"] = len(walls.decompose())
             parts[f"metamold_{k}"] = _finish(Part(f"metamold_{k}", f"metamold {k}", "printed", None, None, "exact",
                                                   "the prism less shell half and silicone piece"), mm, sliver)
+            if slivers:
+                parts[f"metamold_{k}"].info["dropped_slivers"] = slivers
             Gk = G if k == 1 else -G
             pl = metamold.plate(mm, Gk, clip, sg, p["plate_thickness"], (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
             parts[f"metamold_{k}_plate"] = _finish(
@@ -308,6 +318,10 @@ def build(design):
                            "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
     report["timings"] = clock.t
     return parts, report
+
+
+class _NotABall(Exception):
+    """The exact path's piece region fails the release check before it is meshed."""
 
 
 #: Directions of the nudges that move each field surface off the lattice of E_1 (and of each other).
@@ -344,16 +358,20 @@ def _cropped_manifold(field, grid, method):
 def _walls_at_the_hull(block, phi_h, grid, h):
     """A membrane that reaches dH (a slit through to the piece's outer face) has its wall standing
     on the shell's inner face, not on the metamold: such walls come out of the block as bodies of
-    their own. Returns (the block without them, the walls grown a little into the shell's place to
-    join it, or None)."""
+    their own. So do slivers of the cut where the piece's face and the shell's place meet along
+    the seam (thinner than a tenth of a voxel: dropped). Returns (the block without them, the
+    walls grown a little into the shell's place to join it, or None, the slivers dropped)."""
     from scipy import ndimage
 
     bodies = block.decompose()
     if len(bodies) < 2:
-        return block, None
+        return block, None, 0
     bodies.sort(key=lambda b: -b.volume())
-    keep, walls = [bodies[0]], []
+    keep, walls, slivers = [bodies[0]], [], 0
     for b in bodies[1:]:
+        if b.volume() < 0.1 * h * b.surface_area() / 2:  # mean thickness below a tenth of a voxel
+            slivers += 1
+            continue
         v = from_manifold(b).vertices
         q = grid.world_to_index(v).T
         ph = ndimage.map_coordinates(phi_h, q, order=1, mode="nearest")
@@ -361,13 +379,13 @@ def _walls_at_the_hull(block, phi_h, grid, h):
             gx = [ndimage.map_coordinates(np.gradient(phi_h, axis=a), q, order=1, mode="nearest").mean() for a in range(3)]
             n = np.asarray(gx)
             n = n / max(np.linalg.norm(n), 1e-12)
-            shift = (3 * config.PIECE_OVERLAP + 0.1) * h
+            shift = (config.PIECE_OVERLAP + 0.3) * h  # through the band of H it stops short of, into the shell
             walls.append(b + b.translate((shift * n).tolist()))
         else:
             keep.append(b)
     mf = _manifold3d()
     out = keep[0] if len(keep) == 1 else mf.Manifold.compose(keep)
-    return out, (mf.Manifold.batch_boolean(walls, mf.OpType.Add) if walls else None)
+    return out, (mf.Manifold.batch_boolean(walls, mf.OpType.Add) if walls else None), slivers
 
 
 def _clean_cut(a, b, h):

@@ -27,7 +27,7 @@ from scipy import ndimage
 from .. import config
 from ..grid import Grid
 from ..solid import winding_inside
-from .meshes import TriMesh, counts
+from .meshes import TriMesh, concat, counts
 
 
 def part_problems(mesh: TriMesh, silicone: bool = False):
@@ -160,22 +160,80 @@ def wall_report(th, pts, minimum: float) -> dict:
             "minimum_mm": minimum, "share_below_minimum": round(float(np.mean(th < minimum)), 4)}
 
 
-def closest_distance(points, mesh: TriMesh, candidates: int = 16) -> np.ndarray:
-    """Distance (mm) from each point to a triangle mesh: the exact point-triangle distance to each
-    of the `candidates` triangles with the nearest centroids, the least of them (exact where the
-    nearest triangle is among them, which holds unless triangles are far larger than their
-    neighbours; never below the true distance)."""
+def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
+    """Distance (mm) from each point to a triangle mesh, exact. Every point of a triangle lies
+    within its cover (at most 2 s) of one of its samples (s: the median longest edge; a triangle
+    no longer than s is sampled at its centroid, a longer one on a lattice of steps below s along
+    its two edges at the vertex facing its longest edge). With d_up the distance to the triangle
+    of a point's nearest sample (at least the true distance), the nearest triangle has a sample
+    within d_up + its cover: the exact point-triangle distance to every such triangle, the least.
+    (An exact object's mesh mixes triangles 10 mm long with the voxel surfaces' half-millimetre
+    ones: nearest centroids alone miss the long ones.) Distances of `cap` or more come out as
+    some value of at least `cap` (a cheaper search)."""
     from scipy.spatial import cKDTree
 
     p = np.asarray(points, dtype=np.float64)
     t = mesh.vertices[mesh.faces]
-    k = int(min(candidates, len(t)))
-    _, idx = cKDTree(t.mean(axis=1)).query(p, k=k)
-    idx = np.asarray(idx).reshape(len(p), k)
+    if len(p) == 0:
+        return np.zeros(0)
+    if len(t) == 0:
+        return np.full(len(p), np.inf)
+    lengths = np.linalg.norm(t[:, [2, 0, 1]] - t[:, [1, 2, 0]], axis=2)  # edge facing vertex 0, 1, 2
+    edge = lengths.max(axis=1)
+    s = max(float(np.median(edge)), 1e-9)
+    small = edge <= s
+    samples, owner = [t[small].mean(axis=1)], [np.flatnonzero(small)]
+    big = np.flatnonzero(~small)
+    a_i = lengths[big].argmax(axis=1)  # the vertex facing the longest edge
+    a = t[big, a_i]
+    u = t[big, (a_i + 1) % 3] - a
+    v = t[big, (a_i + 2) % 3] - a
+    steps = np.unique(np.ceil(1.25 ** np.arange(64)).astype(np.int64))  # few lattices, each for many triangles
+    mu = steps[np.searchsorted(steps, np.linalg.norm(u, axis=1) / s)]
+    mv = steps[np.searchsorted(steps, np.linalg.norm(v, axis=1) / s)]
+    for m1, m2 in set(zip(mu.tolist(), mv.tolist())):
+        sel = np.flatnonzero((mu == m1) & (mv == m2))
+        i, j = np.meshgrid(np.arange(m1 + 1), np.arange(m2 + 1), indexing="ij")
+        keep = i * m2 + j * m1 <= m1 * m2
+        bu, bv = i[keep] / m1, j[keep] / m2
+        x = a[sel, None] + bu[None, :, None] * u[sel, None] + bv[None, :, None] * v[sel, None]
+        samples.append(x.reshape(-1, 3))
+        owner.append(np.repeat(big[sel], len(bu)))
+    samples, owner = np.concatenate(samples), np.concatenate(owner)
+    cover = edge.copy()  # every point of a triangle lies this near one of its samples
+    cover[big] = 2 * np.maximum(np.linalg.norm(u, axis=1) / mu, np.linalg.norm(v, axis=1) / mv)
+    tree = cKDTree(samples)
     best = np.full(len(p), np.inf)
-    for j in range(k):
-        tri = t[idx[:, j]]
-        best = np.minimum(best, np.linalg.norm(p - _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1))
+    nt = len(t)
+
+    def settle(pi, ti):  # the exact distance for each distinct (point, triangle) pair
+        key = np.unique(pi.astype(np.int64) * nt + ti)
+        for lo in range(0, len(key), 1 << 20):
+            kk = key[lo:lo + (1 << 20)]
+            pp, tri = kk // nt, t[kk % nt]
+            d = np.linalg.norm(p[pp] - _closest_on_triangles(p[pp], tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
+            np.minimum.at(best, pp, d)
+
+    todo, reach = np.arange(len(p)), None
+    for k in (32, 256, None):  # the k nearest samples, until they hold every one in reach
+        if k is None or k >= len(samples):  # the few left: every sample in the ball
+            hits = tree.query_ball_point(p[todo], reach)
+            settle(np.repeat(todo, [len(x) for x in hits]),
+                   owner[np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])])
+            break
+        dk, ik = tree.query(p[todo], k=k)
+        if reach is None:  # d_up: the distance to the nearest sample's triangle, at least the true one
+            tri = t[owner[ik[:, 0]]]
+            d_up = np.linalg.norm(p - _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
+            best = d_up.copy()
+            reach = np.minimum(d_up, cap) + 2 * s
+        # a triangle can be nearest only if one of its samples is within d_up + its cover
+        near = dk <= (reach - 2 * s)[:, None] + cover[owner[ik]]
+        settle(np.broadcast_to(todo[:, None], near.shape)[near], owner[ik[near]])
+        more = dk[:, -1] <= reach
+        if not more.any():
+            break
+        todo, reach = todo[more], reach[more]
     return best
 
 
@@ -231,11 +289,8 @@ def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 2
     pts = t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
     keep = ~exclude(pts)
     pts = pts[keep]
-    best = np.full(len(pts), np.inf)
-    for m in pieces:
-        if len(m.faces):
-            best = np.minimum(best, closest_distance(pts, m))
     band = 2.9 * grid.voxel_size
+    best = closest_distance(pts, concat([m for m in pieces if len(m.faces)]), cap=band)
     far = best >= band
     return {"samples": int(len(pts)), "excluded": int((~keep).sum()),
             "mean_mm": round(float(np.mean(np.minimum(best, band))), 4),

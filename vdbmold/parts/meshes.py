@@ -130,14 +130,21 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
 
 def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual"):
     """`field_surface` as a manifold3d.Manifold (empty Manifold for an empty field); marching-cubes
-    surfaces are simplified within MC_SIMPLIFY voxels (their flat parts have a face per voxel)."""
+    surfaces are simplified within MC_SIMPLIFY voxels (they have two faces per voxel crossed),
+    keeping their Euler characteristic: where simplifying closes a neck a hair thick (the sign
+    margins leave such necks round single voxels) or drops a tiny body, the tolerance is cut to
+    MC_SIMPLIFY_SAFE, and to nothing if that changes it too."""
     mf = _manifold3d()
     s = field_surface(field, grid, level, method)
     if len(s.faces) == 0:
         return mf.Manifold()
     m = to_manifold(s)
     if method in ("mc", "dual0"):
-        m = m.simplify(config.MC_SIMPLIFY * grid.voxel_size)
+        genus = m.genus()
+        for tol in (config.MC_SIMPLIFY, config.MC_SIMPLIFY_SAFE):
+            out = m.simplify(tol * grid.voxel_size)
+            if out.genus() == genus and not out.is_empty():
+                return out
     return m
 
 

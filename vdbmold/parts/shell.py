@@ -108,14 +108,16 @@ def bolt_holes(fast, clearance: float):
 
 def pins_and_sockets(fast, clearance: float):
     """(pins, sockets) as manifolds: a pin stands `length` into side 2 from the split, rooted one
-    millimetre into side 1; its socket is one clearance wider and half a millimetre deeper."""
+    millimetre into side 1; its socket is one clearance wider and half a millimetre deeper, and
+    starts a millimetre into side 1 too (the split's mesh lies within its simplification
+    tolerance of the field's zero, either way: the socket must open through it)."""
     mf = _manifold3d()
     pins, sockets = [], []
     for f in fast:
         if f.kind != "pin":
             continue
         pins.append(cylinder(f.position - 1.0 * f.axis, f.position + f.length * f.axis, f.diameter / 2))
-        sockets.append(cylinder(f.position - 0.01 * f.axis, f.position + (f.length + 0.5) * f.axis,
+        sockets.append(cylinder(f.position - 1.0 * f.axis, f.position + (f.length + 0.5) * f.axis,
                                 f.diameter / 2 + clearance))
     if not pins:
         return mf.Manifold(), mf.Manifold()

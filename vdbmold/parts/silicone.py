@@ -75,13 +75,21 @@ class PieceFields:
     wall: float
     reach: int = config.COMPLEX_REACH[0]
 
-    def field(self, exact: bool, beyond: float = 0.0) -> np.ndarray:
-        """max(g_k, -phi_M - layer, phi_H - beyond) on the box (layer: a quarter voxel on the exact
-        path, where the object's own mesh is subtracted next)."""
-        layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
-        F = np.maximum(np.maximum(self.g, -self.phi_m - layer), self.phi_h - np.float32(beyond))
+    def field(self, exact: bool) -> np.ndarray:
+        """max(g_k, -phi_M - layer, phi_H - PIECE_OVERLAP h) on the box: the piece reaching a
+        little beyond H (it is cut with H's own surface next, and the metamold with it as it is)
+        and, on the exact path, a quarter voxel into the object (whose mesh is subtracted next).
+        Every voxel keeps the sign of max(g_k, -phi_M, phi_H), the piece's own voxels: the surface
+        moves between the voxel centres, never a voxel into the piece (voxels of the object's
+        layer would join the piece round the ends of its membrane cuts, which the release check
+        never saw: the knot had 18 such handles)."""
+        F = np.maximum(np.maximum(self.g, -self.phi_m), self.phi_h)
         F[self.unreached] = np.maximum(F[self.unreached], np.float32(0.5 * self.h))
-        return F
+        layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
+        E = np.maximum(np.maximum(self.g, -self.phi_m - layer), self.phi_h - np.float32(config.PIECE_OVERLAP * self.h))
+        out = F >= 0
+        E[out] = np.maximum(E[out], np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h))
+        return E
 
     def doubled(self, F: np.ndarray, reach: int) -> np.ndarray:
         D = fields.doubled(F)
