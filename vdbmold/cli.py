@@ -1,4 +1,4 @@
-"""Command line: `vdbmold design MESH -o OUT`, `vdbmold report OUT`, `info`, `check`, `compare`.
+"""Command line: `vdbmold design MESH -o OUT`, `vdbmold report OUT`, `info`, `check`, `compare`, `batch`.
 
 Errors are one line on stderr (the traceback too with --debug) and an exit code: 2 bad input,
 3 a stage found no solution, 4 a broken environment, 1 another failure, 70 a bug.
@@ -113,15 +113,19 @@ def _add_repair_args(p):
         p.add_argument(old, action=_Retired, help=argparse.SUPPRESS)
 
 
-def _add_design_args(pd):
+def _add_design_args(pd, target=True):
+    """The options of design (and compare, batch): with `target`, the MESH, -o OUT and --force of
+    one design too (batch has its own)."""
     d = config.DEFAULTS
-    pd.add_argument("mesh", help="the object: OBJ, STL, PLY, OFF, GLB or GLTF")
-    pd.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder (must be new or empty)")
+    if target:
+        pd.add_argument("mesh", help="the object: OBJ, STL, PLY, OFF, GLB or GLTF")
+        pd.add_argument("-o", "--out", required=True, metavar="OUT", help="output folder (must be new or empty)")
     pd.add_argument("--config", metavar="FILE",
                     help="read parameters from FILE: a TOML file of parameter names (as the options below, "
                          "dashes or underscores) or a design.json, whose parameters reproduce that design; "
                          "options given here override the file")
-    pd.add_argument("--force", action="store_true", help="replace a non-empty OUT")
+    if target:
+        pd.add_argument("--force", action="store_true", help="replace a non-empty OUT")
     pd.add_argument("--quiet", action="store_true", help="print nothing but errors")
     _add_scale_args(pd)
     grid = pd.add_mutually_exclusive_group()
@@ -189,6 +193,7 @@ EPILOG = """examples:
   vdbmold design knot.obj -o again --config knot_mold/design.json   the same design again
   vdbmold report trefoil_mold                                  rebuild trefoil_mold/report.html
   vdbmold info scan.ply --units cm                             what is wrong with a mesh
+  vdbmold batch scans/ -o molds --resolution 120               a mold for every mesh of scans/
 
 Open OUT/report.html in a browser for the pictures, the casting instructions and a 3D view;
 OUT/INSTRUCTIONS.md has the instructions as text. Lengths are in mm throughout.
@@ -222,6 +227,23 @@ HELP = {
              "Print a mesh's triangles, closedness, boundary loops, components, genus, bounding box (in the "
              "file's units, or mm after --size / --units), the likely units and the repairs 'design' would make.",
              "examples:\n  vdbmold info data/trefoil_tube.stl\n  vdbmold info scan.ply --units cm"),
+    "batch": ("design many models: locally in a process pool, or on a Dask cluster",
+              "Design a mold for every mesh of FOLDER (its OBJ, STL, PLY, OFF, GLB and GLTF files) or of a list "
+              "file (one path a line, # for comments, relative to the list's folder), each into OUT/<name>/ "
+              "exactly as 'vdbmold design' writes it, with the same options. Locally in --workers processes, "
+              "one model each at a time, or on the Dask distributed cluster at --scheduler (its workers must see "
+              "the meshes and OUT at the same paths). A model that fails does not stop the others. A model done "
+              "earlier with the same input and options is skipped (--force designs it again). OUT/batch.csv and "
+              "OUT/batch.html (linking each report) list per model: status, seconds, peak memory, release check, "
+              "membrane area, parts and the error. Exit status 0 when every model is ok, 3 when one failed.",
+              "examples:\n"
+              "  vdbmold batch scans/ -o molds --resolution 120          every mesh of scans/, 2 at a time here\n"
+              "  vdbmold batch todo.txt -o molds --workers 1 --no-parts  the meshes todo.txt lists, one at a time\n"
+              "  vdbmold batch scans/ -o molds                           again: only what changed or failed\n"
+              "  vdbmold batch scans/ -o molds --scheduler tcp://10.0.0.5:8786   on a Dask cluster\n"
+              "\n"
+              "a Dask cluster: 'dask scheduler' on one machine (it prints its address, port 8786), then\n"
+              "'dask worker tcp://HOST:8786 --nthreads 1' on each machine that designs (docs/batch.md)."),
     "compare": ("the voxel design beside the tetrahedral reference (the paper's method)",
                 "Design the mold on voxels and, beside it, with the paper's method on a tetrahedral mesh (TetGen) "
                 "of the same silicone volume; write both and compare.json (side agreement, parting-surface "
@@ -273,6 +295,19 @@ def build_parser() -> argparse.ArgumentParser:
     ig.add_argument("--voxel-size", type=float, metavar="MM", help="voxel size of the solid (as design)")
     ig.add_argument("--resolution", type=int, default=config.DEFAULTS["resolution"], metavar="N",
                     help=f"voxels across the mold's longest side (as design; default {config.DEFAULTS['resolution']})")
+
+    pb = add("batch")
+    pb.add_argument("inputs", metavar="FOLDER_OR_LIST",
+                    help="a folder of meshes (OBJ, STL, PLY, OFF, GLB, GLTF) or a text file listing them, one a line")
+    pb.add_argument("-o", "--out", required=True, metavar="OUT",
+                    help="the batch's folder: OUT/<name>/ per model, OUT/batch.csv, OUT/batch.html, OUT/batch.json")
+    engine = pb.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=int, metavar="N",
+                        help="local worker processes, each designing one model at a time (default: the CPUs)")
+    engine.add_argument("--scheduler", metavar="ADDR",
+                        help="design on the Dask distributed cluster whose scheduler is at ADDR (tcp://HOST:PORT)")
+    pb.add_argument("--force", action="store_true", help="design again the models done earlier")
+    _add_design_args(pb, target=False)
 
     pm = add("compare")
     _add_design_args(pm)
@@ -441,27 +476,48 @@ def _write_report(folder, progress, debug):
 
 
 def cmd_design(args) -> int:
+    from . import output
+
+    output.check_target(args.out, args.force)  # refuse early, before any work
+    params, size, units = design_params(args)
+    code, errors = design_to_folder(args.mesh, args.out, params, size, units, force=args.force, quiet=args.quiet,
+                                    config=args.config, debug=getattr(args, "debug", False))
+    for line in errors:
+        print(f"vdbmold: {line}", file=sys.stderr)
+    return code
+
+
+def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=False, quiet=False, config=None,
+                     debug=False):
+    """`vdbmold design MESH -o OUT`: the pipeline, then the design folder written atomically with
+    its report, and the summary lines (on stderr unless quiet). `vdbmold batch` designs each model
+    with it.
+
+    Returns (exit code, error lines): 0 and [] when the design is complete; 3 when a check on the
+    parts failed, 1 when the report failed (the folder is written either way), each with the lines
+    that say why ("check failed: ...", then "error: ..."). Raises what pipeline.run raises (and
+    then nothing is written).
+    """
     from pathlib import Path
 
     from . import output, pipeline
 
-    output.check_target(args.out, args.force)  # refuse early, before any work
-    params, size, units = design_params(args)
-    progress = Progress(args.quiet, total=len(pipeline.STAGES) + 2)  # the stages, then write and report
-    progress.message(f"vdbmold {__version__}: designing a mold for {args.mesh}"
-                     + (f" (parameters from {args.config}, overridden by the options given)" if args.config else ""))
-    design = pipeline.run(args.mesh, params, size=size, units=units, progress=progress)
+    output.check_target(out, force)
+    progress = Progress(quiet, total=len(pipeline.STAGES) + 2)  # the stages, then write and report
+    progress.message(f"vdbmold {__version__}: designing a mold for {mesh}"
+                     + (f" (parameters from {config}, overridden by the options given)" if config else ""))
+    design = pipeline.run(mesh, params, size=size, units=units, progress=progress)
     for w in design.notes:
         progress.message(f"  note: {w}")
     for rep in design.mesh.repairs:
         progress.message(f"  repair: {rep['what']}: {rep['count']} ({rep['detail']})")
-    with output.atomic_folder(args.out, args.force) as tmp:
+    with output.atomic_folder(out, force) as tmp:
         progress("write", "start", None)
         with design.timed("write"):
             output.write_design_files(design, tmp, pipeline.peak_memory_mb())
         progress("write", "done", design.timings["write"])
-        report_error = _write_report(tmp, progress, getattr(args, "debug", False))
-    out = Path(args.out)
+        report_error = _write_report(tmp, progress, debug)
+    out = Path(out)
     g = design.grid
     sr = design.solid_report
     progress.message(f"  grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} at {g.voxel_size:.3g} mm; "
@@ -504,18 +560,15 @@ def cmd_design(args) -> int:
         failed = [c for c in fab["checks"] if not c["ok"]]
         progress.message(f"  checks on the parts: {len(fab['checks']) - len(failed)} of {len(fab['checks'])} passed")
     if failed:
-        for c in failed:
-            print(f"vdbmold: check failed: {c['name']}: {c['detail']}", file=sys.stderr)
-        print(f"vdbmold: error: {len(failed)} check(s) on the parts failed; the design is in {out}/ for a look, "
-              "but do not print it as it is", file=sys.stderr)
-        return 3
+        return 3, ([f"check failed: {c['name']}: {c['detail']}" for c in failed]
+                   + [f"error: {len(failed)} check(s) on the parts failed; the design is in {out}/ for a look, "
+                      "but do not print it as it is"])
     if report_error is not None:
         progress.message(f"wrote {out}/ without its report")
-        print(f"vdbmold: error: the design is complete in {out}/, but its report failed: {_one_line(report_error)}; "
-              f"'vdbmold report {out} --debug' shows why", file=sys.stderr)
-        return 1
+        return 1, [f"error: the design is complete in {out}/, but its report failed: {_one_line(report_error)}; "
+                   f"'vdbmold report {out} --debug' shows why"]
     progress.message(f"wrote {out}/: open {out / 'report.html'} for the pictures and the casting instructions")
-    return 0
+    return 0, []
 
 
 def cmd_report(args) -> int:
@@ -652,12 +705,26 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    from . import batch
+
+    params, size, units = design_params(args)
+    r = batch.run(args.inputs, args.out, params, size, units, workers=args.workers, scheduler=args.scheduler,
+                  force=args.force, quiet=args.quiet)
+    failed = [row["model"] for row in r["rows"] if row["status"] == "failed"]
+    if failed:
+        print(f"vdbmold: error: {len(failed)} of {len(r['rows'])} model(s) failed ({', '.join(failed)}); "
+              f"{r['html']} and {r['csv']} say why", file=sys.stderr)
+        return 3
+    return 0
+
+
 def _one_line(exc) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
 COMMANDS = {"info": "cmd_info", "check": "cmd_check", "compare": "cmd_compare", "design": "cmd_design",
-            "report": "cmd_report"}
+            "report": "cmd_report", "batch": "cmd_batch"}
 
 
 def main(argv=None) -> int:

@@ -214,3 +214,7 @@ SURFACE_ADAPTIVITY = 0.0
 #: A flat cap's plane is moved out to this percentile of its rim's distances along the normal:
 #: near the outermost points (the table under a ragged base), not at a single outlier.
 FLAT_CAP_PERCENTILE = 90.0
+
+# --- batches (vdbmold/batch.py) ------------------------------------------------------------
+#: Seconds `vdbmold batch --scheduler ADDR` waits for the Dask scheduler before it gives up.
+BATCH_SCHEDULER_TIMEOUT_S = 5.0
