@@ -195,8 +195,8 @@ def test_bad_inputs_get_one_clear_line(tmp_path, capsys, monkeypatch, inputs):
     def err(*argv):
         code = main(["batch", *map(str, argv)])
         e = capsys.readouterr().err
-        assert "Traceback" not in e and e.count("\n") >= 1
-        return code, e.strip().splitlines()[-1]
+        assert "Traceback" not in e and e.count("\n") == 1 and e.startswith("vdbmold: error: "), e
+        return code, e.strip()
 
     out = tmp_path / "out"
     code, e = err(tmp_path / "nowhere", "-o", out)
@@ -227,7 +227,7 @@ def test_bad_inputs_get_one_clear_line(tmp_path, capsys, monkeypatch, inputs):
     assert code == 2 and "tcp://HOST:PORT" in e
     with pytest.raises(SystemExit) as exc:  # argparse: one or the other
         main(["batch", str(inputs), "-o", str(out), "--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"])
-    assert exc.value.code == 2 and "not allowed with" in capsys.readouterr().err
+    assert exc.value.code == 2 and "--scheduler: not allowed with argument --workers" in capsys.readouterr().err
     # a scheduler that is not there: a few seconds, then the address in one line
     monkeypatch.setattr(config, "BATCH_SCHEDULER_TIMEOUT_S", 1.0)
     addr = f"tcp://127.0.0.1:{_free_port()}"

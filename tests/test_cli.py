@@ -215,7 +215,7 @@ def test_check_target_tries_to_write(tmp_path, monkeypatch):
         output.check_target(tmp_path / "new", force=False)
 
 
-@pytest.mark.parametrize("command", [None, "design", "report", "check", "info", "compare"])
+@pytest.mark.parametrize("command", [None, "design", "report", "check", "info", "compare", "batch"])
 def test_help_says_what_it_does_with_an_example(command):
     r = run_cli(*([command] if command else []), "--help")
     assert r.returncode == 0

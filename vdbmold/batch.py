@@ -587,7 +587,8 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
         rows.append({k: row.get(k) for k in COLUMNS})
     seconds = time.perf_counter() - t0
     write_csv(out / "batch.csv", rows)
-    write_html(out / "batch.html", rows, out, parameters, seconds, scheduler or f"{workers} local process(es)")
+    write_html(out / "batch.html", rows, out, parameters, seconds,
+               f"the Dask cluster at {scheduler}" if scheduler else f"{workers} local process(es)")
     n = {s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "skipped")}
     events.say(f"wrote {out / 'batch.csv'} and {out / 'batch.html'}: {n['ok']} ok, {n['failed']} failed, "
                f"{n['skipped']} skipped (done earlier), {seconds:.1f} s")

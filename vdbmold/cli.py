@@ -481,13 +481,13 @@ def cmd_design(args) -> int:
     output.check_target(args.out, args.force)  # refuse early, before any work
     params, size, units = design_params(args)
     code, errors = design_to_folder(args.mesh, args.out, params, size, units, force=args.force, quiet=args.quiet,
-                                    config=args.config, debug=getattr(args, "debug", False))
+                                    config_file=args.config, debug=getattr(args, "debug", False))
     for line in errors:
         print(f"vdbmold: {line}", file=sys.stderr)
     return code
 
 
-def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=False, quiet=False, config=None,
+def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=False, quiet=False, config_file=None,
                      debug=False):
     """`vdbmold design MESH -o OUT`: the pipeline, then the design folder written atomically with
     its report, and the summary lines (on stderr unless quiet). `vdbmold batch` designs each model
@@ -505,7 +505,7 @@ def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=Fa
     output.check_target(out, force)
     progress = Progress(quiet, total=len(pipeline.STAGES) + 2)  # the stages, then write and report
     progress.message(f"vdbmold {__version__}: designing a mold for {mesh}"
-                     + (f" (parameters from {config}, overridden by the options given)" if config else ""))
+                     + (f" (parameters from {config_file}, overridden by the options given)" if config_file else ""))
     design = pipeline.run(mesh, params, size=size, units=units, progress=progress)
     for w in design.notes:
         progress.message(f"  note: {w}")
