@@ -35,12 +35,48 @@ from vdbmold.errors import VdbmoldError
 path, size, res = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 stages = sys.argv[4].split(",") if len(sys.argv) > 4 and sys.argv[4] else None
 params = json.loads(sys.argv[5]) if len(sys.argv) > 5 else {}
+memory = len(sys.argv) > 6 and sys.argv[6] == "memory"
 params.update({"voxel_size": float(res[:-2])} if res.endswith("mm") else {"resolution": int(res)})
+
+
+def _status_kb(key):
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    return 0
+
+
+class StageMemory:
+    # per stage: RSS at its start and end and its peak RSS (VmHWM, reset at the stage's start by
+    # writing 5 to /proc/self/clear_refs), MB
+    def __init__(self):
+        self.base = _status_kb("VmRSS") / 1024
+        self.stages = {}
+
+    def __call__(self, stage, event, seconds):
+        if event == "start":
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+            self.stages[stage] = {"rss_start_mb": _status_kb("VmRSS") / 1024}
+        else:
+            self.stages[stage].update(rss_end_mb=_status_kb("VmRSS") / 1024, peak_mb=_status_kb("VmHWM") / 1024)
+
+
+probe = StageMemory() if memory else None
 t0 = time.perf_counter()
 try:
-    d = pipeline.run(path, params, size=size, stages=stages)
+    d = pipeline.run(path, params, size=size, stages=stages, progress=probe)
     rec = {"ok": True, "timings": d.timings, "grid": list(d.grid.shape), "voxel_size": d.grid.voxel_size,
            "triangles": d.mesh.report.triangles}
+    if probe is not None:
+        n = d.grid.n_voxels
+        rec["memory"] = {"voxels": n, "base_rss_mb": probe.base, "stages": probe.stages,
+                         "estimate_mb": d.memory_estimate["peak_mb"] if d.has("memory_estimate") else None}
+        for st in probe.stages.values():
+            # what the stage itself adds at its peak, and the whole run's peak above the base, per voxel
+            st["increment_bytes_per_voxel"] = (st["peak_mb"] - st["rss_start_mb"]) * 2 ** 20 / n
+            st["above_base_bytes_per_voxel"] = (st["peak_mb"] - probe.base) * 2 ** 20 / n
     if d.has("parts_report"):
         rec["parts_timings"] = d.parts_report["timings"]
         rec["parts_ok"] = d.fabrication_json["ok"]
@@ -54,9 +90,11 @@ print("BENCH" + json.dumps(rec))
 """
 
 
-def run_one(path, size, res, stages="", params="{}"):
-    """One run in a fresh process; `res` is a resolution (voxels) or a voxel size ("1.0mm")."""
-    r = subprocess.run([sys.executable, "-c", CHILD, str(path), str(size), str(res), stages, params],
+def run_one(path, size, res, stages="", params="{}", memory=False):
+    """One run in a fresh process; `res` is a resolution (voxels) or a voxel size ("1.0mm").
+    With `memory`, each stage's RSS at its start and end and its own peak (Linux /proc)."""
+    r = subprocess.run([sys.executable, "-c", CHILD, str(path), str(size), str(res), stages, params,
+                        "memory" if memory else ""],
                        capture_output=True, text=True, cwd=ROOT)
     for line in r.stdout.splitlines():
         if line.startswith("BENCH"):
@@ -73,6 +111,10 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=1, help="runs per case; medians are reported")
     ap.add_argument("--stages", default="", help="comma-separated stages to run (default: all), "
                     "e.g. load,grid,solid for stage 1")
+    ap.add_argument("--memory", action="store_true",
+                    help="also measure each stage's peak RSS (Linux): per stage its increment and the run's "
+                         "peak above the base, over the voxel count, and fit memory and time against it "
+                         "(docs/memory.md)")
     ap.add_argument("--out", default="bench.json")
     args = ap.parse_args(argv)
 
@@ -88,7 +130,7 @@ def main(argv=None):
     for name, path, size in cases:
         grids = [f"{v:g}mm" for v in args.voxel_sizes] if args.voxel_sizes else args.resolutions
         for res in grids:
-            runs = [run_one(path, size, res, args.stages, args.params) for _ in range(args.repeat)]
+            runs = [run_one(path, size, res, args.stages, args.params, args.memory) for _ in range(args.repeat)]
             ok = [r for r in runs if r.get("ok")]
             rec = {"model": name, "size_mm": size, "resolution": res, "runs": runs}
             if ok:
@@ -103,14 +145,77 @@ def main(argv=None):
                     rec["parts_ok"] = all(r["parts_ok"] for r in ok)
                 rec["grid"] = ok[0]["grid"]
                 rec["triangles"] = ok[0]["triangles"]
+                if args.memory:
+                    rec["voxels"] = ok[0]["memory"]["voxels"]
+                    rec["estimate_mb"] = ok[0]["memory"]["estimate_mb"]
+                    rec["median_stage_peak_mb"] = {s: statistics.median(r["memory"]["stages"][s]["peak_mb"] for r in ok)
+                                                   for s in stages}
             else:
                 rec["error"] = runs[0].get("error")
             records.append(rec)
             _print_row(rec)
     doc = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "python": sys.version.split()[0],
            "machine_cores": __import__("os").cpu_count(), "records": records}
+    if args.memory:
+        doc["scaling"] = scaling(records)
+        _print_scaling(doc["scaling"])
     Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     print(f"wrote {args.out}")
+
+
+def _fit(x, y):
+    """Least-squares (slope, intercept) of y against x."""
+    import numpy as np
+
+    if len(x) < 2:
+        return None, None
+    a, b = np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)
+    return float(a), float(b)
+
+
+def scaling(records):
+    """Per model and stage, over its grid sizes: the peak RSS above the run's base, fitted as
+    intercept + bytes per voxel x N, and the time fitted as t ~ N^a (log-log)."""
+    import math
+
+    out = {}
+    for model in dict.fromkeys(r["model"] for r in records):
+        recs = [r for r in records if r["model"] == model and "voxels" in r]
+        if len(recs) < 2:
+            continue
+        n = [r["voxels"] for r in recs]
+        m = {}
+        stages = [s for s in recs[0]["median_s"] if all(s in r["median_s"] for r in recs)]
+        for s in stages + ["total"]:
+            if s == "total":
+                t = [r["median_total_s"] for r in recs]
+                mem = [r["median_peak_memory_mb"] - r["runs"][0]["memory"]["base_rss_mb"] for r in recs]
+            else:
+                t = [r["median_s"][s] for r in recs]
+                mem = [r["median_stage_peak_mb"][s] - r["runs"][0]["memory"]["base_rss_mb"] for r in recs]
+            slope, icpt = _fit(n, [x * 2 ** 20 for x in mem])
+            ok = [(a, b) for a, b in zip(n, t) if b > 0.005]
+            a_t, _ = _fit([math.log(a) for a, _ in ok], [math.log(b) for _, b in ok]) if len(ok) >= 2 else (None, None)
+            m[s] = {"bytes_per_voxel": slope, "intercept_mb": None if icpt is None else icpt / 2 ** 20,
+                    "time_exponent": a_t}
+        analysis = [s for s in stages if s not in ("load", "grid", "parts")]
+        ta = [sum(r["median_s"][s] for s in analysis) for r in recs]
+        m["analysis"] = {"stages": analysis, "seconds": ta,
+                         "time_exponent": _fit([math.log(x) for x in n], [math.log(x) for x in ta])[0]}
+        out[model] = {"voxels": n, "stages": m}
+    return out
+
+
+def _print_scaling(sc):
+    for model, e in sc.items():
+        print(f"{model}: voxels {', '.join(f'{x / 1e6:.2f} M' for x in e['voxels'])}")
+        for s, f in e["stages"].items():
+            if s == "analysis":
+                print(f"  analysis stages: time ~ N^{f['time_exponent']:.2f}")
+                continue
+            bpv = f"{f['bytes_per_voxel']:7.1f} B/voxel + {f['intercept_mb']:6.0f} MB" if f["bytes_per_voxel"] is not None else ""
+            te = f"time ~ N^{f['time_exponent']:.2f}" if f["time_exponent"] is not None else ""
+            print(f"  {s:<10} peak above base {bpv}   {te}")
 
 
 def _print_row(rec):

@@ -113,6 +113,14 @@ def _add_repair_args(p):
         p.add_argument(old, action=_Retired, help=argparse.SUPPRESS)
 
 
+def _add_memory_arg(p):
+    p.add_argument("--max-memory", metavar="SIZE",
+                   help="stop before any grid is allocated when the estimated peak memory exceeds SIZE "
+                        "(e.g. 8GB, 8000MB, or a number of MB; default "
+                        f"{config.MAX_MEMORY_SHARE:.0%} of the machine's memory); the message gives the "
+                        "voxel size that fits")
+
+
 def _add_design_args(pd):
     d = config.DEFAULTS
     pd.add_argument("mesh", help="the object: OBJ, STL, PLY, OFF, GLB or GLTF")
@@ -148,6 +156,7 @@ def _add_design_args(pd):
                     help="no additional membranes: the parting cut alone (for comparison)")
     pd.add_argument("--smoothing-iterations", type=int, default=d["smoothing_iterations"], metavar="N",
                     help=f"smoothing iterations of the cut mesh (default {d['smoothing_iterations']})")
+    _add_memory_arg(pd)
     _add_repair_args(pd)
     fab = pd.add_argument_group("the parts (shells, silicone pieces, metamolds, pins)")
     fab.add_argument("--no-parts", action="store_true", help="stop after the analysis: no printable parts")
@@ -273,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     ig.add_argument("--voxel-size", type=float, metavar="MM", help="voxel size of the solid (as design)")
     ig.add_argument("--resolution", type=int, default=config.DEFAULTS["resolution"], metavar="N",
                     help=f"voxels across the mold's longest side (as design; default {config.DEFAULTS['resolution']})")
+    _add_memory_arg(pi)
 
     pm = add("compare")
     _add_design_args(pm)
@@ -321,12 +331,26 @@ def cmd_info(args) -> int:
         return 0
     # the solid, on the grid design would use with these options
     p = params_mod.validate({"voxel_size": args.voxel_size, "resolution": args.resolution,
-                             "debris": args.debris, "max_invented": args.max_invented})
+                             "debris": args.debris, "max_invented": args.max_invented,
+                             "max_memory": args.max_memory})
     design = Design(p)
     design.add(mesh=m)
+    refusal = None
     try:
         pipeline.stage_grid(design)
+    except InputError as exc:
+        refusal = exc
+    if design.has("memory_estimate"):
         g = design.grid
+        est = design.memory_estimate
+        print(f"  memory           about {est['peak_mb'] / 1024:.2f} GB at its peak ({est['peak_stage']} stage) on a "
+              f"{g.shape[0]}x{g.shape[1]}x{g.shape[2]} grid at {g.voxel_size:.3g} mm ({est['voxels'] / 1e6:.1f} M voxels); "
+              "limit " + (f"{est['limit_mb'] / 1024:.1f} GB ({est['limit']})" if est["limit_mb"] else est["limit"]))
+    if refusal is not None:
+        print(f"  design           would refuse: {refusal}")
+        return 0
+    g = design.grid
+    try:
         s = solid.make_solid(m.vertices, m.faces, g, m.clean, m.closed, p["debris"])
     except (InputError, StageError) as exc:
         print(f"  design           would stop at the solid: {exc}")
@@ -381,6 +405,7 @@ def _design_params(args) -> dict:
         "plate_thickness": args.plate_thickness,
         "silicone_density": args.silicone_density,
         "resin_density": args.resin_density,
+        "max_memory": args.max_memory,
     }
 
 

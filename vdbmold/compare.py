@@ -102,7 +102,7 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
     g = design.grid
     voxel = {"timings_s": dict(design.timings), "peak_memory_mb": memory,
              "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
-             "voxel_size_mm": g.voxel_size, "grid": list(g.shape), "omega_voxels": int(design.omega.sum()),
+             "voxel_size_mm": g.voxel_size, "grid": list(g.shape), "omega_voxels": design.hull_report["omega_voxels"],
              "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
              # the paper's method alone: before the release stage's repairs
              "pieces_after_loop_test": design.release_report["steps"][0]["betti"],

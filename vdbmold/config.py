@@ -42,6 +42,7 @@ DEFAULTS = {
     "plate_thickness": 3.0,  # mm, the material-saving metamold
     "silicone_density": 1.15,  # g/ml (platinum-cure mould silicones: 1.08-1.24)
     "resin_density": 1.10,  # g/ml (casting polyurethanes: about 1.05-1.15)
+    "max_memory": None,  # MB; refuse a run whose estimated peak is larger (None: MAX_MEMORY_SHARE of the machine's)
 }
 
 #: Parameters that take one of a few names.
@@ -66,8 +67,29 @@ MIN_SILICONE_VOXELS = 64
 UNIT_WARN_LOW = 1.0
 UNIT_WARN_HIGH = 5000.0
 UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
-#: Largest grid accepted without --force-grid (voxels), about 3.2 GB of working arrays.
-MAX_GRID_VOXELS = 400 ** 3
+
+# --- memory (memory.py; measured with tools/bench.py --memory, docs/memory.md) ---------------
+#: Default --max-memory: this share of the machine's physical memory (or the container's limit).
+MAX_MEMORY_SHARE = 0.6
+#: The estimate's fixed part (MB): the interpreter, numpy, scipy, OpenVDB, the numba kernels and
+#: what does not shrink with the grid (measured: 124 MB after the imports, the analysis stages'
+#: fits intercept 180-220 MB above that, docs/memory.md) ...
+MEMORY_BASE_MB = 330.0
+#: ... and the parts stage's own (manifold3d, the parts' meshes; its fit intercepts 800 MB) ...
+MEMORY_PARTS_BASE_MB = 600.0
+#: ... and per input triangle (bytes): the mesh, its repairs, its trees, OpenVDB's narrow band
+#: (the 1.1 M-triangle bunny: 540 MB at the load stage's peak, 700 MB at the solid's at 2 mm).
+MEMORY_BYTES_PER_TRIANGLE = 450.0
+#: Each stage's working arrays at its peak, bytes per voxel of the grid, above the whole-grid
+#: arrays earlier stages keep (memory.KEPT counts those from their dtypes): the slope of the
+#: stage's peak RSS against the voxel count, less what is kept, rounded up; measured on
+#: knot_tube.obj at 150 mm, 2 to 0.75 mm (tools/bench.py --memory, docs/bench_memory.json). It
+#: holds the stage's own arrays and what the allocator keeps of freed ones. The parts stage's
+#: figure is per voxel of the fabrication grid.
+MEMORY_WORKING_BYTES_PER_VOXEL = {
+    "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
+    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 310.0,
+}
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
 #: Gaussian (voxels) of the constrained smoothing of the side field (parts/fields.py).

@@ -8,6 +8,7 @@ two-voxel pad, so the outer boundary of the silicone and the shell around it fit
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,19 +56,40 @@ class Grid:
         return {"voxel_size": self.voxel_size, "shape": list(self.shape), "origin": list(self.origin)}
 
 
-def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None,
-                    resolution: int | None = None, max_voxels: int = config.MAX_GRID_VOXELS) -> Grid:
-    """The grid that covers `bounds` grown by `margin` (mm) on every side.
+#: The most voxels a grid may have: the kernels index voxels with int32 (escape.Escape.parent
+#: holds flat grid indices). Memory, not this, is the practical limit (memory.py, --max-memory).
+MAX_INDEXABLE_VOXELS = 2 ** 31 - 1
 
-    Either `voxel_size` (mm) or `resolution` (voxels on the longest side of the grown box) sets
-    the voxel size; `voxel_size` wins when both are given.
-    """
+
+def grid_extent(bounds, margin: float) -> np.ndarray:
+    """(lo, hi) of the box `bounds` grown by `margin` (mm) on every side; checks both."""
     bounds = np.asarray(bounds, dtype=np.float64)
     if bounds.shape != (2, 3) or not np.all(np.isfinite(bounds)):
         raise InputError(f"bounds must be a finite (2, 3) array, got shape {bounds.shape}")
     if margin < 0:
         raise InputError(f"grid margin must be >= 0 mm, got {margin}")
-    lo, hi = bounds[0] - margin, bounds[1] + margin
+    return bounds[0] - margin, bounds[1] + margin
+
+
+def grid_shape(extent, voxel_size: float) -> tuple:
+    """Voxels along x, y, z of the grid over a box of `extent` (3,) mm: the box plus a two-voxel pad
+    each side. Python ints (no overflow, however small the voxel)."""
+    counts = [float(e) / voxel_size for e in extent]
+    if not all(math.isfinite(c) for c in counts):
+        raise InputError(f"a {voxel_size:.3g} mm voxel gives a grid too large to count; use a larger --voxel-size")
+    return tuple(int(math.ceil(c)) + 5 for c in counts)
+
+
+def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None,
+                    resolution: int | None = None) -> Grid:
+    """The grid that covers `bounds` grown by `margin` (mm) on every side.
+
+    Either `voxel_size` (mm) or `resolution` (voxels on the longest side of the grown box) sets
+    the voxel size; `voxel_size` wins when both are given. Whether its arrays fit in memory is
+    memory.py's question (asked by the pipeline before any is allocated); here only grids the
+    kernels cannot index (MAX_INDEXABLE_VOXELS) are refused.
+    """
+    lo, hi = grid_extent(bounds, margin)
     extent = hi - lo
     if voxel_size is None:
         if resolution is None:
@@ -78,14 +100,12 @@ def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None,
     voxel_size = float(voxel_size)
     if not np.isfinite(voxel_size) or voxel_size <= 0:
         raise InputError(f"voxel_size must be > 0 mm, got {voxel_size}")
-    shape = np.ceil(extent / voxel_size).astype(np.int64) + 5  # two-voxel pad each side
-    n = int(np.prod(shape))
-    if n > max_voxels:
-        suggestion = float(extent.max()) / (round(max_voxels ** (1 / 3)) - 5)
+    shape = grid_shape(extent, voxel_size)
+    n = math.prod(shape)
+    if n > MAX_INDEXABLE_VOXELS:
         raise InputError(
-            f"a {voxel_size:.3g} mm voxel gives a {shape[0]}x{shape[1]}x{shape[2]} grid "
-            f"({n / 1e6:.0f} M voxels), more than the {max_voxels / 1e6:.0f} M allowed; "
-            f"use --voxel-size {suggestion:.2g} or larger")
+            f"a {voxel_size:.3g} mm voxel gives a {shape[0]}x{shape[1]}x{shape[2]} grid ({n:.3g} voxels), more "
+            f"than the {MAX_INDEXABLE_VOXELS:.3g} the kernels can index; use a larger --voxel-size")
     centre = (lo + hi) / 2
-    origin = centre - voxel_size * (shape - 1) / 2
+    origin = centre - voxel_size * (np.asarray(shape, dtype=np.float64) - 1) / 2
     return Grid(voxel_size, tuple(float(x) for x in origin), tuple(int(x) for x in shape))

@@ -142,6 +142,9 @@ def design_json(design, peak_mb: float) -> dict:
         "timings": dict(design.timings),
         "parts_timings": dict(design.parts_report["timings"]) if design.has("parts_report") else None,
         "peak_memory_mb": round(peak_mb, 1),
+        # the estimate made before any grid was allocated (memory.py), the limit it was checked against
+        "memory_estimate_mb": design.memory_estimate["peak_mb"] if design.has("memory_estimate") else None,
+        "memory_estimate": design.memory_estimate if design.has("memory_estimate") else None,
         "notes": list(design.notes),
     }
     return _jsonable(doc)

@@ -66,6 +66,10 @@ def validate(params: dict) -> dict:
     _num(p, "plate_thickness", 0.5, 50)
     _num(p, "silicone_density", 0.1, 10)
     _num(p, "resin_density", 0.1, 10)
+    if p["max_memory"] is not None:
+        from .memory import parse_memory
+
+        p["max_memory"] = parse_memory(p["max_memory"])
     for name in ("membranes", "parts", "registration"):
         if not isinstance(p[name], (bool, np.bool_)):
             raise InputError(f"{name} must be true or false, got {p[name]!r}")

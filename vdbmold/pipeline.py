@@ -11,11 +11,11 @@ import time
 
 import numpy as np
 
-from . import config, cuts, escape, hull, membranes, parting, pouring, release, smoothing, solid
+from . import config, cuts, escape, hull, membranes, memory, parting, pouring, release, smoothing, solid
 from . import load as load_mod
 from . import params as params_mod
 from .errors import InputError, StageError
-from .grid import grid_for_bounds
+from .grid import grid_extent, grid_for_bounds
 from .state import Design
 
 
@@ -28,13 +28,22 @@ def stage_load(design: Design) -> None:
 
 
 def stage_grid(design: Design) -> None:
-    """The voxel grid over the mold's bounding box."""
+    """The voxel grid over the mold's bounding box, and the estimate of the memory the design will
+    take on it (memory.py): a run that would exceed --max-memory stops here, before any grid-sized
+    array is allocated, with the voxel size that would fit."""
     p = design.params
     v = design.mesh.vertices
     bounds = np.array([v.min(axis=0), v.max(axis=0)])
     margin = p["silicone_thickness"] + p["shell_thickness"]
-    design.add(grid=grid_for_bounds(bounds, margin, voxel_size=p["voxel_size"],
-                                    resolution=p["resolution"]))
+    grid = grid_for_bounds(bounds, margin, voxel_size=p["voxel_size"], resolution=p["resolution"])
+    lo, hi = grid_extent(bounds, margin)
+    triangles = int(len(design.mesh.faces))
+    run = design.stages if design.has("stages") else None
+    est = memory.estimate(grid.shape, grid.voxel_size, triangles, p, run)
+    limit, source = memory.limit_mb(p["max_memory"])
+    est.update(limit_mb=round(limit, 1) if np.isfinite(limit) else None, limit=source)
+    design.add(grid=grid, memory_estimate=est)
+    memory.check(est, hi - lo, grid.voxel_size, triangles, p, run)
 
 
 def stage_solid(design: Design) -> None:
@@ -238,6 +247,11 @@ def stage_parts(design) -> None:
                                 "finds no straight way out within 45 degrees of up; drill it by hand")
 
 
+#: Results no stage from the parts on and no file of the design folder reads, freed before the
+#: parts stage (the run's memory peak; memory.FREED counts them): Omega, the escape paths (exits and
+#: parents, read by the loop test alone) and the cut flags before the release stage's repair.
+FREE_BEFORE_PARTS = ("omega", "escape.exit", "escape.parent", "parting_cuts", "loop_test_cuts")
+
 STAGES = [
     ("load", stage_load),
     ("grid", stage_grid),
@@ -276,10 +290,13 @@ def run(input_path, params: dict | None = None, size=None, units=None, progress=
     if size is not None or units is not None:
         load_mod.scale_factor(1.0, size, units)  # refuse a bad --size/--units before reading
     design = Design(p)
-    design.add(input_path=str(input_path), size=size, units=units)
+    design.add(input_path=str(input_path), size=size, units=units,
+               stages=tuple(n for n, _ in STAGES if stages is None or n in stages))
     for name, fn in STAGES:
         if stages is not None and name not in stages:
             continue
+        if name == "parts" and p["parts"]:
+            design.free(*FREE_BEFORE_PARTS, why="before the parts stage")
         if progress:
             progress(name, "start", None)
         with design.timed(name):

@@ -2,11 +2,14 @@
 
 Each stage reads what earlier stages produced and adds its own results under new names; it
 never replaces or edits an earlier result. `Design.add` enforces the first rule, and arrays are
-frozen (read-only) when they are added, which enforces the second.
+frozen (read-only) when they are added, which enforces the second. The runner may free a
+result that no later stage and no output reads (`Design.free`, to save memory; memory.py); reading
+it afterwards is an error that says so.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from contextlib import contextmanager
 
@@ -21,6 +24,7 @@ class Design:
         object.__setattr__(self, "params", dict(params))
         object.__setattr__(self, "timings", {})
         object.__setattr__(self, "notes", [])
+        object.__setattr__(self, "_freed", {})
 
     def add(self, **fields) -> None:
         """Add results; a name that already exists is an error (stages never overwrite)."""
@@ -31,6 +35,22 @@ class Design:
                 value.setflags(write=False)
             self._fields[name] = value
 
+    def free(self, *names, why: str = "") -> None:
+        """Drop results to save memory: `name` drops a whole result, `name.attr` one array of a
+        dataclass result (the rest of it stays). Names not present are ignored."""
+        for name in names:
+            base, _, attr = name.partition(".")
+            if base not in self._fields:
+                continue
+            if attr:
+                value = self._fields[base]
+                if getattr(value, attr, None) is None:
+                    continue
+                self._fields[base] = dataclasses.replace(value, **{attr: None})
+            else:
+                del self._fields[base]
+            self._freed[name] = why
+
     def has(self, name: str) -> bool:
         return name in self._fields
 
@@ -38,6 +58,9 @@ class Design:
         fields = object.__getattribute__(self, "_fields")
         if name in fields:
             return fields[name]
+        freed = object.__getattribute__(self, "_freed")
+        if name in freed:
+            raise AttributeError(f"design freed '{name}' {freed[name]}".rstrip() + " to save memory")
         raise AttributeError(f"design has no '{name}' yet (which stage makes it?)")
 
     def __setattr__(self, name, value):

@@ -1,0 +1,198 @@
+"""The memory estimate (memory.py) and --max-memory: parsing, the refusal before any grid is
+allocated with a voxel size that fits, the estimate's growth with the voxel count, its record in
+design.json, and how it compares with what a small run really takes."""
+
+import json
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from vdbmold import cli, config, memory, pipeline
+from vdbmold.errors import InputError
+from vdbmold.grid import grid_for_bounds, grid_shape
+from vdbmold.params import validate
+from vdbmold.state import Design
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def sphere(tmp_path_factory):
+    p = tmp_path_factory.mktemp("mem") / "sphere.stl"
+    trimesh.creation.icosphere(3, radius=20.0).export(p)
+    return p
+
+
+@pytest.mark.parametrize("text, mb", [("8GB", 8192.0), ("8000MB", 8000.0), ("8 GiB", 8192.0), ("512", 512.0),
+                                      (512, 512.0), ("1.5g", 1536.0), ("2048k", 2.0), ("1T", 1024.0 ** 2)])
+def test_sizes_are_parsed_to_mb(text, mb):
+    assert memory.parse_memory(text) == pytest.approx(mb)
+    assert validate({"max_memory": text})["max_memory"] == pytest.approx(mb)
+
+
+@pytest.mark.parametrize("bad", ["abc", "-1GB", -5, 0, "0", "8 parsecs", "nan", float("inf"), True, [8]])
+def test_bad_sizes_are_refused_with_a_clear_error(bad):
+    with pytest.raises(InputError, match=r"--max-memory must be"):
+        validate({"max_memory": bad})
+
+
+def test_the_default_limit_is_a_share_of_the_machines_memory():
+    phys = memory.physical_memory_mb()
+    assert phys is not None and phys > 100
+    limit, source = memory.limit_mb(None)
+    assert limit == pytest.approx(config.MAX_MEMORY_SHARE * phys)
+    assert "%" in source
+    assert memory.limit_mb(1234.0) == (1234.0, "--max-memory")
+
+
+def _grid_only(path, params):
+    """The load and grid stages alone: the estimate for a whole design, no grid-sized array."""
+    d = Design(validate(params))
+    d.add(input_path=str(path), size=None, units=None)
+    pipeline.stage_load(d)
+    pipeline.stage_grid(d)
+    return d
+
+
+def test_the_estimate_grows_with_the_voxel_count(sphere):
+    p = validate({})
+    base = memory.estimate((100, 100, 100), 1.0, 1000, p)
+    big = memory.estimate((200, 200, 200), 1.0, 1000, p)
+    grid_part = lambda e: e["peak_mb"] - e["fixed_mb"]  # noqa: E731
+    assert grid_part(big) == pytest.approx(8 * grid_part(base), rel=1e-3)
+    assert base["peak_stage"] == "parts" and base["fixed_mb"] > 100
+    # on a real model: the grid-sized part goes with N ~ 1 / v^3
+    e = {v: _grid_only(sphere, {"voxel_size": v}).memory_estimate for v in (2.0, 1.0)}
+    ratio = grid_part(e[1.0]) / grid_part(e[2.0])
+    assert ratio == pytest.approx(e[1.0]["voxels"] / e[2.0]["voxels"], rel=0.01)
+    assert 6 < ratio < 9
+    # without the parts the peak is an analysis stage, and lower
+    no_parts = memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))
+    assert no_parts["peak_stage"] != "parts"
+    assert no_parts["peak_mb"] < memory.estimate((200, 200, 200), 1.0, 1000, p)["peak_mb"]
+
+
+def test_a_tiny_limit_refuses_before_any_grid_stage_with_a_voxel_size_that_fits(sphere):
+    est = _grid_only(sphere, {"voxel_size": 1.0}).memory_estimate
+    assert est["peak_mb"] == pytest.approx(est["fixed_mb"] + est["bytes_per_voxel"] * est["voxels"] / memory.MB,
+                                           abs=0.2)
+    limit = est["fixed_mb"] + 0.2 * (est["peak_mb"] - est["fixed_mb"])  # room for a fifth of the grid
+    started = []
+    with pytest.raises(InputError) as err:
+        pipeline.run(sphere, {"voxel_size": 1.0, "max_memory": limit},
+                     progress=lambda stage, event, s: started.append(stage) if event == "start" else None)
+    assert started == ["load", "grid"]  # nothing that allocates a grid ran
+    msg = str(err.value)
+    assert "\n" not in msg and "more than the" in msg and f"{limit:.0f} MB" in msg
+    assert f"{est['peak_mb']:.0f} MB" in msg or f"{est['peak_mb'] / 1024:.1f} GB" in msg
+    fit = float(re.search(r"--voxel-size ([0-9.]+) or larger", msg).group(1))
+    assert fit > 1.0
+    # the suggested voxel size does fit, and it is not far from the smallest that does
+    ok = _grid_only(sphere, {"voxel_size": fit, "max_memory": limit}).memory_estimate
+    assert ok["peak_mb"] <= limit
+    with pytest.raises(InputError):
+        _grid_only(sphere, {"voxel_size": fit * 0.9, "max_memory": limit})
+
+
+def test_the_command_line_refuses_in_one_line(sphere, tmp_path, capsys):
+    est = _grid_only(sphere, {"voxel_size": 1.0}).memory_estimate
+    limit = round(est["fixed_mb"] + 0.2 * (est["peak_mb"] - est["fixed_mb"]))
+    rc = cli.main(["design", str(sphere), "-o", str(tmp_path / "out"), "--voxel-size", "1", "--max-memory",
+                   f"{limit}MB", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and f"{limit} MB allowed (--max-memory); use --voxel-size" in err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    rc = cli.main(["design", str(sphere), "-o", str(tmp_path / "out"), "--max-memory", "abc", "--quiet"])
+    assert rc == 2 and "--max-memory must be a size" in capsys.readouterr().err
+
+
+def test_info_prints_the_estimate(sphere, capsys):
+    assert cli.main(["info", str(sphere), "--voxel-size", "2"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"memory +about [0-9.]+ GB at its peak \(parts stage\) on a \d+x\d+x\d+ grid at 2 mm", out)
+    assert "would go ahead" in out
+    est = _grid_only(sphere, {"voxel_size": 0.5}).memory_estimate
+    limit = est["fixed_mb"] + 0.2 * (est["peak_mb"] - est["fixed_mb"])
+    assert cli.main(["info", str(sphere), "--voxel-size", "0.5", "--max-memory", f"{limit:.0f}MB"]) == 0
+    out = capsys.readouterr().out
+    assert "memory " in out and "would refuse" in out and "--voxel-size" in out
+
+
+def test_a_design_records_the_estimate_and_its_limit(sphere, tmp_path):
+    out = tmp_path / "d"
+    rc = cli.main(["design", str(sphere), "-o", str(out), "--voxel-size", "4", "--no-parts", "--max-memory", "3GB",
+                   "--quiet"])
+    assert rc == 0
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["parameters"]["max_memory"] == 3072.0
+    est = doc["memory_estimate"]
+    assert doc["memory_estimate_mb"] == est["peak_mb"] > 0
+    assert est["limit_mb"] == 3072.0 and est["limit"] == "--max-memory"
+    assert "parts" not in est["stages_mb"] and est["voxels"] == int(np.prod(doc["grid"]["shape"]))
+    assert doc["peak_memory_mb"] > 0
+    # --config reuses it, and the command line overrides it
+    args = cli.build_parser().parse_args(["design", str(sphere), "-o", "x", "--config", str(out / "design.json")])
+    args.argv = ["design", str(sphere), "-o", "x", "--config", str(out / "design.json")]
+    params, _, _ = cli.design_params(args)
+    assert validate(params)["max_memory"] == 3072.0
+    argv = args.argv + ["--max-memory", "5GB"]
+    args = cli.build_parser().parse_args(argv)
+    args.argv = argv
+    assert validate(cli.design_params(args)[0])["max_memory"] == 5120.0
+
+
+CHILD = r"""
+import json, resource, sys
+from vdbmold import pipeline
+def rss():
+    with open("/proc/self/status") as f:
+        return next(int(l.split()[1]) for l in f if l.startswith("VmRSS:")) / 1024
+before = rss()
+d = pipeline.run(sys.argv[1], {"voxel_size": 1.0, "parts": False, "directions": 64, "samples": 4000})
+print(json.dumps({"before": before, "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                  "estimate": d.memory_estimate}))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_the_estimate_is_above_what_a_small_run_takes(sphere):
+    r = subprocess.run([sys.executable, "-c", CHILD, str(sphere)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    m = json.loads(r.stdout.strip().splitlines()[-1])
+    est = m["estimate"]
+    # above what the run added to the process it started in (its imports are in the estimate's base
+    # too), and not far above the whole process's peak
+    assert m["peak"] - m["before"] <= est["peak_mb"] <= 3 * m["peak"], m
+    assert est["peak_stage"] == "release"
+
+
+def test_grids_the_kernels_cannot_index_are_refused():
+    with pytest.raises(InputError, match="kernels can index"):
+        grid_for_bounds(np.array([[0.0, 0, 0], [100, 100, 100]]), 10.0, voxel_size=0.01)
+    with pytest.raises(InputError, match="larger --voxel-size"):
+        grid_shape([100.0, 100.0, 100.0], 1e-310)
+    # a fine grid that is only large is the memory check's business, not the grid's
+    g = grid_for_bounds(np.array([[0.0, 0, 0], [400, 400, 400]]), 10.0, voxel_size=0.5)
+    assert g.n_voxels > 400 ** 3
+
+
+def test_freed_results_say_so():
+    @dataclass
+    class Pair:
+        a: np.ndarray
+        b: np.ndarray
+
+    d = Design({})
+    d.add(x=np.zeros(3), pair=Pair(np.zeros(2), np.ones(2)))
+    d.free("x", "pair.b", "missing", why="before the parts stage")
+    with pytest.raises(AttributeError, match="freed 'x' before the parts stage to save memory"):
+        _ = d.x
+    assert d.pair.b is None and np.all(d.pair.a == 0)
+    assert not d.has("x")

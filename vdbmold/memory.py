@@ -1,0 +1,207 @@
+"""How much memory a design will take, before any grid is allocated; the --max-memory check.
+
+The pipeline's memory grows with the voxel count N: every stage keeps whole-grid arrays in the
+design state (phi_M, phi_H, the escape fields, the cut flags, ...) and works with more of its
+own. The estimate of a run's peak resident memory is
+
+    base + triangles x MEMORY_BYTES_PER_TRIANGLE
+         + max over the stages s that run of  N x (sum of the bytes per voxel the stages up to s
+                                                    keep  +  the working bytes per voxel of s)
+
+where what a stage keeps is counted from the dtypes of its arrays (KEPT: one byte a bool or an
+int8, four a float32 or an int32), less what the pipeline frees before the parts stage, once no
+later stage reads it (FREED_BEFORE_PARTS), and its working bytes were measured (config.MEMORY_WORKING_BYTES_PER_VOXEL:
+tools/bench.py --memory, docs/memory.md): the peak RSS increment of the stage over the voxel
+count, on knot_tube.obj at 150 mm, 2 to 0.75 mm. The parts stage (vdbmold/parts) is one measured
+figure per voxel of the fabrication grid. Memory is in MB of 2^20 bytes, as
+pipeline.peak_memory_mb.
+
+A run whose estimate exceeds --max-memory (default config.MAX_MEMORY_SHARE of the machine's
+physical memory, or of the container's limit when lower) stops before any grid-sized array exists,
+with the voxel size that would fit: the estimate scales with N, about 1 / voxel^3.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from pathlib import Path
+
+from . import config
+from .errors import InputError
+from .grid import grid_shape
+
+MB = 2 ** 20
+
+#: Whole-grid arrays each stage adds to the design state, bytes per voxel (their dtypes).
+KEPT = {
+    "solid": {"object_sdf (float32)": 4},
+    "hull": {"hull_sdf (float32)": 4, "omega (bool)": 1},
+    "escape": {"escape.distance (float32)": 4, "escape.exit (int32)": 4, "escape.parent (int32)": 4,
+               "escape.side (int8)": 1, "parting_cuts (3 bool)": 3},
+    "cuts": {"loop_test_cuts (3 bool)": 3},
+    "release": {"sides (int8)": 1, "cuts (3 bool)": 3, "cut_tags (3 int8)": 3, "membrane_cuts (3 bool)": 3},
+}
+
+#: What the pipeline frees before the parts stage (pipeline.FREE_BEFORE_PARTS), bytes per voxel:
+#: no later stage and no file of the design folder reads it.
+FREED_BEFORE_PARTS = {"omega (bool)": 1, "escape.exit (int32)": 4, "escape.parent (int32)": 4,
+                      "parting_cuts (3 bool)": 3, "loop_test_cuts (3 bool)": 3}
+
+#: The stages in pipeline order (pipeline.STAGES); those of KEPT keep whole-grid arrays.
+ORDER = ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing",
+         "pouring", "parts")
+
+
+def parse_memory(value) -> float:
+    """A memory size in MB (2^20 bytes): a number (MB) or a string such as "8GB", "8000MB",
+    "8 GiB", "512M", "1.5T". Raises InputError for anything else, zero or negative."""
+    what = "--max-memory must be a size such as 8GB, 8000MB or a number of MB"
+    if isinstance(value, bool):
+        raise InputError(f"{what}, got {value!r}")
+    if isinstance(value, (int, float)):
+        mb = float(value)
+    elif isinstance(value, str):
+        m = re.fullmatch(r"\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([kKmMgGtT]?)(i?[bB])?\s*", value)
+        if not m:
+            raise InputError(f"{what}, got {value!r}")
+        scale = {"": 1.0, "k": 1 / 1024, "m": 1.0, "g": 1024.0, "t": 1024.0 ** 2}[m.group(2).lower()]
+        if m.group(2) == "" and m.group(3):  # "1000B": bytes
+            scale = 1 / MB
+        mb = float(m.group(1)) * scale
+    else:
+        raise InputError(f"{what}, got {value!r}")
+    if not math.isfinite(mb) or mb <= 0:
+        raise InputError(f"--max-memory must be more than 0 MB, got {value!r}")
+    return mb
+
+
+def physical_memory_mb() -> float | None:
+    """The memory this process may use, MB: the machine's physical memory, or the container's
+    limit (cgroup v2 memory.max, v1 memory.limit_in_bytes) when that is lower; None if unknown."""
+    total = None
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / MB
+    except (ValueError, OSError, AttributeError):
+        try:
+            for line in Path("/proc/meminfo").read_text().splitlines():
+                if line.startswith("MemTotal:"):
+                    total = int(line.split()[1]) / 1024
+        except OSError:
+            pass
+    for f in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = Path(f).read_text().strip()
+        except OSError:
+            continue
+        if text.isdigit() and int(text) < 2 ** 60:
+            limit = int(text) / MB
+            total = limit if total is None else min(total, limit)
+    return total
+
+
+def limit_mb(max_memory) -> tuple:
+    """(limit MB, where it comes from) for the parameter max_memory (MB, or None: the default)."""
+    if max_memory is not None:
+        return float(max_memory), "--max-memory"
+    phys = physical_memory_mb()
+    if phys is None:
+        return math.inf, "no limit (the machine's memory is unknown)"
+    return config.MAX_MEMORY_SHARE * phys, f"{config.MAX_MEMORY_SHARE:.0%} of {phys / 1024:.1f} GB of memory"
+
+
+def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
+    """{stage: peak bytes per (analysis) voxel above the fixed part} of the stages that run
+    (`stages`: their names, default all; the parts only with params["parts"])."""
+    working = config.MEMORY_WORKING_BYTES_PER_VOXEL
+    out = {}
+    kept = 0.0
+    for stage in ORDER:
+        if stages is not None and stage not in stages:
+            continue
+        if stage == "parts":
+            if not params.get("parts", True):
+                continue
+            kept -= sum(FREED_BEFORE_PARTS.values())
+            # the fabrication stage works on the fabrication grid: (h / h_fab)^3 voxels per analysis voxel
+            fab = params.get("fab_voxel_size") or voxel_size
+            out[stage] = kept + working[stage] * (voxel_size / fab) ** 3
+            continue
+        kept += sum(KEPT.get(stage, {}).values())
+        out[stage] = kept + working.get(stage, 0.0)
+    return out
+
+
+def estimate(shape, voxel_size: float, triangles: int, params: dict, stages=None) -> dict:
+    """The estimated peak memory (MB) of a design on a grid of `shape` from an input of `triangles`:
+    the peak, its stage, the fixed part (not grid-sized) and each stage's peak."""
+    n = math.prod(int(x) for x in shape)
+    base = config.MEMORY_BASE_MB + triangles * config.MEMORY_BYTES_PER_TRIANGLE / MB
+    fixed = {}
+    per_stage = {}
+    for s, b in stage_bytes_per_voxel(params, voxel_size, stages).items():
+        fixed[s] = base + (config.MEMORY_PARTS_BASE_MB if s == "parts" else 0.0)
+        per_stage[s] = (b, fixed[s] + b * n / MB)
+    if not per_stage:
+        fixed["load"], per_stage["load"] = base, (0.0, base)
+    peak = max(per_stage, key=lambda s: per_stage[s][1])
+    return {"peak_mb": round(per_stage[peak][1], 1), "peak_stage": peak, "voxels": n,
+            "bytes_per_voxel": round(per_stage[peak][0], 1), "fixed_mb": round(fixed[peak], 1),
+            "stages_mb": {s: round(v[1], 1) for s, v in per_stage.items()}}
+
+
+def fitting_voxel_size(extent, voxel_size: float, triangles: int, params: dict, limit: float,
+                       stages=None) -> float | None:
+    """The smallest voxel size (two significant digits, rounded up) at which the estimate fits
+    `limit` MB on a box of `extent` (3,) mm; None when even a coarse grid does not fit."""
+    est = estimate(grid_shape(extent, voxel_size), voxel_size, triangles, params, stages)
+    grid_part = est["peak_mb"] - est["fixed_mb"]  # the peak stage's grid-sized MB
+    room = limit - est["fixed_mb"]
+    if room <= 0 or grid_part <= 0:
+        return None
+    # the grid-sized part scales with N ~ 1 / v^3; step up from that guess until it fits
+    v = voxel_size * (grid_part / room) ** (1 / 3)
+    for _ in range(400):
+        v = _round_up(v)
+        if estimate(grid_shape(extent, v), v, triangles, params, stages)["peak_mb"] <= limit:
+            return v
+        v *= 1.01
+    return None
+    # the voxel-sized part scales with N ~ 1 / v^3; step up from the guess until it fits
+    v = voxel_size * (max(est["peak_mb"] - limit + room, 1e-9) / room) ** (1 / 3)
+    for _ in range(200):
+        v = _round_up(v)
+        if estimate(grid_shape(extent, v), v, triangles, params, stages)["peak_mb"] <= limit:
+            return v
+        v *= 1.02
+    return None
+
+
+def _round_up(v: float) -> float:
+    """v rounded up to two significant digits."""
+    e = math.floor(math.log10(v)) - 1
+    return float(f"{math.ceil(v / 10 ** e - 1e-9) * 10 ** e:.{max(0, -e)}f}")
+
+
+def check(est: dict, extent, voxel_size: float, triangles: int, params: dict, stages=None) -> tuple:
+    """Refuse (InputError) a design whose estimate exceeds its memory limit. Returns (limit MB,
+    where the limit comes from)."""
+    limit, source = limit_mb(params.get("max_memory"))
+    if est["peak_mb"] <= limit:
+        return limit, source
+    fit = fitting_voxel_size(extent, voxel_size, triangles, params, limit, stages)
+    shape = grid_shape(extent, voxel_size)
+    advice = (f"use --voxel-size {fit:.2g} or larger, or raise --max-memory" if fit is not None else
+              f"even a coarse grid needs more than the {_fmt_mb(est['fixed_mb'])} that do not depend on it; "
+              "raise --max-memory")
+    n = est["voxels"]
+    count = f"{n / 1e6:.1f} M voxels" if n >= 1e5 else f"{n} voxels"
+    raise InputError(
+        f"a {voxel_size:.3g} mm voxel gives a {shape[0]}x{shape[1]}x{shape[2]} grid ({count}) needing about "
+        f"{_fmt_mb(est['peak_mb'])} at its peak ({est['peak_stage']} stage), more than the {_fmt_mb(limit)} "
+        f"allowed ({source}); {advice}")
+
+
+def _fmt_mb(mb: float) -> str:
+    return f"{mb / 1024:.1f} GB" if mb >= 1024 else f"{mb:.0f} MB"
