@@ -202,13 +202,17 @@ def restore_crumbs(side, parting, membrane):
 def _components(piece, L):
     """Labels (1..n, 0 outside the piece) of the graph of linked voxels, and n."""
     V = int(piece.sum())
-    ids = np.full(piece.shape, -1, dtype=np.int64)
-    ids[piece] = np.arange(V)
+    # int32 ids and labels (grids stay below 2^31 voxels, grid.MAX_INDEXABLE_VOXELS): half the
+    # memory of int64 over the whole grid
+    ids = np.full(piece.shape, -1, dtype=np.int32)
+    ids[piece] = np.arange(V, dtype=np.int32)
     rows = np.concatenate([ids[_sl(a, True)][L[a]] for a in range(3)])
     cols = np.concatenate([ids[_sl(a, False)][L[a]] for a in range(3)])
+    del ids
     g = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(V, V))
+    del rows, cols
     n, lab = connected_components(g, directed=False)
-    out = np.zeros(piece.shape, dtype=np.int64)
+    out = np.zeros(piece.shape, dtype=np.int32)
     out[piece] = lab + 1
     return out, int(n)
 
