@@ -86,6 +86,8 @@ except VdbmoldError as exc:
     rec = {"ok": False, "error": str(exc)}
 rec["total_s"] = time.perf_counter() - t0
 rec["peak_memory_mb"] = pipeline.peak_memory_mb()
+if probe is not None and probe.stages:  # resetting VmHWM resets ru_maxrss too: the run's peak is its stages'
+    rec["peak_memory_mb"] = max(st.get("peak_mb", 0.0) for st in probe.stages.values())
 print("BENCH" + json.dumps(rec))
 """
 
