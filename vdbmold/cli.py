@@ -117,7 +117,7 @@ def _add_memory_arg(p):
     p.add_argument("--max-memory", metavar="SIZE",
                    help="stop before any grid is allocated when the estimated peak memory exceeds SIZE "
                         "(e.g. 8GB, 8000MB, or a number of MB; default "
-                        f"{config.MAX_MEMORY_SHARE:.0%} of the machine's memory); the message gives the "
+                        f"{config.MAX_MEMORY_SHARE * 100:.0f}%% of the machine's memory); the message gives the "
                         "voxel size that fits")
 
 
