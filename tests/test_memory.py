@@ -149,28 +149,37 @@ def test_a_design_records_the_estimate_and_its_limit(sphere, tmp_path):
 
 
 CHILD = r"""
-import json, resource, sys
+import json, sys
 from vdbmold import pipeline
-def rss():
+def status(key):
     with open("/proc/self/status") as f:
-        return next(int(l.split()[1]) for l in f if l.startswith("VmRSS:")) / 1024
-before = rss()
-d = pipeline.run(sys.argv[1], {"voxel_size": 1.0, "parts": False, "directions": 64, "samples": 4000})
-print(json.dumps({"before": before, "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                  "estimate": d.memory_estimate}))
+        return next(int(l.split()[1]) for l in f if l.startswith(key + ":")) / 1024
+params = {"parts": False, "directions": 64, "samples": 4000}
+start = status("VmRSS")
+pipeline.run(sys.argv[1], dict(params, voxel_size=4.0))  # loads (or compiles) the kernels
+with open("/proc/self/clear_refs", "w") as f:
+    f.write("5")  # the high-water mark starts again from here
+before = status("VmRSS")
+d = pipeline.run(sys.argv[1], dict(params, voxel_size=float(sys.argv[2])))
+print(json.dumps({"start": start, "before": before, "peak": status("VmHWM"), "estimate": d.memory_estimate}))
 """
 
 
-@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="reads /proc")
 def test_the_estimate_is_above_what_a_small_run_takes(sphere):
-    r = subprocess.run([sys.executable, "-c", CHILD, str(sphere)], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run([sys.executable, "-c", CHILD, str(sphere), "0.8"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     m = json.loads(r.stdout.strip().splitlines()[-1])
     est = m["estimate"]
-    # above what the run added to the process it started in (its imports are in the estimate's base
-    # too), and not far above the whole process's peak
-    assert m["peak"] - m["before"] <= est["peak_mb"] <= 3 * m["peak"], m
     assert est["peak_stage"] == "release"
+    # what the design added at its peak to a process whose kernels were loaded already (by a coarse
+    # run: a compile, when the cache is cold, is no part of a design's memory), against the
+    # estimate's grid-sized part: above it, within a generous factor
+    added = m["peak"] - m["before"]
+    grid_part = est["peak_mb"] - est["fixed_mb"]
+    assert added <= grid_part <= 4 * added, m
+    # and the whole estimate is above everything the process took for its designs
+    assert m["peak"] - m["start"] <= est["peak_mb"], m
 
 
 def test_grids_the_kernels_cannot_index_are_refused():
