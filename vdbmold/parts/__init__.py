@@ -37,7 +37,7 @@ from ..grid import Grid
 from . import channels as ch_mod
 from . import checks, fields, metamold, prism, shell, silicone
 from ..membranes import TAG_MEMBRANE
-from .meshes import NotManifold, TriMesh, counts, drop_small_bodies, slicer_mesh, field_manifold, from_manifold, to_manifold, _manifold3d
+from .meshes import NotManifold, TriMesh, counts, drop_small_bodies, face_components, slicer_mesh, field_manifold, from_manifold, to_manifold, _manifold3d
 
 COLOURS = {
     "object": (0.85, 0.85, 0.82, 1.0),
@@ -178,14 +178,11 @@ def build(design):
     # --- the pieces (silicone.py): one field each on the doubled analysis lattice, membranes cut in
     unreached = (design.sides == 0) & (phi_h < 0) & (phi_m > 0)
     report["unreached_voxels"] = int(unreached.sum())
-    box_lo, box_hi = silicone.box_around(phi_h < 3 * h, g.shape)
-    crop = tuple(slice(a, b) for a, b in zip(box_lo, box_hi))
     parts, bases, bigs = {}, {}, {}
     report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
-        # H's surface on the doubled lattice: the pieces' outer face, and the shells' inner face
-        dgrid = silicone.doubled_grid(g, box_lo, box_hi)
-        H_v = _nudged(field_manifold(fields.doubled(phi_h[crop]), dgrid, method=config.PIECE_MESHER), h, 1)
+        # H's own surface (the exact offset hull, within a tenth of a fab voxel of phi_H's zero):
+        # the pieces' outer face, and the shells' inner face (the field reaches beyond it)
         pfs, voxel_D = {}, {}
         for k in (1, 2):
             pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
@@ -195,7 +192,7 @@ def build(design):
 
         def region(k, path):
             """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is
-            cut with it, and the piece is it within H_v, whose faces it shares with the shells."""
+            cut with it, and the piece is it within H, whose faces it shares with the shells."""
             with clock("piece regions"):
                 pf = pfs[k]
                 D = voxel_D.pop(k) if (path == "voxel" and k in voxel_D) else pf.doubled(pf.field(path == "exact"), pf.reach)
@@ -214,7 +211,7 @@ def build(design):
             if M is not None:
                 try:
                     big = region(k, "exact")
-                    base = big ^ H_v
+                    base = big ^ H
                     piece = _clean_cut(base, resin_cut, h)
                     with clock("piece checks"):
                         problems, pmesh = _piece_problems(base, piece, crumb)
@@ -233,7 +230,7 @@ def build(design):
             if piece is None:
                 path = "voxel"
                 big = region(k, "voxel")
-                base = big ^ H_v
+                base = big ^ H
                 piece = _clean_cut(base, resin_cut, h)
                 pmesh = None
             bases[k] = base
@@ -272,7 +269,7 @@ def build(design):
         sil_holes = {k: _union([ch_mod.channel_hole(c, c.diameter / 2) for c in sil[k]]) for k in (1, 2)}
     with clock("shells"):
         Q1 = field_manifold(np.maximum(G, clip), sg, method="mc")
-        outer = {1: Q1 - H_v, 2: (_box(sg) - Q1) - H_v}  # each half's place beyond H
+        outer = {1: Q1 - H, 2: (_box(sg) - Q1) - H}  # each half's place beyond H
         shells = {1: _clean_cut(((P_fl ^ outer[1]) + pins) - B - sil_holes[1], resin_holes, h),
                   2: _clean_cut(((P_fl ^ outer[2]) - sockets) - B - sil_holes[2], resin_holes, h)}
         for k in (1, 2):
@@ -313,7 +310,7 @@ def build(design):
     report["shell_separation"] = shell_sep.tolist()
     report["prism"] = {"up": P.up.tolist(), "low_mm": P.low, "high_mm": P.high,
                        "height_mm": round(P.high - P.low, 2), "base_vertices": int(len(P.base))}
-    report["_internal"] = {"H": H_v, "H_exact": H, "M": M, "bases": bases, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
+    report["_internal"] = {"H": H, "M": M, "bases": bases, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
                            "resin_holes": resin_holes, "sil_holes": sil_holes, "P_fl": P_fl, "resin_cut": resin_cut,
                            "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
     report["timings"] = clock.t
@@ -360,32 +357,49 @@ def _walls_at_the_hull(block, phi_h, grid, h):
     on the shell's inner face, not on the metamold: such walls come out of the block as bodies of
     their own. So do slivers of the cut where the piece's face and the shell's place meet along
     the seam (thinner than a tenth of a voxel: dropped). Returns (the block without them, the
-    walls grown a little into the shell's place to join it, or None, the slivers dropped)."""
+    walls grown a little into the shell's place to join it, or None, the slivers dropped).
+
+    The bodies are told apart on the block's mesh (manifold3d's decompose took 4 s for the
+    knot's 450 slivers)."""
     from scipy import ndimage
 
-    bodies = block.decompose()
-    if len(bodies) < 2:
+    mesh = from_manifold(block)
+    n, lab = face_components(mesh.faces)
+    if n < 2:
         return block, None, 0
-    bodies.sort(key=lambda b: -b.volume())
-    keep, walls, slivers = [bodies[0]], [], 0
-    for b in bodies[1:]:
-        if b.volume() < 0.1 * h * b.surface_area() / 2:  # mean thickness below a tenth of a voxel
-            slivers += 1
-            continue
-        v = from_manifold(b).vertices
-        q = grid.world_to_index(v).T
-        ph = ndimage.map_coordinates(phi_h, q, order=1, mode="nearest")
-        if ph.max() > -2 * h:
-            gx = [ndimage.map_coordinates(np.gradient(phi_h, axis=a), q, order=1, mode="nearest").mean() for a in range(3)]
-            n = np.asarray(gx)
-            n = n / max(np.linalg.norm(n), 1e-12)
-            shift = (config.PIECE_OVERLAP + 0.3) * h  # through the band of H it stops short of, into the shell
-            walls.append(b + b.translate((shift * n).tolist()))
-        else:
-            keep.append(b)
+    t = mesh.vertices[mesh.faces]
+    vol = np.bincount(lab, weights=np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0, minlength=n)
+    area = np.bincount(lab, weights=mesh.face_areas(), minlength=n)
+    main = int(np.argmax(vol))
+    kind = np.zeros(n, np.int8)  # 0 keep, 1 sliver, 2 wall
+    kind[vol < 0.1 * h * area / 2] = 1  # mean thickness below a tenth of a voxel (or a void's skin)
+    kind[main] = 0
+    ph = ndimage.map_coordinates(phi_h, grid.world_to_index(mesh.vertices).T, order=1, mode="nearest")
+    near = np.zeros(n, bool)
+    np.maximum.at(near, lab, ph[mesh.faces].max(axis=1) > -2 * h)
+    kind[(kind == 0) & near & (np.arange(n) != main)] = 2
+
+    def sub(sel):
+        f = mesh.faces[sel[lab]]
+        used = np.unique(f)
+        remap = np.full(len(mesh.vertices), -1, np.int64)
+        remap[used] = np.arange(len(used))
+        return to_manifold(TriMesh(mesh.vertices[used], remap[f]))
+
+    slivers = int((kind == 1).sum())
+    if not (kind == 2).any():
+        return (sub(kind == 0) if slivers else block), None, slivers
+    walls = []
+    for b in np.flatnonzero(kind == 2):
+        w = sub(np.arange(n) == b)
+        q = grid.world_to_index(mesh.vertices[np.unique(mesh.faces[lab == b])]).T
+        g = np.array([ndimage.map_coordinates(np.gradient(phi_h, axis=a), q, order=1, mode="nearest").mean()
+                      for a in range(3)])
+        g = g / max(np.linalg.norm(g), 1e-12)
+        shift = (config.PIECE_OVERLAP + 0.3) * h  # into the shell, past the band the piece reaches beyond H
+        walls.append(w + w.translate((shift * g).tolist()))
     mf = _manifold3d()
-    out = keep[0] if len(keep) == 1 else mf.Manifold.compose(keep)
-    return out, (mf.Manifold.batch_boolean(walls, mf.OpType.Add) if walls else None), slivers
+    return sub(kind == 0), mf.Manifold.batch_boolean(walls, mf.OpType.Add), slivers
 
 
 def _clean_cut(a, b, h):

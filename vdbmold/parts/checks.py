@@ -217,11 +217,11 @@ def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
     todo, reach = np.arange(len(p)), None
     for k in (32, 256, None):  # the k nearest samples, until they hold every one in reach
         if k is None or k >= len(samples):  # the few left: every sample in the ball
-            hits = tree.query_ball_point(p[todo], reach)
+            hits = tree.query_ball_point(p[todo], reach, workers=-1)
             settle(np.repeat(todo, [len(x) for x in hits]),
                    owner[np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])])
             break
-        dk, ik = tree.query(p[todo], k=k)
+        dk, ik = tree.query(p[todo], k=k, workers=-1)
         if reach is None:  # d_up: the distance to the nearest sample's triangle, at least the true one
             tri = t[owner[ik[:, 0]]]
             d_up = np.linalg.norm(p - _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)

@@ -100,23 +100,33 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
     `adaptivity` > 0 merges voxels where the surface is flat, config.MESH_ADAPTIVITY by default);
     its ambiguous cells may join differently, so it serves surfaces whose topology is not subtle
     (flange, plates)."""
-    f = np.asarray(field, dtype=np.float32) - np.float32(level)
-    if not np.any(f < 0):
+    field = np.asarray(field, dtype=np.float32)
+    lo_v, hi_v = float(field.min()) - level, float(field.max()) - level
+    if not lo_v < 0:
         return TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
     h = grid.voxel_size
-    outside = float(max(np.abs(f).max(), h)) + h
+    outside = max(-lo_v, hi_v, h) + h
+    # the field less the level, padded by one voxel of 'outside' (written in place: these grids
+    # are the largest arrays of the parts)
+    f = np.empty(tuple(n + 2 for n in field.shape), dtype=np.float32)
+    for a in range(3):
+        f[(slice(None),) * a + (0,)] = outside
+        f[(slice(None),) * a + (-1,)] = outside
+    inner = f[1:-1, 1:-1, 1:-1]
+    np.subtract(field, np.float32(level), out=inner)
     if method == "mc":
         from skimage import measure
 
         tiny = np.float32(1e-4 * h)
-        f = np.where(np.abs(f) < tiny, tiny, f)  # a surface through a voxel centre makes degenerate faces
-        f = np.pad(f, 1, constant_values=outside)
+        near = inner < tiny  # a surface through a voxel centre makes degenerate faces
+        near &= inner > -tiny
+        inner[near] = tiny
+        del near
         v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h), allow_degenerate=False)
         v = v.astype(np.float64) - h + np.asarray(grid.origin)
     elif method in ("dual", "dual0"):
         from .. import vdb
 
-        f = np.pad(f, 1, constant_values=outside)
         padded = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
         ad = 0.0 if method == "dual0" else (config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
         v, faces = vdb.level_set_to_mesh(f, padded, 0.0, ad)

@@ -14,11 +14,13 @@ fields.py), on the analysis lattice refined twice (fields.doubled):
 - its ambiguous cells are kept apart (fields.separate), so that the mesher joins the piece's
   voxels only along grid edges: marching cubes then gives the complex's topology, cut for cut
   (OpenVDB's dual mesher did not, on the armadillo at 2 mm, see config.PIECE_MESHER).
-The outer face is H's surface on the same lattice (the zero level of phi_H), which the shells are
-cut with too, so piece and shell meet face to face. Exact path: the field reaches a quarter voxel
-into the object and the input's own mesh is subtracted (the cavity keeps every detail of the
-input); where that changes the topology (a crevice finer than the grid between the object and the
-parting surface), the piece takes the voxel path. Then the resin channels are bored.
+The field reaches PIECE_OVERLAP voxels beyond H and the piece is its region within H's own
+mesh (the exact offset hull), which the shells are cut with too, so piece and shell meet face to
+face; the metamold is cut with the region as it is, so that none of its faces coincides with a
+shell's. Exact path: the field reaches a quarter voxel into the object and the input's own mesh
+is subtracted (the cavity keeps every detail of the input). Both moves keep every voxel's sign
+(PieceFields.field): the surface moves between voxel centres only. Where the result still fails
+its checks, the piece takes the voxel path. Then the resin channels are bored.
 """
 
 from __future__ import annotations
