@@ -176,6 +176,35 @@ def test_closest_distance_matches_brute_force():
     assert np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0) and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
 
 
+def test_enclosed_matches_labelling_the_complement():
+    # the flood fill from the border against the reference: label the complement, drop the
+    # components that touch the border
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        solid = rng.random((9, 11, 7)) < (0.3 + 0.1 * trial)
+        lab, _ = ndimage.label(~solid)
+        border = np.unique(np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()]))
+        want = (lab > 0) & ~np.isin(lab, border)
+        np.testing.assert_array_equal(checks.enclosed(solid), want)
+    shell = np.ones((7, 7, 7), bool)
+    shell[2:5, 2:5, 2:5] = False  # a closed box's cavity: enclosed; opened to the border: not
+    assert checks.enclosed(shell).sum() == 27
+    shell[3, 3, 0:3] = False
+    assert checks.enclosed(shell).sum() == 0
+
+
+def test_voxelize_on_one_axis_matches_the_three_axis_vote():
+    from vdbmold.solid import winding_inside
+
+    m = _tm(trimesh.creation.icosphere(3, 10.0))
+    g = Grid(0.7, (-13.1, -12.4, -11.9), (40, 38, 36))
+    got = checks.voxelize(m, g)
+    np.testing.assert_array_equal(got, winding_inside(m.vertices, m.faces, g))
+    assert abs(got.sum() * 0.7 ** 3 - m.volume()) < 0.02 * m.volume()
+    small = Grid(0.7, (20.0, 20.0, 20.0), (5, 5, 5))  # a grid the mesh does not reach
+    assert not checks.voxelize(m, small).any()
+
+
 # --- the fields on the voxel lattice --------------------------------------------------------
 
 

@@ -184,3 +184,49 @@ def face_labels(faces, n_vertices):
     for f in range(m):
         out[f] = _find(parent, f)
     return out
+
+
+@njit(**NUMBA)
+def border_reach(solid):
+    """The voxels not in `solid` that a 6-connected walk from the grid's border reaches, without
+    entering `solid` (a flood fill, one pass; ndimage.label of the complement took 0.4 s a call on
+    the knot's check grid). Returns (nx, ny, nz) bool."""
+    nx, ny, nz = solid.shape
+    reach = np.zeros((nx, ny, nz), dtype=np.bool_)
+    stack = np.empty(nx * ny * nz, dtype=np.int64)
+    top = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if (i == 0 or j == 0 or k == 0 or i == nx - 1 or j == ny - 1 or k == nz - 1) and not solid[i, j, k]:
+                    reach[i, j, k] = True
+                    stack[top] = (i * ny + j) * nz + k
+                    top += 1
+    while top > 0:
+        top -= 1
+        c = stack[top]
+        k = c % nz
+        j = (c // nz) % ny
+        i = c // (ny * nz)
+        for d in range(6):
+            a, b, e = i, j, k
+            if d == 0:
+                a = i - 1
+            elif d == 1:
+                a = i + 1
+            elif d == 2:
+                b = j - 1
+            elif d == 3:
+                b = j + 1
+            elif d == 4:
+                e = k - 1
+            else:
+                e = k + 1
+            if a < 0 or b < 0 or e < 0 or a >= nx or b >= ny or e >= nz:
+                continue
+            if solid[a, b, e] or reach[a, b, e]:
+                continue
+            reach[a, b, e] = True
+            stack[top] = (a * ny + b) * nz + e
+            top += 1
+    return reach

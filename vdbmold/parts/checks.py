@@ -26,7 +26,6 @@ from scipy import ndimage
 
 from .. import config
 from ..grid import Grid
-from ..solid import winding_inside
 from .meshes import TriMesh, concat, counts
 
 
@@ -48,10 +47,22 @@ def part_problems(mesh: TriMesh, silicone: bool = False):
 
 
 def voxelize(mesh: TriMesh, grid: Grid) -> np.ndarray:
-    """Voxel centres inside a closed mesh (winding numbers, two of three axes)."""
+    """Voxel centres inside a closed mesh: its winding number along one axis (exact for a closed
+    mesh; the parts are checked closed on their own), over the box of the mesh only."""
+    from ..kernels.solid import RAY_JITTER, winding_along_axis
+
+    out = np.zeros(grid.shape, dtype=bool)
     if len(mesh.faces) == 0:
-        return np.zeros(grid.shape, dtype=bool)
-    return winding_inside(mesh.vertices, mesh.faces, grid)
+        return out
+    idx = grid.world_to_index(np.asarray(mesh.vertices, dtype=np.float64))
+    lo = np.clip(np.floor(idx.min(axis=0)).astype(np.int64) - 1, 0, np.asarray(grid.shape))
+    hi = np.clip(np.ceil(idx.max(axis=0)).astype(np.int64) + 2, 0, np.asarray(grid.shape))
+    if np.any(hi <= lo):
+        return out
+    tri = np.ascontiguousarray((idx - lo)[np.asarray(mesh.faces)])
+    w = winding_along_axis(tri, 2, (hi - lo).astype(np.int64), RAY_JITTER[0], RAY_JITTER[1])
+    out[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = w != 0
+    return out
 
 
 def check_voxel(h: float, pour_diameter: float) -> float:
@@ -70,9 +81,12 @@ def check_grid(meshes, voxel: float) -> Grid:
 
 def enclosed(solid: np.ndarray) -> np.ndarray:
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected)."""
-    lab, n = ndimage.label(~solid)
-    border = np.unique(np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()]))
-    return (lab > 0) & ~np.isin(lab, border)
+    from ..kernels.fabrication import border_reach
+
+    s = np.ascontiguousarray(solid, dtype=bool)
+    out = ~s
+    out &= ~border_reach(s)
+    return out
 
 
 def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
