@@ -4,7 +4,8 @@
     .venv/bin/python tools/readme_pictures.py trefoil_mold
 
 writes docs/images/report_view.png (the report's 3D view in headless Chromium, as a person sees it)
-and report_parting.png, report_silicone_1.png, report_resin.png (the report's own figures), each
+and report_parting.png, report_silicone_1.png, report_resin.png (the report's own figures) and
+report_parts.png (the design's parts.png), each
 reduced to a 256-colour palette so that the repository stays small. Needs /usr/bin/chromium
 (tools/setup_chromium.sh) and playwright (the [test] extra).
 """
@@ -46,6 +47,7 @@ def main(argv=None) -> int:
     for src, name in (("object_parting.png", "report_parting.png"), ("silicone_1.png", "report_silicone_1.png"),
                       ("resin.png", "report_resin.png")):
         small(args.design / "figures" / src, args.out / name)
+    small(args.design / "parts.png", args.out / "report_parts.png")
     return 0
 
 
