@@ -181,8 +181,6 @@ def build(design):
     parts, bases, bigs = {}, {}, {}
     report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
-        # H's own surface (the exact offset hull, within a tenth of a fab voxel of phi_H's zero):
-        # the pieces' outer face, and the shells' inner face (the field reaches beyond it)
         pfs, voxel_D = {}, {}
         for k in (1, 2):
             pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
@@ -192,7 +190,8 @@ def build(design):
 
         def region(k, path):
             """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is
-            cut with it, and the piece is it within H, whose faces it shares with the shells."""
+            cut with it, and the piece is it within H's own mesh (the exact offset hull, within a
+            tenth of a fab voxel of phi_H's zero), whose faces it shares with the shells."""
             with clock("piece regions"):
                 pf = pfs[k]
                 D = voxel_D.pop(k) if (path == "voxel" and k in voxel_D) else pf.doubled(pf.field(path == "exact"), pf.reach)
