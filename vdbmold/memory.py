@@ -168,14 +168,6 @@ def fitting_voxel_size(extent, voxel_size: float, triangles: int, params: dict, 
             return v
         v *= 1.01
     return None
-    # the voxel-sized part scales with N ~ 1 / v^3; step up from the guess until it fits
-    v = voxel_size * (max(est["peak_mb"] - limit + room, 1e-9) / room) ** (1 / 3)
-    for _ in range(200):
-        v = _round_up(v)
-        if estimate(grid_shape(extent, v), v, triangles, params, stages)["peak_mb"] <= limit:
-            return v
-        v *= 1.02
-    return None
 
 
 def _round_up(v: float) -> float:

@@ -4,6 +4,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..config import NUMBA, NUMBA_PARALLEL
+from .unionfind import find as _find, union as _union
 
 
 @njit(**NUMBA_PARALLEL)
@@ -56,25 +57,6 @@ def upsample_where(coarse, factor, mask, out):
                 c1 = c01 * (1 - ty) + c11 * ty
                 out[i, j, k] = c0 * (1 - tz) + c1 * tz
     return out
-
-
-@njit(**NUMBA)
-def _find(parent, x):
-    while parent[x] != x:
-        parent[x] = parent[parent[x]]
-        x = parent[x]
-    return x
-
-
-@njit(**NUMBA)
-def _union(parent, a, b):
-    ra = _find(parent, a)
-    rb = _find(parent, b)
-    if ra != rb:
-        if ra < rb:
-            parent[rb] = ra
-        else:
-            parent[ra] = rb
 
 
 @njit(**NUMBA)

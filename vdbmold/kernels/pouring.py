@@ -6,14 +6,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..config import NUMBA, NUMBA_PARALLEL
-
-
-@njit(**NUMBA)
-def _find(parent, x):
-    while parent[x] != x:
-        parent[x] = parent[parent[x]]
-        x = parent[x]
-    return x
+from .unionfind import find as _find
 
 
 @njit(**NUMBA)
