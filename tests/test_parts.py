@@ -205,6 +205,24 @@ def test_voxelize_on_one_axis_matches_the_three_axis_vote():
     assert not checks.voxelize(m, small).any()
 
 
+def test_walls_at_the_hull_go_to_the_shell_and_slivers_are_dropped():
+    import manifold3d as mf
+
+    import vdbmold.parts as parts_mod
+
+    g = Grid(1.0, (-20.0, -20.0, -20.0), (41, 41, 41))
+    x, y, z = g.centers()
+    phi_h = (np.sqrt(x ** 2 + y ** 2 + z ** 2) - 15.0).astype(np.float32)  # H: a ball of 15 mm
+    block = mf.Manifold.cube([10, 10, 10], True)
+    wall = mf.Manifold.cube([1, 4, 4], True).translate([14.0, 0, 0])  # a membrane wall standing on dH
+    sliver = mf.Manifold.cube([4, 4, 0.01], True).translate([0, 12, 0])  # far thinner than a tenth of a voxel
+    out, walls, slivers = parts_mod._walls_at_the_hull(mf.Manifold.compose([block, wall, sliver]), phi_h, g, 1.0)
+    assert out.volume() == pytest.approx(1000.0) and slivers == 1
+    # the wall, grown along H's normal (+x here) by PIECE_OVERLAP + 0.3 voxels into the shell
+    assert walls.volume() == pytest.approx(16.0 * (1.0 + config.PIECE_OVERLAP + 0.3), rel=1e-6)
+    assert parts_mod._walls_at_the_hull(block, phi_h, g, 1.0) == (block, None, 0)
+
+
 # --- the fields on the voxel lattice --------------------------------------------------------
 
 

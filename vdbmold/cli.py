@@ -197,7 +197,7 @@ def _add_design_args(pd, target=True):
 
 
 EPILOG = """examples:
-  vdbmold design data/trefoil_tube.stl -o trefoil_mold        design a mold (about 30 s)
+  vdbmold design data/trefoil_tube.stl -o trefoil_mold        design a mold (about a minute)
   vdbmold design knot.obj -o knot_mold --size 150 --resolution 120
   vdbmold design knot.obj -o again --config knot_mold/design.json   the same design again
   vdbmold report trefoil_mold                                  rebuild trefoil_mold/report.html

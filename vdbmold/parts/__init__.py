@@ -389,11 +389,11 @@ def _walls_at_the_hull(block, phi_h, grid, h):
     if not (kind == 2).any():
         return (sub(kind == 0) if slivers else block), None, slivers
     walls = []
+    grad = np.gradient(phi_h)  # once, for every wall
     for b in np.flatnonzero(kind == 2):
         w = sub(np.arange(n) == b)
         q = grid.world_to_index(mesh.vertices[np.unique(mesh.faces[lab == b])]).T
-        g = np.array([ndimage.map_coordinates(np.gradient(phi_h, axis=a), q, order=1, mode="nearest").mean()
-                      for a in range(3)])
+        g = np.array([ndimage.map_coordinates(grad[a], q, order=1, mode="nearest").mean() for a in range(3)])
         g = g / max(np.linalg.norm(g), 1e-12)
         shift = (config.PIECE_OVERLAP + 0.3) * h  # into the shell, past the band the piece reaches beyond H
         walls.append(w + w.translate((shift * g).tolist()))
