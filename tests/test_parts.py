@@ -176,21 +176,51 @@ def test_closest_distance_matches_brute_force():
     assert np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0) and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
 
 
+def test_blend_upsampled_matches_numpy():
+    # the split field's blend beyond H against the same formula in numpy (scipy's trilinear
+    # interpolation of the coarse field at i / factor)
+    from vdbmold.kernels.fabrication import blend_upsampled
+
+    rng = np.random.default_rng(2)
+    G = rng.normal(size=(13, 10, 10)).astype(np.float32)  # the coarse grid is every third voxel
+    coarse = rng.normal(size=(5, 4, 4)).astype(np.float32)
+    inside = rng.random(G.shape) < 0.3
+    ph = rng.uniform(-1.0, 5.0, size=G.shape).astype(np.float32)
+    keep = 1.5
+    idx = np.stack(np.meshgrid(*[np.arange(n) / 3.0 for n in G.shape], indexing="ij"))
+    s = ndimage.map_coordinates(coarse.astype(np.float64), idx.reshape(3, -1), order=1, mode="nearest").reshape(G.shape)
+    t = np.clip((ph - keep) / keep, 0, 1)
+    a = t * t * (3 - 2 * t)
+    want = np.where(inside, G, (1 - a) * G + a * s)
+    got = blend_upsampled(G.copy(), coarse, 3.0, inside, ph, keep)
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
+    assert np.all(got[inside] == G[inside]) and np.all(got[(ph <= keep) & ~inside] == G[(ph <= keep) & ~inside])
+
+
 def test_enclosed_matches_labelling_the_complement():
-    # the flood fill from the border against the reference: label the complement, drop the
-    # components that touch the border
+    # the flood fill against the reference: label the complement, drop the components that touch
+    # the border; with seeds, only the components that hold one, each with its size
     rng = np.random.default_rng(5)
     for trial in range(6):
         solid = rng.random((9, 11, 7)) < (0.3 + 0.1 * trial)
         lab, _ = ndimage.label(~solid)
         border = np.unique(np.concatenate([lab[[0, -1]].ravel(), lab[:, [0, -1]].ravel(), lab[:, :, [0, -1]].ravel()]))
         want = (lab > 0) & ~np.isin(lab, border)
-        np.testing.assert_array_equal(checks.enclosed(solid), want)
+        np.testing.assert_array_equal(checks.enclosed(solid)[0], want)
+        seeds = rng.random(solid.shape) < 0.05
+        held = np.unique(lab[seeds & ~solid])
+        got, glab, sizes = checks.enclosed(solid, seeds)
+        np.testing.assert_array_equal(got, want & np.isin(lab, held))
+        assert sorted(sizes.tolist()) == sorted(int((lab == c).sum()) for c in held if c not in border)
+        assert np.all(glab[~solid & ~np.isin(lab, held)] == 0)  # regions without a seed: not walked
     shell = np.ones((7, 7, 7), bool)
     shell[2:5, 2:5, 2:5] = False  # a closed box's cavity: enclosed; opened to the border: not
-    assert checks.enclosed(shell).sum() == 27
+    assert checks.enclosed(shell)[0].sum() == 27
+    inside = np.zeros_like(shell)
+    inside[3, 3, 3] = True
+    assert checks.enclosed(shell, inside)[0].sum() == 27 and checks.enclosed(shell, ~inside)[0].sum() == 27
     shell[3, 3, 0:3] = False
-    assert checks.enclosed(shell).sum() == 0
+    assert checks.enclosed(shell)[0].sum() == 0 and checks.enclosed(shell, inside)[0].sum() == 0
 
 
 def test_voxelize_on_one_axis_matches_the_three_axis_vote():

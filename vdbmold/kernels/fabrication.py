@@ -30,10 +30,12 @@ def planes_max(origin, h, shape, normals, offsets):
 
 
 @njit(**NUMBA_PARALLEL)
-def upsample_where(coarse, factor, mask, out):
-    """out[i, j, k] = trilinear interpolation of `coarse` at (i, j, k) / factor wherever
-    mask[i, j, k]; elsewhere out is left as it is."""
-    nx, ny, nz = out.shape
+def blend_upsampled(G, coarse, factor, inside, ph, keep):
+    """Outside `inside`, G blended towards the trilinear interpolation s of `coarse` at
+    (i, j, k) / factor: G <- (1 - a) G + a s, a = smoothstep((ph - keep) / keep) (ph the hull's
+    distance, so that G stays itself within `keep` of H and becomes s beyond 2 keep). In place;
+    one pass, no full-grid temporaries."""
+    nx, ny, nz = G.shape
     cx, cy, cz = coarse.shape
     for i in prange(nx):
         fx = i / factor
@@ -44,7 +46,12 @@ def upsample_where(coarse, factor, mask, out):
             y0 = min(int(fy), cy - 2)
             ty = fy - y0
             for k in range(nz):
-                if not mask[i, j, k]:
+                if inside[i, j, k]:
+                    continue
+                t = (ph[i, j, k] - keep) / keep
+                t = min(max(t, 0.0), 1.0)
+                a = t * t * (3.0 - 2.0 * t)
+                if a == 0.0:
                     continue
                 fz = k / factor
                 z0 = min(int(fz), cz - 2)
@@ -55,8 +62,8 @@ def upsample_where(coarse, factor, mask, out):
                 c11 = coarse[x0, y0 + 1, z0 + 1] * (1 - tx) + coarse[x0 + 1, y0 + 1, z0 + 1] * tx
                 c0 = c00 * (1 - ty) + c10 * ty
                 c1 = c01 * (1 - ty) + c11 * ty
-                out[i, j, k] = c0 * (1 - tz) + c1 * tz
-    return out
+                G[i, j, k] = (1.0 - a) * G[i, j, k] + a * (c0 * (1 - tz) + c1 * tz)
+    return G
 
 
 @njit(**NUMBA)
@@ -169,46 +176,72 @@ def face_labels(faces, n_vertices):
 
 
 @njit(**NUMBA)
-def border_reach(solid):
-    """The voxels not in `solid` that a 6-connected walk from the grid's border reaches, without
-    entering `solid` (a flood fill, one pass; ndimage.label of the complement took 0.4 s a call on
-    the knot's check grid). Returns (nx, ny, nz) bool."""
+def seeded_regions(solid, seeds):
+    """The regions of the voxels not in `solid` (6-connected) that hold the `seeds` (flat
+    indices), each told whether it reaches the grid's border. A breadth-first walk from each
+    seed not yet labelled; a walk stops as soon as it reaches the border or a region already
+    known to reach it, so the cost is the enclosed regions' size plus the few voxels each open
+    walk takes to the border (a flood of the whole outside took 0.35 s a call on the knot's
+    check grid, for regions a tenth of its size).
+    Returns (labels (nx, ny, nz) int32: 0 not reached, -1 in a region that reaches the border
+    (only the part walked), c >= 1 in enclosed region c; sizes (n + 1,) int64, sizes[c] the
+    voxels of enclosed region c)."""
     nx, ny, nz = solid.shape
-    reach = np.zeros((nx, ny, nz), dtype=np.bool_)
-    stack = np.empty(nx * ny * nz, dtype=np.int64)
-    top = 0
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if (i == 0 or j == 0 or k == 0 or i == nx - 1 or j == ny - 1 or k == nz - 1) and not solid[i, j, k]:
-                    reach[i, j, k] = True
-                    stack[top] = (i * ny + j) * nz + k
-                    top += 1
-    while top > 0:
-        top -= 1
-        c = stack[top]
-        k = c % nz
-        j = (c // nz) % ny
-        i = c // (ny * nz)
-        for d in range(6):
-            a, b, e = i, j, k
-            if d == 0:
-                a = i - 1
-            elif d == 1:
-                a = i + 1
-            elif d == 2:
-                b = j - 1
-            elif d == 3:
-                b = j + 1
-            elif d == 4:
-                e = k - 1
-            else:
-                e = k + 1
-            if a < 0 or b < 0 or e < 0 or a >= nx or b >= ny or e >= nz:
-                continue
-            if solid[a, b, e] or reach[a, b, e]:
-                continue
-            reach[a, b, e] = True
-            stack[top] = (a * ny + b) * nz + e
-            top += 1
-    return reach
+    lab = np.zeros((nx, ny, nz), dtype=np.int32)
+    queue = np.empty(nx * ny * nz, dtype=np.int64)
+    sizes = np.zeros(len(seeds) + 1, dtype=np.int64)
+    n = 0
+    for s in seeds:
+        k0 = s % nz
+        j0 = (s // nz) % ny
+        i0 = s // (ny * nz)
+        if solid[i0, j0, k0] or lab[i0, j0, k0] != 0:
+            continue
+        lab[i0, j0, k0] = -2  # being walked
+        queue[0] = s
+        head = 0
+        tail = 1
+        is_open = False
+        while head < tail and not is_open:
+            c = queue[head]
+            head += 1
+            k = c % nz
+            j = (c // nz) % ny
+            i = c // (ny * nz)
+            for d in range(6):
+                a, b, e = i, j, k
+                if d == 0:
+                    a = i - 1
+                elif d == 1:
+                    a = i + 1
+                elif d == 2:
+                    b = j - 1
+                elif d == 3:
+                    b = j + 1
+                elif d == 4:
+                    e = k - 1
+                else:
+                    e = k + 1
+                if a < 0 or b < 0 or e < 0 or a >= nx or b >= ny or e >= nz:
+                    is_open = True  # c lies on the border
+                    break
+                if solid[a, b, e]:
+                    continue
+                other = lab[a, b, e]
+                if other == -1:
+                    is_open = True
+                    break
+                if other != 0:
+                    continue
+                lab[a, b, e] = -2
+                queue[tail] = (a * ny + b) * nz + e
+                tail += 1
+        value = -1
+        if not is_open:
+            n += 1
+            sizes[n] = tail
+            value = n
+        for q in range(tail):
+            c = queue[q]
+            lab[c // (ny * nz), (c // nz) % ny, c % nz] = value
+    return lab, sizes[:n + 1]

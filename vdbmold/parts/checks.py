@@ -79,38 +79,42 @@ def check_grid(meshes, voxel: float) -> Grid:
     return Grid(float(voxel), tuple(float(x) for x in lo), tuple(int(x) for x in shape))
 
 
-def enclosed(solid: np.ndarray) -> np.ndarray:
-    """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected)."""
-    from ..kernels.fabrication import border_reach
+def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None):
+    """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
+    all of them, or (`seeds`, a bool array) those of the regions that hold a seed, which costs
+    only those regions. Returns (bool array, the voxels of each such region (n,))."""
+    from ..kernels.fabrication import seeded_regions
 
     s = np.ascontiguousarray(solid, dtype=bool)
-    out = ~s
-    out &= ~border_reach(s)
-    return out
+    start = np.flatnonzero(~s if seeds is None else np.asarray(seeds, bool) & ~s).astype(np.int64)
+    lab, sizes = seeded_regions(s, start)
+    return lab > 0, lab, sizes[1:]
 
 
 def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
     """Do the walls and the plugs (voxelised, bool arrays on `grid`) enclose exactly the piece's
-    voxels; and does the cavity reach the outside once `open_holes` (the pour hole) are opened?"""
+    voxels; and does the cavity reach the outside once `open_holes` (the pour hole) are opened?
+    The cavities are the enclosed regions that hold voxels of the piece (any other enclosed void
+    lies in a wall, not in the mold's cavity)."""
     solid = np.zeros(grid.shape, dtype=bool)
     for m in walls:
         solid |= m
     plugged = solid.copy()
     for m in plugs:
         plugged |= m
-    cav = enclosed(plugged)
     want = piece
-    lab, ncav = ndimage.label(cav)
-    if ncav > 1:  # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
-        sizes = np.bincount(lab.ravel())[1:]
-        keep = np.nonzero(sizes >= config.CAVITY_MIN_SHARE * max(int(want.sum()), 1))[0] + 1
+    cav, lab, sizes = enclosed(plugged, want)
+    # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
+    keep = np.flatnonzero(sizes >= config.CAVITY_MIN_SHARE * max(int(want.sum()), 1)) + 1
+    if len(keep) < len(sizes):
         cav = np.isin(lab, keep)
-        ncav = len(keep)
+    ncav = len(keep)
+    del lab
     sym = int((cav ^ want).sum())
-    opened = plugged.copy()
+    opened = plugged
     for m in open_holes:
         opened &= ~m
-    still = enclosed(opened)
+    still = enclosed(opened, want)[0]
     reach = int((want & ~still).sum()) > 0.99 * int(want.sum()) if want.any() else False
     h3 = grid.voxel_size ** 3
     return {"cavity_cm3": round(cav.sum() * h3 / 1000, 3), "piece_cm3": round(want.sum() * h3 / 1000, 3),
@@ -119,8 +123,9 @@ def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
 
 
 def assembly(walls, plugs, obj, object_mesh: TriMesh, grid: Grid) -> dict:
-    """The final mold (voxelised walls, plugs and object on `grid`): the object's cavity is
-    enclosed with the resin channels plugged, and reaches the outside with them open."""
+    """The final mold (voxelised walls, plugs and object on `grid`): the object's cavity (the
+    enclosed regions that hold the object's voxels) is enclosed with the resin channels plugged,
+    and reaches the outside with them open."""
     solid = np.zeros(grid.shape, dtype=bool)
     for m in walls:
         solid |= m
@@ -128,8 +133,8 @@ def assembly(walls, plugs, obj, object_mesh: TriMesh, grid: Grid) -> dict:
     plugged = solid.copy()
     for m in plugs:
         plugged |= m
-    cav_plugged = enclosed(plugged)
-    cav_open = enclosed(solid)
+    cav_plugged = enclosed(plugged, obj)[0]
+    cav_open = enclosed(solid, obj)[0]
     n_obj = max(int(obj.sum()), 1)
     h3 = grid.voxel_size ** 3
     return {"enclosed_when_plugged": bool((obj & cav_plugged).sum() >= 0.99 * n_obj),

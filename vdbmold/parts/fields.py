@@ -27,13 +27,14 @@ one description and fit each other by construction.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from scipy import ndimage
 
 from .. import config
 from ..grid import Grid
 from ..kernels.noise import perlin
-from ..membranes import trilinear
 
 
 def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
@@ -48,8 +49,9 @@ def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
     full = side[tuple(idx)]
     del idx
     one = full == 1
-    d1 = ndimage.distance_transform_edt(one).astype(np.float32)
-    d2 = ndimage.distance_transform_edt(~one).astype(np.float32)
+    # the two transforms at once (scipy's releases the GIL: the second core takes one)
+    with ThreadPoolExecutor(2) as pool:
+        d1, d2 = pool.map(lambda m: ndimage.distance_transform_edt(m).astype(np.float32), (one, ~one))
     f = np.where(one, -(d1 - 0.5) * h, (d2 - 0.5) * h).astype(np.float32)
     del d1, d2
     fs = ndimage.gaussian_filter(f, config.SIDE_FIELD_SMOOTHING, mode="nearest")
@@ -58,8 +60,13 @@ def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
 
 
 def _smoothstep(t):
+    """3t^2 - 2t^3 of t clipped to [0, 1] (two temporaries of t's size, not four)."""
     t = np.clip(t, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
+    out = t * t
+    t *= -2.0
+    t += 3.0
+    out *= t
+    return out
 
 
 def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid, separation,
@@ -82,13 +89,21 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     ijk = np.stack(zone, axis=1)
     x = grid.index_to_world(ijk)
     n = perlin(x, seed, feature)
-    # slope of the noise per unit amplitude, measured on these points (central differences)
+    # slope of the noise per unit amplitude, measured on these points (central differences; on
+    # every k-th of them beyond 200 000: a percentile needs no more)
     step = 0.25 * feature
-    grad = np.stack([(perlin(x + step * e, seed, feature) - perlin(x - step * e, seed, feature)) / (2 * step)
+    xs = x[::max(len(x) // 200_000, 1)]
+    grad = np.stack([(perlin(xs + step * e, seed, feature) - perlin(xs - step * e, seed, feature)) / (2 * step)
                      for e in np.eye(3)], axis=1)
     slope = float(np.percentile(np.linalg.norm(grad, axis=1), 99.5)) if len(grad) else 0.0
-    # the surface normal before the noise (from side 1 to side 2) and its draft margin
-    _, ng = trilinear(g, grid, x)
+    # the surface normal before the noise (from side 1 to side 2) and its draft margin: central
+    # differences at the voxels (what trilinear interpolation half a voxel either side gives)
+    ng = np.empty((len(ijk), 3))
+    for a in range(3):
+        up, down = ijk.copy(), ijk.copy()
+        up[:, a] = np.minimum(up[:, a] + 1, g.shape[a] - 1)
+        down[:, a] = np.maximum(down[:, a] - 1, 0)
+        ng[:, a] = (g[tuple(up.T)].astype(np.float64) - g[tuple(down.T)]) / (2 * h)
     ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
     sep = np.asarray(separation, dtype=np.float64)
     sep = sep / np.linalg.norm(sep)
@@ -169,7 +184,7 @@ def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: f
     that the voxel steps of the seam do not become ridges of the extruded split, and by three
     times that from `wall` mm out (the flange), blended in between. The extension is computed
     on every SHELL_SPLIT_COARSENING-th voxel and interpolated: it is smooth there anyway."""
-    from ..kernels.fabrication import upsample_where
+    from ..kernels.fabrication import blend_upsampled
 
     G = resample(g, grid, fab, fill=0.0)
     inside = resample((phi_h < 0).astype(np.float32), grid, fab, fill=0.0) > 0.5
@@ -190,13 +205,8 @@ def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: f
     # next to H keep g itself (the labels extended by nearest label): a cell that straddles dH
     # must see values that agree with the labels inside, or it grows slivers of a side there
     ph = resample(phi_h, grid, fab, fill=np.float32(1e6))
-    h = fab.voxel_size
-    keep = np.float32(config.SEAM_KEEP_VOXELS * h)
-    a = _smoothstep((ph - keep) / keep).astype(np.float32)
-    smooth = upsample_where(blend, float(c), ~inside, np.zeros_like(G))
-    out = ~inside
-    G[out] = (1 - a[out]) * G[out] + a[out] * smooth[out]
-    return G
+    keep = config.SEAM_KEEP_VOXELS * fab.voxel_size
+    return blend_upsampled(G, blend, float(c), inside, ph, keep)
 
 
 def ambiguous_corners(negative: np.ndarray) -> np.ndarray:

@@ -42,31 +42,50 @@ class Fastener:
                 "diameter_mm": self.diameter, "length_mm": round(self.length, 2)}
 
 
-def flange_field(sdf_p, G, grid, width: float, wall: float):
-    """The flange as a signed field (negative inside)."""
-    gr = np.stack(np.gradient(G, grid.voxel_size), axis=0)
-    gnorm = np.sqrt((gr * gr).sum(axis=0))
-    del gr
+def gradient_norm(G, h: float) -> np.ndarray:
+    """|grad G| (central differences, np.gradient's), float32, without a stacked copy."""
+    out = None
+    for a in range(3):
+        d = np.gradient(G, h, axis=a)
+        d *= d
+        out = d if out is None else np.add(out, d, out=out)
+    return np.sqrt(out, out=out)
+
+
+def _gradient_at(G, idx, h: float) -> np.ndarray:
+    """grad G at voxels idx (n, 3) by central differences (one-sided at the border)."""
+    out = np.empty((len(idx), 3))
+    for a in range(3):
+        up, down = idx.copy(), idx.copy()
+        up[:, a] = np.minimum(up[:, a] + 1, G.shape[a] - 1)
+        down[:, a] = np.maximum(down[:, a] - 1, 0)
+        out[:, a] = (G[tuple(up.T)].astype(np.float64) - G[tuple(down.T)]) / ((up[:, a] - down[:, a]) * h)
+    return out
+
+
+def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
+    """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
+    if gnorm is None:
+        gnorm = gradient_norm(G, grid.voxel_size)
     dist = np.abs(G) / np.maximum(gnorm, np.float32(1e-3))
     # it reaches two voxels into P, so that P u F has no coincident faces
     inner = np.float32(2 * grid.voxel_size)
     return np.maximum(np.maximum(-sdf_p - inner, sdf_p - np.float32(width)), dist - np.float32(wall)).astype(np.float32)
 
 
-def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params):
+def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gnorm=None):
     """Bolt and pin positions on the split, in the middle of the flange, spread evenly along
     the split line (ordered by angle around the direction the halves separate along)."""
     h = grid.voxel_size
-    gr = np.gradient(G, h)
-    gn = np.sqrt(gr[0] ** 2 + gr[1] ** 2 + gr[2] ** 2)
+    gn = gradient_norm(G, h) if gnorm is None else gnorm
     band = (np.abs(sdf_p - width / 2) < 0.75 * h) & (np.abs(G) < 0.75 * h * gn)
     idx = np.argwhere(band)
     if len(idx) < 8:
         return []
     x = grid.index_to_world(idx)
-    n = np.stack([gr[a][tuple(idx.T)] for a in range(3)], axis=1).astype(np.float64)
+    n = _gradient_at(G, idx, h)
+    gv = G[tuple(idx.T)].astype(np.float64) / np.maximum(np.linalg.norm(n, axis=1), 1e-6)
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    gv = G[tuple(idx.T)].astype(np.float64) / np.maximum(gn[tuple(idx.T)], 1e-6)
     x = x - gv[:, None] * n  # onto the split (one Newton step on G)
     sep = np.asarray(separation, dtype=np.float64)
     sep /= np.linalg.norm(sep)
