@@ -159,7 +159,9 @@ def build(design):
         sdf_p = P.sdf_grid(sg)
         big = float(np.abs(phi_m).max())
         clip = sdf_p - np.float32(W + 2 * hf)
-        F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"]), sg, "dual"), hf, 2)
+        gnorm = shell.gradient_norm(G, hf)  # the flange's and the fasteners'
+        F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"], gnorm), sg, "dual"),
+                    hf, 2)
         P_fl = P.manifold + F
 
     # --- resin channels, formed by pins
@@ -181,24 +183,25 @@ def build(design):
     parts, bases, bigs = {}, {}, {}
     report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
-        pfs, voxel_D = {}, {}
-        for k in (1, 2):
-            pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
-                                           p["membrane_wall"])
-            voxel_D[k], left = silicone.find_reach(pfs[k])
-            report["complex_reach"][k] = {"voxels": pfs[k].reach, "tunnels_left": int(left)}
+        pfs = {k: silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g, p["membrane_wall"])
+               for k in (1, 2)}
 
         def region(k, path):
             """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is
             cut with it, and the piece is it within H's own mesh (the exact offset hull, within a
-            tenth of a fab voxel of phi_H's zero), whose faces it shares with the shells."""
+            tenth of a fab voxel of phi_H's zero), whose faces it shares with the shells.
+            The zone round the membranes where the field takes the complex's signs is the first
+            of COMPLEX_REACH for which the doubled voxels are a ball (each count a second, before
+            the seconds of meshing); on the exact path, none is a _NotABall (auto booleans)."""
             with clock("piece regions"):
                 pf = pfs[k]
-                D = voxel_D.pop(k) if (path == "voxel" and k in voxel_D) else pf.doubled(pf.field(path == "exact"), pf.reach)
-                if path == "exact" and p["booleans"] == "auto" and any(len(e) for e in pf.edges):
-                    b0, chi = fields.complex_counts(D < 0)  # a second before the seconds of meshing it
-                    if b0 - chi != 0:
-                        raise _NotABall(f"its doubled voxels have {b0 - chi} tunnels")
+                if path == "voxel":
+                    D, left = silicone.find_reach(pf)
+                else:
+                    D, left = silicone.find_reach(pf, exact=True)
+                    if left and p["booleans"] == "auto":
+                        raise _NotABall(f"its doubled voxels have {left} tunnels")
+                report["complex_reach"][k] = {"voxels": pf.reach, "tunnels_left": int(left), "path": path}
                 # off the lattice: the shells' split is meshed on a lattice that shares these points
                 out, report["ambiguous_points"][f"{k} {path}"] = silicone.region(pf, D)
                 out = _nudged(out, h, 1)
@@ -245,7 +248,8 @@ def build(design):
         hn, ha = Hmesh.face_normals(), Hmesh.face_areas()
         pulls = {k: shell.pull_direction(hn[(side_h < 0) == (k == 1)], ha[(side_h < 0) == (k == 1)]) for k in (1, 2)}
         shell_sep = _unit(pulls[2][0] - pulls[1][0])
-        fast = shell.fasteners(sdf_p, G, sg, W, p["shell_thickness"], shell_sep, p)
+        fast = shell.fasteners(sdf_p, G, sg, W, p["shell_thickness"], shell_sep, p, gnorm)
+        del gnorm
         B = shell.bolt_holes(fast, config.FIT_CLEARANCE)
         pins, sockets = shell.pins_and_sockets(fast, config.FIT_CLEARANCE)
         resin_holes = _union([ch_mod.channel_hole(c, c.diameter / 2) for c in resin])
@@ -272,8 +276,7 @@ def build(design):
         shells = {1: _clean_cut(((P_fl ^ outer[1]) + pins) - B - sil_holes[1], resin_holes, h),
                   2: _clean_cut(((P_fl ^ outer[2]) - sockets) - B - sil_holes[2], resin_holes, h)}
         for k in (1, 2):
-            parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
-                                               "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
+            parts[f"shell_{k}"] = None  # finished with the metamolds, which may give it membrane walls
     with clock("metamolds"):
         sockets_in_object = _union([ch_mod.channel_hole(c, c.diameter / 2, below=config.SOCKET_DEPTH)
                                     for c in resin])
@@ -284,8 +287,9 @@ def build(design):
             mm, walls, slivers = _walls_at_the_hull(mm, phi_h, g, h)
             if walls is not None:  # membrane walls standing on dH belong to the shell half there
                 shells[k] = shells[k] + walls
-                parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
-                                                   "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
+            parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
+                                               "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
+            if walls is not None:
                 parts[f"shell_{k}"].info["membrane_walls"] = len(walls.decompose())
             parts[f"metamold_{k}"] = _finish(Part(f"metamold_{k}", f"metamold {k}", "printed", None, None, "exact",
                                                   "the prism less shell half and silicone piece"), mm, sliver)

@@ -111,11 +111,12 @@ def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: floa
                        h=grid.voxel_size, wall=wall)
 
 
-def find_reach(pf: PieceFields):
-    """The zone (voxels round the membranes, config.COMPLEX_REACH) where the voxel path's doubled
-    field takes the complex's signs: the first for which its doubled voxels are a ball (the
-    complex's b0 - chi, cavities being none). Sets pf.reach; returns (doubled field, tunnels left)."""
-    F = pf.field(exact=False)
+def find_reach(pf: PieceFields, exact: bool = False):
+    """The zone (voxels round the membranes, config.COMPLEX_REACH) where the doubled field (of
+    the exact or the voxel path) takes the complex's signs: the first for which its doubled
+    voxels are a ball (the complex's b0 - chi, cavities being none). Sets pf.reach; returns
+    (doubled field, tunnels left)."""
+    F = pf.field(exact)
     for reach in config.COMPLEX_REACH:
         D = pf.doubled(F, reach)
         if not any(len(e) for e in pf.edges):
