@@ -204,7 +204,11 @@ def euler_of(path):
 
 def release_rows(folder):
     """Per silicone piece: Betti numbers of the voxel piece with its cuts, and the cast mesh's
-    Euler characteristic where silicone_k.stl exists (a closed ball's surface has 2)."""
+    Euler characteristic where silicone_k.stl exists (a closed ball's surface has 2). Read once
+    per folder (the summary and the release section both show them)."""
+    cached = getattr(folder, "_release_rows", None)
+    if cached is not None:
+        return cached
     rows = []
     for p in folder.pieces():
         k = p.get("side")
@@ -218,6 +222,7 @@ def release_rows(folder):
             row["mesh"] = {"euler": e, "bodies": bodies, "closed": closed, "file": f"silicone_{k}.stl",
                            "recorded_euler": checks.get("euler")}
         rows.append(row)
+    folder._release_rows = rows
     return rows
 
 

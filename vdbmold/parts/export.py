@@ -167,12 +167,18 @@ def write_glb(path, objects) -> None:
 def print_pose(mesh: TriMesh):
     """A rigid placement of a printed part on its flat base: the largest planar face that the
     part can rest on (a face of its convex hull) goes down onto z = 0, centred at x = y = 0.
-    Returns (placed TriMesh, 3x4 transform, the base's outward normal in the design's frame)."""
+    Returns (placed TriMesh, 3x4 transform, the base's outward normal in the design's frame);
+    computed once per mesh (design.json and the 3MF files both ask)."""
+    cached = getattr(mesh, "_pose", None)
+    if cached is not None:
+        return cached
     n = mesh.face_normals()
     a = mesh.face_areas()
     v = mesh.vertices
-    key = np.round(n, 3)
-    uk, inv = np.unique(key, axis=0, return_inverse=True)
+    # faces grouped by their normal rounded to 1e-3, packed in one integer per face
+    q = np.rint(n * 1000.0).astype(np.int64) + 1000
+    uq, inv = np.unique((q[:, 0] * 2001 + q[:, 1]) * 2001 + q[:, 2], return_inverse=True)
+    uk = np.stack([uq // (2001 * 2001), (uq // 2001) % 2001, uq % 2001], axis=1).astype(np.float64) / 1000.0 - 1.0
     inv = inv.ravel()
     best, best_area = None, -1.0
     for j in np.argsort(-np.bincount(inv, weights=a))[:24]:
@@ -197,7 +203,9 @@ def print_pose(mesh: TriMesh):
     w = v @ R.T
     lo, hi = w.min(axis=0), w.max(axis=0)
     t = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    return TriMesh(w + t, mesh.faces.copy()), np.column_stack([R, t]), down
+    out = TriMesh(w + t, mesh.faces.copy()), np.column_stack([R, t]), down
+    mesh._pose = out
+    return out
 
 
 def write_parts(folder, parts, object_mesh, colours, pin_gap: float = 5.0) -> list:

@@ -132,10 +132,25 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
         v, faces = vdb.level_set_to_mesh(f, padded, 0.0, ad)
     else:
         raise ValueError(f"unknown meshing method {method!r}")
-    m = TriMesh(np.asarray(v, dtype=np.float64), np.asarray(faces, dtype=np.int64))
-    if m.volume() < 0:
-        m = TriMesh(m.vertices, m.faces[:, ::-1].copy())
-    return m
+    faces = np.asarray(faces, dtype=np.int64)
+    if _inverted(method):
+        faces = faces[:, ::-1]
+    return TriMesh(np.asarray(v, dtype=np.float64), np.ascontiguousarray(faces))
+
+
+_INVERTED = {}
+
+
+def _inverted(method: str) -> bool:
+    """Whether `method` orients its faces inward for a field negative inside: its convention,
+    read once off a small ball (the sign of a big mesh's volume costs a fifth of a second)."""
+    if method not in _INVERTED:
+        n = 9
+        x = np.arange(n, dtype=np.float32) - (n - 1) / 2
+        ball = np.sqrt(x[:, None, None] ** 2 + x[None, :, None] ** 2 + x[None, None, :] ** 2) - 2.6
+        _INVERTED[method] = False
+        _INVERTED[method] = bool(field_surface(ball, Grid(1.0, (0.0, 0.0, 0.0), (n, n, n)), method=method).volume() < 0)
+    return _INVERTED[method]
 
 
 def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual"):
