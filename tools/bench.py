@@ -9,6 +9,8 @@ JSON (one record per run, plus medians when --repeat > 1) and prints a table.
     .venv/bin/python tools/bench.py --stages load,grid,solid ...   # stage 1 only
     .venv/bin/python tools/bench.py --models knot_tube.obj fertility_genus4.off --voxel-sizes 1 \
         --repeat 3 --out docs/bench_parts_1mm.json             # the fabrication target (issue 11)
+    .venv/bin/python tools/bench.py --command --models knot_tube.obj --voxel-sizes 1 --repeat 3 \
+        --out docs/bench_command_1mm.json                     # the same as `vdbmold design` runs it
 
 Each record holds the stages' seconds, the fabrication stage's own steps (`parts_timings`: side
 field, pieces, shells, metamolds, checks, ...), peak memory, and whether every part passed its
@@ -92,6 +94,44 @@ print("BENCH" + json.dumps(rec))
 """
 
 
+def run_command(path, size, res, extra=()):
+    """One `vdbmold design` in a fresh process, as a user runs it (files and report written):
+    its wall clock and peak memory (its own rusage, os.wait4), the stages' seconds from its
+    design.json, and the rest (start, writing the files, the report) as `files_and_report`."""
+    import os
+    import shutil
+    import tempfile
+
+    out = Path(tempfile.mkdtemp(prefix="vdbmold_bench_")) / "design"
+    grid = ["--voxel-size", str(float(res[:-2]))] if str(res).endswith("mm") else ["--resolution", str(res)]
+    cmd = [sys.executable, "-m", "vdbmold", "design", str(path), "-o", str(out), "--size", str(size), "--quiet",
+           *grid, *extra]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    err = proc.stderr.read().decode(errors="replace").strip()
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    try:
+        doc = json.loads((out / "design.json").read_text())
+    except (OSError, ValueError):
+        shutil.rmtree(out.parent, ignore_errors=True)
+        return {"ok": False, "error": err.splitlines()[-1:] or [f"exit status {proc.returncode}"]}
+    shutil.rmtree(out.parent, ignore_errors=True)
+    timings = dict(doc.get("timings", {}))
+    timings["files_and_report"] = wall - sum(timings.values())
+    fab = doc.get("fabrication") or {}
+    rec = {"ok": True, "timings": timings, "total_s": wall, "peak_memory_mb": usage.ru_maxrss / 1024,
+           "exit_status": proc.returncode, "grid": doc.get("grid", {}).get("shape"),
+           "triangles": (doc.get("input") or {}).get("triangles")}
+    if "parts_timings" in doc:
+        rec["parts_timings"] = doc["parts_timings"]
+        rec["parts_ok"] = bool(fab.get("ok"))
+        rec["failed_checks"] = [c["name"] for c in fab.get("checks", []) if not c["ok"]]
+        rec["silicone_paths"] = [doc["parts"][f"silicone_{k}"]["boolean"]["path"] for k in (1, 2)]
+    return rec
+
+
 def run_one(path, size, res, stages="", params="{}", memory=False):
     """One run in a fresh process; `res` is a resolution (voxels) or a voxel size ("1.0mm").
     With `memory`, each stage's RSS at its start and end and its own peak (Linux /proc)."""
@@ -117,8 +157,13 @@ def main(argv=None):
                     help="also measure each stage's peak RSS (Linux): per stage its increment and the run's "
                          "peak above the base, over the voxel count, and fit memory and time against it "
                          "(docs/memory.md)")
+    ap.add_argument("--command", action="store_true",
+                    help="time the whole `vdbmold design` command instead (its files and report written; "
+                         "wall clock, peak memory of the process); --stages, --params and --memory do not apply")
     ap.add_argument("--out", default="bench.json")
     args = ap.parse_args(argv)
+    if args.command and (args.stages or args.params != "{}" or args.memory):
+        ap.error("--command times the command as a user runs it: no --stages, --params or --memory")
 
     catalog = {e["file"]: e for e in json.loads((SHARED / "catalog.json").read_text())}
     names = args.models or sorted(catalog)
@@ -132,7 +177,8 @@ def main(argv=None):
     for name, path, size in cases:
         grids = [f"{v:g}mm" for v in args.voxel_sizes] if args.voxel_sizes else args.resolutions
         for res in grids:
-            runs = [run_one(path, size, res, args.stages, args.params, args.memory) for _ in range(args.repeat)]
+            runs = [run_command(path, size, res) if args.command else
+                    run_one(path, size, res, args.stages, args.params, args.memory) for _ in range(args.repeat)]
             ok = [r for r in runs if r.get("ok")]
             rec = {"model": name, "size_mm": size, "resolution": res, "runs": runs}
             if ok:
@@ -157,6 +203,7 @@ def main(argv=None):
             records.append(rec)
             _print_row(rec)
     doc = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "python": sys.version.split()[0],
+           "what": "the vdbmold design command, files and report written" if args.command else "pipeline.run",
            "machine_cores": __import__("os").cpu_count(), "records": records}
     if args.memory:
         doc["scaling"] = scaling(records)
