@@ -127,6 +127,15 @@ def side_slices(path, side, object_sdf, grid, directions=None, title="", positio
 INVENTED_COLOR = (0.85, 0.2, 0.6)
 
 
+def _image_layout(fig, suptitle: bool = True):
+    """A fixed layout for rows of images with one-line titles under a one-line suptitle
+    (tight_layout measures every text of the figure: a tenth of a second a figure)."""
+    height = fig.get_figheight()
+    rows = fig.axes[0].get_gridspec().nrows if fig.axes else 1
+    fig.subplots_adjust(left=0.005, right=0.995, bottom=0.1 / height, top=1 - (0.55 if suptitle else 0.3) / height,
+                        wspace=0.02, hspace=0.35 / (height / rows) if rows > 1 else 0.0)
+
+
 def invented_figure(path, vertices, faces, invented, share, size=420):
     """A PNG: the solid's surface from above and from below, the faces that no input triangle
     lies near (invented when the openings were closed) in magenta."""
@@ -143,7 +152,7 @@ def invented_figure(path, vertices, faces, invented, share, size=420):
         ax.set_title(title, fontsize=10)
         ax.set_axis_off()
     fig.suptitle(f"the solid's surface: {share:.1%} invented (magenta: no input triangle near)", fontsize=11)
-    fig.tight_layout()
+    _image_layout(fig)
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
@@ -178,7 +187,7 @@ def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=42
         ax.set_title(title, fontsize=10)
         ax.set_axis_off()
     fig.suptitle("cut mesh C over the object: parting surface orange, membranes red", fontsize=11)
-    fig.tight_layout()
+    _image_layout(fig)
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
@@ -368,7 +377,7 @@ def panels_figure(path, panels, suptitle="", size=420):
         ax.set_axis_off()
     if suptitle:
         fig.suptitle(suptitle, fontsize=11)
-    fig.tight_layout()
+    _image_layout(fig, bool(suptitle))
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
@@ -474,6 +483,6 @@ def parts_figure(path, meshes, colours, directions, size=460):
         ax.set_title(title, fontsize=9)
     fig.suptitle("the parts (silicone orange and blue, shells grey, metamolds green and purple, object light grey)",
                  fontsize=11)
-    fig.tight_layout()
+    _image_layout(fig)
     fig.savefig(path, dpi=80)
     plt.close(fig)
