@@ -176,6 +176,31 @@ def test_closest_distance_matches_brute_force():
     assert np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0) and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
 
 
+@pytest.mark.parametrize("method", ["mc", "dual0", "dual"])
+def test_field_surface_in_place_is_the_padded_surface(method):
+    # overwrite: a field whose border is outside is meshed as it is (no padded copy), the same
+    # surface, outward; where the border is inside it is padded as before and the surface closes
+    from vdbmold.parts.meshes import field_surface
+
+    g = Grid(0.5, (1.0, -2.0, 0.5), (30, 28, 26))
+    x = g.index_to_world(np.argwhere(np.ones(g.shape, bool))).reshape(*g.shape, 3)
+    ball = (np.linalg.norm(x - np.array([8.0, 5.0, 7.0]), axis=-1) - 5.0).astype(np.float32)
+    want = field_surface(ball, g, method=method)
+    got = field_surface(ball.copy(), g, method=method, overwrite=True)
+    assert counts(got).closed and got.volume() > 0
+    if method == "dual":  # OpenVDB's adaptive merging follows its blocks, which the padding moves
+        assert abs(got.volume() - want.volume()) < 0.02 * want.volume()
+    else:  # the meshers place vertices in float32: the same positions within its rounding
+        assert len(got.faces) == len(want.faces)
+        np.testing.assert_allclose(np.sort(got.vertices, axis=0), np.sort(want.vertices, axis=0), atol=1e-5)
+        assert abs(got.volume() - want.volume()) < 1e-5 * want.volume()
+    cut = (ball - 1.0).astype(np.float32)  # its negative part reaches the border: padded, closed
+    cut[:3] = -1.0
+    c = field_surface(cut.copy(), g, method=method, overwrite=True)
+    assert counts(c).closed and c.volume() > 0
+    np.testing.assert_allclose(c.volume(), field_surface(cut, g, method=method).volume(), rtol=1e-6)
+
+
 def test_blend_upsampled_matches_numpy():
     # the split field's blend beyond H against the same formula in numpy (scipy's trilinear
     # interpolation of the coarse field at i / factor)

@@ -75,8 +75,8 @@ MAX_MEMORY_SHARE = 0.6
 #: what does not shrink with the grid (measured: 124 MB after the imports, the analysis stages'
 #: fits intercept 180-220 MB above that, docs/memory.md) ...
 MEMORY_BASE_MB = 330.0
-#: ... and the parts stage's own (manifold3d, the parts' meshes; its fit intercepts 800 MB) ...
-MEMORY_PARTS_BASE_MB = 600.0
+#: ... and the parts stage's own (manifold3d, the parts' meshes; its fit intercepts 650 MB) ...
+MEMORY_PARTS_BASE_MB = 650.0
 #: ... and per input triangle (bytes): the mesh, its repairs, its trees, OpenVDB's narrow band
 #: (the 1.1 M-triangle bunny: 540 MB at the load stage's peak, 700 MB at the solid's at 2 mm).
 MEMORY_BYTES_PER_TRIANGLE = 450.0
@@ -88,7 +88,7 @@ MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: figure is per voxel of the fabrication grid.
 MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
-    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 310.0,
+    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 155.0,
 }
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------

@@ -36,7 +36,7 @@ from ..errors import StageError
 from ..grid import Grid
 from . import channels as ch_mod
 from . import checks, fields, metamold, prism, shell, silicone
-from ..membranes import TAG_MEMBRANE
+from ..membranes import TAG_MEMBRANE, trilinear
 from .meshes import NotManifold, TriMesh, counts, drop_small_bodies, face_components, slicer_mesh, field_manifold, from_manifold, to_manifold, _manifold3d
 
 COLOURS = {
@@ -158,11 +158,20 @@ def build(design):
         G = fields.split_field(gk, phi_h, g, sg, p["shell_thickness"])
         sdf_p = P.sdf_grid(sg)
         big = float(np.abs(phi_m).max())
-        clip = sdf_p - np.float32(W + 2 * hf)
+        clip = np.float32(W + 2 * hf)  # fields are cut at sdf_p - clip, computed where used (one grid less alive)
         gnorm = shell.gradient_norm(G, hf)  # the flange's and the fasteners'
         F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"], gnorm), sg, "dual"),
                     hf, 2)
         P_fl = P.manifold + F
+        # the shells' pull directions and the flange's fasteners, now that |grad G| is at hand
+        from scipy import ndimage
+        c = Hmesh.vertices[Hmesh.faces].mean(axis=1)
+        side_h = ndimage.map_coordinates(G, sg.world_to_index(c).T, order=1, mode="nearest")
+        hn, ha = Hmesh.face_normals(), Hmesh.face_areas()
+        pulls = {k: shell.pull_direction(hn[(side_h < 0) == (k == 1)], ha[(side_h < 0) == (k == 1)]) for k in (1, 2)}
+        shell_sep = _unit(pulls[2][0] - pulls[1][0])
+        fast = shell.fasteners(sdf_p, G, sg, W, p["shell_thickness"], shell_sep, p, gnorm)
+        del gnorm
 
     # --- resin channels, formed by pins
     with clock("channels"):
@@ -240,16 +249,8 @@ def build(design):
             parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,
                                                   path, why), piece, crumb, pmesh)
 
-    # --- shells: pull directions, flange fasteners
+    # --- shells: bolts, alignment pins, the split
     with clock("shells"):
-        from scipy import ndimage
-        c = Hmesh.vertices[Hmesh.faces].mean(axis=1)
-        side_h = ndimage.map_coordinates(G, sg.world_to_index(c).T, order=1, mode="nearest")
-        hn, ha = Hmesh.face_normals(), Hmesh.face_areas()
-        pulls = {k: shell.pull_direction(hn[(side_h < 0) == (k == 1)], ha[(side_h < 0) == (k == 1)]) for k in (1, 2)}
-        shell_sep = _unit(pulls[2][0] - pulls[1][0])
-        fast = shell.fasteners(sdf_p, G, sg, W, p["shell_thickness"], shell_sep, p, gnorm)
-        del gnorm
         B = shell.bolt_holes(fast, config.FIT_CLEARANCE)
         pins, sockets = shell.pins_and_sockets(fast, config.FIT_CLEARANCE)
         resin_holes = _union([ch_mod.channel_hole(c, c.diameter / 2) for c in resin])
@@ -271,7 +272,7 @@ def build(design):
                                               p, 0.5 * h, outer, W + 2 * hf)
         sil_holes = {k: _union([ch_mod.channel_hole(c, c.diameter / 2) for c in sil[k]]) for k in (1, 2)}
     with clock("shells"):
-        Q1 = field_manifold(np.maximum(G, clip), sg, method="mc")
+        Q1 = field_manifold(np.maximum(G, sdf_p - clip), sg, method="mc")
         outer = {1: Q1 - H, 2: (_box(sg) - Q1) - H}  # each half's place beyond H
         shells = {1: _clean_cut(((P_fl ^ outer[1]) + pins) - B - sil_holes[1], resin_holes, h),
                   2: _clean_cut(((P_fl ^ outer[2]) - sockets) - B - sil_holes[2], resin_holes, h)}
@@ -295,8 +296,8 @@ def build(design):
                                                   "the prism less shell half and silicone piece"), mm, sliver)
             if slivers:
                 parts[f"metamold_{k}"].info["dropped_slivers"] = slivers
-            Gk = G if k == 1 else -G
-            pl = metamold.plate(mm, Gk, clip, sg, p["plate_thickness"], (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
+            pl = metamold.plate(mm, G, k, sdf_p, clip, sg, p["plate_thickness"],
+                                (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
             parts[f"metamold_{k}_plate"] = _finish(
                 Part(f"metamold_{k}_plate", f"metamold {k}, material-saving plate", "printed", None, None, "exact",
                      "the block metamold within the plate thickness of its piece's side"), pl, sliver)
@@ -393,11 +394,10 @@ def _walls_at_the_hull(block, phi_h, grid, h):
     if not (kind == 2).any():
         return (sub(kind == 0) if slivers else block), None, slivers
     walls = []
-    grad = np.gradient(phi_h)  # once, for every wall
     for b in np.flatnonzero(kind == 2):
         w = sub(np.arange(n) == b)
-        q = grid.world_to_index(mesh.vertices[np.unique(mesh.faces[lab == b])]).T
-        g = np.array([ndimage.map_coordinates(grad[a], q, order=1, mode="nearest").mean() for a in range(3)])
+        _, grad = trilinear(phi_h, grid, mesh.vertices[np.unique(mesh.faces[lab == b])])
+        g = grad.mean(axis=0)
         g = g / max(np.linalg.norm(g), 1e-12)
         shift = (config.PIECE_OVERLAP + 0.3) * h  # into the shell, past the band the piece reaches beyond H
         walls.append(w + w.translate((shift * g).tolist()))

@@ -251,16 +251,16 @@ def ambiguous_corners(negative: np.ndarray) -> np.ndarray:
     return mark
 
 
-def separate(F: np.ndarray, h: float):
+def separate(F: np.ndarray, h: float, inplace: bool = False):
     """The field F (negative inside a region) with its region kept apart across every ambiguous
     face or cell: at their corners the region's own voxels get a small value and the others a
     large one, so that marching cubes joins the region's voxels only along grid edges (the
     6-connected voxel complex the release check proved a ball). Where the two sides' fields are
     both so separated, they leave a void between them rather than a handle in one of them.
-    Returns (field, number of voxels changed)."""
+    Returns (field (F itself with `inplace`), number of voxels changed)."""
     neg = F < 0
     mark = ambiguous_corners(neg)
-    out = F.copy()
+    out = F if inplace else F.copy()
     out[mark] = np.where(neg[mark], -np.float32(config.SIDE_FIELD_SIGN_MARGIN * h),
                          np.float32(config.AMBIGUITY_LARGE * h))
     return out, int(mark.sum())

@@ -86,10 +86,12 @@ class NotManifold(StageError):
 
 
 def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual",
-                  adaptivity: float | None = None) -> TriMesh:
+                  adaptivity: float | None = None, overwrite: bool = False) -> TriMesh:
     """The closed surface {field = level} of a signed field (negative inside) on `grid`,
     outward-oriented. The field is padded by one voxel of 'outside' so that the surface closes at
-    the grid's border.
+    the grid's border; `overwrite`: the field (float32) may be changed, and where its border is
+    outside already it is meshed as it is, without the padded copy (the pieces' doubled fields
+    are the largest arrays of the parts).
 
     method "mc": marching cubes (Lewiner et al. 2003, scikit-image), whose surface has the
     topology of the trilinear interpolant: where the sign pattern at the voxel centres is
@@ -100,20 +102,30 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
     `adaptivity` > 0 merges voxels where the surface is flat, config.MESH_ADAPTIVITY by default);
     its ambiguous cells may join differently, so it serves surfaces whose topology is not subtle
     (flange, plates)."""
-    field = np.asarray(field, dtype=np.float32)
+    if method not in ("mc", "dual", "dual0"):
+        raise ValueError(f"unknown meshing method {method!r}")
+    in_place = overwrite and field.dtype == np.float32 and field.flags.c_contiguous and _border_above(field, level)
+    field = field if in_place else np.asarray(field, dtype=np.float32)
     lo_v, hi_v = float(field.min()) - level, float(field.max()) - level
     if not lo_v < 0:
         return TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
     h = grid.voxel_size
-    outside = max(-lo_v, hi_v, h) + h
-    # the field less the level, padded by one voxel of 'outside' (written in place: these grids
-    # are the largest arrays of the parts)
-    f = np.empty(tuple(n + 2 for n in field.shape), dtype=np.float32)
-    for a in range(3):
-        f[(slice(None),) * a + (0,)] = outside
-        f[(slice(None),) * a + (-1,)] = outside
-    inner = f[1:-1, 1:-1, 1:-1]
-    np.subtract(field, np.float32(level), out=inner)
+    if in_place:
+        f = inner = field
+        if level:
+            inner -= np.float32(level)
+        pad, mgrid = 0, grid
+    else:
+        outside = max(-lo_v, hi_v, h) + h
+        # the field less the level, padded by one voxel of 'outside' (written in place)
+        f = np.empty(tuple(n + 2 for n in field.shape), dtype=np.float32)
+        for a in range(3):
+            f[(slice(None),) * a + (0,)] = outside
+            f[(slice(None),) * a + (-1,)] = outside
+        inner = f[1:-1, 1:-1, 1:-1]
+        np.subtract(field, np.float32(level), out=inner)
+        pad = 1
+        mgrid = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
     if method == "mc":
         from skimage import measure
 
@@ -123,19 +135,21 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
         inner[near] = tiny
         del near
         v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h), allow_degenerate=False)
-        v = v.astype(np.float64) - h + np.asarray(grid.origin)
-    elif method in ("dual", "dual0"):
+        v = v.astype(np.float64) - pad * h + np.asarray(grid.origin)
+    else:
         from .. import vdb
 
-        padded = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
         ad = 0.0 if method == "dual0" else (config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
-        v, faces = vdb.level_set_to_mesh(f, padded, 0.0, ad)
-    else:
-        raise ValueError(f"unknown meshing method {method!r}")
+        v, faces = vdb.level_set_to_mesh(f, mgrid, 0.0, ad)
     faces = np.asarray(faces, dtype=np.int64)
     if _inverted(method):
         faces = faces[:, ::-1]
     return TriMesh(np.asarray(v, dtype=np.float64), np.ascontiguousarray(faces))
+
+
+def _border_above(field: np.ndarray, level: float) -> bool:
+    """Every value on the grid's six faces above `level` (the surface closes inside the grid)."""
+    return all(bool((field[(slice(None),) * a + (i,)] > level).all()) for a in range(3) for i in (0, -1))
 
 
 _INVERTED = {}
@@ -153,14 +167,14 @@ def _inverted(method: str) -> bool:
     return _INVERTED[method]
 
 
-def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual"):
+def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual", overwrite: bool = False):
     """`field_surface` as a manifold3d.Manifold (empty Manifold for an empty field); marching-cubes
     surfaces are simplified within MC_SIMPLIFY voxels (they have two faces per voxel crossed),
     keeping their Euler characteristic: where simplifying closes a neck a hair thick (the sign
     margins leave such necks round single voxels) or drops a tiny body, the tolerance is cut to
-    MC_SIMPLIFY_SAFE, and to nothing if that changes it too."""
+    MC_SIMPLIFY_SAFE, and to nothing if that changes it too. `overwrite`: field_surface's."""
     mf = _manifold3d()
-    s = field_surface(field, grid, level, method)
+    s = field_surface(field, grid, level, method, overwrite=overwrite)
     if len(s.faces) == 0:
         return mf.Manifold()
     m = to_manifold(s)

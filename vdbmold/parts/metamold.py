@@ -33,8 +33,13 @@ def metamold(P_fl, outer_k, piece_big, holes, pins):
     return ((P_fl - outer_k - piece_big) + pins) - holes
 
 
-def plate(block, G_k, clip, grid, thickness: float, nudge=(0.0, 0.0, 0.0)):
-    """The material-saving form of a block metamold: its part within `thickness` of side k
-    (`nudge`: a translation of that surface off the grid's lattice, mm)."""
-    field = np.maximum(G_k - np.float32(thickness), clip)
-    return block ^ field_manifold(field, grid).translate(list(nudge))
+def plate(block, G, k: int, sdf_p, clip: float, grid, thickness: float, nudge=(0.0, 0.0, 0.0)):
+    """The material-saving form of block metamold k: its part within `thickness` of side k,
+    {G_k < thickness} (G_1 = G, G_2 = -G) cut at sdf_p = clip like the other fields (`nudge`: a
+    translation of that surface off the grid's lattice, mm). The field is made in one array."""
+    field = np.negative(G) if k == 2 else G.copy()
+    field -= np.float32(thickness)
+    cut = sdf_p - np.float32(clip)
+    np.maximum(field, cut, out=field)
+    del cut
+    return block ^ field_manifold(field, grid, overwrite=True).translate(list(nudge))

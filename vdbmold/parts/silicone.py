@@ -131,6 +131,7 @@ def find_reach(pf: PieceFields, exact: bool = False):
 
 def region(pf: PieceFields, D: np.ndarray):
     """The piece's region as a manifold (the doubled field's negative part, ambiguities kept
-    apart, marching cubes); returns (manifold, ambiguous points changed)."""
-    D, n_amb = fields.separate(D, pf.h / 2)
-    return field_manifold(D, pf.grid, method=config.PIECE_MESHER), n_amb
+    apart, marching cubes); returns (manifold, ambiguous points changed). D is used up (changed
+    in place: it is the largest array of the parts)."""
+    D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
+    return field_manifold(D, pf.grid, method=config.PIECE_MESHER, overwrite=True), n_amb
