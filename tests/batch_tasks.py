@@ -13,3 +13,15 @@ def crash_or_delay(job):
         os._exit(7)
     time.sleep(1.5)
     return batch.run_model(job)
+
+
+def hang_or_design(job):
+    """A model named "hang" starts writing its design folder (the temporary folder beside OUT that
+    output.atomic_folder makes) and then never finishes; the others are designed."""
+    if job["model"] == "hang":
+        from vdbmold import output
+
+        with output.atomic_folder(job["out"], True) as tmp:
+            (tmp / "design.json").write_text("{}")
+            time.sleep(600)
+    return batch.run_model(job)

@@ -173,6 +173,31 @@ def test_a_crashing_worker_process_fails_only_its_model(tmp_path):
     assert re.search(r"^  again +crash ", stream.getvalue(), re.M), stream.getvalue()
 
 
+def test_a_model_past_the_timeout_is_stopped_and_leaves_nothing(tmp_path, monkeypatch, inputs):
+    """--timeout: a model still designing is stopped (its half-written folder removed) and failed,
+    with that said; the others are designed as usual."""
+    import shutil
+
+    import batch_tasks
+
+    tests = str(Path(__file__).parent)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")])))
+    d = tmp_path / "in"
+    d.mkdir()
+    shutil.copy(inputs / "ring.stl", d / "ring.stl")
+    shutil.copy(inputs / "ring.stl", d / "hang.stl")
+    out = tmp_path / "out"
+    res = batch.run(d, out, FAST_PARAMS, workers=2, timeout=20.0, task=batch_tasks.hang_or_design,
+                    stream=io.StringIO())
+    rows = {r["model"]: r for r in res["rows"]}
+    assert rows["ring"]["status"] == "ok", rows["ring"]["error"]
+    assert rows["hang"]["status"] == "failed" and "--timeout" in rows["hang"]["error"], rows["hang"]["error"]
+    assert 20.0 <= float(rows["hang"]["seconds"]) < 20.0 + config.BATCH_STOP_GRACE_S + 10
+    assert not (out / "hang").exists() and not list(out.glob(".hang.tmp-*"))
+    with pytest.raises(batch.InputError, match="--timeout"):
+        batch.run(d, tmp_path / "out2", FAST_PARAMS, timeout=0)
+
+
 def test_a_child_that_dies_is_reported(tmp_path, monkeypatch):
     """On Dask each model runs in a child process (run_isolated): its death is the model's failure."""
     tests = str(Path(__file__).parent)

@@ -232,24 +232,59 @@ def _resolve(name: str):
 def run_isolated(job: dict) -> dict:
     """run_model(job) (or the function job["task"] names, "module:function") in a child process
     (`python -m vdbmold.batch JOB RESULT`); a child that dies gives a failed result saying how,
-    with the last line it printed."""
+    with the last line it printed. With job["timeout_s"], a child still running after that many
+    seconds is stopped (SIGTERM, then SIGKILL after config.BATCH_STOP_GRACE_S) and the model fails
+    with that said. Either way the temporary folder a dead child leaves beside its OUT is removed."""
     t0 = time.perf_counter()
+    timeout = job.get("timeout_s")
+    timed_out = False
     with tempfile.TemporaryDirectory(prefix="vdbmold-batch-") as tmp:
         jf, rf = Path(tmp) / "job.json", Path(tmp) / "result.json"
         jf.write_text(json.dumps(job))
-        proc = subprocess.run([sys.executable, "-m", "vdbmold.batch", str(jf), str(rf)], capture_output=True,
-                              text=True, stdin=subprocess.DEVNULL)
-        if proc.returncode == 0 and rf.is_file():
+        proc = subprocess.Popen([sys.executable, "-m", "vdbmold.batch", str(jf), str(rf)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            timed_out = True
+            proc.terminate()
+            try:
+                _, err = proc.communicate(timeout=config.BATCH_STOP_GRACE_S)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                _, err = proc.communicate()
+        if not timed_out and proc.returncode == 0 and rf.is_file():
             return json.loads(rf.read_text())
+    _remove_leftovers(job)
+    seconds = round(time.perf_counter() - t0, 2)
+    if timed_out:
+        return _failed(job, f"stopped after {timeout:g} s (--timeout): it was still designing", seconds=seconds)
     rc = proc.returncode
     how = f"signal {-rc}" if rc < 0 else f"exit status {rc}"
-    last = [ln.strip() for ln in (proc.stderr or "").splitlines() if ln.strip()]
-    return _failed(job, f"the process designing it died ({how}){': ' + last[-1] if last else ''}",
-                   seconds=round(time.perf_counter() - t0, 2))
+    last = [ln.strip() for ln in (err or "").splitlines() if ln.strip()]
+    return _failed(job, f"the process designing it died ({how}){': ' + last[-1] if last else ''}", seconds=seconds)
+
+
+def _remove_leftovers(job: dict) -> None:
+    """The temporary folders (output.atomic_folder's `.NAME.tmp-*`) a stopped or dead process left
+    beside the model's OUT: never a finished design, never OUT itself."""
+    import shutil
+
+    out = Path(job["out"])
+    for d in out.parent.glob(f".{out.name}.tmp-*"):
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def _child_main(argv) -> int:
+    import signal
+
+    def stop(signum, frame):  # --timeout: unwind, so that the design's temporary folder is removed
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, stop)
     job = json.loads(Path(argv[0]).read_text())
+    if job.get("task_path") and job["task_path"] not in sys.path:  # where the pool found the task
+        sys.path.append(job["task_path"])
     res = _resolve(job.get("task") or DEFAULT_TASK)(job)
     tmp = Path(argv[1]).with_suffix(".tmp")
     tmp.write_text(json.dumps(res))
@@ -270,6 +305,11 @@ def _init_worker(queue):
 def _pool_task(task, job):
     if _STARTS is not None:
         _STARTS.put((job["model"], os.getpid()))  # a SimpleQueue: written before the model starts
+    if job.get("timeout_s"):  # a child of this process designs it, so that it can be stopped
+        name = task.__module__
+        # a task from outside the package (the tests'): where its module is, for the child to import it
+        where = None if name.split(".")[0] == "vdbmold" else os.path.dirname(getattr(sys.modules.get(name), "__file__", "") or "")
+        return run_isolated(dict(job, task=f"{name}:{task.__name__}", task_path=where or None))
     return task(job)
 
 
@@ -326,6 +366,8 @@ def run_local(jobs, workers: int, events, task=run_model) -> None:
     while todo or alone:
         if todo:
             started, not_started = _pool_round(ctx, queue, todo, min(workers, len(todo)), task, events)
+            for job in started:  # the broken pool's processes are gone: what they were writing goes too
+                _remove_leftovers(job)
             if started:
                 alone += started
                 todo = not_started
@@ -337,6 +379,7 @@ def run_local(jobs, workers: int, events, task=run_model) -> None:
             t0 = time.perf_counter()
             started, not_started = _pool_round(ctx, queue, [job], 1, task, events)
             if started or not_started:
+                _remove_leftovers(job)
                 events.finished(_failed(job, "the process designing it died (a crash, or killed: out of memory?), "
                                              "also when it ran alone", seconds=round(time.perf_counter() - t0, 2)))
 
@@ -502,13 +545,15 @@ def done_earlier(out: Path, model: str, entry, fp, parameters) -> bool:
 
 
 def run(source, out, params: dict, size=None, units=None, *, workers=None, scheduler=None, force=False, quiet=False,
-        task=run_model, stream=None) -> dict:
+        timeout=None, task=run_model, stream=None) -> dict:
     """Design every model of `source` (find_models) into OUT/<stem>/ with `params` (as
     `vdbmold design` takes them), locally in `workers` processes (default: the CPUs this process
     may use) or on the Dask cluster at `scheduler`; skip the models done earlier unless `force`;
     write OUT/batch.json, OUT/batch.csv and OUT/batch.html.
 
-    `task` is what a local pool process runs per job (run_model; tests give others).
+    `timeout`: seconds a model may take; one still designing then is stopped and recorded as
+    failed (each model then runs in a child process, locally too). `task` is what a local pool
+    process runs per job (run_model; tests give others).
 
     Returns {"rows": [one dict per model, COLUMNS], "csv": Path, "html": Path, "seconds": float}.
     Raises InputError for bad inputs, parameters or OUT, SchedulerError for an unreachable scheduler.
@@ -524,6 +569,8 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if workers < 1:
         raise InputError(f"--workers must be at least 1, got {workers}")
+    if timeout is not None and not timeout > 0:
+        raise InputError(f"--timeout must be a number of seconds above 0, got {timeout:g}")
     models = find_models(source)
     p = params_mod.validate(params or {})  # refuse bad parameters once, before any model
     if size is not None or units is not None:
@@ -543,6 +590,8 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
         job = {"model": model, "mesh": str(mesh), "out": str(out / model), "params": p, "size": size,
                "units": units, "fingerprint": fp or {"path": str(mesh), "bytes": None, "sha256": None},
                "parameters": parameters}
+        if timeout is not None:
+            job["timeout_s"] = float(timeout)
         jobs[model] = job
         if not force and done_earlier(out, model, record["models"].get(model), fp, parameters):
             skipped.append(model)

@@ -317,6 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     engine.add_argument("--scheduler", metavar="ADDR",
                         help="design on the Dask distributed cluster whose scheduler is at ADDR (tcp://HOST:PORT)")
     pb.add_argument("--force", action="store_true", help="design again the models done earlier")
+    pb.add_argument("--timeout", type=float, metavar="S",
+                    help="seconds a model may take: one still designing then is stopped and recorded as failed "
+                         "(default: no limit)")
     _add_design_args(pb, target=False)
 
     pm = add("compare")
@@ -735,7 +738,7 @@ def cmd_batch(args) -> int:
 
     params, size, units = design_params(args)
     r = batch.run(args.inputs, args.out, params, size, units, workers=args.workers, scheduler=args.scheduler,
-                  force=args.force, quiet=args.quiet)
+                  force=args.force, quiet=args.quiet, timeout=args.timeout)
     failed = [row["model"] for row in r["rows"] if row["status"] == "failed"]
     if failed:
         print(f"vdbmold: error: {len(failed)} of {len(r['rows'])} model(s) failed ({', '.join(failed)}); "

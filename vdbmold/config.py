@@ -245,3 +245,6 @@ FLAT_CAP_PERCENTILE = 90.0
 # --- batches (vdbmold/batch.py) ------------------------------------------------------------
 #: Seconds `vdbmold batch --scheduler ADDR` waits for the Dask scheduler before it gives up.
 BATCH_SCHEDULER_TIMEOUT_S = 5.0
+#: A batch model past --timeout is asked to stop (SIGTERM: its temporary folder is removed as it
+#: unwinds) and killed after this many seconds more.
+BATCH_STOP_GRACE_S = 10.0
