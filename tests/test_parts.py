@@ -201,6 +201,22 @@ def test_field_surface_in_place_is_the_padded_surface(method):
     np.testing.assert_allclose(c.volume(), field_surface(cut, g, method=method).volume(), rtol=1e-6)
 
 
+def test_gradient_norm_and_flange_kernels_match_numpy():
+    from vdbmold.kernels.fabrication import flange_field, gradient_norm
+
+    rng = np.random.default_rng(4)
+    G = rng.normal(size=(9, 7, 8)).astype(np.float32)
+    sdf = rng.uniform(-5, 20, size=G.shape).astype(np.float32)
+    gr = np.gradient(G.astype(np.float64), 0.7)
+    want = np.sqrt(sum(c * c for c in gr))
+    got = gradient_norm(G, 0.7)
+    assert got.dtype == np.float32
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    fl = flange_field(sdf, G, got, 12.0, 3.0, 1.4)
+    want = np.maximum(np.maximum(-sdf - 1.4, sdf - 12.0), np.abs(G) / np.maximum(got, 1e-3) - 3.0)
+    np.testing.assert_allclose(fl, want, rtol=1e-6, atol=1e-6)
+
+
 def test_blend_upsampled_matches_numpy():
     # the split field's blend beyond H against the same formula in numpy (scipy's trilinear
     # interpolation of the coarse field at i / factor)

@@ -66,6 +66,53 @@ def blend_upsampled(G, coarse, factor, inside, ph, keep):
     return G
 
 
+@njit(**NUMBA_PARALLEL)
+def gradient_norm(G, h):
+    """|grad G| at every voxel, float32, by np.gradient's differences (central inside, one-sided
+    at the border), in one pass without the three component grids."""
+    nx, ny, nz = G.shape
+    out = np.empty((nx, ny, nz), dtype=np.float32)
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if i == 0:
+                    gx = (G[1, j, k] - G[0, j, k]) / h
+                elif i == nx - 1:
+                    gx = (G[i, j, k] - G[i - 1, j, k]) / h
+                else:
+                    gx = (G[i + 1, j, k] - G[i - 1, j, k]) / (2.0 * h)
+                if j == 0:
+                    gy = (G[i, 1, k] - G[i, 0, k]) / h
+                elif j == ny - 1:
+                    gy = (G[i, j, k] - G[i, j - 1, k]) / h
+                else:
+                    gy = (G[i, j + 1, k] - G[i, j - 1, k]) / (2.0 * h)
+                if k == 0:
+                    gz = (G[i, j, 1] - G[i, j, 0]) / h
+                elif k == nz - 1:
+                    gz = (G[i, j, k] - G[i, j, k - 1]) / h
+                else:
+                    gz = (G[i, j, k + 1] - G[i, j, k - 1]) / (2.0 * h)
+                out[i, j, k] = np.sqrt(gx * gx + gy * gy + gz * gz)
+    return out
+
+
+@njit(**NUMBA_PARALLEL)
+def flange_field(sdf_p, G, gnorm, width, wall, inner):
+    """max(-sdf_p - inner, sdf_p - width, |G| / max(|grad G|, 1e-3) - wall) at every voxel,
+    float32, in one pass: the flange's signed field (parts/shell.py)."""
+    nx, ny, nz = G.shape
+    out = np.empty((nx, ny, nz), dtype=np.float32)
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                s = sdf_p[i, j, k]
+                v = max(-s - inner, s - width)
+                d = abs(G[i, j, k]) / max(gnorm[i, j, k], 1e-3) - wall
+                out[i, j, k] = max(v, d)
+    return out
+
+
 @njit(**NUMBA)
 def mesh_topology(faces, n_vertices):
     """The counts a slicer checks, in one pass over an indexed triangle mesh (no sorting).

@@ -160,8 +160,8 @@ def build(design):
         big = float(np.abs(phi_m).max())
         clip = np.float32(W + 2 * hf)  # fields are cut at sdf_p - clip, computed where used (one grid less alive)
         gnorm = shell.gradient_norm(G, hf)  # the flange's and the fasteners'
-        F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"], gnorm), sg, "dual"),
-                    hf, 2)
+        F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"], gnorm), sg, "dual",
+                                      overwrite=True), hf, 2)
         P_fl = P.manifold + F
         # the shells' pull directions and the flange's fasteners, now that |grad G| is at hand
         from scipy import ndimage
@@ -345,15 +345,17 @@ def _nudged(m, h, which: int):
     return m.translate((config.LATTICE_NUDGE * h * _NUDGE[which]).tolist())
 
 
-def _cropped_manifold(field, grid, method):
-    """field_manifold over the box of the field's negative voxels (plus two), not the whole grid."""
+def _cropped_manifold(field, grid, method, overwrite=False):
+    """field_manifold over the box of the field's negative voxels (plus two), not the whole grid
+    (`overwrite`: the field may be changed, field_surface's)."""
     neg = np.argwhere(field < 0)
     if len(neg) == 0:
         return _manifold3d().Manifold()
     lo = np.maximum(neg.min(axis=0) - 2, 0)
     hi = np.minimum(neg.max(axis=0) + 3, np.asarray(grid.shape))
     sub = Grid(grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo))
-    return field_manifold(field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]], sub, method=method)
+    box = field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)
 
 
 def _walls_at_the_hull(block, phi_h, grid, h):

@@ -43,13 +43,10 @@ class Fastener:
 
 
 def gradient_norm(G, h: float) -> np.ndarray:
-    """|grad G| (central differences, np.gradient's), float32, without a stacked copy."""
-    out = None
-    for a in range(3):
-        d = np.gradient(G, h, axis=a)
-        d *= d
-        out = d if out is None else np.add(out, d, out=out)
-    return np.sqrt(out, out=out)
+    """|grad G| (np.gradient's differences), float32, in one pass (kernels.fabrication)."""
+    from ..kernels.fabrication import gradient_norm as kernel
+
+    return kernel(np.ascontiguousarray(G, dtype=np.float32), float(h))
 
 
 def _gradient_at(G, idx, h: float) -> np.ndarray:
@@ -65,12 +62,13 @@ def _gradient_at(G, idx, h: float) -> np.ndarray:
 
 def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
+    from ..kernels.fabrication import flange_field as kernel
+
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)
-    dist = np.abs(G) / np.maximum(gnorm, np.float32(1e-3))
     # it reaches two voxels into P, so that P u F has no coincident faces
-    inner = np.float32(2 * grid.voxel_size)
-    return np.maximum(np.maximum(-sdf_p - inner, sdf_p - np.float32(width)), dist - np.float32(wall)).astype(np.float32)
+    return kernel(np.ascontiguousarray(sdf_p, dtype=np.float32), np.ascontiguousarray(G, dtype=np.float32),
+                  np.ascontiguousarray(gnorm, dtype=np.float32), float(width), float(wall), 2.0 * grid.voxel_size)
 
 
 def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gnorm=None):
