@@ -114,6 +114,64 @@ def flange_field(sdf_p, G, gnorm, width, wall, inner):
 
 
 @njit(**NUMBA)
+def count_components(mask):
+    """The number of 6-connected components of the True voxels of `mask`, which it clears
+    (a depth-first walk; no label array: on the pieces' doubled lattices at 0.5 mm scipy's int32
+    labels took a gigabyte)."""
+    nx, ny, nz = mask.shape
+    flat = mask.ravel()
+    stack = np.empty(1024, dtype=np.int64)
+    n = 0
+    for s in range(flat.shape[0]):
+        if not flat[s]:
+            continue
+        n += 1
+        flat[s] = False
+        stack[0] = s
+        top = 1
+        while top > 0:
+            top -= 1
+            c = stack[top]
+            k = c % nz
+            j = (c // nz) % ny
+            i = c // (ny * nz)
+            for d in range(6):
+                if d == 0:
+                    if i == 0:
+                        continue
+                    nb = c - ny * nz
+                elif d == 1:
+                    if i == nx - 1:
+                        continue
+                    nb = c + ny * nz
+                elif d == 2:
+                    if j == 0:
+                        continue
+                    nb = c - nz
+                elif d == 3:
+                    if j == ny - 1:
+                        continue
+                    nb = c + nz
+                elif d == 4:
+                    if k == 0:
+                        continue
+                    nb = c - 1
+                else:
+                    if k == nz - 1:
+                        continue
+                    nb = c + 1
+                if flat[nb]:
+                    flat[nb] = False
+                    if top == stack.shape[0]:
+                        bigger = np.empty(2 * top, dtype=np.int64)
+                        bigger[:top] = stack
+                        stack = bigger
+                    stack[top] = nb
+                    top += 1
+    return n
+
+
+@njit(**NUMBA)
 def mesh_topology(faces, n_vertices):
     """The counts a slicer checks, in one pass over an indexed triangle mesh (no sorting).
 

@@ -212,7 +212,9 @@ def build(design):
                         raise _NotABall(f"its doubled voxels have {left} tunnels")
                 report["complex_reach"][k] = {"voxels": pf.reach, "tunnels_left": int(left), "path": path}
                 # off the lattice: the shells' split is meshed on a lattice that shares these points
-                out, report["ambiguous_points"][f"{k} {path}"] = silicone.region(pf, D)
+                held = [D]
+                del D  # silicone.region frees it once meshed
+                out, report["ambiguous_points"][f"{k} {path}"] = silicone.region(pf, held)
                 out = _nudged(out, h, 1)
                 return out - M if path == "exact" else out
 

@@ -366,9 +366,12 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
     return changed
 
 
-def complex_counts(inside: np.ndarray):
+def complex_counts(inside: np.ndarray, consume: bool = False):
     """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
-    between 6-neighbours, the squares of four and the cubes of eight), by counting."""
+    between 6-neighbours, the squares of four and the cubes of eight), by counting
+    (`consume`: `inside`, a C-contiguous bool array, may be cleared by the component count)."""
+    from ..kernels.fabrication import count_components
+
     s = np.asarray(inside, dtype=bool)
     V = int(s.sum())
     E = sum(int((s[tuple(slice(0, -1) if x == a else slice(None) for x in range(3))]
@@ -382,5 +385,7 @@ def complex_counts(inside: np.ndarray):
     C = s[:-1, :-1, :-1].copy()
     for d in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1), (1, 1, 1)):
         C &= s[d[0]:s.shape[0] - 1 + d[0], d[1]:s.shape[1] - 1 + d[1], d[2]:s.shape[2] - 1 + d[2]]
-    _, n = ndimage.label(s)
-    return int(n), V - E + F - int(C.sum())
+    cubes = int(C.sum())
+    del C
+    n = count_components(s if consume and s.flags.c_contiguous and s is inside else s.copy())
+    return int(n), V - E + F - cubes

@@ -173,15 +173,20 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     keeping their Euler characteristic: where simplifying closes a neck a hair thick (the sign
     margins leave such necks round single voxels) or drops a tiny body, the tolerance is cut to
     MC_SIMPLIFY_SAFE, and to nothing if that changes it too. `overwrite`: field_surface's."""
+    return surface_manifold(field_surface(field, grid, level, method, overwrite=overwrite), grid.voxel_size, method)
+
+
+def surface_manifold(s: TriMesh, voxel: float, method: str = "dual"):
+    """field_manifold's second half: a field surface (field_surface) as a Manifold, a
+    marching-cubes one simplified as field_manifold says."""
     mf = _manifold3d()
-    s = field_surface(field, grid, level, method, overwrite=overwrite)
     if len(s.faces) == 0:
         return mf.Manifold()
     m = to_manifold(s)
     if method in ("mc", "dual0"):
         genus = m.genus()
         for tol in (config.MC_SIMPLIFY, config.MC_SIMPLIFY_SAFE):
-            out = m.simplify(tol * grid.voxel_size)
+            out = m.simplify(tol * voxel)
             if out.genus() == genus and not out.is_empty():
                 return out
     return m

@@ -32,7 +32,7 @@ import numpy as np
 from .. import config
 from ..grid import Grid
 from . import fields
-from .meshes import field_manifold
+from .meshes import field_surface, surface_manifold
 
 
 def membrane_edges(membrane_cuts, side, k):
@@ -122,16 +122,20 @@ def find_reach(pf: PieceFields, exact: bool = False):
         if not any(len(e) for e in pf.edges):
             pf.reach = reach
             return D, 0
-        b0, chi = fields.complex_counts(D < 0)
+        b0, chi = fields.complex_counts(D < 0, consume=True)
         if b0 - chi == 0:
             break
     pf.reach = reach
     return D, b0 - chi
 
 
-def region(pf: PieceFields, D: np.ndarray):
+def region(pf: PieceFields, held: list):
     """The piece's region as a manifold (the doubled field's negative part, ambiguities kept
-    apart, marching cubes); returns (manifold, ambiguous points changed). D is used up (changed
-    in place: it is the largest array of the parts)."""
+    apart, marching cubes); returns (manifold, ambiguous points changed). The doubled field is
+    taken out of `held` (a one-item list) and used up: changed in place and freed once meshed,
+    before the manifold is built (it is the largest array of the parts)."""
+    D = held.pop()
     D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
-    return field_manifold(D, pf.grid, method=config.PIECE_MESHER, overwrite=True), n_amb
+    surface = field_surface(D, pf.grid, method=config.PIECE_MESHER, overwrite=True)
+    del D
+    return surface_manifold(surface, pf.grid.voxel_size, config.PIECE_MESHER), n_amb
