@@ -317,10 +317,7 @@ def test_complex_counts_agree_with_the_release_proofs_betti_numbers(seed):
     s = ndimage.gaussian_filter(rng.random((14, 13, 12)), 1.2) > 0.5
     b0, b1, b2 = release.betti_numbers(s, tuple(np.zeros(tuple(n - (a == x) for x, n in enumerate(s.shape)), bool)
                                                 for a in range(3)))
-    kept = s.copy()
     assert fields.complex_counts(s) == (b0, b0 - b1 + b2)
-    assert np.array_equal(s, kept)  # not consumed unless asked
-    assert fields.complex_counts(s, consume=True) == (b0, b0 - b1 + b2)
 
 
 def test_count_components_matches_scipy_labels():
@@ -329,9 +326,13 @@ def test_count_components_matches_scipy_labels():
     rng = np.random.default_rng(8)
     for p in (0.2, 0.35, 0.5, 0.7):
         m = rng.random((15, 9, 11)) < p
-        assert count_components(m.copy()) == ndimage.label(m)[1]
-    big = np.ones((40, 40, 40), bool)  # one component deeper than the walk's first stack
-    assert count_components(big) == 1 and not big.any()
+        assert count_components(m) == ndimage.label(m)[1]
+    m = np.zeros((6, 5, 7), bool)
+    m[1, 1, 1:3] = m[1, 2, 2:5] = True  # runs overlapping in one row apart: one component
+    m[3, 1, 1] = m[3, 1, 3] = True  # two runs in one row with a gap: two more
+    m[:, :, 6] = True  # a whole plane at the end of every row
+    assert count_components(m) == ndimage.label(m)[1] == 4
+    assert count_components(np.zeros((3, 4, 5), bool)) == 0
 
 
 def _square_ring(n=24):

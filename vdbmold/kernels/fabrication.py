@@ -115,59 +115,72 @@ def flange_field(sdf_p, G, gnorm, width, wall, inner):
 
 @njit(**NUMBA)
 def count_components(mask):
-    """The number of 6-connected components of the True voxels of `mask`, which it clears
-    (a depth-first walk; no label array: on the pieces' doubled lattices at 0.5 mm scipy's int32
-    labels took a gigabyte)."""
+    """The number of 6-connected components of the True voxels of `mask` (nx, ny, nz), from its
+    runs along z: each run is joined (union-find) to the runs it overlaps in the rows before it
+    along x and along y. Memory goes with the runs, not the voxels (scipy's int32 labels of a
+    piece's doubled lattice at 0.5 mm took a gigabyte), and the voxels are read once, in order."""
     nx, ny, nz = mask.shape
-    flat = mask.ravel()
-    stack = np.empty(1024, dtype=np.int64)
-    n = 0
-    for s in range(flat.shape[0]):
-        if not flat[s]:
-            continue
-        n += 1
-        flat[s] = False
-        stack[0] = s
-        top = 1
-        while top > 0:
-            top -= 1
-            c = stack[top]
-            k = c % nz
-            j = (c // nz) % ny
-            i = c // (ny * nz)
-            for d in range(6):
-                if d == 0:
-                    if i == 0:
-                        continue
-                    nb = c - ny * nz
-                elif d == 1:
-                    if i == nx - 1:
-                        continue
-                    nb = c + ny * nz
-                elif d == 2:
-                    if j == 0:
-                        continue
-                    nb = c - nz
-                elif d == 3:
-                    if j == ny - 1:
-                        continue
-                    nb = c + nz
-                elif d == 4:
-                    if k == 0:
-                        continue
-                    nb = c - 1
+    nrows = nx * ny
+    # the runs, row by row (CSR): [start, end) along z
+    ptr = np.zeros(nrows + 1, dtype=np.int64)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        c = 0
+        inside = False
+        for k in range(nz):
+            if mask[i, j, k]:
+                if not inside:
+                    c += 1
+                    inside = True
+            else:
+                inside = False
+        ptr[r + 1] = ptr[r] + c
+    nruns = ptr[nrows]
+    lo = np.empty(nruns, dtype=np.int32)
+    hi = np.empty(nruns, dtype=np.int32)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        q = ptr[r]
+        inside = False
+        for k in range(nz):
+            if mask[i, j, k]:
+                if not inside:
+                    lo[q] = k
+                    inside = True
+            elif inside:
+                hi[q] = k
+                q += 1
+                inside = False
+        if inside:
+            hi[q] = nz
+    parent = np.arange(nruns)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        for other in range(2):
+            if other == 0:
+                if i == 0:
+                    continue
+                o = r - ny
+            else:
+                if j == 0:
+                    continue
+                o = r - 1
+            a, a_end = ptr[r], ptr[r + 1]
+            b, b_end = ptr[o], ptr[o + 1]
+            while a < a_end and b < b_end:
+                if lo[a] < hi[b] and lo[b] < hi[a]:
+                    _union(parent, a, b)
+                if hi[a] < hi[b]:
+                    a += 1
                 else:
-                    if k == nz - 1:
-                        continue
-                    nb = c + 1
-                if flat[nb]:
-                    flat[nb] = False
-                    if top == stack.shape[0]:
-                        bigger = np.empty(2 * top, dtype=np.int64)
-                        bigger[:top] = stack
-                        stack = bigger
-                    stack[top] = nb
-                    top += 1
+                    b += 1
+    n = 0
+    for q in range(nruns):
+        if _find(parent, q) == q:
+            n += 1
     return n
 
 

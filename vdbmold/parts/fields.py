@@ -366,10 +366,10 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
     return changed
 
 
-def complex_counts(inside: np.ndarray, consume: bool = False):
+def complex_counts(inside: np.ndarray):
     """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
-    between 6-neighbours, the squares of four and the cubes of eight), by counting
-    (`consume`: `inside`, a C-contiguous bool array, may be cleared by the component count)."""
+    between 6-neighbours, the squares of four and the cubes of eight), by counting (the
+    components from the runs, kernels.fabrication.count_components: no label array)."""
     from ..kernels.fabrication import count_components
 
     s = np.asarray(inside, dtype=bool)
@@ -387,5 +387,4 @@ def complex_counts(inside: np.ndarray, consume: bool = False):
         C &= s[d[0]:s.shape[0] - 1 + d[0], d[1]:s.shape[1] - 1 + d[1], d[2]:s.shape[2] - 1 + d[2]]
     cubes = int(C.sum())
     del C
-    n = count_components(s if consume and s.flags.c_contiguous and s is inside else s.copy())
-    return int(n), V - E + F - cubes
+    return int(count_components(s)), V - E + F - cubes

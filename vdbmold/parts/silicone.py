@@ -122,7 +122,7 @@ def find_reach(pf: PieceFields, exact: bool = False):
         if not any(len(e) for e in pf.edges):
             pf.reach = reach
             return D, 0
-        b0, chi = fields.complex_counts(D < 0, consume=True)
+        b0, chi = fields.complex_counts(D < 0)
         if b0 - chi == 0:
             break
     pf.reach = reach
