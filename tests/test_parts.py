@@ -201,6 +201,14 @@ def test_field_surface_in_place_is_the_padded_surface(method):
     np.testing.assert_allclose(c.volume(), field_surface(cut, g, method=method).volume(), rtol=1e-6)
 
 
+def test_gradient_at_is_np_gradient_at_those_voxels():
+    rng = np.random.default_rng(6)
+    f = rng.normal(size=(7, 6, 5)).astype(np.float32)
+    idx = np.argwhere(np.ones(f.shape, bool))  # borders included
+    want = np.stack(np.gradient(f.astype(np.float64), 0.4), axis=-1)[tuple(idx.T)]
+    np.testing.assert_allclose(fields.gradient_at(f, idx, 0.4), want, rtol=1e-6, atol=1e-6)
+
+
 def test_gradient_norm_and_flange_kernels_match_numpy():
     from vdbmold.kernels.fabrication import flange_field, gradient_norm
 

@@ -59,6 +59,18 @@ def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
     return np.where(one, np.minimum(fs, -eps), np.maximum(fs, eps)).astype(np.float32)
 
 
+def gradient_at(field: np.ndarray, idx: np.ndarray, h: float) -> np.ndarray:
+    """grad field at the voxels idx (n, 3), (n, 3) float64: central differences, one-sided at the
+    grid's border (np.gradient's, at those voxels only)."""
+    out = np.empty((len(idx), 3))
+    for a in range(3):
+        up, down = idx.copy(), idx.copy()
+        up[:, a] = np.minimum(up[:, a] + 1, field.shape[a] - 1)
+        down[:, a] = np.maximum(down[:, a] - 1, 0)
+        out[:, a] = (field[tuple(up.T)].astype(np.float64) - field[tuple(down.T)]) / ((up[:, a] - down[:, a]) * h)
+    return out
+
+
 def _smoothstep(t):
     """3t^2 - 2t^3 of t clipped to [0, 1] (two temporaries of t's size, not four)."""
     t = np.clip(t, 0.0, 1.0)
@@ -98,12 +110,7 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     slope = float(np.percentile(np.linalg.norm(grad, axis=1), 99.5)) if len(grad) else 0.0
     # the surface normal before the noise (from side 1 to side 2) and its draft margin: central
     # differences at the voxels (what trilinear interpolation half a voxel either side gives)
-    ng = np.empty((len(ijk), 3))
-    for a in range(3):
-        up, down = ijk.copy(), ijk.copy()
-        up[:, a] = np.minimum(up[:, a] + 1, g.shape[a] - 1)
-        down[:, a] = np.maximum(down[:, a] - 1, 0)
-        ng[:, a] = (g[tuple(up.T)].astype(np.float64) - g[tuple(down.T)]) / (2 * h)
+    ng = gradient_at(g, ijk, h)
     ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
     sep = np.asarray(separation, dtype=np.float64)
     sep = sep / np.linalg.norm(sep)

@@ -26,6 +26,7 @@ import numpy as np
 from .. import config
 from ..parting import candidate_directions
 from .channels import cylinder
+from .fields import gradient_at
 from .meshes import _manifold3d
 
 
@@ -49,17 +50,6 @@ def gradient_norm(G, h: float) -> np.ndarray:
     return kernel(np.ascontiguousarray(G, dtype=np.float32), float(h))
 
 
-def _gradient_at(G, idx, h: float) -> np.ndarray:
-    """grad G at voxels idx (n, 3) by central differences (one-sided at the border)."""
-    out = np.empty((len(idx), 3))
-    for a in range(3):
-        up, down = idx.copy(), idx.copy()
-        up[:, a] = np.minimum(up[:, a] + 1, G.shape[a] - 1)
-        down[:, a] = np.maximum(down[:, a] - 1, 0)
-        out[:, a] = (G[tuple(up.T)].astype(np.float64) - G[tuple(down.T)]) / ((up[:, a] - down[:, a]) * h)
-    return out
-
-
 def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
     from ..kernels.fabrication import flange_field as kernel
@@ -81,7 +71,7 @@ def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gno
     if len(idx) < 8:
         return []
     x = grid.index_to_world(idx)
-    n = _gradient_at(G, idx, h)
+    n = gradient_at(G, idx, h)
     gv = G[tuple(idx.T)].astype(np.float64) / np.maximum(np.linalg.norm(n, axis=1), 1e-6)
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     x = x - gv[:, None] * n  # onto the split (one Newton step on G)
