@@ -49,6 +49,14 @@ def test_design_writes_the_report_and_the_instructions(default_design):
         assert f"<code>{k}</code></td><td>{shown}</td>" in page, k
     for f in ("object_parting.png", "silicone_1.png", "silicone_2.png", "resin.png", "direction_maps.png"):
         assert (out / "figures" / f).stat().st_size > 10000
+    # the resin pour hole is bored through the silicone: the release proof says what the cast mesh's
+    # Euler characteristic is with the bores plugged (a ball's 2)
+    pieces = [doc["parts"][f"silicone_{k}"] for k in (1, 2)]
+    assert sum(e["bores"] for e in pieces) >= 1
+    for k, e in enumerate(pieces, start=1):
+        if e["bores"]:
+            assert (f"silicone_{k}.stl: Euler characteristic {e['euler']} (a ball&#x27;s surface: 2), 1 body(ies), "
+                    f"closed; with its {e['bores']} channel bore(s) plugged, 2") in page
     maps = doc["pouring_maps"]  # the direction maps come from design.json alone
     assert len(maps["silicone"]) == 2 and len(maps["resin"]) == len(maps["directions"]) == doc["directions"]["candidates"]
     assert any(ln.split()[:1] == ["report"] for ln in r.stderr.splitlines())

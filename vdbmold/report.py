@@ -220,7 +220,8 @@ def release_rows(folder):
         if folder.has(f"silicone_{k}.stl"):
             e, bodies, closed = euler_of(folder.path / f"silicone_{k}.stl")
             row["mesh"] = {"euler": e, "bodies": bodies, "closed": closed, "file": f"silicone_{k}.stl",
-                           "recorded_euler": checks.get("euler")}
+                           "recorded_euler": checks.get("euler"), "bores": part.get("bores"),
+                           "euler_plugged": part.get("euler_channels_plugged")}
         rows.append(row)
     folder._release_rows = rows
     return rows
@@ -383,6 +384,9 @@ def _release_section(folder):
         m = r.get("mesh")
         mesh = (f"{m['file']}: Euler characteristic {m['euler']} (a ball's surface: 2), {m['bodies']} body(ies), "
                 f"{'closed' if m['closed'] else 'NOT closed'}"
+                # each channel bored through the piece is a handle of the mesh, not of the cast
+                + (f"; with its {m['bores']} channel bore(s) plugged, {m['euler_plugged']}"
+                   if m.get("bores") and m.get("euler_plugged") is not None else "")
                 + (f"; design.json records {m['recorded_euler']}" if m.get("recorded_euler") is not None else "")
                 if m else "the cast mesh is not built yet (parts not built)")
         b = r["betti"]
