@@ -23,7 +23,8 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 
 def small(src: Path, dst: Path) -> None:
     Image.open(src).convert("RGB").quantize(256).save(dst, optimize=True)
-    print(f"{dst.relative_to(ROOT)}: {dst.stat().st_size / 1e3:.0f} kB")
+    shown = dst.resolve().relative_to(ROOT) if dst.resolve().is_relative_to(ROOT) else dst
+    print(f"{shown}: {dst.stat().st_size / 1e3:.0f} kB")
 
 
 def main(argv=None) -> int:

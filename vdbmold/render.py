@@ -132,7 +132,7 @@ def _image_layout(fig, suptitle: bool = True):
     (tight_layout measures every text of the figure: a tenth of a second a figure)."""
     height = fig.get_figheight()
     rows = fig.axes[0].get_gridspec().nrows if fig.axes else 1
-    fig.subplots_adjust(left=0.005, right=0.995, bottom=0.1 / height, top=1 - (0.55 if suptitle else 0.3) / height,
+    fig.subplots_adjust(left=0.005, right=0.995, bottom=0.1 / height, top=1 - (0.7 if suptitle else 0.3) / height,
                         wspace=0.02, hspace=0.35 / (height / rows) if rows > 1 else 0.0)
 
 
