@@ -140,6 +140,10 @@ def _add_design_args(pd, target=True):
     grid.add_argument("--voxel-size", type=float, metavar="MM", help="voxel size (overrides --resolution)")
     grid.add_argument("--resolution", type=int, default=d["resolution"], metavar="N",
                       help=f"voxels across the mold's longest side (default {d['resolution']})")
+    pd.add_argument("--refine", type=int, default=d["refine"], metavar="N",
+                    help="multiresolution: decide the sides and the membranes on a grid N times coarser, then "
+                         "solve the parting surface again on this grid in a band round it (2-"
+                         f"{config.REFINE_MAX}; default {d['refine']}: off)")
     pd.add_argument("--silicone-thickness", type=float, default=d["silicone_thickness"], metavar="MM",
                     help=f"minimum silicone thickness r (default {d['silicone_thickness']})")
     pd.add_argument("--shell-thickness", type=float, default=d["shell_thickness"], metavar="MM",
@@ -428,6 +432,7 @@ def _design_params(args) -> dict:
         "escape_solver": args.escape_solver,
         "smoothing_iterations": args.smoothing_iterations,
         "membranes": not args.no_membranes,
+        "refine": args.refine,
         "parts": not args.no_parts,
         "booleans": args.booleans,
         "fab_voxel_size": args.fab_voxel_size,

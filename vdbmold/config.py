@@ -26,6 +26,7 @@ DEFAULTS = {
     "escape_solver": "fmm",  # fmm | dijkstra (escape.SOLVERS)
     "smoothing_iterations": 10,
     "membranes": True,  # additional membranes (False: --no-membranes, the parting cut alone)
+    "refine": 1,  # N > 1: topology on a grid N times coarser, the parting surface refined in a band (refine.py)
     # fabrication (stage 9, vdbmold/parts)
     "parts": True,  # build the printable and castable parts (False: --no-parts, the analysis only)
     "booleans": "auto",  # auto | exact | voxel (parts/__init__.py)
@@ -52,6 +53,14 @@ CHOICES = {
     "escape_solver": ("fmm", "dijkstra"),
     "booleans": ("auto", "exact", "voxel"),
 }
+
+#: --refine: the band where the fine grid solves the escape distances again, in coarse voxels
+#: round the coarse parting surface (refine.py) ...
+REFINE_BAND = 2
+#: ... and the most passes of topology-preserving moves over the band's voxels (kernels/refine.py).
+REFINE_FLIP_PASSES = 16
+#: The largest --refine factor.
+REFINE_MAX = 4
 
 #: A surface this many degrees past parallel to a draw direction still releases along it.
 DRAFT_TOLERANCE_DEG = 3.0

@@ -54,6 +54,7 @@ def validate(params: dict) -> dict:
     _num(p, "debris", 0, 1, hi_open=True)
     _num(p, "samples", 100, 10 ** 7, integer=True)
     _num(p, "smoothing_iterations", 0, 1000, integer=True)
+    _num(p, "refine", 1, config.REFINE_MAX, integer=True)
     _num(p, "fab_voxel_size", 0, lo_open=True)
     _num(p, "membrane_wall", 0.2, 20)
     _num(p, "registration_amplitude", 0, 20)

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from . import config, cuts, escape, hull, membranes, memory, parting, pouring, release, smoothing, solid
+from . import config, cuts, escape, hull, membranes, memory, parting, pouring, refine, release, smoothing, solid
 from . import load as load_mod
 from . import params as params_mod
 from .errors import InputError, StageError
@@ -120,13 +120,25 @@ def stage_hull(design: Design) -> None:
 
 
 def stage_escape(design: Design) -> None:
-    """Escape distances, exits, sides, parents, and the parting cut (stages 4-5)."""
+    """Escape distances, exits, sides, parents, and the parting cut (stages 4-5). With --refine N
+    the escape distances are solved on a grid N times coarser and again on this one in a band
+    round the parting surface (refine.py); the fine escape then has no exits or parents."""
     p = design.params
     b = design.hull_boundary
     t = design.escape_targets
-    src_ijk = b.ijk[t]
-    esc = escape.escape_distances(design.omega, design.object_sdf, src_ijk, design.hull_side[t],
-                                  design.escape_bias[t], design.grid, p["epsilon"], p["escape_solver"])
+    extra = {}
+    if p["refine"] > 1:
+        # the coarse grid's escape distances, loop test and release repairs, then the band
+        coarse = refine.coarse_escape(design, p["refine"])
+        refine.coarse_release(design, coarse)
+        esc, coarse.fine_membrane, rep = refine.refine_escape(design, coarse)
+        rep.update(coarse.report, timings={**coarse.report["timings"], **rep["timings"]})
+        design.add(refine_coarse=coarse)
+        extra["refine"] = rep
+    else:
+        src_ijk = b.ijk[t]
+        esc = escape.escape_distances(design.omega, design.object_sdf, src_ijk, design.hull_side[t],
+                                      design.escape_bias[t], design.grid, p["epsilon"], p["escape_solver"])
     pcuts = escape.parting_cut(esc.side)
     n_cut = int(sum(c.sum() for c in pcuts))
     design.add(escape=esc, exit_points=b.point[t], parting_cuts=pcuts,
@@ -134,13 +146,18 @@ def stage_escape(design: Design) -> None:
                               "escape_targets": esc.sources, "unreached_voxels": esc.unreached,
                               "parting_cut_edges": n_cut,
                               "parting_cut_area_mm2": n_cut * design.grid.voxel_size ** 2,
-                              "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())]})
+                              "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())],
+                              **extra})
 
 
 def stage_cuts(design: Design) -> None:
     """Additional membranes where the silicone would wrap the object (stage 6)."""
     pc = design.parting_cuts
-    if design.params["membranes"]:
+    if design.params["refine"] > 1:
+        # the loop test and its repairs on the coarse grid, the membranes carried to this one
+        extra, report = refine.coarse_cuts(design, design.refine_coarse)
+        design.free("refine_coarse", why="after the membranes were carried to the fine grid")
+    elif design.params["membranes"]:
         e = design.escape
         extra, report = cuts.additional_membranes(e.side, e.exit, e.parent, design.exit_points, design.object_sdf,
                                                   design.hull_sdf, pc, design.grid)
@@ -157,7 +174,8 @@ def stage_release(design: Design) -> None:
     g = design.grid
     side, parting, membrane, pieces, report = release.make_release(
         e.side, design.loop_test_cuts, near, cut_tunnels=design.params["membranes"], voxel_size=g.voxel_size,
-        origin=g.origin)
+        origin=g.origin,
+        first_step="coarse membranes carried to this grid" if design.params["refine"] > 1 else "loop test")
     h3 = design.grid.voxel_size ** 3
     for p in pieces:
         p["volume"] = p["voxels"] * h3

@@ -420,7 +420,7 @@ def _is_ball(pieces):
 
 
 def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges=4, voxel_size=1.0,
-                 origin=(0.0, 0.0, 0.0)):
+                 origin=(0.0, 0.0, 0.0), first_step="loop test"):
     """Check the pieces and repair what the loop criterion missed, step by step.
 
     side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays;
@@ -433,7 +433,8 @@ def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges
     prefilter before the last step closed 125 of the 240 tunnels it met on the shared models at
     2, 1.5 and 1 mm, 124 of them on the birdbath scan; but the last step alone made less membrane
     there (10.3 instead of 13.3 cm^2 at 1 mm) and the stage took 77 instead of 129 s over all
-    those runs (tools/bench_release.py): dropped.) Returns (side, parting, membrane,
+    those runs (tools/bench_release.py): dropped.) `first_step` names where `membrane` came from
+    in the report's steps. Returns (side, parting, membrane,
     pieces, report).
     """
     steps = []
@@ -448,7 +449,7 @@ def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges
                           tunnels_closed=None if before is None else before - _tunnels(pieces), **extra))
         return pieces
 
-    pieces = record("loop test")
+    pieces = record(first_step)
     if not _is_ball(pieces):
         side, islands, voxels = flip_label_islands(side)
         parting = parting_of(side)

@@ -1,0 +1,125 @@
+"""Multiresolution against a uniform fine run (issue 15): `--refine N` on shared models.
+
+For each model and voxel size, the analysis (load to smoothing, no parts) runs once on the uniform
+fine grid and once per refine factor, each in this process, one after the other. Per run it
+reports the seconds of the stages the refinement changes (escape, cuts, release) and of the whole
+analysis, the release check, the membrane area and patch count; per refined run, against the
+uniform one: the share of Omega with the same side and the distance from each run's parting faces
+to the other's (refine.agreement, in fine voxels). Writes JSON and prints a Markdown table.
+
+    .venv/bin/python tools/compare_refine.py --models knot_tube.obj fertility_genus4.off \
+        --voxel-sizes 1 0.5 --refine 2 4 --out docs/refine.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SHARED = ROOT.parent / "shared" / "data"
+
+import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
+from scipy.spatial import cKDTree  # noqa: E402
+
+from vdbmold import membranes, pipeline, refine  # noqa: E402
+
+ANALYSIS = ["load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing"]
+CHANGED = ("escape", "cuts", "release")
+
+
+def one(path, size, h, n):
+    t0 = time.perf_counter()
+    d = pipeline.run(path, {"voxel_size": h, "refine": n, "parts": False}, size=size, stages=ANALYSIS)
+    wall = time.perf_counter() - t0
+    mr = d.membrane_report
+    rec = {"refine": n, "seconds": {k: round(v, 3) for k, v in d.timings.items()},
+           "changed_stages_s": round(sum(d.timings[k] for k in CHANGED), 3), "analysis_s": round(wall, 3),
+           "balls": bool(d.release_report["balls"]), "betti": [p["betti"] for p in d.pieces],
+           "release_steps": [s["step"] for s in d.release_report["steps"]],
+           "membrane_area_mm2": round(mr["membrane_area_mm2"], 1), "membrane_patches": mr["membrane_count"],
+           "parting_area_mm2": round(mr["parting_area_mm2"], 1), "omega_voxels": int(d.hull_report["omega_voxels"])}
+    if n > 1:
+        rec["refine_report"] = d.escape_report["refine"]
+        rec["cuts_report"] = d.cuts_report.get("coarse")
+    c = d.cut_mesh.part(membranes.TAG_PARTING)
+    return rec, d.sides, (c.vertices, c.faces)
+
+
+def mesh_distance(a, b, h) -> dict:
+    """Distances (in voxels of h) from the vertices of the smoothed parting surface `a` to the
+    surface `b` (its triangles subdivided to h / 4, so within h / 8 of the true distance)."""
+    dense = trimesh.remesh.subdivide_to_size(b[0], b[1], max_edge=h / 4)[0]
+    d, _ = cKDTree(dense).query(a[0])
+    d = d / h
+    return {"median": float(np.median(d)), "p95": float(np.percentile(d, 95)), "max": float(d.max()),
+            "within_one_voxel": float((d <= 1.0).mean())}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--models", nargs="+", default=["knot_tube.obj", "fertility_genus4.off"])
+    ap.add_argument("--voxel-sizes", nargs="+", type=float, default=[1.0])
+    ap.add_argument("--refine", nargs="+", type=int, default=[2, 4])
+    ap.add_argument("--out", type=Path)
+    a = ap.parse_args(argv)
+    catalog = json.loads((SHARED / "catalog.json").read_text())
+    sizes = {m["file"]: m.get("suggested_size_mm") for m in catalog}
+    records = []
+    for model in a.models:
+        path = SHARED / "meshes" / model
+        for h in a.voxel_sizes:
+            uni, side_u, mesh_u = one(path, sizes.get(model), h, 1)
+            uni.update(model=model, voxel_size=h)
+            records.append(uni)
+            print(f"{model} {h} mm uniform: changed stages {uni['changed_stages_s']} s, analysis {uni['analysis_s']} s, "
+                  f"balls {uni['balls']}", flush=True)
+            for n in a.refine:
+                rec, side_r, mesh_r = one(path, sizes.get(model), h, n)
+                rec.update(model=model, voxel_size=h, agreement=refine.agreement(side_u, side_r, h),
+                           parting_mesh_distance={"refined_to_uniform": mesh_distance(mesh_r, mesh_u, h),
+                                                  "uniform_to_refined": mesh_distance(mesh_u, mesh_r, h)},
+                           speedup_changed=round(uni["changed_stages_s"] / max(1e-9, rec["changed_stages_s"]), 2),
+                           speedup_analysis=round(uni["analysis_s"] / max(1e-9, rec["analysis_s"]), 2))
+                records.append(rec)
+                ag = rec["agreement"]
+                print(f"{model} {h} mm refine {n}: changed stages {rec['changed_stages_s']} s "
+                      f"(x{rec['speedup_changed']}), balls {rec['balls']}, same side {ag['same_side_share']:.4f}, "
+                      f"parting faces within 1 voxel {ag['refined_to_uniform']['within_one_voxel']:.3f}, smoothed "
+                      f"{rec['parting_mesh_distance']['refined_to_uniform']['within_one_voxel']:.3f}", flush=True)
+    out = {"about": "tools/compare_refine.py: --refine N against the uniform fine grid, analysis only, one run each",
+           "when": time.strftime("%Y-%m-%d %H:%M:%S"), "python": platform.python_version(), "records": records}
+    if a.out:
+        a.out.write_text(json.dumps(out, indent=1))
+    print(table(records))
+
+
+def table(records) -> str:
+    rows = ["| model | h (mm) | refine | escape + cuts + release (s) | analysis (s) | balls | same side | "
+            "parting faces within 1 voxel (refined -> uniform / back) | smoothed parting surface: median, p95 "
+            "(voxels), within 1 voxel | membranes (cm^2) |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in records:
+        ag = r.get("agreement")
+        if ag:
+            ru, ur = ag["refined_to_uniform"], ag["uniform_to_refined"]
+            a1 = f"{ag['same_side_share']:.2%}"
+            a2 = f"{ru['within_one_voxel']:.1%} / {ur['within_one_voxel']:.1%}"
+            md = r["parting_mesh_distance"]["refined_to_uniform"]
+            a3 = f"{md['median']:.2f}, {md['p95']:.2f}, {md['within_one_voxel']:.1%}"
+        else:
+            a1 = a2 = a3 = "(reference)"
+        rows.append(f"| {r['model']} | {r['voxel_size']:g} | {r['refine'] if r['refine'] > 1 else 'uniform'} | "
+                    f"{r['changed_stages_s']:.1f} | {r['analysis_s']:.1f} | {'yes' if r['balls'] else 'NO'} | {a1} | "
+                    f"{a2} | {a3} | {r['membrane_area_mm2'] / 100:.1f} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    main()
