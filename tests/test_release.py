@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vdbmold import pipeline, shapes
+from vdbmold import pipeline, release, shapes
 from vdbmold.errors import InputError
 from vdbmold.release import betti_numbers, pack_cuts, unpack_cuts
 
@@ -60,6 +60,38 @@ def test_cuts_are_gaps():
     c = no_cuts(ball.shape)
     c[2][8:14, 8:14, 10] = True
     assert betti_numbers(ball, c) == (1, 0, 1)
+
+
+def test_linked_components_against_the_sparse_graph():
+    from vdbmold.kernels.release import linked_components
+
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        piece = rng.random((9, 7, 8)) < 0.55
+        cuts = [rng.random(tuple(s - (a == ax) for ax, s in enumerate(piece.shape))) < 0.2 for a in range(3)]
+        L = release.links(piece, cuts)
+        assert linked_components(piece, *L) == release._components(piece, L)[1]
+    assert linked_components(np.zeros((3, 3, 3), bool), *release.links(np.zeros((3, 3, 3), bool),
+                                                                       [np.zeros((2, 3, 3), bool), np.zeros((3, 2, 3), bool),
+                                                                        np.zeros((3, 3, 2), bool)])) == 0
+
+
+def test_count_components26_against_scipy_labels():
+    from scipy import ndimage
+
+    from vdbmold.kernels.release import count_components26
+
+    rng = np.random.default_rng(8)
+    for p in (0.2, 0.5, 0.8):
+        for _ in range(10):
+            m = rng.random((8, 9, 10)) < p
+            want = ndimage.label(~m, structure=np.ones((3, 3, 3), bool))[1]
+            assert count_components26(m, False) == want
+            assert count_components26(m, True) == ndimage.label(m, structure=np.ones((3, 3, 3), bool))[1]
+    # two voxels touching at a corner only: one 26-component
+    m = np.zeros((4, 4, 4), bool)
+    m[1, 1, 1] = m[2, 2, 2] = True
+    assert count_components26(m, True) == 1
 
 
 def test_bad_input_and_packing():

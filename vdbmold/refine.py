@@ -65,15 +65,19 @@ def pool(field, n: int, how: str) -> np.ndarray:
     grid is extended by its edge values where the last coarse block sticks out."""
     f = np.asarray(field)
     cs = [-(-s // n) for s in f.shape]
+    if how not in ("any", "max", "min"):
+        raise ValueError(f"pool: how must be any, max or min, got {how!r}")
     fp = np.pad(f, [(0, n * c - s) for c, s in zip(cs, f.shape)], mode="edge")
-    blocks = fp.reshape(cs[0], n, cs[1], n, cs[2], n)
+    op = {"any": np.logical_or, "max": np.maximum, "min": np.minimum}[how]
+    out = None
+    for dx in range(n):  # n^3 strided views of the blocks' corners: one pass over the grid
+        for dy in range(n):
+            for dz in range(n):
+                v = fp[dx::n, dy::n, dz::n]
+                out = v.copy() if out is None else op(out, v, out=out)
     if how == "any":
-        return blocks.any(axis=(1, 3, 5))
-    if how == "max":
-        return np.ascontiguousarray(blocks.max(axis=(1, 3, 5)), dtype=np.float32)
-    if how == "min":
-        return np.ascontiguousarray(blocks.min(axis=(1, 3, 5)), dtype=np.float32)
-    raise ValueError(f"pool: how must be any, max or min, got {how!r}")
+        return out.astype(bool)
+    return np.ascontiguousarray(out, dtype=np.float32)
 
 
 def upsample(coarse, n: int, shape) -> np.ndarray:

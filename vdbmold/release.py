@@ -21,7 +21,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError, StageError
 from .escape import parting_cut
-from .kernels.release import grow_ball
+from .kernels.release import count_components26, grow_ball, linked_components
 
 
 def _sl(a, lo):
@@ -48,7 +48,7 @@ def betti_numbers(piece, cuts):
     if not piece.any():
         return (0, 0, 0)
     L, sq, cube, chi = _complex(piece, cuts)
-    b0 = _components(piece, L)[1]  # components of the graph of linked voxels
+    b0 = int(linked_components(piece, *L))  # components of the graph of linked voxels
     b2 = _cavities(piece, L, sq, cube)
     return (b0, b0 + b2 - chi, b2)
 
@@ -105,8 +105,9 @@ def _cavities(piece, L, sq, cube):
         sl[b] = slice(2, -1, 2)
         D[tuple(sl)] = s[tuple(slice(l, h - (1 if ax in (a, b) else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
     D[2:-1:2, 2:-1:2, 2:-1:2] = cube[tuple(slice(l, h - 1) for l, h in zip(lo, hi))]
-    lab, k = ndimage.label(~D, structure=np.ones((3, 3, 3), bool))
-    return int(k - 1)
+    # the complement's 26-connected components, from its runs (scipy's label array of the doubled
+    # box took longer than everything else the check does)
+    return int(count_components26(D, False)) - 1
 
 
 def check_pieces(side, cuts):

@@ -21,6 +21,7 @@ from numba import njit
 
 from ..config import NUMBA
 from .escape import _pop, _push_or_decrease
+from .unionfind import find as _find, union as _union
 
 # directions 0..5: +x, -x, +y, -y, +z, -z
 _AXIS = np.array([0, 0, 1, 1, 2, 2], dtype=np.int64)
@@ -160,3 +161,105 @@ def grow_ball(piece, cut, cost, shape, seeds):
                         dist[w] = nd
                         n = _push_or_decrease(hk, hv, pos, w, nd, n)
     return new, reached
+
+
+@njit(**NUMBA)
+def linked_components(piece, lx, ly, lz):
+    """The number of components of a piece's graph: its voxels, joined along the links lx, ly, lz
+    (release.links: the uncut edges to the +x, +y, +z neighbour), by union-find over the grid's
+    flat indices (int32: grids stay below 2^31 voxels)."""
+    nx, ny, nz = piece.shape
+    parent = np.arange(nx * ny * nz).astype(np.int32)
+    syz = ny * nz
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if not piece[i, j, k]:
+                    continue
+                q = (i * ny + j) * nz + k
+                if i + 1 < nx and lx[i, j, k]:
+                    _union(parent, q, q + syz)
+                if j + 1 < ny and ly[i, j, k]:
+                    _union(parent, q, q + nz)
+                if k + 1 < nz and lz[i, j, k]:
+                    _union(parent, q, q + 1)
+    n = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if piece[i, j, k]:
+                    q = (i * ny + j) * nz + k
+                    if _find(parent, q) == q:
+                        n += 1
+    return n
+
+
+@njit(**NUMBA)
+def count_components26(mask, value):
+    """The number of 26-connected components of the voxels where mask == value, from their runs
+    along z: each run is joined (union-find) to the runs it touches, diagonally included, in the
+    rows (i - 1, j - 1..j + 1) and (i, j - 1). Memory goes with the runs, not the voxels."""
+    nx, ny, nz = mask.shape
+    nrows = nx * ny
+    ptr = np.zeros(nrows + 1, dtype=np.int64)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        c = 0
+        inside = False
+        for k in range(nz):
+            if mask[i, j, k] == value:
+                if not inside:
+                    c += 1
+                    inside = True
+            else:
+                inside = False
+        ptr[r + 1] = ptr[r] + c
+    nruns = ptr[nrows]
+    lo = np.empty(nruns, dtype=np.int32)
+    hi = np.empty(nruns, dtype=np.int32)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        q = ptr[r]
+        inside = False
+        for k in range(nz):
+            if mask[i, j, k] == value:
+                if not inside:
+                    lo[q] = k
+                    inside = True
+            elif inside:
+                hi[q] = k
+                q += 1
+                inside = False
+        if inside:
+            hi[q] = nz
+    parent = np.arange(nruns)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        for other in range(4):
+            if other < 3:
+                oi = i - 1
+                oj = j - 1 + other
+            else:
+                oi = i
+                oj = j - 1
+            if oi < 0 or oj < 0 or oj >= ny:
+                continue
+            o = oi * ny + oj
+            a, a_end = ptr[r], ptr[r + 1]
+            b, b_end = ptr[o], ptr[o + 1]
+            while a < a_end and b < b_end:
+                # [lo, hi) runs touch (26-neighbours) when they overlap once grown by one voxel
+                if lo[a] <= hi[b] and lo[b] <= hi[a]:
+                    _union(parent, a, b)
+                if hi[a] < hi[b]:
+                    a += 1
+                else:
+                    b += 1
+    n = 0
+    for q in range(nruns):
+        if _find(parent, q) == q:
+            n += 1
+    return n
