@@ -4,8 +4,11 @@ For each model and voxel size, the analysis (load to smoothing, no parts) runs o
 fine grid and once per refine factor, each in this process, one after the other. Per run it
 reports the seconds of the stages the refinement changes (escape, cuts, release) and of the whole
 analysis, the release check, the membrane area and patch count; per refined run, against the
-uniform one: the share of Omega with the same side and the distance from each run's parting faces
-to the other's (refine.agreement, in fine voxels). Writes JSON and prints a Markdown table.
+uniform one: the share of Omega with the same side, the distance from each run's parting faces
+to the other's (refine.agreement, in fine voxels) and between the two smoothed parting surfaces
+(the vertices of one to the triangles of the other). As a baseline, a uniform run on the coarse
+grid alone, its smoothed parting surface against the fine run's. Writes JSON and prints a
+Markdown table.
 
     .venv/bin/python tools/compare_refine.py --models knot_tube.obj fertility_genus4.off \
         --voxel-sizes 1 0.5 --refine 2 4 --out docs/refine.json
@@ -81,6 +84,12 @@ def main(argv=None):
             print(f"{model} {h} mm uniform: changed stages {uni['changed_stages_s']} s, analysis {uni['analysis_s']} s, "
                   f"balls {uni['balls']}", flush=True)
             for n in a.refine:
+                # the baseline: a uniform run on the coarse grid alone, its parting surface against the fine one's
+                coarse, _, mesh_c = one(path, sizes.get(model), h * n, 1)
+                coarse.update(model=model, voxel_size=h * n, baseline_for=n,
+                              parting_mesh_distance={"coarse_to_uniform": mesh_distance(mesh_c, mesh_u, h),
+                                                     "uniform_to_coarse": mesh_distance(mesh_u, mesh_c, h)})
+                records.append(coarse)
                 rec, side_r, mesh_r = one(path, sizes.get(model), h, n)
                 rec.update(model=model, voxel_size=h, agreement=refine.agreement(side_u, side_r, h),
                            parting_mesh_distance={"refined_to_uniform": mesh_distance(mesh_r, mesh_u, h),
@@ -107,6 +116,13 @@ def table(records) -> str:
             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         ag = r.get("agreement")
+        if "baseline_for" in r:
+            md = r["parting_mesh_distance"]["coarse_to_uniform"]
+            rows.append(f"| {r['model']} | {r['voxel_size']:g} | uniform, coarse (baseline) | {r['changed_stages_s']:.1f} | "
+                        f"{r['analysis_s']:.1f} | {'yes' if r['balls'] else 'NO'} | | | {md['median']:.2f}, {md['p95']:.2f}, "
+                        f"{md['within_one_voxel']:.1%} (in voxels of {r['voxel_size'] / r['baseline_for']:g} mm) | "
+                        f"{r['membrane_area_mm2'] / 100:.1f} |")
+            continue
         if ag:
             ru, ur = ag["refined_to_uniform"], ag["uniform_to_refined"]
             a1 = f"{ag['same_side_share']:.2%}"

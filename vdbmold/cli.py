@@ -564,6 +564,12 @@ def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=Fa
     progress.message(f"  silicone {design.hull_report['omega_voxels']} voxels, sides "
                      f"{er['side_voxels'][0]} / {er['side_voxels'][1]}; parting cut {er['parting_cut_edges']} edges "
                      f"({er['parting_cut_area_mm2'] / 100:.0f} cm^2)")
+    if er.get("refine"):
+        rf = er["refine"]
+        progress.message(f"  refine {rf['factor']}: sides, loop test and release on the {rf['coarse_voxel_size']:.3g} mm grid; "
+                         f"the parting surface solved again in a band of {rf['band_share_of_omega']:.1%} of the silicone, "
+                         f"{rf['band_voxels_moved']} voxels moved to the other side "
+                         f"({rf['band_voxels_kept_for_topology']} kept where moving them would change a piece's topology)")
     mr = design.membrane_report
     progress.message(f"  membranes: {int(sum(m.sum() for m in design.membrane_cuts))} edges in {mr['membrane_count']} patch(es), "
                      f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "

@@ -181,9 +181,8 @@ def coarse_escape(design, n: int) -> Coarse:
                   escape=esc, report=report)
 
 
-def band(side_c, omega_c, n: int, omega, width: int) -> np.ndarray:
-    """The fine voxels of Omega within `width` coarse voxels of the coarse parting surface, or
-    whose coarse block is not in coarse Omega."""
+def band(side_c, n: int, omega, width: int) -> np.ndarray:
+    """The fine voxels of Omega within `width` coarse voxels of the coarse parting surface."""
     near = np.zeros(side_c.shape, dtype=bool)
     for a in range(3):
         s0, s1 = _pair(side_c, a)
@@ -193,7 +192,6 @@ def band(side_c, omega_c, n: int, omega, width: int) -> np.ndarray:
         hi |= diff
     if width > 0 and near.any():
         near = ndimage.binary_dilation(near, ndimage.generate_binary_structure(3, 1), iterations=width)
-    near |= ~omega_c
     return upsample(near, n, omega.shape) & omega
 
 
@@ -235,7 +233,7 @@ def refine_escape(design, coarse: Coarse):
     membrane_c = coarse.membrane if coarse.membrane is not None else \
         tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
     membrane = transfer_membranes(membrane_c, n, side)
-    b = band(side_c, coarse.omega, n, omega, config.REFINE_BAND)
+    b = band(side_c, n, omega, config.REFINE_BAND)
     rim = ndimage.binary_dilation(b, ndimage.generate_binary_structure(3, 1)) & omega & ~b
     rim_ijk = np.argwhere(rim)
     # fine centre i lies at coarse fractional index (i - (n - 1) / 2) / n

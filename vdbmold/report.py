@@ -51,6 +51,8 @@ PARAMETERS = {
     "escape_solver": ("", "escape distance solver"),
     "smoothing_iterations": ("iterations", "smoothing of the cut mesh C"),
     "membranes": ("", "additional membranes (false: the parting cut alone)"),
+    "refine": ("x", "multiresolution: sides, loop test and release on a grid this many times coarser, the parting "
+                    "surface solved again on this grid in a band round it (1: off)"),
     "size": ("mm", "the input was scaled so that its longest side is this long"),
     "units": ("", "the input file's units"),
 }
