@@ -55,11 +55,17 @@ def one(path, size, h, n):
     return rec, d.sides, (c.vertices, c.faces)
 
 
+_TREES = {}
+
+
 def mesh_distance(a, b, h) -> dict:
     """Distances (in voxels of h) from the vertices of the smoothed parting surface `a` to the
-    surface `b` (its triangles subdivided to h / 4, so within h / 8 of the true distance)."""
-    dense = trimesh.remesh.subdivide_to_size(b[0], b[1], max_edge=h / 4)[0]
-    d, _ = cKDTree(dense).query(a[0])
+    surface `b` (its triangles subdivided to h / 4, so within h / 8 of the true distance; the tree
+    of `b`'s points is kept for the next comparison with it)."""
+    key = (id(b[0]), h)
+    if key not in _TREES:
+        _TREES[key] = (b, cKDTree(trimesh.remesh.subdivide_to_size(b[0], b[1], max_edge=h / 4)[0]))
+    d, _ = _TREES[key][1].query(a[0])
     d = d / h
     return {"median": float(np.median(d)), "p95": float(np.percentile(d, 95)), "max": float(d.max()),
             "within_one_voxel": float((d <= 1.0).mean())}

@@ -219,7 +219,7 @@ def seam_distance(boundary: Boundary, side, grid: Grid, upper: float = np.inf) -
     for s in (1, 2):
         mine = side == s
         tree = cKDTree(x[~mine])
-        out[mine], _ = tree.query(x[mine], distance_upper_bound=upper)
+        out[mine], _ = tree.query(x[mine], distance_upper_bound=upper, workers=-1)
     return out
 
 

@@ -158,7 +158,7 @@ def coarse_escape(design, n: int) -> Coarse:
                          f"silicone voxels; use a smaller --refine or a smaller --voxel-size")
     cb = hull.hull_boundary(omega, phi_h, phi_m, gc)
     fb = design.hull_boundary
-    _, nearest = cKDTree(fb.point).query(cb.point)
+    _, nearest = cKDTree(fb.point).query(cb.point, workers=-1)
     side_b = np.asarray(design.hull_side)[nearest]
     zone = design.hull_report["seam_zone_mm"]
     target = hull.seam_distance(cb, side_b, gc, upper=zone) >= zone
