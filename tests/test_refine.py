@@ -248,6 +248,14 @@ def test_refined_torus_needs_no_membranes(tmp_path):
     assert d.cuts_report["coarse"]["membrane_edges"] == 0
 
 
+def test_refined_without_membranes_keeps_the_rings_tunnel(rings_file):
+    d = pipeline.run(rings_file, dict(FAST, voxel_size=1.25, refine=2, membranes=False), stages=STAGES)
+    assert int(sum(m.sum() for m in d.membrane_cuts)) == 0
+    # the parting cut alone leaves each ring's piece wrapped round the other ring, on both grids
+    assert d.cuts_report["coarse"]["pieces_betti"] == [p["betti"] for p in d.pieces]
+    assert not d.release_report["balls"]
+
+
 def test_refine_too_coarse_is_a_clear_error(tmp_path):
     p = tmp_path / "small.stl"
     shapes.write_stl(p, *shapes.torus(6.0, 2.0, 32, 16))
@@ -263,5 +271,8 @@ def test_cli_refine_writes_its_report(tmp_path, rings_file):
     dj = json.loads((out / "design.json").read_text())
     assert dj["parameters"]["refine"] == 2
     assert dj["escape"]["refine"]["coarse_voxel_size"] == pytest.approx(5.0)
+    # the folder's sides and cuts pass the release check as `vdbmold check` recomputes it
+    chk = run_cli("check", out)
+    assert chk.returncode == 0, chk.stdout + chk.stderr
     bad = run_cli("design", rings_file, "-o", tmp_path / "x", "--refine", "9")
     assert bad.returncode != 0 and "refine" in bad.stderr and "Traceback" not in bad.stderr
