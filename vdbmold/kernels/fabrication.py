@@ -4,6 +4,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..config import NUMBA, NUMBA_PARALLEL
+from .runs import z_runs
 from .unionfind import find as _find, union as _union
 
 
@@ -121,40 +122,8 @@ def count_components(mask):
     piece's doubled lattice at 0.5 mm took a gigabyte), and the voxels are read once, in order."""
     nx, ny, nz = mask.shape
     nrows = nx * ny
-    # the runs, row by row (CSR): [start, end) along z
-    ptr = np.zeros(nrows + 1, dtype=np.int64)
-    for r in range(nrows):
-        i = r // ny
-        j = r % ny
-        c = 0
-        inside = False
-        for k in range(nz):
-            if mask[i, j, k]:
-                if not inside:
-                    c += 1
-                    inside = True
-            else:
-                inside = False
-        ptr[r + 1] = ptr[r] + c
+    ptr, lo, hi = z_runs(mask, True)
     nruns = ptr[nrows]
-    lo = np.empty(nruns, dtype=np.int32)
-    hi = np.empty(nruns, dtype=np.int32)
-    for r in range(nrows):
-        i = r // ny
-        j = r % ny
-        q = ptr[r]
-        inside = False
-        for k in range(nz):
-            if mask[i, j, k]:
-                if not inside:
-                    lo[q] = k
-                    inside = True
-            elif inside:
-                hi[q] = k
-                q += 1
-                inside = False
-        if inside:
-            hi[q] = nz
     parent = np.arange(nruns)
     for r in range(nrows):
         i = r // ny

@@ -21,6 +21,7 @@ from numba import njit
 
 from ..config import NUMBA
 from .escape import _pop, _push_or_decrease
+from .runs import z_runs
 from .unionfind import find as _find, union as _union
 
 # directions 0..5: +x, -x, +y, -y, +z, -z
@@ -201,39 +202,8 @@ def count_components26(mask, value):
     rows (i - 1, j - 1..j + 1) and (i, j - 1). Memory goes with the runs, not the voxels."""
     nx, ny, nz = mask.shape
     nrows = nx * ny
-    ptr = np.zeros(nrows + 1, dtype=np.int64)
-    for r in range(nrows):
-        i = r // ny
-        j = r % ny
-        c = 0
-        inside = False
-        for k in range(nz):
-            if mask[i, j, k] == value:
-                if not inside:
-                    c += 1
-                    inside = True
-            else:
-                inside = False
-        ptr[r + 1] = ptr[r] + c
+    ptr, lo, hi = z_runs(mask, value)
     nruns = ptr[nrows]
-    lo = np.empty(nruns, dtype=np.int32)
-    hi = np.empty(nruns, dtype=np.int32)
-    for r in range(nrows):
-        i = r // ny
-        j = r % ny
-        q = ptr[r]
-        inside = False
-        for k in range(nz):
-            if mask[i, j, k] == value:
-                if not inside:
-                    lo[q] = k
-                    inside = True
-            elif inside:
-                hi[q] = k
-                q += 1
-                inside = False
-        if inside:
-            hi[q] = nz
     parent = np.arange(nruns)
     for r in range(nrows):
         i = r // ny
