@@ -20,7 +20,7 @@ from conftest import run_cli
 from vdbmold import config, pipeline, release, shapes
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-from vdbmold.parts import channels, checks, export, fields, prism
+from vdbmold.parts import channels, checks, export, fields, prism, silicone
 from vdbmold.parts.meshes import (NotManifold, TriMesh, counts, drop_small_bodies, face_components, field_manifold,
                                   from_manifold, split_pinches, to_manifold, weld)
 
@@ -131,6 +131,19 @@ def test_split_pinches_makes_touching_bodies_a_slicers_manifold():
     assert (c.closed, c.manifold, c.bodies, c.euler) == (True, True, 2, 4)
     assert c.volume == pytest.approx(2.0, abs=1e-3)  # one corner moved 1e-4 mm in
     assert len(m.vertices) == len(_bowtie().vertices) + 1
+
+
+def test_split_pinches_splits_every_pinch_of_a_chain_once():
+    # a diagonal chain of cubes, each touching the next at one corner: one new vertex per pinch,
+    # each moved into its own fan
+    chain = weld(_join(*[_box((i, i, i), (1, 1, 1)) for i in range(6)]))
+    m = split_pinches(chain)
+    c = counts(m, welded=True)
+    assert (c.closed, c.manifold, c.bodies, c.euler) == (True, True, 6, 12)
+    assert len(m.vertices) == len(chain.vertices) + 5
+    moved = m.vertices[len(chain.vertices):]
+    assert np.allclose(np.linalg.norm(moved - np.rint(moved), axis=1), 1e-4, rtol=1e-6)
+    assert np.all(moved > np.rint(moved))  # into the upper cube, whose corner it is
 
 
 def test_drop_small_bodies_reports_what_it_drops():
@@ -326,6 +339,59 @@ def test_complex_counts_agree_with_the_release_proofs_betti_numbers(seed):
     b0, b1, b2 = release.betti_numbers(s, tuple(np.zeros(tuple(n - (a == x) for x, n in enumerate(s.shape)), bool)
                                                 for a in range(3)))
     assert fields.complex_counts(s) == (b0, b0 - b1 + b2)
+
+
+def _complex_members(D, N):
+    from vdbmold.kernels.fabrication import _member
+
+    return np.array([_member(N, *p) for p in np.ndindex(D.shape)]).reshape(D.shape)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_euler_excess_is_the_smooth_fields_euler_characteristic_over_the_complexs(seed):
+    from vdbmold.kernels.fabrication import euler_excess
+
+    rng = np.random.default_rng(seed)
+    F = (ndimage.gaussian_filter(rng.normal(size=(10, 9, 11)), 0.8) * 3 + 0.1).astype(np.float32)
+    D = fields.doubled(F)
+    N = F < 0
+    ex = euler_excess(D, N)
+    assert ex.shape == F.shape and ex.any()
+    # the complex's doubled set: D < 0 at the points whose cell is all in N ...
+    own = (D < 0) & _complex_members(D, N)
+    assert fields.complex_counts(own)[1] == fields.complex_counts(N)[1]
+    # ... and the excess counts what the smooth field adds
+    assert int(ex.sum()) == fields.complex_counts(D < 0)[1] - fields.complex_counts(own)[1]
+    assert not euler_excess(np.where(own, -1.0, 1.0).astype(np.float32), N).any()
+
+
+def test_topology_places_find_a_handle_the_smooth_field_makes():
+    F = np.full((14, 14, 12), 1.0, np.float32)
+    F[2:12, 2:4, 3:9] = -1.0  # a C of voxels: bottom arm ...
+    F[2:4, 2:12, 3:9] = -1.0  # ... left arm ...
+    F[2:12, 10:12, 3:9] = -1.0  # ... top arm ...
+    F[10:12, 7:10, 3:9] = -1.0  # ... right arm down to y = 9 ...
+    F[8:10, 4:6, 3:9] = -1.0  # ... and a stub up from the bottom arm to y = 5
+    F[9, 6, 3:9] = -1.0  # the stub reaches (9, 6); the arm starts at (10, 7): one grid line apart
+    F[10, 6, 3:9] = 0.02
+    F[9, 7, 3:9] = 0.02  # the square's other two voxels barely outside
+    N = F < 0
+    assert fields.complex_counts(N) == (1, 1)  # a ball
+    D = fields.doubled(F)
+    assert fields.complex_counts(D < 0) == (1, 0)  # the smooth field's ring
+    places, n, excess = fields.topology_places(D, F)
+    assert (n, excess) == (1, -1)
+    assert places[9:11, 6:8].any() and not places[2:4, 2:12].any()  # at the line, not elsewhere
+    pf = silicone.PieceFields(k=1, box=(slice(None),) * 3, grid=Grid(0.5, (0.0, 0.0, 0.0), D.shape),
+                              edges=[np.zeros((0, 3), np.int64)] * 3, g=F, phi_m=np.full(F.shape, 100.0, np.float32),
+                              phi_h=np.full(F.shape, -100.0, np.float32), unreached=np.zeros(F.shape, bool), h=1.0,
+                              wall=0.5)
+    D2, left = silicone.find_reach(pf)
+    assert left == 0 and pf.places >= 1
+    assert fields.complex_counts(D2 < 0) == (1, 1)
+    assert np.array_equal(D2[::2, ::2, ::2] < 0, N)  # every voxel keeps its sign
+    # a field without such a place: none found, nothing changed
+    assert fields.topology_places(fields.doubled(np.where(N, -1.0, 1.0).astype(np.float32)), F)[1] == 0
 
 
 def test_count_components_matches_scipy_labels():

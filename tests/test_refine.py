@@ -178,6 +178,36 @@ def test_flip_simple_moves_only_what_keeps_the_topology():
     assert np.all(side2[1:7, 1:11, 1:11] == 2)
 
 
+def test_clear_fins_moves_fins_but_not_bridges():
+    side = np.zeros((14, 14, 14), dtype=np.int8)
+    side[1:13, 1:13, 1:13] = 1
+    side[1:13, 1:13, 7:13] = 2  # two slabs, the parting plane at z = 6.5
+    side[3:9, 6, 7:11] = 1  # a fin of piece 1 into piece 2 from the plane up, one voxel thick in y
+    side[10, 10, 3:7] = 2  # a one-voxel spike of piece 2 down into piece 1
+    cuts = [np.zeros(tuple(13 if ax == a else 14 for ax in range(3)), bool) for a in range(3)]
+    before = [p["betti"] for p in release.check_pieces(side, cuts)]
+    within = side > 0
+    assert (refine.fin_targets(side, within)[3:9, 6, 7:11] == 2).all()
+    moved = refine.clear_fins(side, cuts, within, 4)
+    assert moved > 0
+    assert not refine.fin_targets(side, within).any()
+    assert (side[3:9, 6, 7:11] == 2).all() and (side[10, 10, 3:7] == 1).all()
+    assert [p["betti"] for p in release.check_pieces(side, cuts)] == before == [[1, 0, 0], [1, 0, 0]]
+    # a column one voxel thick joining two slabs of piece 2 through piece 1: a fin along x and y,
+    # but moving any of its voxels would cut piece 2 in two (and piece 1's hole round it): it stays
+    side2 = np.zeros((12, 12, 12), dtype=np.int8)
+    side2[1:11, 1:11, 1:11] = 1
+    side2[1:11, 1:11, 1:4] = 2
+    side2[1:11, 1:11, 8:11] = 2
+    side2[5, 5, 4:8] = 2
+    cuts2 = [np.zeros(tuple(11 if ax == a else 12 for ax in range(3)), bool) for a in range(3)]
+    before2 = [p["betti"] for p in release.check_pieces(side2, cuts2)]
+    assert (refine.fin_targets(side2, side2 > 0)[5, 5, 4:8] == 1).all()
+    refine.clear_fins(side2, cuts2, side2 > 0, 4)
+    assert (side2[5, 5, 4:8] == 2).all()
+    assert [p["betti"] for p in release.check_pieces(side2, cuts2)] == before2
+
+
 def test_agreement_measures():
     side = np.zeros((10, 10, 10), dtype=np.int8)
     side[1:9, 1:9, 1:9] = 1

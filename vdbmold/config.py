@@ -59,6 +59,11 @@ CHOICES = {
 REFINE_BAND = 2
 #: ... and the most passes of topology-preserving moves over the band's voxels (kernels/refine.py).
 REFINE_FLIP_PASSES = 16
+#: ... and rounds of moving the band's fins (voxels whose two neighbours along an axis are both
+#: of the other piece) to the other piece, where topology allows: the fine distances leave
+#: one-voxel fins where the two fronts meet at a small angle, and a piece's smooth field bridges
+#: them (refine.clear_fins).
+REFINE_FIN_ROUNDS = 4
 #: The largest --refine factor.
 REFINE_MAX = 4
 
@@ -129,6 +134,11 @@ SLIT_RATIO_MAX = 20.0
 #: Zones (voxels round the membranes) where the pieces' fields take the voxel complex's signs,
 #: tried in turn until the piece's doubled voxels are a ball (parts/__init__.py).
 COMPLEX_REACH = (2, 4, 8, 16, 1000)
+#: Rounds (over the whole ladder of COMPLEX_REACH) of looking for the places away from the
+#: membranes where a piece's smooth field changes its topology, and giving them the complex's
+#: signs (parts/silicone.find_reach): a place found once can move along a long fin by a few
+#: voxels a round.
+TOPOLOGY_PLACE_ROUNDS = 8
 #: Slit vertices this many voxels from the piece's boundary take the sheet between them with them.
 SLIT_BOUNDARY_REACH = 1.0
 #: Vents and pour holes tilt at most this far from straight up to miss the object.

@@ -261,8 +261,10 @@ def refine_escape(design, coarse: Coarse):
         moved = int(flip_simple(side, *[np.ascontiguousarray(m) for m in membrane], cand.astype(np.int64),
                                 fe.side[tuple(cand.T)].astype(np.int8), config.REFINE_FLIP_PASSES))
         del fe
+        fins = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
     else:
         t2 = time.perf_counter()
+        fins = 0
     t3 = time.perf_counter()
     distance[~omega] = 0
     membrane = tuple(m & (f0 == f1) for m, (f0, f1) in zip(membrane, (_pair(side, a) for a in range(3))))
@@ -270,10 +272,46 @@ def refine_escape(design, coarse: Coarse):
                         unreached=int((omega & (side == 0)).sum()))
     report = {"band_voxels": band_voxels, "band_share_of_omega": round(band_voxels / max(1, int(omega.sum())), 4),
               "band_sources": int(len(src_ijk)), "band_voxels_to_move": int(want), "band_voxels_moved": moved,
-              "band_voxels_kept_for_topology": int(want - moved),
+              "band_voxels_kept_for_topology": int(want - moved), "fin_voxels_moved": int(fins),
               "timings": {"band": round(t1 - t0, 3), "band_escape": round(t2 - t1, 3),
                           "topology_preserving_moves": round(t3 - t2, 3)}}
     return esc, membrane, report
+
+
+def fin_targets(side, within) -> np.ndarray:
+    """The other piece (1 or 2) for each voxel of `within` whose two neighbours along some axis
+    are both of the other piece (a fin one voxel thick), else 0."""
+    out = np.zeros(side.shape, np.int8)
+    for s, t in ((1, 2), (2, 1)):
+        thin = np.zeros(side.shape, bool)
+        for a in range(3):
+            mid = [slice(None)] * 3
+            lo = [slice(None)] * 3
+            hi = [slice(None)] * 3
+            mid[a], lo[a], hi[a] = slice(1, -1), slice(0, -2), slice(2, None)
+            thin[tuple(mid)] |= (side[tuple(lo)] == t) & (side[tuple(hi)] == t)
+        out[thin & (side == s) & within] = t
+    return out
+
+
+def clear_fins(side, membrane, within, rounds: int) -> int:
+    """Fins of one piece into the other (fin_targets) within `within` moved to the other piece where
+    that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move can leave
+    a new fin behind; two fins can trade places for ever: `rounds` caps it). In place; returns
+    the moves."""
+    total = 0
+    mem = [np.ascontiguousarray(m) for m in membrane]
+    for _ in range(rounds):
+        to = fin_targets(side, within)
+        cand = np.argwhere(to > 0)
+        if len(cand) == 0:
+            break
+        moved = int(flip_simple(side, *mem, cand.astype(np.int64), to[tuple(cand.T)].astype(np.int8),
+                                config.REFINE_FLIP_PASSES))
+        total += moved
+        if moved == 0:
+            break
+    return total
 
 
 def coarse_release(design, coarse: Coarse) -> None:

@@ -210,7 +210,8 @@ def build(design):
                     D, left = silicone.find_reach(pf, exact=True)
                     if left and p["booleans"] == "auto":
                         raise _NotABall(f"its doubled voxels have {left} tunnels")
-                report["complex_reach"][k] = {"voxels": pf.reach, "tunnels_left": int(left), "path": path}
+                report["complex_reach"][k] = {"voxels": pf.reach, "places": pf.places, "tunnels_left": int(left),
+                                              "path": path}
                 # off the lattice: the shells' split is meshed on a lattice that shares these points
                 held = [D]
                 del D  # silicone.region frees it once meshed
@@ -387,26 +388,29 @@ def _walls_at_the_hull(block, phi_h, grid, h):
     np.maximum.at(near, lab, ph[mesh.faces].max(axis=1) > -2 * h)
     kind[(kind == 0) & near & (np.arange(n) != main)] = 2
 
-    def sub(sel):
-        f = mesh.faces[sel[lab]]
-        used = np.unique(f)
-        remap = np.full(len(mesh.vertices), -1, np.int64)
-        remap[used] = np.arange(len(used))
-        return to_manifold(TriMesh(mesh.vertices[used], remap[f]))
+    # the faces of each body, grouped once: a body's mesh is cut from its own faces (a design
+    # with a thousand small walls took minutes when each one was cut from the whole block)
+    order = np.argsort(lab, kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(lab, minlength=n))])
+
+    def sub_faces(f):
+        used, f = np.unique(f, return_inverse=True)
+        return TriMesh(mesh.vertices[used], f.reshape(-1, 3))
 
     slivers = int((kind == 1).sum())
     if not (kind == 2).any():
-        return (sub(kind == 0) if slivers else block), None, slivers
+        return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers else block), None, slivers
     walls = []
     for b in np.flatnonzero(kind == 2):
-        w = sub(np.arange(n) == b)
-        _, grad = trilinear(phi_h, grid, mesh.vertices[np.unique(mesh.faces[lab == b])])
+        w = sub_faces(mesh.faces[order[start[b]:start[b + 1]]])
+        _, grad = trilinear(phi_h, grid, w.vertices)
         g = grad.mean(axis=0)
         g = g / max(np.linalg.norm(g), 1e-12)
         shift = (config.PIECE_OVERLAP + 0.3) * h  # into the shell, past the band the piece reaches beyond H
+        w = to_manifold(w)
         walls.append(w + w.translate((shift * g).tolist()))
     mf = _manifold3d()
-    return sub(kind == 0), mf.Manifold.batch_boolean(walls, mf.OpType.Add), slivers
+    return to_manifold(sub_faces(mesh.faces[kind[lab] == 0])), mf.Manifold.batch_boolean(walls, mf.OpType.Add), slivers
 
 
 def _clean_cut(a, b, h):

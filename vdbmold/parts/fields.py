@@ -328,16 +328,18 @@ def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: 
     return count
 
 
-def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reach: int = 2) -> int:
+def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reach: int = 2, places=None) -> int:
     """Near the membranes (within `reach` voxels of a cut edge), the doubled field's signs made
     those of the piece's voxel complex exactly (in place): a doubled point is inside when the cell
     it stands for - voxel, edge, square or cube - has all its voxels in the piece (F < 0) and no
     cut edge (the cut stars are set by cut_membranes, after this). There the parting surface
     passes through the cells' middles instead of where the smooth field puts it, and the two
     pieces leave a hair's breadth between them: the price of cutting exactly what the release
-    check cut. Elsewhere the smooth field is left as it is. Returns the points changed."""
+    check cut. Elsewhere the smooth field is left as it is, but at `places` (a voxel mask, from
+    topology_places: where it changed the topology away from the membranes). Returns the points
+    changed."""
     ends = [e for e in membrane_edges if len(e)]
-    if not ends:
+    if not ends and places is None:
         return 0
     n = np.asarray(F.shape)
     zone = np.zeros(F.shape, dtype=bool)
@@ -345,7 +347,10 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
         if len(ijk):
             zone[tuple(ijk.T)] = True
             zone[tuple((ijk + np.eye(3, dtype=np.int64)[a]).T)] = True
-    zone = ndimage.binary_dilation(zone, np.ones((3, 3, 3), bool), iterations=reach)
+    if ends:
+        zone = ndimage.binary_dilation(zone, np.ones((3, 3, 3), bool), iterations=reach)
+    if places is not None:
+        zone |= places
     N = F < 0
     eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
     changed = 0
@@ -371,6 +376,35 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
                 view[inzone] = new
                 D[dsl] = view
     return changed
+
+
+def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
+    """The voxels where the doubled field's negative set D < 0 has another topology than the
+    voxel complex of F < 0 (a handle the smooth field makes across a thin fin of the other side,
+    say): the clusters (voxels within `gap` of each other) of kernels.fabrication.euler_excess
+    whose Euler characteristic differs from the complex's, each grown by 1 + `grow` voxels beyond
+    `gap`. Returns (mask
+    or None, the number of such places, their Euler characteristic in excess)."""
+    from ..kernels.fabrication import euler_excess
+
+    ex = euler_excess(D, F < 0)
+    nz = np.argwhere(ex)
+    if len(nz) == 0:
+        return None, 0, 0
+    lo = np.maximum(nz.min(axis=0) - gap - 1, 0)
+    hi = np.minimum(nz.max(axis=0) + gap + 2, F.shape)
+    box = tuple(slice(a, b) for a, b in zip(lo, hi))
+    e = ex[box]
+    del ex
+    cube = np.ones((3, 3, 3), bool)
+    lab, n = ndimage.label(ndimage.binary_dilation(e != 0, cube, iterations=gap))
+    sums = ndimage.sum_labels(e, lab, index=np.arange(1, n + 1))
+    bad = np.flatnonzero(sums != 0) + 1
+    if len(bad) == 0:
+        return None, 0, 0
+    out = np.zeros(F.shape, dtype=bool)
+    out[box] = ndimage.binary_dilation(np.isin(lab, bad) & (e != 0), cube, iterations=gap + 1 + grow)
+    return out, int(len(bad)), int(sums[bad - 1].sum())
 
 
 def complex_counts(inside: np.ndarray):

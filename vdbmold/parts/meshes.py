@@ -343,20 +343,21 @@ def split_pinches(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     n_fans = len(np.unique(fan_root))
     if n_fans == int(np.count_nonzero(np.bincount(corners_v, minlength=n))):
         return mesh
-    pairs = np.unique(np.stack([corners_v, fan_root], axis=1), axis=0)
-    per_vertex = np.bincount(pairs[:, 0], minlength=n)
+    # one (vertex, fan) pair per fan, sorted by vertex: a vertex's first fan keeps it, every
+    # other fan gets a new vertex (at once for all fans: a loop per vertex grew as pinches x mesh)
+    pairs, pair_of = np.unique(np.stack([corners_v, fan_root], axis=1), axis=0, return_inverse=True)
+    pair_of = pair_of.ravel()
+    first = np.ones(len(pairs), dtype=bool)
+    first[1:] = pairs[1:, 0] != pairs[:-1, 0]
+    extra = np.flatnonzero(~first)
+    new_index = np.full(len(pairs), -1, np.int64)
+    new_index[extra] = n + np.arange(len(extra))
     t = mesh.vertices[f]
-    fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-    v = [mesh.vertices]
+    fn = np.repeat(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), 3, axis=0)  # per corner
+    normal = np.stack([np.bincount(pair_of, weights=fn[:, c], minlength=len(pairs)) for c in range(3)], axis=1)[extra]
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
+    moved = new_index[pair_of] >= 0
     faces = corners_v.copy()
-    extra = n
-    for vert in np.nonzero(per_vertex > 1)[0]:
-        fans = pairs[pairs[:, 0] == vert, 1]
-        for fan in fans[1:]:
-            corners = np.nonzero((corners_v == vert) & (fan_root == fan))[0]
-            normal = fn[corners // 3].sum(axis=0)
-            normal /= max(np.linalg.norm(normal), 1e-300)
-            v.append((mesh.vertices[vert] - step * normal)[None])
-            faces[corners] = extra
-            extra += 1
+    faces[moved] = new_index[pair_of[moved]]
+    v = [mesh.vertices, mesh.vertices[pairs[extra, 0]] - step * normal]
     return TriMesh(np.concatenate(v), faces.reshape(-1, 3))

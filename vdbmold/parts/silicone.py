@@ -11,6 +11,8 @@ fields.py), on the analysis lattice refined twice (fields.doubled):
   release check cut; around them the field takes the voxel complex's signs (fields.
   enforce_complex), over a wider zone until the doubled voxels are a ball too (complex_counts),
   since a loop can pass a membrane's end through the smooth field's cells at the parting surface;
+  and so does it at the places away from the membranes where the smooth field bridges a thin fin
+  of the other side (fields.topology_places: where its Euler characteristic differs locally);
 - its ambiguous cells are kept apart (fields.separate), so that the mesher joins the piece's
   voxels only along grid edges: marching cubes then gives the complex's topology, cut for cut
   (OpenVDB's dual mesher did not, on the armadillo at 2 mm, see config.PIECE_MESHER).
@@ -76,6 +78,7 @@ class PieceFields:
     h: float
     wall: float
     reach: int = config.COMPLEX_REACH[0]
+    places: int = 0  # places away from the membranes where the field takes the complex's signs
 
     def field(self, exact: bool) -> np.ndarray:
         """max(g_k, -phi_M - layer, phi_H - PIECE_OVERLAP h) on the box: the piece reaching a
@@ -93,9 +96,9 @@ class PieceFields:
         E[out] = np.maximum(E[out], np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h))
         return E
 
-    def doubled(self, F: np.ndarray, reach: int) -> np.ndarray:
+    def doubled(self, F: np.ndarray, reach: int, places=None) -> np.ndarray:
         D = fields.doubled(F)
-        fields.enforce_complex(D, F, self.edges, self.h, reach)
+        fields.enforce_complex(D, F, self.edges, self.h, reach, places)
         fields.cut_membranes(D, F, self.edges, self.h, self.wall)
         return D
 
@@ -112,20 +115,32 @@ def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: floa
 
 
 def find_reach(pf: PieceFields, exact: bool = False):
-    """The zone (voxels round the membranes, config.COMPLEX_REACH) where the doubled field (of
-    the exact or the voxel path) takes the complex's signs: the first for which its doubled
-    voxels are a ball (the complex's b0 - chi, cavities being none). Sets pf.reach; returns
-    (doubled field, tunnels left)."""
+    """The zone where the doubled field (of the exact or the voxel path) takes the complex's
+    signs: round the membranes (config.COMPLEX_REACH voxels), and at the places away from them
+    where the smooth field changes the topology (fields.topology_places: a handle across a thin
+    fin of the other side, say); the first for which its doubled voxels are a ball (the
+    complex's b0 - chi, cavities being none). Where the counts fail, the places are looked for
+    and the counts taken again with them (config.TOPOLOGY_PLACE_ROUNDS in all) before the reach
+    grows. Sets pf.reach and pf.places; returns (doubled field, tunnels left)."""
     F = pf.field(exact)
+    places, found, rounds = None, 0, config.TOPOLOGY_PLACE_ROUNDS
     for reach in config.COMPLEX_REACH:
-        D = pf.doubled(F, reach)
-        if not any(len(e) for e in pf.edges):
-            pf.reach = reach
-            return D, 0
-        b0, chi = fields.complex_counts(D < 0)
-        if b0 - chi == 0:
-            break
-    pf.reach = reach
+        while True:
+            D = pf.doubled(F, reach, places)
+            b0, chi = fields.complex_counts(D < 0)
+            if b0 - chi == 0 or rounds == 0:
+                break
+            # a place found once can move along a long fin: each round takes a wider zone
+            more, n, _ = fields.topology_places(D, F, grow=config.TOPOLOGY_PLACE_ROUNDS - rounds)
+            if more is None:
+                break
+            del D
+            places = more if places is None else places | more
+            found += n
+            rounds -= 1
+        if b0 - chi == 0 or not any(len(e) for e in pf.edges):
+            break  # (without membranes a wider reach changes nothing)
+    pf.reach, pf.places = reach, found
     return D, b0 - chi
 
 
