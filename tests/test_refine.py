@@ -178,6 +178,35 @@ def test_flip_simple_moves_only_what_keeps_the_topology():
     assert np.all(side2[1:7, 1:11, 1:11] == 2)
 
 
+def _fin_targets(side, within):
+    """kernels/refine.fins as an array, and the same from numpy slices."""
+    from vdbmold.kernels.refine import fins
+
+    ijk, to = fins(side, within)
+    out = np.zeros(side.shape, np.int8)
+    out[tuple(ijk.T)] = to
+    naive = np.zeros(side.shape, np.int8)
+    for s, t in ((1, 2), (2, 1)):
+        thin = np.zeros(side.shape, bool)
+        for a in range(3):
+            mid, lo, hi = [slice(None)] * 3, [slice(None)] * 3, [slice(None)] * 3
+            mid[a], lo[a], hi[a] = slice(1, -1), slice(0, -2), slice(2, None)
+            thin[tuple(mid)] |= (side[tuple(lo)] == t) & (side[tuple(hi)] == t)
+        border = np.zeros(side.shape, bool)
+        border[1:-1, 1:-1, 1:-1] = True
+        naive[thin & (side == s) & within & border] = t
+    np.testing.assert_array_equal(out, naive)
+    return out
+
+
+def test_fins_against_numpy():
+    rng = np.random.default_rng(2)
+    for p in (0.3, 0.5, 0.8):
+        side = np.where(rng.random((9, 10, 11)) < p, 1, 2).astype(np.int8)
+        side[rng.random(side.shape) < 0.1] = 0
+        assert _fin_targets(side, rng.random(side.shape) < 0.7).any()
+
+
 def test_clear_fins_moves_fins_but_not_bridges():
     side = np.zeros((14, 14, 14), dtype=np.int8)
     side[1:13, 1:13, 1:13] = 1
@@ -187,10 +216,10 @@ def test_clear_fins_moves_fins_but_not_bridges():
     cuts = [np.zeros(tuple(13 if ax == a else 14 for ax in range(3)), bool) for a in range(3)]
     before = [p["betti"] for p in release.check_pieces(side, cuts)]
     within = side > 0
-    assert (refine.fin_targets(side, within)[3:9, 6, 7:11] == 2).all()
+    assert (_fin_targets(side, within)[3:9, 6, 7:11] == 2).all()
     moved = refine.clear_fins(side, cuts, within, 4)
     assert moved > 0
-    assert not refine.fin_targets(side, within).any()
+    assert not _fin_targets(side, within).any()
     assert (side[3:9, 6, 7:11] == 2).all() and (side[10, 10, 3:7] == 1).all()
     assert [p["betti"] for p in release.check_pieces(side, cuts)] == before == [[1, 0, 0], [1, 0, 0]]
     # a column one voxel thick joining two slabs of piece 2 through piece 1: a fin along x and y,
@@ -202,7 +231,7 @@ def test_clear_fins_moves_fins_but_not_bridges():
     side2[5, 5, 4:8] = 2
     cuts2 = [np.zeros(tuple(11 if ax == a else 12 for ax in range(3)), bool) for a in range(3)]
     before2 = [p["betti"] for p in release.check_pieces(side2, cuts2)]
-    assert (refine.fin_targets(side2, side2 > 0)[5, 5, 4:8] == 1).all()
+    assert (_fin_targets(side2, side2 > 0)[5, 5, 4:8] == 1).all()
     refine.clear_fins(side2, cuts2, side2 > 0, 4)
     assert (side2[5, 5, 4:8] == 2).all()
     assert [p["betti"] for p in release.check_pieces(side2, cuts2)] == before2

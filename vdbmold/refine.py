@@ -46,7 +46,7 @@ from scipy.spatial import cKDTree
 from . import config, cuts, escape, hull, release
 from .errors import InputError, StageError
 from .grid import Grid
-from .kernels.refine import flip_simple
+from .kernels.refine import fins, flip_simple
 
 
 def coarse_grid(grid: Grid, n: int) -> Grid:
@@ -278,36 +278,19 @@ def refine_escape(design, coarse: Coarse):
     return esc, membrane, report
 
 
-def fin_targets(side, within) -> np.ndarray:
-    """The other piece (1 or 2) for each voxel of `within` whose two neighbours along some axis
-    are both of the other piece (a fin one voxel thick), else 0."""
-    out = np.zeros(side.shape, np.int8)
-    for s, t in ((1, 2), (2, 1)):
-        thin = np.zeros(side.shape, bool)
-        for a in range(3):
-            mid = [slice(None)] * 3
-            lo = [slice(None)] * 3
-            hi = [slice(None)] * 3
-            mid[a], lo[a], hi[a] = slice(1, -1), slice(0, -2), slice(2, None)
-            thin[tuple(mid)] |= (side[tuple(lo)] == t) & (side[tuple(hi)] == t)
-        out[thin & (side == s) & within] = t
-    return out
-
-
 def clear_fins(side, membrane, within, rounds: int) -> int:
-    """Fins of one piece into the other (fin_targets) within `within` moved to the other piece where
+    """Fins of one piece into the other (kernels/refine.fins) within `within` moved to the other piece where
     that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move can leave
     a new fin behind; two fins can trade places for ever: `rounds` caps it). In place; returns
     the moves."""
     total = 0
     mem = [np.ascontiguousarray(m) for m in membrane]
+    within = np.ascontiguousarray(within)
     for _ in range(rounds):
-        to = fin_targets(side, within)
-        cand = np.argwhere(to > 0)
+        cand, to = fins(side, within)
         if len(cand) == 0:
             break
-        moved = int(flip_simple(side, *mem, cand.astype(np.int64), to[tuple(cand.T)].astype(np.int8),
-                                config.REFINE_FLIP_PASSES))
+        moved = int(flip_simple(side, *mem, cand, to, config.REFINE_FLIP_PASSES))
         total += moved
         if moved == 0:
             break

@@ -146,3 +146,33 @@ def flip_simple(side, cx, cy, cz, cand, target, max_passes):
         if changed == 0:
             break
     return moved
+
+
+@njit(**NUMBA)
+def fins(side, within):
+    """The voxels of `within` whose two neighbours along some axis are both of the other piece
+    (a fin one voxel thick), one pass: (m, 3) int64 indices and (m,) int8 the other piece."""
+    nx, ny, nz = side.shape
+    count = 0
+    for step in range(2):
+        if step == 1:
+            ijk = np.empty((count, 3), dtype=np.int64)
+            to = np.empty(count, dtype=np.int8)
+            count = 0
+        for i in range(1, nx - 1):
+            for j in range(1, ny - 1):
+                for k in range(1, nz - 1):
+                    s = side[i, j, k]
+                    if s <= 0 or not within[i, j, k]:
+                        continue
+                    t = 3 - s
+                    if (side[i - 1, j, k] == t and side[i + 1, j, k] == t) or \
+                            (side[i, j - 1, k] == t and side[i, j + 1, k] == t) or \
+                            (side[i, j, k - 1] == t and side[i, j, k + 1] == t):
+                        if step == 1:
+                            ijk[count, 0] = i
+                            ijk[count, 1] = j
+                            ijk[count, 2] = k
+                            to[count] = t
+                        count += 1
+    return ijk, to
