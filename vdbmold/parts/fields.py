@@ -383,16 +383,17 @@ def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
     voxel complex of F < 0 (a handle the smooth field makes across a thin fin of the other side,
     say): the clusters (voxels within `gap` of each other) of kernels.fabrication.euler_excess
     whose Euler characteristic differs from the complex's, each grown by 1 + `grow` voxels beyond
-    `gap`. Returns (mask
-    or None, the number of such places, their Euler characteristic in excess)."""
+    `gap`. Returns (mask or None, the number of such places, their Euler characteristic in
+    excess)."""
     from ..kernels.fabrication import euler_excess
 
     ex = euler_excess(D, F < 0)
     nz = np.argwhere(ex)
     if len(nz) == 0:
         return None, 0, 0
-    lo = np.maximum(nz.min(axis=0) - gap - 1, 0)
-    hi = np.minimum(nz.max(axis=0) + gap + 2, F.shape)
+    pad = 2 * gap + 2 + grow  # room for both dilations
+    lo = np.maximum(nz.min(axis=0) - pad, 0)
+    hi = np.minimum(nz.max(axis=0) + pad + 1, F.shape)
     box = tuple(slice(a, b) for a, b in zip(lo, hi))
     e = ex[box]
     del ex
