@@ -330,6 +330,9 @@ def test_cli_refine_writes_its_report(tmp_path, rings_file):
     dj = json.loads((out / "design.json").read_text())
     assert dj["parameters"]["refine"] == 2
     assert dj["escape"]["refine"]["coarse_voxel_size"] == pytest.approx(5.0)
+    rf = dj["escape"]["refine"]
+    assert "refine 2: sides, loop test and release on the 5 mm grid" in r.stdout + r.stderr
+    assert f"{rf['fin_voxels_moved']} fin voxels moved" in r.stdout + r.stderr
     # the folder's sides and cuts pass the release check as `vdbmold check` recomputes it
     chk = run_cli("check", out)
     assert chk.returncode == 0, chk.stdout + chk.stderr

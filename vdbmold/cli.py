@@ -569,7 +569,8 @@ def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=Fa
         progress.message(f"  refine {rf['factor']}: sides, loop test and release on the {rf['coarse_voxel_size']:.3g} mm grid; "
                          f"the parting surface solved again in a band of {rf['band_share_of_omega']:.1%} of the silicone, "
                          f"{rf['band_voxels_moved']} voxels moved to the other side "
-                         f"({rf['band_voxels_kept_for_topology']} kept where moving them would change a piece's topology)")
+                         f"({rf['band_voxels_kept_for_topology']} kept where moving them would change a piece's topology), "
+                         f"{rf.get('fin_voxels_moved', 0)} fin voxels moved")
     mr = design.membrane_report
     progress.message(f"  membranes: {int(sum(m.sum() for m in design.membrane_cuts))} edges in {mr['membrane_count']} patch(es), "
                      f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "
