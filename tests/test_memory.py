@@ -72,6 +72,13 @@ def test_the_estimate_grows_with_the_voxel_count(sphere):
     ratio = grid_part(e[1.0]) / grid_part(e[2.0])
     assert ratio == pytest.approx(e[1.0]["voxels"] / e[2.0]["voxels"], rel=0.01)
     assert 6 < ratio < 9
+    # a refined design's parts take more (its coarse membranes' larger shells and metamolds)
+    refined = memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2}))
+    assert refined["peak_stage"] == "parts"
+    assert refined["peak_mb"] - big["peak_mb"] == pytest.approx(
+        config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL * 200 ** 3 / 2 ** 20, abs=0.2)
+    assert memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2, "parts": False}))["peak_mb"] == \
+        memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))["peak_mb"]
     # without the parts the peak is an analysis stage, and lower
     no_parts = memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))
     assert no_parts["peak_stage"] != "parts"

@@ -104,6 +104,11 @@ MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
     "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 155.0,
 }
+#: ... and what a refined design's parts stage takes more, per analysis voxel: its coarse
+#: membranes make larger shells and metamold blocks (docs/refine.md), whose booleans peak higher
+#: (knot at 0.5 mm, --refine 2: 8858 MB in the metamolds step against a uniform run's 6659 MB,
+#: 53 B per voxel; one measurement, rounded up; at 1 mm the two peaked alike).
+MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 55.0
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
 #: Gaussian (voxels) of the constrained smoothing of the side field (parts/fields.py).

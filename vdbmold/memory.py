@@ -13,7 +13,8 @@ int8, four a float32 or an int32), less what the pipeline frees before the parts
 later stage reads it (FREED_BEFORE_PARTS), and its working bytes were measured (config.MEMORY_WORKING_BYTES_PER_VOXEL:
 tools/bench.py --memory, docs/memory.md): the peak RSS increment of the stage over the voxel
 count, on knot_tube.obj at 150 mm, 2 to 0.75 mm. The parts stage (vdbmold/parts) is one measured
-figure per voxel of the fabrication grid. Memory is in MB of 2^20 bytes, as
+figure per voxel of the fabrication grid (and one more per analysis voxel for a refined design,
+config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL). Memory is in MB of 2^20 bytes, as
 pipeline.peak_memory_mb.
 
 A run whose estimate exceeds --max-memory (default config.MAX_MEMORY_SHARE of the machine's
@@ -127,6 +128,8 @@ def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
             # the fabrication stage works on the fabrication grid: (h / h_fab)^3 voxels per analysis voxel
             fab = params.get("fab_voxel_size") or voxel_size
             out[stage] = kept + working[stage] * (voxel_size / fab) ** 3
+            if int(params.get("refine") or 1) > 1:
+                out[stage] += config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL
             continue
         kept += sum(KEPT.get(stage, {}).values())
         out[stage] = kept + working.get(stage, 0.0)
