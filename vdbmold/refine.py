@@ -261,10 +261,10 @@ def refine_escape(design, coarse: Coarse):
         moved = int(flip_simple(side, *[np.ascontiguousarray(m) for m in membrane], cand.astype(np.int64),
                                 fe.side[tuple(cand.T)].astype(np.int8), config.REFINE_FLIP_PASSES))
         del fe
-        fins = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
+        fin_moves = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
     else:
         t2 = time.perf_counter()
-        fins = 0
+        fin_moves = 0
     t3 = time.perf_counter()
     distance[~omega] = 0
     membrane = tuple(m & (f0 == f1) for m, (f0, f1) in zip(membrane, (_pair(side, a) for a in range(3))))
@@ -272,17 +272,17 @@ def refine_escape(design, coarse: Coarse):
                         unreached=int((omega & (side == 0)).sum()))
     report = {"band_voxels": band_voxels, "band_share_of_omega": round(band_voxels / max(1, int(omega.sum())), 4),
               "band_sources": int(len(src_ijk)), "band_voxels_to_move": int(want), "band_voxels_moved": moved,
-              "band_voxels_kept_for_topology": int(want - moved), "fin_voxels_moved": int(fins),
+              "band_voxels_kept_for_topology": int(want - moved), "fin_voxels_moved": int(fin_moves),
               "timings": {"band": round(t1 - t0, 3), "band_escape": round(t2 - t1, 3),
                           "topology_preserving_moves": round(t3 - t2, 3)}}
     return esc, membrane, report
 
 
 def clear_fins(side, membrane, within, rounds: int) -> int:
-    """Fins of one piece into the other (kernels/refine.fins) within `within` moved to the other piece where
-    that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move can leave
-    a new fin behind; two fins can trade places for ever: `rounds` caps it). In place; returns
-    the moves."""
+    """Fins of one piece into the other (kernels/refine.fins) within `within` moved to the other
+    piece where that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move
+    can leave a new fin behind; two fins can trade places for ever: `rounds` caps it). In place;
+    returns the moves."""
     total = 0
     mem = [np.ascontiguousarray(m) for m in membrane]
     within = np.ascontiguousarray(within)
