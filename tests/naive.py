@@ -66,3 +66,70 @@ def bbox_voxels(triangles, origin, h, shape):
         hi = np.minimum(np.ceil((t.max(axis=0) - origin) / h).astype(int), np.asarray(shape) - 1)
         out[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1, lo[2]:hi[2] + 1] = True
     return out
+
+
+def ambiguous_corners(s):
+    """The corners of every checkerboard face and of every 2x2x2 cell with two opposite corners
+    unlike the other six, cell by cell."""
+    s = np.asarray(s, bool)
+    mark = np.zeros(s.shape, bool)
+    n = s.shape
+    for i, j, k in np.ndindex(n):
+        for a in range(3):  # the face normal to axis a with its lower corner here
+            b, c = [x for x in range(3) if x != a]
+            p = np.array([i, j, k])
+            eb, ec = np.eye(3, dtype=int)[b], np.eye(3, dtype=int)[c]
+            q = [p, p + eb, p + ec, p + eb + ec]
+            if any(np.any(x >= n) for x in q):
+                continue
+            A, B, C, D = (s[tuple(x)] for x in q)
+            if A == D and B == C and A != B:
+                for x in q:
+                    mark[tuple(x)] = True
+        if i + 1 < n[0] and j + 1 < n[1] and k + 1 < n[2]:
+            cell = s[i:i + 2, j:j + 2, k:k + 2]
+            cnt = int(cell.sum())
+            for c in np.ndindex(2, 2, 2):
+                o = tuple(1 - x for x in c)
+                if (cnt == 2 and cell[c] and cell[o]) or (cnt == 6 and not cell[c] and not cell[o]):
+                    mark[i:i + 2, j:j + 2, k:k + 2] = True
+    return mark
+
+
+def doubled(F):
+    """Trilinear refinement by two, one axis after another (x, then y, then z), in float32."""
+    out = np.asarray(F, dtype=np.float32)
+    for a in range(3):
+        n = out.shape[a]
+        shape = list(out.shape)
+        shape[a] = 2 * n - 1
+        up = np.empty(shape, dtype=np.float32)
+        up[(slice(None),) * a + (slice(0, None, 2),)] = out
+        lo = np.take(out, np.arange(n - 1), axis=a)
+        hi = np.take(out, np.arange(1, n), axis=a)
+        up[(slice(None),) * a + (slice(1, None, 2),)] = 0.5 * (lo + hi)
+        out = up
+    return out
+
+
+def cubical_counts(s):
+    """(voxels, links, squares, cubes) of a voxel set, each cell tested on its own."""
+    s = np.asarray(s, bool)
+    n = s.shape
+    V = E = F = C = 0
+    for p in np.ndindex(n):
+        for ext in np.ndindex(2, 2, 2):
+            hi = [p[a] + ext[a] for a in range(3)]
+            if any(hi[a] >= n[a] for a in range(3)):
+                continue
+            if s[p[0]:hi[0] + 1, p[1]:hi[1] + 1, p[2]:hi[2] + 1].all():
+                d = sum(ext)
+                if d == 0:
+                    V += 1
+                elif d == 1:
+                    E += 1
+                elif d == 2:
+                    F += 1
+                else:
+                    C += 1
+    return V, E, F, C

@@ -476,6 +476,24 @@ def test_ambiguous_corners_are_only_where_the_voxels_are_ambiguous():
     assert mark.sum() == 8 and mark[3:5, 3:5, 3:5].all()
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
+    import naive
+    from vdbmold.kernels.fabrication import ambiguity_marks, cubical_counts, doubled_field
+
+    rng = np.random.default_rng(seed)
+    shape = (7, 6, 8) if seed else (1, 5, 4)  # a grid one voxel thin too
+    for smooth in (0.0, 0.9):  # noise (every kind of ambiguity) and blobs
+        f = rng.normal(size=shape)
+        if smooth:
+            f = ndimage.gaussian_filter(f, smooth)
+        s = f < 0
+        np.testing.assert_array_equal(ambiguity_marks(s), naive.ambiguous_corners(s))
+        assert cubical_counts(s) == naive.cubical_counts(s)
+        F = f.astype(np.float32)
+        np.testing.assert_array_equal(doubled_field(F), naive.doubled(F))  # the same float32 steps
+
+
 # --- exact primitives ---------------------------------------------------------------------------
 
 

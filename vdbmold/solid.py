@@ -37,6 +37,7 @@ from scipy import ndimage
 from . import config, vdb, winding
 from .errors import StageError
 from .grid import Grid
+from .kernels import edt
 from .kernels.solid import RAY_JITTER, refine_nearest, winding_along_axis
 from .kernels.winding import mark_near
 
@@ -104,8 +105,8 @@ def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndar
     # Every voxel: the nearest seed (feature transform), then the distance to its closest point.
     seed_id = np.full(grid.shape, -1, dtype=np.int32)
     seed_id[si] = np.arange(len(idx), dtype=np.int32)
-    nearest = ndimage.distance_transform_edt(~seeds, return_distances=False, return_indices=True)
-    nid = seed_id[nearest[0], nearest[1], nearest[2]]
+    _, nearest = edt.nearest(seeds, distances=False)
+    nid = seed_id.reshape(-1)[nearest].reshape(grid.shape)
     del nearest, seed_id
     origin = np.asarray(grid.origin, dtype=np.float64)
     for _ in range(config.EXTENSION_PASSES):

@@ -387,3 +387,190 @@ def euler_excess(D, N):
                                         if ok and first:
                                             out[qx // 2, qy // 2, qz // 2] += sign
     return out
+
+
+@njit(**NUMBA_PARALLEL)
+def cubical_counts(s):
+    """(V, E, F, C) of a voxel set's cubical complex: its voxels, the links between 6-neighbours
+    in it, the squares of four and the cubes of eight, in one pass over the grid (the numpy
+    version took a boolean temporary per term, on the pieces' doubled lattices)."""
+    nx, ny, nz = s.shape
+    V = 0
+    E = 0
+    F = 0
+    C = 0
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if not s[i, j, k]:
+                    continue
+                V += 1
+                xi = i + 1 < nx and s[i + 1, j, k]
+                yj = j + 1 < ny and s[i, j + 1, k]
+                zk = k + 1 < nz and s[i, j, k + 1]
+                E += xi + yj + zk
+                xy = xi and yj and s[i + 1, j + 1, k]
+                xz = xi and zk and s[i + 1, j, k + 1]
+                yz = yj and zk and s[i, j + 1, k + 1]
+                F += xy + xz + yz
+                if xy and xz and yz and s[i + 1, j + 1, k + 1]:
+                    C += 1
+    return V, E, F, C
+
+
+@njit(**NUMBA)
+def _face_flag(a0, b, c, d):
+    """A checkerboard face: its diagonals alike and unlike each other (a0, d one diagonal)."""
+    return a0 == d and b == c and a0 != b
+
+
+@njit(**NUMBA)
+def _ambiguity_flags(s, i, j, k):
+    """Bits of the faces and the cell whose lower corner is voxel (i, j, k): bit a for the face
+    normal to axis a (a checkerboard), bit 3 for the 2x2x2 cell (two opposite corners unlike the
+    other six)."""
+    nx, ny, nz = s.shape
+    a0 = s[i, j, k]
+    if i + 1 < nx and j + 1 < ny and k + 1 < nz:
+        c100, c010, c001 = s[i + 1, j, k], s[i, j + 1, k], s[i, j, k + 1]
+        c110, c101, c011, c111 = s[i + 1, j + 1, k], s[i + 1, j, k + 1], s[i, j + 1, k + 1], s[i + 1, j + 1, k + 1]
+        cnt = a0 + c100 + c010 + c001 + c110 + c101 + c011 + c111
+        if cnt == 0 or cnt == 8:
+            return 0  # (most cells)
+        out = 0
+        if _face_flag(a0, c010, c001, c011):
+            out |= 1
+        if _face_flag(a0, c100, c001, c101):
+            out |= 2
+        if _face_flag(a0, c100, c010, c110):
+            out |= 4
+        if cnt == 2 or cnt == 6:
+            w = cnt == 2  # the four diagonals, (0, dj, dk) to (1, 1 - dj, 1 - dk), both `w`
+            if (a0 == w and c111 == w) or (c001 == w and c110 == w) or (c010 == w and c101 == w) or \
+                    (c011 == w and c100 == w):
+                out |= 8
+        return out
+    out = 0  # a face in the grid's last layers, without its cell
+    if j + 1 < ny and k + 1 < nz and _face_flag(a0, s[i, j + 1, k], s[i, j, k + 1], s[i, j + 1, k + 1]):
+        out |= 1
+    if i + 1 < nx and k + 1 < nz and _face_flag(a0, s[i + 1, j, k], s[i, j, k + 1], s[i + 1, j, k + 1]):
+        out |= 2
+    if i + 1 < nx and j + 1 < ny and _face_flag(a0, s[i + 1, j, k], s[i, j + 1, k], s[i + 1, j + 1, k]):
+        out |= 4
+    return out
+
+
+@njit(**NUMBA_PARALLEL)
+def _ambiguity_bits(s):
+    """_ambiguity_flags of every voxel (uint8): the cells whose eight corners agree (most) are
+    told apart on rows of the grid and skipped; the grid's last layers (faces without a cell)
+    take the general test."""
+    nx, ny, nz = s.shape
+    flags = np.zeros((nx, ny, nz), dtype=np.uint8)
+    for i in prange(nx):
+        for j in range(ny):
+            if i + 1 < nx and j + 1 < ny:
+                r00, r10, r01, r11 = s[i, j], s[i + 1, j], s[i, j + 1], s[i + 1, j + 1]
+                for k in range(nz - 1):
+                    cnt = (np.uint8(r00[k]) + np.uint8(r10[k]) + np.uint8(r01[k]) + np.uint8(r11[k])
+                           + np.uint8(r00[k + 1]) + np.uint8(r10[k + 1]) + np.uint8(r01[k + 1]) + np.uint8(r11[k + 1]))
+                    if cnt != 0 and cnt != 8:
+                        flags[i, j, k] = _ambiguity_flags(s, i, j, k)
+                flags[i, j, nz - 1] = _ambiguity_flags(s, i, j, nz - 1)
+            else:
+                for k in range(nz):
+                    flags[i, j, k] = _ambiguity_flags(s, i, j, k)
+    return flags
+
+
+@njit(**NUMBA)
+def _marked(flags, i, j, k):
+    """Whether voxel (i, j, k) is a corner of an ambiguous face or cell (the bits of the eight
+    faces and cells with a lower corner at (i, j, k) - (di, dj, dk)): a face normal to x holds it
+    when it lies in the face's plane (di = 0)."""
+    for di in range(2):
+        a = i - di
+        if a < 0:
+            continue
+        for dj in range(2):
+            b = j - dj
+            if b < 0:
+                continue
+            for dk in range(2):
+                c = k - dk
+                if c < 0:
+                    continue
+                f = flags[a, b, c]
+                if f != 0 and ((f & 1 and di == 0) or (f & 2 and dj == 0) or (f & 4 and dk == 0) or f & 8):
+                    return True
+    return False
+
+
+@njit(**NUMBA_PARALLEL)
+def ambiguity_marks(s):
+    """The voxels at the corners of the ambiguous faces and cells of a sign pattern (True:
+    negative), as fields.ambiguous_corners defines them: (nx, ny, nz) bool. Two passes (the bits
+    of each voxel's faces and cell, then each voxel gathers those it is a corner of): one byte a
+    voxel besides the output."""
+    nx, ny, nz = s.shape
+    flags = _ambiguity_bits(s)
+    mark = np.empty((nx, ny, nz), dtype=np.bool_)
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                mark[i, j, k] = _marked(flags, i, j, k)
+    return mark
+
+
+@njit(**NUMBA_PARALLEL)
+def separate_field(F, inside, outside):
+    """fields.separate in place: at the corners of F's ambiguous faces and cells (F < 0 the
+    negative voxels), F becomes `inside` where negative and `outside` where not. Returns the
+    number of voxels set."""
+    nx, ny, nz = F.shape
+    flags = _ambiguity_bits(F < 0)
+    count = 0
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if _marked(flags, i, j, k):
+                    F[i, j, k] = inside if F[i, j, k] < 0 else outside
+                    count += 1
+    return count
+
+
+@njit(**NUMBA_PARALLEL)
+def doubled_field(F):
+    """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
+    points, at the others the mean of the two values either side along x, then along y, then
+    along z, in float32 (fields.doubled's order, so the values are the same to the bit)."""
+    nx, ny, nz = F.shape
+    out = np.empty((2 * nx - 1, 2 * ny - 1, 2 * nz - 1), dtype=np.float32)
+    half = np.float32(0.5)
+    for x in prange(2 * nx - 1):
+        i0 = x // 2
+        i1 = (x + 1) // 2
+        for y in range(2 * ny - 1):
+            j0 = y // 2
+            j1 = (y + 1) // 2
+            for z in range(2 * nz - 1):
+                k0 = z // 2
+                k1 = (z + 1) // 2
+                # along x at the four (j, k) corners, then along y, then along z
+                v00 = F[i0, j0, k0] if i0 == i1 else half * (F[i0, j0, k0] + F[i1, j0, k0])
+                if j0 == j1:
+                    w0 = v00
+                else:
+                    v10 = F[i0, j1, k0] if i0 == i1 else half * (F[i0, j1, k0] + F[i1, j1, k0])
+                    w0 = half * (v00 + v10)
+                if k0 == k1:
+                    out[x, y, z] = w0
+                else:
+                    v01 = F[i0, j0, k1] if i0 == i1 else half * (F[i0, j0, k1] + F[i1, j0, k1])
+                    if j0 == j1:
+                        w1 = v01
+                    else:
+                        v11 = F[i0, j1, k1] if i0 == i1 else half * (F[i0, j1, k1] + F[i1, j1, k1])
+                        w1 = half * (v01 + v11)
+                    out[x, y, z] = half * (w0 + w1)
+    return out

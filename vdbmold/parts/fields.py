@@ -8,7 +8,7 @@ one description and fit each other by construction.
 1. The side labels of the release stage are extended to every voxel by nearest label (through
    the object), and turned into a signed distance to the label interface: -(d - h/2) on side 1,
    +(d - h/2) on side 2, d the Euclidean distance to the nearest voxel of the other side
-   (exact EDT). Its zero crossing on every cut edge is the edge's midpoint.
+   (exact EDT, kernels.edt). Its zero crossing on every cut edge is the edge's midpoint.
 2. Constrained smoothing: a Gaussian of one voxel, then every voxel keeps the sign of its label
    (values clamped to at least 2 % of a voxel on the right side). The surface becomes smooth
    but still passes between the same voxel centres, so marching cubes of a piece sees the voxel
@@ -27,13 +27,12 @@ one description and fit each other by construction.
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
-
 import numpy as np
 from scipy import ndimage
 
 from .. import config
 from ..grid import Grid
+from ..kernels import edt
 from ..kernels.noise import perlin
 
 
@@ -45,15 +44,21 @@ def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
     lab = side > 0
     if not lab.any():
         raise ValueError("no labelled voxel")
-    idx = ndimage.distance_transform_edt(~lab, return_distances=False, return_indices=True)
-    full = side[tuple(idx)]
-    del idx
-    one = full == 1
-    # the two transforms at once (scipy's releases the GIL: the second core takes one)
-    with ThreadPoolExecutor(2) as pool:
-        d1, d2 = pool.map(lambda m: ndimage.distance_transform_edt(m).astype(np.float32), (one, ~one))
-    f = np.where(one, -(d1 - 0.5) * h, (d2 - 0.5) * h).astype(np.float32)
-    del d1, d2
+    _, near = edt.nearest(lab, distances=False)
+    one = side.reshape(-1)[near].reshape(side.shape) == 1  # the labels extended by nearest label
+    del near
+    if one.all() or not one.any():  # one side only: every voxel far from an interface
+        far = np.float32(h * sum(side.shape))
+        f = np.full(side.shape, -far if one.all() else far, dtype=np.float32)
+    else:
+        f = edt.distance(one)
+        f -= np.float32(0.5)
+        f *= np.float32(-h)
+        d2 = edt.distance(~one)
+        d2 -= np.float32(0.5)
+        d2 *= np.float32(h)
+        np.copyto(f, d2, where=~one)
+        del d2
     fs = ndimage.gaussian_filter(f, config.SIDE_FIELD_SMOOTHING, mode="nearest")
     eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
     return np.where(one, np.minimum(fs, -eps), np.maximum(fs, eps)).astype(np.float32)
@@ -200,10 +205,10 @@ def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: f
     c = config.SHELL_SPLIT_COARSENING
     Gc = np.ascontiguousarray(G[::c, ::c, ::c])
     ic = inside[::c, ::c, ::c]
-    dist, idx = ndimage.distance_transform_edt(~ic, return_distances=True, return_indices=True)
+    dist, near = edt.nearest(ic)
     oc = ~ic
-    Gc[oc] = Gc[tuple(i[oc] for i in idx)]
-    del idx
+    Gc[oc] = Gc.reshape(-1)[near[oc]]
+    del near
     sig = config.SHELL_SPLIT_SMOOTHING / c
     near = ndimage.gaussian_filter(Gc, sig, mode="nearest")
     far = ndimage.gaussian_filter(Gc, 3 * sig, mode="nearest")
@@ -220,42 +225,11 @@ def ambiguous_corners(negative: np.ndarray) -> np.ndarray:
     """Voxels at the corners of the grid's ambiguous cells for a sign pattern (True: negative):
     faces whose diagonals have the same sign and differ from each other (checkerboards), and
     2x2x2 cells where exactly two opposite corners differ from the other six. There the surface
-    of a field can join the diagonal voxels or not; everywhere else its topology is the voxels'."""
-    s = np.asarray(negative, dtype=bool)
-    mark = np.zeros(s.shape, dtype=bool)
-    n = s.shape
+    of a field can join the diagonal voxels or not; everywhere else its topology is the voxels'.
+    (kernels.fabrication.ambiguity_marks: one pass, a byte per voxel.)"""
+    from ..kernels.fabrication import ambiguity_marks
 
-    def sl(offset):
-        return tuple(slice(o, n[a] - 1 + o) for a, o in enumerate(offset))
-
-    for a, b in ((0, 1), (0, 2), (1, 2)):
-        def corner(da, db):
-            off = [0, 0, 0]
-            off[a], off[b] = da, db
-            return tuple(off)
-
-        # faces in the (a, b) plane: every third index spans the whole axis
-        c00, c10, c01, c11 = (corner(0, 0), corner(1, 0), corner(0, 1), corner(1, 1))
-        other = 3 - a - b
-
-        def fsl(offset):
-            return tuple(slice(offset[ax], n[ax] - 1 + offset[ax]) if ax != other else slice(None) for ax in range(3))
-
-        A, B, C, D = (s[fsl(c)] for c in (c00, c10, c01, c11))
-        chk = (A == D) & (B == C) & (A != B)
-        for c in (c00, c10, c01, c11):
-            mark[fsl(c)] |= chk
-    corners = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
-    cnt = sum(s[sl(c)].astype(np.int8) for c in corners)
-    for c in corners[:4]:
-        o = tuple(1 - x for x in c)
-        pair = s[sl(c)] & s[sl(o)]
-        pair_other = ~s[sl(c)] & ~s[sl(o)]
-        diag = (pair & (cnt == 2)) | (pair_other & (cnt == 6))
-        if diag.any():
-            for cc in corners:
-                mark[sl(cc)] |= diag
-    return mark
+    return ambiguity_marks(np.ascontiguousarray(negative, dtype=bool))
 
 
 def separate(F: np.ndarray, h: float, inplace: bool = False):
@@ -265,35 +239,24 @@ def separate(F: np.ndarray, h: float, inplace: bool = False):
     6-connected voxel complex the release check proved a ball). Where the two sides' fields are
     both so separated, they leave a void between them rather than a handle in one of them.
     Returns (field (F itself with `inplace`), number of voxels changed)."""
-    neg = F < 0
-    mark = ambiguous_corners(neg)
-    out = F if inplace else F.copy()
-    out[mark] = np.where(neg[mark], -np.float32(config.SIDE_FIELD_SIGN_MARGIN * h),
-                         np.float32(config.AMBIGUITY_LARGE * h))
-    return out, int(mark.sum())
+    from ..kernels.fabrication import separate_field
+
+    own = inplace and F.dtype == np.float32 and F.flags.c_contiguous
+    out = F if own else np.array(F, dtype=np.float32, order="C")
+    n = separate_field(out, np.float32(-config.SIDE_FIELD_SIGN_MARGIN * h), np.float32(config.AMBIGUITY_LARGE * h))
+    if inplace and not own:
+        F[...] = out
+        out = F
+    return out, int(n)
 
 
 def doubled(F: np.ndarray) -> np.ndarray:
     """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
-    points, their trilinear interpolation at the others."""
-    out = np.asarray(F, dtype=np.float32)
-    for a in range(3):
-        n = out.shape[a]
-        shape = list(out.shape)
-        shape[a] = 2 * n - 1
-        up = np.empty(shape, dtype=np.float32)
-        even = [slice(None)] * 3
-        odd = [slice(None)] * 3
-        even[a] = slice(0, None, 2)
-        odd[a] = slice(1, None, 2)
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[a] = slice(0, -1)
-        hi[a] = slice(1, None)
-        up[tuple(even)] = out
-        up[tuple(odd)] = 0.5 * (out[tuple(lo)] + out[tuple(hi)])
-        out = up
-    return out
+    points, their trilinear interpolation at the others (kernels.fabrication.doubled_field: one
+    pass, the output the only array it makes)."""
+    from ..kernels.fabrication import doubled_field
+
+    return doubled_field(np.ascontiguousarray(F, dtype=np.float32))
 
 
 def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: float) -> int:
@@ -410,23 +373,10 @@ def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
 
 def complex_counts(inside: np.ndarray):
     """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
-    between 6-neighbours, the squares of four and the cubes of eight), by counting (the
-    components from the runs, kernels.fabrication.count_components: no label array)."""
-    from ..kernels.fabrication import count_components
+    between 6-neighbours, the squares of four and the cubes of eight), by counting
+    (kernels.fabrication.cubical_counts, and count_components from the runs: no label array)."""
+    from ..kernels.fabrication import count_components, cubical_counts
 
-    s = np.asarray(inside, dtype=bool)
-    V = int(s.sum())
-    E = sum(int((s[tuple(slice(0, -1) if x == a else slice(None) for x in range(3))]
-                 & s[tuple(slice(1, None) if x == a else slice(None) for x in range(3))]).sum()) for a in range(3))
-    F = 0
-    for a, b in ((0, 1), (0, 2), (1, 2)):
-        def q(da, db):
-            return s[tuple(slice(da, s.shape[x] - 1 + da) if x == a else
-                           (slice(db, s.shape[x] - 1 + db) if x == b else slice(None)) for x in range(3))]
-        F += int((q(0, 0) & q(1, 0) & q(0, 1) & q(1, 1)).sum())
-    C = s[:-1, :-1, :-1].copy()
-    for d in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, 0, 1), (0, 1, 1), (1, 1, 1)):
-        C &= s[d[0]:s.shape[0] - 1 + d[0], d[1]:s.shape[1] - 1 + d[1], d[2]:s.shape[2] - 1 + d[2]]
-    cubes = int(C.sum())
-    del C
-    return int(count_components(s)), V - E + F - cubes
+    s = np.ascontiguousarray(inside, dtype=bool)
+    V, E, F, C = cubical_counts(s)
+    return int(count_components(s)), int(V - E + F - C)
