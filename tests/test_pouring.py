@@ -97,3 +97,24 @@ def test_gudhi_pockets_equal_the_sweep_pockets(k):
     # flat prong tops: which of the equally high vertices is "the" maximum is a tie-break
     assert np.allclose(sorted(p["position"][2] for p in a), sorted(p["position"][2] for p in b))
     assert np.allclose(sorted(p["area"] for p in a), sorted(p["area"] for p in b), rtol=0.05)
+
+
+def test_piece_surface_over_its_box_is_the_whole_grids_surface():
+    from scipy import ndimage
+    from skimage import measure
+
+    from vdbmold.grid import Grid
+
+    f = ndimage.gaussian_filter(np.random.default_rng(1).normal(size=(40, 36, 44)), 3)
+    side = np.where(f > 0.02, 1, np.where(f < -0.02, 2, 0)).astype(np.int8)
+    side[:, :, :3] = 0
+    side[5:20, 5:20, :2] = 1  # piece 1 touches the grid's border, piece 2 does not
+    g = Grid(0.5, (1.0, 2.0, 3.0), side.shape)
+    for s in (1, 2):
+        mask = ndimage.gaussian_filter((side == s).astype(np.float32), 0.7)
+        v, faces, _, _ = measure.marching_cubes(mask, 0.5, spacing=(0.5,) * 3)
+        pv, pf = pouring.piece_surface(side, s, g)
+        np.testing.assert_allclose(pv, v + np.asarray(g.origin), atol=1e-5)
+        np.testing.assert_array_equal(pf, faces)
+    with pytest.raises(ValueError, match="no voxel"):
+        pouring.piece_surface(side, 3, g)

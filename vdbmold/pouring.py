@@ -186,9 +186,19 @@ def piece_surface(side, s, grid):
     from scipy import ndimage
     from skimage import measure
 
-    mask = ndimage.gaussian_filter((side == s).astype(np.float32), 0.7)
+    # over the piece's box, four voxels wider (the filter's reach, 4 sigma, is 3): the same
+    # surface as over the whole grid, whose border the filter reflects at as the box's does
+    own = side == s
+    if not own.any():
+        raise ValueError(f"silicone piece {s} has no voxel")
+    idx = [np.flatnonzero(own.any(axis=tuple(b for b in range(3) if b != a))) for a in range(3)]
+    lo = np.array([max(int(i[0]) - 4, 0) for i in idx])
+    hi = np.array([min(int(i[-1]) + 5, n) for i, n in zip(idx, side.shape)])
+    box = own[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    del own
+    mask = ndimage.gaussian_filter(box.astype(np.float32), 0.7)
     v, f, _, _ = measure.marching_cubes(mask, 0.5, spacing=(grid.voxel_size,) * 3)
-    return v + np.asarray(grid.origin), f.astype(np.int64)
+    return v + lo * grid.voxel_size + np.asarray(grid.origin), f.astype(np.int64)
 
 
 def gudhi_pockets(surf: Surface, g, tilt_deg: float):
