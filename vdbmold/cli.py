@@ -173,7 +173,8 @@ def _add_design_args(pd, target=True):
                           "fabrication grid) or auto: exact where the input is a closed manifold and the result "
                           f"passes its checks (default {d['booleans']})")
     fab.add_argument("--fab-voxel-size", type=float, metavar="MM",
-                     help="voxel of the fabrication grid (default: the analysis voxel)")
+                     help="voxel of the fabrication grid: the shells' split, the flange, the plates (default: the "
+                          f"analysis voxel, no finer than {config.FAB_VOXEL_MIN:g})")
     fab.add_argument("--membrane-wall", type=float, default=d["membrane_wall"], metavar="MM",
                      help=f"thickness of the metamold walls that form the membrane slits (default {d['membrane_wall']})")
     fab.add_argument("--no-registration", action="store_true",

@@ -30,7 +30,7 @@ DEFAULTS = {
     # fabrication (stage 9, vdbmold/parts)
     "parts": True,  # build the printable and castable parts (False: --no-parts, the analysis only)
     "booleans": "auto",  # auto | exact | voxel (parts/__init__.py)
-    "fab_voxel_size": None,  # mm; the fabrication grid (default: the analysis voxel)
+    "fab_voxel_size": None,  # mm; the fabrication grid (default: the analysis voxel, no finer than FAB_VOXEL_MIN)
     "membrane_wall": 1.0,  # mm, the metamold wall that forms each membrane slit (printable)
     "registration": True,  # noise on the silicone-to-silicone parting surface (the paper's Perlin noise)
     "registration_amplitude": 1.0,  # mm
@@ -99,11 +99,16 @@ MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: stage's peak RSS against the voxel count, less what is kept, rounded up; measured on
 #: knot_tube.obj at 150 mm, 2 to 0.75 mm (tools/bench.py --memory, docs/bench_memory.json). It
 #: holds the stage's own arrays and what the allocator keeps of freed ones. The parts stage's
-#: figure is per voxel of the fabrication grid.
+#: figure is per analysis voxel (the pieces' doubled fields, the check grid) ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
-    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 155.0,
+    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 68.0,
 }
+#: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
+#: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
+#: 0.75 and 0.5 mm, each with a fabrication voxel of the analysis voxel and of 1 mm (peaks 2732,
+#: 2371, 6920 and 5029 MB): 47-50 B per fabrication voxel, 68 per analysis voxel, 929 MB fixed.
+MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 #: ... and what a refined design's parts stage takes more, per analysis voxel: its coarse
 #: membranes make larger shells and metamold blocks (docs/refine.md), whose booleans peak higher
 #: (knot at 0.5 mm, --refine 2: 8858 MB in the metamolds step against a uniform run's 6659 MB,
@@ -111,6 +116,14 @@ MEMORY_WORKING_BYTES_PER_VOXEL = {
 MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 55.0
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
+#: The fabrication grid's default voxel (mm): the analysis voxel, but no finer than this. What
+#: that grid makes is smooth by construction and an order larger (the shells' split beyond H,
+#: smoothed over voxels; the flange and the plates, 3 mm walls); the pieces, their seam on H and
+#: every face against the object come from the analysis lattice and the exact meshes. Measured on
+#: the knot at 0.75 mm (docs/memory.md): the shells lie against the other piece over 0.7 and 0.2
+#: mm^2 with a 0.75 and a 1 mm fabrication grid (of 457 cm^2), every check passes; at 0.5 mm
+#: the 1 mm grid saved 1.9 GB.
+FAB_VOXEL_MIN = 1.0
 #: Gaussian (voxels) of the constrained smoothing of the side field (parts/fields.py).
 SIDE_FIELD_SMOOTHING = 1.0
 #: Gaussian (voxels) of the shell split beyond H (parts/fields.py, split_field).

@@ -12,8 +12,9 @@ where what a stage keeps is counted from the dtypes of its arrays (KEPT: one byt
 int8, four a float32 or an int32), less what the pipeline frees before the parts stage, once no
 later stage reads it (FREED_BEFORE_PARTS), and its working bytes were measured (config.MEMORY_WORKING_BYTES_PER_VOXEL:
 tools/bench.py --memory, docs/memory.md): the peak RSS increment of the stage over the voxel
-count, on knot_tube.obj at 150 mm, 2 to 0.75 mm. The parts stage (vdbmold/parts) is one measured
-figure per voxel of the fabrication grid (and one more per analysis voxel for a refined design,
+count, on knot_tube.obj at 150 mm, 2 to 0.75 mm. The parts stage (vdbmold/parts) has a measured
+figure per analysis voxel and one per voxel of the fabrication grid (config.
+MEMORY_PARTS_FAB_BYTES_PER_VOXEL; and one more per analysis voxel for a refined design,
 config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL). Memory is in MB of 2^20 bytes, as
 pipeline.peak_memory_mb.
 
@@ -32,6 +33,7 @@ from pathlib import Path
 from . import config
 from .errors import InputError
 from .grid import grid_shape
+from .params import fab_voxel_size
 
 MB = 2 ** 20
 
@@ -125,9 +127,10 @@ def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
             if not params.get("parts", True):
                 continue
             kept -= sum(FREED_BEFORE_PARTS.values())
-            # the fabrication stage works on the fabrication grid: (h / h_fab)^3 voxels per analysis voxel
-            fab = params.get("fab_voxel_size") or voxel_size
-            out[stage] = kept + working[stage] * (voxel_size / fab) ** 3
+            # the fabrication stage works on the analysis lattice (the pieces, the checks) and on the
+            # fabrication grid: (h / h_fab)^3 of its voxels per analysis voxel
+            fab = fab_voxel_size(params, voxel_size)
+            out[stage] = kept + working[stage] + config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (voxel_size / fab) ** 3
             if int(params.get("refine") or 1) > 1:
                 out[stage] += config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL
             continue

@@ -83,3 +83,10 @@ def validate(params: dict) -> dict:
         if p[name] not in allowed:
             raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got '{p[name]}'")
     return p
+
+
+def fab_voxel_size(params: dict, voxel_size: float) -> float:
+    """The fabrication grid's voxel (mm): fab_voxel_size when given, else the analysis voxel but
+    no finer than config.FAB_VOXEL_MIN."""
+    v = params.get("fab_voxel_size")
+    return float(v) if v else max(float(voxel_size), config.FAB_VOXEL_MIN)

@@ -34,6 +34,7 @@ import numpy as np
 from .. import config, hull
 from ..errors import StageError
 from ..grid import Grid
+from ..params import fab_voxel_size
 from . import channels as ch_mod
 from . import checks, fields, metamold, prism, shell, silicone
 from ..membranes import TAG_MEMBRANE, trilinear
@@ -113,7 +114,7 @@ def build(design):
     mesh = design.mesh
     phi_m, phi_h = design.object_sdf, design.hull_sdf
     report = {"booleans": p["booleans"]}
-    hf = float(p["fab_voxel_size"] or h)
+    hf = fab_voxel_size(p, h)
     pd = design.parting
     d1, d2 = np.asarray(pd.d1, float), np.asarray(pd.d2, float)
     sep = _unit(d2 - d1) if np.linalg.norm(d2 - d1) > 1e-6 else _unit(d2)
