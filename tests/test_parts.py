@@ -274,7 +274,8 @@ def test_enclosed_matches_labelling_the_complement():
         got, glab, sizes = checks.enclosed(solid, seeds)
         np.testing.assert_array_equal(got, want & np.isin(lab, held))
         assert sorted(sizes.tolist()) == sorted(int((lab == c).sum()) for c in held if c not in border)
-        assert np.all(glab[~solid & ~np.isin(lab, held)] == 0)  # regions without a seed: not walked
+        assert np.all(glab[~solid & ~np.isin(lab, held)] == 0)  # regions without a seed: not labelled
+        assert np.array_equal(glab > 0, got) and len(np.unique(glab[got])) == len(sizes)
     shell = np.ones((7, 7, 7), bool)
     shell[2:5, 2:5, 2:5] = False  # a closed box's cavity: enclosed; opened to the border: not
     assert checks.enclosed(shell)[0].sum() == 27

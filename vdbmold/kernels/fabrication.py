@@ -264,73 +264,77 @@ def face_labels(faces, n_vertices):
 
 @njit(**NUMBA)
 def seeded_regions(solid, seeds):
-    """The regions of the voxels not in `solid` (6-connected) that hold the `seeds` (flat
-    indices), each told whether it reaches the grid's border. A breadth-first walk from each
-    seed not yet labelled; a walk stops as soon as it reaches the border or a region already
-    known to reach it, so the cost is the enclosed regions' size plus the few voxels each open
-    walk takes to the border (a flood of the whole outside took 0.35 s a call on the knot's
-    check grid, for regions a tenth of its size).
-    Returns (labels (nx, ny, nz) int32: 0 not reached, -1 in a region that reaches the border
-    (only the part walked), c >= 1 in enclosed region c; sizes (n + 1,) int64, sizes[c] the
-    voxels of enclosed region c)."""
+    """The regions of the voxels not in `solid` (6-connected) that hold a voxel of `seeds` (a
+    bool mask) and do not reach the grid's border. From the runs of the free voxels along z:
+    each run joined (union-find) to those it overlaps in the rows before it along x and y, a
+    region open where one of its runs lies on the grid's border, seeded where one holds a seed.
+    The voxels are read twice, in order (a breadth-first walk from every seed took 12 of the 49 s
+    of the parts' checks on the knot at 0.5 mm); memory goes with the runs.
+    Returns (labels (nx, ny, nz) int32: c >= 1 in enclosed seeded region c, 0 elsewhere; sizes
+    (n + 1,) int64, sizes[c] the voxels of region c)."""
     nx, ny, nz = solid.shape
-    lab = np.zeros((nx, ny, nz), dtype=np.int32)
-    queue = np.empty(nx * ny * nz, dtype=np.int64)
-    sizes = np.zeros(len(seeds) + 1, dtype=np.int64)
-    n = 0
-    for s in seeds:
-        k0 = s % nz
-        j0 = (s // nz) % ny
-        i0 = s // (ny * nz)
-        if solid[i0, j0, k0] or lab[i0, j0, k0] != 0:
-            continue
-        lab[i0, j0, k0] = -2  # being walked
-        queue[0] = s
-        head = 0
-        tail = 1
-        is_open = False
-        while head < tail and not is_open:
-            c = queue[head]
-            head += 1
-            k = c % nz
-            j = (c // nz) % ny
-            i = c // (ny * nz)
-            for d in range(6):
-                a, b, e = i, j, k
-                if d == 0:
-                    a = i - 1
-                elif d == 1:
-                    a = i + 1
-                elif d == 2:
-                    b = j - 1
-                elif d == 3:
-                    b = j + 1
-                elif d == 4:
-                    e = k - 1
+    nrows = nx * ny
+    ptr, lo, hi = z_runs(solid, False)
+    nruns = ptr[nrows]
+    parent = np.arange(nruns)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        for other in range(2):
+            if other == 0:
+                if i == 0:
+                    continue
+                o = r - ny
+            else:
+                if j == 0:
+                    continue
+                o = r - 1
+            a, a_end = ptr[r], ptr[r + 1]
+            b, b_end = ptr[o], ptr[o + 1]
+            while a < a_end and b < b_end:
+                if lo[a] < hi[b] and lo[b] < hi[a]:
+                    _union(parent, a, b)
+                if hi[a] < hi[b]:
+                    a += 1
                 else:
-                    e = k + 1
-                if a < 0 or b < 0 or e < 0 or a >= nx or b >= ny or e >= nz:
-                    is_open = True  # c lies on the border
-                    break
-                if solid[a, b, e]:
-                    continue
-                other = lab[a, b, e]
-                if other == -1:
-                    is_open = True
-                    break
-                if other != 0:
-                    continue
-                lab[a, b, e] = -2
-                queue[tail] = (a * ny + b) * nz + e
-                tail += 1
-        value = -1
-        if not is_open:
+                    b += 1
+    is_open = np.zeros(nruns, dtype=np.bool_)
+    seeded = np.zeros(nruns, dtype=np.bool_)
+    size = np.zeros(nruns, dtype=np.int64)
+    root = np.empty(nruns, dtype=np.int64)
+    for r in range(nrows):
+        i = r // ny
+        j = r % ny
+        edge_row = i == 0 or j == 0 or i == nx - 1 or j == ny - 1
+        for q in range(ptr[r], ptr[r + 1]):
+            c = _find(parent, q)
+            root[q] = c
+            if edge_row or lo[q] == 0 or hi[q] == nz:
+                is_open[c] = True
+            size[c] += hi[q] - lo[q]
+            if not seeded[c]:
+                for k in range(lo[q], hi[q]):
+                    if seeds[i, j, k]:
+                        seeded[c] = True
+                        break
+    ident = np.zeros(nruns, dtype=np.int32)
+    sizes = np.zeros(nruns + 1, dtype=np.int64)
+    n = 0
+    for q in range(nruns):
+        if root[q] == q and seeded[q] and not is_open[q]:
             n += 1
-            sizes[n] = tail
-            value = n
-        for q in range(tail):
-            c = queue[q]
-            lab[c // (ny * nz), (c // nz) % ny, c % nz] = value
+            ident[q] = n
+            sizes[n] = size[q]
+    lab = np.zeros((nx, ny, nz), dtype=np.int32)
+    if n > 0:
+        for r in range(nrows):
+            i = r // ny
+            j = r % ny
+            for q in range(ptr[r], ptr[r + 1]):
+                v = ident[root[q]]
+                if v > 0:
+                    for k in range(lo[q], hi[q]):
+                        lab[i, j, k] = v
     return lab, sizes[:n + 1]
 
 

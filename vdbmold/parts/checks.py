@@ -81,13 +81,13 @@ def check_grid(meshes, voxel: float) -> Grid:
 
 def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None):
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
-    all of them, or (`seeds`, a bool array) those of the regions that hold a seed, which costs
-    only those regions. Returns (bool array, the voxels of each such region (n,))."""
+    all of them, or (`seeds`, a bool array) those of the regions that hold a seed (kernels.
+    fabrication.seeded_regions). Returns (bool array, labels (int32: region c >= 1, 0 elsewhere),
+    the voxels of each such region (n,))."""
     from ..kernels.fabrication import seeded_regions
 
     s = np.ascontiguousarray(solid, dtype=bool)
-    start = np.flatnonzero(~s if seeds is None else np.asarray(seeds, bool) & ~s).astype(np.int64)
-    lab, sizes = seeded_regions(s, start)
+    lab, sizes = seeded_regions(s, ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool))
     return lab > 0, lab, sizes[1:]
 
 
