@@ -480,7 +480,7 @@ def test_ambiguous_corners_are_only_where_the_voxels_are_ambiguous():
 @pytest.mark.parametrize("seed", range(3))
 def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
     import naive
-    from vdbmold.kernels.fabrication import ambiguity_marks, cubical_counts, doubled_field
+    from vdbmold.kernels.fabrication import ambiguity_marks, cubical_counts, doubled_field, separate_field
 
     rng = np.random.default_rng(seed)
     shape = (7, 6, 8) if seed else (1, 5, 4)  # a grid one voxel thin too
@@ -493,6 +493,25 @@ def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
         assert cubical_counts(s) == naive.cubical_counts(s)
         F = f.astype(np.float32)
         np.testing.assert_array_equal(doubled_field(F), naive.doubled(F))  # the same float32 steps
+        mark = naive.ambiguous_corners(F < 0)
+        want = F.copy()
+        want[mark] = np.where(F[mark] < 0, -0.02, 0.5).astype(np.float32)
+        got = F.copy()
+        assert separate_field(got, np.float32(-0.02), np.float32(0.5)) == mark.sum()
+        np.testing.assert_array_equal(got, want)
+
+
+def test_resample_off_the_lattice_is_scipys_trilinear_interpolation():
+    rng = np.random.default_rng(3)
+    F = rng.normal(size=(9, 7, 8)).astype(np.float32)
+    src = Grid(1.0, (0.0, 0.0, 0.0), F.shape)
+    dst = Grid(0.7, (-1.3, 0.2, 0.45), (16, 11, 14))  # beyond src on every side: border values
+    x = np.stack(np.meshgrid(*(dst.axis(a) for a in range(3)), indexing="ij"), axis=-1).reshape(-1, 3)
+    want = ndimage.map_coordinates(F, src.world_to_index(x).T, order=1, mode="nearest").reshape(dst.shape)
+    np.testing.assert_allclose(fields.resample(F, src, dst, fill=9.0), want, rtol=1e-5, atol=1e-5)
+    # on a shared lattice, a copy with `fill` beyond src
+    same = fields.resample(F, src, Grid(1.0, (-2.0, 1.0, 0.0), (12, 5, 8)), fill=9.0)
+    assert np.all(same[:2] == 9.0) and np.array_equal(same[2:11, :, :], F[:, 1:6, :])
 
 
 # --- exact primitives ---------------------------------------------------------------------------

@@ -578,3 +578,35 @@ def doubled_field(F):
                         w1 = half * (v01 + v11)
                     out[x, y, z] = half * (w0 + w1)
     return out
+
+
+@njit(**NUMBA_PARALLEL)
+def resample_trilinear(field, start, step, shape):
+    """`field` at the points start + step * (i, j, k) of its own index space (a grid of `shape`
+    points), by trilinear interpolation, the field extended by its border values beyond it
+    (scipy.ndimage.map_coordinates, order 1, mode "nearest"). Returns float32."""
+    nx, ny, nz = field.shape
+    out = np.empty((shape[0], shape[1], shape[2]), dtype=np.float32)
+    for i in prange(shape[0]):
+        x = min(max(start[0] + step * i, 0.0), nx - 1.0)
+        x0 = min(int(x), nx - 2) if nx > 1 else 0
+        tx = x - x0 if nx > 1 else 0.0
+        x1 = x0 + 1 if nx > 1 else 0
+        for j in range(shape[1]):
+            y = min(max(start[1] + step * j, 0.0), ny - 1.0)
+            y0 = min(int(y), ny - 2) if ny > 1 else 0
+            ty = y - y0 if ny > 1 else 0.0
+            y1 = y0 + 1 if ny > 1 else 0
+            for k in range(shape[2]):
+                z = min(max(start[2] + step * k, 0.0), nz - 1.0)
+                z0 = min(int(z), nz - 2) if nz > 1 else 0
+                tz = z - z0 if nz > 1 else 0.0
+                z1 = z0 + 1 if nz > 1 else 0
+                c00 = field[x0, y0, z0] * (1.0 - tz) + field[x0, y0, z1] * tz
+                c01 = field[x0, y1, z0] * (1.0 - tz) + field[x0, y1, z1] * tz
+                c10 = field[x1, y0, z0] * (1.0 - tz) + field[x1, y0, z1] * tz
+                c11 = field[x1, y1, z0] * (1.0 - tz) + field[x1, y1, z1] * tz
+                c0 = c00 * (1.0 - ty) + c01 * ty
+                c1 = c10 * (1.0 - ty) + c11 * ty
+                out[i, j, k] = c0 * (1.0 - tx) + c1 * tx
+    return out

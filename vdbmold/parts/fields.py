@@ -168,8 +168,8 @@ def offset_in(small: Grid, big: Grid):
 
 
 def resample(field: np.ndarray, src: Grid, dst: Grid, fill: float) -> np.ndarray:
-    """`field` on `dst` by trilinear interpolation; `fill` outside `src`. An exact copy when the
-    grids share a lattice."""
+    """`field` on `dst`: an exact copy when the grids share a lattice, `fill` outside `src`; else
+    its trilinear interpolation, extended by its border values beyond `src`."""
     off = offset_in(src, dst)
     if off is not None:
         out = np.full(dst.shape, fill, dtype=np.float32)
@@ -180,13 +180,12 @@ def resample(field: np.ndarray, src: Grid, dst: Grid, fill: float) -> np.ndarray
             out[d_lo[0]:d_lo[0] + n[0], d_lo[1]:d_lo[1] + n[1], d_lo[2]:d_lo[2] + n[2]] = \
                 field[s_lo[0]:s_lo[0] + n[0], s_lo[1]:s_lo[1] + n[1], s_lo[2]:s_lo[2] + n[2]]
         return out
-    out = np.empty(dst.shape, dtype=np.float32)
-    ax = [dst.axis(a) for a in range(3)]
-    for i in range(dst.shape[0]):
-        q = np.stack(np.meshgrid([ax[0][i]], ax[1], ax[2], indexing="ij"), axis=-1).reshape(-1, 3)
-        out[i] = ndimage.map_coordinates(field, src.world_to_index(q).T, order=1, mode="nearest",
-                                         cval=fill).reshape(dst.shape[1], dst.shape[2])
-    return out
+    from ..kernels.fabrication import resample_trilinear
+
+    # dst's voxel (i, j, k) in src's index space: start + (i, j, k) * step
+    start = src.world_to_index(np.asarray(dst.origin, dtype=np.float64)[None])[0]
+    return resample_trilinear(np.ascontiguousarray(field, dtype=np.float32), start.astype(np.float64),
+                              float(dst.voxel_size / src.voxel_size), np.asarray(dst.shape, dtype=np.int64))
 
 
 def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: float) -> np.ndarray:
