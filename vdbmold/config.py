@@ -102,12 +102,14 @@ MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: figure is per analysis voxel (the pieces' doubled fields, the check grid) ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
-    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 68.0,
+    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 88.0,
 }
 #: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
 #: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
 #: 0.75 and 0.5 mm, each with a fabrication voxel of the analysis voxel and of 1 mm (peaks 2732,
-#: 2371, 6920 and 5029 MB): 47-50 B per fabrication voxel, 68 per analysis voxel, 929 MB fixed.
+#: 2371, 6920 and 5029 MB): 47-50 B per fabrication voxel, 68 per analysis voxel, 929 MB fixed;
+#: the run at 0.35 mm (125 M voxels) peaked at 13 735 MB, 85 B per analysis voxel: the figure
+#: above is 88 (the estimate 2 % above that run, 13 % above the 0.5 mm one).
 MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 #: ... and what a refined design's parts stage takes more, per analysis voxel: its coarse
 #: membranes make larger shells and metamold blocks (docs/refine.md), whose booleans peak higher
