@@ -214,15 +214,14 @@ def test_freed_results_say_so():
     assert not d.has("x")
 
 
-def test_the_fabrication_grid_is_no_finer_than_its_minimum_and_the_parts_estimate_follows_it():
+def test_the_fabrication_grid_is_the_analysis_voxel_unless_asked_and_the_parts_estimate_follows_it():
     from vdbmold.params import fab_voxel_size
 
     p = validate({})
-    assert fab_voxel_size(p, 2.0) == 2.0  # coarse designs: the analysis voxel
-    assert fab_voxel_size(p, 0.5) == config.FAB_VOXEL_MIN
-    assert fab_voxel_size(validate({"fab_voxel_size": 0.4}), 0.5) == 0.4  # as asked
-    fine = memory.stage_bytes_per_voxel(p, 0.5)["parts"]
-    assert fine == pytest.approx(memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5)["parts"])
-    # a fabrication grid as fine as the analysis grid: the fab-grid figure at one voxel a voxel
-    same = memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 0.5}), 0.5)["parts"]
-    assert same - fine == pytest.approx(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (1 - 0.5 ** 3))
+    assert fab_voxel_size(p, 2.0) == 2.0 and fab_voxel_size(p, 0.5) == 0.5
+    assert fab_voxel_size(validate({"fab_voxel_size": 1.0}), 0.5) == 1.0  # as asked
+    same = memory.stage_bytes_per_voxel(p, 0.5)["parts"]
+    assert same == pytest.approx(memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 0.5}), 0.5)["parts"])
+    # a coarser fabrication grid: the fab-grid figure at (h / h_fab)^3 of a voxel per voxel
+    coarse = memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5)["parts"]
+    assert same - coarse == pytest.approx(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (1 - 0.5 ** 3))

@@ -30,7 +30,7 @@ DEFAULTS = {
     # fabrication (stage 9, vdbmold/parts)
     "parts": True,  # build the printable and castable parts (False: --no-parts, the analysis only)
     "booleans": "auto",  # auto | exact | voxel (parts/__init__.py)
-    "fab_voxel_size": None,  # mm; the fabrication grid (default: the analysis voxel, no finer than FAB_VOXEL_MIN)
+    "fab_voxel_size": None,  # mm; the fabrication grid (default: the analysis voxel; docs/fabrication.md)
     "membrane_wall": 1.0,  # mm, the metamold wall that forms each membrane slit (printable)
     "registration": True,  # noise on the silicone-to-silicone parting surface (the paper's Perlin noise)
     "registration_amplitude": 1.0,  # mm
@@ -118,14 +118,6 @@ MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 55.0
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
-#: The fabrication grid's default voxel (mm): the analysis voxel, but no finer than this. What
-#: that grid makes is smooth by construction and an order larger (the shells' split beyond H,
-#: smoothed over voxels; the flange and the plates, 3 mm walls); the pieces, their seam on H and
-#: every face against the object come from the analysis lattice and the exact meshes. Measured on
-#: the knot at 0.75 mm (docs/memory.md): the shells lie against the other piece over 0.7 and 0.2
-#: mm^2 with a 0.75 and a 1 mm fabrication grid (of 457 cm^2), every check passes; at 0.5 mm
-#: the 1 mm grid saved 1.9 GB.
-FAB_VOXEL_MIN = 1.0
 #: Gaussian (voxels) of the constrained smoothing of the side field (parts/fields.py).
 SIDE_FIELD_SMOOTHING = 1.0
 #: Gaussian (voxels) of the shell split beyond H (parts/fields.py, split_field).

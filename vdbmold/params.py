@@ -86,7 +86,8 @@ def validate(params: dict) -> dict:
 
 
 def fab_voxel_size(params: dict, voxel_size: float) -> float:
-    """The fabrication grid's voxel (mm): fab_voxel_size when given, else the analysis voxel but
-    no finer than config.FAB_VOXEL_MIN."""
+    """The fabrication grid's voxel (mm): fab_voxel_size when given, else the analysis voxel (a
+    1 mm default at finer analysis voxels saved 1.9 GB on the knot at 0.5 mm but left metamold 2
+    of the bunny scan at 0.5 mm in more than one body: docs/fabrication.md)."""
     v = params.get("fab_voxel_size")
-    return float(v) if v else max(float(voxel_size), config.FAB_VOXEL_MIN)
+    return float(v) if v else float(voxel_size)
