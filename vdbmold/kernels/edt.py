@@ -63,6 +63,30 @@ def _envelope(f, feat, n, v, z, out_f, out_feat, track):
 
 
 @njit(**NUMBA_PARALLEL)
+def _pass(d, feat, track):
+    """The general pass along the second axis of d (and feat), in place: for every (i, k), the
+    line d[i, :, k] through _envelope, the lines of one i after another, the i in parallel."""
+    n0, n1, n2 = d.shape
+    for i in prange(n0):
+        f = np.empty(n1, dtype=np.float64)
+        fe = np.empty(n1, dtype=np.int32)
+        of = np.empty(n1, dtype=np.float64)
+        ofe = np.empty(n1, dtype=np.int32)
+        v = np.empty(n1, dtype=np.int64)
+        z = np.empty(n1 + 1, dtype=np.float64)
+        for k in range(n2):
+            for j in range(n1):
+                f[j] = d[i, j, k]
+                if track:
+                    fe[j] = feat[i, j, k]
+            _envelope(f, fe, n1, v, z, of, ofe, track)
+            for j in range(n1):
+                d[i, j, k] = of[j]
+                if track:
+                    feat[i, j, k] = ofe[j]
+
+
+@njit(**NUMBA_PARALLEL)
 def _squared(seeds, track):
     """Squared distance (voxels^2, float32) from every voxel to the nearest True voxel of
     `seeds`, and (when `track`) that voxel's flat index (int32; -1 where there is no seed)."""
@@ -93,42 +117,10 @@ def _squared(seeds, track):
                     d[i, j, k] = (last - k) * (last - k)
                     if track:
                         feat[i, j, k] = base + last
-    # along y, plane by plane
-    for i in prange(nx):
-        f = np.empty(ny, dtype=np.float64)
-        fe = np.empty(ny, dtype=np.int32)
-        of = np.empty(ny, dtype=np.float64)
-        ofe = np.empty(ny, dtype=np.int32)
-        v = np.empty(ny, dtype=np.int64)
-        z = np.empty(ny + 1, dtype=np.float64)
-        for k in range(nz):
-            for j in range(ny):
-                f[j] = d[i, j, k]
-                if track:
-                    fe[j] = feat[i, j, k]
-            _envelope(f, fe, ny, v, z, of, ofe, track)
-            for j in range(ny):
-                d[i, j, k] = of[j]
-                if track:
-                    feat[i, j, k] = ofe[j]
-    # along x, for each y over consecutive z (so that the cache lines of a column are shared)
-    for j in prange(ny):
-        f = np.empty(nx, dtype=np.float64)
-        fe = np.empty(nx, dtype=np.int32)
-        of = np.empty(nx, dtype=np.float64)
-        ofe = np.empty(nx, dtype=np.int32)
-        v = np.empty(nx, dtype=np.int64)
-        z = np.empty(nx + 1, dtype=np.float64)
-        for k in range(nz):
-            for i in range(nx):
-                f[i] = d[i, j, k]
-                if track:
-                    fe[i] = feat[i, j, k]
-            _envelope(f, fe, nx, v, z, of, ofe, track)
-            for i in range(nx):
-                d[i, j, k] = of[i]
-                if track:
-                    feat[i, j, k] = ofe[i]
+    # along y, plane by plane; then along x: the same pass on the grid seen as (y, x, z), for
+    # each y over consecutive z (so that the cache lines of a column are shared)
+    _pass(d, feat, track)
+    _pass(d.transpose(1, 0, 2), feat.transpose(1, 0, 2), track)
     return d, feat
 
 

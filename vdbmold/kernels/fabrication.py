@@ -115,16 +115,14 @@ def flange_field(sdf_p, G, gnorm, width, wall, inner):
 
 
 @njit(**NUMBA)
-def count_components(mask):
-    """The number of 6-connected components of the True voxels of `mask` (nx, ny, nz), from its
-    runs along z: each run is joined (union-find) to the runs it overlaps in the rows before it
-    along x and along y. Memory goes with the runs, not the voxels (scipy's int32 labels of a
-    piece's doubled lattice at 0.5 mm took a gigabyte), and the voxels are read once, in order."""
+def joined_runs(mask, value):
+    """The runs along z of the voxels where mask == value (runs.z_runs: ptr, lo, hi), each joined
+    (union-find) to the runs it overlaps in the rows before it along x and along y: `parent`, whose
+    roots are the 6-connected components."""
     nx, ny, nz = mask.shape
     nrows = nx * ny
-    ptr, lo, hi = z_runs(mask, True)
-    nruns = ptr[nrows]
-    parent = np.arange(nruns)
+    ptr, lo, hi = z_runs(mask, value)
+    parent = np.arange(ptr[nrows])
     for r in range(nrows):
         i = r // ny
         j = r % ny
@@ -146,6 +144,17 @@ def count_components(mask):
                     a += 1
                 else:
                     b += 1
+    return ptr, lo, hi, parent
+
+
+@njit(**NUMBA)
+def count_components(mask):
+    """The number of 6-connected components of the True voxels of `mask` (nx, ny, nz), from its
+    runs along z: each run is joined (union-find) to the runs it overlaps in the rows before it
+    along x and along y. Memory goes with the runs, not the voxels (scipy's int32 labels of a
+    piece's doubled lattice at 0.5 mm took a gigabyte), and the voxels are read once, in order."""
+    ptr, lo, hi, parent = joined_runs(mask, True)
+    nruns = len(parent)
     n = 0
     for q in range(nruns):
         if _find(parent, q) == q:
@@ -274,30 +283,8 @@ def seeded_regions(solid, seeds):
     (n + 1,) int64, sizes[c] the voxels of region c)."""
     nx, ny, nz = solid.shape
     nrows = nx * ny
-    ptr, lo, hi = z_runs(solid, False)
-    nruns = ptr[nrows]
-    parent = np.arange(nruns)
-    for r in range(nrows):
-        i = r // ny
-        j = r % ny
-        for other in range(2):
-            if other == 0:
-                if i == 0:
-                    continue
-                o = r - ny
-            else:
-                if j == 0:
-                    continue
-                o = r - 1
-            a, a_end = ptr[r], ptr[r + 1]
-            b, b_end = ptr[o], ptr[o + 1]
-            while a < a_end and b < b_end:
-                if lo[a] < hi[b] and lo[b] < hi[a]:
-                    _union(parent, a, b)
-                if hi[a] < hi[b]:
-                    a += 1
-                else:
-                    b += 1
+    ptr, lo, hi, parent = joined_runs(solid, False)
+    nruns = len(parent)
     is_open = np.zeros(nruns, dtype=np.bool_)
     seeded = np.zeros(nruns, dtype=np.bool_)
     size = np.zeros(nruns, dtype=np.int64)
