@@ -299,7 +299,7 @@ def test_voxelize_on_one_axis_matches_the_three_axis_vote():
     assert not checks.voxelize(m, small).any()
 
 
-def test_walls_at_the_hull_go_to_the_shell_and_slivers_are_dropped():
+def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     import manifold3d as mf
 
     import vdbmold.parts as parts_mod
@@ -310,11 +310,18 @@ def test_walls_at_the_hull_go_to_the_shell_and_slivers_are_dropped():
     block = mf.Manifold.cube([10, 10, 10], True)
     wall = mf.Manifold.cube([1, 4, 4], True).translate([14.0, 0, 0])  # a membrane wall standing on dH
     sliver = mf.Manifold.cube([4, 4, 0.01], True).translate([0, 12, 0])  # far thinner than a tenth of a voxel
-    out, walls, slivers = parts_mod._walls_at_the_hull(mf.Manifold.compose([block, wall, sliver]), phi_h, g, 1.0)
-    assert out.volume() == pytest.approx(1000.0) and slivers == 1
+    crumb = mf.Manifold.cube([0.8, 0.8, 0.8], True).translate([0, -9, 0])  # 0.51 mm^3, inside H, away from dH
+    parts = mf.Manifold.compose([block, wall, sliver, crumb])
+    out, walls, slivers, crumbs = parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=1.0)
+    assert out.volume() == pytest.approx(1000.0) and slivers == 1 and len(crumbs) == 1
+    assert np.allclose(crumbs[0][0], [0, -9, 0]) and crumbs[0][1] == pytest.approx(0.512)
     # the wall, grown along H's normal (+x here) by PIECE_OVERLAP + 0.3 voxels into the shell
     assert walls.volume() == pytest.approx(16.0 * (1.0 + config.PIECE_OVERLAP + 0.3), rel=1e-6)
-    assert parts_mod._walls_at_the_hull(block, phi_h, g, 1.0) == (block, None, 0)
+    # a crumb at least `crumb` mm^3 is kept (and so is any without the argument)
+    for kept in (parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
+                 parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0)):
+        assert kept[0].volume() == pytest.approx(1000.0 + 0.512) and kept[2:] == (1, [])
+    assert parts_mod._walls_at_the_hull(block, phi_h, g, 1.0, crumb=1.0) == (block, None, 0, [])
 
 
 # --- the fields on the voxel lattice --------------------------------------------------------

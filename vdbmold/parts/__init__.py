@@ -289,7 +289,7 @@ def build(design):
             # metamold k stands in for the other shell half: its sockets (k = 1) or pins (k = 2)
             holes = B + sockets_in_object + sil_holes[k] + (sockets if k == 1 else mf.Manifold())
             mm = metamold.metamold(P_fl, outer[k], bigs[k], holes, pins if k == 2 else mf.Manifold())
-            mm, walls, slivers = _walls_at_the_hull(mm, phi_h, g, h)
+            mm, walls, slivers, crumbs = _walls_at_the_hull(mm, phi_h, g, h, config.CRUMB_VOXELS * h ** 3)
             if walls is not None:  # membrane walls standing on dH belong to the shell half there
                 shells[k] = shells[k] + walls
             parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
@@ -300,6 +300,13 @@ def build(design):
                                                   "the prism less shell half and silicone piece"), mm, sliver)
             if slivers:
                 parts[f"metamold_{k}"].info["dropped_slivers"] = slivers
+            if crumbs:
+                parts[f"metamold_{k}"].info["dropped_crumbs"] = len(crumbs)
+                for c, v in crumbs:
+                    design.notes.append(
+                        f"metamold_{k}: a membrane wall's tip of {v:.2f} mm^3 at ({', '.join(f'{x:.1f}' for x in c)}) mm, "
+                        f"cut off by a channel hole, is left out; silicone piece {k} has a bridge that thin across "
+                        "its slit there: cut it when demoulding")
             pl = metamold.plate(mm, G, k, sdf_p, clip, sg, p["plate_thickness"],
                                 (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
             parts[f"metamold_{k}_plate"] = _finish(
@@ -362,12 +369,16 @@ def _cropped_manifold(field, grid, method, overwrite=False):
     return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)
 
 
-def _walls_at_the_hull(block, phi_h, grid, h):
+def _walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
     """A membrane that reaches dH (a slit through to the piece's outer face) has its wall standing
     on the shell's inner face, not on the metamold: such walls come out of the block as bodies of
     their own. So do slivers of the cut where the piece's face and the shell's place meet along
-    the seam (thinner than a tenth of a voxel: dropped). Returns (the block without them, the
-    walls grown a little into the shell's place to join it, or None, the slivers dropped).
+    the seam (thinner than a tenth of a voxel: dropped), and crumbs away from dH smaller than
+    `crumb` mm^3: where a channel hole crosses a membrane wall near its end, it cuts the wall's
+    tip off the block (the bunny scan at 0.5 mm: 0.1 mm^3 beside the resin pour hole), a body no
+    printer makes; it is dropped, and the silicone fills its place, a bridge across the slit that
+    thin (the maker cuts it). Returns (the block without them, the walls grown a little into the
+    shell's place to join it, or None, the slivers dropped, the crumbs dropped: (centre, mm^3)).
 
     The bodies are told apart on the block's mesh (manifold3d's decompose took 4 s for the
     knot's 450 slivers)."""
@@ -376,7 +387,7 @@ def _walls_at_the_hull(block, phi_h, grid, h):
     mesh = from_manifold(block)
     n, lab = face_components(mesh.faces)
     if n < 2:
-        return block, None, 0
+        return block, None, 0, []
     t = mesh.vertices[mesh.faces]
     vol = np.bincount(lab, weights=np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0, minlength=n)
     area = np.bincount(lab, weights=mesh.face_areas(), minlength=n)
@@ -388,6 +399,7 @@ def _walls_at_the_hull(block, phi_h, grid, h):
     near = np.zeros(n, bool)
     np.maximum.at(near, lab, ph[mesh.faces].max(axis=1) > -2 * h)
     kind[(kind == 0) & near & (np.arange(n) != main)] = 2
+    kind[(kind == 0) & ~near & (vol < crumb) & (np.arange(n) != main)] = 3
 
     # the faces of each body, grouped once: a body's mesh is cut from its own faces (a design
     # with a thousand small walls took minutes when each one was cut from the whole block)
@@ -399,8 +411,12 @@ def _walls_at_the_hull(block, phi_h, grid, h):
         return TriMesh(mesh.vertices[used], f.reshape(-1, 3))
 
     slivers = int((kind == 1).sum())
+    crumbs = []
+    for b in np.flatnonzero(kind == 3):
+        f = mesh.faces[lab == b]
+        crumbs.append((mesh.vertices[np.unique(f)].mean(axis=0), float(vol[b])))
     if not (kind == 2).any():
-        return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers else block), None, slivers
+        return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers or crumbs else block), None, slivers, crumbs
     walls = []
     for b in np.flatnonzero(kind == 2):
         w = sub_faces(mesh.faces[order[start[b]:start[b + 1]]])
@@ -411,7 +427,8 @@ def _walls_at_the_hull(block, phi_h, grid, h):
         w = to_manifold(w)
         walls.append(w + w.translate((shift * g).tolist()))
     mf = _manifold3d()
-    return to_manifold(sub_faces(mesh.faces[kind[lab] == 0])), mf.Manifold.batch_boolean(walls, mf.OpType.Add), slivers
+    return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])), mf.Manifold.batch_boolean(walls, mf.OpType.Add),
+            slivers, crumbs)
 
 
 def _clean_cut(a, b, h):
