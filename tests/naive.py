@@ -133,3 +133,23 @@ def cubical_counts(s):
                 else:
                     C += 1
     return V, E, F, C
+
+
+def membrane_candidates(side, exit_, exit_points, parting_cuts, shape, threshold):
+    """Per axis, (u, v, exit of u, exit of v) of the same-side uncut edges whose exit points lie
+    more than `threshold` mm apart (numpy slices)."""
+    out = []
+    for a in range(3):
+        lo = [slice(None)] * 3
+        hi = [slice(None)] * 3
+        lo[a], hi[a] = slice(0, -1), slice(1, None)
+        s0, s1 = side[tuple(lo)], side[tuple(hi)]
+        e0, e1 = exit_[tuple(lo)], exit_[tuple(hi)]
+        same = (s0 > 0) & (s0 == s1) & (e0 >= 0) & (e1 >= 0) & ~parting_cuts[a]
+        idx = np.nonzero(same)
+        far = np.linalg.norm(exit_points[e0[idx]] - exit_points[e1[idx]], axis=1) > threshold
+        ijk = tuple(x[far] for x in idx)
+        nxt = list(ijk)
+        nxt[a] = nxt[a] + 1
+        out.append((np.ravel_multi_index(ijk, shape), np.ravel_multi_index(tuple(nxt), shape), e0[ijk], e1[ijk]))
+    return out

@@ -156,3 +156,26 @@ def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
     with pytest.raises(StageError, match=r"--voxel-size 0\.\d+"):
         pipeline.run(p, {"voxel_size": 4.0, "silicone_thickness": 0.5, "directions": 16, "samples": 500,
                           "parts": False})
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_membrane_candidates_match_the_numpy_slices(seed):
+    from naive import membrane_candidates as naive_candidates
+
+    from vdbmold import cuts
+
+    rng = np.random.default_rng(seed)
+    shape = (7, 8, 9)
+    g = Grid(0.5, (0.0, 0.0, 0.0), shape)
+    side = rng.integers(0, 3, size=shape).astype(np.int8)
+    pts = rng.uniform(0, 5, size=(40, 3))
+    exit_ = np.where(side > 0, rng.integers(-1, len(pts), size=shape), -1).astype(np.int32)
+    pcuts = escape.parting_cut(side)
+    pcuts = tuple(c | (rng.random(c.shape) < 0.1) for c in pcuts)  # some same-side edges cut too
+    got = cuts.membrane_candidates(side, exit_, pts, pcuts, g, prefilter=3.0)
+    want = naive_candidates(side, exit_, pts, pcuts, shape, 3.0 * 0.5)
+    assert sum(len(w[0]) for w in want) > 20
+    for (ijk, u, v, eu, ev), (wu, wv, weu, wev) in zip(got, want):
+        for a, b in ((u, wu), (v, wv), (eu, weu), (ev, wev)):
+            assert np.array_equal(a, b)
+        assert np.array_equal(np.ravel_multi_index(ijk, shape), u)

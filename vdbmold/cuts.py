@@ -14,34 +14,28 @@ from __future__ import annotations
 import numpy as np
 
 from .grid import Grid
-from .kernels.cuts import loop_test
+from .kernels.cuts import candidate_edges, loop_test
 
 #: candidates: edges whose two exit points are farther apart than this many voxels
 PREFILTER_VOXELS = 3.0
 
 
 def membrane_candidates(side, exit_, exit_points, parting_cuts, grid: Grid, prefilter=PREFILTER_VOXELS):
-    """Per axis, the (u, v) flat indices of uncut same-side edges with far-apart exits."""
+    """Per axis, (ijk, u, v, exit of u, exit of v) of the uncut same-side edges whose exits lie
+    more than `prefilter` voxels apart: u, v the flat indices of the edge's two voxels, ijk u's
+    index arrays (one pass over the grid per axis, kernels.cuts.candidate_edges)."""
     out = []
-    h = grid.voxel_size
     shape = grid.shape
+    side = np.ascontiguousarray(side, dtype=np.int8)
+    exit_ = np.ascontiguousarray(exit_, dtype=np.int32)
+    pts = np.ascontiguousarray(exit_points, dtype=np.float64)
+    flat_exit = exit_.ravel()
     for a in range(3):
-        lo = [slice(None)] * 3
-        hi = [slice(None)] * 3
-        lo[a] = slice(0, -1)
-        hi[a] = slice(1, None)
-        s0, s1 = side[tuple(lo)], side[tuple(hi)]
-        e0, e1 = exit_[tuple(lo)], exit_[tuple(hi)]
-        same = (s0 > 0) & (s0 == s1) & (e0 >= 0) & (e1 >= 0) & ~parting_cuts[a]
-        idx = np.nonzero(same)
-        d = np.linalg.norm(exit_points[e0[idx]] - exit_points[e1[idx]], axis=1)
-        far = d > prefilter * h
-        ijk = tuple(x[far] for x in idx)
-        u = np.ravel_multi_index(ijk, shape).astype(np.int64)
-        nxt = list(ijk)
-        nxt[a] = nxt[a] + 1
-        v = np.ravel_multi_index(tuple(nxt), shape).astype(np.int64)
-        out.append((ijk, u, v, e0[ijk], e1[ijk]))
+        u = candidate_edges(side, exit_, pts, np.ascontiguousarray(parting_cuts[a], dtype=bool), a,
+                            float(prefilter * grid.voxel_size))
+        ijk = np.unravel_index(u, shape)
+        v = u + int(np.prod(shape[a + 1:]))
+        out.append((ijk, u, v, flat_exit[u], flat_exit[v]))
     return out
 
 

@@ -225,3 +225,50 @@ def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h,
         pts[1] = exit_points[exit_v[t]]
         out[t] = _loop_hits_object(cand_u[t], cand_v[t], parent, pts, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf)
     return out
+
+
+@njit(**NUMBA_PARALLEL)
+def candidate_edges(side, exit_, exit_points, cut, axis, threshold):
+    """The candidate edges along `axis` (membrane_candidates): the flat index of each edge's
+    lower voxel u, in C order, for edges between two voxels of one side (side > 0) with exits,
+    not cut, whose exit points are more than `threshold` mm apart."""
+    nx, ny, nz = side.shape
+    ex, ey, ez = cut.shape
+    counts = np.zeros(ex, dtype=np.int64)
+    di = 1 if axis == 0 else 0
+    dj = 1 if axis == 1 else 0
+    dk = 1 if axis == 2 else 0
+    for i in prange(ex):
+        m = 0
+        for j in range(ey):
+            for k in range(ez):
+                if _candidate(side, exit_, exit_points, cut, i, j, k, di, dj, dk, threshold):
+                    m += 1
+        counts[i] = m
+    start = np.zeros(ex + 1, dtype=np.int64)
+    for i in range(ex):
+        start[i + 1] = start[i] + counts[i]
+    u = np.empty(start[ex], dtype=np.int64)
+    for i in prange(ex):
+        m = start[i]
+        for j in range(ey):
+            for k in range(ez):
+                if _candidate(side, exit_, exit_points, cut, i, j, k, di, dj, dk, threshold):
+                    u[m] = (i * ny + j) * nz + k
+                    m += 1
+    return u
+
+
+@njit(**NUMBA)
+def _candidate(side, exit_, exit_points, cut, i, j, k, di, dj, dk, threshold):
+    s0 = side[i, j, k]
+    if s0 <= 0 or cut[i, j, k] or side[i + di, j + dj, k + dk] != s0:
+        return False
+    e0 = exit_[i, j, k]
+    e1 = exit_[i + di, j + dj, k + dk]
+    if e0 < 0 or e1 < 0:
+        return False
+    dx = exit_points[e0, 0] - exit_points[e1, 0]
+    dy = exit_points[e0, 1] - exit_points[e1, 1]
+    dz = exit_points[e0, 2] - exit_points[e1, 2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz) > threshold
