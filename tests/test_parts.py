@@ -327,6 +327,39 @@ def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
 # --- the fields on the voxel lattice --------------------------------------------------------
 
 
+def test_side_field_of_a_plane_split_is_the_signed_distance_to_the_plane():
+    g = Grid(0.5, (0.0, 0.0, 0.0), (24, 6, 7))
+    side = np.where(np.arange(24)[:, None, None] < 12, 1, 2).astype(np.int8) * np.ones(g.shape, np.int8)
+    side[:, 0, 0] = 0  # unlabelled voxels take their nearest label
+    f = fields.side_distance(side, g)
+    assert f.dtype == np.float32 and f.shape == g.shape
+    x = (np.arange(24) - 11.5) * 0.5  # mm from the interface, halfway between voxels 11 and 12
+    inner = slice(6, 18)  # beyond the smoothing's reach of the grid's two ends along x
+    assert np.allclose(f[inner], x[inner, None, None], atol=1e-5)
+    assert np.all((f < 0) == (np.arange(24)[:, None, None] < 12))
+    with pytest.raises(ValueError, match="no labelled voxel"):
+        fields.side_distance(np.zeros((3, 3, 3), np.int8), Grid(1.0, (0.0, 0.0, 0.0), (3, 3, 3)))
+
+
+def test_registration_in_chunks_is_the_same_as_at_once_and_keeps_every_side():
+    g = Grid(0.5, (-8.0, -8.0, -8.0), (33, 33, 33))
+    x, y, z = g.centers()
+    r = np.sqrt(x ** 2 + y ** 2 + z ** 2)
+    phi_m = (r - 3.0).astype(np.float32) * np.ones(g.shape, np.float32)
+    phi_h = (r - 7.5).astype(np.float32) * np.ones(g.shape, np.float32)
+    g0 = (x + 0.3 * y + 0.1 + 0 * z).astype(np.float32)
+    g0 = np.where(g0 < 0, np.minimum(g0, -0.01), np.maximum(g0, 0.01)).astype(np.float32)
+    sep = np.array([1.0, 0.2, 0.1])
+    once, rep_once = fields.registration(g0, phi_m, phi_h, g, sep, 0.4, 2.0, 7, chunk=10 ** 9)
+    parts, rep_parts = fields.registration(g0, phi_m, phi_h, g, sep, 0.4, 2.0, 7, chunk=1000)
+    assert rep_once["displaced_voxels"] > 5000 and rep_once["max_displacement_mm"] > 0.05
+    assert np.array_equal(once, parts) and rep_once == rep_parts
+    assert np.array_equal(once < 0, g0 < 0)  # the noise never moves the surface across a voxel
+    assert not np.array_equal(once, g0)
+    still = fields.registration(g0, phi_m, phi_h, g, sep, 0.0, 2.0, 7)
+    assert np.array_equal(still[0], g0) and still[1]["displaced_voxels"] == 0
+
+
 def test_doubled_keeps_the_values_and_interpolates_linear_fields_exactly():
     rng = np.random.default_rng(0)
     F = rng.normal(size=(5, 6, 7)).astype(np.float32)

@@ -60,8 +60,12 @@ def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
         np.copyto(f, d2, where=~one)
         del d2
     fs = ndimage.gaussian_filter(f, config.SIDE_FIELD_SMOOTHING, mode="nearest")
+    del f
     eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
-    return np.where(one, np.minimum(fs, -eps), np.maximum(fs, eps)).astype(np.float32)
+    out = np.maximum(fs, eps)  # side 2 (in place: two grids alive, not four)
+    np.minimum(fs, -eps, out=fs)
+    np.copyto(out, fs, where=one)  # side 1
+    return out
 
 
 def gradient_at(field: np.ndarray, idx: np.ndarray, h: float) -> np.ndarray:
@@ -86,55 +90,73 @@ def _smoothstep(t):
     return out
 
 
+#: The registration noise is added to this many voxels of its zone at a time: the zone's points,
+#: noise, normals and margins take about 200 B per voxel, and the zone is most of the silicone
+#: (the knot at 0.5 mm: the side field step peaked 3.4 GB above its start when done at once).
+REGISTRATION_CHUNK = 1 << 20
+
+
 def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid, separation,
-                 amplitude: float, feature: float, seed: int):
-    """The side field with the registration noise added (step 3), and a report.
+                 amplitude: float, feature: float, seed: int, chunk: int = REGISTRATION_CHUNK):
+    """The side field with the registration noise added (step 3), and a report; the zone is done
+    `chunk` voxels at a time (the same values as at once).
 
     separation : (3,) the direction piece 2 leaves piece 1 along (d2 - d1, normalised)."""
     h = grid.voxel_size
     fade = max(feature / 2.0, 3.0 * h)
     start = 2.0 * h
-    wm = _smoothstep((phi_m - start) / fade)
-    wh = _smoothstep((-phi_h - start) / fade)
-    w = (wm * wh).astype(np.float32)
-    zone = np.nonzero(w > 0)
+    w = np.empty(g.shape, dtype=np.float32)
+    for i in range(0, g.shape[0], 16):  # slab by slab: the weights' temporaries stay small
+        wm = _smoothstep((phi_m[i:i + 16] - start) / fade)
+        wm *= _smoothstep((-phi_h[i:i + 16] - start) / fade)
+        w[i:i + 16] = wm
+    del wm
+    zone = np.flatnonzero(w > 0)
     out = g.copy()
     report = {"amplitude_mm": amplitude, "feature_mm": feature, "seed": int(seed), "fade_mm": round(fade, 3)}
-    if len(zone[0]) == 0 or amplitude <= 0:
+    if len(zone) == 0 or amplitude <= 0:
         report["displaced_voxels"] = 0
         return out, report
-    ijk = np.stack(zone, axis=1)
-    x = grid.index_to_world(ijk)
-    n = perlin(x, seed, feature)
     # slope of the noise per unit amplitude, measured on these points (central differences; on
     # every k-th of them beyond 200 000: a percentile needs no more)
     step = 0.25 * feature
-    xs = x[::max(len(x) // 200_000, 1)]
+    xs = grid.index_to_world(np.stack(np.unravel_index(zone[::max(len(zone) // 200_000, 1)], g.shape), axis=1))
     grad = np.stack([(perlin(xs + step * e, seed, feature) - perlin(xs - step * e, seed, feature)) / (2 * step)
                      for e in np.eye(3)], axis=1)
     slope = float(np.percentile(np.linalg.norm(grad, axis=1), 99.5)) if len(grad) else 0.0
-    # the surface normal before the noise (from side 1 to side 2) and its draft margin: central
-    # differences at the voxels (what trilinear interpolation half a voxel either side gives)
-    ng = gradient_at(g, ijk, h)
-    ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
     sep = np.asarray(separation, dtype=np.float64)
     sep = sep / np.linalg.norm(sep)
-    margin = np.clip(ng @ sep, 0.0, 1.0)
-    # a tilt of atan(a * slope) stays within the margin when a * slope <= tan(asin(margin))
-    allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin ** 2, 1e-12)), np.inf)
-    a = np.minimum(amplitude, config.REGISTRATION_DRAFT_SAFETY * allowed / max(slope, 1e-12))
-    a *= w[zone]
-    moved = (g[zone] + a * n).astype(np.float32)
-    # every voxel keeps its side: the surface moves between the voxel centres it already passed
-    # between (up to about a voxel), never across one, so the pieces keep the proven topology
     eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
-    side1 = g[zone] < 0
-    moved = np.where(side1, np.minimum(moved, -eps), np.maximum(moved, eps))
-    out[zone] = moved
-    report.update({"displaced_voxels": int(len(ijk)), "max_displacement_mm": round(float(np.abs(a * n).max()), 3),
-                   "clamped_share": round(float(np.mean(moved != (g[zone] + a * n).astype(np.float32))), 4),
+    gf, of, wf = g.reshape(-1), out.reshape(-1), w.reshape(-1)
+    biggest, clamped, steep = 0.0, 0, 0
+    for c0 in range(0, len(zone), chunk):
+        z = zone[c0:c0 + chunk]
+        ijk = np.stack(np.unravel_index(z, g.shape), axis=1)
+        n = perlin(grid.index_to_world(ijk), seed, feature)
+        # the surface normal before the noise (from side 1 to side 2) and its draft margin: central
+        # differences at the voxels (what trilinear interpolation half a voxel either side gives)
+        ng = gradient_at(g, ijk, h)
+        del ijk
+        ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
+        margin = np.clip(ng @ sep, 0.0, 1.0)
+        del ng
+        # a tilt of atan(a * slope) stays within the margin when a * slope <= tan(asin(margin))
+        allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin ** 2, 1e-12)), np.inf)
+        a = np.minimum(amplitude, config.REGISTRATION_DRAFT_SAFETY * allowed / max(slope, 1e-12))
+        a *= wf[z]
+        gz = gf[z]
+        free = (gz + a * n).astype(np.float32)
+        # every voxel keeps its side: the surface moves between the voxel centres it already passed
+        # between (up to about a voxel), never across one, so the pieces keep the proven topology
+        moved = np.where(gz < 0, np.minimum(free, -eps), np.maximum(free, eps))
+        of[z] = moved
+        biggest = max(biggest, float(np.abs(a * n).max()))
+        clamped += int(np.count_nonzero(moved != free))
+        steep += int(np.count_nonzero(a < 0.5 * amplitude * wf[z]))
+    report.update({"displaced_voxels": int(len(zone)), "max_displacement_mm": round(biggest, 3),
+                   "clamped_share": round(clamped / len(zone), 4),
                    "noise_slope_per_mm": round(slope, 4),
-                   "steep_share": round(float(np.mean(a < 0.5 * amplitude * w[zone])), 4)})
+                   "steep_share": round(steep / len(zone), 4)})
     return out, report
 
 
