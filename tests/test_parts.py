@@ -299,6 +299,29 @@ def test_voxelize_on_one_axis_matches_the_three_axis_vote():
     assert not checks.voxelize(m, small).any()
 
 
+def test_the_checks_voxels_kept_as_bits_over_boxes_give_what_whole_grids_give():
+    g = Grid(0.5, (-12.0, -12.0, -12.0), (49, 47, 45))
+    box = trimesh.creation.box([6.0, 5.0, 4.0])
+    box.apply_translation([7.0, 1.0, 0.5])
+    far = trimesh.creation.box([2.0, 2.0, 2.0])
+    far.apply_translation([-10.0, -10.0, -10.0])
+    meshes = {"ball": _tm(trimesh.creation.icosphere(3, 8.0)), "box": _tm(box), "far": _tm(far),
+              "empty": TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64))}
+    vox = checks.Voxels(g, meshes)
+    whole = {k: checks.voxelize(m, g) for k, m in meshes.items()}
+    for k in meshes:
+        assert np.array_equal(vox.full(k), whole[k]) and vox.count(k) == int(whole[k].sum())
+    for a in meshes:
+        for b in meshes:
+            assert vox.both(a, b) == int((whole[a] & whole[b]).sum())
+    assert vox.both("ball", "box") > 0 and vox.both("ball", "far") == 0
+    t = whole["ball"].copy()
+    vox.add_to(t, "box")
+    assert np.array_equal(t, whole["ball"] | whole["box"])
+    vox.remove_from(t, "ball")
+    assert np.array_equal(t, whole["box"] & ~whole["ball"])
+
+
 def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     import manifold3d as mf
 

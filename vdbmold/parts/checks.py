@@ -49,20 +49,79 @@ def part_problems(mesh: TriMesh, silicone: bool = False):
 def voxelize(mesh: TriMesh, grid: Grid) -> np.ndarray:
     """Voxel centres inside a closed mesh: its winding number along one axis (exact for a closed
     mesh; the parts are checked closed on their own), over the box of the mesh only."""
+    out = np.zeros(grid.shape, dtype=bool)
+    lo, box = voxelize_box(mesh, grid)
+    out[tuple(slice(a, a + n) for a, n in zip(lo, box.shape))] = box
+    return out
+
+
+def voxelize_box(mesh: TriMesh, grid: Grid):
+    """`voxelize` over the mesh's box of the grid only: (lo (3,) int, bool box)."""
     from ..kernels.solid import RAY_JITTER, winding_along_axis
 
-    out = np.zeros(grid.shape, dtype=bool)
+    empty = (np.zeros(3, np.int64), np.zeros((0, 0, 0), dtype=bool))
     if len(mesh.faces) == 0:
-        return out
+        return empty
     idx = grid.world_to_index(np.asarray(mesh.vertices, dtype=np.float64))
     lo = np.clip(np.floor(idx.min(axis=0)).astype(np.int64) - 1, 0, np.asarray(grid.shape))
     hi = np.clip(np.ceil(idx.max(axis=0)).astype(np.int64) + 2, 0, np.asarray(grid.shape))
     if np.any(hi <= lo):
-        return out
+        return empty
     tri = np.ascontiguousarray((idx - lo)[np.asarray(mesh.faces)])
     w = winding_along_axis(tri, 2, (hi - lo).astype(np.int64), RAY_JITTER[0], RAY_JITTER[1])
-    out[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = w != 0
-    return out
+    return lo, w != 0
+
+
+class Voxels:
+    """The parts' voxels on one check grid, each voxelised when first used and kept over its own
+    box as bits: a bool grid per part and plug took 1.8 GB on the knot at 0.5 mm. Whole grids are made
+    only where a check needs one (the containers' walls and cavities)."""
+
+    def __init__(self, grid: Grid, meshes: dict):
+        self.grid = grid
+        self.meshes = dict(meshes)  # key -> TriMesh, voxelised when first used
+        self._store = {}
+
+    def _entry(self, key):
+        if key not in self._store:
+            lo, box = voxelize_box(self.meshes[key], self.grid)
+            self._store[key] = (lo, box.shape, np.packbits(box, axis=None), int(box.sum()))
+        return self._store[key]
+
+    def box(self, key):
+        """(slices of the grid, bool box) of a part."""
+        lo, shape, bits, _ = self._entry(key)
+        sl = tuple(slice(int(a), int(a) + n) for a, n in zip(lo, shape))
+        return sl, np.unpackbits(bits, count=int(np.prod(shape))).view(bool).reshape(shape)
+
+    def count(self, key) -> int:
+        return self._entry(key)[3]
+
+    def full(self, key) -> np.ndarray:
+        out = np.zeros(self.grid.shape, dtype=bool)
+        self.add_to(out, key)
+        return out
+
+    def add_to(self, target: np.ndarray, key) -> None:
+        """target |= the part's voxels."""
+        sl, b = self.box(key)
+        target[sl] |= b
+
+    def remove_from(self, target: np.ndarray, key) -> None:
+        """target &= not the part's voxels."""
+        sl, b = self.box(key)
+        target[sl] &= ~b
+
+    def both(self, a, b) -> int:
+        """Voxels in parts a and b."""
+        (sa, ba), (sb, bb) = self.box(a), self.box(b)
+        lo = [max(x.start, y.start) for x, y in zip(sa, sb)]
+        hi = [min(x.stop, y.stop) for x, y in zip(sa, sb)]
+        if any(h <= l for l, h in zip(lo, hi)):
+            return 0
+        ca = ba[tuple(slice(l - x.start, h - x.start) for l, h, x in zip(lo, hi, sa))]
+        cb = bb[tuple(slice(l - x.start, h - x.start) for l, h, x in zip(lo, hi, sb))]
+        return int(np.count_nonzero(ca & cb))
 
 
 def check_voxel(h: float, pour_diameter: float) -> float:
@@ -91,18 +150,16 @@ def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None):
     return lab > 0, lab, sizes[1:]
 
 
-def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
-    """Do the walls and the plugs (voxelised, bool arrays on `grid`) enclose exactly the piece's
-    voxels; and does the cavity reach the outside once `open_holes` (the pour hole) are opened?
+def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
+    """Do the walls and the plugs (keys of `vox`) enclose exactly the piece's voxels; and does
+    the cavity reach the outside once `open_holes` (the pour hole) are opened?
     The cavities are the enclosed regions that hold voxels of the piece (any other enclosed void
     lies in a wall, not in the mold's cavity)."""
-    solid = np.zeros(grid.shape, dtype=bool)
-    for m in walls:
-        solid |= m
-    plugged = solid.copy()
-    for m in plugs:
-        plugged |= m
-    want = piece
+    grid = vox.grid
+    plugged = np.zeros(grid.shape, dtype=bool)
+    for key in list(walls) + list(plugs):
+        vox.add_to(plugged, key)
+    want = vox.full(piece)
     cav, lab, sizes = enclosed(plugged, want)
     # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
     keep = np.flatnonzero(sizes >= config.CAVITY_MIN_SHARE * max(int(want.sum()), 1)) + 1
@@ -112,8 +169,8 @@ def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
     del lab
     sym = int((cav ^ want).sum())
     opened = plugged
-    for m in open_holes:
-        opened &= ~m
+    for key in open_holes:
+        vox.remove_from(opened, key)
     still = enclosed(opened, want)[0]
     reach = int((want & ~still).sum()) > 0.99 * int(want.sum()) if want.any() else False
     h3 = grid.voxel_size ** 3
@@ -122,17 +179,18 @@ def container(walls, plugs, open_holes, piece, grid: Grid) -> dict:
             "open_through_pour_hole": bool(reach), "voxel_mm": grid.voxel_size}
 
 
-def assembly(walls, plugs, obj, object_mesh: TriMesh, grid: Grid) -> dict:
-    """The final mold (voxelised walls, plugs and object on `grid`): the object's cavity (the
-    enclosed regions that hold the object's voxels) is enclosed with the resin channels plugged,
-    and reaches the outside with them open."""
+def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
+    """The final mold (walls, plugs and the object `obj`: keys of `vox`): the object's cavity
+    (the enclosed regions that hold the object's voxels) is enclosed with the resin channels
+    plugged, and reaches the outside with them open."""
+    grid = vox.grid
     solid = np.zeros(grid.shape, dtype=bool)
-    for m in walls:
-        solid |= m
-    obj = ndimage.binary_erosion(obj)  # its interior, clear of the walls' voxelisation
+    for key in walls:
+        vox.add_to(solid, key)
+    obj = ndimage.binary_erosion(vox.full(obj))  # its interior, clear of the walls' voxelisation
     plugged = solid.copy()
-    for m in plugs:
-        plugged |= m
+    for key in plugs:
+        vox.add_to(plugged, key)
     cav_plugged = enclosed(plugged, obj)[0]
     cav_open = enclosed(solid, obj)[0]
     n_obj = max(int(obj.sum()), 1)
@@ -383,12 +441,7 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
     # everything on one grid, each part voxelised once
     everything = [m for m in meshes.values()] + ([object_mesh] if object_mesh is not None else [])
     grid = check_grid(everything, voxel)
-    cache = {}
-
-    def vox(key, mesh=None):
-        if key not in cache:
-            cache[key] = voxelize(meshes[key] if mesh is None else mesh, grid)
-        return cache[key]
+    vox = Voxels(grid, {**meshes, **({"object": object_mesh} if object_mesh is not None else {})})
 
     h3 = voxel ** 3
     # overlaps: voxel centres inside two parts
@@ -402,10 +455,8 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
     for a, b in pairs:
         if a not in meshes or (b not in meshes and b != "object"):
             continue
-        va = vox(a)
-        vb = vox("object", object_mesh) if b == "object" else vox(b)
-        v = float((va & vb).sum() * h3)
-        small = min(float(va.sum()), float(vb.sum())) * h3
+        v = float(vox.both(a, b) * h3)
+        small = min(vox.count(a), vox.count(b)) * h3
         tol = config.OVERLAP_TOLERANCE * small
         if b == "object":
             tol = max(tol, (0.5 * voxel * object_mesh.area()) if paths.get(a) == "voxel" else 0.0)
@@ -414,20 +465,23 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
             f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)")
     details["overlaps_mm3"] = ov
     # containers: shell k + metamold k (block and plate) hold exactly piece k
-    resin = [ch for ch in channels if ch["part"] == "resin"]
-    resin_plugs = [vox(f"plug {i}", channel_hole_mesh(ch, ch["diameter_mm"] / 2)) for i, ch in enumerate(resin)]
+    resin_plugs = []
+    for i, ch in enumerate(ch for ch in channels if ch["part"] == "resin"):
+        vox.meshes[f"plug {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
+        resin_plugs.append(f"plug {i}")
     details["containers"] = {}
     for k in (1, 2):
-        sil = [ch for ch in channels if ch["part"] == f"silicone_{k}"]
-        plugs = resin_plugs + [vox(f"plug {k} {i}", channel_hole_mesh(ch, ch["diameter_mm"] / 2))
-                               for i, ch in enumerate(sil)]
-        pour = [vox(f"plug {k} {i}", channel_hole_mesh(ch, ch["diameter_mm"] / 2))
-                for i, ch in enumerate(sil) if ch["kind"] == "pour hole"]
+        plugs, pour = list(resin_plugs), []
+        for i, ch in enumerate(ch for ch in channels if ch["part"] == f"silicone_{k}"):
+            vox.meshes[f"plug {k} {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
+            plugs.append(f"plug {k} {i}")
+            if ch["kind"] == "pour hole":
+                pour.append(f"plug {k} {i}")
         for form in ("", "_plate"):
             names = [f"shell_{k}", f"metamold_{k}{form}", f"silicone_{k}"]
             if any(n not in meshes for n in names):
                 continue
-            r = container([vox(names[0]), vox(names[1])], plugs, pour, vox(names[2]), grid)
+            r = container(vox, names[:2], plugs, pour, names[2])
             details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
             add(f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
                 r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
@@ -439,7 +493,7 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
     # the final mold
     names = ("shell_1", "shell_2", "silicone_1", "silicone_2")
     if object_mesh is not None and all(n in meshes for n in names):
-        r = assembly([vox(n) for n in names], resin_plugs, vox("object", object_mesh), object_mesh, grid)
+        r = assembly(vox, names, resin_plugs, "object", object_mesh)
         details["assembly"] = r
         add("the closed mold encloses the object's cavity (resin channels plugged)", r["enclosed_when_plugged"],
             f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object")
