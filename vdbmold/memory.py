@@ -203,3 +203,19 @@ def check(est: dict, extent, voxel_size: float, triangles: int, params: dict, st
 
 def _fmt_mb(mb: float) -> str:
     return f"{mb / 1024:.1f} GB" if mb >= 1024 else f"{mb:.0f} MB"
+
+
+def return_freed() -> None:
+    """Hand the memory of freed arrays back to the system before a stage that peaks: collect
+    unreachable cycles, then ask glibc's allocator to give back the free pages it keeps
+    (malloc_trim; arrays below its mmap threshold live in its heaps and stay resident after
+    they are freed). On the knot at 0.5 mm, after the analysis: 1561 -> 1357 MB in 0.02 s.
+    Nothing where the C library is not glibc."""
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

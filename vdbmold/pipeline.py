@@ -315,6 +315,7 @@ def run(input_path, params: dict | None = None, size=None, units=None, progress=
             continue
         if name == "parts" and p["parts"]:
             design.free(*FREE_BEFORE_PARTS, why="before the parts stage")
+            memory.return_freed()
         if progress:
             progress(name, "start", None)
         with design.timed(name):
