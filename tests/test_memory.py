@@ -214,14 +214,18 @@ def test_freed_results_say_so():
     assert not d.has("x")
 
 
-def test_the_fabrication_grid_is_the_analysis_voxel_unless_asked_and_the_parts_estimate_follows_it():
+def test_the_fabrication_grid_is_a_whole_multiple_of_the_analysis_voxel_up_to_1mm_and_the_estimate_follows_it():
     from vdbmold.params import fab_voxel_size
 
     p = validate({})
-    assert fab_voxel_size(p, 2.0) == 2.0 and fab_voxel_size(p, 0.5) == 0.5
-    assert fab_voxel_size(validate({"fab_voxel_size": 1.0}), 0.5) == 1.0  # as asked
-    same = memory.stage_bytes_per_voxel(p, 0.5)["parts"]
-    assert same == pytest.approx(memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 0.5}), 0.5)["parts"])
+    assert config.FAB_VOXEL_MAX == 1.0
+    for h, want in ((2.0, 2.0), (1.0, 1.0), (0.969, 0.969), (0.75, 0.75), (0.5, 1.0), (0.35, 0.7), (0.3, 0.9),
+                    (0.25, 1.0), (0.2, 1.0)):
+        assert fab_voxel_size(p, h) == pytest.approx(want, rel=1e-12), h
+    assert fab_voxel_size(validate({"fab_voxel_size": 0.5}), 0.5) == 0.5  # as asked
+    assert fab_voxel_size(validate({"fab_voxel_size": 1.0}), 0.35) == 1.0
+    same = memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 0.5}), 0.5)["parts"]
     # a coarser fabrication grid: the fab-grid figure at (h / h_fab)^3 of a voxel per voxel
-    coarse = memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5)["parts"]
+    coarse = memory.stage_bytes_per_voxel(p, 0.5)["parts"]
+    assert coarse == pytest.approx(memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5)["parts"])
     assert same - coarse == pytest.approx(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (1 - 0.5 ** 3))

@@ -30,7 +30,7 @@ DEFAULTS = {
     # fabrication (stage 9, vdbmold/parts)
     "parts": True,  # build the printable and castable parts (False: --no-parts, the analysis only)
     "booleans": "auto",  # auto | exact | voxel (parts/__init__.py)
-    "fab_voxel_size": None,  # mm; the fabrication grid (default: the analysis voxel; docs/fabrication.md)
+    "fab_voxel_size": None,  # mm; the fabrication grid (default: params.fab_voxel_size, FAB_VOXEL_MAX)
     "membrane_wall": 1.0,  # mm, the metamold wall that forms each membrane slit (printable)
     "registration": True,  # noise on the silicone-to-silicone parting surface (the paper's Perlin noise)
     "registration_amplitude": 1.0,  # mm
@@ -118,6 +118,12 @@ MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 55.0
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
+#: The fabrication grid's default voxel: the largest whole multiple of the analysis voxel not
+#: above FAB_VOXEL_MAX mm (the analysis voxel itself from half of it up): the shells' split beyond
+#: H, the flange and the plates' backs are printed, and 1 mm resolves them; finer analysis grids
+#: would pay 50 B per fabrication voxel for nothing (docs/fabrication.md: 1.9 GB on the knot at
+#: 0.5 mm).
+FAB_VOXEL_MAX = 1.0
 #: Gaussian (voxels) of the constrained smoothing of the side field (parts/fields.py).
 SIDE_FIELD_SMOOTHING = 1.0
 #: Gaussian (voxels) of the shell split beyond H (parts/fields.py, split_field).

@@ -86,8 +86,11 @@ def validate(params: dict) -> dict:
 
 
 def fab_voxel_size(params: dict, voxel_size: float) -> float:
-    """The fabrication grid's voxel (mm): fab_voxel_size when given, else the analysis voxel (a
-    1 mm default at finer analysis voxels saved 1.9 GB on the knot at 0.5 mm but left metamold 2
-    of the bunny scan at 0.5 mm in more than one body: docs/fabrication.md)."""
+    """The fabrication grid's voxel (mm): fab_voxel_size when given, else the largest whole
+    multiple of the analysis voxel not above config.FAB_VOXEL_MAX (the analysis voxel itself from
+    half of that up: 0.75 mm stays 0.75, 0.5 mm makes 1 mm, 0.35 mm makes 0.7 mm)."""
     v = params.get("fab_voxel_size")
-    return float(v) if v else float(voxel_size)
+    if v:
+        return float(v)
+    h = float(voxel_size)
+    return h * max(1, int(np.floor(config.FAB_VOXEL_MAX / h + 1e-9)))
