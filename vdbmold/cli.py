@@ -174,7 +174,7 @@ def _add_design_args(pd, target=True):
                           f"passes its checks (default {d['booleans']})")
     fab.add_argument("--fab-voxel-size", type=float, metavar="MM",
                      help="voxel of the fabrication grid: the shells' split, the flange, the plates (default: the "
-                          "analysis voxel; 1 takes less memory at finer voxels, docs/fabrication.md)")
+                          "largest whole multiple of the analysis voxel not above 1 mm, docs/fabrication.md)")
     fab.add_argument("--membrane-wall", type=float, default=d["membrane_wall"], metavar="MM",
                      help=f"thickness of the metamold walls that form the membrane slits (default {d['membrane_wall']})")
     fab.add_argument("--no-registration", action="store_true",

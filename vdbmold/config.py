@@ -102,20 +102,25 @@ MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: figure is per analysis voxel (the pieces' doubled fields, the check grid) ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
-    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 88.0,
+    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 80.0,
 }
 #: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
 #: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
 #: 0.75 and 0.5 mm, each with a fabrication voxel of the analysis voxel and of 1 mm (peaks 2732,
 #: 2371, 6920 and 5029 MB): 47-50 B per fabrication voxel, 68 per analysis voxel, 929 MB fixed;
-#: the run at 0.35 mm (125 M voxels) peaked at 13 735 MB, 85 B per analysis voxel: the figure
-#: above is 88 (the estimate 2 % above that run, 13 % above the 0.5 mm one).
+#: the run at 0.35 mm (125 M voxels) peaked at 13 735 MB, 85 B per analysis voxel, and the figure
+#: was 88. December 20, with the side field and the checks in less memory (docs/memory.md): the
+#: knot at 0.75, 0.5 and 0.35 mm peaked at 2719, 4965 and 11 028 MB (72, 71 and 58 B per analysis
+#: voxel above the fabrication grid's and what is kept): the figure above is 80 (the estimates 7,
+#: 11 and 27 % above those runs).
 MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 #: ... and what a refined design's parts stage takes more, per analysis voxel: its coarse
 #: membranes make larger shells and metamold blocks (docs/refine.md), whose booleans peak higher
 #: (knot at 0.5 mm, --refine 2: 8858 MB in the metamolds step against a uniform run's 6659 MB,
-#: 53 B per voxel; one measurement, rounded up; at 1 mm the two peaked alike).
-MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 55.0
+#: 53 B per voxel; one measurement, rounded up; at 1 mm the two peaked alike). Raised by what the
+#: uniform figure above was lowered on December 20 (not measured again): a refined design's
+#: estimate stays where it was.
+MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 63.0
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
 #: The fabrication grid's default voxel: the largest whole multiple of the analysis voxel not
