@@ -497,6 +497,31 @@ def _marked(flags, i, j, k):
     return False
 
 
+@njit(**NUMBA)
+def _marked_row(flags, i, j, row):
+    """_marked for every voxel of row (i, j) into `row` (bool, nz): the voxels whose lower
+    neighbours' four flag rows are all zero at k and k - 1 (most) are skipped without the test.
+    Returns how many are marked."""
+    nx, ny, nz = flags.shape
+    zero = np.uint8(0)
+    r00 = flags[i, j]
+    r10 = flags[i - 1, j] if i > 0 else r00
+    r01 = flags[i, j - 1] if j > 0 else r00
+    r11 = flags[i - 1, j - 1] if i > 0 and j > 0 else r00
+    n = 0
+    before = zero
+    for k in range(nz):
+        here = r00[k] | r10[k] | r01[k] | r11[k]
+        if here == zero and before == zero:
+            row[k] = False
+        else:
+            row[k] = _marked(flags, i, j, k)
+            if row[k]:
+                n += 1
+        before = here
+    return n
+
+
 @njit(**NUMBA_PARALLEL)
 def ambiguity_marks(s):
     """The voxels at the corners of the ambiguous faces and cells of a sign pattern (True:
@@ -508,8 +533,7 @@ def ambiguity_marks(s):
     mark = np.empty((nx, ny, nz), dtype=np.bool_)
     for i in prange(nx):
         for j in range(ny):
-            for k in range(nz):
-                mark[i, j, k] = _marked(flags, i, j, k)
+            _marked_row(flags, i, j, mark[i, j])
     return mark
 
 
@@ -521,12 +545,16 @@ def separate_field(F, inside, outside):
     nx, ny, nz = F.shape
     flags = _ambiguity_bits(F < 0)
     count = 0
+    rows = np.empty((nx, nz), dtype=np.bool_)  # a row buffer per slab
     for i in prange(nx):
+        row = rows[i]
         for j in range(ny):
-            for k in range(nz):
-                if _marked(flags, i, j, k):
-                    F[i, j, k] = inside if F[i, j, k] < 0 else outside
-                    count += 1
+            n = _marked_row(flags, i, j, row)
+            if n > 0:
+                for k in range(nz):
+                    if row[k]:
+                        F[i, j, k] = inside if F[i, j, k] < 0 else outside
+                count += n
     return count
 
 
