@@ -150,6 +150,16 @@ def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None):
     return lab > 0, lab, sizes[1:]
 
 
+def enclosed_mask(solid: np.ndarray, seeds: np.ndarray, min_size: int = 0):
+    """`enclosed` without the labels (a byte a voxel, not five): (bool array of the enclosed
+    seeded regions of at least `min_size` voxels, the voxels of each enclosed seeded region)."""
+    from ..kernels.fabrication import seeded_mask
+
+    mask, sizes = seeded_mask(np.ascontiguousarray(solid, dtype=bool), np.ascontiguousarray(seeds, dtype=bool),
+                              int(min_size))
+    return mask, sizes[1:]
+
+
 def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     """Do the walls and the plugs (keys of `vox`) enclose exactly the piece's voxels; and does
     the cavity reach the outside once `open_holes` (the pour hole) are opened?
@@ -160,21 +170,20 @@ def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     for key in list(walls) + list(plugs):
         vox.add_to(plugged, key)
     want = vox.full(piece)
-    cav, lab, sizes = enclosed(plugged, want)
     # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
-    keep = np.flatnonzero(sizes >= config.CAVITY_MIN_SHARE * max(int(want.sum()), 1)) + 1
-    if len(keep) < len(sizes):
-        cav = np.isin(lab, keep)
-    ncav = len(keep)
-    del lab
-    sym = int((cav ^ want).sum())
+    least = int(np.ceil(config.CAVITY_MIN_SHARE * max(int(want.sum()), 1)))
+    cav, sizes = enclosed_mask(plugged, want, least)
+    ncav = int((sizes >= least).sum())
+    sym = int(np.count_nonzero(cav ^ want))
+    n_cav = int(np.count_nonzero(cav))
+    del cav
     opened = plugged
     for key in open_holes:
         vox.remove_from(opened, key)
-    still = enclosed(opened, want)[0]
+    still = enclosed_mask(opened, want)[0]
     reach = int((want & ~still).sum()) > 0.99 * int(want.sum()) if want.any() else False
     h3 = grid.voxel_size ** 3
-    return {"cavity_cm3": round(cav.sum() * h3 / 1000, 3), "piece_cm3": round(want.sum() * h3 / 1000, 3),
+    return {"cavity_cm3": round(n_cav * h3 / 1000, 3), "piece_cm3": round(want.sum() * h3 / 1000, 3),
             "mismatch_share": round(sym / max(int(want.sum()), 1), 4), "cavities": int(ncav),
             "open_through_pour_hole": bool(reach), "voxel_mm": grid.voxel_size}
 
@@ -191,8 +200,8 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
     plugged = solid.copy()
     for key in plugs:
         vox.add_to(plugged, key)
-    cav_plugged = enclosed(plugged, obj)[0]
-    cav_open = enclosed(solid, obj)[0]
+    cav_plugged = enclosed_mask(plugged, obj)[0]
+    cav_open = enclosed_mask(solid, obj)[0]
     n_obj = max(int(obj.sum()), 1)
     h3 = grid.voxel_size ** 3
     return {"enclosed_when_plugged": bool((obj & cav_plugged).sum() >= 0.99 * n_obj),
