@@ -144,6 +144,7 @@ def build(design):
                                           p["registration_feature"], p["seed"])
         else:
             gk, reg = g0, {"off": True}
+        del g0  # (gk is a copy of it with the noise, or it)
         report["registration"] = reg
 
     # --- H, the prism along the resin direction, and the fabrication grid over both
@@ -188,13 +189,11 @@ def build(design):
         resin_cut = _union([ch_mod.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(resin, r_pin)])
 
     # --- the pieces (silicone.py): one field each on the doubled analysis lattice, membranes cut in
-    unreached = (design.sides == 0) & (phi_h < 0) & (phi_m > 0)
-    report["unreached_voxels"] = int(unreached.sum())
+    report["unreached_voxels"] = int(np.count_nonzero((design.sides == 0) & (phi_h < 0) & (phi_m > 0)))
     parts, bases, bigs = {}, {}, {}
     report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
-        pfs = {k: silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g, p["membrane_wall"])
-               for k in (1, 2)}
+        pfs = {}  # each piece's fields, made when its turn comes and dropped after it
 
         def region(k, path):
             """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is
@@ -221,6 +220,8 @@ def build(design):
                 return out - M if path == "exact" else out
 
         for k in (1, 2):
+            pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
+                                           p["membrane_wall"])
             piece = None
             path, why = "exact", ""
             if M is not None:
@@ -248,6 +249,7 @@ def build(design):
                 base = big ^ H
                 piece = _clean_cut(base, resin_cut, h)
                 pmesh = None
+            del pfs[k]
             bases[k] = base
             bigs[k] = big - resin_cut
             parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,

@@ -107,11 +107,12 @@ def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: floa
     """Piece k's fields on the box of its voxels (three voxels more)."""
     lo, hi = box_around(side == k, grid.shape, pad=3)
     box = tuple(slice(a, b) for a, b in zip(lo, hi))
-    unreached = (side == 0) & (phi_h < 0) & (phi_m > 0)
+    # made over the box only (a negated or masked whole grid behind a view stayed alive with it)
+    unreached = (side[box] == 0) & (phi_h[box] < 0) & (phi_m[box] > 0)
     return PieceFields(k=k, box=box, grid=doubled_grid(grid, lo, hi),
                        edges=[e - lo for e in membrane_edges(membrane_cuts, side, k)],
-                       g=(g if k == 1 else -g)[box], phi_m=phi_m[box], phi_h=phi_h[box], unreached=unreached[box],
-                       h=grid.voxel_size, wall=wall)
+                       g=g[box] if k == 1 else np.negative(g[box]), phi_m=phi_m[box], phi_h=phi_h[box],
+                       unreached=unreached, h=grid.voxel_size, wall=wall)
 
 
 def find_reach(pf: PieceFields, exact: bool = False):
