@@ -271,17 +271,15 @@ def test_enclosed_matches_labelling_the_complement():
         np.testing.assert_array_equal(checks.enclosed(solid)[0], want)
         seeds = rng.random(solid.shape) < 0.05
         held = np.unique(lab[seeds & ~solid])
-        got, glab, sizes = checks.enclosed(solid, seeds)
+        got, sizes = checks.enclosed(solid, seeds)
         np.testing.assert_array_equal(got, want & np.isin(lab, held))
-        assert sorted(sizes.tolist()) == sorted(int((lab == c).sum()) for c in held if c not in border)
-        assert np.all(glab[~solid & ~np.isin(lab, held)] == 0)  # regions without a seed: not labelled
-        assert np.array_equal(glab > 0, got) and len(np.unique(glab[got])) == len(sizes)
-        # without the labels: the same regions, those of at least `min_size` voxels
-        for least in (0, 2, 5):
-            mask, msizes = checks.enclosed_mask(solid, seeds, least)
+        inner = [c for c in held if c not in border]
+        assert sorted(sizes.tolist()) == sorted(int((lab == c).sum()) for c in inner)
+        # with a least size: those regions of at least that many voxels, the sizes of all of them
+        for least in (2, 5):
+            mask, msizes = checks.enclosed(solid, seeds, least)
             np.testing.assert_array_equal(msizes, sizes)
-            big = [c for c in np.unique(glab[got]) if sizes[c - 1] >= least]
-            np.testing.assert_array_equal(mask, np.isin(glab, big))
+            np.testing.assert_array_equal(mask, np.isin(lab, [c for c in inner if (lab == c).sum() >= least]))
     shell = np.ones((7, 7, 7), bool)
     shell[2:5, 2:5, 2:5] = False  # a closed box's cavity: enclosed; opened to the border: not
     assert checks.enclosed(shell)[0].sum() == 27

@@ -272,10 +272,16 @@ def face_labels(faces, n_vertices):
 
 
 @njit(**NUMBA)
-def _enclosed_runs(solid, seeds):
-    """seeded_regions' runs: (ptr, lo, hi, root, ident, sizes): the free runs along z, each
-    run's root, ident[root] = c >= 1 for the c-th enclosed seeded region (0: none), sizes[c]
-    its voxels."""
+def seeded_mask(solid, seeds, min_size):
+    """The regions of the voxels not in `solid` (6-connected) that hold a voxel of `seeds` (a
+    bool mask), do not reach the grid's border and have at least `min_size` voxels. From the
+    runs of the free voxels along z: each run joined (union-find) to those it overlaps in the
+    rows before it along x and y, a region open where one of its runs lies on the grid's border,
+    seeded where one holds a seed. The voxels are read twice, in order (a breadth-first walk from
+    every seed took 12 of the 49 s of the parts' checks on the knot at 0.5 mm); memory goes with
+    the runs and the output, a byte a voxel (int32 labels took four).
+    Returns (mask (nx, ny, nz) bool; sizes (n + 1,) int64, sizes[c] the voxels of the c-th
+    enclosed seeded region, whatever its size; sizes[0] = 0)."""
     nx, ny, nz = solid.shape
     nrows = nx * ny
     ptr, lo, hi, parent = joined_runs(solid, False)
@@ -307,42 +313,9 @@ def _enclosed_runs(solid, seeds):
             n += 1
             ident[q] = n
             sizes[n] = size[q]
-    return ptr, lo, hi, root, ident, sizes[:n + 1]
-
-
-@njit(**NUMBA)
-def seeded_regions(solid, seeds):
-    """The regions of the voxels not in `solid` (6-connected) that hold a voxel of `seeds` (a
-    bool mask) and do not reach the grid's border. From the runs of the free voxels along z:
-    each run joined (union-find) to those it overlaps in the rows before it along x and y, a
-    region open where one of its runs lies on the grid's border, seeded where one holds a seed.
-    The voxels are read twice, in order (a breadth-first walk from every seed took 12 of the 49 s
-    of the parts' checks on the knot at 0.5 mm); memory goes with the runs.
-    Returns (labels (nx, ny, nz) int32: c >= 1 in enclosed seeded region c, 0 elsewhere; sizes
-    (n + 1,) int64, sizes[c] the voxels of region c)."""
-    nx, ny, nz = solid.shape
-    ptr, lo, hi, root, ident, sizes = _enclosed_runs(solid, seeds)
-    lab = np.zeros((nx, ny, nz), dtype=np.int32)
-    if len(sizes) > 1:
-        for r in range(nx * ny):
-            i = r // ny
-            j = r % ny
-            for q in range(ptr[r], ptr[r + 1]):
-                v = ident[root[q]]
-                if v > 0:
-                    for k in range(lo[q], hi[q]):
-                        lab[i, j, k] = v
-    return lab, sizes
-
-
-@njit(**NUMBA)
-def seeded_mask(solid, seeds, min_size):
-    """seeded_regions as one bool mask of the regions of at least `min_size` voxels (a byte a
-    voxel where the labels take four). Returns (mask, sizes as seeded_regions')."""
-    nx, ny, nz = solid.shape
-    ptr, lo, hi, root, ident, sizes = _enclosed_runs(solid, seeds)
+    sizes = sizes[:n + 1]
     mask = np.zeros((nx, ny, nz), dtype=np.bool_)
-    for r in range(nx * ny):
+    for r in range(nrows):
         i = r // ny
         j = r % ny
         for q in range(ptr[r], ptr[r + 1]):

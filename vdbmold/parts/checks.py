@@ -138,25 +138,15 @@ def check_grid(meshes, voxel: float) -> Grid:
     return Grid(float(voxel), tuple(float(x) for x in lo), tuple(int(x) for x in shape))
 
 
-def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None):
+def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0):
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
-    all of them, or (`seeds`, a bool array) those of the regions that hold a seed (kernels.
-    fabrication.seeded_regions). Returns (bool array, labels (int32: region c >= 1, 0 elsewhere),
-    the voxels of each such region (n,))."""
-    from ..kernels.fabrication import seeded_regions
-
-    s = np.ascontiguousarray(solid, dtype=bool)
-    lab, sizes = seeded_regions(s, ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool))
-    return lab > 0, lab, sizes[1:]
-
-
-def enclosed_mask(solid: np.ndarray, seeds: np.ndarray, min_size: int = 0):
-    """`enclosed` without the labels (a byte a voxel, not five): (bool array of the enclosed
-    seeded regions of at least `min_size` voxels, the voxels of each enclosed seeded region)."""
+    all of them, or (`seeds`, a bool array) those of the regions that hold a seed, of at least
+    `min_size` voxels (kernels.fabrication.seeded_mask). Returns (bool array, the voxels of each
+    enclosed (seeded) region, whatever its size (n,))."""
     from ..kernels.fabrication import seeded_mask
 
-    mask, sizes = seeded_mask(np.ascontiguousarray(solid, dtype=bool), np.ascontiguousarray(seeds, dtype=bool),
-                              int(min_size))
+    s = np.ascontiguousarray(solid, dtype=bool)
+    mask, sizes = seeded_mask(s, ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool), int(min_size))
     return mask, sizes[1:]
 
 
@@ -172,7 +162,7 @@ def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     want = vox.full(piece)
     # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
     least = int(np.ceil(config.CAVITY_MIN_SHARE * max(int(want.sum()), 1)))
-    cav, sizes = enclosed_mask(plugged, want, least)
+    cav, sizes = enclosed(plugged, want, least)
     ncav = int((sizes >= least).sum())
     sym = int(np.count_nonzero(cav ^ want))
     n_cav = int(np.count_nonzero(cav))
@@ -180,7 +170,7 @@ def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     opened = plugged
     for key in open_holes:
         vox.remove_from(opened, key)
-    still = enclosed_mask(opened, want)[0]
+    still = enclosed(opened, want)[0]
     reach = int((want & ~still).sum()) > 0.99 * int(want.sum()) if want.any() else False
     h3 = grid.voxel_size ** 3
     return {"cavity_cm3": round(n_cav * h3 / 1000, 3), "piece_cm3": round(want.sum() * h3 / 1000, 3),
@@ -200,8 +190,8 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
     plugged = solid.copy()
     for key in plugs:
         vox.add_to(plugged, key)
-    cav_plugged = enclosed_mask(plugged, obj)[0]
-    cav_open = enclosed_mask(solid, obj)[0]
+    cav_plugged = enclosed(plugged, obj)[0]
+    cav_open = enclosed(solid, obj)[0]
     n_obj = max(int(obj.sum()), 1)
     h3 = grid.voxel_size ** 3
     return {"enclosed_when_plugged": bool((obj & cav_plugged).sum() >= 0.99 * n_obj),
