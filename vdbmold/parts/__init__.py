@@ -413,10 +413,8 @@ def _walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
         return TriMesh(mesh.vertices[used], f.reshape(-1, 3))
 
     slivers = int((kind == 1).sum())
-    crumbs = []
-    for b in np.flatnonzero(kind == 3):
-        f = mesh.faces[lab == b]
-        crumbs.append((mesh.vertices[np.unique(f)].mean(axis=0), float(vol[b])))
+    crumbs = [(mesh.vertices[np.unique(mesh.faces[order[start[b]:start[b + 1]]])].mean(axis=0), float(vol[b]))
+              for b in np.flatnonzero(kind == 3)]
     if not (kind == 2).any():
         return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers or crumbs else block), None, slivers, crumbs
     walls = []
