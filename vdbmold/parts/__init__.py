@@ -305,10 +305,11 @@ def build(design):
             if crumbs:
                 parts[f"metamold_{k}"].info["dropped_crumbs"] = len(crumbs)
                 for c, v in crumbs:
+                    at = ", ".join(f"{x:.1f}" for x in c)
                     design.notes.append(
-                        f"metamold_{k}: a membrane wall's tip of {v:.2f} mm^3 at ({', '.join(f'{x:.1f}' for x in c)}) mm, "
-                        f"cut off by a channel hole, is left out; silicone piece {k} has a bridge that thin across "
-                        "its slit there: cut it when demoulding")
+                        f"metamold_{k}: a membrane wall's tip of {v:.2f} mm^3 at ({at}) mm, cut off by a channel hole, "
+                        f"is left out; silicone piece {k} has a bridge that thin across its slit there: cut it when "
+                        "demoulding")
             pl = metamold.plate(mm, G, k, sdf_p, clip, sg, p["plate_thickness"],
                                 (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
             parts[f"metamold_{k}_plate"] = _finish(
@@ -416,7 +417,8 @@ def _walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
     crumbs = [(mesh.vertices[np.unique(mesh.faces[order[start[b]:start[b + 1]]])].mean(axis=0), float(vol[b]))
               for b in np.flatnonzero(kind == 3)]
     if not (kind == 2).any():
-        return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers or crumbs else block), None, slivers, crumbs
+        kept = to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers or crumbs else block
+        return kept, None, slivers, crumbs
     walls = []
     for b in np.flatnonzero(kind == 2):
         w = sub_faces(mesh.faces[order[start[b]:start[b + 1]]])
