@@ -124,7 +124,7 @@ MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 63.0
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
 #: The fabrication grid's default voxel: the largest whole multiple of the analysis voxel not
-#: above FAB_VOXEL_MAX mm (the analysis voxel itself from half of it up): the shells' split beyond
+#: above FAB_VOXEL_MAX mm (the analysis voxel itself above half of it): the shells' split beyond
 #: H, the flange and the plates' backs are printed, and 1 mm resolves them; finer analysis grids
 #: would pay 50 B per fabrication voxel for nothing (docs/fabrication.md: 1.9 GB on the knot at
 #: 0.5 mm).

@@ -87,8 +87,8 @@ def validate(params: dict) -> dict:
 
 def fab_voxel_size(params: dict, voxel_size: float) -> float:
     """The fabrication grid's voxel (mm): fab_voxel_size when given, else the largest whole
-    multiple of the analysis voxel not above config.FAB_VOXEL_MAX (the analysis voxel itself from
-    half of that up: 0.75 mm stays 0.75, 0.5 mm makes 1 mm, 0.35 mm makes 0.7 mm)."""
+    multiple of the analysis voxel not above config.FAB_VOXEL_MAX (the analysis voxel itself above
+    half of that: 0.75 mm stays 0.75, 0.5 mm makes 1 mm, 0.35 mm makes 0.7 mm)."""
     v = params.get("fab_voxel_size")
     if v:
         return float(v)
