@@ -214,6 +214,65 @@ def test_freed_results_say_so():
     assert not d.has("x")
 
 
+def test_a_packed_array_is_the_array_bit_for_bit_in_a_fraction_of_its_bytes():
+    rng = np.random.default_rng(3)
+    dist = np.zeros((40, 30, 20), np.float32)
+    inside = rng.random(dist.shape) < 0.3
+    dist[inside] = rng.random(int(inside.sum()), dtype=np.float32) * 50
+    dist[0, 0, :3] = (-0.0, 0.0, -1.5)  # a negative zero is a value (its sign bit is set), kept as it is
+    flags = rng.random((39, 30, 20)) < 0.01
+    tags = (rng.integers(0, 3, flags.shape) * flags).astype(np.int8)
+    for a in (dist, flags, tags, np.zeros((5, 4, 3), np.int32), np.full((2, 3), 7, np.int64)):
+        pk = memory.Packed(a)
+        back = np.asarray(pk)
+        assert back.dtype == a.dtype and back.shape == a.shape and pk.shape == a.shape and pk.ndim == a.ndim
+        assert np.array_equal(back.view(np.uint8), a.view(np.uint8))  # bit for bit
+        assert not back.flags.writeable
+        assert np.array_equal(np.asarray(pk, dtype=np.float64), a.astype(np.float64))
+    assert np.signbit(np.asarray(memory.Packed(dist))[0, 0, 0])
+    # a bit per voxel and the nonzero values
+    assert memory.Packed(dist).nbytes == dist.size // 8 + 4 * int(np.count_nonzero(dist.view(np.uint32)))
+    assert memory.Packed(flags).nbytes < flags.nbytes / 4
+    # the cut flags' tuple, packed axis by axis; what is not an array stays as it is
+    three = memory.Packed.of((flags, flags[:, :, :-1], flags[:, :-1]))
+    assert isinstance(three, tuple) and [p.shape for p in three] == [(39, 30, 20), (39, 30, 19), (39, 29, 20)]
+    assert np.count_nonzero(three[1]) == np.count_nonzero(flags[:, :, :-1])
+    assert memory.Packed.of(None) is None and memory.Packed.of(three[0]) is three[0]
+
+
+def test_packed_results_read_back_with_asarray():
+    @dataclass
+    class Pair:
+        a: np.ndarray
+        b: np.ndarray
+
+    d = Design({})
+    flags = (np.eye(4, dtype=bool), np.ones((4, 4), bool))
+    d.add(x=np.arange(12.0).reshape(3, 4), pair=Pair(np.zeros(2), np.arange(5)), cuts=flags)
+    d.pack("x", "pair.b", "cuts", "missing")
+    assert isinstance(d.x, memory.Packed) and np.array_equal(np.asarray(d.x), np.arange(12.0).reshape(3, 4))
+    assert isinstance(d.pair.b, memory.Packed) and np.array_equal(np.asarray(d.pair.b), np.arange(5))
+    assert isinstance(d.pair.a, np.ndarray)  # the rest of the result as it was
+    assert [np.count_nonzero(c) for c in d.cuts] == [4, 16]
+    d.pack("x")  # packing twice changes nothing
+    assert np.array_equal(np.asarray(d.x), np.arange(12.0).reshape(3, 4))
+
+
+def test_the_pipeline_packs_only_what_the_parts_stage_does_not_read_as_an_array():
+    # the parts stage (vdbmold/parts) reads the membrane flags through np.asarray alone, and none
+    # of the other packed results
+    src = "\n".join(p.read_text() for p in (ROOT / "vdbmold" / "parts").glob("*.py"))
+    for name in pipeline.PACK_BEFORE_PARTS:
+        base = name.split(".")[0]
+        uses = re.findall(rf"design\.{base}\b[^\n]*", src)
+        assert base == "membrane_cuts" or not uses, (name, uses)
+    assert "np.asarray(membrane_cuts[a], bool)" in (ROOT / "vdbmold" / "parts" / "silicone.py").read_text()
+    assert set(memory.PACKED_BEFORE_PARTS) == {f"{n} ({t})" for n, t in (
+        ("escape.distance", "float32"), ("escape.side", "int8"), ("cuts", "3 bool"), ("cut_tags", "3 int8"),
+        ("membrane_cuts", "3 bool"))}
+    assert {k.split(" ")[0] for k in memory.PACKED_BEFORE_PARTS} == set(pipeline.PACK_BEFORE_PARTS)
+
+
 def test_the_fabrication_grid_is_a_whole_multiple_of_the_analysis_voxel_up_to_1mm_and_the_estimate_follows_it():
     from vdbmold.params import fab_voxel_size
 

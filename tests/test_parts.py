@@ -22,7 +22,7 @@ from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 from vdbmold.parts import channels, checks, export, fields, prism, silicone
 from vdbmold.parts.meshes import (NotManifold, TriMesh, counts, drop_small_bodies, face_components, field_manifold,
-                                  from_manifold, split_pinches, to_manifold, weld)
+                                  field_surface, from_manifold, split_pinches, surface_manifold, to_manifold, weld)
 
 FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000}
 R_SPHERE = 20.0
@@ -615,6 +615,22 @@ def test_to_manifold_refuses_an_open_mesh_and_says_why():
     with pytest.raises(NotManifold, match="no triangles"):
         to_manifold(TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64)))
 
+
+
+def test_a_consumed_surface_makes_the_same_manifold_and_is_let_go():
+    # a torus's signed distance on a grid, meshed by marching cubes like the pieces' fields
+    g = Grid(1.0, (-24.0, -24.0, -10.0), (49, 49, 21))
+    x, y, z = g.centers()
+    field = np.sqrt((np.hypot(x, y) - 15.0) ** 2 + z ** 2) - 5.0
+    field = field.astype(np.float32)
+    kept = field_surface(field, g, method="mc")
+    used = field_surface(field, g, method="mc")
+    a = surface_manifold(kept, 1.0, "mc")
+    b = surface_manifold(used, 1.0, "mc", consume=True)
+    assert len(kept.faces) > 1000 and len(used.faces) == 0 and len(used.vertices) == 0
+    assert (a.num_tri(), a.genus()) == (b.num_tri(), 1)
+    assert b.volume() == pytest.approx(a.volume(), rel=1e-12)
+    assert b.volume() == pytest.approx(2 * np.pi ** 2 * 15.0 * 5.0 ** 2, rel=0.02)
 
 # --- files ----------------------------------------------------------------------------------------
 

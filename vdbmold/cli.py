@@ -573,7 +573,7 @@ def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=Fa
                          f"({rf['band_voxels_kept_for_topology']} kept where moving them would change a piece's topology), "
                          f"{rf.get('fin_voxels_moved', 0)} fin voxels moved")
     mr = design.membrane_report
-    progress.message(f"  membranes: {int(sum(m.sum() for m in design.membrane_cuts))} edges in {mr['membrane_count']} patch(es), "
+    progress.message(f"  membranes: {int(sum(np.count_nonzero(m) for m in design.membrane_cuts))} edges in {mr['membrane_count']} patch(es), "
                      f"{mr['membrane_area_mm2'] / 100:.1f} cm^2; pieces: "
                      + ", ".join(f"{p['side']}: Betti {tuple(p['betti'])}{' (ball)' if p['ball'] else ' NOT A BALL'}, "
                                  f"{p['volume'] / 1000:.0f} ml" for p in design.pieces))

@@ -108,7 +108,7 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
              "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
              "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
              "membrane_patches": design.membrane_report["membrane_count"],
-             "membrane_edges": int(sum(m.sum() for m in design.membrane_cuts)),
+             "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
              "parting_surface_area_mm2": design.cut_mesh.part(membranes.TAG_PARTING).area()}
     doc = {"input": str(input_path), "voxel": voxel, "tet": None}
     try:

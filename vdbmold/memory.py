@@ -30,6 +30,8 @@ import os
 import re
 from pathlib import Path
 
+import numpy as np
+
 from . import config
 from .errors import InputError
 from .grid import grid_shape
@@ -51,6 +53,14 @@ KEPT = {
 #: no later stage and no file of the design folder reads it.
 FREED_BEFORE_PARTS = {"omega (bool)": 1, "escape.exit (int32)": 4, "escape.parent (int32)": 4,
                       "parting_cuts (3 bool)": 3, "loop_test_cuts (3 bool)": 3}
+
+#: What the pipeline packs before the parts stage (pipeline.PACK_BEFORE_PARTS, Packed), bytes per
+#: voxel: read by the design folder's files alone. A packed array keeps a bit per voxel and its
+#: nonzero values: escape.distance is nonzero in Omega (a third of the knot's grid), counted here
+#: as half of the grid; the flags are nonzero on the cut surfaces only.
+PACKED_BEFORE_PARTS = {"escape.distance (float32)": 4 - (0.125 + 2), "escape.side (int8)": 1 - 0.125,
+                       "cuts (3 bool)": 3 - 0.375, "cut_tags (3 int8)": 3 - 0.375,
+                       "membrane_cuts (3 bool)": 3 - 0.375}
 
 #: The stages in pipeline order (pipeline.STAGES); those of KEPT keep whole-grid arrays.
 ORDER = ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing",
@@ -126,7 +136,7 @@ def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
         if stage == "parts":
             if not params.get("parts", True):
                 continue
-            kept -= sum(FREED_BEFORE_PARTS.values())
+            kept -= sum(FREED_BEFORE_PARTS.values()) + sum(PACKED_BEFORE_PARTS.values())
             # the fabrication stage works on the analysis lattice (the pieces, the checks) and on the
             # fabrication grid: (h / h_fab)^3 of its voxels per analysis voxel
             fab = fab_voxel_size(params, voxel_size)
@@ -219,3 +229,55 @@ def return_freed() -> None:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
     except (OSError, AttributeError):
         pass
+
+
+class Packed:
+    """A whole-grid array kept in a fraction of its bytes while no stage reads it (the parts
+    stage's peak), for the design folder's files: a bit per voxel, set where the value is not
+    zero, and the nonzero values in order. Lossless bit for bit (a value counts as zero only
+    when all its bytes are, so -0.0 is kept). np.asarray(packed) makes the array again (read-only),
+    as every function that takes an array does; on the knot at 0.5 mm the escape distances
+    (nonzero in Omega) take 57 MB instead of 166, the cut flags 5 MB instead of 41 each."""
+
+    __slots__ = ("shape", "dtype", "_bits", "_values")
+
+    def __init__(self, array):
+        a = np.ascontiguousarray(array)
+        self.shape, self.dtype = a.shape, a.dtype
+        flat = a.reshape(-1)
+        if a.dtype.itemsize in (1, 2, 4, 8):
+            nonzero = flat.view(np.dtype(f"u{a.dtype.itemsize}")) != 0
+        else:
+            nonzero = flat.view(np.uint8).reshape(len(flat), -1).any(axis=1)
+        self._bits = np.packbits(nonzero)
+        self._values = flat[nonzero]
+
+    @classmethod
+    def of(cls, value):
+        """`value` packed: an array, or a tuple or list of arrays (the three axes' cut flags)."""
+        if isinstance(value, (tuple, list)):
+            return tuple(cls.of(v) for v in value)
+        return value if isinstance(value, cls) or not isinstance(value, np.ndarray) else cls(value)
+
+    @property
+    def ndim(self) -> int:
+        return len(self.shape)
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes it keeps (not the array's)."""
+        return int(self._bits.nbytes + self._values.nbytes)
+
+    def __array__(self, dtype=None, copy=None):
+        out = np.zeros(self.size, dtype=self.dtype)
+        out[np.unpackbits(self._bits, count=self.size).view(bool)] = self._values
+        out = out.reshape(self.shape)
+        out.setflags(write=False)
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+    def __repr__(self) -> str:
+        return f"Packed({self.dtype}, {self.shape}, {self.nbytes / MB:.1f} MB)"

@@ -131,7 +131,7 @@ def design_json(design, peak_mb: float) -> dict:
                     "membrane_area": design.membrane_report["membrane_area_mm2"],
                     "membrane_count": design.membrane_report["membrane_count"],
                     "cut_mesh_faces": design.membrane_report["faces"],
-                    "membrane_edges": int(sum(m.sum() for m in design.membrane_cuts)) if design.has("membrane_cuts") else 0,
+                    "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)) if design.has("membrane_cuts") else 0,
                     "pieces": [{k: p[k] for k in ("side", "volume", "betti", "tunnels_at") if k in p}
                                for p in design.pieces]
                     if design.has("pieces") else None} if design.has("membrane_report") else None,

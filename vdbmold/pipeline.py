@@ -266,9 +266,14 @@ def stage_parts(design) -> None:
 
 
 #: Results no stage from the parts on and no file of the design folder reads, freed before the
-#: parts stage (the run's memory peak; memory.FREED counts them): Omega, the escape paths (exits and
+#: parts stage (the run's memory peak; memory.FREED_BEFORE_PARTS counts them): Omega, the escape paths (exits and
 #: parents, read by the loop test alone) and the cut flags before the release stage's repair.
 FREE_BEFORE_PARTS = ("omega", "escape.exit", "escape.parent", "parting_cuts", "loop_test_cuts")
+
+#: Results only the design folder's files read, and the membrane flags, which the parts stage reads
+#: once per piece: packed before the parts stage (memory.Packed, about 576 -> 60 MB on the knot at
+#: 0.5 mm; memory.PACKED_BEFORE_PARTS counts them).
+PACK_BEFORE_PARTS = ("escape.distance", "escape.side", "cuts", "cut_tags", "membrane_cuts")
 
 STAGES = [
     ("load", stage_load),
@@ -315,6 +320,7 @@ def run(input_path, params: dict | None = None, size=None, units=None, progress=
             continue
         if name == "parts" and p["parts"]:
             design.free(*FREE_BEFORE_PARTS, why="before the parts stage")
+            design.pack(*PACK_BEFORE_PARTS)
             memory.return_freed()
         if progress:
             progress(name, "start", None)

@@ -4,7 +4,8 @@ Each stage reads what earlier stages produced and adds its own results under new
 never replaces or edits an earlier result. `Design.add` enforces the first rule, and arrays are
 frozen (read-only) when they are added, which enforces the second. The runner may free a
 result that no later stage and no output reads (`Design.free`, to save memory; memory.py); reading
-it afterwards is an error that says so.
+it afterwards is an error that says so. One that only the outputs read may be packed
+(`Design.pack`, memory.Packed): it is read with np.asarray then.
 """
 
 from __future__ import annotations
@@ -50,6 +51,25 @@ class Design:
             else:
                 del self._fields[base]
             self._freed[name] = why
+
+    def pack(self, *names) -> None:
+        """Keep results that the later stages read once or not at all (only the outputs do) in a
+        fraction of their bytes (memory.Packed; an array, a tuple of arrays, or `name.attr` one
+        array of a dataclass result): reading one then gives a Packed, which np.asarray makes an
+        array again. Names not present are ignored."""
+        from .memory import Packed
+
+        for name in names:
+            base, _, attr = name.partition(".")
+            if base not in self._fields:
+                continue
+            value = self._fields[base]
+            if attr:
+                if getattr(value, attr, None) is None:
+                    continue
+                self._fields[base] = dataclasses.replace(value, **{attr: Packed.of(getattr(value, attr))})
+            else:
+                self._fields[base] = Packed.of(value)
 
     def has(self, name: str) -> bool:
         return name in self._fields

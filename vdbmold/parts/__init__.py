@@ -190,7 +190,7 @@ def build(design):
 
     # --- the pieces (silicone.py): one field each on the doubled analysis lattice, membranes cut in
     report["unreached_voxels"] = int(np.count_nonzero((design.sides == 0) & (phi_h < 0) & (phi_m > 0)))
-    parts, bases, bigs = {}, {}, {}
+    parts, plugged, bigs = {}, {}, {}
     report["ambiguous_points"], report["complex_reach"] = {}, {}
     with clock("pieces"):
         pfs = {}  # each piece's fields, made when its turn comes and dropped after it
@@ -222,6 +222,8 @@ def build(design):
         for k in (1, 2):
             pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
                                            p["membrane_wall"])
+            if k == 2:
+                del gk  # (piece 2's fields hold their own copy of its box: the side field is done with)
             piece = None
             path, why = "exact", ""
             if M is not None:
@@ -230,7 +232,7 @@ def build(design):
                     base = big ^ H
                     piece = _clean_cut(base, resin_cut, h)
                     with clock("piece checks"):
-                        problems, pmesh = _piece_problems(base, piece, crumb)
+                        problems, pmesh, plugged[k] = _piece_problems(base, piece, crumb, h)
                     if problems and p["booleans"] == "auto":
                         why = "the exact result failed its checks (" + "; ".join(problems) + ")"
                         piece = None
@@ -248,9 +250,11 @@ def build(design):
                 big = region(k, "voxel")
                 base = big ^ H
                 piece = _clean_cut(base, resin_cut, h)
-                pmesh = None
-            del pfs[k]
-            bases[k] = base
+                pmesh = plugged[k] = None
+            if plugged[k] is None:
+                with clock("piece checks"):
+                    plugged[k] = _plugged(slicer_mesh(base), h)
+            del pfs[k], base  # (the piece's release proof is counted: its base is done with)
             bigs[k] = big - resin_cut
             parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,
                                                   path, why), piece, crumb, pmesh)
@@ -328,7 +332,7 @@ def build(design):
     report["shell_separation"] = shell_sep.tolist()
     report["prism"] = {"up": P.up.tolist(), "low_mm": P.low, "high_mm": P.high,
                        "height_mm": round(P.high - P.low, 2), "base_vertices": int(len(P.base))}
-    report["_internal"] = {"H": H, "M": M, "bases": bases, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
+    report["_internal"] = {"H": H, "M": M, "plugged": plugged, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
                            "resin_holes": resin_holes, "sil_holes": sil_holes, "P_fl": P_fl, "resin_cut": resin_cut,
                            "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
     report["timings"] = clock.t
@@ -451,13 +455,21 @@ def _finish(part, m, min_volume, mesh=None):
     return part
 
 
-def _piece_problems(base, piece, crumb):
+def _plugged(base_mesh, h):
+    """The counts of a piece with its channels plugged (its base, as a slicer reads it) for the
+    release proof's check (verify): without the bodies below CRUMB_VOXELS analysis voxels."""
+    return counts(drop_small_bodies(base_mesh, config.CRUMB_VOXELS * h ** 3)[0])
+
+
+def _piece_problems(base, piece, crumb, h):
     """Why a piece is not acceptable: not one closed manifold body, or (channels plugged) not a
-    ball. Returns (problems, the piece's mesh as a slicer reads it)."""
+    ball. Returns (problems, the piece's mesh as a slicer reads it, the counts of its base for
+    verify (_plugged); None for both when it is empty)."""
     out = []
     if base.is_empty() or piece.is_empty():
-        return ["empty"], None
-    bm = drop_small_bodies(slicer_mesh(base), crumb)[0]
+        return ["empty"], None, None
+    base_mesh = slicer_mesh(base)
+    bm = drop_small_bodies(base_mesh, crumb)[0]
     c = counts(bm, welded=True)
     if c.bodies != 1:
         out.append(f"{c.bodies} bodies")
@@ -466,7 +478,7 @@ def _piece_problems(base, piece, crumb):
     pm = slicer_mesh(piece.simplify(config.PART_TOLERANCE))
     fc, fp = checks.part_problems(drop_small_bodies(pm, crumb)[0])
     out += fp
-    return out, pm
+    return out, pm, _plugged(base_mesh, h)
 
 
 def _exclusion(report, wall, h):
@@ -506,9 +518,8 @@ def verify(design, parts, report):
     obj = object_mesh(design)
     # the release proof on the pieces as built: channels plugged, one body, Euler 2; each channel
     # through a piece (a straight bore) takes 2 from it with them open
-    plugged, bores_of = {}, {}
+    plugged, bores_of = I["plugged"], {}
     for k in (1, 2):
-        plugged[k] = counts(drop_small_bodies(slicer_mesh(I["bases"][k]), config.CRUMB_VOXELS * h ** 3)[0])
         bores_of[f"silicone_{k}"] = max((plugged[k].euler - counts(parts[f"silicone_{k}"].mesh).euler) // 2, 0)
     chk, det = checks.fabrication_checks(meshes, channels, obj, checks.check_voxel(h, p["pour_diameter"]),
                                          {n: pt.path for n, pt in parts.items()}, bores_of)

@@ -64,7 +64,9 @@ def to_manifold(mesh: TriMesh):
     mesh is not an oriented closed 2-manifold."""
     mf = _manifold3d()
     v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
-    f = np.ascontiguousarray(mesh.faces, dtype=np.uint64)
+    f = np.ascontiguousarray(mesh.faces)
+    # int64 indices (never negative) are uint64 bit for bit: a view, not a copy of the faces
+    f = f.view(np.uint64) if f.dtype == np.int64 else f.astype(np.uint64)
     if len(f) == 0:
         raise NotManifold("the mesh has no triangles")
     m = mf.Manifold(mf.Mesh64(v, f))
@@ -176,13 +178,17 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     return surface_manifold(field_surface(field, grid, level, method, overwrite=overwrite), grid.voxel_size, method)
 
 
-def surface_manifold(s: TriMesh, voxel: float, method: str = "dual"):
+def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bool = False):
     """field_manifold's second half: a field surface (field_surface) as a Manifold, a
-    marching-cubes one simplified as field_manifold says."""
+    marching-cubes one simplified as field_manifold says. `consume`: the surface's arrays are let
+    go once the manifold is built (`s` is left empty), before simplifying, which doubles the
+    manifold for a while (the pieces' surfaces have millions of faces)."""
     mf = _manifold3d()
     if len(s.faces) == 0:
         return mf.Manifold()
     m = to_manifold(s)
+    if consume:
+        s.vertices, s.faces = np.zeros((0, 3)), np.zeros((0, 3), np.int64)
     if method in ("mc", "dual0"):
         genus = m.genus()
         for tol in (config.MC_SIMPLIFY, config.MC_SIMPLIFY_SAFE):

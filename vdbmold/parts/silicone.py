@@ -154,4 +154,4 @@ def region(pf: PieceFields, held: list):
     D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
     surface = field_surface(D, pf.grid, method=config.PIECE_MESHER, overwrite=True)
     del D
-    return surface_manifold(surface, pf.grid.voxel_size, config.PIECE_MESHER), n_amb
+    return surface_manifold(surface, pf.grid.voxel_size, config.PIECE_MESHER, consume=True), n_amb
