@@ -76,7 +76,11 @@ def test_the_estimate_grows_with_the_voxel_count(sphere):
     refined = memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2}))
     assert refined["peak_stage"] == "parts"
     assert refined["peak_mb"] - big["peak_mb"] == pytest.approx(
-        config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL * 200 ** 3 / 2 ** 20, abs=0.2)
+        config.MEMORY_REFINE_BYTES_PER_VOXEL["parts"] * 200 ** 3 / 2 ** 20, abs=0.2)
+    # ... and its escape stage (the band's solve beside the coarse analysis)
+    assert refined["stages_mb"]["escape"] - big["stages_mb"]["escape"] == pytest.approx(
+        config.MEMORY_REFINE_BYTES_PER_VOXEL["escape"] * 200 ** 3 / 2 ** 20, abs=0.2)
+    assert refined["stages_mb"]["release"] == big["stages_mb"]["release"]
     assert memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2, "parts": False}))["peak_mb"] == \
         memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))["peak_mb"]
     # without the parts the peak is an analysis stage, and lower

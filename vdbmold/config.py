@@ -95,14 +95,19 @@ MEMORY_PARTS_BASE_MB = 650.0
 #: (the 1.1 M-triangle bunny: 540 MB at the load stage's peak, 700 MB at the solid's at 2 mm).
 MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: Each stage's working arrays at its peak, bytes per voxel of the grid, above the whole-grid
-#: arrays earlier stages keep (memory.KEPT counts those from their dtypes): the slope of the
-#: stage's peak RSS against the voxel count, less what is kept, rounded up; measured on
-#: knot_tube.obj at 150 mm, 2 to 0.75 mm (tools/bench.py --memory, docs/bench_memory.json). It
-#: holds the stage's own arrays and what the allocator keeps of freed ones. The parts stage's
-#: figure is per analysis voxel (the pieces' doubled fields, the check grid) ...
+#: arrays earlier stages keep (memory.KEPT counts those from their dtypes): the stage's peak RSS
+#: above the fixed part, over the voxel count, less what is kept, the largest over the runs at
+#: 0.75, 0.5 and 0.35 mm of knot_tube.obj at 150 mm (13, 43 and 125 M voxels; tools/bench.py
+#: --memory, docs/bench_scale.json, docs/memory.md), rounded up by a few bytes. It holds the
+#: stage's own arrays and what the allocator keeps of freed ones. The parts stage's figure is per
+#: analysis voxel (the pieces' doubled fields and surfaces, the check grid). Measured December 20
+#: (the code of f13e74d): the analysis stages' figures had been fitted over 2-0.75 mm before the
+#: cuts and release stages were made leaner (cuts 44, release 56, the estimate 50-60 % above those
+#: stages at 0.5 and 0.35 mm); now 7-23 % above each stage's peak there (the parting stage's,
+#: far below the run's peak, 26-62 %) ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
-    "solid": 40.0, "parting": 7.0, "hull": 41.0, "escape": 26.0, "cuts": 44.0, "release": 56.0,
-    "membranes": 15.0, "smoothing": 10.0, "pouring": 23.0, "parts": 80.0,
+    "solid": 35.0, "parting": 14.0, "hull": 36.0, "escape": 24.0, "cuts": 6.0, "release": 30.0,
+    "membranes": 10.0, "smoothing": 10.0, "pouring": 16.0, "parts": 55.0,
 }
 #: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
 #: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
@@ -111,16 +116,20 @@ MEMORY_WORKING_BYTES_PER_VOXEL = {
 #: the run at 0.35 mm (125 M voxels) peaked at 13 735 MB, 85 B per analysis voxel, and the figure
 #: was 88. December 20, with the side field and the checks in less memory (docs/memory.md): the
 #: knot at 0.75, 0.5 and 0.35 mm peaked at 2719, 4965 and 11 028 MB (72, 71 and 58 B per analysis
-#: voxel above the fabrication grid's and what is kept): the figure above is 80 (the estimates 7,
-#: 11 and 27 % above those runs).
+#: voxel above the fabrication grid's and what is kept): the figure above was 80 (the estimates
+#: 7, 11 and 27 % above those runs). With the grids the parts stage does not read packed and its
+#: surfaces let go sooner (f13e74d), 2346, 3872 and 8113 MB (46, 51 and 41 B): it is 55 (the
+#: estimates 5, 4 and 20 % above those runs).
 MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
-#: ... and what a refined design's parts stage takes more, per analysis voxel: its coarse
-#: membranes make larger shells and metamold blocks (docs/refine.md), whose booleans peak higher
-#: (knot at 0.5 mm, --refine 2: 8858 MB in the metamolds step against a uniform run's 6659 MB,
-#: 53 B per voxel; one measurement, rounded up; at 1 mm the two peaked alike). Raised by what the
-#: uniform figure above was lowered on December 20 (not measured again): a refined design's
-#: estimate stays where it was.
-MEMORY_REFINE_PARTS_BYTES_PER_VOXEL = 63.0
+#: ... and what a refined design's stages take more, per analysis voxel (docs/refine.md). Its
+#: escape stage holds the coarse analysis beside the band's solve, whose arrays span the fine grid:
+#: knot at 0.5 mm, --refine 2, 2914 MB against a uniform run's 2215 (14 B per voxel more; rounded
+#: up). Its parts: the coarse membranes make larger shells and metamold blocks, whose booleans
+#: peaked 2.2 GB higher on the knot at 0.5 mm when the fabrication grid was the analysis voxel
+#: (8858 MB against 6659; the figure was 53, then 63); on the 1 mm fabrication grid the shells and
+#: blocks are coarse in both: December 20 (f13e74d), 3951 MB against 3872 (2 B per voxel; one
+#: measurement each, rounded up).
+MEMORY_REFINE_BYTES_PER_VOXEL = {"escape": 16.0, "parts": 10.0}
 
 # --- fabrication (vdbmold/parts) -----------------------------------------------------------
 #: The fabrication grid's default voxel: the largest whole multiple of the analysis voxel not

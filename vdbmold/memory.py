@@ -9,13 +9,14 @@ own. The estimate of a run's peak resident memory is
                                                     keep  +  the working bytes per voxel of s)
 
 where what a stage keeps is counted from the dtypes of its arrays (KEPT: one byte a bool or an
-int8, four a float32 or an int32), less what the pipeline frees before the parts stage, once no
-later stage reads it (FREED_BEFORE_PARTS), and its working bytes were measured (config.MEMORY_WORKING_BYTES_PER_VOXEL:
-tools/bench.py --memory, docs/memory.md): the peak RSS increment of the stage over the voxel
-count, on knot_tube.obj at 150 mm, 2 to 0.75 mm. The parts stage (vdbmold/parts) has a measured
-figure per analysis voxel and one per voxel of the fabrication grid (config.
-MEMORY_PARTS_FAB_BYTES_PER_VOXEL; and one more per analysis voxel for a refined design,
-config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL). Memory is in MB of 2^20 bytes, as
+int8, four a float32 or an int32), less what the pipeline frees or packs before the parts stage,
+once no later stage reads it as an array (FREED_BEFORE_PARTS, PACKED_BEFORE_PARTS), and its
+working bytes were measured (config.MEMORY_WORKING_BYTES_PER_VOXEL: tools/bench.py --memory,
+docs/memory.md): the stage's peak RSS above the fixed part over the voxel count, less what is
+kept, on knot_tube.obj at 150 mm, 0.75 to 0.35 mm. The parts stage (vdbmold/parts) has a measured
+figure per analysis voxel and one per voxel of the fabrication grid
+(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL); a refined design's escape stage and parts stage take
+more per analysis voxel (config.MEMORY_REFINE_BYTES_PER_VOXEL). Memory is in MB of 2^20 bytes, as
 pipeline.peak_memory_mb.
 
 A run whose estimate exceeds --max-memory (default config.MAX_MEMORY_SHARE of the machine's
@@ -128,6 +129,7 @@ def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
     """{stage: peak bytes per (analysis) voxel above the fixed part} of the stages that run
     (`stages`: their names, default all; the parts only with params["parts"])."""
     working = config.MEMORY_WORKING_BYTES_PER_VOXEL
+    refined = int(params.get("refine") or 1) > 1
     out = {}
     kept = 0.0
     for stage in ORDER:
@@ -141,11 +143,11 @@ def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
             # fabrication grid: (h / h_fab)^3 of its voxels per analysis voxel
             fab = fab_voxel_size(params, voxel_size)
             out[stage] = kept + working[stage] + config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (voxel_size / fab) ** 3
-            if int(params.get("refine") or 1) > 1:
-                out[stage] += config.MEMORY_REFINE_PARTS_BYTES_PER_VOXEL
-            continue
-        kept += sum(KEPT.get(stage, {}).values())
-        out[stage] = kept + working.get(stage, 0.0)
+        else:
+            kept += sum(KEPT.get(stage, {}).values())
+            out[stage] = kept + working.get(stage, 0.0)
+        if refined:
+            out[stage] += config.MEMORY_REFINE_BYTES_PER_VOXEL.get(stage, 0.0)
     return out
 
 
