@@ -616,7 +616,6 @@ def test_to_manifold_refuses_an_open_mesh_and_says_why():
         to_manifold(TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64)))
 
 
-
 def test_a_consumed_surface_makes_the_same_manifold_and_is_let_go():
     # a torus's signed distance on a grid, meshed by marching cubes like the pieces' fields
     g = Grid(1.0, (-24.0, -24.0, -10.0), (49, 49, 21))
@@ -631,6 +630,7 @@ def test_a_consumed_surface_makes_the_same_manifold_and_is_let_go():
     assert (a.num_tri(), a.genus()) == (b.num_tri(), 1)
     assert b.volume() == pytest.approx(a.volume(), rel=1e-12)
     assert b.volume() == pytest.approx(2 * np.pi ** 2 * 15.0 * 5.0 ** 2, rel=0.02)
+
 
 # --- files ----------------------------------------------------------------------------------------
 
