@@ -112,6 +112,22 @@ def doubled(F):
     return out
 
 
+def doubled_zone(zone):
+    """A voxel mask on the doubled lattice: a point belongs when any voxel nearest it along
+    every axis (one at an even point, the two either side at an odd one) does."""
+    out = np.asarray(zone, dtype=bool)
+    for a in range(3):
+        n = out.shape[a]
+        shape = list(out.shape)
+        shape[a] = 2 * n - 1
+        up = np.empty(shape, dtype=bool)
+        up[(slice(None),) * a + (slice(0, None, 2),)] = out
+        up[(slice(None),) * a + (slice(1, None, 2),)] = np.take(out, np.arange(n - 1), axis=a) | \
+            np.take(out, np.arange(1, n), axis=a)
+        out = up
+    return out
+
+
 def cubical_counts(s):
     """(voxels, links, squares, cubes) of a voxel set, each cell tested on its own."""
     s = np.asarray(s, bool)

@@ -568,6 +568,22 @@ def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
         np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
+    import naive
+    from vdbmold.kernels.fabrication import outside_zone
+
+    rng = np.random.default_rng(seed)
+    shape = (6, 7, 5) if seed else (1, 4, 3)
+    zone = rng.random(shape) < (0.3 if seed < 2 else 0.0)
+    D = rng.normal(size=tuple(2 * n - 1 for n in shape)).astype(np.float32)
+    want = D.copy()
+    out = ~naive.doubled_zone(zone)
+    want[out] = np.maximum(want[out], np.float32(0.7))
+    assert outside_zone(D, zone, np.float32(0.7)) == out.sum()
+    np.testing.assert_array_equal(D, want)
+
+
 def test_resample_off_the_lattice_is_scipys_trilinear_interpolation():
     rng = np.random.default_rng(3)
     F = rng.normal(size=(9, 7, 8)).astype(np.float32)
@@ -788,6 +804,28 @@ def test_the_pieces_around_handles_are_balls(tmp_path_factory, name):
     if name == "linked_rings":  # membranes: cut into the pieces as slits
         assert d.membrane_report["membrane_area_mm2"] > 0
         assert d.fabrication_json["fill"]["slits_and_gaps_cm3"] > 0
+
+
+def test_a_split_piece_is_the_whole_regions_piece(tmp_path_factory, monkeypatch):
+    """The exact path meshes a piece's region on the doubled lattice near the parting surface and
+    the slits only, and coarse through the object and beyond H (silicone.split): within H less
+    the object it is the same region, so the pieces are the same but for the simplification
+    (MC_SIMPLIFY of a doubled voxel over their faces), and balls."""
+    v, f = shapes.linked_rings()
+    path = _write(tmp_path_factory, "rings_split", v, f)
+    split = pipeline.run(path, FAST)
+    monkeypatch.setattr(config, "PIECE_SPLIT", False)
+    whole = pipeline.run(path, FAST)
+    h = split.grid.voxel_size
+    assert _failed(split) == [] and "split_failed" not in split.parts_report
+    for k in (1, 2):
+        reach = split.parts_report["complex_reach"][k]
+        assert 0 < reach["split"]["fine_voxel_share"] < 1, reach
+        assert "split" not in whole.parts_report["complex_reach"][k]
+        a, b = split.parts[f"silicone_{k}"], whole.parts[f"silicone_{k}"]
+        assert split.parts_json[f"silicone_{k}"]["euler_channels_plugged"] == 2
+        xor = (a.manifold - b.manifold).volume() + (b.manifold - a.manifold).volume()
+        assert xor < config.MC_SIMPLIFY * h / 2 * a.mesh.area(), (k, xor)
 
 
 def test_a_scan_takes_the_voxel_path_and_exact_refuses_it(tmp_path_factory):

@@ -158,6 +158,22 @@ PIECE_OVERLAP = 0.3
 #: Exact path: the piece region reaches this many voxels into the object (the object's own mesh
 #: is subtracted next).
 REGION_OBJECT_LAYER = 0.25
+#: Exact path: a piece's region is meshed on the doubled lattice only near what the booleans
+#: keep of it - the parting surface and the slits, the zones where its field takes the voxel
+#: complex's signs (round the membranes, at the topology places, the unreached voxels) - and as
+#: a coarse region on the analysis lattice elsewhere, which reaches through the object and
+#: beyond H (both cut away by the booleans; parts/silicone.py, split). Deep in a piece, its field
+#: is the object's layer and H's overlap only: 83 % of its doubled surface on the knot at 0.5 mm.
+PIECE_SPLIT = True
+#: The coarse region is where the piece's side field is below -SPLIT_BAND voxels, SPLIT_HULL
+#: voxels beyond H at most, and SPLIT_REACH voxels (times sqrt 3: the zones are cubes) beyond the
+#: complex's zones; the doubled region reaches SPLIT_MARGIN voxels into it.
+SPLIT_BAND = 2.0
+SPLIT_HULL = 1.0
+SPLIT_REACH = 2.0
+SPLIT_MARGIN = 2.0
+#: ... and not at all where the complex's zone round the membranes is wider than this (voxels).
+SPLIT_MAX_REACH = 16
 #: A membrane's rim is carried this many voxels over the surface it ends on (parts/silicone.py).
 SLIT_EXTENSION_VOXELS = 2.0
 #: A membrane slit's width comes from the doubled lattice's values; at most this ratio to the

@@ -418,14 +418,15 @@ def _face_flag(a0, b, c, d):
 
 @njit(**NUMBA)
 def _ambiguity_flags(s, i, j, k):
-    """Bits of the faces and the cell whose lower corner is voxel (i, j, k): bit a for the face
-    normal to axis a (a checkerboard), bit 3 for the 2x2x2 cell (two opposite corners unlike the
-    other six)."""
+    """Bits of the faces and the cell whose lower corner is voxel (i, j, k) of the sign pattern
+    s < 0: bit a for the face normal to axis a (a checkerboard), bit 3 for the 2x2x2 cell (two
+    opposite corners unlike the other six)."""
     nx, ny, nz = s.shape
-    a0 = s[i, j, k]
+    a0 = s[i, j, k] < 0
     if i + 1 < nx and j + 1 < ny and k + 1 < nz:
-        c100, c010, c001 = s[i + 1, j, k], s[i, j + 1, k], s[i, j, k + 1]
-        c110, c101, c011, c111 = s[i + 1, j + 1, k], s[i + 1, j, k + 1], s[i, j + 1, k + 1], s[i + 1, j + 1, k + 1]
+        c100, c010, c001 = s[i + 1, j, k] < 0, s[i, j + 1, k] < 0, s[i, j, k + 1] < 0
+        c110, c101 = s[i + 1, j + 1, k] < 0, s[i + 1, j, k + 1] < 0
+        c011, c111 = s[i, j + 1, k + 1] < 0, s[i + 1, j + 1, k + 1] < 0
         cnt = a0 + c100 + c010 + c001 + c110 + c101 + c011 + c111
         if cnt == 0 or cnt == 8:
             return 0  # (most cells)
@@ -443,20 +444,21 @@ def _ambiguity_flags(s, i, j, k):
                 out |= 8
         return out
     out = 0  # a face in the grid's last layers, without its cell
-    if j + 1 < ny and k + 1 < nz and _face_flag(a0, s[i, j + 1, k], s[i, j, k + 1], s[i, j + 1, k + 1]):
+    if j + 1 < ny and k + 1 < nz and _face_flag(a0, s[i, j + 1, k] < 0, s[i, j, k + 1] < 0, s[i, j + 1, k + 1] < 0):
         out |= 1
-    if i + 1 < nx and k + 1 < nz and _face_flag(a0, s[i + 1, j, k], s[i, j, k + 1], s[i + 1, j, k + 1]):
+    if i + 1 < nx and k + 1 < nz and _face_flag(a0, s[i + 1, j, k] < 0, s[i, j, k + 1] < 0, s[i + 1, j, k + 1] < 0):
         out |= 2
-    if i + 1 < nx and j + 1 < ny and _face_flag(a0, s[i + 1, j, k], s[i, j + 1, k], s[i + 1, j + 1, k]):
+    if i + 1 < nx and j + 1 < ny and _face_flag(a0, s[i + 1, j, k] < 0, s[i, j + 1, k] < 0, s[i + 1, j + 1, k] < 0):
         out |= 4
     return out
 
 
 @njit(**NUMBA_PARALLEL)
 def _ambiguity_bits(s):
-    """_ambiguity_flags of every voxel (uint8): the cells whose eight corners agree (most) are
-    told apart on rows of the grid and skipped; the grid's last layers (faces without a cell)
-    take the general test."""
+    """_ambiguity_flags of every voxel (uint8) of the sign pattern s < 0 (s a field, or int8 -1
+    where a mask is set: no mask of the field is made): the cells whose eight corners agree
+    (most) are told apart on rows of the grid and skipped; the grid's last layers (faces without
+    a cell) take the general test."""
     nx, ny, nz = s.shape
     flags = np.zeros((nx, ny, nz), dtype=np.uint8)
     for i in prange(nx):
@@ -464,8 +466,9 @@ def _ambiguity_bits(s):
             if i + 1 < nx and j + 1 < ny:
                 r00, r10, r01, r11 = s[i, j], s[i + 1, j], s[i, j + 1], s[i + 1, j + 1]
                 for k in range(nz - 1):
-                    cnt = (np.uint8(r00[k]) + np.uint8(r10[k]) + np.uint8(r01[k]) + np.uint8(r11[k])
-                           + np.uint8(r00[k + 1]) + np.uint8(r10[k + 1]) + np.uint8(r01[k + 1]) + np.uint8(r11[k + 1]))
+                    cnt = (np.uint8(r00[k] < 0) + np.uint8(r10[k] < 0) + np.uint8(r01[k] < 0) + np.uint8(r11[k] < 0)
+                           + np.uint8(r00[k + 1] < 0) + np.uint8(r10[k + 1] < 0) + np.uint8(r01[k + 1] < 0)
+                           + np.uint8(r11[k + 1] < 0))
                     if cnt != 0 and cnt != 8:
                         flags[i, j, k] = _ambiguity_flags(s, i, j, k)
                 flags[i, j, nz - 1] = _ambiguity_flags(s, i, j, nz - 1)
@@ -527,10 +530,10 @@ def _marked_row(flags, i, j, row):
 def ambiguity_marks(s):
     """The voxels at the corners of the ambiguous faces and cells of a sign pattern (True:
     negative), as fields.ambiguous_corners defines them: (nx, ny, nz) bool. Two passes (the bits
-    of each voxel's faces and cell, then each voxel gathers those it is a corner of): one byte a
+    of each voxel's faces and cell, then each voxel gathers those it is a corner of): two bytes a
     voxel besides the output."""
     nx, ny, nz = s.shape
-    flags = _ambiguity_bits(s)
+    flags = _ambiguity_bits(np.where(s, np.int8(-1), np.int8(1)))
     mark = np.empty((nx, ny, nz), dtype=np.bool_)
     for i in prange(nx):
         for j in range(ny):
@@ -544,7 +547,7 @@ def separate_field(F, inside, outside):
     negative voxels), F becomes `inside` where negative and `outside` where not. Returns the
     number of voxels set."""
     nx, ny, nz = F.shape
-    flags = _ambiguity_bits(F < 0)
+    flags = _ambiguity_bits(F)  # (of F < 0, without that mask: the doubled fields are the parts' largest)
     count = 0
     rows = np.empty((nx, nz), dtype=np.bool_)  # a row buffer per slab
     for i in prange(nx):
@@ -626,3 +629,30 @@ def resample_trilinear(field, start, step, shape):
                 c1 = c10 * (1.0 - ty) + c11 * ty
                 out[i, j, k] = c0 * (1.0 - tx) + c1 * tx
     return out
+
+
+@njit(**NUMBA_PARALLEL)
+def outside_zone(D, zone, value):
+    """On the doubled lattice D (2n - 1 points per axis of the voxel mask `zone`, n per axis),
+    every point whose voxels (the one or two nearest along each axis: a point between two voxels
+    belongs to both) are all outside the zone raised to at least `value` (in place); returns how
+    many points were raised."""
+    nx, ny, nz = D.shape
+    count = 0
+    for x in prange(nx):
+        i0 = x // 2
+        i1 = (x + 1) // 2
+        n = 0
+        for y in range(ny):
+            j0 = y // 2
+            j1 = (y + 1) // 2
+            for z in range(nz):
+                k0 = z // 2
+                k1 = (z + 1) // 2
+                if not (zone[i0, j0, k0] or zone[i1, j0, k0] or zone[i0, j1, k0] or zone[i1, j1, k0]
+                        or zone[i0, j0, k1] or zone[i1, j0, k1] or zone[i0, j1, k1] or zone[i1, j1, k1]):
+                    if D[x, y, z] < value:
+                        D[x, y, z] = value
+                    n += 1
+        count += n
+    return count

@@ -195,13 +195,15 @@ def build(design):
     with clock("pieces"):
         pfs = {}  # each piece's fields, made when its turn comes and dropped after it
 
-        def region(k, path):
+        def region(k, path, split=False):
             """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is
             cut with it, and the piece is it within H's own mesh (the exact offset hull, within a
             tenth of a fab voxel of phi_H's zero), whose faces it shares with the shells.
             The zone round the membranes where the field takes the complex's signs is the first
             of COMPLEX_REACH for which the doubled voxels are a ball (each count a second, before
-            the seconds of meshing); on the exact path, none is a _NotABall (auto booleans)."""
+            the seconds of meshing); on the exact path, none is a _NotABall (auto booleans).
+            `split` (exact path): meshed fine near the parting surface and the slits only, and
+            coarse through the object and beyond H elsewhere (silicone.split)."""
             with clock("piece regions"):
                 pf = pfs[k]
                 if path == "voxel":
@@ -212,10 +214,13 @@ def build(design):
                         raise _NotABall(f"its doubled voxels have {left} tunnels")
                 report["complex_reach"][k] = {"voxels": pf.reach, "places": pf.places, "tunnels_left": int(left),
                                               "path": path}
+                zones = silicone.split(pf) if split else None
+                if zones is not None:
+                    report["complex_reach"][k]["split"] = zones.report()
                 # off the lattice: the shells' split is meshed on a lattice that shares these points
                 held = [D]
                 del D  # silicone.region frees it once meshed
-                out, report["ambiguous_points"][f"{k} {path}"] = silicone.region(pf, held)
+                out, report["ambiguous_points"][f"{k} {path}"] = silicone.region(pf, held, zones)
                 out = _nudged(out, h, 1)
                 return out - M if path == "exact" else out
 
@@ -227,22 +232,32 @@ def build(design):
             piece = None
             path, why = "exact", ""
             if M is not None:
-                try:
-                    big = region(k, "exact")
-                    base = big ^ H
-                    piece = _clean_cut(base, resin_cut, h)
-                    with clock("piece checks"):
-                        problems, pmesh, plugged[k] = _piece_problems(base, piece, crumb, h)
-                    if problems and p["booleans"] == "auto":
-                        why = "the exact result failed its checks (" + "; ".join(problems) + ")"
-                        piece = None
-                    else:
-                        why = "the input is a closed manifold" + (
-                            "; it failed its checks (" + "; ".join(problems) + ")" if problems else "")
-                except NotManifold as exc:
-                    why, piece = f"the exact booleans failed ({exc})", None
-                except _NotABall as exc:
-                    why, piece = f"the exact region is not a ball ({exc})", None
+                # split first (silicone.split); where that fails, the whole region on the doubled lattice
+                for split in ((True, False) if config.PIECE_SPLIT else (False,)):
+                    try:
+                        big = region(k, "exact", split)
+                        base = big ^ H
+                        piece = _clean_cut(base, resin_cut, h)
+                        with clock("piece checks"):
+                            problems, pmesh, plugged[k] = _piece_problems(base, piece, crumb, h)
+                        if problems and split and "split" in report["complex_reach"][k]:
+                            report.setdefault("split_failed", {})[k] = "; ".join(problems)
+                            piece = None
+                            continue
+                        if problems and p["booleans"] == "auto":
+                            why = "the exact result failed its checks (" + "; ".join(problems) + ")"
+                            piece = None
+                        else:
+                            why = "the input is a closed manifold" + (
+                                "; it failed its checks (" + "; ".join(problems) + ")" if problems else "")
+                    except NotManifold as exc:
+                        why, piece = f"the exact booleans failed ({exc})", None
+                        if split and "split" in report["complex_reach"].get(k, {}):
+                            report.setdefault("split_failed", {})[k] = why
+                            continue
+                    except _NotABall as exc:
+                        why, piece = f"the exact region is not a ball ({exc})", None
+                    break
             else:
                 why = m_why
             if piece is None:

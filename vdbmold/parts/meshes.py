@@ -132,10 +132,11 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
         from skimage import measure
 
         tiny = np.float32(1e-4 * h)
-        near = inner < tiny  # a surface through a voxel centre makes degenerate faces
-        near &= inner > -tiny
-        inner[near] = tiny
-        del near
+        for i in range(0, inner.shape[0], 32):  # (slab by slab: no mask of the whole field)
+            sl = inner[i:i + 32]
+            near = sl < tiny  # a surface through a voxel centre makes degenerate faces
+            near &= sl > -tiny
+            sl[near] = tiny
         v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h), allow_degenerate=False)
         v = v.astype(np.float64) - pad * h + np.asarray(grid.origin)
     else:
@@ -178,11 +179,14 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     return surface_manifold(field_surface(field, grid, level, method, overwrite=overwrite), grid.voxel_size, method)
 
 
-def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bool = False):
+def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bool = False, specks: float = 0.0):
     """field_manifold's second half: a field surface (field_surface) as a Manifold, a
     marching-cubes one simplified as field_manifold says. `consume`: the surface's arrays are let
     go once the manifold is built (`s` is left empty), before simplifying, which doubles the
-    manifold for a while (the pieces' surfaces have millions of faces)."""
+    manifold for a while (the pieces' surfaces have millions of faces). `specks` (mm^3): where
+    simplifying pinches bodies smaller than this off the surface, they are dropped, and the rest
+    is taken when it keeps the Euler characteristic (the fine part of a split piece region,
+    parts/silicone.py, whose cut leaves thin wedges that the coarse part covers)."""
     mf = _manifold3d()
     if len(s.faces) == 0:
         return mf.Manifold()
@@ -193,8 +197,15 @@ def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bo
         genus = m.genus()
         for tol in (config.MC_SIMPLIFY, config.MC_SIMPLIFY_SAFE):
             out = m.simplify(tol * voxel)
-            if out.genus() == genus and not out.is_empty():
+            if out.is_empty():
+                continue
+            if out.genus() == genus:
                 return out
+            if specks > 0 and out.genus() < genus:
+                kept = [b for b in out.decompose() if abs(b.volume()) >= specks]
+                out = mf.Manifold.compose(kept) if kept else mf.Manifold()
+                if not out.is_empty() and out.genus() == genus:
+                    return out
     return m
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from .. import config
 from ..grid import Grid
 from . import fields
-from .meshes import field_surface, surface_manifold
+from .meshes import TriMesh, drop_small_bodies, field_surface, surface_manifold
 
 
 def membrane_edges(membrane_cuts, side, k):
@@ -79,6 +79,7 @@ class PieceFields:
     wall: float
     reach: int = config.COMPLEX_REACH[0]
     places: int = 0  # places away from the membranes where the field takes the complex's signs
+    places_mask: np.ndarray | None = None  # their voxels (box), None when there are none
 
     def field(self, exact: bool) -> np.ndarray:
         """max(g_k, -phi_M - layer, phi_H - PIECE_OVERLAP h) on the box: the piece reaching a
@@ -141,17 +142,106 @@ def find_reach(pf: PieceFields, exact: bool = False):
             rounds -= 1
         if b0 - chi == 0 or not any(len(e) for e in pf.edges):
             break  # (without membranes a wider reach changes nothing)
-    pf.reach, pf.places = reach, found
+    pf.reach, pf.places, pf.places_mask = reach, found, places
     return D, b0 - chi
 
 
-def region(pf: PieceFields, held: list):
+@dataclass
+class Split:
+    """Where a piece's region is meshed fine and where coarse (exact path; config.PIECE_SPLIT)."""
+
+    fine: np.ndarray  # bool, the box's voxels whose doubled points are meshed
+    coarse: TriMesh  # the coarse region's surface (marching cubes on the analysis lattice)
+
+    def report(self) -> dict:
+        return {"fine_voxel_share": round(float(np.count_nonzero(self.fine)) / self.fine.size, 4),
+                "coarse_faces": int(len(self.coarse.faces))}
+
+
+def split(pf: PieceFields) -> Split | None:
+    """The exact path's split of piece k's region (config.PIECE_SPLIT). Deep in the piece -
+    its side field below -SPLIT_BAND voxels, SPLIT_REACH voxels beyond the zones where the field
+    takes the voxel complex's signs (round the membrane cut edges, the topology places, the
+    unreached voxels) - the doubled field is the object's layer and H's overlap only, and the
+    booleans keep nothing of its surface there: the piece is its region within H less the
+    object. There the region is replaced by a coarse one, C < 0 on the analysis lattice,
+
+        C = max(g_k + SPLIT_BAND h, phi_H - SPLIT_HULL h, (R - d) h),
+
+    d the distance (voxels) to the zones, R = sqrt 3 (reach + 1 + SPLIT_REACH) (+1: the cut
+    stars; sqrt 3: the zones are cubes): it reaches through the object and SPLIT_HULL voxels
+    beyond H, where the booleans cut it away. The doubled region is meshed only SPLIT_MARGIN
+    voxels into it (g_k above -(SPLIT_BAND + SPLIT_MARGIN) h, or d below R + SPLIT_MARGIN): its
+    cut there lies inside the coarse region. Within H less the object the union is the region,
+    point for point; its surface is the parting surface and the slits on the doubled lattice,
+    and a coarse surface elsewhere (H's overlap and the object's layer were 83 % of the doubled
+    surface on the knot at 0.5 mm). None where the zones are wider than SPLIT_MAX_REACH or leave
+    no coarse region."""
+    from ..kernels import edt
+
+    if pf.reach > config.SPLIT_MAX_REACH:
+        return None
+    h = pf.h
+    zones = pf.unreached.copy()
+    for a, ijk in enumerate(pf.edges):
+        if len(ijk):
+            zones[tuple(ijk.T)] = True
+            zones[tuple((ijk + np.eye(3, dtype=np.int64)[a]).T)] = True
+    if pf.places_mask is not None:
+        zones |= pf.places_mask
+    R = np.float32(np.sqrt(3.0) * (pf.reach + 1 + config.SPLIT_REACH))  # (+1: the cut stars)
+    coarse = pf.g + np.float32(config.SPLIT_BAND * h)
+    np.maximum(coarse, pf.phi_h - np.float32(config.SPLIT_HULL * h), out=coarse)
+    if zones.any():
+        d = edt.distance(~zones)  # voxels to the nearest zone voxel
+        del zones
+        fine = d <= R + np.float32(config.SPLIT_MARGIN)
+        d -= R
+        d *= np.float32(-h)
+        np.maximum(coarse, d, out=coarse)
+        del d
+    else:
+        del zones
+        fine = np.zeros(pf.g.shape, dtype=bool)
+    fine |= pf.g >= np.float32(-(config.SPLIT_BAND + config.SPLIT_MARGIN) * h)
+    if fine.all() or not (coarse < 0).any():
+        return None
+    # meshed now, so that its field is not alive beside the doubled field's meshing; the doubled
+    # grid's point 0 is the box's voxel 0: the same origin
+    surface = field_surface(coarse, Grid(h, pf.grid.origin, tuple(int(n) for n in pf.g.shape)),
+                            method=config.PIECE_MESHER, overwrite=True)
+    return Split(fine=fine, coarse=surface)
+
+
+def region(pf: PieceFields, held: list, zones: Split | None = None):
     """The piece's region as a manifold (the doubled field's negative part, ambiguities kept
     apart, marching cubes); returns (manifold, ambiguous points changed). The doubled field is
     taken out of `held` (a one-item list) and used up: changed in place and freed once meshed,
-    before the manifold is built (it is the largest array of the parts)."""
+    before the manifold is built (it is the largest array of the parts). With `zones` (split),
+    the doubled region is meshed where it is fine only, and joined with the coarse region
+    (moved off the doubled lattice by LATTICE_NUDGE voxels)."""
+    from ..kernels.fabrication import outside_zone
+
     D = held.pop()
     D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
+    if zones is not None:
+        outside_zone(D, zones.fine, np.float32(pf.h))
     surface = field_surface(D, pf.grid, method=config.PIECE_MESHER, overwrite=True)
     del D
-    return surface_manifold(surface, pf.grid.voxel_size, config.PIECE_MESHER, consume=True), n_amb
+    if zones is not None:
+        # the cut leaves specks of a doubled point or two next to it, in the coarse region or
+        # outside H less the object: dropped, so that simplifying (which flattens them) keeps
+        # the surface's Euler characteristic
+        surface = drop_small_bodies(surface, config.CRUMB_VOXELS * pf.h ** 3)[0]
+    out = surface_manifold(surface, pf.grid.voxel_size, config.PIECE_MESHER, consume=True,
+                           specks=config.CRUMB_VOXELS * pf.h ** 3 if zones is not None else 0.0)
+    if zones is not None:
+        coarse, zones.coarse = zones.coarse, None
+        coarse = surface_manifold(coarse, pf.h, config.PIECE_MESHER, consume=True)
+        out = out + coarse.translate((config.LATTICE_NUDGE * pf.h * SPLIT_NUDGE).tolist())
+    return out, n_amb
+
+
+#: The direction the coarse region is moved off the doubled lattice along (parts/__init__._NUDGE's
+#: are the other surfaces').
+SPLIT_NUDGE = np.array([-1.732, -2.236, 1.414])
