@@ -107,7 +107,7 @@ MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: far below the run's peak, 26-62 %) ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 35.0, "parting": 14.0, "hull": 36.0, "escape": 24.0, "cuts": 6.0, "release": 30.0,
-    "membranes": 10.0, "smoothing": 10.0, "pouring": 16.0, "parts": 55.0,
+    "membranes": 10.0, "smoothing": 10.0, "pouring": 16.0, "parts": 37.0,
 }
 #: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
 #: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
@@ -118,8 +118,10 @@ MEMORY_WORKING_BYTES_PER_VOXEL = {
 #: knot at 0.75, 0.5 and 0.35 mm peaked at 2719, 4965 and 11 028 MB (72, 71 and 58 B per analysis
 #: voxel above the fabrication grid's and what is kept): the figure above was 80 (the estimates
 #: 7, 11 and 27 % above those runs). With the grids the parts stage does not read packed and its
-#: surfaces let go sooner (f13e74d), 2346, 3872 and 8113 MB (46, 51 and 41 B): it is 55 (the
-#: estimates 5, 4 and 20 % above those runs).
+#: surfaces let go sooner (f13e74d), 2346, 3872 and 8113 MB (46, 51 and 41 B): it was 55 (the
+#: estimates 5, 4 and 20 % above those runs). December 21, with the exact path's piece regions
+#: meshed fine only near the parting surface and the slits (parts/silicone.split): 2209, 2933 and
+#: 6945 MB (35.3, 28.4 and 31.4 B): it is 37.
 MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 #: ... and what a refined design's stages take more, per analysis voxel (docs/refine.md). Its
 #: escape stage holds the coarse analysis beside the band's solve, whose arrays span the fine grid:
