@@ -828,6 +828,36 @@ def test_a_split_piece_is_the_whole_regions_piece(tmp_path_factory, monkeypatch)
         assert xor < config.MC_SIMPLIFY * h / 2 * a.mesh.area(), (k, xor)
 
 
+def test_a_split_piece_that_fails_its_checks_is_made_whole(sphere_file, monkeypatch):
+    """Where a split piece fails its checks, its region is meshed whole on the doubled lattice and
+    the piece is made again on the exact path; the report says why (split_failed)."""
+    import vdbmold.parts as parts_module
+
+    pending = []
+    split, problems = silicone.split, parts_module._piece_problems
+
+    def split_and_note(pf):
+        zones = split(pf)
+        pending.append(zones is not None)
+        return zones
+
+    def failing_once_split(*args):
+        out, mesh, plugged = problems(*args)
+        if pending and pending.pop():
+            return ["forced"] + out, mesh, plugged
+        return out, mesh, plugged
+
+    monkeypatch.setattr(silicone, "split", split_and_note)
+    monkeypatch.setattr(parts_module, "_piece_problems", failing_once_split)
+    d = pipeline.run(sphere_file, FAST)
+    assert d.parts_report["split_failed"] == {1: "forced", 2: "forced"}
+    assert _failed(d) == []
+    for k in (1, 2):
+        assert "split" not in d.parts_report["complex_reach"][k]
+        assert d.parts_json[f"silicone_{k}"]["boolean"]["path"] == "exact"
+        assert d.parts_json[f"silicone_{k}"]["euler_channels_plugged"] == 2
+
+
 def test_a_scan_takes_the_voxel_path_and_exact_refuses_it(tmp_path_factory):
     m = trimesh.creation.icosphere(4, R_SPHERE)
     f = m.faces[m.vertices[m.faces].mean(axis=1)[:, 2] < 0.9 * R_SPHERE]  # a hole on top
