@@ -636,7 +636,7 @@ def outside_zone(D, zone, value):
     """On the doubled lattice D (2n - 1 points per axis of the voxel mask `zone`, n per axis),
     every point whose voxels (the one or two nearest along each axis: a point between two voxels
     belongs to both) are all outside the zone raised to at least `value` (in place); returns how
-    many points were raised."""
+    many points lie outside the zone."""
     nx, ny, nz = D.shape
     count = 0
     for x in prange(nx):
