@@ -169,3 +169,23 @@ def membrane_candidates(side, exit_, exit_points, parting_cuts, shape, threshold
         nxt[a] = nxt[a] + 1
         out.append((np.ravel_multi_index(ijk, shape), np.ravel_multi_index(tuple(nxt), shape), e0[ijk], e1[ijk]))
     return out
+
+
+def complex_signs(D, inside, zone, eps):
+    """kernels.meshing.complex_signs one cell parity at a time, in numpy (in place; returns the
+    points whose sign changed)."""
+    n = np.asarray(inside.shape)
+    changed = 0
+    for par in np.ndindex(2, 2, 2):
+        member = np.ones(tuple(n - par), dtype=bool)
+        touches = np.zeros_like(member)
+        for d in np.ndindex(*(p + 1 for p in par)):
+            s = tuple(slice(d[a], d[a] + n[a] - par[a]) for a in range(3))
+            member &= inside[s]
+            touches |= zone[s]
+        view = D[tuple(slice(par[a], None, 2) for a in range(3))]  # a view: written through
+        old = view[touches]
+        new = np.where(member[touches], np.minimum(old, -eps), np.maximum(old, eps))
+        changed += int((np.sign(new) != np.sign(old)).sum())
+        view[touches] = new
+    return changed

@@ -584,6 +584,59 @@ def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
     np.testing.assert_array_equal(D, want)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_complex_signs_are_the_numpy_versions(seed):
+    import naive
+    from vdbmold.kernels.meshing import complex_signs
+
+    rng = np.random.default_rng(seed)
+    shape = (6, 7, 5) if seed else (1, 4, 3)  # one of them a voxel thin
+    inside = rng.random(shape) < 0.6
+    zone = rng.random(shape) < (0.3 if seed < 2 else 0.0)
+    D = rng.normal(size=tuple(2 * n - 1 for n in shape)).astype(np.float32)
+    want = D.copy()
+    n = naive.complex_signs(want, inside, zone, np.float32(0.1))
+    assert complex_signs(D, inside, zone, np.float32(0.1)) == n
+    assert (n > 0) == (seed < 2)
+    np.testing.assert_array_equal(D, want)
+
+
+@pytest.mark.parametrize("slab", [1, 3, 32, 1000])
+def test_marching_cubes_by_slabs_is_scikit_images(slab):
+    from scipy.spatial import cKDTree
+    from skimage import measure
+
+    from vdbmold.kernels.meshing import lift_near_zero
+    from vdbmold.parts.meshes import marching_cubes
+
+    rng = np.random.default_rng(slab)
+    f = ndimage.gaussian_filter(rng.normal(size=(23, 31, 19)), 1.5).astype(np.float32)
+    f -= np.float32(np.median(f))
+    for a in range(3):  # outside at the border: a closed surface
+        f[(slice(None),) * a + (0,)] = f[(slice(None),) * a + (-1,)] = 1.0
+    lift_near_zero(f, np.float32(1e-6))
+    v0, f0, _, _ = measure.marching_cubes(f, 0.0, allow_degenerate=False)
+    v, faces = marching_cubes(f, slab)
+    assert len(v) == len(v0) and len(faces) == len(f0) > 1000
+    d, idx = cKDTree(v0).query(v)
+    assert d.max() < 1e-4 and len(np.unique(idx)) == len(v0)  # float32 rounding apart, the vertices
+
+    def canon(fc):  # each face from its least vertex, orientation kept; sorted
+        r = np.argmin(fc, axis=1)
+        fc = np.stack([fc[np.arange(len(fc)), (r + i) % 3] for i in range(3)], axis=1)
+        return fc[np.lexsort(fc.T[::-1])]
+
+    np.testing.assert_array_equal(canon(idx[faces]), canon(f0.astype(np.int64)))
+
+
+def test_lift_near_zero_moves_the_values_next_to_zero_only():
+    from vdbmold.kernels.meshing import lift_near_zero
+
+    f = np.array([[[-1e-3, -1e-5, 0.0, 1e-5, 1e-3, -2e-4, 2e-4]]], dtype=np.float32)
+    assert lift_near_zero(f, np.float32(2e-4)) == 3
+    np.testing.assert_array_equal(f.ravel(), np.float32([-1e-3, 2e-4, 2e-4, 2e-4, 1e-3, -2e-4, 2e-4]))
+
+
 def test_resample_off_the_lattice_is_scipys_trilinear_interpolation():
     rng = np.random.default_rng(3)
     F = rng.normal(size=(9, 7, 8)).astype(np.float32)

@@ -33,6 +33,7 @@ from scipy import ndimage
 from .. import config
 from ..grid import Grid
 from ..kernels import edt
+from ..kernels.meshing import complex_signs
 from ..kernels.noise import perlin
 
 
@@ -325,41 +326,18 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
     ends = [e for e in membrane_edges if len(e)]
     if not ends and places is None:
         return 0
-    n = np.asarray(F.shape)
     zone = np.zeros(F.shape, dtype=bool)
     for a, ijk in enumerate(membrane_edges):
         if len(ijk):
             zone[tuple(ijk.T)] = True
             zone[tuple((ijk + np.eye(3, dtype=np.int64)[a]).T)] = True
     if ends:
-        zone = ndimage.binary_dilation(zone, np.ones((3, 3, 3), bool), iterations=reach)
+        # within `reach` voxels along every axis: `reach` dilations by the 3 x 3 x 3 cube, as one
+        # separable maximum filter (a third of the time)
+        zone = ndimage.maximum_filter(zone, size=2 * reach + 1, mode="constant", cval=False)
     if places is not None:
         zone |= places
-    N = F < 0
-    eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
-    changed = 0
-    for px in (0, 1):
-        for py in (0, 1):
-            for pz in (0, 1):
-                par = (px, py, pz)
-                # the cells of this parity: all their corner voxels in the piece, and in the zone
-                sl = [slice(0, n[a] - par[a]) for a in range(3)]
-                member = np.ones(tuple(n[a] - par[a] for a in range(3)), dtype=bool)
-                inzone = np.zeros_like(member)
-                for dx in range(px + 1):
-                    for dy in range(py + 1):
-                        for dz in range(pz + 1):
-                            s = (slice(dx, dx + n[0] - px), slice(dy, dy + n[1] - py), slice(dz, dz + n[2] - pz))
-                            member &= N[s]
-                            inzone |= zone[s]
-                dsl = tuple(slice(par[a], None, 2) for a in range(3))
-                view = D[dsl]
-                old = view[inzone]
-                new = np.where(member[inzone], np.minimum(old, -eps), np.maximum(old, eps))
-                changed += int((np.sign(new) != np.sign(old)).sum())
-                view[inzone] = new
-                D[dsl] = view
-    return changed
+    return int(complex_signs(D, np.ascontiguousarray(F < 0), zone, np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)))
 
 
 def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):

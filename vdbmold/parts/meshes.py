@@ -129,16 +129,12 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
         pad = 1
         mgrid = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
     if method == "mc":
-        from skimage import measure
+        from ..kernels.meshing import lift_near_zero
 
-        tiny = np.float32(1e-4 * h)
-        for i in range(0, inner.shape[0], 32):  # (slab by slab: no mask of the whole field)
-            sl = inner[i:i + 32]
-            near = sl < tiny  # a surface through a voxel centre makes degenerate faces
-            near &= sl > -tiny
-            sl[near] = tiny
-        v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(h, h, h), allow_degenerate=False)
-        v = v.astype(np.float64) - pad * h + np.asarray(grid.origin)
+        lift_near_zero(f, np.float32(1e-4 * h))  # a surface through a voxel centre makes degenerate faces
+        v, faces = marching_cubes(f)
+        v *= h
+        v += np.asarray(grid.origin) - pad * h
     else:
         from .. import vdb
 
@@ -148,6 +144,57 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
     if _inverted(method):
         faces = faces[:, ::-1]
     return TriMesh(np.asarray(v, dtype=np.float64), np.ascontiguousarray(faces))
+
+
+#: marching_cubes meshes this many layers of cubes at a time (the mask of the cubes it meshes is
+#: that thick).
+MC_SLAB = 32
+
+
+def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
+    """scikit-image's marching cubes (Lewiner et al.) of {f = 0} (f float32, C-contiguous, no
+    sample exactly 0 nor a surface through the grid's border), with the same vertices and faces
+    (up to their order), but `slab` layers of cubes at a time, each with a mask of the cubes that
+    have faces (kernels.meshing.mixed_cubes): the library visits every cube, about 30 ns each,
+    and skips a masked one in a sixth of that; most cubes of a piece's doubled field have no
+    face. Slabs without a face are skipped. The vertices a slab's last layer shares with the next
+    slab's first are computed from the same two samples on the same edge, so they are equal to
+    the bit and welded by position. Returns (vertices (n, 3) float64 in index units, faces
+    (m, 3) int64)."""
+    from skimage import measure
+
+    from ..kernels.meshing import mixed_cubes
+
+    n0 = f.shape[0]
+    vs, fs, count = [], [], 0
+    mask = np.empty((min(slab, n0 - 1) + 1,) + f.shape[1:], dtype=bool)
+    for s0 in range(0, n0 - 1, slab):
+        sub = f[s0:min(s0 + slab, n0 - 1) + 1]
+        m = mask[:len(sub)]
+        if mixed_cubes(sub, m) == 0:
+            continue
+        v, fc, _, _ = measure.marching_cubes(sub, 0.0, mask=m, allow_degenerate=False)
+        v = v.astype(np.float64)
+        v[:, 0] += s0
+        vs.append(v)
+        fs.append(fc.astype(np.int64) + count)
+        count += len(v)
+    if not vs:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int64)
+    v, faces = np.concatenate(vs), np.concatenate(fs)
+    if len(vs) > 1:
+        # weld the vertices on the slabs' shared planes (integer first coordinate a multiple of slab)
+        x = v[:, 0]
+        on = np.flatnonzero((x == np.rint(x)) & (np.rint(x) % slab == 0) & (x > 0))
+        if len(on):
+            _, first, inv = np.unique(v[on], axis=0, return_index=True, return_inverse=True)
+            remap = np.arange(len(v))
+            remap[on] = on[first[inv.ravel()]]
+            keep = remap == np.arange(len(v))
+            new = np.cumsum(keep) - 1
+            faces = new[remap[faces]]
+            v = v[keep]
+    return v, faces
 
 
 def _border_above(field: np.ndarray, level: float) -> bool:
