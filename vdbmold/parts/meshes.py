@@ -95,11 +95,11 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
     outside already it is meshed as it is, without the padded copy (the pieces' doubled fields
     are the largest arrays of the parts).
 
-    method "mc": marching cubes (Lewiner et al. 2003, scikit-image), whose surface has the
-    topology of the trilinear interpolant: where the sign pattern at the voxel centres is
-    ambiguous (a face whose diagonals have the same sign), the interpolant decides, the same way
-    for a field and its negation, so the two sides of a surface are cut consistently. Used where
-    the topology matters (the silicone pieces).
+    method "mc": marching cubes (Lewiner et al. 2003, scikit-image's, by slabs: marching_cubes),
+    whose surface has the topology of the trilinear interpolant: where the sign pattern at the
+    voxel centres is ambiguous (a face whose diagonals have the same sign), the interpolant
+    decides, the same way for a field and its negation, so the two sides of a surface are cut
+    consistently. Used where the topology matters (the silicone pieces).
     method "dual": OpenVDB's volume-to-mesh (a dual method, watertight, several times faster;
     `adaptivity` > 0 merges voxels where the surface is flat, config.MESH_ADAPTIVITY by default);
     its ambiguous cells may join differently, so it serves surfaces whose topology is not subtle
