@@ -153,13 +153,14 @@ MC_SLAB = 32
 
 def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
     """scikit-image's marching cubes (Lewiner et al.) of {f = 0} (f float32, C-contiguous, no
-    sample exactly 0 nor a surface through the grid's border), with the same vertices and faces
-    (up to their order), but `slab` layers of cubes at a time, each with a mask of the cubes that
-    have faces (kernels.meshing.mixed_cubes): the library visits every cube, about 30 ns each,
-    and skips a masked one in a sixth of that; most cubes of a piece's doubled field have no
-    face. Slabs without a face are skipped. The vertices a slab's last layer shares with the next
-    slab's first are computed from the same two samples on the same edge, so they are equal to
-    the bit and welded by position. Returns (vertices (n, 3) float64 in index units, faces
+    sample exactly 0 nor a surface through the grid's border), with the same faces (up to their
+    order) and the same vertices within float32 rounding (a slab's first coordinates are smaller
+    than the whole grid's), but `slab` layers of cubes at a time, each with a mask of the cubes
+    that have faces (kernels.meshing.mixed_cubes): the library visits every cube, about 30 ns
+    each, and skips a masked one in a sixth of that; most cubes of a piece's doubled field have
+    no face. Slabs without a face are skipped. The vertices a slab's last layer shares with the
+    next slab's first are computed from the same two samples on the same edge, so they are equal
+    to the bit and welded by position. Returns (vertices (n, 3) float64 in index units, faces
     (m, 3) int64)."""
     from skimage import measure
 
