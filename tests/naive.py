@@ -189,3 +189,85 @@ def complex_signs(D, inside, zone, eps):
         changed += int((np.sign(new) != np.sign(old)).sum())
         view[touches] = new
     return changed
+
+
+def fast_marching(domain, phi, eps, h, src, src_dist):
+    """kernels.escape.fast_marching in plain Python on a 3D grid: a heap of (time, voxel) with
+    stale entries skipped, each trial voxel solved from its accepted 6-neighbours (the smaller of
+    the two along each axis), its label and parent those of the accepted neighbour with the
+    smallest time. Returns (T, label, parent) flat, as the kernel does."""
+    import heapq
+
+    shape = domain.shape
+    n = domain.size
+    T = np.full(n, np.inf)
+    trial = np.full(n, np.inf)
+    label = np.full(n, -1, dtype=np.int64)
+    parent = np.full(n, -1, dtype=np.int64)
+    done = np.zeros(n, dtype=bool)
+    flat_dom = domain.ravel()
+    strides = [shape[1] * shape[2], shape[2], 1]
+    heap = []
+    for s, (u, d) in enumerate(zip(src, src_dist)):
+        if d < trial[u]:
+            trial[u], label[u] = d, s
+            heapq.heappush(heap, (d, u))
+    while heap:
+        t, u = heapq.heappop(heap)
+        if done[u] or t > trial[u]:
+            continue
+        done[u], T[u] = True, t
+        for st in strides:
+            for v in (u - st, u + st):
+                if not flat_dom[v] or done[v]:
+                    continue
+                ts, nbs = [], []
+                for st2 in strides:
+                    cand = [(T[w], w) for w in (v - st2, v + st2) if done[w]]
+                    if cand:
+                        m = min(cand, key=lambda c: c[0])
+                        ts.append(m[0])
+                        nbs.append(m)
+                p = phi[v]  # float32, squared in float32 as the kernel does
+                f = h / (float(p * p) + eps)
+                ts = sorted(ts)
+                new = np.inf
+                for k in range(1, len(ts) + 1):  # the upwind solution with the k smallest times
+                    a = ts[:k]
+                    s1, s2 = sum(a), sum(x * x for x in a)
+                    disc = s1 * s1 - k * (s2 - f * f)
+                    if disc < 0:
+                        break
+                    cand = (s1 + np.sqrt(disc)) / k
+                    if k < len(ts) and cand > ts[k]:
+                        new = cand
+                        continue
+                    new = cand
+                    break
+                if new < trial[v]:
+                    trial[v] = new
+                    nb = min(nbs, key=lambda c: c[0])[1]
+                    label[v], parent[v] = label[nb], nb
+                    heapq.heappush(heap, (new, v))
+    return T, label, parent
+
+
+def first_hits(tri, origins, vectors, tmin):
+    """kernels.rays.first_hits against every triangle at once (numpy, no hierarchy): the smallest
+    t in (tmin, 1] of each segment o + t v on a triangle (either face), or inf."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    e1, e2 = b - a, c - a
+    out = np.full(len(origins), np.inf)
+    for r, (o, v) in enumerate(zip(origins, vectors)):
+        p = np.cross(v, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = o - a
+            u = np.einsum("ij,ij->i", s, p) / det
+            q = np.cross(s, e1)
+            w = (q @ v) / det
+            t = np.einsum("ij,ij->i", e2, q) / det
+        ok = (det != 0) & (u >= 0) & (u <= 1) & (w >= 0) & (u + w <= 1) & (t > tmin) & (t <= 1)
+        if ok.any():
+            out[r] = t[ok].min()
+    return out

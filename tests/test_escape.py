@@ -179,3 +179,38 @@ def test_membrane_candidates_match_the_numpy_slices(seed):
         for a, b in ((u, wu), (v, wv), (eu, weu), (ev, wev)):
             assert np.array_equal(a, b)
         assert np.array_equal(np.ravel_multi_index(ijk, shape), u)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_marching_is_the_plain_python_version(seed):
+    """The kernel against tests/naive.py on a tiny ragged domain (with a pocket no source reaches),
+    random costs and random starting times: the same times (to rounding: the two solve the
+    quadratic in different but equivalent forms), labels and parents."""
+    from vdbmold.kernels.escape import fast_marching
+
+    import naive
+
+    rng = np.random.default_rng(seed)
+    shape = (11, 13, 12)
+    domain = rng.random(shape) < 0.75
+    domain[[0, -1]] = False
+    domain[:, [0, -1]] = False
+    domain[:, :, [0, -1]] = False
+    pocket = np.zeros(shape, bool)
+    pocket[2:6, 2:6, 2:6] = True  # walled off: no source reaches it
+    wall = np.zeros(shape, bool)
+    wall[1:7, 1:7, 1:7] = True
+    domain &= ~(wall & ~pocket)
+    phi = rng.uniform(-2.0, 2.0, shape).astype(np.float32).ravel()
+    cand = np.flatnonzero((domain & ~pocket).ravel())
+    src = rng.choice(cand, size=12, replace=False).astype(np.int64)
+    src = np.concatenate([src, src[:2]])  # a source given twice keeps its smaller start
+    bias = rng.uniform(0.0, 3.0, len(src))
+    T, lab, par = fast_marching(domain.ravel(), np.asarray(shape, np.int64), phi, 0.3, 0.7, src, bias,
+                                np.arange(len(src), dtype=np.int32))
+    nT, nlab, npar = naive.fast_marching(domain, phi, 0.3, 0.7, src, bias)
+    reached = np.isfinite(nT)
+    assert not reached.reshape(shape)[pocket].any() and reached.sum() > 0.8 * (domain & ~pocket).sum()
+    assert np.array_equal(np.isfinite(T), reached)
+    np.testing.assert_allclose(T[reached], nT[reached], rtol=1e-12)
+    assert np.array_equal(lab, nlab) and np.array_equal(par, npar)

@@ -159,70 +159,89 @@ def _solve_eikonal(t1, t2, t3, f):
 
 
 @njit(**NUMBA)
+def _upwind(T, v, s):
+    """The smaller arrival time of v's two neighbours along one axis (step s) and that neighbour
+    (the lower one on a tie); INF where neither is accepted."""
+    m = T[v - s]
+    nb = v - s
+    a = T[v + s]
+    if a < m:
+        m = a
+        nb = v + s
+    return m, nb
+
+
+@njit(**NUMBA)
 def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
     """Weighted fast marching, |grad T| = 1 / (phi^2 + eps), first-order upwind, 6 neighbours.
 
     Same grid conventions as `dijkstra26`. The label and parent of a voxel are those of its
     accepted neighbour with the smallest arrival time.
+
+    T holds a voxel's time only once it is accepted (INF before: an update reads its neighbours'
+    T alone, outside the domain included, and never the domain or the heap), a trial voxel's time
+    lives in the heap, and pos says what a voxel is: its heap place, -1 (in the domain, never
+    queued), -2 (accepted) or -3 (outside the domain). The same updates, in the same order, as
+    reading the domain and the state of each neighbour: the answers are equal to the bit, in about
+    nine tenths of the time (the knot at 0.5 mm, 14.8 M voxels).
     """
     n = domain.shape[0]
     sy = shape[2]
     sx = shape[1] * shape[2]
-    step = np.array([sx, sy, 1], dtype=np.int64)
     T = np.full(n, INF)
     label = np.full(n, -1, dtype=np.int32)
     parent = np.full(n, -1, dtype=np.int32)
-    pos = np.full(n, -1, dtype=np.int32)
-    cap = int(domain.sum()) + 1
+    pos = np.empty(n, dtype=np.int32)
+    cap = 1
+    for i in range(n):
+        if domain[i]:
+            pos[i] = -1
+            cap += 1
+        else:
+            pos[i] = -3
     hk = np.empty(cap)
     hv = np.empty(cap, dtype=np.int32)
-    size = _init_sources(T, label, hk, hv, pos, src, src_dist, src_label)
+    size = 0
+    for s in range(src.shape[0]):
+        u = src[s]
+        p = pos[u]
+        if src_dist[s] < (hk[p] if p >= 0 else INF):
+            label[u] = src_label[s]
+            size = _push_or_decrease(hk, hv, pos, u, src_dist[s], size)
     while size > 0:
+        u = hv[0]
+        T[u] = hk[0]
         u, size = _pop(hk, hv, pos, size)
-        for ax in range(3):
-            for sgn in (-1, 1):
-                v = u + sgn * step[ax]
-                if not domain[v] or pos[v] == -2:
-                    continue
-                best_nb = -1
-                best_t = INF
-                t0 = INF
-                t1 = INF
-                t2 = INF
-                for bx in range(3):
-                    m = INF
-                    w = v - step[bx]
-                    if domain[w] and pos[w] == -2:
-                        m = T[w]
-                        if m < best_t:
-                            best_t = m
-                            best_nb = w
-                    w = v + step[bx]
-                    if domain[w] and pos[w] == -2 and T[w] < m:
-                        m = T[w]
-                        if m < best_t:
-                            best_t = m
-                            best_nb = w
-                    if bx == 0:
-                        t0 = m
-                    elif bx == 1:
-                        t1 = m
-                    else:
-                        t2 = m
-                # sort three values
-                if t0 > t1:
-                    t0, t1 = t1, t0
-                if t1 > t2:
-                    t1, t2 = t2, t1
-                if t0 > t1:
-                    t0, t1 = t1, t0
-                pv = phi[v]
-                nt = _solve_eikonal(t0, t1, t2, h / (pv * pv + eps))
-                if nt < T[v]:
-                    T[v] = nt
-                    label[v] = label[best_nb]
-                    parent[v] = best_nb
-                    size = _push_or_decrease(hk, hv, pos, v, nt, size)
+        for q in range(6):
+            ax = q >> 1
+            st = sx if ax == 0 else (sy if ax == 1 else 1)
+            v = u + st if q & 1 else u - st
+            pv = pos[v]
+            if pv < -1:  # accepted, or outside the domain
+                continue
+            t0, best_nb = _upwind(T, v, sx)
+            best_t = t0
+            t1, nb = _upwind(T, v, sy)
+            if t1 < best_t:
+                best_t = t1
+                best_nb = nb
+            t2, nb = _upwind(T, v, 1)
+            if t2 < best_t:
+                best_t = t2
+                best_nb = nb
+            # sort three values
+            if t0 > t1:
+                t0, t1 = t1, t0
+            if t1 > t2:
+                t1, t2 = t2, t1
+            if t0 > t1:
+                t0, t1 = t1, t0
+            pp = phi[v]
+            nt = _solve_eikonal(t0, t1, t2, h / (pp * pp + eps))
+            if nt < (hk[pv] if pv >= 0 else INF):
+                label[v] = label[best_nb]
+                parent[v] = best_nb
+                size = _push_or_decrease(hk, hv, pos, v, nt, size)
     return T, label, parent
 
 
