@@ -950,3 +950,61 @@ def test_check_reads_the_parts_back_and_finds_a_broken_one(default_design, tmp_p
     r = run_cli("check", broken)
     assert r.returncode == 3
     assert "FAILED silicone_1" in r.stdout
+
+
+def test_wall_thickness_of_a_box_is_its_sides_up_to_the_probe():
+    """Every ray from a face of a 6 x 14 x 40 mm box crosses it to the opposite face: the
+    thickness is the side across that face (less the 1e-4 mm the rays start inside), and the
+    probe's depth where that is longer."""
+    b = trimesh.creation.box((6.0, 14.0, 40.0))
+    for _ in range(3):
+        b = b.subdivide()
+    box = _tm(b)
+    th, pts = checks.thickness(box, 500)
+    assert len(th) == 500
+    side = np.where(np.isclose(np.abs(pts[:, 0]), 3.0), 6.0, np.where(np.isclose(np.abs(pts[:, 1]), 7.0), 14.0, 40.0))
+    want = np.where(side > config.WALL_PROBE, config.WALL_PROBE, side - 1e-4)
+    np.testing.assert_allclose(th, want, atol=1e-9)
+    assert set(np.round(th, 3)) == {6.0, 14.0, config.WALL_PROBE}
+
+
+def test_wall_thickness_of_a_hollow_ball_is_its_shell():
+    """A ball of radius 10 with a concentric void of radius 7 (an inward-facing inner sphere):
+    from the outer face the ray meets the void after about 3 mm, from the inner face it crosses
+    the shell (about 3 mm too, within the facets' sag)."""
+    outer = trimesh.creation.icosphere(4, 10.0)
+    inner = trimesh.creation.icosphere(4, 7.0)
+    inner.invert()
+    m = _tm(trimesh.util.concatenate([outer, inner]))
+    th, pts = checks.thickness(m, 2000)
+    r = np.linalg.norm(pts, axis=1)
+    assert np.all(np.abs(th - 3.0) < 0.06), (th.min(), th.max())
+    assert (r > 8.5).any() and (r < 8.5).any()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_first_hits_are_the_numpy_versions(seed):
+    """The BVH's first hits against every triangle tested at once (tests/naive.py): a torus and
+    a large slanted triangle (it spans the whole hierarchy's box), segments from random points in
+    random directions, some starting on a triangle (tmin leaves that one out), some missing all."""
+    from vdbmold.kernels.rays import build_bvh, first_hits
+
+    import naive
+
+    rng = np.random.default_rng(seed)
+    tor = trimesh.creation.torus(12.0, 4.0, major_sections=40, minor_sections=20)
+    big = np.array([[[-30.0, -30.0, -8.0], [30.0, -25.0, 9.0], [0.0, 35.0, 2.0]]])
+    tri = np.ascontiguousarray(np.concatenate([tor.vertices[tor.faces], big]))
+    o = rng.uniform(-20, 20, (400, 3))
+    o[:50] = tri[rng.integers(0, len(tri), 50)].mean(axis=1)  # on a triangle
+    v = rng.normal(size=(400, 3)) * rng.uniform(1, 30, (400, 1))
+    got = first_hits(tri, *build_bvh(tri), o, v, 1e-9)
+    want = naive.first_hits(tri, o, v, 1e-9)
+    assert np.array_equal(np.isfinite(got), np.isfinite(want))
+    assert 50 < np.isfinite(want).sum() < 400
+    np.testing.assert_allclose(got[np.isfinite(got)], want[np.isfinite(want)], rtol=1e-12)
+    # a leaf of one triangle, and every triangle at one centroid, are hierarchies too
+    one = tri[-1:].copy()
+    np.testing.assert_allclose(first_hits(one, *build_bvh(one), o, v, 1e-9), naive.first_hits(one, o, v, 1e-9))
+    same = np.repeat(tri[-1:], 9, axis=0)
+    np.testing.assert_allclose(first_hits(same, *build_bvh(same), o, v, 1e-9), naive.first_hits(same, o, v, 1e-9))

@@ -13,8 +13,8 @@
   (up to CONTAINER_TOLERANCE of its volume); with the silicone pour hole open it reaches the
   outside. The final mold (both shells, both pieces) with the resin channels plugged encloses
   the object's cavity, and with them open the cavity reaches the outside.
-- Walls: the local thickness of each part from rays cast inward from its surface (manifold3d),
-  against the minimums in config.
+- Walls: the local thickness of each part from rays cast inward from its surface (a BVH of its
+  triangles, kernels/rays.py), against the minimums in config.
 - Fidelity of the cavity: the distance from the input surface to the pieces' inner faces
   (samples of the input's triangles, away from slits and channels), point to triangle.
 """
@@ -202,11 +202,10 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
 
 def thickness(mesh: TriMesh, samples: int, seed: int = 0):
     """Local thickness at sample points of the surface: the distance along the inward normal to
-    the opposite side (rays cast by manifold3d), at most WALL_PROBE.
+    the opposite side (segments cast into a BVH of the mesh, kernels/rays.py), at most WALL_PROBE.
     Returns (thickness (s,), points (s, 3)), mm."""
-    from .meshes import to_manifold
+    from ..kernels.rays import build_bvh, first_hits
 
-    manifold = to_manifold(mesh)  # a fresh, evaluated manifold: rays on it are cheap
     a = mesh.face_areas()
     if len(a) == 0 or a.sum() <= 0:
         return np.zeros(0), np.zeros((0, 3))
@@ -216,15 +215,10 @@ def thickness(mesh: TriMesh, samples: int, seed: int = 0):
     n = mesh.face_normals()[pick]
     c = mesh.vertices[mesh.faces[pick]].mean(axis=1)
     span = config.WALL_PROBE  # walls thicker than this are thick enough, and long rays are slow
-    out = np.full(len(pick), span)
-    for i, (p, d) in enumerate(zip(c, n)):
-        o = p - 1e-4 * d
-        hits = manifold.ray_cast(o.tolist(), (o - span * d).tolist())
-        for hit in hits:  # distances are fractions of the segment
-            if hit.distance * span > 1e-6:
-                out[i] = hit.distance * span
-                break
-    return out, c
+    tri = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64)
+    t = first_hits(tri, *build_bvh(tri), np.ascontiguousarray(c - 1e-4 * n), np.ascontiguousarray(-span * n),
+                   1e-6 / span)
+    return np.where(np.isfinite(t), t * span, span), c
 
 
 def wall_report(th, pts, minimum: float) -> dict:
