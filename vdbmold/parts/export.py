@@ -180,12 +180,16 @@ def print_pose(mesh: TriMesh):
     uq, inv = np.unique((q[:, 0] * 2001 + q[:, 1]) * 2001 + q[:, 2], return_inverse=True)
     uk = np.stack([uq // (2001 * 2001), (uq // 2001) % 2001, uq % 2001], axis=1).astype(np.float64) / 1000.0 - 1.0
     inv = inv.ravel()
+    # each group's faces in ascending order (a stable sort), so each candidate reads its own faces
+    by_group = np.argsort(inv, kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(inv, minlength=len(uq)))])
     best, best_area = None, -1.0
     for j in np.argsort(-np.bincount(inv, weights=a))[:24]:
         d = uk[j] / max(np.linalg.norm(uk[j]), 1e-12)
         support = float((v @ d).max())
-        on = (inv == j) & (np.abs(v[mesh.faces[:, 0]] @ d - support) < 1e-3 * max(1.0, abs(support)))
-        area = float(a[on].sum())
+        f = by_group[start[j]:start[j + 1]]
+        on = np.abs(v[mesh.faces[f, 0]] @ d - support) < 1e-3 * max(1.0, abs(support))
+        area = float(a[f[on]].sum())
         if area > best_area:
             best, best_area = d, area
     down = best
