@@ -368,7 +368,7 @@ def test_side_field_of_a_plane_split_is_the_signed_distance_to_the_plane():
         fields.side_distance(np.zeros((3, 3, 3), np.int8), Grid(1.0, (0.0, 0.0, 0.0), (3, 3, 3)))
 
 
-def test_registration_in_chunks_is_the_same_as_at_once_and_keeps_every_side():
+def _registration_case():
     g = Grid(0.5, (-8.0, -8.0, -8.0), (33, 33, 33))
     x, y, z = g.centers()
     r = np.sqrt(x ** 2 + y ** 2 + z ** 2)
@@ -376,15 +376,43 @@ def test_registration_in_chunks_is_the_same_as_at_once_and_keeps_every_side():
     phi_h = (r - 7.5).astype(np.float32) * np.ones(g.shape, np.float32)
     g0 = (x + 0.3 * y + 0.1 + 0 * z).astype(np.float32)
     g0 = np.where(g0 < 0, np.minimum(g0, -0.01), np.maximum(g0, 0.01)).astype(np.float32)
-    sep = np.array([1.0, 0.2, 0.1])
-    once, rep_once = fields.registration(g0, phi_m, phi_h, g, sep, 0.4, 2.0, 7, chunk=10 ** 9)
-    parts, rep_parts = fields.registration(g0, phi_m, phi_h, g, sep, 0.4, 2.0, 7, chunk=1000)
-    assert rep_once["displaced_voxels"] > 5000 and rep_once["max_displacement_mm"] > 0.05
-    assert np.array_equal(once, parts) and rep_once == rep_parts
-    assert np.array_equal(once < 0, g0 < 0)  # the noise never moves the surface across a voxel
-    assert not np.array_equal(once, g0)
+    return g, phi_m, phi_h, g0, np.array([1.0, 0.2, 0.1])
+
+
+def test_registration_keeps_every_side():
+    g, phi_m, phi_h, g0, sep = _registration_case()
+    moved, rep = fields.registration(g0, phi_m, phi_h, g, sep, 0.4, 2.0, 7)
+    assert rep["displaced_voxels"] > 5000 and rep["max_displacement_mm"] > 0.05
+    assert np.array_equal(moved < 0, g0 < 0)  # the noise never moves the surface across a voxel
+    assert not np.array_equal(moved, g0)
     still = fields.registration(g0, phi_m, phi_h, g, sep, 0.0, 2.0, 7)
     assert np.array_equal(still[0], g0) and still[1]["displaced_voxels"] == 0
+
+
+def test_displace_is_the_numpy_version():
+    """The registration kernel against its numpy version (tests/naive.py) on a ball's zone, with
+    a steep and a shallow noise (the draft margin cuts the steep one's amplitude), a tight sign
+    margin (some voxels clamped), and the grid's border in the zone (one-sided differences)."""
+    import naive
+    from vdbmold.kernels.noise import _GRAD, displace, permutation
+
+    g, phi_m, phi_h, g0, sep = _registration_case()
+    sep = sep / np.linalg.norm(sep)
+    rng = np.random.default_rng(3)
+    w = rng.random(g.shape).astype(np.float32)
+    zone = np.flatnonzero((w > 0.3) & (phi_h < 0.0))
+    zone = np.concatenate([zone, [0, g0.size - 1]])  # two corners of the grid too
+    origin = np.asarray(g.origin)
+    for feature, slope in ((2.0, 100.0), (6.0, 0.05)):
+        want, big, clamped, steep = naive.displace(g0, w, zone, origin, 0.5, 7, feature, sep, 0.4, 0.8, slope,
+                                                   np.float32(0.05))
+        out = g0.copy()
+        got = displace(g0, w, zone, origin, 0.5, permutation(7), _GRAD, feature, sep, 0.4, 0.8, slope,
+                       np.float32(0.05), out)
+        np.testing.assert_allclose(out, want, rtol=0, atol=1e-6)
+        assert got[0] == pytest.approx(big, rel=1e-12)
+        assert abs(got[1] - clamped) <= 2 and abs(got[2] - steep) <= 2  # (a margin's last bit may differ)
+        assert clamped > 0 and (steep > 0) == (slope > 1)
 
 
 def test_doubled_keeps_the_values_and_interpolates_linear_fields_exactly():

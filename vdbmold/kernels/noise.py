@@ -11,10 +11,33 @@ is the same on every machine for the same seed.
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA_PARALLEL
+from ..config import NUMBA, NUMBA_PARALLEL
 
 _GRAD = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1], [1, 0, -1],
                   [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1]], dtype=np.float64)
+
+
+@njit(**NUMBA)
+def _noise_at(x, y, z, perm, grad):
+    """The noise at one point (lattice units)."""
+    fx, fy, fz = np.floor(x), np.floor(y), np.floor(z)
+    X, Y, Z = int(fx) & 255, int(fy) & 255, int(fz) & 255
+    x -= fx
+    y -= fy
+    z -= fz
+    u = x * x * x * (x * (x * 6.0 - 15.0) + 10.0)
+    v = y * y * y * (y * (y * 6.0 - 15.0) + 10.0)
+    w = z * z * z * (z * (z * 6.0 - 15.0) + 10.0)
+    acc = 0.0
+    for c in range(8):
+        dx, dy, dz = c & 1, (c >> 1) & 1, (c >> 2) & 1
+        hsh = perm[perm[perm[X + dx] + Y + dy] + Z + dz] % 12
+        g = grad[hsh, 0] * (x - dx) + grad[hsh, 1] * (y - dy) + grad[hsh, 2] * (z - dz)
+        wx = u if dx else 1.0 - u
+        wy = v if dy else 1.0 - v
+        wz = w if dz else 1.0 - w
+        acc += wx * wy * wz * g
+    return acc
 
 
 @njit(**NUMBA_PARALLEL)
@@ -24,26 +47,68 @@ def perlin_points(points, perm, grad):
     n = points.shape[0]
     out = np.empty(n, dtype=np.float64)
     for t in prange(n):
-        x, y, z = points[t, 0], points[t, 1], points[t, 2]
-        fx, fy, fz = np.floor(x), np.floor(y), np.floor(z)
-        X, Y, Z = int(fx) & 255, int(fy) & 255, int(fz) & 255
-        x -= fx
-        y -= fy
-        z -= fz
-        u = x * x * x * (x * (x * 6.0 - 15.0) + 10.0)
-        v = y * y * y * (y * (y * 6.0 - 15.0) + 10.0)
-        w = z * z * z * (z * (z * 6.0 - 15.0) + 10.0)
-        acc = 0.0
-        for c in range(8):
-            dx, dy, dz = c & 1, (c >> 1) & 1, (c >> 2) & 1
-            hsh = perm[perm[perm[X + dx] + Y + dy] + Z + dz] % 12
-            g = grad[hsh, 0] * (x - dx) + grad[hsh, 1] * (y - dy) + grad[hsh, 2] * (z - dz)
-            wx = u if dx else 1.0 - u
-            wy = v if dy else 1.0 - v
-            wz = w if dz else 1.0 - w
-            acc += wx * wy * wz * g
-        out[t] = acc
+        out[t] = _noise_at(points[t, 0], points[t, 1], points[t, 2], perm, grad)
     return out
+
+
+@njit(**NUMBA)
+def _grad_component(g, i, j, k, a, h):
+    """d g / d axis a at voxel (i, j, k): central differences, one-sided at the grid's border
+    (np.gradient's), in float64."""
+    n = g.shape[a]
+    c = (i, j, k)[a]
+    up = min(c + 1, n - 1)
+    down = max(c - 1, 0)
+    if a == 0:
+        gu, gd = g[up, j, k], g[down, j, k]
+    elif a == 1:
+        gu, gd = g[i, up, k], g[i, down, k]
+    else:
+        gu, gd = g[i, j, up], g[i, j, down]
+    return (np.float64(gu) - np.float64(gd)) / ((up - down) * h)
+
+
+@njit(**NUMBA_PARALLEL)
+def displace(g, w, zone, origin, h, perm, grad, feature, sep, amplitude, safety, slope, eps, out):
+    """The registration noise added to the side field g at the zone's voxels (flat indices), into
+    `out` (fields.registration, which says what each step is for): the noise at the voxel's
+    centre, an amplitude cut to what the surface's draft margin along `sep` allows (`safety`
+    times the margin's tangent over the noise's `slope`), times the weight w; every voxel keeps its
+    sign (at least `eps` either side). Returns (the largest displacement, mm; the voxels the sign
+    margin clamped; those whose amplitude the draft margin cut below half)."""
+    nx, ny, nz = g.shape
+    nzone = zone.shape[0]
+    nblocks = min(nzone, 1024)
+    big = np.zeros(max(nblocks, 1))
+    clamped = np.zeros(max(nblocks, 1), dtype=np.int64)
+    steep = np.zeros(max(nblocks, 1), dtype=np.int64)
+    half_amp = np.float32(0.5 * amplitude)
+    for b in prange(nblocks):
+        for t in range(b * nzone // nblocks, (b + 1) * nzone // nblocks):
+            f = zone[t]
+            i = f // (ny * nz)
+            j = (f // nz) % ny
+            k = f % nz
+            noise = _noise_at((origin[0] + i * h) / feature, (origin[1] + j * h) / feature,
+                              (origin[2] + k * h) / feature, perm, grad)
+            n0 = _grad_component(g, i, j, k, 0, h)
+            n1 = _grad_component(g, i, j, k, 1, h)
+            n2 = _grad_component(g, i, j, k, 2, h)
+            ln = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-12)
+            margin = min(max((n0 / ln) * sep[0] + (n1 / ln) * sep[1] + (n2 / ln) * sep[2], 0.0), 1.0)
+            allowed = margin / np.sqrt(max(1.0 - margin ** 2, 1e-12)) if margin < 1.0 else np.inf
+            wv = w[i, j, k]
+            a = min(amplitude, safety * allowed / slope) * wv
+            gz = g[i, j, k]
+            free = np.float32(gz + a * noise)
+            moved = min(free, -eps) if gz < 0 else max(free, eps)
+            out[i, j, k] = moved
+            big[b] = max(big[b], abs(a * noise))
+            if moved != free:
+                clamped[b] += 1
+            if a < half_amp * wv:
+                steep[b] += 1
+    return big.max(), clamped.sum(), steep.sum()
 
 
 def permutation(seed: int) -> np.ndarray:

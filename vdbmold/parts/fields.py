@@ -91,18 +91,23 @@ def _smoothstep(t):
     return out
 
 
-#: The registration noise is added to this many voxels of its zone at a time: the zone's points,
-#: noise, normals and margins take about 200 B per voxel, and the zone is most of the silicone
-#: (the knot at 0.5 mm: the side field step peaked 3.4 GB above its start when done at once).
-REGISTRATION_CHUNK = 1 << 20
-
-
 def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid, separation,
-                 amplitude: float, feature: float, seed: int, chunk: int = REGISTRATION_CHUNK):
-    """The side field with the registration noise added (step 3), and a report; the zone is done
-    `chunk` voxels at a time (the same values as at once).
+                 amplitude: float, feature: float, seed: int):
+    """The side field with the registration noise added (step 3), and a report.
+
+    The noise (feature size `feature`, at most `amplitude` mm) is added where the weight w (a
+    smoothstep up from 2 voxels off the object and inside H's boundary, over max(feature / 2, 3
+    voxels)) is positive; at each of those voxels its amplitude is cut so that the surface's tilt
+    by the noise, atan(a * slope), stays within REGISTRATION_DRAFT_SAFETY of the draft margin
+    along the separation (the normal's component along it: the piece must still come off), and
+    every voxel keeps its sign: the surface moves between the voxel centres it already passed
+    between (up to about a voxel), never across one, so the pieces keep the proven topology.
+    One kernel over the zone (kernels/noise.displace; no per-voxel temporaries: the zone is most
+    of the silicone, 13.5 M voxels on the knot at 0.5 mm).
 
     separation : (3,) the direction piece 2 leaves piece 1 along (d2 - d1, normalised)."""
+    from ..kernels.noise import _GRAD, displace, permutation
+
     h = grid.voxel_size
     fade = max(feature / 2.0, 3.0 * h)
     start = 2.0 * h
@@ -128,36 +133,13 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     sep = np.asarray(separation, dtype=np.float64)
     sep = sep / np.linalg.norm(sep)
     eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
-    gf, of, wf = g.reshape(-1), out.reshape(-1), w.reshape(-1)
-    biggest, clamped, steep = 0.0, 0, 0
-    for c0 in range(0, len(zone), chunk):
-        z = zone[c0:c0 + chunk]
-        ijk = np.stack(np.unravel_index(z, g.shape), axis=1)
-        n = perlin(grid.index_to_world(ijk), seed, feature)
-        # the surface normal before the noise (from side 1 to side 2) and its draft margin: central
-        # differences at the voxels (what trilinear interpolation half a voxel either side gives)
-        ng = gradient_at(g, ijk, h)
-        del ijk
-        ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
-        margin = np.clip(ng @ sep, 0.0, 1.0)
-        del ng
-        # a tilt of atan(a * slope) stays within the margin when a * slope <= tan(asin(margin))
-        allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin ** 2, 1e-12)), np.inf)
-        a = np.minimum(amplitude, config.REGISTRATION_DRAFT_SAFETY * allowed / max(slope, 1e-12))
-        a *= wf[z]
-        gz = gf[z]
-        free = (gz + a * n).astype(np.float32)
-        # every voxel keeps its side: the surface moves between the voxel centres it already passed
-        # between (up to about a voxel), never across one, so the pieces keep the proven topology
-        moved = np.where(gz < 0, np.minimum(free, -eps), np.maximum(free, eps))
-        of[z] = moved
-        biggest = max(biggest, float(np.abs(a * n).max()))
-        clamped += int(np.count_nonzero(moved != free))
-        steep += int(np.count_nonzero(a < 0.5 * amplitude * wf[z]))
-    report.update({"displaced_voxels": int(len(zone)), "max_displacement_mm": round(biggest, 3),
-                   "clamped_share": round(clamped / len(zone), 4),
+    biggest, clamped, steep = displace(np.ascontiguousarray(g), w, zone, np.asarray(grid.origin, dtype=np.float64),
+                                       float(h), permutation(seed), _GRAD, float(feature), sep, float(amplitude),
+                                       float(config.REGISTRATION_DRAFT_SAFETY), max(slope, 1e-12), eps, out)
+    report.update({"displaced_voxels": int(len(zone)), "max_displacement_mm": round(float(biggest), 3),
+                   "clamped_share": round(int(clamped) / len(zone), 4),
                    "noise_slope_per_mm": round(slope, 4),
-                   "steep_share": round(steep / len(zone), 4)})
+                   "steep_share": round(int(steep) / len(zone), 4)})
     return out, report
 
 
