@@ -277,17 +277,13 @@ def displace(g, w, zone, origin, h, seed, feature, sep, amplitude, safety, slope
     """kernels.noise.displace in numpy, all zone voxels at once (fields.registration's loop as it
     was): returns (out, biggest, clamped, steep)."""
     from vdbmold.kernels.noise import perlin
+    from vdbmold.parts.fields import gradient_at
 
     out = g.copy()
     gf, of, wf = g.reshape(-1), out.reshape(-1), w.reshape(-1)
     ijk = np.stack(np.unravel_index(zone, g.shape), axis=1)
     n = perlin(np.asarray(origin) + h * ijk.astype(np.float64), seed, feature)
-    ng = np.empty((len(ijk), 3))
-    for a in range(3):
-        up, down = ijk.copy(), ijk.copy()
-        up[:, a] = np.minimum(up[:, a] + 1, g.shape[a] - 1)
-        down[:, a] = np.maximum(down[:, a] - 1, 0)
-        ng[:, a] = (g[tuple(up.T)].astype(np.float64) - g[tuple(down.T)]) / ((up[:, a] - down[:, a]) * h)
+    ng = gradient_at(g, ijk, h)
     ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
     margin = np.clip(ng @ sep, 0.0, 1.0)
     allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin ** 2, 1e-12)), np.inf)
