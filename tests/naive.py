@@ -295,3 +295,79 @@ def displace(g, w, zone, origin, h, seed, feature, sep, amplitude, safety, slope
     of[zone] = moved
     return (out, float(np.abs(a * n).max()), int(np.count_nonzero(moved != free)),
             int(np.count_nonzero(a < 0.5 * amplitude * wf[zone])))
+
+
+def _trilinear(f, shape, origin, h, p):
+    """kernels.cuts._trilinear in plain Python: the trilinear value of the flat field f at p."""
+    g = [min(max((p[a] - origin[a]) / h, 0.0), shape[a] - 1.000001) for a in range(3)]
+    i, j, k = (int(x) for x in g)
+    fx, fy, fz = g[0] - i, g[1] - j, g[2] - k
+    sy, sx = shape[2], shape[1] * shape[2]
+    b = i * sx + j * sy + k
+    v = [float(f[b + o]) for o in (0, sx, 1, sx + 1, sy, sx + sy, sy + 1, sx + sy + 1)]
+    c00 = v[0] * (1 - fx) + v[1] * fx
+    c01 = v[2] * (1 - fx) + v[3] * fx
+    c10 = v[4] * (1 - fx) + v[5] * fx
+    c11 = v[6] * (1 - fx) + v[7] * fx
+    return (c00 * (1 - fy) + c10 * fy) * (1 - fz) + (c01 * (1 - fy) + c11 * fy) * fz
+
+
+def loop_test(u, v, eu, ev, parent, exit_points, phi_m, phi_h, shape, origin, h, max_loop):
+    """kernels.cuts.loop_test one candidate at a time in plain Python: u's path to its exit, the
+    exit-to-exit segment every half voxel with two Newton steps onto phi_H = 0, v's path back,
+    and every ray of the fan from the loop's centroid marched from the centroid itself
+    (1 hits, 0 misses, -1 more than max_loop points)."""
+    def path(w):
+        out = []
+        while w >= 0:
+            i, r = divmod(int(w), shape[1] * shape[2])
+            j, k = divmod(r, shape[2])
+            out.append([origin[0] + h * i, origin[1] + h * j, origin[2] + h * k])
+            w = parent[w]
+        return out
+
+    def project(p):
+        for _ in range(2):
+            f = _trilinear(phi_h, shape, origin, h, p)
+            grad = []
+            for a in range(3):
+                hi, lo = list(p), list(p)
+                hi[a] += 0.5 * h
+                lo[a] -= 0.5 * h
+                grad.append((_trilinear(phi_h, shape, origin, h, hi) - _trilinear(phi_h, shape, origin, h, lo)) / h)
+            g2 = grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2]
+            if g2 < 1e-12:
+                return p
+            p = [p[a] - f * grad[a] / g2 for a in range(3)]
+        return p
+
+    result = np.zeros(len(u), dtype=np.int8)
+    for t in range(len(u)):
+        wu, wv = exit_points[eu[t]], exit_points[ev[t]]
+        d = [wv[a] - wu[a] for a in range(3)]
+        steps = int(np.ceil(np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) / (0.5 * h))) + 1
+        segment = [project([wu[a] + s / steps * d[a] for a in range(3)]) for s in range(steps + 1)]
+        loop = path(u[t]) + segment + path(v[t])[::-1]
+        if len(loop) > max_loop:
+            result[t] = -1
+            continue
+        n = len(loop)
+        c = [sum(q[a] for q in loop) / n for a in range(3)]
+        hit = False
+        for s in range(2 * n):
+            a = s // 2
+            q = loop[a] if s % 2 == 0 else [0.5 * (loop[a][x] + loop[(a + 1) % n][x]) for x in range(3)]
+            r = [q[x] - c[x] for x in range(3)]
+            length = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+            if length == 0.0:
+                continue
+            r = [x / length for x in r]
+            along = 0.0
+            while along < length and not hit:
+                f = _trilinear(phi_m, shape, origin, h, [c[x] + along * r[x] for x in range(3)])
+                hit = f < 0.0
+                along += max(f, 0.25 * h)
+            if hit:
+                break
+        result[t] = 1 if hit else 0
+    return result

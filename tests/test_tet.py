@@ -96,7 +96,9 @@ def test_marching_tets_and_dual_faces_on_a_plane():
     assert tet.area(hv, hf) == pytest.approx(24.0)  # x in [0, 3]: the cubes from 3 to 4 are its rim
 
 
-def test_graph_loop_test_equals_the_voxel_loop_test():
+@pytest.fixture(scope="module")
+def trefoil_candidates():
+    """The default model at 4 mm up to its escape stage, and its loop-test candidates' arguments."""
     path = Path(__file__).parent.parent / "data" / "trefoil_tube.stl"
     d = pipeline.run(path, {"voxel_size": 4.0}, stages=["load", "grid", "solid", "parting", "hull", "escape"])
     g = d.grid
@@ -104,23 +106,47 @@ def test_graph_loop_test_equals_the_voxel_loop_test():
     cand = cuts.membrane_candidates(e.side, e.exit, d.exit_points, d.parting_cuts, g)
     u = np.concatenate([c[1] for c in cand])
     v = np.concatenate([c[2] for c in cand])
-    eu = np.concatenate([c[3] for c in cand])
-    ev = np.concatenate([c[4] for c in cand])
+    eu = np.concatenate([c[3] for c in cand]).astype(np.int64)
+    ev = np.concatenate([c[4] for c in cand]).astype(np.int64)
     assert len(u) > 50
     phi_m = np.ascontiguousarray(d.object_sdf, np.float32).ravel()
     phi_h = np.ascontiguousarray(d.hull_sdf, np.float32).ravel()
     par = np.ascontiguousarray(e.parent, np.int32).ravel()
+    return d, (u, v, eu, ev, par, d.exit_points, phi_m, phi_h)
+
+
+def test_graph_loop_test_equals_the_voxel_loop_test(trefoil_candidates):
+    d, args = trefoil_candidates
+    u, v, eu, ev, par, exit_points, phi_m, phi_h = args
+    g = d.grid
     shape = np.array(g.shape, np.int64)
     origin = np.array(g.origin, float)
     max_loop = 8 * int(sum(g.shape))
-    a = loop_test(u, v, eu.astype(np.int64), ev.astype(np.int64), par, d.exit_points, phi_m, phi_h, shape, origin,
-                  g.voxel_size, max_loop)
+    a = loop_test(*args, shape, origin, g.voxel_size, max_loop)
     coords = np.stack(np.meshgrid(*[g.axis(k) for k in range(3)], indexing="ij"), -1).reshape(-1, 3)
-    b = loop_test_graph(u, v, par, np.ascontiguousarray(coords), np.ascontiguousarray(d.exit_points[eu]),
-                        np.ascontiguousarray(d.exit_points[ev]), phi_m, phi_h, shape, origin, g.voxel_size, max_loop,
+    b = loop_test_graph(u, v, par, np.ascontiguousarray(coords), np.ascontiguousarray(exit_points[eu]),
+                        np.ascontiguousarray(exit_points[ev]), phi_m, phi_h, shape, origin, g.voxel_size, max_loop,
                         0.0)
     assert (a == 1).sum() > 0
     assert np.array_equal(a, b)
+
+
+def test_loop_test_is_the_plain_python_version(trefoil_candidates):
+    """kernels.cuts.loop_test (candidates in order of their exit pair, one projected segment per
+    run of a pair, every ray's first sample shared) against one candidate at a time in plain
+    Python, with the grid's own max_loop and with one so short that some loops do not fit."""
+    from naive import loop_test as naive_loop_test
+
+    d, args = trefoil_candidates
+    u, eu, ev = args[0], args[2], args[3]
+    g = d.grid
+    assert len(np.unique(eu * len(d.exit_points) + ev)) < len(u)  # pairs shared by several candidates
+    for max_loop in (8 * int(sum(g.shape)), 60):
+        got = loop_test(*args, np.array(g.shape, np.int64), np.array(g.origin, float), g.voxel_size, max_loop)
+        want = naive_loop_test(*args, tuple(g.shape), tuple(g.origin), g.voxel_size, max_loop)
+        assert (want == 0).sum() > 0
+        assert (want == 1).sum() > 0 if max_loop > 60 else (want == -1).sum() > 0
+        assert np.array_equal(got, want)
 
 
 @pytest.fixture(scope="module")

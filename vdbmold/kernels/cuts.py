@@ -127,7 +127,11 @@ def _append_hull_segment(buf, n, wu, wv, phi_h, nx, ny, nz, ox, oy, oz, h):
 def _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
     """Does the fan from the centroid of the closed loop buf[:n] meet the object? Each ray
     centroid -> loop point is marched by sphere tracing on phi_M, up to end_margin before the
-    loop (a loop through nodes on M itself, as tet paths are, touches M at its ends)."""
+    loop (a loop through nodes on M itself, as tet paths are, touches M at its ends).
+
+    Every ray's first sample is phi_M at the centroid: it is read once, and a ray that one step
+    of it covers reads nothing else (most rays of most loops: the knot's loops at 0.5 mm read
+    380 samples for 330 rays)."""
     cx = 0.0
     cy = 0.0
     cz = 0.0
@@ -138,6 +142,8 @@ def _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
     cx /= n
     cy /= n
     cz /= n
+    d0 = _trilinear(phi_m, nx, ny, nz, ox, oy, oz, h, cx, cy, cz)
+    t0 = max(d0, 0.25 * h)
     for s in range(2 * n):
         # rays to every loop point and to the midpoint of every loop edge (rays < h apart)
         a = s // 2
@@ -154,35 +160,20 @@ def _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
         ry = qy - cy
         rz = qz - cz
         rl = np.sqrt(rx * rx + ry * ry + rz * rz)
-        if rl == 0.0:
+        if rl == 0.0 or rl - end_margin <= 0.0:
             continue
+        if d0 < 0.0:
+            return True
         rx /= rl
         ry /= rl
         rz /= rl
-        t = 0.0
+        t = t0
         while t < rl - end_margin:
             d = _trilinear(phi_m, nx, ny, nz, ox, oy, oz, h, cx + t * rx, cy + t * ry, cz + t * rz)
             if d < 0.0:
                 return True
             t += max(d, 0.25 * h)
     return False
-
-
-@njit(**NUMBA)
-def _loop_hits_object(u, v, parent, exit_pt, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf):
-    """The loop test for one voxel edge (u, v): 1 when the fan spanning the loop u -> w_u
-    (path), w_u -> w_v (on dH), w_v -> v (path), v -> u meets the object, 0 when not, -1 when
-    the loop does not fit in buf (then the edge is not cut)."""
-    n = _append_path(buf, 0, u, parent, nx, ny, nz, ox, oy, oz, h, False)
-    if n < 0:
-        return -1
-    n = _append_hull_segment(buf, n, exit_pt[0], exit_pt[1], phi_h, nx, ny, nz, ox, oy, oz, h)
-    if n < 0:
-        return -1
-    n = _append_path(buf, n, v, parent, nx, ny, nz, ox, oy, oz, h, True)
-    if n < 0:
-        return -1
-    return 1 if _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, 0.0) else 0
 
 
 @njit(**NUMBA_PARALLEL)
@@ -210,20 +201,48 @@ def loop_test_graph(cand_u, cand_v, parent, coords, exit_u, exit_v, phi_m, phi_h
     return out
 
 
+#: candidates per task of the loop test (each task has its own loop and segment buffers)
+LOOP_CHUNK = 256
+
+
 @njit(**NUMBA_PARALLEL)
 def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h, shape, origin, h, max_loop):
-    """The loop test for every candidate edge (in parallel). Returns (c,) int8: 1 cut, 0 not,
-    -1 loop too long for max_loop points (not cut)."""
+    """The loop test for every candidate edge (in parallel): 1 when the fan spanning the loop
+    u -> w_u (u's path), w_u -> w_v (on dH), w_v -> v (v's path), v -> u meets the object, 0
+    when not, -1 when the loop does not fit in max_loop points (then the edge is not cut).
+    Returns (c,) int8.
+
+    The candidates are taken in order of their exit pair, LOOP_CHUNK to a task, and a task
+    projects the segment w_u -> w_v onto dH once for a run of candidates with the same pair
+    (the knot at 0.5 mm: 906 k candidates, 116 k pairs)."""
     c = cand_u.shape[0]
     out = np.zeros(c, dtype=np.int8)
     nx, ny, nz = shape[0], shape[1], shape[2]
     ox, oy, oz = origin[0], origin[1], origin[2]
-    for t in prange(c):
+    key = exit_u * exit_points.shape[0] + exit_v
+    order = np.argsort(key)
+    n_chunks = (c + LOOP_CHUNK - 1) // LOOP_CHUNK
+    for q in prange(n_chunks):
         buf = np.empty((max_loop, 3))
-        pts = np.empty((2, 3))
-        pts[0] = exit_points[exit_u[t]]
-        pts[1] = exit_points[exit_v[t]]
-        out[t] = _loop_hits_object(cand_u[t], cand_v[t], parent, pts, phi_m, phi_h, nx, ny, nz, ox, oy, oz, h, buf)
+        seg = np.empty((max_loop, 3))
+        n_seg = -1
+        last = -1
+        for r in range(q * LOOP_CHUNK, min(c, (q + 1) * LOOP_CHUNK)):
+            t = order[r]
+            if key[t] != last:
+                last = key[t]
+                n_seg = _append_hull_segment(seg, 0, exit_points[exit_u[t]], exit_points[exit_v[t]], phi_h,
+                                             nx, ny, nz, ox, oy, oz, h)
+            n = _append_path(buf, 0, cand_u[t], parent, nx, ny, nz, ox, oy, oz, h, False)
+            if n < 0 or n_seg < 0 or n + n_seg > max_loop:
+                out[t] = -1
+                continue
+            buf[n:n + n_seg] = seg[:n_seg]
+            n = _append_path(buf, n + n_seg, cand_v[t], parent, nx, ny, nz, ox, oy, oz, h, True)
+            if n < 0:
+                out[t] = -1
+            elif _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, 0.0):
+                out[t] = 1
     return out
 
 
@@ -231,44 +250,51 @@ def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h,
 def candidate_edges(side, exit_, exit_points, cut, axis, threshold):
     """The candidate edges along `axis` (membrane_candidates): the flat index of each edge's
     lower voxel u, in C order, for edges between two voxels of one side (side > 0) with exits,
-    not cut, whose exit points are more than `threshold` mm apart."""
+    not cut, whose exit points are more than `threshold` mm apart.
+
+    Flat indices, the test written out in the loop: with the test in a helper taking the 3D
+    arrays and (i, j, k) the same passes took ten times as long (the knot at 0.5 mm: 7.5 s
+    against 0.7 s for the three axes)."""
     nx, ny, nz = side.shape
     ex, ey, ez = cut.shape
+    fs = side.ravel()
+    fe = exit_.ravel()
+    fc = cut.ravel()
+    step = ny * nz if axis == 0 else (nz if axis == 1 else 1)
     counts = np.zeros(ex, dtype=np.int64)
-    di = 1 if axis == 0 else 0
-    dj = 1 if axis == 1 else 0
-    dk = 1 if axis == 2 else 0
     for i in prange(ex):
-        m = 0
-        for j in range(ey):
-            for k in range(ez):
-                if _candidate(side, exit_, exit_points, cut, i, j, k, di, dj, dk, threshold):
-                    m += 1
-        counts[i] = m
+        counts[i] = _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, counts[:0])
     start = np.zeros(ex + 1, dtype=np.int64)
     for i in range(ex):
         start[i + 1] = start[i] + counts[i]
     u = np.empty(start[ex], dtype=np.int64)
     for i in prange(ex):
-        m = start[i]
-        for j in range(ey):
-            for k in range(ez):
-                if _candidate(side, exit_, exit_points, cut, i, j, k, di, dj, dk, threshold):
-                    u[m] = (i * ny + j) * nz + k
-                    m += 1
+        _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, u[start[i]:start[i + 1]])
     return u
 
 
 @njit(**NUMBA)
-def _candidate(side, exit_, exit_points, cut, i, j, k, di, dj, dk, threshold):
-    s0 = side[i, j, k]
-    if s0 <= 0 or cut[i, j, k] or side[i + di, j + dj, k + dk] != s0:
-        return False
-    e0 = exit_[i, j, k]
-    e1 = exit_[i + di, j + dj, k + dk]
-    if e0 < 0 or e1 < 0:
-        return False
-    dx = exit_points[e0, 0] - exit_points[e1, 0]
-    dy = exit_points[e0, 1] - exit_points[e1, 1]
-    dz = exit_points[e0, 2] - exit_points[e1, 2]
-    return np.sqrt(dx * dx + dy * dy + dz * dz) > threshold
+def _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, out):
+    """The candidates of plane i of the cut array (candidate_edges): their count, and their
+    flat indices written to `out` when it has room for them (an empty `out` only counts)."""
+    m = 0
+    fill = out.shape[0] > 0
+    for j in range(ey):
+        c = (i * ey + j) * ez
+        u = (i * ny + j) * nz
+        for k in range(ez):
+            s0 = fs[u + k]
+            if s0 <= 0 or fc[c + k] or fs[u + k + step] != s0:
+                continue
+            e0 = fe[u + k]
+            e1 = fe[u + k + step]
+            if e0 < 0 or e1 < 0:
+                continue
+            dx = exit_points[e0, 0] - exit_points[e1, 0]
+            dy = exit_points[e0, 1] - exit_points[e1, 1]
+            dz = exit_points[e0, 2] - exit_points[e1, 2]
+            if np.sqrt(dx * dx + dy * dy + dz * dz) > threshold:
+                if fill:
+                    out[m] = u + k
+                m += 1
+    return m
