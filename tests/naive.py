@@ -371,3 +371,18 @@ def loop_test(u, v, eu, ev, parent, exit_points, phi_m, phi_h, shape, origin, h,
                 break
         result[t] = 1 if hit else 0
     return result
+
+
+def edge_cells(cut, a, du, dv, shape):
+    """release._edge_cells from the indices of the cut edges (as it was): each edge (i, j, k)
+    of axis a marks the cell at (i, j, k) minus du along the next axis and dv along the one
+    after, where that cell exists."""
+    u, v = (a + 1) % 3, (a + 2) % 3
+    cell_shape = [n - 1 for n in shape]
+    out = np.zeros(cell_shape, dtype=bool)
+    c = np.argwhere(cut)
+    c[:, u] -= du
+    c[:, v] -= dv
+    ok = np.all((c >= 0) & (c < np.array(cell_shape)), axis=1)
+    out[tuple(c[ok].T)] = True
+    return out

@@ -224,6 +224,37 @@ def test_membrane_islands_touching_nothing_are_removed():
     assert out[2][8:10, 8:10, 3].sum() == 0 and out[2][3:5, 3:5, 3].sum() == 4
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_edge_cells_are_the_cut_edges_shifted(seed):
+    from naive import edge_cells
+
+    rng = np.random.default_rng(seed)
+    shape = (6, 7, 8)
+    cuts = tuple(rng.random(c.shape) < 0.2 for c in no_cuts(shape))
+    for a in range(3):
+        for du in (0, 1):
+            for dv in (0, 1):
+                got = release._edge_cells(cuts[a], a, du, dv, shape)
+                assert got.shape == (5, 6, 7)
+                assert np.array_equal(got, edge_cells(cuts[a], a, du, dv, shape))
+
+
+def test_mask_box_is_the_box_of_the_true_voxels():
+    from vdbmold.grid import mask_box
+
+    rng = np.random.default_rng(3)
+    m = np.zeros((9, 10, 11), bool)
+    m[2:7, 1:4, 5:11] = rng.random((5, 3, 6)) < 0.3
+    m[2, 1, 5] = m[6, 3, 10] = True
+    lo, hi = mask_box(m)
+    assert lo.tolist() == [2, 1, 5] and hi.tolist() == [7, 4, 11]
+    idx = np.argwhere(m)
+    assert np.array_equal(lo, idx.min(axis=0)) and np.array_equal(hi, idx.max(axis=0) + 1)
+    assert mask_box(np.zeros((3, 3, 3), bool)) is None
+    with pytest.raises(InputError, match="3-d"):
+        mask_box(np.ones((3, 3), bool))
+
+
 def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
     from vdbmold.release import make_release
 

@@ -109,3 +109,21 @@ def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None,
     centre = (lo + hi) / 2
     origin = centre - voxel_size * (np.asarray(shape, dtype=np.float64) - 1) / 2
     return Grid(voxel_size, tuple(float(x) for x in origin), tuple(int(x) for x in shape))
+
+
+def mask_box(mask):
+    """Index box (lo, hi) of a 3D mask's True voxels, (3,) int64 each (hi exclusive), or None when
+    there are none. From the mask's projections onto the axes (three reductions), not from the
+    indices of every True voxel: `np.argwhere` of a silicone piece at 0.5 mm makes a 170 MB
+    index array to take its minimum and maximum."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 3:
+        raise InputError(f"mask must be a 3-d array, got {mask.ndim} dimension(s)")
+    lo = np.zeros(3, dtype=np.int64)
+    hi = np.zeros(3, dtype=np.int64)
+    for a in range(3):
+        hit = np.flatnonzero(mask.any(axis=tuple(b for b in range(3) if b != a)))
+        if len(hit) == 0:
+            return None
+        lo[a], hi[a] = hit[0], hit[-1] + 1
+    return lo, hi

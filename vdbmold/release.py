@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError, StageError
 from .escape import parting_cut
+from .grid import mask_box
 from .kernels.release import count_components26, grow_ball, linked_components
 
 
@@ -88,9 +89,7 @@ def _chi_in_box(piece, cuts, lo, hi):
 def _cavities(piece, L, sq, cube):
     """Bounded components of the complement of the complex, on the doubled grid (cropped to the
     piece's bounding box plus a margin)."""
-    idx = np.argwhere(piece)
-    lo = idx.min(axis=0)
-    hi = idx.max(axis=0) + 1
+    lo, hi = mask_box(piece)
     box = tuple(slice(l, h) for l, h in zip(lo, hi))
     n = hi - lo
     D = np.zeros(tuple(2 * n + 1), dtype=bool)  # one empty cell of margin each side
@@ -275,17 +274,14 @@ def remove_membrane_islands(side, parting, membrane, near_object, max_edges):
 
 
 def _edge_cells(cut, a, du, dv, shape):
-    """Cells (cell grid) that have a cut edge of axis a at cell offset (-du, -dv)."""
+    """Cells (cell grid) that have a cut edge of axis a at cell offset (-du, -dv): the cut array
+    shifted by (du, dv) along the other two axes (edge (i, j, k) marks cell (i, j - du, k - dv)
+    for a = 0, where that cell exists)."""
     u, v = (a + 1) % 3, (a + 2) % 3
-    cell_shape = [n - 1 for n in shape]
-    out = np.zeros(cell_shape, dtype=bool)
-    idx = np.argwhere(cut)
-    c = idx.copy()
-    c[:, u] -= du
-    c[:, v] -= dv
-    ok = np.all((c >= 0) & (c < np.array(cell_shape)), axis=1)
-    out[tuple(c[ok].T)] = True
-    return out
+    sl = [slice(None)] * 3
+    sl[u] = slice(du, du + shape[u] - 1)
+    sl[v] = slice(dv, dv + shape[v] - 1)
+    return np.asarray(cut, dtype=bool)[tuple(sl)]
 
 
 # Measured at 1.5 mm (membrane edges the last release step added, goblet / dragon): power 0:
@@ -302,9 +298,7 @@ def cut_to_ball(piece, cuts):
     out = tuple(np.zeros(np.shape(c), dtype=bool) for c in cuts)
     if not piece.any():
         return out
-    idx = np.argwhere(piece)
-    lo = idx.min(axis=0)
-    hi = idx.max(axis=0) + 1
+    lo, hi = mask_box(piece)
     box = tuple(slice(l, h) for l, h in zip(lo, hi))
     # the piece's box with one empty voxel of margin on every side
     P = np.zeros(tuple(hi - lo + 2), dtype=np.uint8)

@@ -33,7 +33,7 @@ import numpy as np
 
 from .. import config, hull
 from ..errors import StageError
-from ..grid import Grid
+from ..grid import Grid, mask_box
 from ..params import fab_voxel_size
 from . import channels as ch_mod
 from . import checks, fields, metamold, prism, shell, silicone
@@ -381,11 +381,11 @@ def _nudged(m, h, which: int):
 def _cropped_manifold(field, grid, method, overwrite=False):
     """field_manifold over the box of the field's negative voxels (plus two), not the whole grid
     (`overwrite`: the field may be changed, field_surface's)."""
-    neg = np.argwhere(field < 0)
-    if len(neg) == 0:
+    box = mask_box(field < 0)
+    if box is None:
         return _manifold3d().Manifold()
-    lo = np.maximum(neg.min(axis=0) - 2, 0)
-    hi = np.minimum(neg.max(axis=0) + 3, np.asarray(grid.shape))
+    lo = np.maximum(box[0] - 2, 0)
+    hi = np.minimum(box[1] + 2, np.asarray(grid.shape))
     sub = Grid(grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo))
     box = field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
     return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)

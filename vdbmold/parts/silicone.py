@@ -32,7 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import config
-from ..grid import Grid
+from ..errors import StageError
+from ..grid import Grid, mask_box
 from . import fields
 from .meshes import TriMesh, drop_small_bodies, field_surface, surface_manifold
 
@@ -51,9 +52,11 @@ def membrane_edges(membrane_cuts, side, k):
 
 def box_around(mask, shape, pad: int = 2):
     """Index box (lo, hi) of a mask's True voxels, `pad` voxels wider, within the grid."""
-    idx = np.argwhere(mask)
-    lo = np.maximum(idx.min(axis=0) - pad, 0)
-    hi = np.minimum(idx.max(axis=0) + 1 + pad, np.asarray(shape))
+    box = mask_box(mask)
+    if box is None:
+        raise StageError("internal error: a box around an empty mask was asked for")
+    lo = np.maximum(box[0] - pad, 0)
+    hi = np.minimum(box[1] + pad, np.asarray(shape))
     return lo, hi
 
 
