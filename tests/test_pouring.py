@@ -73,6 +73,19 @@ def test_score_does_not_depend_much_on_the_triangle_count():
     assert a[0] > 0 and abs(b[0] / a[0] - 1) < 0.05
 
 
+@pytest.mark.parametrize("high", [50, 2 ** 40])
+def test_unique_rows_is_numpys_unique_over_rows(high):
+    rng = np.random.default_rng(int(np.log2(high)))
+    rows = rng.integers(0, high, size=(3000, 3))
+    rows[1000:2000] = rows[:1000]  # repeated rows
+    for kw in ({"return_inverse": True, "return_counts": True}, {"return_index": True}):
+        got = pouring._unique_rows(rows, **kw)
+        want = np.unique(rows, axis=0, **kw)[1:]
+        assert all(np.array_equal(np.ravel(a), np.ravel(b)) for a, b in zip(got[1:], want))
+        # the first output is np.unique's own (keys here): one per unique row, in their order
+        assert len(got[0]) == len(np.unique(rows, axis=0))
+
+
 def test_best_directions_for_the_crown_put_the_prongs_down():
     v, f = shapes.crown(prongs=5)
     surf = pouring.surface(v, f)

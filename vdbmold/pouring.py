@@ -72,14 +72,26 @@ def decimate(vertices, faces, target_vertices=SCORING_VERTICES):
     total = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() / 2
     cell = np.sqrt(total / target_vertices)
     key = np.floor((v - v.min(axis=0)) / cell).astype(np.int64)
-    _, cid, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    # cells and faces numbered by one int64 each, in the order of their rows (np.unique over
+    # rows, axis=0, sorts them as records: four times as long)
+    _, cid, counts = _unique_rows(key, return_inverse=True, return_counts=True)
     cid = cid.reshape(-1)
     nv = np.stack([np.bincount(cid, weights=v[:, c]) for c in range(3)], axis=1) / counts[:, None]
     nf = cid[f]
     ok = (nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 2] != nf[:, 0])
     nf = nf[ok]
-    _, first = np.unique(np.sort(nf, axis=1), axis=0, return_index=True)
+    _, first = _unique_rows(np.sort(nf, axis=1), return_index=True)
     return nv, nf[np.sort(first)]
+
+
+def _unique_rows(rows, **kw):
+    """np.unique(rows, axis=0, **kw) of a (n, 3) array of non-negative ints (its extra outputs;
+    the unique rows themselves are not returned in their place), from one int64 key per row
+    ordered as the rows are."""
+    span = rows.max(axis=0).astype(np.int64) + 1 if len(rows) else np.ones(3, np.int64)
+    if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0 ** 62:
+        return np.unique(rows, axis=0, **kw)
+    return np.unique((rows[:, 0] * span[1] + rows[:, 1]) * span[2] + rows[:, 2], **kw)
 
 
 def pockets(surf: Surface, g, tilt_deg: float):
