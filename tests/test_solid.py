@@ -65,3 +65,23 @@ def test_too_coarse_a_grid_is_refused_with_a_voxel_size():
     g = Grid(2.0, (-34.0, -34.0, -9.0), (35, 35, 10))  # centres at z = ..., -1, 1, ...
     with pytest.raises(StageError, match="--voxel-size"):
         solidify(m.vertices, m.faces, g, clean=True)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_extension_seeds_are_the_filters_of_the_sign(seed):
+    """kernels.solid.seeds_near_sign_change against scipy's 5^3 maximum and minimum filters of
+    the sign (reflected at the grid's border) and the band threshold, on ragged random solids
+    that touch the grid's border."""
+    from scipy import ndimage
+
+    from vdbmold.kernels.solid import seeds_near_sign_change
+
+    rng = np.random.default_rng(seed)
+    inside = ndimage.gaussian_filter(rng.random((13, 11, 9)), 1.5) > 0.5
+    inside[0, :, :4] = True
+    mag = rng.random(inside.shape).astype(np.float32)
+    u8 = inside.view(np.uint8)
+    want = (ndimage.maximum_filter(u8, 5) != ndimage.minimum_filter(u8, 5)) & (mag < 0.6)
+    got = seeds_near_sign_change(inside, mag, np.float32(0.6), 2)
+    assert 0 < want.sum() < (mag < 0.6).sum()
+    assert np.array_equal(got, want)

@@ -38,7 +38,7 @@ from . import config, vdb, winding
 from .errors import StageError
 from .grid import Grid
 from .kernels import edt
-from .kernels.solid import RAY_JITTER, refine_nearest, winding_along_axis
+from .kernels.solid import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 from .kernels.winding import mark_near
 
 
@@ -89,10 +89,9 @@ def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndar
     mag = np.abs(band)
     # seeds: band voxels within one voxel (26-neighbourhood) of a sign change; a surface
     # without a sign change across it (a dropped crumb, an inner face) seeds nothing.
-    # (a 5^3 window holding both signs: within two voxels of a sign change; separable filters)
-    u8 = inside.view(np.uint8)
-    near = ndimage.maximum_filter(u8, 5) != ndimage.minimum_filter(u8, 5)
-    seeds = near & (mag < config.EXTENSION_SEED_BAND * h)
+    # (a 5^3 window holding both signs: within two voxels of a sign change)
+    seeds = seeds_near_sign_change(np.ascontiguousarray(inside, dtype=bool), mag,
+                                   np.float32(config.EXTENSION_SEED_BAND * h), 2)
     if not seeds.any():
         raise StageError("the surface passes between no two voxel centres at this voxel size; "
                          "use a smaller --voxel-size")

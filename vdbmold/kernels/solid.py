@@ -147,3 +147,39 @@ def refine_nearest(nid, cp, origin, h):
                 out_id[i, j, k] = best
                 out_d[i, j, k] = np.sqrt(bd)
     return out_id, out_d
+
+
+@njit(**NUMBA_PARALLEL)
+def seeds_near_sign_change(inside, mag, below, reach):
+    """The extension's seeds (solid.extend_distance): voxels with mag < below whose window of
+    (2 reach + 1)^3 voxels, clipped to the grid, holds both an inside and an outside voxel (the
+    maximum and minimum filters of `inside` differ there; scipy's reflected border gives the
+    clipped window). Only the voxels below the threshold read their window (a band round the
+    surface), instead of two filters over the whole grid. Returns bool (nx, ny, nz)."""
+    nx, ny, nz = inside.shape
+    out = np.zeros((nx, ny, nz), dtype=np.bool_)
+    for i in prange(nx):
+        i0 = max(i - reach, 0)
+        i1 = min(i + reach + 1, nx)
+        for j in range(ny):
+            j0 = max(j - reach, 0)
+            j1 = min(j + reach + 1, ny)
+            for k in range(nz):
+                if not mag[i, j, k] < below:
+                    continue
+                k0 = max(k - reach, 0)
+                k1 = min(k + reach + 1, nz)
+                first = inside[i, j, k]
+                found = False
+                for a in range(i0, i1):
+                    for b in range(j0, j1):
+                        for c in range(k0, k1):
+                            if inside[a, b, c] != first:
+                                found = True
+                                break
+                        if found:
+                            break
+                    if found:
+                        break
+                out[i, j, k] = found
+    return out
