@@ -149,6 +149,30 @@ def test_seam_zone_excludes_targets_near_the_seam(torus_design):
     assert 0 < d.escape_targets.sum() < len(d.escape_targets)
 
 
+@pytest.mark.parametrize("upper", [2.0, 4.0, 7.5, np.inf])
+def test_seam_distance_is_the_nearest_other_side_voxel_within_the_bound(upper):
+    """hull.seam_distance (voxels surely beyond the bound told on coarse cells first) against a
+    k-d tree query of every voxel, on a sphere's shell of voxels split by a wavy seam."""
+    from scipy.spatial import cKDTree
+
+    g = Grid(0.5, (-12.0, -12.0, -12.0), (49, 47, 45))
+    X, Y, Z = (g.origin[a] + g.voxel_size * np.arange(g.shape[a]) for a in range(3))
+    r = np.sqrt(X[:, None, None] ** 2 + Y[None, :, None] ** 2 + Z[None, None, :] ** 2)
+    ijk = np.argwhere(np.abs(r - 10.0) < 0.5)
+    x = g.index_to_world(ijk)
+    side = np.where(x[:, 2] + 2.0 * np.sin(0.4 * x[:, 0]) > 1.0, 1, 2).astype(np.int8)
+    b = hull.Boundary(ijk=ijk, normal=np.zeros_like(x), point=x, object_distance=np.zeros(len(x)))
+    got = hull.seam_distance(b, side, g, upper=upper)
+    want = np.empty(len(x))
+    for s in (1, 2):
+        m = side == s
+        want[m] = cKDTree(x[~m]).query(x[m], distance_upper_bound=upper)[0]
+    assert 0 < np.isfinite(want).sum() <= len(x)
+    if np.isfinite(upper):
+        assert np.isinf(want).any()
+    assert np.array_equal(got, want)
+
+
 def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
     m = trimesh.creation.icosphere(3, radius=20.0)
     p = tmp_path / "s.stl"

@@ -211,16 +211,44 @@ def split_hull(boundary: Boundary, dirs, grid: Grid, strategy: str, context) -> 
     return side
 
 
+#: the seam distance's coarse cells (voxels a side): what lies surely beyond the bound is told
+#: on them
+SEAM_CELL = 4
+
+
 def seam_distance(boundary: Boundary, side, grid: Grid, upper: float = np.inf) -> np.ndarray:
     """Distance (mm) from each boundary voxel to the nearest voxel of the other side; inf where
-    it is `upper` or more (a bounded search is much faster when only the seam zone matters)."""
+    it is `upper` or more (a bounded search is much faster when only the seam zone matters).
+
+    With a finite bound, the voxels surely farther than it from the other side are told first,
+    on cells of SEAM_CELL^3 voxels (the exact distance transform of the cells that hold the
+    other side, less what the cells' sizes can take off it), and given inf without a search:
+    the search of such a voxel visits every leaf of the tree within the bound, none with a
+    point in it (the knot at 0.5 mm: 75 k of them took 2.2 s, the 84 k within the bound 0.45 s)."""
     x = grid.index_to_world(boundary.ijk)
-    out = np.empty(len(x))
+    out = np.full(len(x), np.inf)
     for s in (1, 2):
         mine = side == s
+        ask = mine & ~_surely_beyond(boundary.ijk[~mine], boundary.ijk, grid.shape, upper / grid.voxel_size)
         tree = cKDTree(x[~mine])
-        out[mine], _ = tree.query(x[mine], distance_upper_bound=upper, workers=-1)
+        out[ask], _ = tree.query(x[ask], distance_upper_bound=upper, workers=-1)
     return out
+
+
+def _surely_beyond(others, ijk, shape, bound):
+    """Which voxels ijk lie more than `bound` voxels from every voxel of `others`, told on
+    cells of c = SEAM_CELL voxels a side: a voxel centre lies within sqrt(3) (c - 1) / 2 voxels
+    of its cell's centre, so two voxels of cells D cells apart are at least c D - sqrt(3) (c - 1)
+    voxels apart; a voxel counts as beyond with one voxel more to spare."""
+    from .kernels import edt
+
+    if not np.isfinite(bound) or len(others) == 0:
+        return np.zeros(len(ijk), dtype=bool)
+    c = SEAM_CELL
+    held = np.zeros(tuple(-(-n // c) for n in shape), dtype=bool)
+    held[tuple((others // c).T)] = True
+    cells = edt.distance(~held)[tuple((ijk // c).T)].astype(np.float64)
+    return c * cells - np.sqrt(3.0) * (c - 1) > bound + 1.0
 
 
 def offset_bias(object_distance, R: float, eps: float) -> np.ndarray:
