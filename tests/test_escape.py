@@ -173,6 +173,27 @@ def test_seam_distance_is_the_nearest_other_side_voxel_within_the_bound(upper):
     assert np.array_equal(got, want)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_node_components_are_ndimage_labels(seed):
+    from scipy import ndimage
+
+    from vdbmold.kernels.escape import node_components26
+
+    rng = np.random.default_rng(seed)
+    vol = rng.random((14, 12, 10)) < 0.12
+    vol[0, :, 0] = vol[-1, -1, :] = True  # nodes on the grid's border
+    ijk = np.argwhere(vol)
+    member = rng.random(len(ijk)) < 0.8
+    gid = np.full(vol.shape, -1, np.int32)
+    gid[tuple(ijk.T)] = np.arange(len(ijk), dtype=np.int32)
+    got, n = node_components26(gid, ijk, member)
+    sub = np.zeros(vol.shape, bool)
+    sub[tuple(ijk[member].T)] = True
+    lab, m = ndimage.label(sub, structure=np.ones((3, 3, 3), bool))
+    assert n == m > 3
+    assert np.array_equal(got, np.where(member, lab[tuple(ijk.T)], 0))
+
+
 def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
     m = trimesh.creation.icosphere(3, radius=20.0)
     p = tmp_path / "s.stl"

@@ -30,7 +30,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from .errors import InputError, StageError
 from .grid import Grid
-from .kernels.escape import grow_regions
+from .kernels.escape import grow_regions, node_components26
 from .solid import gradient_at, solidify
 
 
@@ -183,14 +183,13 @@ SPLITS = {
 def keep_largest_regions(side, boundary: Boundary, shape):
     """Each side keeps its largest 26-connected region; other islands go to the other side."""
     side = side.copy()
+    gid = _boundary_graph(boundary, shape)
+    ijk = np.ascontiguousarray(boundary.ijk, dtype=np.int64)
     for s in (1, 2):
-        vol = np.zeros(shape, dtype=bool)
-        vol[tuple(boundary.ijk[side == s].T)] = True
-        lab, n = ndimage.label(vol, structure=np.ones((3, 3, 3), bool))
+        ids, n = node_components26(gid, ijk, side == s)
         if n > 1:
-            sizes = np.bincount(lab.ravel())[1:]
+            sizes = np.bincount(ids)[1:]
             keep = np.argmax(sizes) + 1
-            ids = lab[tuple(boundary.ijk.T)]
             side[(side == s) & (ids != keep)] = 3 - s
     return side
 

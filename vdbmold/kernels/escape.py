@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from ..config import NUMBA
+from .unionfind import find as _find, union as _union
 
 INF = np.inf
 
@@ -297,3 +298,39 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
                 key[best, v] = kv
                 size[best] = _push_or_decrease(hk[best], hv[best], pos[best], v, kv, size[best])
     return side
+
+
+@njit(**NUMBA)
+def node_components26(grid_id, nodes_ijk, member):
+    """26-connected components of the nodes with `member` set, nodes at nodes_ijk with their ids
+    in grid_id (-1 elsewhere): per node its component's label, 1, 2, ... in the order of each
+    component's first node (0 for the others), and the count. With nodes in C order, the labels
+    of scipy's ndimage.label of the nodes' voxels with a 3 x 3 x 3 structure, without a pass
+    over the whole grid."""
+    n = nodes_ijk.shape[0]
+    nx, ny, nz = grid_id.shape
+    parent = np.arange(n)
+    for u in range(n):
+        if not member[u]:
+            continue
+        i, j, k = nodes_ijk[u, 0], nodes_ijk[u, 1], nodes_ijk[u, 2]
+        for o in range(26):
+            a = i + OFFSETS26[o, 0]
+            b = j + OFFSETS26[o, 1]
+            c = k + OFFSETS26[o, 2]
+            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
+                continue
+            v = grid_id[a, b, c]
+            if v >= 0 and member[v]:
+                _union(parent, u, v)
+    label = np.zeros(n, dtype=np.int32)
+    count = 0
+    for u in range(n):
+        if member[u]:
+            r = _find(parent, u)  # the smallest node of the component: its first
+            if r == u:
+                count += 1
+                label[u] = count
+            else:
+                label[u] = label[r]
+    return label, count
