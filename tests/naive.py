@@ -386,3 +386,54 @@ def edge_cells(cut, a, du, dv, shape):
     ok = np.all((c >= 0) & (c < np.array(cell_shape)), axis=1)
     out[tuple(c[ok].T)] = True
     return out
+
+
+def betti_numbers(piece, cuts):
+    """release.betti_numbers as it was: the links, squares and cubes as whole-grid numpy arrays
+    (release._complex), b0 by union-find over the linked voxels, b2 from the complement of the
+    complex drawn on the doubled grid of the piece's box, labelled by scipy (26-connected)."""
+    from scipy import ndimage
+
+    from vdbmold.release import _complex
+
+    piece = np.asarray(piece, dtype=bool)
+    if not piece.any():
+        return (0, 0, 0)
+    L, sq, cube, chi = _complex(piece, cuts)
+    idx = np.argwhere(piece)
+    lo, hi = idx.min(axis=0), idx.max(axis=0) + 1
+    V = int(piece.sum())
+    ids = np.full(piece.shape, -1, dtype=np.int64)
+    ids[piece] = np.arange(V)
+    parent = np.arange(V)
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a in range(3):
+        lo_sl = [slice(None)] * 3
+        hi_sl = [slice(None)] * 3
+        lo_sl[a], hi_sl[a] = slice(0, -1), slice(1, None)
+        for u, v in zip(ids[tuple(lo_sl)][L[a]], ids[tuple(hi_sl)][L[a]]):
+            ru, rv = find(u), find(v)
+            if ru != rv:
+                parent[max(ru, rv)] = min(ru, rv)
+    b0 = sum(1 for x in range(V) if find(x) == x)
+    n = hi - lo
+    D = np.zeros(tuple(2 * n + 1), dtype=bool)
+    D[1::2, 1::2, 1::2] = piece[tuple(slice(l, h) for l, h in zip(lo, hi))]
+    for a in range(3):
+        sl = [slice(1, None, 2)] * 3
+        sl[a] = slice(2, -1, 2)
+        D[tuple(sl)] = L[a][tuple(slice(l, h - (1 if ax == a else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
+    for (a, b), s in sq.items():
+        sl = [slice(1, None, 2)] * 3
+        sl[a] = slice(2, -1, 2)
+        sl[b] = slice(2, -1, 2)
+        D[tuple(sl)] = s[tuple(slice(l, h - (1 if ax in (a, b) else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
+    D[2:-1:2, 2:-1:2, 2:-1:2] = cube[tuple(slice(l, h - 1) for l, h in zip(lo, hi))]
+    b2 = ndimage.label(~D, structure=np.ones((3, 3, 3), bool))[1] - 1
+    return (b0, b0 + b2 - chi, b2)

@@ -62,18 +62,26 @@ def test_cuts_are_gaps():
     assert betti_numbers(ball, c) == (1, 0, 1)
 
 
-def test_linked_components_against_the_sparse_graph():
-    from vdbmold.kernels.release import linked_components
+@pytest.mark.parametrize("seed", [0, 1])
+def test_betti_numbers_are_the_numpy_version(seed):
+    """release.betti_numbers (the complex drawn on the doubled box by one kernel, b0 and b2 from
+    runs) against the whole-grid numpy arrays, union-find over the voxels and scipy's labels
+    (tests/naive.betti_numbers), on ragged random pieces with random cuts."""
+    from scipy import ndimage
 
-    rng = np.random.default_rng(7)
-    for _ in range(20):
-        piece = rng.random((9, 7, 8)) < 0.55
-        cuts = [rng.random(tuple(s - (a == ax) for ax, s in enumerate(piece.shape))) < 0.2 for a in range(3)]
-        L = release.links(piece, cuts)
-        assert linked_components(piece, *L) == release._components(piece, L)[1]
-    assert linked_components(np.zeros((3, 3, 3), bool), *release.links(np.zeros((3, 3, 3), bool),
-                                                                       [np.zeros((2, 3, 3), bool), np.zeros((3, 2, 3), bool),
-                                                                        np.zeros((3, 3, 2), bool)])) == 0
+    from naive import betti_numbers as naive_betti
+
+    rng = np.random.default_rng(seed)
+    seen = set()
+    for _ in range(12):
+        piece = ndimage.gaussian_filter(rng.random((15, 13, 12)), 1.0) > rng.uniform(0.45, 0.55)
+        piece[0, 0, :3] = True  # on the grid's border
+        cuts = [rng.random(tuple(s - (a == ax) for ax, s in enumerate(piece.shape))) < rng.uniform(0.0, 0.3)
+                for a in range(3)]
+        got = betti_numbers(piece, cuts)
+        assert got == naive_betti(piece, cuts)
+        seen |= {("components", got[0] > 1), ("tunnels", got[1] > 0), ("cavities", got[2] > 0)}
+    assert {("components", True), ("tunnels", True), ("cavities", True)} <= seen
 
 
 def test_count_components26_against_scipy_labels():

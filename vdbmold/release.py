@@ -2,17 +2,19 @@
 
 A piece is the set of its voxels, linked along every grid edge that is not cut, with a square
 wherever four linked voxels close a 2 x 2 and a cube wherever eight close a 2 x 2 x 2 (the
-cubical complex of the voxel centres, 6-connectivity). Its Betti numbers:
-- b0 (components) by labelling the graph of linked voxels;
-- the Euler characteristic chi = V - E + F - C by counting cells;
-- b2 (cavities) from the complement: the complex drawn on a grid of twice the resolution
-  (voxels at even coordinates, links, squares and cubes between them) and its complement
-  labelled with 26-connectivity; every complement component but the outer one is a cavity;
+cubical complex of the voxel centres, 6-connectivity), drawn on a grid of twice the resolution
+over the piece's box (voxels at odd coordinates, links, squares and cubes between them;
+kernels.release.doubled_complex, which counts the cells as it draws them). Its Betti numbers:
+- b0 (components): the drawing's 6-connected components (a link joins its two voxels);
+- the Euler characteristic chi = V - E + F - C from the counts;
+- b2 (cavities): the complement's 26-connected components but the outer one;
 - b1 (tunnels) = b0 + b2 - chi.
 A piece comes off the object when it is a ball: (1, 0, 0).
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy import ndimage
@@ -22,7 +24,8 @@ from scipy.sparse.csgraph import connected_components
 from .errors import InputError, StageError
 from .escape import parting_cut
 from .grid import mask_box
-from .kernels.release import count_components26, grow_ball, linked_components
+from .kernels.fabrication import count_components
+from .kernels.release import count_components26, doubled_complex, grow_ball
 
 
 def _sl(a, lo):
@@ -48,10 +51,18 @@ def betti_numbers(piece, cuts):
             raise InputError(f"cut array {a} must have shape {tuple(want)}")
     if not piece.any():
         return (0, 0, 0)
-    L, sq, cube, chi = _complex(piece, cuts)
-    b0 = int(linked_components(piece, *L))  # components of the graph of linked voxels
-    b2 = _cavities(piece, L, sq, cube)
-    return (b0, b0 + b2 - chi, b2)
+    lo, hi = mask_box(piece)
+    D = np.empty(tuple(2 * (hi - lo) + 1), dtype=bool)
+    V, E, F, C = doubled_complex(np.ascontiguousarray(piece), *(np.ascontiguousarray(c, dtype=bool) for c in cuts),
+                                 lo, hi, D)
+    # b0: the complex's cells joined face to face (a link joins its two voxels; a square or a cube
+    # only lies beside links already joined) and b2: the bounded 26-connected components of the
+    # complement, both from runs, at once (the kernels let go of the GIL)
+    with ThreadPoolExecutor(2) as pool:
+        b0 = pool.submit(count_components, D)
+        b2 = pool.submit(count_components26, D, False)
+        b0, b2 = int(b0.result()), int(b2.result()) - 1
+    return (b0, b0 + b2 - (V - E + F - C), b2)
 
 
 def _complex(piece, cuts):
@@ -84,29 +95,6 @@ def _chi_in_box(piece, cuts, lo, hi):
     sub = tuple(c[tuple(slice(int(l), int(h) - (1 if ax == a else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
                 for a, c in enumerate(cuts))
     return _complex(piece[box], sub)[3]
-
-
-def _cavities(piece, L, sq, cube):
-    """Bounded components of the complement of the complex, on the doubled grid (cropped to the
-    piece's bounding box plus a margin)."""
-    lo, hi = mask_box(piece)
-    box = tuple(slice(l, h) for l, h in zip(lo, hi))
-    n = hi - lo
-    D = np.zeros(tuple(2 * n + 1), dtype=bool)  # one empty cell of margin each side
-    D[1::2, 1::2, 1::2] = piece[box]
-    for a in range(3):
-        sl = [slice(1, None, 2)] * 3
-        sl[a] = slice(2, -1, 2)
-        D[tuple(sl)] = L[a][tuple(slice(l, h - (1 if ax == a else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
-    for (a, b), s in sq.items():
-        sl = [slice(1, None, 2)] * 3
-        sl[a] = slice(2, -1, 2)
-        sl[b] = slice(2, -1, 2)
-        D[tuple(sl)] = s[tuple(slice(l, h - (1 if ax in (a, b) else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
-    D[2:-1:2, 2:-1:2, 2:-1:2] = cube[tuple(slice(l, h - 1) for l, h in zip(lo, hi))]
-    # the complement's 26-connected components, from its runs (scipy's label array of the doubled
-    # box took longer than everything else the check does)
-    return int(count_components26(D, False)) - 1
 
 
 def check_pieces(side, cuts):

@@ -17,9 +17,9 @@ Flat C-order arrays of a box with one empty voxel of margin: neighbours are fixe
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from ..config import NUMBA
+from ..config import NUMBA, NUMBA_PARALLEL
 from .escape import _pop, _push_or_decrease
 from .runs import z_runs
 from .unionfind import find as _find, union as _union
@@ -165,37 +165,6 @@ def grow_ball(piece, cut, cost, shape, seeds):
 
 
 @njit(**NUMBA)
-def linked_components(piece, lx, ly, lz):
-    """The number of components of a piece's graph: its voxels, joined along the links lx, ly, lz
-    (release.links: the uncut edges to the +x, +y, +z neighbour), by union-find over the grid's
-    flat indices (int32: grids stay below 2^31 voxels)."""
-    nx, ny, nz = piece.shape
-    parent = np.arange(nx * ny * nz).astype(np.int32)
-    syz = ny * nz
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if not piece[i, j, k]:
-                    continue
-                q = (i * ny + j) * nz + k
-                if i + 1 < nx and lx[i, j, k]:
-                    _union(parent, q, q + syz)
-                if j + 1 < ny and ly[i, j, k]:
-                    _union(parent, q, q + nz)
-                if k + 1 < nz and lz[i, j, k]:
-                    _union(parent, q, q + 1)
-    n = 0
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if piece[i, j, k]:
-                    q = (i * ny + j) * nz + k
-                    if _find(parent, q) == q:
-                        n += 1
-    return n
-
-
-@njit(**NUMBA)
 def count_components26(mask, value):
     """The number of 26-connected components of the voxels where mask == value, from their runs
     along z: each run is joined (union-find) to the runs it touches, diagonally included, in the
@@ -233,3 +202,84 @@ def count_components26(mask, value):
         if _find(parent, q) == q:
             n += 1
     return n
+
+
+@njit(**NUMBA_PARALLEL)
+def doubled_complex(piece, cx, cy, cz, lo, hi, D):
+    """A piece's cubical complex (release: voxels, uncut links, squares, cubes) over the voxel
+    box [lo, hi) drawn into D, the box's doubled grid with one empty cell of margin (shape
+    2 (hi - lo) + 1): voxel (i, j, k) at 2 ((i, j, k) - lo) + 1, its link, square or cube towards
+    +a one cell further along a. Returns its counts (V, E, F, C). Every cell of D is written.
+    One pass, each voxel reading its cube's eight voxels and twelve edges (flat indices, written
+    out: with a helper per link on the 3D arrays the pass took three times as long), instead of
+    the links', squares' and cubes' arrays over the whole grid. All arrays C-contiguous."""
+    nx, ny, nz = piece.shape
+    P = piece.ravel()
+    CX = cx.ravel()
+    CY = cy.ravel()
+    CZ = cz.ravel()
+    m0, m1, m2 = D.shape
+    Df = D.ravel()
+    n0, n1, n2 = hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
+    sx = ny * nz
+    yx = (ny - 1) * nz  # cy's step along x
+    zx = ny * (nz - 1)  # cz's steps along x and y
+    zy = nz - 1
+    counts = np.zeros((n0, 4), dtype=np.int64)
+    Df[:m1 * m2] = False
+    for a in prange(n0):
+        i = lo[0] + a
+        x_in = a + 1 < n0
+        for r in range(2 * a + 1, 2 * a + 3):
+            for y in range(m1):
+                Df[(r * m1 + y) * m2] = False
+            for z in range(m2):
+                Df[r * m1 * m2 + z] = False
+        v = 0
+        e = 0
+        f = 0
+        cu = 0
+        for b in range(n1):
+            j = lo[1] + b
+            y_in = b + 1 < n1
+            row = (i * ny + j) * nz
+            row_y = (i * (ny - 1) + j) * nz
+            row_z = (i * ny + j) * (nz - 1)
+            for c in range(n2):
+                k = lo[2] + c
+                z_in = c + 1 < n2
+                q = row + k
+                qy = row_y + k
+                qz = row_z + k
+                p = P[q]
+                lx = x_in and p and P[q + sx] and not CX[q]
+                ly = y_in and p and P[q + nz] and not CY[qy]
+                lz = z_in and p and P[q + 1] and not CZ[qz]
+                sxy = lx and ly and P[q + sx + nz] and not CX[q + nz] and not CY[qy + yx]
+                sxz = lx and lz and P[q + sx + 1] and not CX[q + 1] and not CZ[qz + zx]
+                syz = ly and lz and P[q + nz + 1] and not CY[qy + 1] and not CZ[qz + zy]
+                # the three squares at the lower corner hold nine of the cube's twelve edges
+                cube = (sxy and sxz and syz and P[q + sx + nz + 1] and not CX[q + nz + 1]
+                        and not CY[qy + yx + 1] and not CZ[qz + zx + zy])
+                d = ((2 * a + 1) * m1 + 2 * b + 1) * m2 + 2 * c + 1
+                Df[d] = p
+                Df[d + m1 * m2] = lx
+                Df[d + m2] = ly
+                Df[d + 1] = lz
+                Df[d + m1 * m2 + m2] = sxy
+                Df[d + m1 * m2 + 1] = sxz
+                Df[d + m2 + 1] = syz
+                Df[d + m1 * m2 + m2 + 1] = cube
+                v += p
+                e += lx + ly + lz
+                f += sxy + sxz + syz
+                cu += cube
+        counts[a, 0] = v
+        counts[a, 1] = e
+        counts[a, 2] = f
+        counts[a, 3] = cu
+    out = np.zeros(4, dtype=np.int64)
+    for a in range(n0):
+        for t in range(4):
+            out[t] += counts[a, t]
+    return out[0], out[1], out[2], out[3]
