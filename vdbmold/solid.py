@@ -38,6 +38,7 @@ from . import config, vdb, winding
 from .errors import StageError
 from .grid import Grid
 from .kernels import edt
+from .kernels.fabrication import count_components
 from .kernels.solid import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 from .kernels.winding import mark_near
 
@@ -124,10 +125,16 @@ def _no_solid(grid):
 
 
 def _drop_crumbs(inside, debris, report):
-    """Solid parts smaller than `debris` of the largest one (crumbs of a repaired scan) dropped."""
-    labels, n = ndimage.label(inside)
+    """Solid parts smaller than `debris` of the largest one (crumbs of a repaired scan) dropped.
+    The parts are counted from their runs first (one part, the common case, needs no labels; a
+    part is never below `debris`, less than 1, of itself)."""
+    n = int(count_components(np.ascontiguousarray(inside, dtype=bool)))
     if n == 0:
         return None
+    if n == 1:
+        report["solid_parts"] = 1
+        return inside
+    labels, n = ndimage.label(inside)
     sizes = np.bincount(labels.ravel())[1:]
     crumbs = sizes < debris * sizes.max()
     report["solid_parts"] = int(n - crumbs.sum())
