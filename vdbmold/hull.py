@@ -30,6 +30,7 @@ from scipy.spatial import ConvexHull, cKDTree
 
 from .errors import InputError, StageError
 from .grid import Grid
+from .kernels import edt
 from .kernels.escape import grow_regions, node_components26
 from .solid import gradient_at, solidify
 
@@ -239,8 +240,6 @@ def _surely_beyond(others, ijk, shape, bound):
     cells of c = SEAM_CELL voxels a side: a voxel centre lies within sqrt(3) (c - 1) / 2 voxels
     of its cell's centre, so two voxels of cells D cells apart are at least c D - sqrt(3) (c - 1)
     voxels apart; a voxel counts as beyond with one voxel more to spare."""
-    from .kernels import edt
-
     if not np.isfinite(bound) or len(others) == 0:
         return np.zeros(len(ijk), dtype=bool)
     c = SEAM_CELL

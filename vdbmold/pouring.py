@@ -73,7 +73,7 @@ def decimate(vertices, faces, target_vertices=SCORING_VERTICES):
     cell = np.sqrt(total / target_vertices)
     key = np.floor((v - v.min(axis=0)) / cell).astype(np.int64)
     # cells and faces numbered by one int64 each, in the order of their rows (np.unique over
-    # rows, axis=0, sorts them as records: four times as long)
+    # rows, axis=0, sorts them as records: three times as long)
     _, cid, counts = _unique_rows(key, return_inverse=True, return_counts=True)
     cid = cid.reshape(-1)
     nv = np.stack([np.bincount(cid, weights=v[:, c]) for c in range(3)], axis=1) / counts[:, None]
