@@ -247,6 +247,19 @@ def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
 
 
 @njit(**NUMBA)
+def _neighbour26(grid_id, nodes_ijk, u, o):
+    """The node at node u's o-th 26-neighbour (OFFSETS26) by grid_id, -1 off the grid or where
+    no node is."""
+    a = nodes_ijk[u, 0] + OFFSETS26[o, 0]
+    b = nodes_ijk[u, 1] + OFFSETS26[o, 1]
+    c = nodes_ijk[u, 2] + OFFSETS26[o, 2]
+    nx, ny, nz = grid_id.shape
+    if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
+        return -1
+    return grid_id[a, b, c]
+
+
+@njit(**NUMBA)
 def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_distance):
     """Competitive region growing on a voxel set (26-neighbours).
 
@@ -257,7 +270,6 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
     Returns side (n,) int8 (0 where unreachable).
     """
     n = nodes_ijk.shape[0]
-    nx, ny, nz = grid_id.shape
     side = np.zeros(n, dtype=np.int8)
     # one heap per side, keys = -score; nodes may wait in several heaps
     key = np.full((n_sides, n), INF)
@@ -283,14 +295,8 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
         if side[u] != 0:
             continue
         side[u] = best + 1
-        i, j, k = nodes_ijk[u, 0], nodes_ijk[u, 1], nodes_ijk[u, 2]
         for o in range(26):
-            a = i + OFFSETS26[o, 0]
-            b = j + OFFSETS26[o, 1]
-            c = k + OFFSETS26[o, 2]
-            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                continue
-            v = grid_id[a, b, c]
+            v = _neighbour26(grid_id, nodes_ijk, u, o)
             if v < 0 or side[v] != 0 or pos[best, v] == -2:
                 continue
             kv = key[best, u] + LENGTHS26[o] if by_distance else -score[v, best]
@@ -308,19 +314,12 @@ def node_components26(grid_id, nodes_ijk, member):
     of scipy's ndimage.label of the nodes' voxels with a 3 x 3 x 3 structure, without a pass
     over the whole grid."""
     n = nodes_ijk.shape[0]
-    nx, ny, nz = grid_id.shape
     parent = np.arange(n)
     for u in range(n):
         if not member[u]:
             continue
-        i, j, k = nodes_ijk[u, 0], nodes_ijk[u, 1], nodes_ijk[u, 2]
         for o in range(26):
-            a = i + OFFSETS26[o, 0]
-            b = j + OFFSETS26[o, 1]
-            c = k + OFFSETS26[o, 2]
-            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                continue
-            v = grid_id[a, b, c]
+            v = _neighbour26(grid_id, nodes_ijk, u, o)
             if v >= 0 and member[v]:
                 _union(parent, u, v)
     label = np.zeros(n, dtype=np.int32)
