@@ -34,7 +34,7 @@ from .. import config
 from ..grid import Grid
 from ..kernels import edt
 from ..kernels.meshing import complex_signs
-from ..kernels.noise import perlin
+from ..kernels.noise import _GRAD, displace, perlin, permutation
 
 
 def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
@@ -106,8 +106,6 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     of the silicone, 13.5 M voxels on the knot at 0.5 mm).
 
     separation : (3,) the direction piece 2 leaves piece 1 along (d2 - d1, normalised)."""
-    from ..kernels.noise import _GRAD, displace, permutation
-
     h = grid.voxel_size
     fade = max(feature / 2.0, 3.0 * h)
     start = 2.0 * h
