@@ -326,6 +326,35 @@ def test_the_checks_voxels_kept_as_bits_over_boxes_give_what_whole_grids_give():
     assert np.array_equal(t, whole["box"] & ~whole["ball"])
 
 
+def test_voxels_prepared_on_threads_are_those_voxelised_one_by_one():
+    g = Grid(0.5, (-12.0, -12.0, -12.0), (49, 47, 45))
+    meshes = {f"ball {r}": _tm(trimesh.creation.icosphere(3, r)) for r in (3.0, 5.5, 8.0, 10.0)}
+    alone, prepared = checks.Voxels(g, meshes), checks.Voxels(g, meshes)
+    prepared.prepare(list(meshes))
+    assert set(prepared._store) == set(meshes)
+    for k in meshes:
+        assert np.array_equal(prepared.full(k), alone.full(k)) and prepared.count(k) == alone.count(k)
+
+
+def test_jobs_in_threads_come_back_in_their_order_and_raise_their_errors():
+    import time
+
+    def job(i):
+        def run():
+            time.sleep(0.05 * (4 - i))  # the first job finishes last
+            return i * i
+        return run
+
+    assert checks.in_threads([job(i) for i in range(4)]) == [0, 1, 4, 9]
+    assert checks.in_threads([job(2)]) == [4] and checks.in_threads([]) == []
+
+    def bad():
+        raise ValueError("a broken check")
+
+    with pytest.raises(ValueError, match="a broken check"):
+        checks.in_threads([job(1), bad])
+
+
 def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     import manifold3d as mf
 

@@ -27,6 +27,7 @@ design.json says per part which path made it and why.
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -536,8 +537,14 @@ def verify(design, parts, report):
     plugged, bores_of = I["plugged"], {}
     for k in (1, 2):
         bores_of[f"silicone_{k}"] = max((plugged[k].euler - counts(parts[f"silicone_{k}"].mesh).euler) // 2, 0)
-    chk, det = checks.fabrication_checks(meshes, channels, obj, checks.check_voxel(h, p["pour_diameter"]),
-                                         {n: pt.path for n, pt in parts.items()}, bores_of)
+    # the walls and the fidelity (rays and point-triangle distances) on a thread of their own
+    # beside the voxel checks, which leave a core idle while they read and write whole grids
+    with ThreadPoolExecutor(1) as pool:
+        later = pool.submit(_measures, parts, obj, [parts[f"silicone_{k}"].mesh for k in (1, 2)], g,
+                            _exclusion(report, p["membrane_wall"], h))
+        chk, det = checks.fabrication_checks(meshes, channels, obj, checks.check_voxel(h, p["pour_diameter"]),
+                                             {n: pt.path for n, pt in parts.items()}, bores_of)
+        det["walls"], det["fidelity"] = later.result()
     for k in (1, 2):
         c = plugged[k]
         det.setdefault(f"silicone_{k}", {})["euler_channels_plugged"] = c.euler
@@ -556,7 +563,13 @@ def verify(design, parts, report):
     chk.append({"name": "the silicone pieces, the object, the channels and the slits fill H",
                 "ok": abs(gap) <= config.FILL_TOLERANCE * vH,
                 "detail": f"the slits and any gaps are {gap / vH:+.3%} of H's {vH / 1000:.1f} cm^3"})
-    # walls
+    det["fidelity"]["paths"] = sorted({parts[f"silicone_{k}"].path for k in (1, 2)})
+    return chk, det
+
+
+def _measures(parts, obj, pieces, grid, exclude):
+    """(walls, fidelity) of verify: each part's thickness (not the pins') and the distance from
+    the input surface to the pieces."""
     walls = {}
     for name, pt in parts.items():
         if name.startswith("pin_"):
@@ -564,12 +577,7 @@ def verify(design, parts, report):
         th, pts = checks.thickness(pt.mesh, config.THICKNESS_SAMPLES)
         minimum = config.MIN_SILICONE_WALL if pt.material == "silicone" else config.MIN_PRINTED_WALL
         walls[name] = checks.wall_report(th, pts, minimum)
-    det["walls"] = walls
-    # fidelity of the cavity
-    det["fidelity"] = checks.fidelity(obj, [parts["silicone_1"].mesh, parts["silicone_2"].mesh], g,
-                                      _exclusion(report, p["membrane_wall"], h), config.FIDELITY_SAMPLES)
-    det["fidelity"]["paths"] = sorted({parts[f"silicone_{k}"].path for k in (1, 2)})
-    return chk, det
+    return walls, checks.fidelity(obj, pieces, grid, exclude, config.FIDELITY_SAMPLES)
 
 
 PRINTED_ORDER = ("shell_1", "shell_2", "metamold_1", "metamold_2", "metamold_1_plate", "metamold_2_plate")

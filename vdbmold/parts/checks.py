@@ -21,6 +21,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from scipy import ndimage
 
@@ -82,6 +84,11 @@ class Voxels:
         self.meshes = dict(meshes)  # key -> TriMesh, voxelised when first used
         self._store = {}
 
+    def prepare(self, keys) -> None:
+        """Voxelise the parts `keys` now, on two threads (the winding kernel and numpy's bit
+        packing let go of the GIL), so that the checks after read the store only."""
+        in_threads([lambda key=key: self._entry(key) for key in keys if key not in self._store])
+
     def _entry(self, key):
         if key not in self._store:
             lo, box = voxelize_box(self.meshes[key], self.grid)
@@ -122,6 +129,17 @@ class Voxels:
         ca = ba[tuple(slice(l - x.start, h - x.start) for l, h, x in zip(lo, hi, sa))]
         cb = bb[tuple(slice(l - x.start, h - x.start) for l, h, x in zip(lo, hi, sb))]
         return int(np.count_nonzero(ca & cb))
+
+
+def in_threads(jobs, threads: int = 2) -> list:
+    """The results of independent jobs (callables without arguments), in their order, run on
+    `threads` threads: the checks' kernels (numba, nogil) and numpy's whole-array operations let
+    go of the GIL, so on two cores two checks take about the time of one."""
+    jobs = list(jobs)
+    if len(jobs) < 2:
+        return [job() for job in jobs]
+    with ThreadPoolExecutor(threads) as pool:
+        return list(pool.map(lambda job: job(), jobs))
 
 
 def check_voxel(h: float, pour_diameter: float) -> float:
@@ -444,11 +462,12 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
              ("shell_2", "metamold_2")]
     if object_mesh is not None:
         pairs += [("silicone_1", "object"), ("silicone_2", "object")]
+    pairs = [(a, b) for a, b in pairs if a in meshes and (b in meshes or b == "object")]
+    vox.prepare(dict.fromkeys(n for pair in pairs for n in pair))
+    inside_both = in_threads([lambda a=a, b=b: vox.both(a, b) for a, b in pairs])
     ov = {}
-    for a, b in pairs:
-        if a not in meshes or (b not in meshes and b != "object"):
-            continue
-        v = float(vox.both(a, b) * h3)
+    for (a, b), n_both in zip(pairs, inside_both):
+        v = float(n_both * h3)
         small = min(vox.count(a), vox.count(b)) * h3
         tol = config.OVERLAP_TOLERANCE * small
         if b == "object":
@@ -463,6 +482,7 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
         vox.meshes[f"plug {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
         resin_plugs.append(f"plug {i}")
     details["containers"] = {}
+    jobs = []  # (k, form, walls, plugs, pour hole, piece), each container checked on its own
     for k in (1, 2):
         plugs, pour = list(resin_plugs), []
         for i, ch in enumerate(ch for ch in channels if ch["part"] == f"silicone_{k}"):
@@ -472,21 +492,27 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
                 pour.append(f"plug {k} {i}")
         for form in ("", "_plate"):
             names = [f"shell_{k}", f"metamold_{k}{form}", f"silicone_{k}"]
-            if any(n not in meshes for n in names):
-                continue
-            r = container(vox, names[:2], plugs, pour, names[2])
-            details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
-            add(f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
-                r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
-                f"{r['cavities']} cavity(ies), {r['cavity_cm3']} cm^3 for a {r['piece_cm3']} cm^3 piece, "
-                f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)")
-            add(f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
-                r["open_through_pour_hole"], "yes" if r["open_through_pour_hole"] else
-                "the cavity stays closed with the pour hole open")
-    # the final mold
+            if all(n in meshes for n in names):
+                jobs.append((k, form, names[:2], plugs, pour, names[2]))
     names = ("shell_1", "shell_2", "silicone_1", "silicone_2")
-    if object_mesh is not None and all(n in meshes for n in names):
-        r = assembly(vox, names, resin_plugs, "object", object_mesh)
+    final = object_mesh is not None and all(n in meshes for n in names)
+    vox.prepare(dict.fromkeys([n for j in jobs for n in (*j[2], *j[3], j[5])] +
+                              (list(names) + resin_plugs + ["object"] if final else [])))
+    # the containers and the final mold on two threads (each makes its own whole grids)
+    done = in_threads([lambda j=j: container(vox, *j[2:]) for j in jobs] +
+                      ([lambda: assembly(vox, names, resin_plugs, "object", object_mesh)] if final else []))
+    for (k, form, *_), r in zip(jobs, done):
+        details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
+        add(f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
+            r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
+            f"{r['cavities']} cavity(ies), {r['cavity_cm3']} cm^3 for a {r['piece_cm3']} cm^3 piece, "
+            f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)")
+        add(f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
+            r["open_through_pour_hole"], "yes" if r["open_through_pour_hole"] else
+            "the cavity stays closed with the pour hole open")
+    # the final mold
+    if final:
+        r = done[-1]
         details["assembly"] = r
         add("the closed mold encloses the object's cavity (resin channels plugged)", r["enclosed_when_plugged"],
             f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object")
