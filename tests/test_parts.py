@@ -290,6 +290,35 @@ def test_enclosed_matches_labelling_the_complement():
     assert checks.enclosed(shell)[0].sum() == 0 and checks.enclosed(shell, inside)[0].sum() == 0
 
 
+def test_enclosed_with_seeds_over_a_box_is_enclosed_with_them_over_the_grid():
+    rng = np.random.default_rng(11)
+    for trial in range(8):
+        solid = rng.random((12, 10, 9)) < (0.35 + 0.05 * trial)
+        lo = rng.integers(0, 4, size=3)
+        hi = lo + rng.integers(1, 6, size=3)
+        box = rng.random(tuple(hi - lo)) < 0.2
+        whole = np.zeros_like(solid)
+        whole[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = box
+        for least in (0, 3):
+            got, gs = checks.enclosed(solid, box, least, lo)
+            want, ws = checks.enclosed(solid, whole, least)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(gs, ws)
+    with pytest.raises(ValueError, match="does not lie in the grid"):
+        checks.enclosed(solid, np.ones((3, 3, 3), bool), 0, (10, 0, 0))
+
+
+def test_count_and_and_the_packed_bits_are_numpys():
+    rng = np.random.default_rng(3)
+    for shape in [(0, 4, 4), (1, 3, 5), (17, 3, 5), (40, 9, 11)]:
+        a, b = rng.random(shape) < 0.5, rng.random(shape) < 0.3
+        assert checks.count_and(a, b) == int(np.count_nonzero(a & b))
+        assert checks.count_and(a, b, b_not=True) == int(np.count_nonzero(a & ~b))
+        w = rng.integers(-2, 3, size=shape).astype(np.int16)
+        bits, n = checks._packed_nonzero(w)
+        assert np.array_equal(bits, np.packbits(w != 0, axis=None)) and n == int(np.count_nonzero(w))
+
+
 def test_voxelize_on_one_axis_matches_the_three_axis_vote():
     from vdbmold.solid import winding_inside
 

@@ -272,9 +272,11 @@ def face_labels(faces, n_vertices):
 
 
 @njit(**NUMBA)
-def seeded_mask(solid, seeds, min_size):
+def seeded_mask(solid, seeds, at, min_size):
     """The regions of the voxels not in `solid` (6-connected) that hold a voxel of `seeds` (a
-    bool mask), do not reach the grid's border and have at least `min_size` voxels. From the
+    bool mask over a box of the grid, its voxel 0 at the grid's voxel `at` (3,) int64: a piece's
+    box, not a whole grid of it), do not reach the grid's border and have at least `min_size`
+    voxels. From the
     runs of the free voxels along z: each run joined (union-find) to those it overlaps in the
     rows before it along x and y, a region open where one of its runs lies on the grid's border,
     seeded where one holds a seed. The voxels are read twice, in order (a breadth-first walk from
@@ -290,19 +292,22 @@ def seeded_mask(solid, seeds, min_size):
     seeded = np.zeros(nruns, dtype=np.bool_)
     size = np.zeros(nruns, dtype=np.int64)
     root = np.empty(nruns, dtype=np.int64)
+    si, sj, sk = at[0], at[1], at[2]
+    bx, by, bz = seeds.shape
     for r in range(nrows):
         i = r // ny
         j = r % ny
         edge_row = i == 0 or j == 0 or i == nx - 1 or j == ny - 1
+        in_box = si <= i < si + bx and sj <= j < sj + by
         for q in range(ptr[r], ptr[r + 1]):
             c = _find(parent, q)
             root[q] = c
             if edge_row or lo[q] == 0 or hi[q] == nz:
                 is_open[c] = True
             size[c] += hi[q] - lo[q]
-            if not seeded[c]:
-                for k in range(lo[q], hi[q]):
-                    if seeds[i, j, k]:
+            if in_box and not seeded[c]:
+                for k in range(max(lo[q], sk), min(hi[q], sk + bz)):
+                    if seeds[i - si, j - sj, k - sk]:
                         seeded[c] = True
                         break
     ident = np.zeros(nruns, dtype=np.int32)

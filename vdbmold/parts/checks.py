@@ -59,9 +59,16 @@ def voxelize(mesh: TriMesh, grid: Grid) -> np.ndarray:
 
 def voxelize_box(mesh: TriMesh, grid: Grid):
     """`voxelize` over the mesh's box of the grid only: (lo (3,) int, bool box)."""
+    lo, w = _winding_box(mesh, grid)
+    return lo, w != 0
+
+
+def _winding_box(mesh: TriMesh, grid: Grid):
+    """(lo (3,) int, the winding numbers (int16) over the mesh's box of the grid, a voxel of
+    margin round it where the grid has one)."""
     from ..kernels.solid import RAY_JITTER, winding_along_axis
 
-    empty = (np.zeros(3, np.int64), np.zeros((0, 0, 0), dtype=bool))
+    empty = (np.zeros(3, np.int64), np.zeros((0, 0, 0), dtype=np.int16))
     if len(mesh.faces) == 0:
         return empty
     idx = grid.world_to_index(np.asarray(mesh.vertices, dtype=np.float64))
@@ -70,8 +77,18 @@ def voxelize_box(mesh: TriMesh, grid: Grid):
     if np.any(hi <= lo):
         return empty
     tri = np.ascontiguousarray((idx - lo)[np.asarray(mesh.faces)])
-    w = winding_along_axis(tri, 2, (hi - lo).astype(np.int64), RAY_JITTER[0], RAY_JITTER[1])
-    return lo, w != 0
+    return lo, winding_along_axis(tri, 2, (hi - lo).astype(np.int64), RAY_JITTER[0], RAY_JITTER[1])
+
+
+def _packed_nonzero(w: np.ndarray, slab: int = 16):
+    """(np.packbits(w != 0, axis=None), np.count_nonzero(w)) without the bool copy of w: `slab`
+    layers at a time, each a multiple of 8 voxels but the last, so the bits join up."""
+    bits, n = [], 0
+    for i in range(0, max(w.shape[0], 1), slab):
+        b = w[i:i + slab] != 0
+        n += int(np.count_nonzero(b))
+        bits.append(np.packbits(b, axis=None))
+    return np.concatenate(bits), n
 
 
 class Voxels:
@@ -91,8 +108,8 @@ class Voxels:
 
     def _entry(self, key):
         if key not in self._store:
-            lo, box = voxelize_box(self.meshes[key], self.grid)
-            self._store[key] = (lo, box.shape, np.packbits(box, axis=None), int(box.sum()))
+            lo, w = _winding_box(self.meshes[key], self.grid)
+            self._store[key] = (lo, w.shape, *_packed_nonzero(w))
         return self._store[key]
 
     def box(self, key):
@@ -115,9 +132,10 @@ class Voxels:
         target[sl] |= b
 
     def remove_from(self, target: np.ndarray, key) -> None:
-        """target &= not the part's voxels."""
+        """target &= not the part's voxels (a > b is a & ~b for bools: no negated copy)."""
         sl, b = self.box(key)
-        target[sl] &= ~b
+        t = target[sl]
+        np.greater(t, b, out=t)
 
     def both(self, a, b) -> int:
         """Voxels in parts a and b."""
@@ -128,7 +146,7 @@ class Voxels:
             return 0
         ca = ba[tuple(slice(l - x.start, h - x.start) for l, h, x in zip(lo, hi, sa))]
         cb = bb[tuple(slice(l - x.start, h - x.start) for l, h, x in zip(lo, hi, sb))]
-        return int(np.count_nonzero(ca & cb))
+        return count_and(ca, cb)
 
 
 def in_threads(jobs, threads: int = 2) -> list:
@@ -156,65 +174,91 @@ def check_grid(meshes, voxel: float) -> Grid:
     return Grid(float(voxel), tuple(float(x) for x in lo), tuple(int(x) for x in shape))
 
 
-def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0):
+def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0, at=(0, 0, 0)):
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
-    all of them, or (`seeds`, a bool array) those of the regions that hold a seed, of at least
+    all of them, or (`seeds`, a bool array over the box of the grid whose voxel 0 is the grid's
+    voxel `at`, the whole grid by default) those of the regions that hold a seed, of at least
     `min_size` voxels (kernels.fabrication.seeded_mask). Returns (bool array, the voxels of each
     enclosed (seeded) region, whatever its size (n,))."""
     from ..kernels.fabrication import seeded_mask
 
     s = np.ascontiguousarray(solid, dtype=bool)
-    mask, sizes = seeded_mask(s, ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool), int(min_size))
+    seeds = ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool)
+    at = np.asarray(at, dtype=np.int64).reshape(3)
+    if np.any(at < 0) or np.any(at + np.asarray(seeds.shape) > np.asarray(s.shape)):
+        raise ValueError(f"the seeds' box {seeds.shape} at {tuple(at)} does not lie in the grid {s.shape}")
+    mask, sizes = seeded_mask(s, seeds, at, int(min_size))
     return mask, sizes[1:]
+
+
+def count_and(a: np.ndarray, b: np.ndarray, b_not: bool = False, slab: int = 16) -> int:
+    """np.count_nonzero(a & b), or of a & ~b (`b_not`), for bool arrays of one shape, `slab`
+    layers at a time: no whole-grid temporary (the checks run two at a time on grids of 130 M
+    voxels at 0.5 mm)."""
+    n = 0
+    for i in range(0, a.shape[0], slab):
+        x, y = a[i:i + slab], b[i:i + slab]
+        n += int(np.count_nonzero(np.greater(x, y) if b_not else np.logical_and(x, y)))
+    return n
 
 
 def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     """Do the walls and the plugs (keys of `vox`) enclose exactly the piece's voxels; and does
     the cavity reach the outside once `open_holes` (the pour hole) are opened?
     The cavities are the enclosed regions that hold voxels of the piece (any other enclosed void
-    lies in a wall, not in the mold's cavity)."""
+    lies in a wall, not in the mold's cavity). Two whole grids alive at a time, the piece over its
+    box."""
     grid = vox.grid
     plugged = np.zeros(grid.shape, dtype=bool)
     for key in list(walls) + list(plugs):
         vox.add_to(plugged, key)
-    want = vox.full(piece)
+    sl, want = vox.box(piece)  # the piece over its own box
+    at = [x.start for x in sl]
+    n_want = vox.count(piece)
     # clearance gaps round pins and in sockets are tiny enclosed voids: not cavities
-    least = int(np.ceil(config.CAVITY_MIN_SHARE * max(int(want.sum()), 1)))
-    cav, sizes = enclosed(plugged, want, least)
+    least = int(np.ceil(config.CAVITY_MIN_SHARE * max(n_want, 1)))
+    cav, sizes = enclosed(plugged, want, least, at)
     ncav = int((sizes >= least).sum())
-    sym = int(np.count_nonzero(cav ^ want))
     n_cav = int(np.count_nonzero(cav))
+    sym = n_cav + n_want - 2 * count_and(cav[sl], want)  # voxels in one of cav, want only
     del cav
     opened = plugged
     for key in open_holes:
         vox.remove_from(opened, key)
-    still = enclosed(opened, want)[0]
-    reach = int((want & ~still).sum()) > 0.99 * int(want.sum()) if want.any() else False
+    still = enclosed(opened, want, 0, at)[0]
+    reach = count_and(want, still[sl], b_not=True) > 0.99 * n_want if n_want else False
     h3 = grid.voxel_size ** 3
-    return {"cavity_cm3": round(n_cav * h3 / 1000, 3), "piece_cm3": round(want.sum() * h3 / 1000, 3),
-            "mismatch_share": round(sym / max(int(want.sum()), 1), 4), "cavities": int(ncav),
+    return {"cavity_cm3": round(n_cav * h3 / 1000, 3), "piece_cm3": round(n_want * h3 / 1000, 3),
+            "mismatch_share": round(sym / max(n_want, 1), 4), "cavities": int(ncav),
             "open_through_pour_hole": bool(reach), "voxel_mm": grid.voxel_size}
 
 
 def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
     """The final mold (walls, plugs and the object `obj`: keys of `vox`): the object's cavity
     (the enclosed regions that hold the object's voxels) is enclosed with the resin channels
-    plugged, and reaches the outside with them open."""
+    plugged, and reaches the outside with them open. The walls' grid is opened first, then
+    plugged in place: two whole grids alive at a time, the object over its box."""
     grid = vox.grid
     solid = np.zeros(grid.shape, dtype=bool)
     for key in walls:
         vox.add_to(solid, key)
-    obj = ndimage.binary_erosion(vox.full(obj))  # its interior, clear of the walls' voxelisation
-    plugged = solid.copy()
-    for key in plugs:
-        vox.add_to(plugged, key)
-    cav_plugged = enclosed(plugged, obj)[0]
-    cav_open = enclosed(solid, obj)[0]
-    n_obj = max(int(obj.sum()), 1)
+    # the object's interior, clear of the walls' voxelisation, over its box (which leaves a voxel
+    # round it: the erosion of the whole grid, there)
+    sl, obj = vox.box(obj)
+    obj = ndimage.binary_erosion(obj)
+    at = [x.start for x in sl]
+    n_obj = max(int(np.count_nonzero(obj)), 1)
+    cav_open = enclosed(solid, obj, 0, at)[0]
+    in_open = count_and(obj, cav_open[sl])
+    del cav_open
+    for key in plugs:  # the walls, now with the resin channels plugged
+        vox.add_to(solid, key)
+    cav_plugged = enclosed(solid, obj, 0, at)[0]
+    in_plugged = count_and(obj, cav_plugged[sl])
     h3 = grid.voxel_size ** 3
-    return {"enclosed_when_plugged": bool((obj & cav_plugged).sum() >= 0.99 * n_obj),
-            "open_through_pour_hole": bool((obj & cav_open).sum() <= 0.01 * n_obj),
-            "cavity_cm3": round(cav_plugged.sum() * h3 / 1000, 3),
+    return {"enclosed_when_plugged": bool(in_plugged >= 0.99 * n_obj),
+            "open_through_pour_hole": bool(in_open <= 0.01 * n_obj),
+            "cavity_cm3": round(int(np.count_nonzero(cav_plugged)) * h3 / 1000, 3),
             "object_cm3": round(object_mesh.volume() / 1000, 3), "voxel_mm": grid.voxel_size}
 
 

@@ -320,9 +320,12 @@ def face_components(faces):
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if len(f) == 0:
         return 0, np.zeros(0, np.int64)
-    lab = face_labels(f, int(f.max()) + 1)
-    uniq, lab = np.unique(lab, return_inverse=True)
-    return int(len(uniq)), lab.ravel()
+    root = face_labels(f, int(f.max()) + 1)  # a representative face per face
+    # each component numbered by the rank of its representative (np.unique's numbering, no sort)
+    is_root = np.zeros(len(f), dtype=bool)
+    is_root[root] = True
+    rank = np.cumsum(is_root) - 1
+    return int(rank[-1] + 1), rank[root]
 
 
 def drop_small_bodies(mesh: TriMesh, min_volume: float):
@@ -340,7 +343,9 @@ def drop_small_bodies(mesh: TriMesh, min_volume: float):
         return mesh, 0, 0.0
     keep = ~small[lab]
     f = mesh.faces[keep]
-    used = np.unique(f)
+    used = np.zeros(len(mesh.vertices), dtype=bool)
+    used[f] = True
+    used = np.flatnonzero(used)
     remap = np.full(len(mesh.vertices), -1, np.int64)
     remap[used] = np.arange(len(used))
     out = TriMesh(mesh.vertices[used], remap[f])
