@@ -437,3 +437,13 @@ def betti_numbers(piece, cuts):
     D[2:-1:2, 2:-1:2, 2:-1:2] = cube[tuple(slice(l, h - 1) for l, h in zip(lo, hi))]
     b2 = ndimage.label(~D, structure=np.ones((3, 3, 3), bool))[1] - 1
     return (b0, b0 + b2 - chi, b2)
+
+
+def piece_region_field(g, phi_m, phi_h, unreached, half, layer, overlap, margin):
+    """silicone.PieceFields.field as whole-array numpy maxima (its first version)."""
+    F = np.maximum(np.maximum(g, -phi_m), phi_h)
+    F[unreached] = np.maximum(F[unreached], half)
+    E = np.maximum(np.maximum(g, -phi_m - layer), phi_h - overlap)
+    out = F >= 0
+    E[out] = np.maximum(E[out], margin)
+    return E

@@ -655,6 +655,24 @@ def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
 
 
 @pytest.mark.parametrize("seed", range(3))
+def test_the_piece_region_field_is_the_numpy_maxima(seed):
+    import naive
+    from vdbmold.kernels.fabrication import piece_region_field
+
+    rng = np.random.default_rng(seed)
+    shape = (9, 7, 8) if seed else (1, 5, 4)
+    # values on a coarse ladder, so that ties and zeros occur, and the sign margins decide
+    g, pm, ph = (rng.integers(-4, 5, size=shape).astype(np.float32) * np.float32(0.125) for _ in range(3))
+    un = rng.random(shape) < 0.2
+    for layer in (np.float32(0.0), np.float32(0.125)):
+        args = (np.float32(0.25), layer, np.float32(0.375), np.float32(0.0625))
+        got = piece_region_field(g, pm, ph, un, *args)
+        want = naive.piece_region_field(g, pm, ph, un, *args)
+        assert got.dtype == np.float32
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("seed", range(3))
 def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
     import naive
     from vdbmold.kernels.fabrication import outside_zone

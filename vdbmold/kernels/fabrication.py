@@ -661,3 +661,26 @@ def outside_zone(D, zone, value):
                     n += 1
         count += n
     return count
+
+
+@njit(**NUMBA_PARALLEL)
+def piece_region_field(g, phi_m, phi_h, unreached, half, layer, overlap, margin):
+    """silicone.PieceFields.field in one pass (float32 throughout, the same maxima):
+    E = max(g, -phi_m - layer, phi_h - overlap), raised to `margin` where
+    F = max(g, -phi_m, phi_h) (at least `half` on the unreached voxels) is not negative."""
+    nx, ny, nz = g.shape
+    out = np.empty((nx, ny, nz), dtype=np.float32)
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                a = g[i, j, k]
+                m = -phi_m[i, j, k]
+                p = phi_h[i, j, k]
+                f = max(max(a, m), p)
+                if unreached[i, j, k]:
+                    f = max(f, half)
+                e = max(max(a, m - layer), p - overlap)
+                if f >= 0:
+                    e = max(e, margin)
+                out[i, j, k] = e
+    return out

@@ -92,13 +92,12 @@ class PieceFields:
         moves between the voxel centres, never a voxel into the piece (voxels of the object's
         layer would join the piece round the ends of its membrane cuts, which the release check
         never saw: the knot had 18 such handles)."""
-        F = np.maximum(np.maximum(self.g, -self.phi_m), self.phi_h)
-        F[self.unreached] = np.maximum(F[self.unreached], np.float32(0.5 * self.h))
+        from ..kernels.fabrication import piece_region_field
+
         layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
-        E = np.maximum(np.maximum(self.g, -self.phi_m - layer), self.phi_h - np.float32(config.PIECE_OVERLAP * self.h))
-        out = F >= 0
-        E[out] = np.maximum(E[out], np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h))
-        return E
+        return piece_region_field(self.g, self.phi_m, self.phi_h, self.unreached, np.float32(0.5 * self.h), layer,
+                                  np.float32(config.PIECE_OVERLAP * self.h),
+                                  np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h))
 
     def doubled(self, F: np.ndarray, reach: int, places=None) -> np.ndarray:
         D = fields.doubled(F)
