@@ -102,8 +102,8 @@ class Voxels:
         self._store = {}
 
     def prepare(self, keys) -> None:
-        """Voxelise the parts `keys` now, on two threads (the winding kernel and numpy's bit
-        packing let go of the GIL), so that the checks after read the store only."""
+        """Voxelise the parts `keys` now, on two threads (the winding kernel lets go of the GIL),
+        so that the checks after read the store only."""
         in_threads([lambda key=key: self._entry(key) for key in keys if key not in self._store])
 
     def _entry(self, key):
@@ -152,7 +152,8 @@ class Voxels:
 def in_threads(jobs, threads: int = 2) -> list:
     """The results of independent jobs (callables without arguments), in their order, run on
     `threads` threads: the checks' kernels (numba, nogil) and numpy's whole-array operations let
-    go of the GIL, so on two cores two checks take about the time of one."""
+    go of the GIL, so on two cores two checks take about the time of one. The jobs here launch
+    no parallel (prange) kernel, so that no threading layer sees two launches at once."""
     jobs = list(jobs)
     if len(jobs) < 2:
         return [job() for job in jobs]
