@@ -292,11 +292,12 @@ def test_enclosed_matches_labelling_the_complement():
 
 def test_enclosed_with_seeds_over_a_box_is_enclosed_with_them_over_the_grid():
     rng = np.random.default_rng(11)
-    for trial in range(8):
-        solid = rng.random((12, 10, 9)) < (0.35 + 0.05 * trial)
+    found = 0  # (trial, least) with a seeded enclosed region: without any the test holds vacuously
+    for trial in range(12):
+        solid = rng.random((12, 10, 9)) < (0.45 + 0.025 * trial)
         lo = rng.integers(0, 4, size=3)
-        hi = lo + rng.integers(1, 6, size=3)
-        box = rng.random(tuple(hi - lo)) < 0.2
+        hi = lo + rng.integers(2, 6, size=3)
+        box = rng.random(tuple(hi - lo)) < 0.6
         whole = np.zeros_like(solid)
         whole[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = box
         for least in (0, 3):
@@ -304,6 +305,8 @@ def test_enclosed_with_seeds_over_a_box_is_enclosed_with_them_over_the_grid():
             want, ws = checks.enclosed(solid, whole, least)
             np.testing.assert_array_equal(got, want)
             np.testing.assert_array_equal(gs, ws)
+            found += bool(want.any())
+    assert found >= 4
     with pytest.raises(ValueError, match="does not lie in the grid"):
         checks.enclosed(solid, np.ones((3, 3, 3), bool), 0, (10, 0, 0))
 
