@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import config, hull
+from .. import config
 from ..errors import StageError
 from ..grid import Grid, mask_box
 from ..params import fab_voxel_size
