@@ -29,7 +29,7 @@ def problems(folder: Path):
     import numpy as np
     import trimesh
 
-    from vdbmold import vdb
+    from vdbmold.io import vdb
 
     out = []
     if not folder.is_dir():

@@ -5,7 +5,7 @@ would), and the others wait a little first, so that they are running when it die
 import os
 import time
 
-from vdbmold import batch
+from vdbmold.batch import runner as batch
 
 
 def crash_or_delay(job):
@@ -19,7 +19,7 @@ def hang_or_design(job):
     """A model named "hang" starts writing its design folder (the temporary folder beside OUT that
     output.atomic_folder makes) and then never finishes; the others are designed."""
     if job["model"] == "hang":
-        from vdbmold import output
+        from vdbmold.io import output
 
         with output.atomic_folder(job["out"], True) as tmp:
             (tmp / "design.json").write_text("{}")

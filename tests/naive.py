@@ -394,7 +394,7 @@ def betti_numbers(piece, cuts):
     complex drawn on the doubled grid of the piece's box, labelled by scipy (26-connected)."""
     from scipy import ndimage
 
-    from vdbmold.release import _complex
+    from vdbmold.analysis.release import _complex
 
     piece = np.asarray(piece, dtype=bool)
     if not piece.any():

@@ -13,7 +13,9 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from vdbmold import batch, config, shapes
+from vdbmold.batch import runner as batch
+from vdbmold import config
+from vdbmold.synthetic import shapes
 from vdbmold.cli import main
 
 #: Coarse and without the parts: each model takes a few seconds.

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import DEFAULT_MODEL, run_cli
-from vdbmold import vdb
+from vdbmold.io import vdb
 from vdbmold.cli import main
 
 
@@ -33,7 +33,7 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     import platform
     from importlib import metadata
 
-    from vdbmold import output
+    from vdbmold.io import output
 
     v = doc["versions"]
     assert set(v) == set(output.VERSIONED) | {"openvdb", "python"}
@@ -201,7 +201,7 @@ def test_check_target_tries_to_write(tmp_path, monkeypatch):
     import errno
     import tempfile
 
-    from vdbmold import output
+    from vdbmold.io import output
     from vdbmold.errors import InputError
 
     assert output.check_target(tmp_path / "new", force=False) == tmp_path / "new"

@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import escape, hull, pipeline, shapes
+from vdbmold.analysis import escape
+from vdbmold.analysis import hull
+from vdbmold import pipeline
+from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid, grid_for_bounds
 
@@ -177,7 +180,7 @@ def test_seam_distance_is_the_nearest_other_side_voxel_within_the_bound(upper):
 def test_node_components_are_ndimage_labels(seed):
     from scipy import ndimage
 
-    from vdbmold.kernels.escape import node_components26
+    from vdbmold.kernels.shortest_paths import node_components26
 
     rng = np.random.default_rng(seed)
     vol = rng.random((14, 12, 10)) < 0.12
@@ -207,7 +210,7 @@ def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
 def test_membrane_candidates_match_the_numpy_slices(seed):
     from naive import membrane_candidates as naive_candidates
 
-    from vdbmold import cuts
+    from vdbmold.analysis import loop_test
 
     rng = np.random.default_rng(seed)
     shape = (7, 8, 9)
@@ -217,7 +220,7 @@ def test_membrane_candidates_match_the_numpy_slices(seed):
     exit_ = np.where(side > 0, rng.integers(-1, len(pts), size=shape), -1).astype(np.int32)
     pcuts = escape.parting_cut(side)
     pcuts = tuple(c | (rng.random(c.shape) < 0.1) for c in pcuts)  # some same-side edges cut too
-    got = cuts.membrane_candidates(side, exit_, pts, pcuts, g, prefilter=3.0)
+    got = loop_test.membrane_candidates(side, exit_, pts, pcuts, g, prefilter=3.0)
     want = naive_candidates(side, exit_, pts, pcuts, shape, 3.0 * 0.5)
     assert sum(len(w[0]) for w in want) > 20
     for (ijk, u, v, eu, ev), (wu, wv, weu, wev) in zip(got, want):
@@ -231,7 +234,7 @@ def test_fast_marching_is_the_plain_python_version(seed):
     """The kernel against tests/naive.py on a tiny ragged domain (with a pocket no source reaches),
     random costs and random starting times: the same times (to rounding: the two solve the
     quadratic in different but equivalent forms), labels and parents."""
-    from vdbmold.kernels.escape import fast_marching
+    from vdbmold.kernels.shortest_paths import fast_marching
 
     import naive
 

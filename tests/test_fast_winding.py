@@ -6,9 +6,9 @@ import pytest
 import trimesh
 
 from naive import bbox_voxels, generalized_winding_number, splat
-from vdbmold import winding
+from vdbmold.analysis import winding
 from vdbmold.grid import Grid, grid_for_bounds
-from vdbmold.kernels.winding import mark_near, splat_area_vectors
+from vdbmold.kernels.fast_winding import mark_near, splat_area_vectors
 
 
 def _soup(seed=0, n=60):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import load
+from vdbmold.io import load
 from vdbmold.errors import InputError
 
 
@@ -43,7 +43,7 @@ def test_units_and_size(tmp_path):
 
 
 def test_genus_and_components_of_generated_shapes():
-    from vdbmold import shapes
+    from vdbmold.synthetic import shapes
 
     r = load.diagnose(*shapes.linked_rings())
     assert (r.closed, r.components, r.genus) == (True, 2, 2)

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from vdbmold import membranes as M
+from vdbmold.analysis import cut_mesh as M
 from vdbmold.errors import InputError
-from vdbmold.escape import parting_cut
+from vdbmold.analysis.escape import parting_cut
 from vdbmold.grid import Grid
-from vdbmold.smoothing import smooth
+from vdbmold.analysis.smoothing import smooth
 
 
 def label_cuts(labels):

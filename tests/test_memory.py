@@ -13,7 +13,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import cli, config, memory, pipeline
+from vdbmold import cli
+from vdbmold import config
+from vdbmold import memory
+from vdbmold import pipeline
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds, grid_shape
 from vdbmold.params import validate

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import config, parting, shapes
+from vdbmold import config, geometry
+from vdbmold.analysis import parting
+from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError
 
 
@@ -31,7 +33,7 @@ def _hidden_brute_force(vertices, faces, points, normals, d, offset):
 def test_visibility_kernel_agrees_with_ray_casting():
     v, f = shapes.torus_knot_tube(2, 3, size=100.0, samples=60, sides=10)
     pts, nrm, _ = parting.sample_surface(v, f, 600, seed=1)
-    dirs = parting.candidate_directions(12)
+    dirs = geometry.candidate_directions(12)
     pixel = 0.25
     fast = parting.visible_many(v, f, pts, nrm, dirs, pixel)
     agree = []
@@ -57,7 +59,7 @@ def test_box_and_cylinder_part_along_an_axis(shape):
 def test_sphere_hides_nothing_for_opposite_pairs():
     m = trimesh.creation.icosphere(4, radius=30.0)
     pts, nrm, _ = parting.sample_surface(m.vertices, m.faces, 4000)
-    dirs = parting.candidate_directions(40)
+    dirs = geometry.candidate_directions(40)
     vis = parting.visible_many(m.vertices, m.faces, pts, nrm, dirs, 0.2)
     for i in range(0, 6, 2):  # +-x, +-y, +-z
         assert (~(vis[i] | vis[i + 1])).mean() < 0.002
@@ -75,7 +77,7 @@ def test_torus_parts_along_its_axis():
 def test_pair_search_equals_brute_force():
     rng = np.random.default_rng(3)
     vis = rng.random((20, 333)) < 0.6
-    cands = parting.candidate_directions(20)
+    cands = geometry.candidate_directions(20)
     (i, j), hidden = parting.best_pair(vis, cands)
     brute = np.array([[(~(vis[a] | vis[b])).sum() for b in range(20)] for a in range(20)])
     assert np.array_equal(hidden, brute)
@@ -85,7 +87,7 @@ def test_pair_search_equals_brute_force():
 
 def test_bad_arguments():
     with pytest.raises(InputError):
-        parting.candidate_directions(1)
+        geometry.candidate_directions(1)
     m = trimesh.creation.box()
     with pytest.raises(InputError):
         parting.parting_directions(m.vertices, m.faces, samples=10)

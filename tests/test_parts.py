@@ -17,12 +17,19 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from conftest import run_cli
-from vdbmold import config, pipeline, release, shapes
+from vdbmold import config
+from vdbmold import pipeline
+from vdbmold.analysis import release
+from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-from vdbmold.parts import channels, checks, export, fields, prism, silicone
-from vdbmold.parts.meshes import (NotManifold, TriMesh, counts, drop_small_bodies, face_components, field_manifold,
-                                  field_surface, from_manifold, split_pinches, surface_manifold, to_manifold, weld)
+from vdbmold.parts import channels
+from vdbmold.parts import checks
+from vdbmold.parts import export
+from vdbmold.parts import fields
+from vdbmold.parts import prism
+from vdbmold.parts import silicone
+from vdbmold.parts.meshes import NotManifold, TriMesh, counts, drop_small_bodies, face_components, field_manifold, field_surface, from_manifold, split_pinches, surface_manifold, to_manifold, weld
 
 FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000}
 R_SPHERE = 20.0
@@ -323,7 +330,7 @@ def test_count_and_and_the_packed_bits_are_numpys():
 
 
 def test_voxelize_on_one_axis_matches_the_three_axis_vote():
-    from vdbmold.solid import winding_inside
+    from vdbmold.analysis.solid import winding_inside
 
     m = _tm(trimesh.creation.icosphere(3, 10.0))
     g = Grid(0.7, (-13.1, -12.4, -11.9), (40, 38, 36))
@@ -390,7 +397,7 @@ def test_jobs_in_threads_come_back_in_their_order_and_raise_their_errors():
 def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     import manifold3d as mf
 
-    import vdbmold.parts as parts_mod
+    import vdbmold.parts.build as parts_mod
 
     g = Grid(1.0, (-20.0, -20.0, -20.0), (41, 41, 41))
     x, y, z = g.centers()
@@ -991,7 +998,7 @@ def test_a_split_piece_is_the_whole_regions_piece(tmp_path_factory, monkeypatch)
 def test_a_split_piece_that_fails_its_checks_is_made_whole(sphere_file, monkeypatch):
     """Where a split piece fails its checks, its region is meshed whole on the doubled lattice and
     the piece is made again on the exact path; the report says why (split_failed)."""
-    import vdbmold.parts as parts_module
+    import vdbmold.parts.build as parts_module
 
     pending = []
     split, problems = silicone.split, parts_module._piece_problems

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import pouring, shapes
+from vdbmold import geometry
+from vdbmold.analysis import pouring
+from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError
 
 
@@ -30,7 +32,7 @@ def test_u_shape_upright_traps_one_pocket_lying_none():
 def test_sphere_traps_nothing_in_any_direction():
     m = trimesh.creation.icosphere(4, radius=30.0)
     s = pouring.surface(m.vertices, m.faces)
-    sc, cnt = pouring.scores(s, pouring.candidate_directions(60), 10.0)
+    sc, cnt = pouring.scores(s, geometry.candidate_directions(60), 10.0)
     assert sc.max() == 0 and cnt.max() == 0
 
 
@@ -54,8 +56,8 @@ def test_union_find_pairs_equal_gudhi_pairs():
     m = trimesh.creation.icosphere(3, radius=20.0)
     v = m.vertices * (1 + 0.05 * rng.standard_normal((len(m.vertices), 1)))  # many maxima
     s = pouring.surface(v, m.faces)
-    for g in pouring.candidate_directions(8):
-        from vdbmold.kernels.pouring import sweep_pairs
+    for g in geometry.candidate_directions(8):
+        from vdbmold.kernels.persistence import sweep_pairs
 
         ours, _, _ = sweep_pairs(s.points @ g, s.area, s.indptr, s.indices)
         theirs = pouring.gudhi_pairs(s, g)

@@ -7,7 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from vdbmold import config, escape, params, pipeline, refine, release, shapes
+from vdbmold import config
+from vdbmold.analysis import escape
+from vdbmold import params
+from vdbmold import pipeline
+from vdbmold.analysis import refine
+from vdbmold.analysis import release
+from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 
@@ -113,7 +119,7 @@ def _naive_simple(side, cuts, v, s):
 
 
 def test_simple_voxels_keep_the_betti_numbers():
-    from vdbmold.kernels.refine import simple
+    from vdbmold.kernels.simple_points import simple
 
     rng = np.random.default_rng(3)
     L = np.zeros((3, 3, 3, 3), dtype=bool)
@@ -134,7 +140,7 @@ def test_simple_voxels_keep_the_betti_numbers():
 
 
 def test_simple_on_known_cases():
-    from vdbmold.kernels.refine import simple
+    from vdbmold.kernels.simple_points import simple
 
     L = np.zeros((3, 3, 3, 3), dtype=bool)
     z = [np.zeros((4, 5, 5), bool), np.zeros((5, 4, 5), bool), np.zeros((5, 5, 4), bool)]
@@ -156,7 +162,7 @@ def test_simple_on_known_cases():
 
 
 def test_flip_simple_moves_only_what_keeps_the_topology():
-    from vdbmold.kernels.refine import flip_simple
+    from vdbmold.kernels.simple_points import flip_simple
 
     rng = np.random.default_rng(4)
     side = np.zeros((12, 12, 12), dtype=np.int8)
@@ -180,7 +186,7 @@ def test_flip_simple_moves_only_what_keeps_the_topology():
 
 def _fin_targets(side, within):
     """kernels/refine.fins as an array, and the same from numpy slices."""
-    from vdbmold.kernels.refine import fins
+    from vdbmold.kernels.simple_points import fins
 
     ijk, to = fins(side, within)
     out = np.zeros(side.shape, np.int8)

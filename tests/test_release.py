@@ -7,9 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vdbmold import pipeline, release, shapes
+from vdbmold import pipeline
+from vdbmold.analysis import release
+from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError
-from vdbmold.release import betti_numbers, pack_cuts, unpack_cuts
+from vdbmold.analysis.release import betti_numbers, pack_cuts, unpack_cuts
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -87,7 +89,7 @@ def test_betti_numbers_are_the_numpy_version(seed):
 def test_count_components26_against_scipy_labels():
     from scipy import ndimage
 
-    from vdbmold.kernels.release import count_components26
+    from vdbmold.kernels.topology import count_components26
 
     rng = np.random.default_rng(8)
     for p in (0.2, 0.5, 0.8):
@@ -191,7 +193,7 @@ def _two_sides(n=14):
 
 
 def test_label_islands_are_flipped():
-    from vdbmold.release import flip_label_islands
+    from vdbmold.analysis.release import flip_label_islands
 
     side = _two_sides()
     side[5, 5, 3] = 2  # a one-voxel island of side 2 inside side 1
@@ -202,7 +204,7 @@ def test_label_islands_are_flipped():
 
 
 def test_crumbs_are_reconnected_with_the_fewest_edges():
-    from vdbmold.release import parting_of, restore_crumbs
+    from vdbmold.analysis.release import parting_of, restore_crumbs
 
     side = _two_sides()
     parting = parting_of(side)
@@ -218,7 +220,7 @@ def test_crumbs_are_reconnected_with_the_fewest_edges():
 
 
 def test_membrane_islands_touching_nothing_are_removed():
-    from vdbmold.release import parting_of, remove_membrane_islands
+    from vdbmold.analysis.release import parting_of, remove_membrane_islands
 
     side = _two_sides(18)
     parting = parting_of(side)
@@ -264,7 +266,7 @@ def test_mask_box_is_the_box_of_the_true_voxels():
 
 
 def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
-    from vdbmold.release import make_release
+    from vdbmold.analysis.release import make_release
 
     X, Y, Z = _xyz()
     torus = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
@@ -287,7 +289,7 @@ def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
 @pytest.mark.parametrize("name", ["ball", "torus", "shell", "noise", "two_blobs"])
 def test_cut_to_ball_leaves_balls_and_cuts_nothing_in_a_ball(name):
     from scipy import ndimage
-    from vdbmold.release import cut_to_ball
+    from vdbmold.analysis.release import cut_to_ball
 
     n = 24
     x = np.arange(n) - n / 2 + 0.5
@@ -314,7 +316,7 @@ def test_cut_to_ball_leaves_balls_and_cuts_nothing_in_a_ball(name):
 
 
 def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
-    from vdbmold.release import cut_to_ball, patch_summary
+    from vdbmold.analysis.release import cut_to_ball, patch_summary
 
     n = 48
     x = np.arange(n) - n / 2 + 0.5
@@ -330,7 +332,7 @@ def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
 
 
 def test_trim_cuts_takes_back_the_cuts_a_ball_does_not_need():
-    from vdbmold.release import trim_cuts
+    from vdbmold.analysis.release import trim_cuts
 
     n = 40
     x = np.arange(n) - n / 2 + 0.5

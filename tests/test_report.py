@@ -12,8 +12,10 @@ import pytest
 import trimesh
 
 from conftest import run_cli
-from vdbmold import instructions, report, viewer
-from vdbmold.folder import DesignFolder
+from vdbmold.report import instructions
+from vdbmold.report import page as report
+from vdbmold.report import viewer
+from vdbmold.io.folder import DesignFolder
 
 CHROMIUM = Path("/usr/bin/chromium")
 #: CI must run the browser test: .ci/run installs Chromium (tools/setup_chromium.sh) and sets CI.

@@ -3,7 +3,9 @@
 import numpy as np
 import trimesh
 
-from vdbmold import load, scan_sim, shapes
+from vdbmold.io import load
+from vdbmold.synthetic import scan_sim
+from vdbmold.synthetic import shapes
 
 
 def test_range_scans_are_open_overlapping_patches_seen_from_above():
@@ -25,8 +27,8 @@ def test_range_scans_are_open_overlapping_patches_seen_from_above():
     # the patches lie on the model, a fraction of a millimetre off (noise and misalignment)
     from scipy.spatial import cKDTree
 
-    from vdbmold.parting import sample_surface
-    from vdbmold.winding import WindingTree
+    from vdbmold.analysis.parting import sample_surface
+    from vdbmold.analysis.winding import WindingTree
 
     d, _ = cKDTree(sample_surface(v, f, 400000)[0]).query(tri.mean(axis=1)[::20])
     assert np.median(d) < 0.5 and np.percentile(d, 99) < 2.0

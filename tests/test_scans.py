@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import load, parting, pipeline, scan_sim, shapes, solid
+from vdbmold.io import load
+from vdbmold.analysis import parting
+from vdbmold import pipeline
+from vdbmold.synthetic import scan_sim
+from vdbmold.synthetic import shapes
+from vdbmold.analysis import solid
 from vdbmold.cli import main
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds

@@ -3,7 +3,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from vdbmold import load, shapes
+from vdbmold.io import load
+from vdbmold.synthetic import shapes
 
 ROOT = Path(__file__).resolve().parents[1]
 

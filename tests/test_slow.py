@@ -46,7 +46,7 @@ def test_tunnels_the_loop_test_misses_are_cut_and_located(name, size, shared_mes
 
 
 def test_compare_meets_the_expected_agreement_on_fertility(shared_meshes):
-    from vdbmold import compare
+    from vdbmold.reference import compare
 
     design, res, doc = compare.run(MESHES / "fertility_genus4.off", {"voxel_size": 3.0}, size=150, samples=50000)
     a = doc["agreement"]
@@ -59,7 +59,8 @@ def test_compare_meets_the_expected_agreement_on_fertility(shared_meshes):
 def test_ten_overlapping_scans_of_the_bunny_design_like_the_closed_bunny(shared_meshes, tmp_path):
     import trimesh
 
-    from vdbmold import load, scan_sim
+    from vdbmold.io import load
+    from vdbmold.synthetic import scan_sim
 
     v, f = load.read_mesh(MESHES / "stanford_bunny_closed_hr.obj")
     v, f, _ = load._weld(v, f)

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import shapes
+from vdbmold.synthetic import shapes
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid, grid_for_bounds
-from vdbmold.solid import extend_distance, solidify
+from vdbmold.analysis.solid import extend_distance, solidify
 
 
 def _errors(sdf, exact, h):
@@ -74,7 +74,7 @@ def test_extension_seeds_are_the_filters_of_the_sign(seed):
     that touch the grid's border."""
     from scipy import ndimage
 
-    from vdbmold.kernels.solid import seeds_near_sign_change
+    from vdbmold.kernels.ray_winding import seeds_near_sign_change
 
     rng = np.random.default_rng(seed)
     inside = ndimage.gaussian_filter(rng.random((13, 11, 9)), 1.5) > 0.5

@@ -8,9 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vdbmold import cuts, pipeline, shapes, tet
+from vdbmold.analysis import loop_test as cuts
+from vdbmold import pipeline
+from vdbmold.synthetic import shapes
+from vdbmold.reference import tet
 from vdbmold.errors import InputError, StageError
-from vdbmold.kernels.cuts import loop_test, loop_test_graph
+from vdbmold.kernels.loop_test import loop_test, loop_test_graph
 
 
 def kuhn_mesh(n):
@@ -171,7 +174,7 @@ def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):
     r = res.report
     assert r["unreached_nodes"] == 0 and r["tets"] > 1000
     assert 2.0 < r["median_edge_length_mm"] < 4.5
-    from vdbmold import compare
+    from vdbmold.reference import compare
 
     agree = compare.side_agreement(d, res, 20000, np.random.default_rng(0))
     assert agree["fraction"] > 0.9 and agree["samples"] >= 20000
@@ -242,7 +245,7 @@ def test_compare_cli_writes_both_results(torus_design, tmp_path):
 
 
 def test_compare_at_the_papers_resolution(torus_design, monkeypatch):
-    from vdbmold import compare
+    from vdbmold.reference import compare
 
     path, _ = torus_design
     seen = {}

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from vdbmold import vdb
+from vdbmold.io import vdb
 from vdbmold.grid import Grid
 
 

@@ -7,8 +7,8 @@ import trimesh
 from naive import axis_winding, generalized_winding_number
 from vdbmold.errors import InputError  # noqa: F401  (import check)
 from vdbmold.grid import Grid
-from vdbmold.kernels.solid import RAY_JITTER, winding_along_axis
-from vdbmold.solid import winding_inside
+from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
+from vdbmold.analysis.solid import winding_inside
 
 
 def _tiny_grid(bounds, n=9):

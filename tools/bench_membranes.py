@@ -20,10 +20,10 @@ def main(argv=None):
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from vdbmold import membranes as M
-    from vdbmold.escape import parting_cut
+    from vdbmold.analysis import cut_mesh as M
+    from vdbmold.analysis.escape import parting_cut
     from vdbmold.grid import Grid
-    from vdbmold.smoothing import smooth
+    from vdbmold.analysis.smoothing import smooth
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=256)

@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data"
 
-from vdbmold import pipeline, shapes  # noqa: E402
+from vdbmold import pipeline
+from vdbmold.synthetic import shapes  # noqa: E402
 
 MODELS = [("linked rings (generated)", None, None), ("torus_oded.obj", 120, "torus parted along its axis"),
           ("eight_genus2.off", 120, None), ("sphere_oded.obj", 100, None),

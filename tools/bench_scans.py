@@ -84,7 +84,8 @@ def bunny_scans(folder: Path, triangles: int, seed: int):
     import numpy as np
     import trimesh
 
-    from vdbmold import load, scan_sim
+    from vdbmold.io import load
+    from vdbmold.synthetic import scan_sim
 
     v, f = load.read_mesh(SHARED / "meshes" / "stanford_bunny_closed_hr.obj")
     v, f, _ = load._weld(v, f)
@@ -148,7 +149,8 @@ def benchmark(args):
 
 def parting_compare(args):
     """The parting stage on the input's triangles and on the solid's surface, shared closed models."""
-    from vdbmold import parting, pipeline
+    from vdbmold.analysis import parting
+    from vdbmold import pipeline
 
     catalog = json.loads((SHARED / "catalog.json").read_text())
     rows = []
@@ -179,7 +181,9 @@ def table(args):
     """docs/scans.md's table: synthetic scans against their closed models, and the shared scans."""
     import trimesh
 
-    from vdbmold import pipeline, scan_sim, shapes
+    from vdbmold import pipeline
+    from vdbmold.synthetic import scan_sim
+    from vdbmold.synthetic import shapes
     from vdbmold.errors import InputError
 
     rows = []

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Rebuild vdbmold/viewer/three-bundle.min.js (the three.js of the report's 3D view) from the npm
+# Rebuild vdbmold/report/viewer/three-bundle.min.js (the three.js of the report's 3D view) from the npm
 # registry: three and esbuild at the exact versions of tools/viewer/package.json, installed into a
 # temporary folder, bundled into one minified classic script. Only needed to change the versions;
 # the bundle is committed, so installing or running vdbmold needs neither node nor npm.
@@ -15,6 +15,6 @@ esb=$("$work/node_modules/.bin/esbuild" --version)
   --log-level=warning --outfile="$work/out.js"
 { echo "/* three.js r$(echo "$three" | cut -d. -f2) (npm package three@$three, MIT, LICENSE-three.txt beside this file) with GLTFLoader and"
   echo "   OrbitControls, bundled by esbuild $esb from tools/viewer/entry.js (tools/build_viewer.sh) */"
-  cat "$work/out.js"; } > vdbmold/viewer/three-bundle.min.js
-cp "$work/node_modules/three/LICENSE" vdbmold/viewer/LICENSE-three.txt
-echo "built vdbmold/viewer/three-bundle.min.js: three $three, esbuild $esb, $(wc -c < vdbmold/viewer/three-bundle.min.js) bytes"
+  cat "$work/out.js"; } > vdbmold/report/viewer/three-bundle.min.js
+cp "$work/node_modules/three/LICENSE" vdbmold/report/viewer/LICENSE-three.txt
+echo "built vdbmold/report/viewer/three-bundle.min.js: three $three, esbuild $esb, $(wc -c < vdbmold/report/viewer/three-bundle.min.js) bytes"

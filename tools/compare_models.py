@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data" / "meshes"
 
-from vdbmold import compare  # noqa: E402
+from vdbmold.reference import compare  # noqa: E402
 
 MODELS = [("torus_oded.obj", 120), ("fertility_genus4.off", 150), ("knot_tube.obj", 150),
           ("stanford_bunny_closed_hr.obj", 150), ("torus_chain_3links.ply", 150), ("birdbath_sfm_scan.ply", 200)]

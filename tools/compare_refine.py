@@ -43,7 +43,10 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 from scipy.spatial import cKDTree  # noqa: E402
 
-from vdbmold import config, membranes, pipeline, refine  # noqa: E402
+from vdbmold import config
+from vdbmold.analysis import cut_mesh
+from vdbmold import pipeline
+from vdbmold.analysis import refine  # noqa: E402
 from vdbmold.grid import Grid  # noqa: E402
 
 ANALYSIS = ["load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing"]
@@ -97,7 +100,7 @@ def one(path, size, h, n):
     if n > 1:
         rec["refine_report"] = d.escape_report["refine"]
         rec["cuts_report"] = d.cuts_report.get("coarse")
-    c = d.cut_mesh.part(membranes.TAG_PARTING)
+    c = d.cut_mesh.part(cut_mesh.TAG_PARTING)
     return rec, d.sides, (c.vertices, c.faces)
 
 

@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data"
 
 from vdbmold import pipeline  # noqa: E402
-from vdbmold.escape import parting_cut  # noqa: E402
+from vdbmold.analysis.escape import parting_cut  # noqa: E402
 from vdbmold.state import Design  # noqa: E402
 
 DEFAULT_MODELS = ["torus_oded.obj", "eight_genus2.off", "fertility_genus4.off", "knot_tube.obj",

@@ -12,7 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from vdbmold import shapes  # noqa: E402
+from vdbmold.synthetic import shapes  # noqa: E402
 
 DEFAULT_MODEL = ROOT / "data" / "trefoil_tube.stl"
 

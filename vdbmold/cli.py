@@ -15,8 +15,9 @@ import traceback
 
 import numpy as np
 
-from . import __version__, config
-from .errors import InputError, VdbmoldError
+from vdbmold import config
+from vdbmold import __version__
+from vdbmold.errors import InputError, VdbmoldError
 
 
 class Progress:
@@ -339,10 +340,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_info(args) -> int:
     """Diagnosis, repairs, and what design would do: never refuses a readable mesh."""
-    from . import load, pipeline, solid
-    from . import params as params_mod
-    from .errors import StageError
-    from .state import Design
+    from vdbmold.io import load
+    from vdbmold import pipeline
+    from vdbmold.analysis import solid
+    from vdbmold import params as params_mod
+    from vdbmold.errors import StageError
+    from vdbmold.state import Design
 
     m = load.load(args.mesh, size=args.size, units=args.units, params={"debris": args.debris}, strict=False)
     r = m.report
@@ -476,7 +479,7 @@ def design_params(args):
     params = _design_params(args)
     params["size"], params["units"] = args.size, args.units
     if getattr(args, "config", None):
-        from . import configfile
+        from vdbmold.io import configfile
 
         given = _explicit(args.argv)
         blocked = set()
@@ -494,12 +497,12 @@ def design_params(args):
 def _write_report(folder, progress, debug):
     """The report into a finished design folder; returns the exception if it failed (the design is
     kept either way: `vdbmold report` can rebuild its report)."""
-    from . import report
+    from vdbmold.report import page
 
     progress("report", "start", None)
     t = time.perf_counter()
     try:
-        report.write(folder)
+        page.write(folder)
     except Exception as exc:  # noqa: BLE001 -- a failed report must not throw the design away
         if debug:
             traceback.print_exc()
@@ -510,7 +513,7 @@ def _write_report(folder, progress, debug):
 
 
 def cmd_design(args) -> int:
-    from . import output
+    from vdbmold.io import output
 
     output.check_target(args.out, args.force)  # refuse early, before any work
     params, size, units = design_params(args)
@@ -534,7 +537,8 @@ def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=Fa
     """
     from pathlib import Path
 
-    from . import output, pipeline
+    from vdbmold.io import output
+    from vdbmold import pipeline
 
     output.check_target(out, force)
     progress = Progress(quiet, total=len(pipeline.STAGES) + 2)  # the stages, then write and report
@@ -613,15 +617,15 @@ def design_to_folder(mesh, out, params: dict, size=None, units=None, *, force=Fa
 
 
 def cmd_report(args) -> int:
-    from . import report
-    from .folder import DesignFolder
+    from vdbmold.report import page
+    from vdbmold.io.folder import DesignFolder
 
     DesignFolder(args.design)  # one clear line, before any progress, when it is not a design folder
     progress = Progress(args.quiet, total=1)
     progress("report", "start", None)
     t = time.perf_counter()
     try:
-        r = report.write(args.design)
+        r = page.write(args.design)
     finally:
         progress("report", "done", time.perf_counter() - t)
     progress.message(f"wrote {r['report']} ({r['bytes'] / 1e6:.1f} MB), {r['instructions']} and "
@@ -632,7 +636,8 @@ def cmd_report(args) -> int:
 def cmd_check(args) -> int:
     from pathlib import Path
 
-    from . import release, vdb
+    from vdbmold.analysis import release
+    from vdbmold.io import vdb
 
     out = Path(args.design)
     for name in ("sides.vdb", "cuts.vdb"):
@@ -671,8 +676,8 @@ def _check_parts(out) -> int:
     each; returns how many failed (0 when the folder has no parts)."""
     import json
 
-    from .parts import checks
-    from .parts.export import read_stl
+    from vdbmold.parts import checks
+    from vdbmold.parts.export import read_stl
 
     doc = json.loads((out / "design.json").read_text())
     pj = doc.get("parts") or {}
@@ -702,7 +707,9 @@ def _check_parts(out) -> int:
 
 
 def cmd_compare(args) -> int:
-    from . import compare, output, pipeline
+    from vdbmold.reference import compare
+    from vdbmold.io import output
+    from vdbmold import pipeline
 
     output.check_target(args.out, args.force)
     if args.samples < 1000:
@@ -747,7 +754,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_batch(args) -> int:
-    from . import batch
+    from vdbmold.batch import runner as batch
 
     params, size, units = design_params(args)
     r = batch.run(args.inputs, args.out, params, size, units, workers=args.workers, scheduler=args.scheduler,

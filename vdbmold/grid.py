@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import config
-from .errors import InputError
+from vdbmold import config
+from vdbmold.errors import InputError
 
 
 @dataclass(frozen=True)

@@ -33,10 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import config
-from .errors import InputError
-from .grid import grid_shape
-from .params import fab_voxel_size
+from vdbmold import config
+from vdbmold.errors import InputError
+from vdbmold.grid import grid_shape
+from vdbmold.params import fab_voxel_size
 
 MB = 2 ** 20
 

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from . import config
-from .errors import InputError
+from vdbmold import config
+from vdbmold.errors import InputError
 
 
 def _num(params, name, lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
@@ -68,7 +68,7 @@ def validate(params: dict) -> dict:
     _num(p, "silicone_density", 0.1, 10)
     _num(p, "resin_density", 0.1, 10)
     if p["max_memory"] is not None:
-        from .memory import parse_memory
+        from vdbmold.memory import parse_memory
 
         p["max_memory"] = parse_memory(p["max_memory"])
     for name in ("membranes", "parts", "registration"):

@@ -11,12 +11,23 @@ import time
 
 import numpy as np
 
-from . import config, cuts, escape, hull, membranes, memory, parting, pouring, refine, release, smoothing, solid
-from . import load as load_mod
-from . import params as params_mod
-from .errors import InputError, StageError
-from .grid import grid_extent, grid_for_bounds
-from .state import Design
+from vdbmold import config
+from vdbmold.analysis import loop_test
+from vdbmold.analysis import escape
+from vdbmold.analysis import hull
+from vdbmold.analysis import cut_mesh
+from vdbmold import memory
+from vdbmold.analysis import parting
+from vdbmold.analysis import pouring
+from vdbmold.analysis import refine
+from vdbmold.analysis import release
+from vdbmold.analysis import smoothing
+from vdbmold.analysis import solid
+from vdbmold.io import load as load_mod
+from vdbmold import params as params_mod
+from vdbmold.errors import InputError, StageError
+from vdbmold.grid import grid_extent, grid_for_bounds
+from vdbmold.state import Design
 
 
 def stage_load(design: Design) -> None:
@@ -159,7 +170,7 @@ def stage_cuts(design: Design) -> None:
         design.free("refine_coarse", why="after the membranes were carried to the fine grid")
     elif design.params["membranes"]:
         e = design.escape
-        extra, report = cuts.additional_membranes(e.side, e.exit, e.parent, design.exit_points, design.object_sdf,
+        extra, report = loop_test.additional_membranes(e.side, e.exit, e.parent, design.exit_points, design.object_sdf,
                                                   design.hull_sdf, pc, design.grid)
     else:
         extra = tuple(np.zeros_like(c) for c in pc)
@@ -181,7 +192,7 @@ def stage_release(design: Design) -> None:
         p["volume"] = p["voxels"] * h3
         p["ball"] = p["betti"] == [1, 0, 0]
     all_cuts = tuple(p | m for p, m in zip(parting, membrane))
-    tags = tuple(np.where(p, membranes.TAG_PARTING, np.where(m, membranes.TAG_MEMBRANE, 0)).astype(np.int8)
+    tags = tuple(np.where(p, cut_mesh.TAG_PARTING, np.where(m, cut_mesh.TAG_MEMBRANE, 0)).astype(np.int8)
                  for p, m in zip(parting, membrane))
     design.add(sides=side, cuts=all_cuts, cut_tags=tags, membrane_cuts=membrane, pieces=pieces, release_report=report)
     for p in pieces:
@@ -200,7 +211,7 @@ def stage_release(design: Design) -> None:
 
 def stage_membranes(design: Design) -> None:
     """The cut mesh C from the cut edges (stage 7)."""
-    c = membranes.extract(design.cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
+    c = cut_mesh.extract(design.cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
                           tags=design.cut_tags, side=design.sides)
     design.add(cut_mesh_raw=c)
 
@@ -209,13 +220,13 @@ def stage_smoothing(design: Design) -> None:
     """Constrained smoothing of C (stage 8)."""
     c = smoothing.smooth(design.cut_mesh_raw, design.grid, design.object_sdf, design.hull_sdf,
                          iterations=design.params["smoothing_iterations"])
-    parting_area = c.part(membranes.TAG_PARTING).area() if np.any(c.tags == membranes.TAG_PARTING) else 0.0
-    has_mem = np.any(c.tags == membranes.TAG_MEMBRANE)
+    parting_area = c.part(cut_mesh.TAG_PARTING).area() if np.any(c.tags == cut_mesh.TAG_PARTING) else 0.0
+    has_mem = np.any(c.tags == cut_mesh.TAG_MEMBRANE)
     design.add(cut_mesh=c, membrane_report={
         "faces": int(len(c.faces)), "vertices": int(len(c.vertices)),
         "parting_area_mm2": parting_area,
-        "membrane_area_mm2": c.part(membranes.TAG_MEMBRANE).area() if has_mem else 0.0,
-        "membrane_count": membranes.patch_count(c.part(membranes.TAG_MEMBRANE)) if has_mem else 0})
+        "membrane_area_mm2": c.part(cut_mesh.TAG_MEMBRANE).area() if has_mem else 0.0,
+        "membrane_count": cut_mesh.patch_count(c.part(cut_mesh.TAG_MEMBRANE)) if has_mem else 0})
 
 
 def stage_pouring(design: Design) -> None:
@@ -230,7 +241,7 @@ def stage_parts(design) -> None:
     """The printable and castable parts, and the checks on them (stage 9, vdbmold/parts)."""
     if not design.params["parts"]:
         return
-    from . import parts
+    from vdbmold.parts import build as parts
 
     built, report = parts.build(design)
     t0 = time.perf_counter()

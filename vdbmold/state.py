@@ -57,7 +57,7 @@ class Design:
         fraction of their bytes (memory.Packed; an array, a tuple of arrays, or `name.attr` one
         array of a dataclass result): reading one then gives a Packed, which np.asarray makes an
         array again. Names not present are ignored."""
-        from .memory import Packed
+        from vdbmold.memory import Packed
 
         for name in names:
             base, _, attr = name.partition(".")

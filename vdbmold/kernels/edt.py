@@ -13,7 +13,7 @@ knot's 43.5 M-voxel grid at 0.5 mm, and its feature transform three int32 per vo
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 #: The squared distance of a voxel no seed reaches (float32; exact integers stay below 2^24).
 FAR = np.float32(1e30)

@@ -3,9 +3,9 @@
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA, NUMBA_PARALLEL
-from .runs import z_runs
-from .unionfind import find as _find, union as _union
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.kernels.runs import z_runs
+from vdbmold.kernels.unionfind import find as _find, union as _union
 
 
 @njit(**NUMBA_PARALLEL)

@@ -4,7 +4,7 @@ doubled fields they mesh (parts/fields.enforce_complex)."""
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)

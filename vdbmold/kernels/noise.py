@@ -11,7 +11,7 @@ is the same on every machine for the same seed.
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 _GRAD = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1], [1, 0, -1],
                   [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1]], dtype=np.float64)

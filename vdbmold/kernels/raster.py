@@ -8,7 +8,7 @@ triangle; both orientations are drawn (no back-face culling).
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA)

@@ -11,7 +11,7 @@ of a triangle.
 import numpy as np
 from numba import njit, prange
 
-from ..config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 LEAF = 4
 

@@ -3,7 +3,7 @@
 import numpy as np
 from numba import njit
 
-from ..config import NUMBA
+from vdbmold.config import NUMBA
 
 
 @njit(**NUMBA)

@@ -3,7 +3,7 @@ does not depend on the order of the unions), shared by the pouring and fabricati
 
 from numba import njit
 
-from ..config import NUMBA
+from vdbmold.config import NUMBA
 
 
 @njit(**NUMBA)

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import config
-from ..parting import candidate_directions
+from vdbmold import config
+from vdbmold.geometry import candidate_directions, orthonormal_basis
 
 
 @dataclass
@@ -148,18 +148,14 @@ def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_insi
 
 def cylinder(start, end, radius, segments: int = 32):
     """A manifold3d cylinder from `start` to `end` (mm)."""
-    from .meshes import _manifold3d
+    from vdbmold.parts.meshes import _manifold3d
 
     mf = _manifold3d()
     a = np.asarray(start, dtype=np.float64)
     b = np.asarray(end, dtype=np.float64)
     axis = b - a
     L = float(np.linalg.norm(axis))
-    z = axis / L
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    x, y, z = orthonormal_basis(axis)
     c = mf.Manifold.cylinder(L, float(radius), float(radius), int(segments), False)
     m = np.column_stack([x, y, z, a])  # 3 x 4: columns are the images of x, y, z, and the shift
     return c.transform(m.tolist())

@@ -26,9 +26,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from scipy import ndimage
 
-from .. import config
-from ..grid import Grid
-from .meshes import TriMesh, concat, counts
+from vdbmold import config
+from vdbmold.grid import Grid
+from vdbmold.parts.meshes import TriMesh, concat, counts
 
 
 def part_problems(mesh: TriMesh, silicone: bool = False):
@@ -66,7 +66,7 @@ def voxelize_box(mesh: TriMesh, grid: Grid):
 def _winding_box(mesh: TriMesh, grid: Grid):
     """(lo (3,) int, the winding numbers (int16) over the mesh's box of the grid, a voxel of
     margin round it where the grid has one)."""
-    from ..kernels.solid import RAY_JITTER, winding_along_axis
+    from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
 
     empty = (np.zeros(3, np.int64), np.zeros((0, 0, 0), dtype=np.int16))
     if len(mesh.faces) == 0:
@@ -181,7 +181,7 @@ def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int =
     voxel `at`, the whole grid by default) those of the regions that hold a seed, of at least
     `min_size` voxels (kernels.fabrication.seeded_mask). Returns (bool array, the voxels of each
     enclosed (seeded) region, whatever its size (n,))."""
-    from ..kernels.fabrication import seeded_mask
+    from vdbmold.kernels.fabrication import seeded_mask
 
     s = np.ascontiguousarray(solid, dtype=bool)
     seeds = ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool)
@@ -267,7 +267,7 @@ def thickness(mesh: TriMesh, samples: int, seed: int = 0):
     """Local thickness at sample points of the surface: the distance along the inward normal to
     the opposite side (segments cast into a BVH of the mesh, kernels/rays.py), at most WALL_PROBE.
     Returns (thickness (s,), points (s, 3)), mm."""
-    from ..kernels.rays import build_bvh, first_hits
+    from vdbmold.kernels.rays import build_bvh, first_hits
 
     a = mesh.face_areas()
     if len(a) == 0 or a.sum() <= 0:
@@ -435,7 +435,7 @@ def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 2
 def bores(manifold, channel) -> int:
     """How many times a channel passes through a solid: the pieces of the solid within a sleeve
     a little wider than the channel (each pass leaves one ring of the solid in the sleeve)."""
-    from .channels import cylinder
+    from vdbmold.parts.channels import cylinder
 
     a = np.asarray(channel["position"], dtype=np.float64)
     d = np.asarray(channel["direction"], dtype=np.float64)
@@ -463,7 +463,7 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
         (the Euler characteristics with the channels plugged and open); else counted here, by the
         rings of the piece in a sleeve round each channel.
     Returns (checks: list of {name, ok, detail}, details: dict)."""
-    from .meshes import NotManifold, to_manifold
+    from vdbmold.parts.meshes import NotManifold, to_manifold
 
     paths = paths or {}
     out, details = [], {}
@@ -568,8 +568,8 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
 
 def channel_hole_mesh(ch: dict, radius: float) -> TriMesh:
     """A channel (design.json form) as a closed cylinder mesh, from its socket to its end."""
-    from .channels import cylinder
-    from .meshes import from_manifold
+    from vdbmold.parts.channels import cylinder
+    from vdbmold.parts.meshes import from_manifold
 
     a = np.asarray(ch["position"], dtype=np.float64)
     d = np.asarray(ch["direction"], dtype=np.float64)

@@ -17,7 +17,7 @@ import zipfile
 
 import numpy as np
 
-from .meshes import TriMesh
+from vdbmold.parts.meshes import TriMesh
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
@@ -38,7 +38,7 @@ def read_stl(path) -> TriMesh:
     them by position, as a slicer does)."""
     import trimesh
 
-    from ..errors import InputError
+    from vdbmold.errors import InputError
 
     try:
         m = trimesh.load(str(path), file_type="stl", process=False, force="mesh")

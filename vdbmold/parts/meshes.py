@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import config
-from ..errors import StageError
-from ..grid import Grid
+from vdbmold import config
+from vdbmold.errors import StageError
+from vdbmold.grid import Grid
 
 
 @dataclass
@@ -53,7 +53,7 @@ def _manifold3d():
     try:
         import manifold3d
     except ImportError as exc:  # a declared dependency; say how to get it back
-        from ..errors import EnvironmentProblem
+        from vdbmold.errors import EnvironmentProblem
 
         raise EnvironmentProblem(f"manifold3d is not importable ({exc}); run: pip install manifold3d") from None
     return manifold3d
@@ -129,14 +129,14 @@ def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str
         pad = 1
         mgrid = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
     if method == "mc":
-        from ..kernels.meshing import lift_near_zero
+        from vdbmold.kernels.meshing import lift_near_zero
 
         lift_near_zero(f, np.float32(1e-4 * h))  # a surface through a voxel centre makes degenerate faces
         v, faces = marching_cubes(f)
         v *= h
         v += np.asarray(grid.origin) - pad * h
     else:
-        from .. import vdb
+        from vdbmold.io import vdb
 
         ad = 0.0 if method == "dual0" else (config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
         v, faces = vdb.level_set_to_mesh(f, mgrid, 0.0, ad)
@@ -164,7 +164,7 @@ def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
     (m, 3) int64)."""
     from skimage import measure
 
-    from ..kernels.meshing import mixed_cubes
+    from vdbmold.kernels.meshing import mixed_cubes
 
     n0 = f.shape[0]
     vs, fs, count = [], [], 0
@@ -279,7 +279,7 @@ def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     """Closedness, manifoldness, orientation, bodies and Euler characteristic of a mesh, as a
     slicer sees it: vertices at the same (float32) position are one vertex (`welded`: they are
     already). Counted once per mesh (cached on it), in one pass (kernels.fabrication)."""
-    from ..kernels.fabrication import mesh_topology
+    from vdbmold.kernels.fabrication import mesh_topology
 
     cached = getattr(mesh, "_counts", None)
     if cached is not None:
@@ -315,7 +315,7 @@ def concat(meshes) -> TriMesh:
 def face_components(faces):
     """(number, label per face) of the face-connected components (faces sharing an edge by
     vertex index)."""
-    from ..kernels.fabrication import face_labels
+    from vdbmold.kernels.fabrication import face_labels
 
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if len(f) == 0:
@@ -402,7 +402,7 @@ def split_pinches(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     """A vertex whose faces form more than one fan (two parts of the surface touching at a point)
     split into one vertex per fan, each moved `step` mm inward along its fan's normal, so that a
     slicer, which joins vertices by position, sees a manifold surface."""
-    from ..kernels.fabrication import mesh_topology
+    from vdbmold.kernels.fabrication import mesh_topology
 
     f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(f) == 0:

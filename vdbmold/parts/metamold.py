@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .meshes import field_manifold
+from vdbmold.parts.meshes import field_manifold
 
 
 def metamold(P_fl, outer_k, piece_big, holes, pins):

@@ -20,9 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from ..errors import StageError
-from ..hull import convex_hull_mesh
-from .meshes import TriMesh, _manifold3d, from_manifold
+from vdbmold.errors import StageError
+from vdbmold.geometry import orthonormal_basis
+from vdbmold.analysis.hull import convex_hull_mesh
+from vdbmold.parts.meshes import TriMesh, _manifold3d, from_manifold
 
 
 def sphere_segments(radius: float, tolerance: float) -> int:
@@ -66,7 +67,7 @@ class Prism:
 
     def sdf_grid(self, grid) -> np.ndarray:
         """The plane-max distance on every voxel centre of `grid`, float32."""
-        from ..kernels.fabrication import planes_max
+        from vdbmold.kernels.fabrication import planes_max
 
         return planes_max(np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size),
                           np.asarray(grid.shape, dtype=np.int64), np.ascontiguousarray(self.normals),
@@ -81,16 +82,6 @@ class Prism:
         lo = self.base[:, :1] * e1 + self.base[:, 1:] * e2 + self.low * u
         hi = self.base[:, :1] * e1 + self.base[:, 1:] * e2 + self.high * u
         return np.concatenate([lo, hi])
-
-
-def orthonormal_basis(u) -> np.ndarray:
-    """Rows e1, e2, u: a right-handed orthonormal basis whose third axis is u."""
-    u = np.asarray(u, dtype=np.float64)
-    u = u / np.linalg.norm(u)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(helper, u)
-    e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(u, e1), u])
 
 
 def fewer_edges(poly, tolerance: float):

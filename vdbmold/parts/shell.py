@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import config
-from ..parting import candidate_directions
-from .channels import cylinder
-from .fields import gradient_at
-from .meshes import _manifold3d
+from vdbmold import config
+from vdbmold.geometry import candidate_directions, orthonormal_basis
+from vdbmold.parts.channels import cylinder
+from vdbmold.parts.fields import gradient_at
+from vdbmold.parts.meshes import _manifold3d
 
 
 @dataclass
@@ -45,14 +45,14 @@ class Fastener:
 
 def gradient_norm(G, h: float) -> np.ndarray:
     """|grad G| (np.gradient's differences), float32, in one pass (kernels.fabrication)."""
-    from ..kernels.fabrication import gradient_norm as kernel
+    from vdbmold.kernels.fabrication import gradient_norm as kernel
 
     return kernel(np.ascontiguousarray(G, dtype=np.float32), float(h))
 
 
 def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
-    from ..kernels.fabrication import flange_field as kernel
+    from vdbmold.kernels.fabrication import flange_field as kernel
 
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)
@@ -77,7 +77,6 @@ def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gno
     x = x - gv[:, None] * n  # onto the split (one Newton step on G)
     sep = np.asarray(separation, dtype=np.float64)
     sep /= np.linalg.norm(sep)
-    from .prism import orthonormal_basis
 
     e1, e2, _ = orthonormal_basis(sep)
     c = x.mean(axis=0)

@@ -1,0 +1,1 @@
+"""`vdbmold batch`: many designs, in local processes or on a Dask cluster."""

@@ -1,0 +1,243 @@
+"""A design folder read back from its files (DESIGN.md, "The design folder").
+
+`vdbmold report` works from the files alone, so everything here reads what `vdbmold design`
+wrote — design.json, the grids, the meshes — and nothing else (not the input mesh, which may have
+moved). Keys that later stages add (`parts`, `fabrication`) are read with defaults: a folder
+written before the printable parts existed still reads, and says so (`parts_built`).
+
+Surfaces are in the input's frame, mm. Where a part's own mesh is missing, a voxel stand-in is
+made from the grids (`piece_mesh`): the silicone piece as the marching-cubes surface of its side
+labels, which shows its shape but not its slits (those come from the membranes, `slits`).
+"""
+
+from __future__ import annotations
+
+import json
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from vdbmold.errors import InputError
+
+#: The parts of a built design, in the order a maker meets them (DESIGN.md, stage 9).
+PART_NAMES = ("silicone_1", "silicone_2", "shell_1", "shell_2", "metamold_1", "metamold_2")
+
+
+class DesignFolder:
+    """The files of one design folder, read lazily.
+
+    Parameters
+    ----------
+    path : str or Path — a folder written by `vdbmold design`
+
+    Raises
+    ------
+    InputError — when the folder does not exist or holds no readable design.json
+    """
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise InputError(f"{self.path} is not a folder: give a folder written by 'vdbmold design'")
+        dj = self.path / "design.json"
+        if not dj.is_file():
+            raise InputError(f"{self.path} is not a design folder (it has no design.json): "
+                             "give a folder written by 'vdbmold design'")
+        try:
+            doc = json.loads(dj.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"{dj} cannot be read as JSON ({exc})") from None
+        if not isinstance(doc, dict) or not isinstance(doc.get("parameters"), dict):
+            raise InputError(f"{dj} is not a vdbmold design (no 'parameters')")
+        self.doc = doc
+
+    # --- design.json, defensively ------------------------------------------------------------
+
+    def get(self, *keys, default=None):
+        """doc[k0][k1]..., or `default` where a key is missing or a level is not a dict."""
+        x = self.doc
+        for k in keys:
+            if isinstance(x, dict) and k in x and x[k] is not None:
+                x = x[k]
+            elif isinstance(x, list) and isinstance(k, int) and -len(x) <= k < len(x):
+                x = x[k]
+            else:
+                return default
+        return x
+
+    @property
+    def parts(self) -> dict:
+        """design.json `parts`: {name: {...}} (empty before the fabrication stage)."""
+        p = self.get("parts", default={})
+        return {k: v for k, v in p.items() if isinstance(v, dict)} if isinstance(p, dict) else {}
+
+    @property
+    def fabrication(self) -> dict:
+        f = self.get("fabrication", default={})
+        return f if isinstance(f, dict) else {}
+
+    @property
+    def parts_built(self) -> bool:
+        """True when the printable parts are in the folder (their meshes or their entries)."""
+        return any(self.has(f"{n}.stl") for n in PART_NAMES) or any(n in self.parts for n in PART_NAMES)
+
+    def has(self, name: str) -> bool:
+        return (self.path / name).is_file()
+
+    @property
+    def name(self) -> str:
+        """The model's name: the input file's stem (or the folder's name)."""
+        p = self.get("input", "path")
+        return Path(p).stem if isinstance(p, str) and p else self.path.name
+
+    def pieces(self) -> list:
+        """design.json metrics.pieces (side, volume mm^3, betti), a list of dicts."""
+        p = self.get("metrics", "pieces", default=[])
+        return [x for x in p if isinstance(x, dict)] if isinstance(p, list) else []
+
+    def parting_direction(self, k: int):
+        d = self.get("directions", "parting", k - 1)
+        return np.asarray(d, dtype=np.float64) if d is not None else None
+
+    # --- grids and meshes ----------------------------------------------------------------------
+
+    @cached_property
+    def object_mesh(self):
+        """The object's surface (vertices (n, 3) mm, faces (m, 3)), or None: the `object` node of
+        assembly.glb where there is one, else the zero level of object_sdf.vdb."""
+        if self.has("assembly.glb"):
+            m = glb_meshes(self.path / "assembly.glb").get("object")
+            if m is not None:
+                return m
+        if not self.has("object_sdf.vdb"):
+            return None
+        from vdbmold.io import vdb
+
+        sdf, g = vdb.read_grid(self.path / "object_sdf.vdb", "object_sdf")
+        return level_surface(sdf, g, 0.0)
+
+    @cached_property
+    def sides(self):
+        """(side labels (int8 array), Grid) from sides.vdb, or None."""
+        if not self.has("sides.vdb"):
+            return None
+        from vdbmold.io import vdb
+
+        s, g = vdb.read_grid(self.path / "sides.vdb", "sides")
+        return np.rint(s).astype(np.int8), g
+
+    @cached_property
+    def cut_mesh(self):
+        """The cut mesh C (cut_mesh.CutMesh) from membranes.ply, or None."""
+        if not self.has("membranes.ply"):
+            return None
+        from vdbmold.analysis import cut_mesh
+
+        return cut_mesh.read_ply(self.path / "membranes.ply")
+
+    def piece_mesh(self, k: int):
+        """Silicone piece k as (vertices, faces, source): silicone_k.stl where it exists (source
+        'silicone_k.stl'), else the voxel stand-in (source 'voxels'); None if neither can be made."""
+        f = f"silicone_{k}.stl"
+        if self.has(f):
+            import trimesh
+
+            m = trimesh.load(self.path / f, force="mesh", process=False)
+            return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64), f
+        if self.sides is None:
+            return None
+        from vdbmold.analysis.pouring import piece_surface
+
+        s, g = self.sides
+        if not np.any(s == k):
+            return None
+        v, faces = piece_surface(s, k, g)
+        return v, faces[:, ::-1].copy(), "voxels"  # outward normals (marching cubes winds them inwards here)
+
+    def slits(self, k: int):
+        """The rims of the membranes inside silicone piece k, as segments (a (n, 3), b (n, 3)) mm:
+        where a slit meets the object's cavity, the parting face or the outer boundary."""
+        c = self.cut_mesh
+        if c is None or self.sides is None:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        from vdbmold.analysis.cut_mesh import TAG_MEMBRANE
+
+        mem = np.flatnonzero(c.tags == TAG_MEMBRANE)
+        if len(mem) == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        side = face_sides(c.vertices[c.faces[mem]].mean(axis=1), *self.sides)
+        f = c.faces[mem[side == k]]
+        a, b = boundary_edges(f)
+        return c.vertices[a], c.vertices[b]
+
+    def parting_line(self):
+        """Where the parting surface meets the object, as segments (a, b) mm."""
+        c = self.cut_mesh
+        if c is None:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        from vdbmold.analysis.cut_mesh import CLASS_OBJECT, TAG_PARTING
+
+        a, b = boundary_edges(c.faces[c.tags == TAG_PARTING])
+        on = (c.vertex_class[a] == CLASS_OBJECT) & (c.vertex_class[b] == CLASS_OBJECT)
+        return c.vertices[a[on]], c.vertices[b[on]]
+
+
+def level_surface(field, grid, level: float, gradient_direction: str = "descent"):
+    """Marching cubes of a dense field on `grid` at `level`: (vertices mm, faces), or None.
+    With the default `gradient_direction` a signed distance (negative inside) gets outward faces."""
+    from skimage import measure
+
+    if not (np.nanmin(field) < level < np.nanmax(field)):
+        return None
+    v, f, _, _ = measure.marching_cubes(np.asarray(field, np.float32), level, spacing=(grid.voxel_size,) * 3,
+                                        gradient_direction=gradient_direction)
+    return v + np.asarray(grid.origin), f.astype(np.int64)
+
+
+def boundary_edges(faces):
+    """Edges used by exactly one face of `faces` (m, 3): (a, b) vertex indices."""
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(faces) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    u, count = np.unique(e, axis=0, return_counts=True)
+    once = u[count == 1]
+    return once[:, 0], once[:, 1]
+
+
+def face_sides(points, side, grid):
+    """The side label (1 or 2) of the silicone at `points` (n, 3) mm: the label of the nearest
+    voxel, or of the first labelled voxel of the cell around the point (0 if none)."""
+    ijk = grid.world_to_index(points)
+    base = np.floor(ijk).astype(np.int64)
+    best = np.zeros(len(points), np.int8)
+    dist = np.full(len(points), np.inf)
+    shape = np.asarray(side.shape)
+    for off in np.ndindex(2, 2, 2):
+        c = base + off
+        ok = np.all((c >= 0) & (c < shape), axis=1)
+        lab = np.zeros(len(points), np.int8)
+        lab[ok] = side[c[ok, 0], c[ok, 1], c[ok, 2]]
+        d = np.linalg.norm(c - ijk, axis=1)
+        better = (lab > 0) & (d < dist)
+        best[better] = lab[better]
+        dist[better] = d[better]
+    return best
+
+
+def glb_meshes(path) -> dict:
+    """{node name: (vertices (n, 3), faces (m, 3))} of a glTF binary, each in place (its node
+    transform applied)."""
+    import trimesh
+
+    scene = trimesh.load(path, force="scene")
+    out = {}
+    for node in scene.graph.nodes_geometry:
+        transform, gname = scene.graph[node]
+        geom = scene.geometry[gname]
+        if not hasattr(geom, "faces"):
+            continue
+        v = trimesh.transform_points(np.asarray(geom.vertices, np.float64), transform)
+        out[str(node)] = (v, np.asarray(geom.faces, np.int64))
+    return out

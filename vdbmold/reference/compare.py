@@ -1,0 +1,168 @@
+"""`vdbmold compare`: the voxel pipeline and the tetrahedral reference side by side.
+
+Both run on one input at matched resolution (the tets' target edge is the voxel size unless
+given), from the same parting directions, hull split and seam zone (`vdbmold.tet`). The voxel
+design is written whole into OUT/voxel whatever happens to the reference; the reference's
+failure (TetGen refuses self-intersecting scans) is reported as such in compare.json and by the
+exit status, never hidden behind the voxel result.
+
+Measures (compare.json):
+- side agreement: the fraction of Omega's volume (uniform samples in Omega, by phi_M > 0 and
+  phi_H < 0) where the voxel side (nearest voxel) equals the tet side (nearest node);
+- the two parting surfaces (voxel: the smoothed parting faces of C; tet: marching tetrahedra):
+  symmetric Chamfer distance (mean of the two mean closest-point distances) and Hausdorff
+  distance, over the whole surfaces and "away from the seam zone": points more than half the
+  silicone thickness inside dH, where escape paths shape the surface rather than the seam band;
+- membrane area and patch count, the Betti numbers of every piece, seconds and peak memory per
+  stage, for each method, and the time ratio over the stages both compute.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from vdbmold.analysis import cut_mesh
+from vdbmold.analysis import parting
+from vdbmold import pipeline
+from vdbmold.report import pictures
+from vdbmold.reference import tet
+from vdbmold.errors import StageError
+
+#: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
+PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
+VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
+TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
+
+
+def sample_surface(vertices, faces, n, seed):
+    """n area-uniform points on a triangle mesh (none for an empty or zero-area mesh)."""
+    f = np.asarray(faces, np.int64)
+    if len(f) == 0:
+        return np.zeros((0, 3))
+    tri = np.asarray(vertices, float)[f]
+    if not np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() > 0:
+        return np.zeros((0, 3))
+    return parting.sample_surface(vertices, f, n, seed)[0]
+
+
+def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
+    """Symmetric Chamfer (mean of the two means) and Hausdorff distance between two point
+    samples, over the points marked keep (distances still go to all points of the other)."""
+    if len(a_pts) == 0 or len(b_pts) == 0:
+        return {"chamfer_mm": None, "hausdorff_mm": None, "points": [len(a_pts), len(b_pts)]}
+    da, _ = cKDTree(b_pts).query(a_pts)
+    db, _ = cKDTree(a_pts).query(b_pts)
+    if a_keep is not None:
+        da = da[a_keep]
+    if b_keep is not None:
+        db = db[b_keep]
+    if len(da) == 0 or len(db) == 0:
+        return {"chamfer_mm": None, "hausdorff_mm": None, "points": [len(da), len(db)]}
+    return {"chamfer_mm": float(0.5 * (da.mean() + db.mean())), "hausdorff_mm": float(max(da.max(), db.max())),
+            "voxel_to_tet_mean_mm": float(da.mean()), "tet_to_voxel_mean_mm": float(db.mean()),
+            "points": [int(len(da)), int(len(db))]}
+
+
+def side_agreement(design, res: tet.TetResult, n, rng):
+    """Fraction of Omega's volume where the two side labels agree (uniform samples)."""
+    g = design.grid
+    lo = np.asarray(g.origin)
+    hi = lo + g.voxel_size * (np.asarray(g.shape) - 1)
+    got, agree, tried = 0, 0, 0
+    tree = cKDTree(res.mesh.nodes)
+    while got < n and tried < 50 * n:
+        p = lo + (hi - lo) * rng.random((n, 3))
+        tried += n
+        inside = (tet._sample(design.object_sdf, g, p) > 0) & (tet._sample(design.hull_sdf, g, p) < 0)
+        p = p[inside]
+        ijk = np.clip(np.rint((p - lo) / g.voxel_size).astype(np.int64), 0, np.asarray(g.shape) - 1)
+        sv = design.sides[tuple(ijk.T)]
+        _, near = tree.query(p)
+        st = res.side[near]
+        ok = (sv > 0) & (st > 0)
+        got += int(ok.sum())
+        agree += int((sv[ok] == st[ok]).sum())
+    return {"fraction": agree / got if got else None, "samples": got}
+
+
+def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000, progress=None, seed=0,
+        tet_timeout_s=3600.0):
+    """Both methods on one input; tet_edge: mm, None for the voxel size, or "paper".
+    Returns (voxel design, tet result or None, compare dict)."""
+    memory = {}
+
+    def watch(stage, event, seconds):
+        if event == "start":
+            tet.reset_peak()
+        else:
+            memory[stage] = round(tet._peak_mb(), 1)
+        if progress:
+            progress(stage, event, seconds)
+
+    design = pipeline.run(input_path, params, size=size, units=units, progress=watch)
+    g = design.grid
+    voxel = {"timings_s": dict(design.timings), "peak_memory_mb": memory,
+             "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
+             "voxel_size_mm": g.voxel_size, "grid": list(g.shape), "omega_voxels": design.hull_report["omega_voxels"],
+             "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
+             # the paper's method alone: before the release stage's repairs
+             "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
+             "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
+             "membrane_patches": design.membrane_report["membrane_count"],
+             "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
+             "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area()}
+    doc = {"input": str(input_path), "voxel": voxel, "tet": None}
+    try:
+        t0 = time.perf_counter()
+        if tet_edge == "paper":  # the paper's resolution: 0.0065 of the object's bounding-box diagonal
+            tet_edge = PAPER_EDGE * float(np.linalg.norm(np.ptp(design.mesh.vertices, axis=0)))
+        res = tet.reference(design, tet_edge, progress=progress, timeout_s=tet_timeout_s)
+        total = time.perf_counter() - t0
+    except StageError as exc:
+        doc["tet"] = {"failed": str(exc)}
+        doc["agreement"] = None
+        return design, None, doc
+    doc["tet"] = dict(res.report, timings_s=res.timings, peak_memory_mb=res.memory_mb,
+                      matched_s=round(sum(res.timings[s] for s in TET_MATCHED), 3), total_s=round(total, 3),
+                      pieces=res.pieces)
+    rng = np.random.default_rng(seed)
+    vp = design.cut_mesh.part(cut_mesh.TAG_PARTING)
+    a = sample_surface(vp.vertices, vp.faces, samples, seed)
+    b = sample_surface(*res.parting_surface, samples, seed + 1)
+    band = 0.5 * design.params["silicone_thickness"]
+    a_keep = tet._sample(design.hull_sdf, g, a) < -band if len(a) else None
+    b_keep = tet._sample(design.hull_sdf, g, b) < -band if len(b) else None
+    doc["agreement"] = {
+        "sides": side_agreement(design, res, samples, rng),
+        "parting_surfaces": surface_distances(a, b),
+        "parting_surfaces_away_from_seam": dict(surface_distances(a, b, a_keep, b_keep), band_mm=band),
+        "voxel_over_tet_time": (round(voxel["matched_s"] / doc["tet"]["matched_s"], 4)
+                                if doc["tet"]["matched_s"] > 0 else None),
+        "tet_over_voxel_time": (round(doc["tet"]["matched_s"] / voxel["matched_s"], 2)
+                                if voxel["matched_s"] > 0 else None),
+        "releases": {"voxel": all(p["betti"] == [1, 0, 0] for p in voxel["pieces"]),
+                     "tet": all(p["betti"] == [1, 0, 0] for p in res.pieces)},
+    }
+    return design, res, doc
+
+
+def write_outputs(folder, design, res, doc):
+    """compare.json's companions: the tet surfaces as PLY and the side-by-side picture."""
+    import trimesh
+
+    if res is None:
+        return
+    pv, pf = res.parting_surface
+    trimesh.Trimesh(pv, pf, process=False).export(folder / "tet_parting.ply")
+    mv, mf = res.membrane_surface
+    if len(mf):
+        trimesh.Trimesh(mv, mf, process=False).export(folder / "tet_membranes.ply")
+    vp = design.cut_mesh.part(cut_mesh.TAG_PARTING)
+    pictures.compare_figure(folder / "compare.png", design.mesh.vertices, design.mesh.faces,
+                          [(vp.vertices, vp.faces), (pv, pf)],
+                          [f"voxel parting surface ({design.grid.voxel_size:.2g} mm voxels)",
+                           f"tetrahedral reference ({res.report['median_edge_length_mm']:.2g} mm edges)"],
+                          design.parting.d1)

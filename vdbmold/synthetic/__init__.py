@@ -1,0 +1,1 @@
+"""Shapes and scans the project makes itself: primitives for tests, simulated range scans."""
