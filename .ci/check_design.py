@@ -14,12 +14,35 @@ import sys
 from pathlib import Path
 
 #: the files of the design folder (README, DESIGN.md "The design folder"); add new ones here
-EXPECTED = ["design.json", "object_sdf.vdb", "escape.vdb", "sides.vdb", "cuts.vdb", "membranes.ply",
-            "parting.ply", "sides.png", "membranes.png", "pouring.png", "report.html", "INSTRUCTIONS.md",
-            # the parts (the fabrication stage; the plates may be left out, with a note, where they fail)
-            "object.stl", "silicone_1.stl", "silicone_2.stl", "shell_1.stl", "shell_2.stl", "shell_1.3mf",
-            "shell_2.3mf", "metamold_1.stl", "metamold_2.stl", "metamold_1.3mf", "metamold_2.3mf", "pins.3mf",
-            "assembly.glb", "parts.png"]
+EXPECTED = [
+    "design.json",
+    "object_sdf.vdb",
+    "escape.vdb",
+    "sides.vdb",
+    "cuts.vdb",
+    "membranes.ply",
+    "parting.ply",
+    "sides.png",
+    "membranes.png",
+    "pouring.png",
+    "report.html",
+    "INSTRUCTIONS.md",
+    # the parts (the fabrication stage; the plates may be left out, with a note, where they fail)
+    "object.stl",
+    "silicone_1.stl",
+    "silicone_2.stl",
+    "shell_1.stl",
+    "shell_2.stl",
+    "shell_1.3mf",
+    "shell_2.3mf",
+    "metamold_1.stl",
+    "metamold_2.stl",
+    "metamold_1.3mf",
+    "metamold_2.3mf",
+    "pins.3mf",
+    "assembly.glb",
+    "parts.png",
+]
 #: the parts a design names in design.json `parts` must all be there, each with faces
 PART_KEYS = ("file", "role", "material", "volume_cm3", "checks", "boolean")
 GRIDS = {"object_sdf.vdb": "object_sdf", "escape.vdb": "escape", "sides.vdb": "sides", "cuts.vdb": "cuts"}
@@ -48,8 +71,11 @@ def problems(folder: Path):
     if not (doc.get("release") or {}).get("balls"):
         out.append("design.json: release.balls is not true")
     versions = doc.get("versions") or {}
-    missing = [k for k in ("numpy", "scipy", "numba", "trimesh", "manifold3d", "gudhi", "scikit-image", "openvdb",
-                           "python") if not versions.get(k)]
+    missing = [
+        k
+        for k in ("numpy", "scipy", "numba", "trimesh", "manifold3d", "gudhi", "scikit-image", "openvdb", "python")
+        if not versions.get(k)
+    ]
     if missing:
         out.append(f"design.json: no version recorded for {', '.join(missing)}")
     for k in ("timings", "parameters", "grid", "directions"):
@@ -61,7 +87,7 @@ def problems(folder: Path):
             continue
         try:
             arr, grid = vdb.read_grid(folder / name, grid_name)
-        except Exception as exc:  # noqa: BLE001 - any failure to read is the problem to report
+        except Exception as exc:
             out.append(f"{name}: cannot read grid '{grid_name}' ({exc})")
             continue
         if not np.isclose(grid.voxel_size, g.get("voxel_size", -1)) or arr.size == 0:
@@ -89,9 +115,12 @@ def problems(folder: Path):
         failed = [c["name"] for c in (doc.get("fabrication") or {}).get("checks", []) if not c.get("ok")]
         out.append(f"design.json: fabrication checks failed: {'; '.join(failed) or 'none recorded'}")
     for name in EXPECTED:
-        if name.endswith(".png") and (folder / name).is_file():
-            if (folder / name).read_bytes()[:8] != b"\x89PNG\r\n\x1a\n":
-                out.append(f"{name}: not a PNG file")
+        if (
+            name.endswith(".png")
+            and (folder / name).is_file()
+            and (folder / name).read_bytes()[:8] != b"\x89PNG\r\n\x1a\n"
+        ):
+            out.append(f"{name}: not a PNG file")
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(folder)], capture_output=True, text=True)
     if r.returncode != 0:
         out.append(f"vdbmold check {folder} exited with {r.returncode}: {(r.stdout + r.stderr).strip()}")
@@ -107,8 +136,10 @@ def main(argv):
     for p in found:
         print(f"check_design: {folder}: {p}", file=sys.stderr)
     if not found:
-        print(f"check_design: {folder}: {len(EXPECTED)} files, both pieces balls, every part one closed "
-              f"manifold body, the parts' checks passed, versions recorded: ok")
+        print(
+            f"check_design: {folder}: {len(EXPECTED)} files, both pieces balls, every part one closed "
+            f"manifold body, the parts' checks passed, versions recorded: ok"
+        )
     return 1 if found else 0
 
 

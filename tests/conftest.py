@@ -16,8 +16,13 @@ DEFAULT_MODEL = ROOT / "data" / "trefoil_tube.stl"
 
 def run_cli(*args):
     """`python -m vdbmold ARGS` as a user runs it (not a terminal): CompletedProcess, text."""
-    return subprocess.run([sys.executable, "-m", "vdbmold", *map(str, args)], capture_output=True,
-                          text=True, env=dict(os.environ), cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "vdbmold", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ),
+        cwd=ROOT,
+    )
 
 
 @pytest.fixture(scope="session")

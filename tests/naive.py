@@ -15,8 +15,12 @@ def generalized_winding_number(points, triangles):
         c = triangles[:, 2] - x
         la, lb, lc = (np.linalg.norm(v, axis=1) for v in (a, b, c))
         det = np.einsum("ij,ij->i", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la
-               + np.einsum("ij,ij->i", c, a) * lb)
+        den = (
+            la * lb * lc
+            + np.einsum("ij,ij->i", a, b) * lc
+            + np.einsum("ij,ij->i", b, c) * la
+            + np.einsum("ij,ij->i", c, a) * lb
+        )
         out[i] = 2 * np.arctan2(det, den).sum() / (4 * np.pi)
     return out
 
@@ -64,7 +68,7 @@ def bbox_voxels(triangles, origin, h, shape):
     for t in triangles:
         lo = np.maximum(np.floor((t.min(axis=0) - origin) / h).astype(int), 0)
         hi = np.minimum(np.ceil((t.max(axis=0) - origin) / h).astype(int), np.asarray(shape) - 1)
-        out[lo[0]:hi[0] + 1, lo[1]:hi[1] + 1, lo[2]:hi[2] + 1] = True
+        out[lo[0] : hi[0] + 1, lo[1] : hi[1] + 1, lo[2] : hi[2] + 1] = True
     return out
 
 
@@ -87,12 +91,12 @@ def ambiguous_corners(s):
                 for x in q:
                     mark[tuple(x)] = True
         if i + 1 < n[0] and j + 1 < n[1] and k + 1 < n[2]:
-            cell = s[i:i + 2, j:j + 2, k:k + 2]
+            cell = s[i : i + 2, j : j + 2, k : k + 2]
             cnt = int(cell.sum())
             for c in np.ndindex(2, 2, 2):
                 o = tuple(1 - x for x in c)
                 if (cnt == 2 and cell[c] and cell[o]) or (cnt == 6 and not cell[c] and not cell[o]):
-                    mark[i:i + 2, j:j + 2, k:k + 2] = True
+                    mark[i : i + 2, j : j + 2, k : k + 2] = True
     return mark
 
 
@@ -122,8 +126,9 @@ def doubled_zone(zone):
         shape[a] = 2 * n - 1
         up = np.empty(shape, dtype=bool)
         up[(slice(None),) * a + (slice(0, None, 2),)] = out
-        up[(slice(None),) * a + (slice(1, None, 2),)] = np.take(out, np.arange(n - 1), axis=a) | \
-            np.take(out, np.arange(1, n), axis=a)
+        up[(slice(None),) * a + (slice(1, None, 2),)] = np.take(out, np.arange(n - 1), axis=a) | np.take(
+            out, np.arange(1, n), axis=a
+        )
         out = up
     return out
 
@@ -138,7 +143,7 @@ def cubical_counts(s):
             hi = [p[a] + ext[a] for a in range(3)]
             if any(hi[a] >= n[a] for a in range(3)):
                 continue
-            if s[p[0]:hi[0] + 1, p[1]:hi[1] + 1, p[2]:hi[2] + 1].all():
+            if s[p[0] : hi[0] + 1, p[1] : hi[1] + 1, p[2] : hi[2] + 1].all():
                 d = sum(ext)
                 if d == 0:
                     V += 1
@@ -286,15 +291,19 @@ def displace(g, w, zone, origin, h, seed, feature, sep, amplitude, safety, slope
     ng = gradient_at(g, ijk, h)
     ng /= np.maximum(np.linalg.norm(ng, axis=1, keepdims=True), 1e-12)
     margin = np.clip(ng @ sep, 0.0, 1.0)
-    allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin ** 2, 1e-12)), np.inf)
+    allowed = np.where(margin < 1.0, margin / np.sqrt(np.maximum(1.0 - margin**2, 1e-12)), np.inf)
     a = np.minimum(amplitude, safety * allowed / slope)
     a *= wf[zone]
     gz = gf[zone]
     free = (gz + a * n).astype(np.float32)
     moved = np.where(gz < 0, np.minimum(free, -eps), np.maximum(free, eps))
     of[zone] = moved
-    return (out, float(np.abs(a * n).max()), int(np.count_nonzero(moved != free)),
-            int(np.count_nonzero(a < 0.5 * amplitude * wf[zone])))
+    return (
+        out,
+        float(np.abs(a * n).max()),
+        int(np.count_nonzero(moved != free)),
+        int(np.count_nonzero(a < 0.5 * amplitude * wf[zone])),
+    )
 
 
 def _trilinear(f, shape, origin, h, p):
@@ -317,6 +326,7 @@ def loop_test(u, v, eu, ev, parent, exit_points, phi_m, phi_h, shape, origin, h,
     exit-to-exit segment every half voxel with two Newton steps onto phi_H = 0, v's path back,
     and every ray of the fan from the loop's centroid marched from the centroid itself
     (1 hits, 0 misses, -1 more than max_loop points)."""
+
     def path(w):
         out = []
         while w >= 0:

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import run_cli
-from vdbmold.batch import runner as batch
+
 from vdbmold import config
-from vdbmold.synthetic import shapes
+from vdbmold.batch import runner as batch
 from vdbmold.cli import main
+from vdbmold.synthetic import shapes
 
 #: Coarse and without the parts: each model takes a few seconds.
 FAST = ["--resolution", "32", "--no-parts"]
@@ -114,8 +114,11 @@ def test_rerun_skips_what_was_done_and_force_redoes_it(local_batch, inputs, tmp_
     assert not re.search(r"^  start +(ring|ushape) ", r.stderr, re.M)
     assert {f: f.stat().st_mtime_ns for f in files} == before  # not redone
     rows = _rows(out)
-    assert [(m, rows[m]["status"], rows[m]["note"]) for m in rows] == \
-        [("broken", "failed", ""), ("ring", "skipped", "done earlier"), ("ushape", "skipped", "done earlier")]
+    assert [(m, rows[m]["status"], rows[m]["note"]) for m in rows] == [
+        ("broken", "failed", ""),
+        ("ring", "skipped", "done earlier"),
+        ("ushape", "skipped", "done earlier"),
+    ]
     assert rows["ring"]["release_check"] == "both balls" and float(rows["ring"]["seconds"]) > 0
     page = (out / "batch.html").read_text()
     assert sorted(re.findall(r'href="([^"]+)"', page)) == ["ring/report.html", "ushape/report.html"]
@@ -152,8 +155,9 @@ def test_the_same_statuses_on_a_dask_cluster(local_batch, inputs, tmp_path):
         assert a["parting_area"] == pytest.approx(b["parting_area"], rel=1e-6)
     log = stream.getvalue()
     assert all(re.search(rf"^  start +{m} ", log, re.M) for m in dask_rows), log
-    assert _rows(tmp_path / "d") == {m: {k: ("" if v is None else str(v)) for k, v in r.items()}
-                                     for m, r in dask_rows.items()}
+    assert _rows(tmp_path / "d") == {
+        m: {k: ("" if v is None else str(v)) for k, v in r.items()} for m, r in dask_rows.items()
+    }
 
 
 def test_a_crashing_worker_process_fails_only_its_model(tmp_path):
@@ -189,8 +193,7 @@ def test_a_model_past_the_timeout_is_stopped_and_leaves_nothing(tmp_path, monkey
     shutil.copy(inputs / "ring.stl", d / "ring.stl")
     shutil.copy(inputs / "ring.stl", d / "hang.stl")
     out = tmp_path / "out"
-    res = batch.run(d, out, FAST_PARAMS, workers=2, timeout=20.0, task=batch_tasks.hang_or_design,
-                    stream=io.StringIO())
+    res = batch.run(d, out, FAST_PARAMS, workers=2, timeout=20.0, task=batch_tasks.hang_or_design, stream=io.StringIO())
     rows = {r["model"]: r for r in res["rows"]}
     assert rows["ring"]["status"] == "ok", rows["ring"]["error"]
     assert rows["hang"]["status"] == "failed" and "--timeout" in rows["hang"]["error"], rows["hang"]["error"]
@@ -204,8 +207,13 @@ def test_a_child_that_dies_is_reported(tmp_path, monkeypatch):
     """On Dask each model runs in a child process (run_isolated): its death is the model's failure."""
     tests = str(Path(__file__).parent)
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")])))
-    job = {"model": "crash", "mesh": str(tmp_path / "x.stl"), "out": str(tmp_path / "x"), "params": FAST_PARAMS,
-           "task": "batch_tasks:crash_or_delay"}
+    job = {
+        "model": "crash",
+        "mesh": str(tmp_path / "x.stl"),
+        "out": str(tmp_path / "x"),
+        "params": FAST_PARAMS,
+        "task": "batch_tasks:crash_or_delay",
+    }
     res = batch.run_isolated(job)
     assert res["status"] == "failed" and "died (exit status 7)" in res["error"]
     res = batch.run_isolated(dict(job, model="x", task=None))  # the real run_model: a missing mesh
@@ -268,13 +276,22 @@ def test_summary_of_a_design_json_and_what_counts_as_done(tmp_path):
     done_earlier needs an ok record of the same input and parameters and the folder's report."""
     f = tmp_path / "m"
     f.mkdir()
-    doc = {"parameters": {"resolution": 32}, "metrics": {"membrane_area": 123.456, "pieces": [
-        {"side": 1, "betti": [1, 0, 0]}, {"side": 2, "betti": [1, 1, 0]}]},
-        "parts": {"silicone_1": {}, "silicone_2": {}, "shell_1": {}}}
+    doc = {
+        "parameters": {"resolution": 32},
+        "metrics": {
+            "membrane_area": 123.456,
+            "pieces": [{"side": 1, "betti": [1, 0, 0]}, {"side": 2, "betti": [1, 1, 0]}],
+        },
+        "parts": {"silicone_1": {}, "silicone_2": {}, "shell_1": {}},
+    }
     (f / "design.json").write_text(json.dumps(doc))
     s = batch.folder_summary(f)
-    assert s == {"release_check": "not balls: piece 2 Betti (1, 1, 0)", "membrane_area_mm2": 123.5, "parts": 3,
-                 "report": False}
+    assert s == {
+        "release_check": "not balls: piece 2 Betti (1, 1, 0)",
+        "membrane_area_mm2": 123.5,
+        "parts": 3,
+        "report": False,
+    }
     doc["metrics"]["pieces"][1]["betti"] = [1, 0, 0]
     (f / "design.json").write_text(json.dumps(doc))
     assert batch.folder_summary(f)["release_check"] == "both balls"

@@ -8,20 +8,45 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import DEFAULT_MODEL, run_cli
-from vdbmold.io import vdb
+
 from vdbmold.cli import main
+from vdbmold.io import vdb
 
 
 def test_design_on_the_default_model_writes_the_design_folder(default_design):
     out, r = default_design
     names = sorted(p.name for p in out.iterdir())
-    need = ["INSTRUCTIONS.md", "assembly.glb", "cuts.vdb", "design.json", "escape.vdb", "figures", "invented.png",
-            "membranes.ply", "membranes.png", "metamold_1.3mf", "metamold_1.stl", "metamold_2.3mf", "metamold_2.stl",
-            "object.stl", "object_sdf.vdb", "parting.ply", "parts.png", "pins.3mf", "pouring.png", "report.html",
-            "shell_1.3mf", "shell_1.stl", "shell_2.3mf", "shell_2.stl", "sides.png", "sides.vdb", "silicone_1.stl",
-            "silicone_2.stl"]
+    need = [
+        "INSTRUCTIONS.md",
+        "assembly.glb",
+        "cuts.vdb",
+        "design.json",
+        "escape.vdb",
+        "figures",
+        "invented.png",
+        "membranes.ply",
+        "membranes.png",
+        "metamold_1.3mf",
+        "metamold_1.stl",
+        "metamold_2.3mf",
+        "metamold_2.stl",
+        "object.stl",
+        "object_sdf.vdb",
+        "parting.ply",
+        "parts.png",
+        "pins.3mf",
+        "pouring.png",
+        "report.html",
+        "shell_1.3mf",
+        "shell_1.stl",
+        "shell_2.3mf",
+        "shell_2.stl",
+        "sides.png",
+        "sides.vdb",
+        "silicone_1.stl",
+        "silicone_2.stl",
+    ]
     assert set(need) <= set(names), sorted(set(need) - set(names))
     optional = {"metamold_1_plate.stl", "metamold_1_plate.3mf", "metamold_2_plate.stl", "metamold_2_plate.3mf"}
     assert set(names) - set(need) - optional <= {n for n in names if n.startswith("pin_") and n.endswith(".stl")}, names
@@ -54,7 +79,7 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     sdf, g = vdb.read_grid(out / "object_sdf.vdb", "object_sdf")
     assert np.isclose(g.voxel_size, doc["grid"]["voxel_size"])
     assert np.allclose(g.origin, doc["grid"]["origin"])
-    inside = (sdf < 0).sum() * g.voxel_size ** 3
+    inside = (sdf < 0).sum() * g.voxel_size**3
     assert abs(inside / doc["solid"]["volume_mm3"] - 1) < 1e-6
     # the cut mesh: every face tagged parting so far, its area in design.json
     import trimesh
@@ -74,8 +99,19 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     kinds = [(v["part"], v["kind"]) for v in doc["vents"]]
     for part in ("resin", "silicone_1", "silicone_2"):
         assert (part, "pour hole") in kinds
-    for stage in ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing",
-                  "pouring"):
+    for stage in (
+        "load",
+        "grid",
+        "solid",
+        "parting",
+        "hull",
+        "escape",
+        "cuts",
+        "release",
+        "membranes",
+        "smoothing",
+        "pouring",
+    ):
         assert any(line.split()[:1] == [stage] for line in r.stderr.splitlines())
 
 
@@ -101,12 +137,15 @@ def test_failed_run_leaves_nothing_behind(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["bad.stl"]  # no temporary folder left
 
 
-@pytest.mark.parametrize("args,match", [
-    (["--silicone-thickness", "-1"], "silicone-thickness"),
-    (["--voxel-size", "0"], "voxel-size|voxel_size"),
-    (["--resolution", "3"], "resolution"),
-    (["--size", "-5"], "--size"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["--silicone-thickness", "-1"], "silicone-thickness"),
+        (["--voxel-size", "0"], "voxel-size|voxel_size"),
+        (["--resolution", "3"], "resolution"),
+        (["--size", "-5"], "--size"),
+    ],
+)
 def test_bad_parameters_are_refused_before_work(tmp_path, args, match):
     r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "o", *args)
     assert r.returncode == 2, r.stderr
@@ -180,14 +219,36 @@ def test_output_in_a_folder_that_cannot_be_written_is_refused_before_any_stage()
         if os.geteuid() == 0:
             kw["preexec_fn"] = _as_nobody
             try:  # nobody must reach the interpreter and the package (not under a 0700 folder)
-                pre = subprocess.run([sys.executable, "-c", "import vdbmold.cli"], capture_output=True, text=True,
-                                     env=env, cwd=base, **kw)
+                pre = subprocess.run(
+                    [sys.executable, "-c", "import vdbmold.cli"],
+                    capture_output=True,
+                    text=True,
+                    env=env,
+                    cwd=base,
+                    **kw,
+                )
             except PermissionError as exc:
                 pytest.skip(f"user nobody cannot run {sys.executable}: {exc}")
             if pre.returncode != 0:
                 pytest.skip(f"user nobody cannot import vdbmold here: {pre.stderr.strip().splitlines()[-1:]}")
-        r = subprocess.run([sys.executable, "-m", "vdbmold", "design", str(DEFAULT_MODEL), "-o", str(locked / "mold"),
-                            "--resolution", "32"], capture_output=True, text=True, env=env, cwd=base, **kw)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "vdbmold",
+                "design",
+                str(DEFAULT_MODEL),
+                "-o",
+                str(locked / "mold"),
+                "--resolution",
+                "32",
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=base,
+            **kw,
+        )
         _refused_early(r, f"cannot write in {locked}")
         assert list(locked.iterdir()) == []
     finally:
@@ -201,8 +262,8 @@ def test_check_target_tries_to_write(tmp_path, monkeypatch):
     import errno
     import tempfile
 
-    from vdbmold.io import output
     from vdbmold.errors import InputError
+    from vdbmold.io import output
 
     assert output.check_target(tmp_path / "new", force=False) == tmp_path / "new"
     assert list(tmp_path.iterdir()) == []
@@ -211,7 +272,7 @@ def test_check_target_tries_to_write(tmp_path, monkeypatch):
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
     monkeypatch.setattr(tempfile, "mkdtemp", read_only)
-    with pytest.raises(InputError, match="cannot write in .*Read-only file system"):
+    with pytest.raises(InputError, match=r"cannot write in .*Read-only file system"):
         output.check_target(tmp_path / "new", force=False)
 
 
@@ -258,12 +319,19 @@ def _params(argv):
 
 def test_config_file_gives_any_parameter_and_options_override_it(tmp_path):
     f = tmp_path / "mold.toml"
-    f.write_text('resolution = 90\nsilicone-thickness = 11.5\nhull_split = "greedy"\ntilt_deg = 12.0\n'
-                 'membranes = false\nsize = 120.0\n')
+    f.write_text(
+        'resolution = 90\nsilicone-thickness = 11.5\nhull_split = "greedy"\ntilt_deg = 12.0\n'
+        "membranes = false\nsize = 120.0\n"
+    )
     base = ["design", str(DEFAULT_MODEL), "-o", str(tmp_path / "o"), "--config", str(f)]
     p, size, units = _params(base)
-    assert (p["resolution"], p["silicone_thickness"], p["hull_split"], p["tilt_deg"], p["membranes"]) == \
-        (90, 11.5, "greedy", 12.0, False)
+    assert (p["resolution"], p["silicone_thickness"], p["hull_split"], p["tilt_deg"], p["membranes"]) == (
+        90,
+        11.5,
+        "greedy",
+        12.0,
+        False,
+    )
     assert size == 120.0 and units is None and p["shell_thickness"] == 5.0  # not in the file: the default
     p, size, units = _params(base + ["--resolution", "50", "--hull-split", "region-grow", "--units", "cm"])
     assert (p["resolution"], p["hull_split"], p["silicone_thickness"]) == (50, "region-grow", 11.5)
@@ -292,7 +360,11 @@ def test_design_json_as_config_reproduces_the_design(tmp_path):
     r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "a", "--config", f, "--quiet")
     assert r.returncode == 0, r.stderr
     a = json.loads((tmp_path / "a" / "design.json").read_text())
-    assert (a["parameters"]["resolution"], a["parameters"]["hull_split"], a["parameters"]["directions"]) == (36, "greedy", 64)
+    assert (a["parameters"]["resolution"], a["parameters"]["hull_split"], a["parameters"]["directions"]) == (
+        36,
+        "greedy",
+        64,
+    )
     r = run_cli("design", DEFAULT_MODEL, "-o", tmp_path / "b", "--config", tmp_path / "a" / "design.json", "--quiet")
     assert r.returncode == 0, r.stderr
     b = json.loads((tmp_path / "b" / "design.json").read_text())
@@ -329,8 +401,12 @@ def test_progress_shows_a_bar_on_a_terminal_only():
             assert "[#####---------------]  25%  grid" in s.text and "\r" in s.text
         else:
             assert "%" not in s.text and "\r" not in s.text
-            assert [ln.split() for ln in lines] == [["load", "0.00", "s"], ["grid", "0.50", "s"],
-                                                     ["solid", "1.00", "s"], ["parting", "1.50", "s"]]
+            assert [ln.split() for ln in lines] == [
+                ["load", "0.00", "s"],
+                ["grid", "0.50", "s"],
+                ["solid", "1.00", "s"],
+                ["parting", "1.50", "s"],
+            ]
     s = _Stream(True)
     p = Progress(True, stream=s, total=4)
     p("load", "start", None)

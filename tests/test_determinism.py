@@ -41,9 +41,25 @@ def _design(out, threads):
         def pin():
             os.sched_setaffinity(0, {cpu})
 
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "design", str(DEFAULT_MODEL), "-o", str(out),
-                        "--resolution", str(RESOLUTION), "--quiet"], capture_output=True, text=True, env=env,
-                       cwd=ROOT, preexec_fn=pin)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vdbmold",
+            "design",
+            str(DEFAULT_MODEL),
+            "-o",
+            str(out),
+            "--resolution",
+            str(RESOLUTION),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        preexec_fn=pin,
+    )
     assert r.returncode == 0, r.stderr
     return out
 

@@ -4,19 +4,18 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold.analysis import escape
-from vdbmold.analysis import hull
 from vdbmold import pipeline
-from vdbmold.synthetic import shapes
+from vdbmold.analysis import escape, hull
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid, grid_for_bounds
+from vdbmold.synthetic import shapes
 
 
 def _ball(h, radius=30.0):
     n = int(round(2 * (radius + 5) / h))
     g = Grid(h, (-(radius + 5),) * 3, (n + 1,) * 3)
     X, Y, Z = g.centers()
-    r = np.sqrt(X ** 2 + Y ** 2 + Z ** 2)
+    r = np.sqrt(X**2 + Y**2 + Z**2)
     omega = np.broadcast_to(r < radius, g.shape).copy()
     outside = ~omega
     touch = np.zeros_like(omega)
@@ -46,7 +45,9 @@ def test_labels_follow_the_paths_and_solvers_agree():
     side = np.where(g.index_to_world(src)[:, 2] > 0, 1, 2).astype(np.int8)
     X, Y, Z = g.centers()
     phi = np.broadcast_to(np.float32(1) + np.abs(Z).astype(np.float32), g.shape).copy()
-    res = {s: escape.escape_distances(omega, phi, src, side, np.zeros(len(src)), g, 0.25, s) for s in ("fmm", "dijkstra")}
+    res = {
+        s: escape.escape_distances(omega, phi, src, side, np.zeros(len(src)), g, 0.25, s) for s in ("fmm", "dijkstra")
+    }
     for e in res.values():
         # every voxel's path ends at the exit it is labelled with
         for ijk in np.argwhere(omega)[::997]:
@@ -88,7 +89,7 @@ def test_hull_of_a_sphere_is_the_sphere_offset_by_r():
     g = grid_for_bounds(m.bounds, 20.0, voxel_size=1.5)
     phi_h = hull.hull_field(m.vertices, g, 10.0)
     X, Y, Z = g.centers()
-    exact = np.sqrt(X ** 2 + Y ** 2 + Z ** 2) - 35.0
+    exact = np.sqrt(X**2 + Y**2 + Z**2) - 35.0
     assert np.abs(phi_h - exact).max() < 0.4 * 1.5
 
 
@@ -107,7 +108,7 @@ def test_offset_bias():
     lam = hull.offset_bias(d, 20.0, 0.25)
     assert lam[-1] == pytest.approx(0.0) and np.all(np.diff(lam) < 0)
     s = np.linspace(5.0, 20.0, 20001)
-    assert lam[2] == pytest.approx(np.trapz(1 / (s ** 2 + 0.25), s), rel=1e-6)
+    assert lam[2] == pytest.approx(np.trapz(1 / (s**2 + 0.25), s), rel=1e-6)
 
 
 @pytest.fixture(scope="module")
@@ -118,8 +119,10 @@ def torus_design():
 
     p = Path(tempfile.mkdtemp()) / "torus.stl"
     shapes.write_stl(p, v, f)
-    return {s: pipeline.run(p, {"voxel_size": 2.5, "directions": 64, "samples": 4000, "hull_split": s, "parts": False})
-            for s in hull.SPLITS}
+    return {
+        s: pipeline.run(p, {"voxel_size": 2.5, "directions": 64, "samples": 4000, "hull_split": s, "parts": False})
+        for s in hull.SPLITS
+    }
 
 
 @pytest.mark.parametrize("split", list(hull.SPLITS))
@@ -202,8 +205,9 @@ def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
     p = tmp_path / "s.stl"
     m.export(p)
     with pytest.raises(StageError, match=r"--voxel-size 0\.\d+"):
-        pipeline.run(p, {"voxel_size": 4.0, "silicone_thickness": 0.5, "directions": 16, "samples": 500,
-                          "parts": False})
+        pipeline.run(
+            p, {"voxel_size": 4.0, "silicone_thickness": 0.5, "directions": 16, "samples": 500, "parts": False}
+        )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -234,9 +238,9 @@ def test_fast_marching_is_the_plain_python_version(seed):
     """The kernel against tests/naive.py on a tiny ragged domain (with a pocket no source reaches),
     random costs and random starting times: the same times (to rounding: the two solve the
     quadratic in different but equivalent forms), labels and parents."""
-    from vdbmold.kernels.shortest_paths import fast_marching
-
     import naive
+
+    from vdbmold.kernels.shortest_paths import fast_marching
 
     rng = np.random.default_rng(seed)
     shape = (11, 13, 12)
@@ -254,8 +258,9 @@ def test_fast_marching_is_the_plain_python_version(seed):
     src = rng.choice(cand, size=12, replace=False).astype(np.int64)
     src = np.concatenate([src, src[:2]])  # a source given twice keeps its smaller start
     bias = rng.uniform(0.0, 3.0, len(src))
-    T, lab, par = fast_marching(domain.ravel(), np.asarray(shape, np.int64), phi, 0.3, 0.7, src, bias,
-                                np.arange(len(src), dtype=np.int32))
+    T, lab, par = fast_marching(
+        domain.ravel(), np.asarray(shape, np.int64), phi, 0.3, 0.7, src, bias, np.arange(len(src), dtype=np.int32)
+    )
     nT, nlab, npar = naive.fast_marching(domain, phi, 0.3, 0.7, src, bias)
     reached = np.isfinite(nT)
     assert not reached.reshape(shape)[pocket].any() and reached.sum() > 0.8 * (domain & ~pocket).sum()

@@ -4,8 +4,8 @@ against what they must be on closed, open and overlapping surfaces."""
 import numpy as np
 import pytest
 import trimesh
-
 from naive import bbox_voxels, generalized_winding_number, splat
+
 from vdbmold.analysis import winding
 from vdbmold.grid import Grid, grid_for_bounds
 from vdbmold.kernels.fast_winding import mark_near, splat_area_vectors
@@ -24,8 +24,12 @@ def _soup(seed=0, n=60):
 def test_exact_sum_and_tree_match_the_naive_winding_number():
     v, f, w = _soup()
     pts = np.random.default_rng(1).normal(0, 12, (200, 3))
-    naive = np.array([np.sum(w * np.array([generalized_winding_number(p[None], v[f][i:i + 1])[0]
-                                            for i in range(len(f))])) for p in pts[:20]])
+    naive = np.array(
+        [
+            np.sum(w * np.array([generalized_winding_number(p[None], v[f][i : i + 1])[0] for i in range(len(f))]))
+            for p in pts[:20]
+        ]
+    )
     tree = winding.WindingTree(v, f, w)
     assert np.allclose(tree.exact(pts[:20]), naive, atol=1e-9)
     # the Barnes-Hut sum: exact when no cluster is expanded, close with the default expansion
@@ -43,9 +47,9 @@ def test_tree_is_exact_on_a_closed_mesh_far_and_near():
     d /= np.linalg.norm(d, axis=1)[:, None]
     r = rng.uniform(0.0, 60.0, 400)
     r = r[np.abs(r - 20.0) > 0.5]
-    err = np.abs(tree(d[:len(r)] * r[:, None]) - (r < 20.0))
+    err = np.abs(tree(d[: len(r)] * r[:, None]) - (r < 20.0))
     assert err.max() < 0.06 and np.median(err) < 0.005  # the default expansion (Barill et al.: beta 2)
-    err = np.abs(winding.WindingTree(m.vertices, m.faces, beta=4.0)(d[:len(r)] * r[:, None]) - (r < 20.0))
+    err = np.abs(winding.WindingTree(m.vertices, m.faces, beta=4.0)(d[: len(r)] * r[:, None]) - (r < 20.0))
     assert err.max() < 0.015 and np.median(err) < 0.001
 
 
@@ -67,7 +71,7 @@ def test_splat_and_near_marks_match_naive_code():
     g = Grid(1.7, (-14.0, -13.0, -12.5), (17, 16, 16))
     tri = np.ascontiguousarray(v[f])
     fast = splat_area_vectors(tri, w, np.asarray(g.origin), g.voxel_size, np.asarray(g.shape))
-    av = 0.5 * np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) * w[:, None] / g.voxel_size ** 2
+    av = 0.5 * np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) * w[:, None] / g.voxel_size**2
     slow = splat(tri.mean(axis=1), av, np.asarray(g.origin), g.voxel_size, g.shape)
     assert np.allclose(fast, slow, atol=1e-5)
     near = mark_near(tri, np.asarray(g.origin), g.voxel_size, np.asarray(g.shape))
@@ -82,13 +86,13 @@ def test_poisson_field_is_the_winding_number_off_the_surface(h):
     g = grid_for_bounds(m.bounds, 10.0, voxel_size=h)
     w = winding.poisson_winding(tree, g)
     X, Y, Z = (np.broadcast_to(c, g.shape) for c in g.centers())
-    r = np.sqrt(X ** 2 + Y ** 2 + Z ** 2)
+    r = np.sqrt(X**2 + Y**2 + Z**2)
     far = np.abs(r - 25.0) > 2.5 * h
     idx = np.argwhere(far)[::37]
     exact = tree.exact(g.index_to_world(idx))
     assert np.abs(w[tuple(idx.T)] - exact).max() < 0.02
     # across the missing cap, the field passes 1/2 near the plane of its rim (z = 15)
-    top = (X ** 2 + Y ** 2 < 10.0 ** 2) & (np.abs(Z - 15.0) < h)
+    top = (X**2 + Y**2 < 10.0**2) & (np.abs(Z - 15.0) < h)
     assert np.abs(w[top] - 0.5).max() < 0.05
 
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold.io import load
 from vdbmold.errors import InputError
+from vdbmold.io import load
 
 
 def _save(tmp_path, mesh, name, **kw):
@@ -14,8 +14,10 @@ def _save(tmp_path, mesh, name, **kw):
     return p
 
 
-@pytest.mark.parametrize("name,kw", [("b.obj", {}), ("b.stl", {}), ("a.stl", {"file_type": "stl_ascii"}),
-                                     ("b.ply", {}), ("b.off", {}), ("b.glb", {})])
+@pytest.mark.parametrize(
+    "name,kw",
+    [("b.obj", {}), ("b.stl", {}), ("a.stl", {"file_type": "stl_ascii"}), ("b.ply", {}), ("b.off", {}), ("b.glb", {})],
+)
 def test_every_format_reads_as_the_same_closed_box(tmp_path, name, kw):
     box = trimesh.creation.box(extents=(40.0, 30.0, 20.0))
     m = load.load(_save(tmp_path, box, name, **kw))
@@ -49,13 +51,16 @@ def test_genus_and_components_of_generated_shapes():
     assert (r.closed, r.components, r.genus) == (True, 2, 2)
 
 
-@pytest.mark.parametrize("content,match", [
-    (b"", "empty"),
-    (b"this is not a mesh at all\n", "triangles|could not be read|no triangle"),
-    (b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "not triangles|no triangle"),
-    (b"v 0 0 0\nv 1 0 nan\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n", "NaN"),
-    (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n", "flat"),
-])
+@pytest.mark.parametrize(
+    "content,match",
+    [
+        (b"", "empty"),
+        (b"this is not a mesh at all\n", "triangles|could not be read|no triangle"),
+        (b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "not triangles|no triangle"),
+        (b"v 0 0 0\nv 1 0 nan\nv 0 1 0\nv 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n", "NaN"),
+        (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n", "flat"),
+    ],
+)
 def test_bad_files_get_clear_errors(tmp_path, content, match):
     p = tmp_path / "bad.obj"
     p.write_bytes(content)

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from vdbmold.analysis import cut_mesh as M
-from vdbmold.errors import InputError
+from vdbmold.analysis import cut_mesh
 from vdbmold.analysis.escape import parting_cut
-from vdbmold.grid import Grid
 from vdbmold.analysis.smoothing import smooth
+from vdbmold.errors import InputError
+from vdbmold.grid import Grid
 
 
 def label_cuts(labels):
@@ -24,7 +24,6 @@ def edge_face_counts(faces):
 def naive_extract(cuts, grid):
     """Loop-by-loop reference: per cell the mean of its cut-edge midpoints; per cut edge the
     quad of its four cells. Returns the set of quads as frozensets of rounded vertex tuples."""
-    shape = grid.shape
     cells = {}
     quads = []
     for a in range(3):
@@ -44,8 +43,15 @@ def naive_extract(cuts, grid):
 
     def has_area(q):
         p = np.array(sorted(q))
-        return len(p) >= 3 and max(np.linalg.norm(np.cross(p[b] - p[0], p[c] - p[0]))
-                                   for b in range(1, len(p)) for c in range(b + 1, len(p))) > 1e-9
+        return (
+            len(p) >= 3
+            and max(
+                np.linalg.norm(np.cross(p[b] - p[0], p[c] - p[0]))
+                for b in range(1, len(p))
+                for c in range(b + 1, len(p))
+            )
+            > 1e-9
+        )
 
     # an isolated cut edge makes a quad whose corners coincide or line up: no area, dropped
     return {q for q in out if has_area(q)}
@@ -75,7 +81,7 @@ def test_random_cut_sets_match_the_naive_extractor(seed):
             idx2[ax] = [0, -1]
             c[tuple(idx2)] = False
         cuts.append(c)
-    mesh = M.extract(tuple(cuts), g)
+    mesh = cut_mesh.extract(tuple(cuts), g)
     assert _quads_of(mesh) == naive_extract(cuts, g)
     # one vertex per cell, no degenerate or duplicate faces
     assert len(np.unique(mesh.cells, axis=0)) == len(mesh.vertices)
@@ -94,12 +100,17 @@ def test_plane_is_flat_and_manifold():
     lab = np.zeros(g.shape, np.int8)
     lab[1:-1, 1:-1, 1:6] = 1
     lab[1:-1, 1:-1, 6:-1] = 2
-    m = M.extract(label_cuts(lab), g, side=lab)
+    m = cut_mesh.extract(label_cuts(lab), g, side=lab)
     _, count = edge_face_counts(m.faces)
     assert count.max() == 2  # manifold
     assert np.allclose(m.vertices[:, 2], 5.5)
-    assert np.allclose(np.cross(m.vertices[m.faces[:, 1]] - m.vertices[m.faces[:, 0]],
-                                m.vertices[m.faces[:, 2]] - m.vertices[m.faces[:, 0]])[:, 2] > 0, True)
+    assert np.allclose(
+        np.cross(
+            m.vertices[m.faces[:, 1]] - m.vertices[m.faces[:, 0]], m.vertices[m.faces[:, 2]] - m.vertices[m.faces[:, 0]]
+        )[:, 2]
+        > 0,
+        True,
+    )
     # its boundary is the one ring around the box
     assert (count == 1).sum() == 4 * 10  # 10 x 10 quads
 
@@ -110,7 +121,7 @@ def test_t_junction_is_non_manifold_exactly_on_the_junction():
     lab[1:-1, 1:-1, 1:6] = 1
     lab[1:6, 1:-1, 6:-1] = 2
     lab[6:-1, 1:-1, 6:-1] = 3
-    m = M.extract(label_cuts(lab), g)
+    m = cut_mesh.extract(label_cuts(lab), g)
     edges, count = edge_face_counts(m.faces)
     nm = edges[count >= 3]
     assert len(nm) > 0 and count.max() == 3
@@ -129,7 +140,7 @@ def test_slit_ending_mid_volume_has_its_open_boundary_there():
     cz = np.zeros((12, 12, 11), bool)
     cz[1:6, 1:-1, 5] = True  # a half-plane z = 5.5, x <= 5
     cuts = (np.zeros((11, 12, 12), bool), np.zeros((12, 11, 12), bool), cz)
-    m = M.extract(cuts, g)
+    m = cut_mesh.extract(cuts, g)
     edges, count = edge_face_counts(m.faces)
     bnd = m.vertices[edges[count == 1]].reshape(-1, 3)
     inner = bnd[(bnd[:, 1] > 1.5) & (bnd[:, 1] < 9.5) & (bnd[:, 0] > 2)]  # away from the box walls
@@ -144,7 +155,7 @@ def test_three_patches_meet_at_a_line():
     lab[[0, -1], :, :] = 0
     lab[:, [0, -1], :] = 0
     lab[:, :, [0, -1]] = 0
-    m = M.extract(label_cuts(lab), g)
+    m = cut_mesh.extract(label_cuts(lab), g)
     edges, count = edge_face_counts(m.faces)
     nm = edges[count >= 3]
     p = m.vertices[np.unique(nm)]
@@ -159,7 +170,7 @@ def test_cylinder_area_and_smoothing_makes_it_round():
     lab[:, :, [0, -1]] = 0
     lab[[0, -1]] = 0
     lab[:, [0, -1]] = 0
-    m = M.extract(label_cuts(lab), g, side=lab)
+    m = cut_mesh.extract(label_cuts(lab), g, side=lab)
     L = np.ptp(m.vertices[:, 2])
     rr = np.hypot(m.vertices[:, 0] - 14.5, m.vertices[:, 1] - 14.5)
     assert abs(m.area() / (2 * np.pi * 9.3 * L) - 1) < 0.1  # staircase area before smoothing
@@ -179,7 +190,7 @@ def test_staircase_plane_becomes_flat_without_flips():
     lab[[0, -1]] = 0
     lab[:, [0, -1]] = 0
     lab[:, :, [0, -1]] = 0
-    m = M.extract(label_cuts(lab), g, side=lab)
+    m = cut_mesh.extract(label_cuts(lab), g, side=lab)
     s = smooth(m, g, iterations=40)
 
     def residual(v):
@@ -190,24 +201,28 @@ def test_staircase_plane_becomes_flat_without_flips():
     inner = np.all((m.vertices > 4) & (m.vertices < 19), axis=1)
     assert residual(m.vertices[inner]).max() > 0.2
     assert residual(s.vertices[inner]).max() < 0.05
-    n0 = np.cross(m.vertices[m.faces[:, 1]] - m.vertices[m.faces[:, 0]], m.vertices[m.faces[:, 2]] - m.vertices[m.faces[:, 0]])
-    n1 = np.cross(s.vertices[s.faces[:, 1]] - s.vertices[s.faces[:, 0]], s.vertices[s.faces[:, 2]] - s.vertices[s.faces[:, 0]])
+    n0 = np.cross(
+        m.vertices[m.faces[:, 1]] - m.vertices[m.faces[:, 0]], m.vertices[m.faces[:, 2]] - m.vertices[m.faces[:, 0]]
+    )
+    n1 = np.cross(
+        s.vertices[s.faces[:, 1]] - s.vertices[s.faces[:, 0]], s.vertices[s.faces[:, 2]] - s.vertices[s.faces[:, 0]]
+    )
     assert np.all(np.einsum("ij,ij->i", n0, n1) > 0)
 
 
 def test_vertices_next_to_the_object_lie_on_it_before_and_after_smoothing():
     g = Grid(1.0, (-16.0, -16.0, -16.0), (33, 33, 33))
     X, Y, Z = (np.broadcast_to(c, g.shape) for c in g.centers())
-    R = np.sqrt(X ** 2 + Y ** 2 + Z ** 2)
+    R = np.sqrt(X**2 + Y**2 + Z**2)
     phi_m = (R - 6.3).astype(np.float32)
     phi_h = (R - 14.2).astype(np.float32)
     omega = (phi_m > 0) & (phi_h < 0)
     lab = np.where(omega, np.where(Z + 0.3 * X < 0.4, 1, 2), 0).astype(np.int8)
-    m = M.extract(label_cuts(lab), g, object_sdf=phi_m, hull_sdf=phi_h, side=lab)
-    assert np.any(m.vertex_class == M.CLASS_OBJECT) and np.any(m.vertex_class == M.CLASS_HULL)
+    m = cut_mesh.extract(label_cuts(lab), g, object_sdf=phi_m, hull_sdf=phi_h, side=lab)
+    assert np.any(m.vertex_class == cut_mesh.CLASS_OBJECT) and np.any(m.vertex_class == cut_mesh.CLASS_HULL)
     for mesh in (m, smooth(m, g, phi_m, phi_h, iterations=10)):
-        on_m = mesh.vertex_class == M.CLASS_OBJECT
-        on_h = mesh.vertex_class == M.CLASS_HULL
+        on_m = mesh.vertex_class == cut_mesh.CLASS_OBJECT
+        on_h = mesh.vertex_class == cut_mesh.CLASS_HULL
         r = np.linalg.norm(mesh.vertices, axis=1)
         assert np.abs(r[on_m] - 6.3).max() < 0.05
         assert np.abs(r[on_h] - 14.2).max() < 0.05
@@ -220,12 +235,12 @@ def test_vertices_next_to_the_object_lie_on_it_before_and_after_smoothing():
 def test_bad_input():
     g = _grid(6)
     with pytest.raises(InputError, match="shape"):
-        M.extract((np.zeros((6, 6, 6), bool),) * 3, g)
+        cut_mesh.extract((np.zeros((6, 6, 6), bool),) * 3, g)
     cz = np.zeros((6, 6, 5), bool)
     cz[0, 2, 2] = True
     with pytest.raises(InputError, match="border"):
-        M.extract((np.zeros((5, 6, 6), bool), np.zeros((6, 5, 6), bool), cz), g)
-    m = M.extract((np.zeros((5, 6, 6), bool), np.zeros((6, 5, 6), bool), np.zeros((6, 6, 5), bool)), g)
+        cut_mesh.extract((np.zeros((5, 6, 6), bool), np.zeros((6, 5, 6), bool), cz), g)
+    m = cut_mesh.extract((np.zeros((5, 6, 6), bool), np.zeros((6, 5, 6), bool), np.zeros((6, 6, 5), bool)), g)
     assert len(m.faces) == 0
     with pytest.raises(InputError):
         smooth(m, g, damping=0)
@@ -242,7 +257,7 @@ def test_matches_vtk_surface_nets_on_a_two_label_partition():
     lab[[0, -1]] = 0
     lab[:, [0, -1]] = 0
     lab[:, :, [0, -1]] = 0
-    m = smooth(M.extract(label_cuts(lab), g, side=lab), g, iterations=10)
+    m = smooth(cut_mesh.extract(label_cuts(lab), g, side=lab), g, iterations=10)
     img = vtk.vtkImageData()
     img.SetDimensions(*g.shape)
     img.GetPointData().SetScalars(numpy_support.numpy_to_vtk(lab.ravel(order="F").astype(np.int16), deep=True))
@@ -257,7 +272,7 @@ def test_matches_vtk_surface_nets_on_a_two_label_partition():
     mass.SetInputData(tri.GetOutput())
     mass.Update()
     assert abs(m.area() / mass.GetSurfaceArea() - 1) < 0.03
-    assert abs(m.area() / (4 * np.pi * 12.7 ** 2) - 1) < 0.03
+    assert abs(m.area() / (4 * np.pi * 12.7**2) - 1) < 0.03
 
 
 def test_ply_keeps_the_face_tags(tmp_path):
@@ -266,19 +281,19 @@ def test_ply_keeps_the_face_tags(tmp_path):
     lab[1:-1, 1:-1, 1:6] = 1
     lab[1:-1, 1:-1, 6:-1] = 2
     cuts = label_cuts(lab)
-    tags = tuple(np.where(c, M.TAG_MEMBRANE, 0).astype(np.int8) for c in cuts)
-    tags[2][:6] = np.where(cuts[2][:6], M.TAG_PARTING, 0)
-    m = M.extract(cuts, g, tags=tags)
-    M.write_ply(tmp_path / "c.ply", m)
+    tags = tuple(np.where(c, cut_mesh.TAG_MEMBRANE, 0).astype(np.int8) for c in cuts)
+    tags[2][:6] = np.where(cuts[2][:6], cut_mesh.TAG_PARTING, 0)
+    m = cut_mesh.extract(cuts, g, tags=tags)
+    cut_mesh.write_ply(tmp_path / "c.ply", m)
     raw = (tmp_path / "c.ply").read_bytes()
-    body = raw[raw.index(b"end_header\n") + len(b"end_header\n"):]
+    body = raw[raw.index(b"end_header\n") + len(b"end_header\n") :]
     nv = len(m.vertices)
-    faces = np.frombuffer(body[nv * 13:], dtype=[("n", "u1"), ("i", "<i4", 3), ("t", "u1")])
+    faces = np.frombuffer(body[nv * 13 :], dtype=[("n", "u1"), ("i", "<i4", 3), ("t", "u1")])
     assert np.array_equal(faces["i"], m.faces) and np.array_equal(faces["t"], m.tags)
-    assert set(np.unique(m.tags)) == {M.TAG_PARTING, M.TAG_MEMBRANE}
+    assert set(np.unique(m.tags)) == {cut_mesh.TAG_PARTING, cut_mesh.TAG_MEMBRANE}
     import trimesh
 
     t = trimesh.load(tmp_path / "c.ply", process=False)
     assert len(t.faces) == len(m.faces) and np.allclose(t.vertices, m.vertices, atol=1e-5)
-    part = m.part(M.TAG_PARTING)
-    assert np.all(part.tags == M.TAG_PARTING) and 0 < len(part.faces) < len(m.faces)
+    part = m.part(cut_mesh.TAG_PARTING)
+    assert np.all(part.tags == cut_mesh.TAG_PARTING) and 0 < len(part.faces) < len(m.faces)

@@ -13,10 +13,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import cli
-from vdbmold import config
-from vdbmold import memory
-from vdbmold import pipeline
+from vdbmold import cli, config, memory, pipeline
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds, grid_shape
 from vdbmold.params import validate
@@ -32,8 +29,19 @@ def sphere(tmp_path_factory):
     return p
 
 
-@pytest.mark.parametrize("text, mb", [("8GB", 8192.0), ("8000MB", 8000.0), ("8 GiB", 8192.0), ("512", 512.0),
-                                      (512, 512.0), ("1.5g", 1536.0), ("2048k", 2.0), ("1T", 1024.0 ** 2)])
+@pytest.mark.parametrize(
+    "text, mb",
+    [
+        ("8GB", 8192.0),
+        ("8000MB", 8000.0),
+        ("8 GiB", 8192.0),
+        ("512", 512.0),
+        (512, 512.0),
+        ("1.5g", 1536.0),
+        ("2048k", 2.0),
+        ("1T", 1024.0**2),
+    ],
+)
 def test_sizes_are_parsed_to_mb(text, mb):
     assert memory.parse_memory(text) == pytest.approx(mb)
     assert validate({"max_memory": text})["max_memory"] == pytest.approx(mb)
@@ -79,13 +87,17 @@ def test_the_estimate_grows_with_the_voxel_count(sphere):
     refined = memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2}))
     assert refined["peak_stage"] == "parts"
     assert refined["peak_mb"] - big["peak_mb"] == pytest.approx(
-        config.MEMORY_REFINE_BYTES_PER_VOXEL["parts"] * 200 ** 3 / 2 ** 20, abs=0.2)
+        config.MEMORY_REFINE_BYTES_PER_VOXEL["parts"] * 200**3 / 2**20, abs=0.2
+    )
     # ... and its escape stage (the band's solve beside the coarse analysis)
     assert refined["stages_mb"]["escape"] - big["stages_mb"]["escape"] == pytest.approx(
-        config.MEMORY_REFINE_BYTES_PER_VOXEL["escape"] * 200 ** 3 / 2 ** 20, abs=0.2)
+        config.MEMORY_REFINE_BYTES_PER_VOXEL["escape"] * 200**3 / 2**20, abs=0.2
+    )
     assert refined["stages_mb"]["release"] == big["stages_mb"]["release"]
-    assert memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2, "parts": False}))["peak_mb"] == \
-        memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))["peak_mb"]
+    assert (
+        memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2, "parts": False}))["peak_mb"]
+        == memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))["peak_mb"]
+    )
     # without the parts the peak is an analysis stage, and lower
     no_parts = memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))
     assert no_parts["peak_stage"] != "parts"
@@ -94,13 +106,17 @@ def test_the_estimate_grows_with_the_voxel_count(sphere):
 
 def test_a_tiny_limit_refuses_before_any_grid_stage_with_a_voxel_size_that_fits(sphere):
     est = _grid_only(sphere, {"voxel_size": 1.0}).memory_estimate
-    assert est["peak_mb"] == pytest.approx(est["fixed_mb"] + est["bytes_per_voxel"] * est["voxels"] / memory.MB,
-                                           abs=0.2)
+    assert est["peak_mb"] == pytest.approx(
+        est["fixed_mb"] + est["bytes_per_voxel"] * est["voxels"] / memory.MB, abs=0.2
+    )
     limit = est["fixed_mb"] + 0.2 * (est["peak_mb"] - est["fixed_mb"])  # room for a fifth of the grid
     started = []
     with pytest.raises(InputError) as err:
-        pipeline.run(sphere, {"voxel_size": 1.0, "max_memory": limit},
-                     progress=lambda stage, event, s: started.append(stage) if event == "start" else None)
+        pipeline.run(
+            sphere,
+            {"voxel_size": 1.0, "max_memory": limit},
+            progress=lambda stage, event, s: started.append(stage) if event == "start" else None,
+        )
     assert started == ["load", "grid"]  # nothing that allocates a grid ran
     msg = str(err.value)
     assert "\n" not in msg and "more than the" in msg and f"{limit:.0f} MB" in msg
@@ -117,8 +133,19 @@ def test_a_tiny_limit_refuses_before_any_grid_stage_with_a_voxel_size_that_fits(
 def test_the_command_line_refuses_in_one_line(sphere, tmp_path, capsys):
     est = _grid_only(sphere, {"voxel_size": 1.0}).memory_estimate
     limit = round(est["fixed_mb"] + 0.2 * (est["peak_mb"] - est["fixed_mb"]))
-    rc = cli.main(["design", str(sphere), "-o", str(tmp_path / "out"), "--voxel-size", "1", "--max-memory",
-                   f"{limit}MB", "--quiet"])
+    rc = cli.main(
+        [
+            "design",
+            str(sphere),
+            "-o",
+            str(tmp_path / "out"),
+            "--voxel-size",
+            "1",
+            "--max-memory",
+            f"{limit}MB",
+            "--quiet",
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert len(err.splitlines()) == 1 and f"{limit} MB allowed (--max-memory); use --voxel-size" in err
@@ -141,8 +168,9 @@ def test_info_prints_the_estimate(sphere, capsys):
 
 def test_a_design_records_the_estimate_and_its_limit(sphere, tmp_path):
     out = tmp_path / "d"
-    rc = cli.main(["design", str(sphere), "-o", str(out), "--voxel-size", "4", "--no-parts", "--max-memory", "3GB",
-                   "--quiet"])
+    rc = cli.main(
+        ["design", str(sphere), "-o", str(out), "--voxel-size", "4", "--no-parts", "--max-memory", "3GB", "--quiet"]
+    )
     assert rc == 0
     doc = json.loads((out / "design.json").read_text())
     assert doc["parameters"]["max_memory"] == 3072.0
@@ -203,7 +231,7 @@ def test_grids_the_kernels_cannot_index_are_refused():
         grid_shape([100.0, 100.0, 100.0], 1e-310)
     # a fine grid that is only large is the memory check's business, not the grid's
     g = grid_for_bounds(np.array([[0.0, 0, 0], [400, 400, 400]]), 10.0, voxel_size=0.5)
-    assert g.n_voxels > 400 ** 3
+    assert g.n_voxels > 400**3
 
 
 def test_freed_results_say_so():
@@ -274,9 +302,16 @@ def test_the_pipeline_packs_only_what_the_parts_stage_does_not_read_as_an_array(
         uses = re.findall(rf"design\.{base}\b[^\n]*", src)
         assert base == "membrane_cuts" or not uses, (name, uses)
     assert "np.asarray(membrane_cuts[a], bool)" in (ROOT / "vdbmold" / "parts" / "silicone.py").read_text()
-    assert set(memory.PACKED_BEFORE_PARTS) == {f"{n} ({t})" for n, t in (
-        ("escape.distance", "float32"), ("escape.side", "int8"), ("cuts", "3 bool"), ("cut_tags", "3 int8"),
-        ("membrane_cuts", "3 bool"))}
+    assert set(memory.PACKED_BEFORE_PARTS) == {
+        f"{n} ({t})"
+        for n, t in (
+            ("escape.distance", "float32"),
+            ("escape.side", "int8"),
+            ("cuts", "3 bool"),
+            ("cut_tags", "3 int8"),
+            ("membrane_cuts", "3 bool"),
+        )
+    }
     assert {k.split(" ")[0] for k in memory.PACKED_BEFORE_PARTS} == set(pipeline.PACK_BEFORE_PARTS)
 
 
@@ -285,8 +320,17 @@ def test_the_fabrication_grid_is_a_whole_multiple_of_the_analysis_voxel_up_to_1m
 
     p = validate({})
     assert config.FAB_VOXEL_MAX == 1.0
-    for h, want in ((2.0, 2.0), (1.0, 1.0), (0.969, 0.969), (0.75, 0.75), (0.5, 1.0), (0.35, 0.7), (0.3, 0.9),
-                    (0.25, 1.0), (0.2, 1.0)):
+    for h, want in (
+        (2.0, 2.0),
+        (1.0, 1.0),
+        (0.969, 0.969),
+        (0.75, 0.75),
+        (0.5, 1.0),
+        (0.35, 0.7),
+        (0.3, 0.9),
+        (0.25, 1.0),
+        (0.2, 1.0),
+    ):
         assert fab_voxel_size(p, h) == pytest.approx(want, rel=1e-12), h
     assert fab_voxel_size(validate({"fab_voxel_size": 0.5}), 0.5) == 0.5  # as asked
     assert fab_voxel_size(validate({"fab_voxel_size": 1.0}), 0.35) == 1.0
@@ -294,4 +338,4 @@ def test_the_fabrication_grid_is_a_whole_multiple_of_the_analysis_voxel_up_to_1m
     # a coarser fabrication grid: the fab-grid figure at (h / h_fab)^3 of a voxel per voxel
     coarse = memory.stage_bytes_per_voxel(p, 0.5)["parts"]
     assert coarse == pytest.approx(memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5)["parts"])
-    assert same - coarse == pytest.approx(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (1 - 0.5 ** 3))
+    assert same - coarse == pytest.approx(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (1 - 0.5**3))

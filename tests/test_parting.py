@@ -6,8 +6,8 @@ import trimesh
 
 from vdbmold import config, geometry
 from vdbmold.analysis import parting
-from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError
+from vdbmold.synthetic import shapes
 
 
 def _hidden_brute_force(vertices, faces, points, normals, d, offset):
@@ -81,7 +81,7 @@ def test_pair_search_equals_brute_force():
     (i, j), hidden = parting.best_pair(vis, cands)
     brute = np.array([[(~(vis[a] | vis[b])).sum() for b in range(20)] for a in range(20)])
     assert np.array_equal(hidden, brute)
-    off = brute + np.eye(20, dtype=int) * 10 ** 6
+    off = brute + np.eye(20, dtype=int) * 10**6
     assert hidden[i, j] == off.min()
 
 

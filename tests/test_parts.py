@@ -12,24 +12,31 @@ import zipfile
 import numpy as np
 import pytest
 import trimesh
+from conftest import run_cli
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from conftest import run_cli
-from vdbmold import config
-from vdbmold import pipeline
+from vdbmold import config, pipeline
 from vdbmold.analysis import release
-from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-from vdbmold.parts import channels
-from vdbmold.parts import checks
-from vdbmold.parts import export
-from vdbmold.parts import fields
-from vdbmold.parts import prism
-from vdbmold.parts import silicone
-from vdbmold.parts.meshes import NotManifold, TriMesh, counts, drop_small_bodies, face_components, field_manifold, field_surface, from_manifold, split_pinches, surface_manifold, to_manifold, weld
+from vdbmold.parts import channels, checks, export, fields, prism, silicone
+from vdbmold.parts.meshes import (
+    NotManifold,
+    TriMesh,
+    counts,
+    drop_small_bodies,
+    face_components,
+    field_manifold,
+    field_surface,
+    from_manifold,
+    split_pinches,
+    surface_manifold,
+    to_manifold,
+    weld,
+)
+from vdbmold.synthetic import shapes
 
 FAST = {"voxel_size": 2.5, "directions": 64, "samples": 4000}
 R_SPHERE = 20.0
@@ -67,13 +74,13 @@ def naive_counts(faces, n_vertices):
         idx = {x: i for i, x in enumerate(fs)}
         parent = list(range(len(fs)))
 
-        def find(x):
+        def find(x, parent=parent):
             while parent[x] != x:
                 x = parent[x]
             return x
 
         for i, fi in enumerate(fs):
-            for j, fj in enumerate(fs[i + 1:], start=i + 1):
+            for j, fj in enumerate(fs[i + 1 :], start=i + 1):
                 if len(set(f[fi]) & set(f[fj])) >= 2:
                     parent[find(i)] = find(j)
         if len({find(i) for i in range(len(fs))}) > 1:
@@ -148,7 +155,7 @@ def test_split_pinches_splits_every_pinch_of_a_chain_once():
     c = counts(m, welded=True)
     assert (c.closed, c.manifold, c.bodies, c.euler) == (True, True, 6, 12)
     assert len(m.vertices) == len(chain.vertices) + 5
-    moved = m.vertices[len(chain.vertices):]
+    moved = m.vertices[len(chain.vertices) :]
     assert np.allclose(np.linalg.norm(moved - np.rint(moved), axis=1), 1e-4, rtol=1e-6)
     assert np.all(moved > np.rint(moved))  # into the upper cube, whose corner it is
 
@@ -186,14 +193,18 @@ def test_closest_distance_matches_brute_force():
     long.apply_translation([20.0, 0.0, 0.0])
     m = _tm(trimesh.util.concatenate([fine, long]))
     rng = np.random.default_rng(3)
-    pts = np.concatenate([rng.normal(size=(120, 3)) * 9,
-                          [20.0, 0.0, 0.0] + rng.normal(size=(80, 3)) * [6.0, 6.0, 30.0]])
+    pts = np.concatenate(
+        [rng.normal(size=(120, 3)) * 9, [20.0, 0.0, 0.0] + rng.normal(size=(80, 3)) * [6.0, 6.0, 30.0]]
+    )
     got = checks.closest_distance(pts, m)
     want = [min(_naive_point_triangle(p, *m.vertices[f]) for f in m.faces) for p in pts]
     np.testing.assert_allclose(got, want, atol=1e-9)
     capped = checks.closest_distance(pts, m, cap=3.0)  # exact below the cap, at least the cap above it
     np.testing.assert_allclose(np.minimum(capped, 3.0), np.minimum(want, 3.0), atol=1e-9)
-    assert np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0) and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
+    assert (
+        np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0)
+        and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
+    )
 
 
 @pytest.mark.parametrize("method", ["mc", "dual0", "dual"])
@@ -306,7 +317,7 @@ def test_enclosed_with_seeds_over_a_box_is_enclosed_with_them_over_the_grid():
         hi = lo + rng.integers(2, 6, size=3)
         box = rng.random(tuple(hi - lo)) < 0.6
         whole = np.zeros_like(solid)
-        whole[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] = box
+        whole[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = box
         for least in (0, 3):
             got, gs = checks.enclosed(solid, box, least, lo)
             want, ws = checks.enclosed(solid, whole, least)
@@ -337,7 +348,7 @@ def test_voxelize_on_one_axis_matches_the_three_axis_vote():
     got = checks.voxelize(m, g)
     # the same voxels but where a centre lies on the surface within rounding (none here; allow two)
     assert int((got != winding_inside(m.vertices, m.faces, g)).sum()) <= 2
-    assert abs(got.sum() * 0.7 ** 3 - m.volume()) < 0.02 * m.volume()
+    assert abs(got.sum() * 0.7**3 - m.volume()) < 0.02 * m.volume()
     small = Grid(0.7, (20.0, 20.0, 20.0), (5, 5, 5))  # a grid the mesh does not reach
     assert not checks.voxelize(m, small).any()
 
@@ -348,8 +359,12 @@ def test_the_checks_voxels_kept_as_bits_over_boxes_give_what_whole_grids_give():
     box.apply_translation([7.0, 1.0, 0.5])
     far = trimesh.creation.box([2.0, 2.0, 2.0])
     far.apply_translation([-10.0, -10.0, -10.0])
-    meshes = {"ball": _tm(trimesh.creation.icosphere(3, 8.0)), "box": _tm(box), "far": _tm(far),
-              "empty": TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64))}
+    meshes = {
+        "ball": _tm(trimesh.creation.icosphere(3, 8.0)),
+        "box": _tm(box),
+        "far": _tm(far),
+        "empty": TriMesh(np.zeros((0, 3)), np.zeros((0, 3), np.int64)),
+    }
     vox = checks.Voxels(g, meshes)
     whole = {k: checks.voxelize(m, g) for k, m in meshes.items()}
     for k in meshes:
@@ -382,6 +397,7 @@ def test_jobs_in_threads_come_back_in_their_order_and_raise_their_errors():
         def run():
             time.sleep(0.05 * (4 - i))  # the first job finishes last
             return i * i
+
         return run
 
     assert checks.in_threads([job(i) for i in range(4)]) == [0, 1, 4, 9]
@@ -401,7 +417,7 @@ def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
 
     g = Grid(1.0, (-20.0, -20.0, -20.0), (41, 41, 41))
     x, y, z = g.centers()
-    phi_h = (np.sqrt(x ** 2 + y ** 2 + z ** 2) - 15.0).astype(np.float32)  # H: a ball of 15 mm
+    phi_h = (np.sqrt(x**2 + y**2 + z**2) - 15.0).astype(np.float32)  # H: a ball of 15 mm
     block = mf.Manifold.cube([10, 10, 10], True)
     wall = mf.Manifold.cube([1, 4, 4], True).translate([14.0, 0, 0])  # a membrane wall standing on dH
     sliver = mf.Manifold.cube([4, 4, 0.01], True).translate([0, 12, 0])  # far thinner than a tenth of a voxel
@@ -413,8 +429,10 @@ def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     # the wall, grown along H's normal (+x here) by PIECE_OVERLAP + 0.3 voxels into the shell
     assert walls.volume() == pytest.approx(16.0 * (1.0 + config.PIECE_OVERLAP + 0.3), rel=1e-6)
     # a crumb at least `crumb` mm^3 is kept (and so is any without the argument)
-    for kept in (parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
-                 parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0)):
+    for kept in (
+        parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
+        parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0),
+    ):
         assert kept[0].volume() == pytest.approx(1000.0 + 0.512) and kept[2:] == (1, [])
     assert parts_mod._walls_at_the_hull(block, phi_h, g, 1.0, crumb=1.0) == (block, None, 0, [])
 
@@ -439,7 +457,7 @@ def test_side_field_of_a_plane_split_is_the_signed_distance_to_the_plane():
 def _registration_case():
     g = Grid(0.5, (-8.0, -8.0, -8.0), (33, 33, 33))
     x, y, z = g.centers()
-    r = np.sqrt(x ** 2 + y ** 2 + z ** 2)
+    r = np.sqrt(x**2 + y**2 + z**2)
     phi_m = (r - 3.0).astype(np.float32) * np.ones(g.shape, np.float32)
     phi_h = (r - 7.5).astype(np.float32) * np.ones(g.shape, np.float32)
     g0 = (x + 0.3 * y + 0.1 + 0 * z).astype(np.float32)
@@ -462,6 +480,7 @@ def test_displace_is_the_numpy_version():
     a steep and a shallow noise (the draft margin cuts the steep one's amplitude), a tight sign
     margin (some voxels clamped), and the grid's border in the zone (one-sided differences)."""
     import naive
+
     from vdbmold.kernels.noise import _GRAD, displace, permutation
 
     g, phi_m, phi_h, g0, sep = _registration_case()
@@ -472,11 +491,13 @@ def test_displace_is_the_numpy_version():
     zone = np.concatenate([zone, [0, g0.size - 1]])  # two corners of the grid too
     origin = np.asarray(g.origin)
     for feature, slope in ((2.0, 100.0), (6.0, 0.05)):
-        want, big, clamped, steep = naive.displace(g0, w, zone, origin, 0.5, 7, feature, sep, 0.4, 0.8, slope,
-                                                   np.float32(0.05))
+        want, big, clamped, steep = naive.displace(
+            g0, w, zone, origin, 0.5, 7, feature, sep, 0.4, 0.8, slope, np.float32(0.05)
+        )
         out = g0.copy()
-        got = displace(g0, w, zone, origin, 0.5, permutation(7), _GRAD, feature, sep, 0.4, 0.8, slope,
-                       np.float32(0.05), out)
+        got = displace(
+            g0, w, zone, origin, 0.5, permutation(7), _GRAD, feature, sep, 0.4, 0.8, slope, np.float32(0.05), out
+        )
         np.testing.assert_allclose(out, want, rtol=0, atol=1e-6)
         assert got[0] == pytest.approx(big, rel=1e-12)
         assert abs(got[1] - clamped) <= 2 and abs(got[2] - steep) <= 2  # (a margin's last bit may differ)
@@ -500,8 +521,9 @@ def test_doubled_keeps_the_values_and_interpolates_linear_fields_exactly():
 def test_complex_counts_agree_with_the_release_proofs_betti_numbers(seed):
     rng = np.random.default_rng(seed)
     s = ndimage.gaussian_filter(rng.random((14, 13, 12)), 1.2) > 0.5
-    b0, b1, b2 = release.betti_numbers(s, tuple(np.zeros(tuple(n - (a == x) for x, n in enumerate(s.shape)), bool)
-                                                for a in range(3)))
+    b0, b1, b2 = release.betti_numbers(
+        s, tuple(np.zeros(tuple(n - (a == x) for x, n in enumerate(s.shape)), bool) for a in range(3))
+    )
     assert fields.complex_counts(s) == (b0, b0 - b1 + b2)
 
 
@@ -546,10 +568,18 @@ def test_topology_places_find_a_handle_the_smooth_field_makes():
     places, n, excess = fields.topology_places(D, F)
     assert (n, excess) == (1, -1)
     assert places[9:11, 6:8].any() and not places[2:4, 2:12].any()  # at the line, not elsewhere
-    pf = silicone.PieceFields(k=1, box=(slice(None),) * 3, grid=Grid(0.5, (0.0, 0.0, 0.0), D.shape),
-                              edges=[np.zeros((0, 3), np.int64)] * 3, g=F, phi_m=np.full(F.shape, 100.0, np.float32),
-                              phi_h=np.full(F.shape, -100.0, np.float32), unreached=np.zeros(F.shape, bool), h=1.0,
-                              wall=0.5)
+    pf = silicone.PieceFields(
+        k=1,
+        box=(slice(None),) * 3,
+        grid=Grid(0.5, (0.0, 0.0, 0.0), D.shape),
+        edges=[np.zeros((0, 3), np.int64)] * 3,
+        g=F,
+        phi_m=np.full(F.shape, 100.0, np.float32),
+        phi_h=np.full(F.shape, -100.0, np.float32),
+        unreached=np.zeros(F.shape, bool),
+        h=1.0,
+        wall=0.5,
+    )
     D2, left = silicone.find_reach(pf)
     assert left == 0 and pf.places >= 1
     assert fields.complex_counts(D2 < 0) == (1, 1)
@@ -576,8 +606,15 @@ def test_count_components_matches_scipy_labels():
 def _square_ring(n=24):
     x = np.arange(n)
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
-    ring = (X >= 4) & (X <= 19) & (Y >= 4) & (Y <= 19) & (Z >= 8) & (Z <= 15) & \
-        ~((X >= 9) & (X <= 14) & (Y >= 9) & (Y <= 14))
+    ring = (
+        (X >= 4)
+        & (X <= 19)
+        & (Y >= 4)
+        & (Y <= 19)
+        & (Z >= 8)
+        & (Z <= 15)
+        & ~((X >= 9) & (X <= 14) & (Y >= 9) & (Y <= 14))
+    )
     F = np.where(ring, -(ndimage.distance_transform_edt(ring) - 0.5), ndimage.distance_transform_edt(~ring) - 0.5)
     return ring, F.astype(np.float32)
 
@@ -643,6 +680,7 @@ def test_ambiguous_corners_are_only_where_the_voxels_are_ambiguous():
 @pytest.mark.parametrize("seed", range(3))
 def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
     import naive
+
     from vdbmold.kernels.fabrication import ambiguity_marks, cubical_counts, doubled_field, separate_field
 
     rng = np.random.default_rng(seed)
@@ -667,6 +705,7 @@ def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
 @pytest.mark.parametrize("seed", range(3))
 def test_the_piece_region_field_is_the_numpy_maxima(seed):
     import naive
+
     from vdbmold.kernels.fabrication import piece_region_field
 
     rng = np.random.default_rng(seed)
@@ -685,6 +724,7 @@ def test_the_piece_region_field_is_the_numpy_maxima(seed):
 @pytest.mark.parametrize("seed", range(3))
 def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
     import naive
+
     from vdbmold.kernels.fabrication import outside_zone
 
     rng = np.random.default_rng(seed)
@@ -701,6 +741,7 @@ def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
 @pytest.mark.parametrize("seed", range(3))
 def test_complex_signs_are_the_numpy_versions(seed):
     import naive
+
     from vdbmold.kernels.meshing import complex_signs
 
     rng = np.random.default_rng(seed)
@@ -771,7 +812,7 @@ def test_the_hull_of_a_cube_is_its_rounded_offset():
     a, r = 20.0, 5.0
     box = _box((0, 0, 0), (a, a, a))
     H = prism.hull_manifold(box.vertices, r, 0.01)
-    want = a ** 3 + 6 * a ** 2 * r + 3 * np.pi * a * r ** 2 + 4 / 3 * np.pi * r ** 3
+    want = a**3 + 6 * a**2 * r + 3 * np.pi * a * r**2 + 4 / 3 * np.pi * r**3
     assert H.volume() == pytest.approx(want, rel=5e-3)
     assert H.volume() <= want  # inscribed polygons
     c = counts(from_manifold(H))
@@ -782,7 +823,7 @@ def test_a_cylinder_is_closed_and_has_its_volume():
     m = channels.cylinder(np.zeros(3), np.array([0.0, 0.0, 30.0]), 2.5, segments=64)
     c = counts(from_manifold(m))
     assert (c.closed, c.manifold, c.oriented, c.bodies, c.euler) == (True, True, True, 1, 2)
-    assert c.volume == pytest.approx(np.pi * 2.5 ** 2 * 30.0, rel=2e-3)
+    assert c.volume == pytest.approx(np.pi * 2.5**2 * 30.0, rel=2e-3)
 
 
 def test_the_prism_contains_the_hull_and_stands_on_its_axis():
@@ -803,7 +844,7 @@ def test_a_consumed_surface_makes_the_same_manifold_and_is_let_go():
     # a torus's signed distance on a grid, meshed by marching cubes like the pieces' fields
     g = Grid(1.0, (-24.0, -24.0, -10.0), (49, 49, 21))
     x, y, z = g.centers()
-    field = np.sqrt((np.hypot(x, y) - 15.0) ** 2 + z ** 2) - 5.0
+    field = np.sqrt((np.hypot(x, y) - 15.0) ** 2 + z**2) - 5.0
     field = field.astype(np.float32)
     kept = field_surface(field, g, method="mc")
     used = field_surface(field, g, method="mc")
@@ -812,7 +853,7 @@ def test_a_consumed_surface_makes_the_same_manifold_and_is_let_go():
     assert len(kept.faces) > 1000 and len(used.faces) == 0 and len(used.vertices) == 0
     assert (a.num_tri(), a.genus()) == (b.num_tri(), 1)
     assert b.volume() == pytest.approx(a.volume(), rel=1e-12)
-    assert b.volume() == pytest.approx(2 * np.pi ** 2 * 15.0 * 5.0 ** 2, rel=0.02)
+    assert b.volume() == pytest.approx(2 * np.pi**2 * 15.0 * 5.0**2, rel=0.02)
 
 
 # --- files ----------------------------------------------------------------------------------------
@@ -845,13 +886,16 @@ def test_3mf_and_glb_hold_every_object():
         assert {"[Content_Types].xml", "_rels/.rels", "3D/3dmodel.model"} <= set(z.namelist())
         root = ET.fromstring(z.read("3D/3dmodel.model"))
     ns = {"m": "http://schemas.microsoft.com/3dmanufacturing/core/2015/02"}
-    got = [(len(o.findall(".//m:vertex", ns)), len(o.findall(".//m:triangle", ns))) for o in root.findall(".//m:object", ns)]
+    got = [
+        (len(o.findall(".//m:vertex", ns)), len(o.findall(".//m:triangle", ns)))
+        for o in root.findall(".//m:object", ns)
+    ]
     assert sorted(got) == sorted([(len(a.vertices), len(a.faces)), (len(b.vertices), len(b.faces))])
     glb = export.glb_bytes(objs)
     magic, version, length = struct.unpack("<4sII", glb[:12])
     assert (magic, version, length) == (b"glTF", 2, len(glb))
     n = struct.unpack("<I", glb[12:16])[0]
-    doc = json.loads(glb[20:20 + n])
+    doc = json.loads(glb[20 : 20 + n])
     assert [m["name"] for m in doc["meshes"]] == ["a", "b"]
 
 
@@ -909,14 +953,15 @@ def test_the_silicone_of_a_sphere_is_the_shell_between_two_spheres(sphere):
     """H is the sphere grown by the silicone thickness (inscribed polygons): the pieces, the slits
     and the channels fill the space between it and the object."""
     t = sphere.params["silicone_thickness"]
-    want = 4 / 3 * np.pi * ((R_SPHERE + t) ** 3 - R_SPHERE ** 3) / 1000
+    want = 4 / 3 * np.pi * ((R_SPHERE + t) ** 3 - R_SPHERE**3) / 1000
     fill = sphere.fabrication_json["fill"]
     assert fill["hull_cm3"] == pytest.approx(4 / 3 * np.pi * (R_SPHERE + t) ** 3 / 1000, rel=0.03)
     assert fill["silicone_cm3"] == pytest.approx(want, rel=0.04)
     assert abs(fill["unfilled_share"]) <= config.FILL_TOLERANCE
     # resin in the cast: the sphere's volume (the icosphere's, exactly) and the pour channel
-    assert sphere.fabrication_json["resin_ml"] == pytest.approx(counts(_tm(trimesh.creation.icosphere(4, R_SPHERE))).volume
-                                                               / 1000, abs=0.01)
+    assert sphere.fabrication_json["resin_ml"] == pytest.approx(
+        counts(_tm(trimesh.creation.icosphere(4, R_SPHERE))).volume / 1000, abs=0.01
+    )
 
 
 def test_the_exact_cavity_is_the_input_and_the_voxel_one_within_a_voxel(sphere, sphere_voxel):
@@ -930,7 +975,7 @@ def test_the_exact_cavity_is_the_input_and_the_voxel_one_within_a_voxel(sphere, 
         a, b = sphere.parts_json[f"silicone_{k}"], sphere_voxel.parts_json[f"silicone_{k}"]
         assert b["boolean"] == {"path": "voxel", "why": "--booleans voxel"}
         # the two paths differ only at the cavity: by less than a tenth of a voxel over its area
-        cavity = 4 * np.pi * R_SPHERE ** 2 / 2
+        cavity = 4 * np.pi * R_SPHERE**2 / 2
         assert abs(a["volume_cm3"] - b["volume_cm3"]) * 1000 < 0.1 * h * cavity
 
 
@@ -1038,15 +1083,18 @@ def test_a_scan_takes_the_voxel_path_and_exact_refuses_it(tmp_path_factory):
         pipeline.run(p, dict(FAST, booleans="exact"))
 
 
-@pytest.mark.parametrize("bad, message", [
-    ({"booleans": "fast"}, "booleans must be one of"),
-    ({"pour_diameter": 0}, "pour-diameter must be in"),
-    ({"membrane_wall": 0.1}, "membrane-wall must be in"),
-    ({"bolt_diameter": 6, "flange_width": 10}, "flange-width must be at least"),
-    ({"plate_thickness": -1}, "plate-thickness must be in"),
-    ({"seed": 1.5}, "seed must be a whole number"),
-    ({"registration": "yes"}, "registration must be true or false"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        ({"booleans": "fast"}, "booleans must be one of"),
+        ({"pour_diameter": 0}, "pour-diameter must be in"),
+        ({"membrane_wall": 0.1}, "membrane-wall must be in"),
+        ({"bolt_diameter": 6, "flange_width": 10}, "flange-width must be at least"),
+        ({"plate_thickness": -1}, "plate-thickness must be in"),
+        ({"seed": 1.5}, "seed must be a whole number"),
+        ({"registration": "yes"}, "registration must be true or false"),
+    ],
+)
 def test_bad_fabrication_parameters_are_refused_by_name(sphere_file, bad, message):
     with pytest.raises(InputError, match=message):
         pipeline.run(sphere_file, dict(FAST, **bad))
@@ -1101,9 +1149,9 @@ def test_first_hits_are_the_numpy_versions(seed):
     """The BVH's first hits against every triangle tested at once (tests/naive.py): a torus and
     a large slanted triangle (it spans the whole hierarchy's box), segments from random points in
     random directions, some starting on a triangle (tmin leaves that one out), some missing all."""
-    from vdbmold.kernels.rays import build_bvh, first_hits
-
     import naive
+
+    from vdbmold.kernels.rays import build_bvh, first_hits
 
     rng = np.random.default_rng(seed)
     tor = trimesh.creation.torus(12.0, 4.0, major_sections=40, minor_sections=20)

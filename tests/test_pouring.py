@@ -6,8 +6,8 @@ import trimesh
 
 from vdbmold import geometry
 from vdbmold.analysis import pouring
-from vdbmold.synthetic import shapes
 from vdbmold.errors import InputError
+from vdbmold.synthetic import shapes
 
 
 def _n_pockets(v, f, up, tilt=10.0):
@@ -75,7 +75,7 @@ def test_score_does_not_depend_much_on_the_triangle_count():
     assert a[0] > 0 and abs(b[0] / a[0] - 1) < 0.05
 
 
-@pytest.mark.parametrize("high", [50, 2 ** 40])
+@pytest.mark.parametrize("high", [50, 2**40])
 def test_unique_rows_is_numpys_unique_over_rows(high):
     rng = np.random.default_rng(int(np.log2(high)))
     rows = rng.integers(0, high, size=(3000, 3))

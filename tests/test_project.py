@@ -36,8 +36,11 @@ def test_readme_picture_exists():
 
 
 def test_openvdb_is_imported_in_one_module_only():
-    hits = [p.relative_to(ROOT).as_posix() for p in (ROOT / "vdbmold").rglob("*.py")
-            if re.search(r"^\s*(import|from)\s+(py)?openvdb\b", p.read_text(), re.M)]
+    hits = [
+        p.relative_to(ROOT).as_posix()
+        for p in (ROOT / "vdbmold").rglob("*.py")
+        if re.search(r"^\s*(import|from)\s+(py)?openvdb\b", p.read_text(), re.M)
+    ]
     assert hits == ["vdbmold/io/vdb.py"]
 
 

@@ -6,18 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
-from vdbmold import config
-from vdbmold.analysis import escape
-from vdbmold import params
-from vdbmold import pipeline
-from vdbmold.analysis import refine
-from vdbmold.analysis import release
-from vdbmold.synthetic import shapes
+from vdbmold import config, params, pipeline
+from vdbmold.analysis import escape, refine, release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-
-from conftest import run_cli
+from vdbmold.synthetic import shapes
 
 STAGES = ["load", "grid", "solid", "parting", "hull", "escape", "cuts", "release"]
 FAST = {"directions": 64, "samples": 4000, "parts": False}
@@ -54,7 +49,7 @@ def test_pool_against_loops(n):
         for i in range(cs[0]):
             for j in range(cs[1]):
                 for k in range(cs[2]):
-                    blk = arr[n * i:n * i + n, n * j:n * j + n, n * k:n * k + n]  # cropped at the edge
+                    blk = arr[n * i : n * i + n, n * j : n * j + n, n * k : n * k + n]  # cropped at the edge
                     assert out[i, j, k] == red(blk), (how, i, j, k)
     with pytest.raises(ValueError):
         refine.pool(f, n, "mean")
@@ -99,7 +94,9 @@ def _ring_with_membrane():
 def test_transfer_keeps_the_pieces_balls(n):
     side_c, mem_c = _ring_with_membrane()
     assert release.check_pieces(side_c, escape.parting_cut(side_c))[0]["betti"] == [1, 1, 0]
-    assert release.check_pieces(side_c, tuple(p | m for p, m in zip(escape.parting_cut(side_c), mem_c)))[0]["betti"] == [1, 0, 0]
+    assert release.check_pieces(side_c, tuple(p | m for p, m in zip(escape.parting_cut(side_c), mem_c)))[0][
+        "betti"
+    ] == [1, 0, 0]
     shape = tuple(n * s for s in side_c.shape)
     side = refine.upsample(side_c, n, shape)
     fine = refine.transfer_membranes(mem_c, n, side)
@@ -330,8 +327,9 @@ def test_refine_too_coarse_is_a_clear_error(tmp_path):
 
 def test_cli_refine_writes_its_report(tmp_path, rings_file):
     out = tmp_path / "rings"
-    r = run_cli("design", rings_file, "-o", out, "--voxel-size", "2.5", "--refine", "2", "--no-parts",
-                "--directions", "64")
+    r = run_cli(
+        "design", rings_file, "-o", out, "--voxel-size", "2.5", "--refine", "2", "--no-parts", "--directions", "64"
+    )
     assert r.returncode == 0, r.stderr
     dj = json.loads((out / "design.json").read_text())
     assert dj["parameters"]["refine"] == 2

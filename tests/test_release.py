@@ -9,9 +9,9 @@ import pytest
 
 from vdbmold import pipeline
 from vdbmold.analysis import release
-from vdbmold.synthetic import shapes
-from vdbmold.errors import InputError
 from vdbmold.analysis.release import betti_numbers, pack_cuts, unpack_cuts
+from vdbmold.errors import InputError
+from vdbmold.synthetic import shapes
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,28 +24,37 @@ def _xyz(n=22):
     return np.meshgrid(*[np.arange(n) - (n - 1) / 2] * 3, indexing="ij")
 
 
-@pytest.mark.parametrize("name,expected", [("ball", (1, 0, 0)), ("shell", (1, 0, 1)), ("torus", (1, 1, 0)),
-                                           ("two balls", (2, 0, 0)), ("double torus", (1, 2, 0))])
+@pytest.mark.parametrize(
+    "name,expected",
+    [
+        ("ball", (1, 0, 0)),
+        ("shell", (1, 0, 1)),
+        ("torus", (1, 1, 0)),
+        ("two balls", (2, 0, 0)),
+        ("double torus", (1, 2, 0)),
+    ],
+)
 def test_betti_numbers_of_primitives(name, expected):
     X, Y, Z = _xyz()
-    r2 = X ** 2 + Y ** 2 + Z ** 2
+    r2 = X**2 + Y**2 + Z**2
     if name == "ball":
         m = r2 < 64
     elif name == "shell":
         m = (r2 < 81) & (r2 > 16)
     elif name == "torus":
-        m = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
+        m = (np.sqrt(X**2 + Y**2) - 6) ** 2 + Z**2 < 6
     elif name == "two balls":
-        m = ((X - 5) ** 2 + Y ** 2 + Z ** 2 < 12) | ((X + 5) ** 2 + Y ** 2 + Z ** 2 < 12)
+        m = ((X - 5) ** 2 + Y**2 + Z**2 < 12) | ((X + 5) ** 2 + Y**2 + Z**2 < 12)
     else:
-        m = ((np.sqrt((X - 4.5) ** 2 + Y ** 2) - 3.5) ** 2 + Z ** 2 < 3) | \
-            ((np.sqrt((X + 4.5) ** 2 + Y ** 2) - 3.5) ** 2 + Z ** 2 < 3)
+        m = ((np.sqrt((X - 4.5) ** 2 + Y**2) - 3.5) ** 2 + Z**2 < 3) | (
+            (np.sqrt((X + 4.5) ** 2 + Y**2) - 3.5) ** 2 + Z**2 < 3
+        )
     assert betti_numbers(m, no_cuts(m.shape)) == expected
 
 
 def test_cuts_are_gaps():
     X, Y, Z = _xyz()
-    torus = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
+    torus = (np.sqrt(X**2 + Y**2) - 6) ** 2 + Z**2 < 6
     cuts = no_cuts(torus.shape)
     # a membrane across the ring (cut the y-edges crossing the plane y = 0 for x > 0) opens the tunnel
     cuts[1][11:, 10, :] = True
@@ -54,7 +63,7 @@ def test_cuts_are_gaps():
     cuts[1][:11, 10, :] = True
     assert betti_numbers(torus, cuts) == (2, 0, 0)
     # a slit from the surface that ends inside a ball changes nothing
-    ball = X ** 2 + Y ** 2 + Z ** 2 < 64
+    ball = X**2 + Y**2 + Z**2 < 64
     c = no_cuts(ball.shape)
     c[2][:14, 8:14, 10] = True
     assert betti_numbers(ball, c) == (1, 0, 0)
@@ -69,17 +78,18 @@ def test_betti_numbers_are_the_numpy_version(seed):
     """release.betti_numbers (the complex drawn on the doubled box by one kernel, b0 and b2 from
     runs) against the whole-grid numpy arrays, union-find over the voxels and scipy's labels
     (tests/naive.betti_numbers), on ragged random pieces with random cuts."""
-    from scipy import ndimage
-
     from naive import betti_numbers as naive_betti
+    from scipy import ndimage
 
     rng = np.random.default_rng(seed)
     seen = set()
     for _ in range(12):
         piece = ndimage.gaussian_filter(rng.random((15, 13, 12)), 1.0) > rng.uniform(0.45, 0.55)
         piece[0, 0, :3] = True  # on the grid's border
-        cuts = [rng.random(tuple(s - (a == ax) for ax, s in enumerate(piece.shape))) < rng.uniform(0.0, 0.3)
-                for a in range(3)]
+        cuts = [
+            rng.random(tuple(s - (a == ax) for ax, s in enumerate(piece.shape))) < rng.uniform(0.0, 0.3)
+            for a in range(3)
+        ]
         got = betti_numbers(piece, cuts)
         assert got == naive_betti(piece, cuts)
         seen |= {("components", got[0] > 1), ("tunnels", got[1] > 0), ("cavities", got[2] > 0)}
@@ -159,14 +169,49 @@ def test_shapes_that_release_without_membranes_get_none(tmp_path, shape):
 
 def test_check_command(tmp_path, rings_file):
     out = tmp_path / "o"
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "design", str(rings_file), "-o", str(out), "--voxel-size", "2.5",
-                        "--directions", "64", "--quiet"], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vdbmold",
+            "design",
+            str(rings_file),
+            "-o",
+            str(out),
+            "--voxel-size",
+            "2.5",
+            "--directions",
+            "64",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     assert r.returncode == 0, r.stderr
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(out)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0 and r.stdout.count("a topological ball") == 2, r.stdout
     out2 = tmp_path / "o2"
-    subprocess.run([sys.executable, "-m", "vdbmold", "design", str(rings_file), "-o", str(out2), "--voxel-size", "2.5",
-                    "--directions", "64", "--quiet", "--no-membranes", "--no-parts"], check=True, cwd=ROOT)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vdbmold",
+            "design",
+            str(rings_file),
+            "-o",
+            str(out2),
+            "--voxel-size",
+            "2.5",
+            "--directions",
+            "64",
+            "--quiet",
+            "--no-membranes",
+            "--no-parts",
+        ],
+        check=True,
+        cwd=ROOT,
+    )
     r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(out2)], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 1 and "NOT a ball" in r.stdout
     # each ring of silicone is located: where a cut would open it, inside the mold's box
@@ -179,9 +224,11 @@ def test_check_command(tmp_path, rings_file):
     assert rows and all(q["tunnels_at"] for q in rows)
     for q in rows:
         w = q["tunnels_at"][0]
-        assert w["edges"] > 0 and w["area_mm2"] == pytest.approx(w["edges"] * 2.5 ** 2)
+        assert w["edges"] > 0 and w["area_mm2"] == pytest.approx(w["edges"] * 2.5**2)
         assert np.all(np.array(w["at_mm"]) >= lo - 1e-6)
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "check", str(tmp_path)], capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "vdbmold", "check", str(tmp_path)], capture_output=True, text=True, cwd=ROOT
+    )
     assert r.returncode == 2 and "missing" in r.stderr
 
 
@@ -269,7 +316,7 @@ def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
     from vdbmold.analysis.release import make_release
 
     X, Y, Z = _xyz()
-    torus = (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 6
+    torus = (np.sqrt(X**2 + Y**2) - 6) ** 2 + Z**2 < 6
     side = np.where(torus, 1, 0).astype(np.int8)
     side[1:4, 1:4, 1:4] = 2  # a second piece somewhere
     near = np.zeros(side.shape, bool)
@@ -289,17 +336,20 @@ def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
 @pytest.mark.parametrize("name", ["ball", "torus", "shell", "noise", "two_blobs"])
 def test_cut_to_ball_leaves_balls_and_cuts_nothing_in_a_ball(name):
     from scipy import ndimage
+
     from vdbmold.analysis.release import cut_to_ball
 
     n = 24
     x = np.arange(n) - n / 2 + 0.5
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
-    R = np.sqrt(X ** 2 + Y ** 2 + Z ** 2)
-    piece = {"ball": R < 9,
-             "torus": (np.sqrt(X ** 2 + Y ** 2) - 6) ** 2 + Z ** 2 < 9,
-             "shell": (R < 10) & (R > 6),
-             "noise": ndimage.gaussian_filter(np.random.default_rng(3).random((n, n, n)), 1.5) > 0.5,
-             "two_blobs": (np.abs(X) > 4) & (R < 10)}[name]
+    R = np.sqrt(X**2 + Y**2 + Z**2)
+    piece = {
+        "ball": R < 9,
+        "torus": (np.sqrt(X**2 + Y**2) - 6) ** 2 + Z**2 < 9,
+        "shell": (R < 10) & (R > 6),
+        "noise": ndimage.gaussian_filter(np.random.default_rng(3).random((n, n, n)), 1.5) > 0.5,
+        "two_blobs": (np.abs(X) > 4) & (R < 10),
+    }[name]
     cuts = no_cuts(piece.shape)
     before = betti_numbers(piece, cuts)
     new = cut_to_ball(piece, cuts)
@@ -322,13 +372,13 @@ def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
     x = np.arange(n) - n / 2 + 0.5
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
     minor = 4.5 + 2 * np.cos(np.arctan2(Y, X))  # thick at +x, thin (2.5) at -x
-    piece = (np.sqrt(X ** 2 + Y ** 2) - 14) ** 2 + Z ** 2 < minor ** 2
+    piece = (np.sqrt(X**2 + Y**2) - 14) ** 2 + Z**2 < minor**2
     new = cut_to_ball(piece, no_cuts(piece.shape))
     patches = patch_summary(new, piece.shape, 1.0, (x[0],) * 3)
     assert len(patches) == 1
     at = np.array(patches[0]["at_mm"])
     assert np.allclose(at, [-14, 0, 0], atol=1.5)
-    assert patches[0]["edges"] <= 1.3 * np.pi * 2.5 ** 2
+    assert patches[0]["edges"] <= 1.3 * np.pi * 2.5**2
 
 
 def test_trim_cuts_takes_back_the_cuts_a_ball_does_not_need():
@@ -337,13 +387,14 @@ def test_trim_cuts_takes_back_the_cuts_a_ball_does_not_need():
     n = 40
     x = np.arange(n) - n / 2 + 0.5
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
-    ring = (np.sqrt(X ** 2 + Y ** 2) - 12) ** 2 + Z ** 2 < 16
+    ring = (np.sqrt(X**2 + Y**2) - 12) ** 2 + Z**2 < 16
     j = n // 2 - 1  # y-edges between y = -0.5 and +0.5: across the ring at +x and at -x
 
     def across(piece, side_of_x, outside=0.0):
         c = no_cuts(piece.shape)
-        c[1][:, j, :] = (piece[:, j, :] & piece[:, j + 1, :] & (np.sign(X[:, j, :]) == side_of_x)
-                         & (np.abs(X[:, j, :]) > outside))
+        c[1][:, j, :] = (
+            piece[:, j, :] & piece[:, j + 1, :] & (np.sign(X[:, j, :]) == side_of_x) & (np.abs(X[:, j, :]) > outside)
+        )
         return c
 
     none = no_cuts(ring.shape)
@@ -357,8 +408,9 @@ def test_trim_cuts_takes_back_the_cuts_a_ball_does_not_need():
     assert dropped == 1 and all(np.array_equal(k, p) for k, p in zip(kept, plus))
     # a ring filled by a thin disk is a ball already: cuts across the ring outside the disk
     # (as the growing makes when its fronts go round the ring first) are not needed
-    drum = ring | ((np.sqrt(X ** 2 + Y ** 2) < 12) & (np.abs(Z) < 1))
+    drum = ring | ((np.sqrt(X**2 + Y**2) < 12) & (np.abs(Z) < 1))
     assert betti_numbers(drum, none) == (1, 0, 0)
-    kept, dropped = trim_cuts(drum, none, tuple(p | m for p, m in zip(across(drum, 1, 12), across(drum, -1, 12))),
-                              1, min_edges=1)
+    kept, dropped = trim_cuts(
+        drum, none, tuple(p | m for p, m in zip(across(drum, 1, 12), across(drum, -1, 12))), 1, min_edges=1
+    )
     assert dropped == 2 and sum(k.sum() for k in kept) == 0

@@ -1,8 +1,8 @@
 import numpy as np
 import trimesh
 
-from vdbmold.report import pictures
 from vdbmold.kernels.raster import zbuffer
+from vdbmold.report import pictures
 
 
 def test_zbuffer_keeps_the_nearest_triangle_and_covers_the_right_area():
@@ -21,4 +21,4 @@ def test_shade_draws_a_sphere_as_a_disc():
     m = trimesh.creation.icosphere(3, radius=1.0)
     img = pictures.shade(m.vertices, m.faces, direction=(0, 0, -1), size=100)
     covered = (img < 0.999).any(axis=2).sum()
-    assert abs(covered / (np.pi * 46 ** 2) - 1) < 0.05  # 92 % of the frame across
+    assert abs(covered / (np.pi * 46**2) - 1) < 0.05  # 92 % of the frame across

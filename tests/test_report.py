@@ -10,19 +10,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import run_cli
-from vdbmold.report import instructions
-from vdbmold.report import page as report
-from vdbmold.report import viewer
+
 from vdbmold.io.folder import DesignFolder
+from vdbmold.report import instructions, viewer
+from vdbmold.report import page as report
 
 CHROMIUM = Path("/usr/bin/chromium")
 #: CI must run the browser test: .ci/run installs Chromium (tools/setup_chromium.sh) and sets CI.
 IN_CI = bool(os.environ.get("CI") or os.environ.get("VDBMOLD_CI"))
 #: How Chromium is started here (as root, no display, no network but the registries).
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def _copy(src, dst):
@@ -34,8 +41,17 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     out, r = default_design
     page = (out / "report.html").read_text()
     assert 1e6 < len(page) < 8e6  # self-contained (the scene and pictures inlined), a few MB
-    for section in ("3D view", "Casting instructions", "Pictures", "Release proof", "Metrics", "Parts",
-                    "Time per stage", "Parameters", "Files"):
+    for section in (
+        "3D view",
+        "Casting instructions",
+        "Pictures",
+        "Release proof",
+        "Metrics",
+        "Parts",
+        "Time per stage",
+        "Parameters",
+        "Files",
+    ):
         assert f">{section}</h2>" in page, section
     assert "Parts not built" not in page  # the fabrication stage ran: its parts are in the page
     for name in doc_parts(out):
@@ -57,10 +73,14 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     assert sum(e["bores"] for e in pieces) >= 1
     for k, e in enumerate(pieces, start=1):
         if e["bores"]:
-            assert (f"silicone_{k}.stl: Euler characteristic {e['euler']} (a ball&#x27;s surface: 2), 1 body(ies), "
-                    f"closed; with its {e['bores']} channel bore(s) plugged, 2") in page
+            assert (
+                f"silicone_{k}.stl: Euler characteristic {e['euler']} (a ball&#x27;s surface: 2), 1 body(ies), "
+                f"closed; with its {e['bores']} channel bore(s) plugged, 2"
+            ) in page
     maps = doc["pouring_maps"]  # the direction maps come from design.json alone
-    assert len(maps["silicone"]) == 2 and len(maps["resin"]) == len(maps["directions"]) == doc["directions"]["candidates"]
+    assert (
+        len(maps["silicone"]) == 2 and len(maps["resin"]) == len(maps["directions"]) == doc["directions"]["candidates"]
+    )
     assert any(ln.split()[:1] == ["report"] for ln in r.stderr.splitlines())
 
 
@@ -71,15 +91,26 @@ def test_instructions_have_the_numbered_steps_and_the_volumes_of_design_json(def
     steps = re.findall(r"^(\d+)\. \*\*(.+?)\.\*\*$", md, re.M)
     assert [int(n) for n, _ in steps] == list(range(1, len(steps) + 1))
     titles = [t for _, t in steps]
-    order = ["Print the parts", "Assemble shell half 1 with metamold 1", "Mix and pour silicone piece 1",
-             "Assemble shell half 2 with metamold 2", "Mix and pour silicone piece 2", "Let the silicone cure",
-             "Demould the silicone pieces", "Put both silicone pieces in their shells", "Close the mold",
-             "Mix and pour the resin", "Demould the cast"]
+    order = [
+        "Print the parts",
+        "Assemble shell half 1 with metamold 1",
+        "Mix and pour silicone piece 1",
+        "Assemble shell half 2 with metamold 2",
+        "Mix and pour silicone piece 2",
+        "Let the silicone cure",
+        "Demould the silicone pieces",
+        "Put both silicone pieces in their shells",
+        "Close the mold",
+        "Mix and pour the resin",
+        "Demould the cast",
+    ]
     assert titles == order
     for k in (1, 2):  # the volumes and masses of the parts as built
         part = doc["parts"][f"silicone_{k}"]
-        assert (f"Silicone piece {k}: {part['silicone_ml']:.0f} ml = {part['silicone_g']:.0f} g at "
-                f"{doc['fabrication']['silicone_density_g_ml']:.2f} g/ml (from silicone_{k}.stl)") in md
+        assert (
+            f"Silicone piece {k}: {part['silicone_ml']:.0f} ml = {part['silicone_g']:.0f} g at "
+            f"{doc['fabrication']['silicone_density_g_ml']:.2f} g/ml (from silicone_{k}.stl)"
+        ) in md
     assert f"Resin: {doc['fabrication']['resin_ml']:.0f} ml (from design.json fabrication)" in md
     for s in doc["directions"]["silicone"]:
         assert f"up = {instructions.vec(s['up'])}" in md
@@ -128,7 +159,7 @@ def test_decimate_keeps_the_shape_within_the_face_budget():
     assert 1000 < len(f) <= 3000
     r = np.linalg.norm(v, axis=1)
     assert r.max() <= 50.0 + 1e-9 and r.min() > 45.0  # cluster means sit just inside the sphere
-    assert viewer.decimate(m.vertices, m.faces, 10 ** 6)[1] is not None
+    assert viewer.decimate(m.vertices, m.faces, 10**6)[1] is not None
 
 
 def test_report_command_rebuilds_the_report_from_the_folder_alone(default_design, tmp_path):
@@ -140,8 +171,13 @@ def test_report_command_rebuilds_the_report_from_the_folder_alone(default_design
     assert r.returncode == 0, r.stderr
     assert "wrote" in r.stdout + r.stderr
     assert (out / "report.html").stat().st_size > 1e6 and (out / "INSTRUCTIONS.md").exists()
-    assert sorted(p.name for p in (out / "figures").iterdir()) == ["direction_maps.png", "object_parting.png",
-                                                                   "resin.png", "silicone_1.png", "silicone_2.png"]
+    assert sorted(p.name for p in (out / "figures").iterdir()) == [
+        "direction_maps.png",
+        "object_parting.png",
+        "resin.png",
+        "silicone_1.png",
+        "silicone_2.png",
+    ]
     assert (out / "INSTRUCTIONS.md").read_text() == (default_design[0] / "INSTRUCTIONS.md").read_text()
 
 
@@ -179,27 +215,45 @@ def _fake_parts(out):
         shell.apply_translation(c + [0, 0, sgn * 60.0])
         scene.add_geometry(shell, node_name=f"shell_{k}", geom_name=f"shell_{k}")
         (out / f"shell_{k}.3mf").write_bytes(b"3mf")
-        parts[f"silicone_{k}"] = {"file": f"silicone_{k}.stl", "role": f"silicone piece {k}", "material": "silicone",
-                                  "volume_cm3": 111.0 * k, "silicone_ml": 111.0 * k, "silicone_g": 122.0 * k,
-                                  "boolean": {"path": "exact", "why": "manifold inputs"},
-                                  "checks": {"closed": True, "manifold": True, "euler": 2, "bodies": 1}}
-        parts[f"shell_{k}"] = {"file": f"shell_{k}.stl", "role": f"shell half {k}", "material": "printed",
-                               "volume_cm3": 50.0, "print_file": f"shell_{k}.3mf", "print_volume_cm3": 77.0 * k,
-                               "print_orientation": {"up": [0, 0, sgn]}, "pull_direction": [0, 0, sgn],
-                               "boolean": {"path": "voxel", "why": "the exact boolean failed"},
-                               "negative_draft_mm2": 12.0}
+        parts[f"silicone_{k}"] = {
+            "file": f"silicone_{k}.stl",
+            "role": f"silicone piece {k}",
+            "material": "silicone",
+            "volume_cm3": 111.0 * k,
+            "silicone_ml": 111.0 * k,
+            "silicone_g": 122.0 * k,
+            "boolean": {"path": "exact", "why": "manifold inputs"},
+            "checks": {"closed": True, "manifold": True, "euler": 2, "bodies": 1},
+        }
+        parts[f"shell_{k}"] = {
+            "file": f"shell_{k}.stl",
+            "role": f"shell half {k}",
+            "material": "printed",
+            "volume_cm3": 50.0,
+            "print_file": f"shell_{k}.3mf",
+            "print_volume_cm3": 77.0 * k,
+            "print_orientation": {"up": [0, 0, sgn]},
+            "pull_direction": [0, 0, sgn],
+            "boolean": {"path": "voxel", "why": "the exact boolean failed"},
+            "negative_draft_mm2": 12.0,
+        }
     scene.export(out / "assembly.glb")
     doc["parts"] = parts
-    doc["fabrication"] = {"silicone_density_g_ml": 1.2, "resin_ml": 333.0, "resin_up": [0, 0, 1],
-                          "pour_holes": [{"part": "resin", "position": [1.0, 2.0, 3.0], "direction": [0, 0, 1],
-                                          "diameter_mm": 8.0}],
-                          "vents": [{"part": "resin", "position": [4.0, 5.0, 6.0], "diameter_mm": 3.0}],
-                          "closure": {"kind": "bolts", "bolts": [{"position": [10.0, 0.0, 0.0], "diameter_mm": 4.0}],
-                                      "pins": [{"position": [0.0, 10.0, 0.0], "diameter_mm": 5.0}]},
-                          "thinnest": {"silicone_mm": 4.5, "silicone_at": [1, 1, 1], "printed_mm": 1.6,
-                                       "printed_at": [2, 2, 2]},
-                          "fidelity": {"max_mm": 0.4, "mean_mm": 0.1},
-                          "checks": [{"name": "shells close", "ok": True, "detail": "gap 0.0 mm"}]}
+    doc["fabrication"] = {
+        "silicone_density_g_ml": 1.2,
+        "resin_ml": 333.0,
+        "resin_up": [0, 0, 1],
+        "pour_holes": [{"part": "resin", "position": [1.0, 2.0, 3.0], "direction": [0, 0, 1], "diameter_mm": 8.0}],
+        "vents": [{"part": "resin", "position": [4.0, 5.0, 6.0], "diameter_mm": 3.0}],
+        "closure": {
+            "kind": "bolts",
+            "bolts": [{"position": [10.0, 0.0, 0.0], "diameter_mm": 4.0}],
+            "pins": [{"position": [0.0, 10.0, 0.0], "diameter_mm": 5.0}],
+        },
+        "thinnest": {"silicone_mm": 4.5, "silicone_at": [1, 1, 1], "printed_mm": 1.6, "printed_at": [2, 2, 2]},
+        "fidelity": {"max_mm": 0.4, "mean_mm": 0.1},
+        "checks": [{"name": "shells close", "ok": True, "detail": "gap 0.0 mm"}],
+    }
     (out / "design.json").write_text(json.dumps(doc))
     return out
 
@@ -284,11 +338,16 @@ def test_report_in_headless_chromium(default_design, parts_design, tmp_path):
         try:
             built = ["object"] + [n for n in doc_parts(default_design[0]) if not n.endswith("_plate")]
             for folder, name, want_parts in (
-                    (default_design[0], "report_screenshot.png", built),
-                    (parts_design, "report_parts_screenshot.png", ["object", "silicone_1", "silicone_2", "shell_1",
-                                                                   "shell_2"])):
-                others, errors, images, parts, share, hidden = _page_checks(browser, folder / "report.html",
-                                                                            shots / name)
+                (default_design[0], "report_screenshot.png", built),
+                (
+                    parts_design,
+                    "report_parts_screenshot.png",
+                    ["object", "silicone_1", "silicone_2", "shell_1", "shell_2"],
+                ),
+            ):
+                others, errors, images, parts, share, hidden = _page_checks(
+                    browser, folder / "report.html", shots / name
+                )
                 assert others == [], others
                 assert errors == [], errors
                 assert len(images) >= 6 and all(ok for _, ok in images), images

@@ -4,8 +4,7 @@ import numpy as np
 import trimesh
 
 from vdbmold.io import load
-from vdbmold.synthetic import scan_sim
-from vdbmold.synthetic import shapes
+from vdbmold.synthetic import scan_sim, shapes
 
 
 def test_range_scans_are_open_overlapping_patches_seen_from_above():

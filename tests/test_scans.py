@@ -6,15 +6,13 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold.io import load
-from vdbmold.analysis import parting
 from vdbmold import pipeline
-from vdbmold.synthetic import scan_sim
-from vdbmold.synthetic import shapes
-from vdbmold.analysis import solid
+from vdbmold.analysis import parting, solid
 from vdbmold.cli import main
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds
+from vdbmold.io import load
+from vdbmold.synthetic import scan_sim, shapes
 
 
 def _save(path, v, f):
@@ -29,9 +27,15 @@ def critter(tmp_path_factory):
     v, f = shapes.critter(h=1.0)
     sv, sf, patch = scan_sim.range_scans(v, f, scans=8, triangles=8000, seed=1)
     ov, of, _ = scan_sim.range_scans(v, f, scans=1, triangles=8000, stray=0, seed=2)
-    return {"closed": _save(d / "closed.stl", v, f), "scans": _save(d / "scans.ply", sv, sf),
-            "one_side": _save(d / "one_side.ply", ov, of), "volume": trimesh.Trimesh(v, f).volume,
-            "patch": patch, "vf": (v, f), "dir": d}
+    return {
+        "closed": _save(d / "closed.stl", v, f),
+        "scans": _save(d / "scans.ply", sv, sf),
+        "one_side": _save(d / "one_side.ply", ov, of),
+        "volume": trimesh.Trimesh(v, f).volume,
+        "patch": patch,
+        "vf": (v, f),
+        "dir": d,
+    }
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +76,7 @@ def test_the_analysis_sees_the_solid_not_the_stacked_scans(designs):
 
 
 def test_a_scan_of_one_side_is_refused_and_the_flag_overrides(critter):
-    with pytest.raises(InputError, match="scan of one side.*--max-invented"):
+    with pytest.raises(InputError, match=r"scan of one side.*--max-invented"):
         pipeline.run(critter["one_side"], {"voxel_size": 2.0}, stages=["load", "grid", "solid"])
     d = pipeline.run(critter["one_side"], {"voxel_size": 2.0, "max_invented": 0.8}, stages=["load", "grid", "solid"])
     assert 0.3 < d.solid_report["invented_share"] < 0.6 and any("invented" in n for n in d.notes)
@@ -112,10 +116,10 @@ def test_a_vessel_missing_its_base_is_capped():
     g = grid_for_bounds(np.array([v.min(0), v.max(0)]), 10.0, voxel_size=1.5)
     s = solid.make_solid(m_v, m_f, g, clean=False, closed=False)
     assert abs(s.report["volume_mm3"] / trimesh.Trimesh(v, f).volume - 1) < 0.03
-    assert abs(s.report["flat_caps"]["area_mm2"] / (np.pi * 23.0 ** 2) - 1) < 0.1  # the base, 23 mm in radius
+    assert abs(s.report["flat_caps"]["area_mm2"] / (np.pi * 23.0**2) - 1) < 0.1  # the base, 23 mm in radius
     assert load.diagnose(*s.surface).closed
     # the base is what was invented: its share of the surface, no more
-    base = np.pi * 23.0 ** 2 / trimesh.Trimesh(v, f).area
+    base = np.pi * 23.0**2 / trimesh.Trimesh(v, f).area
     assert 0.5 * base < s.report["invented_share"] < 1.5 * base
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import trimesh
-
 from conftest import MESHES, catalog
+
 from vdbmold import pipeline
 from vdbmold.errors import InputError
 

@@ -2,15 +2,16 @@
 
 import numpy as np
 import pytest
-
 from conftest import MESHES
+
 from vdbmold import pipeline
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize("name,size", [("knot_tube.obj", 150), ("fertility_genus4.off", 150),
-                                       ("torus_chain_3links.ply", 150)])
+@pytest.mark.parametrize(
+    "name,size", [("knot_tube.obj", 150), ("fertility_genus4.off", 150), ("torus_chain_3links.ply", 150)]
+)
 def test_membranes_release_at_one_and_a_half_millimetres(name, size, shared_meshes):
     without = pipeline.run(MESHES / name, {"voxel_size": 1.5, "membranes": False, "parts": False}, size=size)
     assert any(p["betti"][1] > 0 for p in without.pieces)
@@ -19,8 +20,9 @@ def test_membranes_release_at_one_and_a_half_millimetres(name, size, shared_mesh
 
 
 def test_million_triangle_scan_solidifies(shared_meshes):
-    d = pipeline.run(MESHES / "bunny_zipper_subdiv_1M.ply", {"resolution": 256}, size=150,
-                     stages=["load", "grid", "solid"])
+    d = pipeline.run(
+        MESHES / "bunny_zipper_subdiv_1M.ply", {"resolution": 256}, size=150, stages=["load", "grid", "solid"]
+    )
     assert d.mesh.report.triangles == 1111216
     assert [r["what"] for r in d.mesh.repairs] == ["left openings to the winding number"]
     assert abs(d.solid_report["volume_mm3"] / 675.5e3 - 1) < 0.01

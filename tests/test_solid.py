@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold.synthetic import shapes
+from vdbmold.analysis.solid import extend_distance, solidify
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid, grid_for_bounds
-from vdbmold.analysis.solid import extend_distance, solidify
+from vdbmold.synthetic import shapes
 
 
 def _errors(sdf, exact, h):
@@ -22,12 +22,12 @@ def test_sphere_sdf_is_accurate_through_the_whole_grid(h):
     g = grid_for_bounds(m.bounds, 20.0, voxel_size=h)
     sdf, rep = solidify(m.vertices, m.faces, g, clean=True)
     X, Y, Z = g.centers()
-    exact = np.sqrt(X ** 2 + Y ** 2 + Z ** 2) - 30.0
+    exact = np.sqrt(X**2 + Y**2 + Z**2) - 30.0
     worst, near = _errors(sdf, exact, h)
     assert worst < 0.4, worst  # a fraction of a voxel everywhere, out to the grid border
     assert near < 0.02, near  # exact (faceting only) next to the surface
     assert np.all(((sdf < 0) == (exact < 0)) | (np.abs(exact) < 0.05 * h))
-    assert abs(rep["volume_mm3"] / (4 / 3 * np.pi * 30 ** 3) - 1) < 0.01
+    assert abs(rep["volume_mm3"] / (4 / 3 * np.pi * 30**3) - 1) < 0.01
 
 
 def test_torus_sdf_is_accurate():
@@ -36,7 +36,7 @@ def test_torus_sdf_is_accurate():
     g = grid_for_bounds(np.array([v.min(0), v.max(0)]), 18.0, voxel_size=1.5)
     sdf, _ = solidify(v, f, g, clean=True)
     X, Y, Z = g.centers()
-    exact = np.sqrt((np.sqrt(X ** 2 + Y ** 2) - 35.0) ** 2 + Z ** 2) - 10.0
+    exact = np.sqrt((np.sqrt(X**2 + Y**2) - 35.0) ** 2 + Z**2) - 10.0
     worst, near = _errors(sdf, exact, 1.5)
     assert worst < 0.4, worst
     assert near < 0.03, near

@@ -23,12 +23,24 @@ def test_stages_add_but_never_replace_or_edit():
     assert "x" in d.timings
 
 
-@pytest.mark.parametrize("bad", [
-    {"silicone_thickness": -1}, {"silicone_thickness": 0}, {"epsilon": 0}, {"seam_zone": 0.5},
-    {"seam_zone": -0.1}, {"directions": 1}, {"resolution": 2.5}, {"voxel_size": -1},
-    {"tilt_deg": 90}, {"max_hole": 0}, {"silicone_thickness": "thick"}, {"nonsense": 1},
-    {"epsilon": float("nan")},
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"silicone_thickness": -1},
+        {"silicone_thickness": 0},
+        {"epsilon": 0},
+        {"seam_zone": 0.5},
+        {"seam_zone": -0.1},
+        {"directions": 1},
+        {"resolution": 2.5},
+        {"voxel_size": -1},
+        {"tilt_deg": 90},
+        {"max_hole": 0},
+        {"silicone_thickness": "thick"},
+        {"nonsense": 1},
+        {"epsilon": float("nan")},
+    ],
+)
 def test_parameters_out_of_range_are_refused(bad):
     with pytest.raises(InputError):
         validate(bad)

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vdbmold.analysis import loop_test as cuts
 from vdbmold import pipeline
-from vdbmold.synthetic import shapes
-from vdbmold.reference import tet
+from vdbmold.analysis import loop_test as cuts
 from vdbmold.errors import InputError, StageError
 from vdbmold.kernels.loop_test import loop_test, loop_test_graph
+from vdbmold.reference import tet
+from vdbmold.synthetic import shapes
 
 
 def kuhn_mesh(n):
@@ -24,7 +24,7 @@ def kuhn_mesh(n):
     for dx in (0, 1):
         for dy in (0, 1):
             for dz in (0, 1):
-                corners[(dx, dy, dz)] = idx[dx:n + dx, dy:n + dy, dz:n + dz].ravel()
+                corners[(dx, dy, dz)] = idx[dx : n + dx, dy : n + dy, dz : n + dz].ravel()
     tets = []
     for perm in ((0, 1, 2), (0, 2, 1), (1, 0, 2), (1, 2, 0), (2, 0, 1), (2, 1, 0)):
         c = [0, 0, 0]
@@ -40,8 +40,9 @@ def node_side(mesh, inside):
     return np.where(inside(mesh.nodes), 1, 2).astype(np.int8)
 
 
-@pytest.mark.parametrize("name,expected", [("ball", (1, 0, 0)), ("torus", (1, 1, 0)), ("shell", (1, 0, 1)),
-                                           ("two balls", (2, 0, 0))])
+@pytest.mark.parametrize(
+    "name,expected", [("ball", (1, 0, 0)), ("torus", (1, 1, 0)), ("shell", (1, 0, 1)), ("two balls", (2, 0, 0))]
+)
 def test_tet_betti_numbers_of_primitives(name, expected):
     n = 16
     m = kuhn_mesh(n)
@@ -56,7 +57,7 @@ def test_tet_betti_numbers_of_primitives(name, expected):
             return (r < 7) & (r > 4)
         if name == "two balls":
             return (np.linalg.norm(q - [4, 0, 0], axis=1) < 2.5) | (np.linalg.norm(q + [4, 0, 0], axis=1) < 2.5)
-        return (np.hypot(q[:, 0], q[:, 1]) - 4.5) ** 2 + q[:, 2] ** 2 < 2.2 ** 2
+        return (np.hypot(q[:, 0], q[:, 1]) - 4.5) ** 2 + q[:, 2] ** 2 < 2.2**2
 
     side = node_side(m, inside)
     assert tet.betti_numbers(m, side, np.zeros(len(m.edges), bool), 1) == expected
@@ -127,9 +128,21 @@ def test_graph_loop_test_equals_the_voxel_loop_test(trefoil_candidates):
     max_loop = 8 * int(sum(g.shape))
     a = loop_test(*args, shape, origin, g.voxel_size, max_loop)
     coords = np.stack(np.meshgrid(*[g.axis(k) for k in range(3)], indexing="ij"), -1).reshape(-1, 3)
-    b = loop_test_graph(u, v, par, np.ascontiguousarray(coords), np.ascontiguousarray(exit_points[eu]),
-                        np.ascontiguousarray(exit_points[ev]), phi_m, phi_h, shape, origin, g.voxel_size, max_loop,
-                        0.0)
+    b = loop_test_graph(
+        u,
+        v,
+        par,
+        np.ascontiguousarray(coords),
+        np.ascontiguousarray(exit_points[eu]),
+        np.ascontiguousarray(exit_points[ev]),
+        phi_m,
+        phi_h,
+        shape,
+        origin,
+        g.voxel_size,
+        max_loop,
+        0.0,
+    )
     assert (a == 1).sum() > 0
     assert np.array_equal(a, b)
 
@@ -156,7 +169,9 @@ def test_loop_test_is_the_plain_python_version(trefoil_candidates):
 def torus_design(tmp_path_factory):
     p = tmp_path_factory.mktemp("torus") / "torus.stl"
     shapes.write_stl(p, *shapes.torus(25.0, 9.0, 48, 24))
-    return p, pipeline.run(p, {"voxel_size": 3.0}, stages=[s for s, _ in pipeline.STAGES if s not in ("pouring", "parts")])
+    return p, pipeline.run(
+        p, {"voxel_size": 3.0}, stages=[s for s, _ in pipeline.STAGES if s not in ("pouring", "parts")]
+    )
 
 
 def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):
@@ -216,8 +231,23 @@ def test_tetgen_failure_is_a_stage_error_not_a_crash(tmp_path, monkeypatch):
 def test_compare_cli_writes_both_results(torus_design, tmp_path):
     path, _ = torus_design
     out = tmp_path / "cmp"
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "--voxel-size", "3", "-o", str(out),
-                        "--samples", "20000"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "vdbmold",
+            "compare",
+            str(path),
+            "--voxel-size",
+            "3",
+            "-o",
+            str(out),
+            "--samples",
+            "20000",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "compare.json").read_text())
     assert (out / "voxel" / "design.json").exists() and (out / "compare.png").exists()
@@ -233,14 +263,21 @@ def test_compare_cli_writes_both_results(torus_design, tmp_path):
         assert set(doc[side]["timings_s"]) and set(doc[side]["peak_memory_mb"])
     assert doc["tet"]["timings_s"].keys() >= {"tetrahedralise", "escape", "membranes", "release"}
     # an existing folder is refused, and a bad option is refused before any work
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(out)], capture_output=True, text=True
+    )
     assert r.returncode == 2 and "not empty" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"),
-                        "--tet-edge", "-2"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"), "--tet-edge", "-2"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "--tet-edge" in r.stderr and "Traceback" not in r.stderr
-    r = subprocess.run([sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"),
-                        "--tet-edge", "fine"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "vdbmold", "compare", str(path), "-o", str(tmp_path / "x"), "--tet-edge", "fine"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "'paper'" in r.stderr and "Traceback" not in r.stderr
 
 

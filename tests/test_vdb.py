@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from vdbmold.io import vdb
 from vdbmold.grid import Grid
+from vdbmold.io import vdb
 
 
 def test_openvdb_imports_with_numpy_1():
@@ -19,7 +19,7 @@ def test_level_set_round_trip_copy_to_array_and_convert_to_polygons():
     g = Grid(0.5, (-14.0, -14.0, -14.0), (57, 57, 57))
     band = vdb.mesh_to_level_set(m.vertices, m.faces, g, 3.0)  # copyToArray
     X, Y, Z = g.centers()
-    exact = np.sqrt(X ** 2 + Y ** 2 + Z ** 2) - 10.0
+    exact = np.sqrt(X**2 + Y**2 + Z**2) - 10.0
     near = np.abs(exact) < 0.5
     assert np.abs(band - exact)[near].max() < 0.02
     assert band.max() <= 1.5 + 1e-6  # background: 3 voxels of 0.5 mm

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 import trimesh
-
 from naive import axis_winding, generalized_winding_number
+
+from vdbmold.analysis.solid import winding_inside
 from vdbmold.errors import InputError  # noqa: F401  (import check)
 from vdbmold.grid import Grid
 from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
-from vdbmold.analysis.solid import winding_inside
 
 
 def _tiny_grid(bounds, n=9):
@@ -74,7 +74,7 @@ def test_vote_survives_a_hole():
     g = Grid(1.0, (-12.0, -12.0, -12.0), (25, 25, 25))
     inside = winding_inside(v, f, g)
     X, Y, Z = g.centers()
-    exact = (X ** 2 + Y ** 2 + Z ** 2) < 100
+    exact = (X**2 + Y**2 + Z**2) < 100
     wrong = (inside != exact).sum()
     # rays along z through the hole are spoilt; x and y outvote them almost everywhere
     assert wrong <= 0.01 * exact.sum()

@@ -104,8 +104,20 @@ def run_command(path, size, res, extra=()):
 
     out = Path(tempfile.mkdtemp(prefix="vdbmold_bench_")) / "design"
     grid = ["--voxel-size", str(float(res[:-2]))] if str(res).endswith("mm") else ["--resolution", str(res)]
-    cmd = [sys.executable, "-m", "vdbmold", "design", str(path), "-o", str(out), "--size", str(size), "--quiet",
-           *grid, *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "vdbmold",
+        "design",
+        str(path),
+        "-o",
+        str(out),
+        "--size",
+        str(size),
+        "--quiet",
+        *grid,
+        *extra,
+    ]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -121,9 +133,15 @@ def run_command(path, size, res, extra=()):
     timings = dict(doc.get("timings", {}))
     timings["files_and_report"] = wall - sum(timings.values())
     fab = doc.get("fabrication") or {}
-    rec = {"ok": True, "timings": timings, "total_s": wall, "peak_memory_mb": usage.ru_maxrss / 1024,
-           "exit_status": proc.returncode, "grid": doc.get("grid", {}).get("shape"),
-           "triangles": (doc.get("input") or {}).get("triangles")}
+    rec = {
+        "ok": True,
+        "timings": timings,
+        "total_s": wall,
+        "peak_memory_mb": usage.ru_maxrss / 1024,
+        "exit_status": proc.returncode,
+        "grid": doc.get("grid", {}).get("shape"),
+        "triangles": (doc.get("input") or {}).get("triangles"),
+    }
     if "parts_timings" in doc:
         rec["parts_timings"] = doc["parts_timings"]
         rec["parts_ok"] = bool(fab.get("ok"))
@@ -135,9 +153,12 @@ def run_command(path, size, res, extra=()):
 def run_one(path, size, res, stages="", params="{}", memory=False):
     """One run in a fresh process; `res` is a resolution (voxels) or a voxel size ("1.0mm").
     With `memory`, each stage's RSS at its start and end and its own peak (Linux /proc)."""
-    r = subprocess.run([sys.executable, "-c", CHILD, str(path), str(size), str(res), stages, params,
-                        "memory" if memory else ""],
-                       capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-c", CHILD, str(path), str(size), str(res), stages, params, "memory" if memory else ""],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
     for line in r.stdout.splitlines():
         if line.startswith("BENCH"):
             return json.loads(line[5:])
@@ -151,15 +172,22 @@ def main(argv=None):
     ap.add_argument("--voxel-sizes", nargs="*", type=float, help="voxel sizes in mm (instead of --resolutions)")
     ap.add_argument("--params", default="{}", help='more parameters as JSON, e.g. \'{"booleans": "voxel"}\'')
     ap.add_argument("--repeat", type=int, default=1, help="runs per case; medians are reported")
-    ap.add_argument("--stages", default="", help="comma-separated stages to run (default: all), "
-                    "e.g. load,grid,solid for stage 1")
-    ap.add_argument("--memory", action="store_true",
-                    help="also measure each stage's peak RSS (Linux): per stage its increment and the run's "
-                         "peak above the base, over the voxel count, and fit memory and time against it "
-                         "(docs/memory.md)")
-    ap.add_argument("--command", action="store_true",
-                    help="time the whole `vdbmold design` command instead (its files and report written; "
-                         "wall clock, peak memory of the process); --stages, --params and --memory do not apply")
+    ap.add_argument(
+        "--stages", default="", help="comma-separated stages to run (default: all), e.g. load,grid,solid for stage 1"
+    )
+    ap.add_argument(
+        "--memory",
+        action="store_true",
+        help="also measure each stage's peak RSS (Linux): per stage its increment and the run's "
+        "peak above the base, over the voxel count, and fit memory and time against it "
+        "(docs/memory.md)",
+    )
+    ap.add_argument(
+        "--command",
+        action="store_true",
+        help="time the whole `vdbmold design` command instead (its files and report written; "
+        "wall clock, peak memory of the process); --stages, --params and --memory do not apply",
+    )
     ap.add_argument("--out", default="bench.json")
     args = ap.parse_args(argv)
     if args.command and (args.stages or args.params != "{}" or args.memory):
@@ -177,8 +205,12 @@ def main(argv=None):
     for name, path, size in cases:
         grids = [f"{v:g}mm" for v in args.voxel_sizes] if args.voxel_sizes else args.resolutions
         for res in grids:
-            runs = [run_command(path, size, res) if args.command else
-                    run_one(path, size, res, args.stages, args.params, args.memory) for _ in range(args.repeat)]
+            runs = [
+                run_command(path, size, res)
+                if args.command
+                else run_one(path, size, res, args.stages, args.params, args.memory)
+                for _ in range(args.repeat)
+            ]
             ok = [r for r in runs if r.get("ok")]
             rec = {"model": name, "size_mm": size, "resolution": res, "runs": runs}
             if ok:
@@ -188,23 +220,29 @@ def main(argv=None):
                 rec["median_peak_memory_mb"] = statistics.median(r["peak_memory_mb"] for r in ok)
                 if all("parts_timings" in r for r in ok):
                     steps = ok[0]["parts_timings"].keys()
-                    rec["median_parts_s"] = {s: statistics.median(r["parts_timings"].get(s, 0.0) for r in ok)
-                                             for s in steps}
+                    rec["median_parts_s"] = {
+                        s: statistics.median(r["parts_timings"].get(s, 0.0) for r in ok) for s in steps
+                    }
                     rec["parts_ok"] = all(r["parts_ok"] for r in ok)
                 rec["grid"] = ok[0]["grid"]
                 rec["triangles"] = ok[0]["triangles"]
                 if args.memory:
                     rec["voxels"] = ok[0]["memory"]["voxels"]
                     rec["estimate_mb"] = ok[0]["memory"]["estimate_mb"]
-                    rec["median_stage_peak_mb"] = {s: statistics.median(r["memory"]["stages"][s]["peak_mb"] for r in ok)
-                                                   for s in stages}
+                    rec["median_stage_peak_mb"] = {
+                        s: statistics.median(r["memory"]["stages"][s]["peak_mb"] for r in ok) for s in stages
+                    }
             else:
                 rec["error"] = runs[0].get("error")
             records.append(rec)
             _print_row(rec)
-    doc = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "python": sys.version.split()[0],
-           "what": "the vdbmold design command, files and report written" if args.command else "pipeline.run",
-           "machine_cores": __import__("os").cpu_count(), "records": records}
+    doc = {
+        "when": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "python": sys.version.split()[0],
+        "what": "the vdbmold design command, files and report written" if args.command else "pipeline.run",
+        "machine_cores": __import__("os").cpu_count(),
+        "records": records,
+    }
     if args.memory:
         doc["scaling"] = scaling(records)
         _print_scaling(doc["scaling"])
@@ -242,15 +280,21 @@ def scaling(records):
             else:
                 t = [r["median_s"][s] for r in recs]
                 mem = [r["median_stage_peak_mb"][s] - r["runs"][0]["memory"]["base_rss_mb"] for r in recs]
-            slope, icpt = _fit(n, [x * 2 ** 20 for x in mem])
+            slope, icpt = _fit(n, [x * 2**20 for x in mem])
             ok = [(a, b) for a, b in zip(n, t) if b > 0.005]
             a_t, _ = _fit([math.log(a) for a, _ in ok], [math.log(b) for _, b in ok]) if len(ok) >= 2 else (None, None)
-            m[s] = {"bytes_per_voxel": slope, "intercept_mb": None if icpt is None else icpt / 2 ** 20,
-                    "time_exponent": a_t}
+            m[s] = {
+                "bytes_per_voxel": slope,
+                "intercept_mb": None if icpt is None else icpt / 2**20,
+                "time_exponent": a_t,
+            }
         analysis = [s for s in stages if s not in ("load", "grid", "parts")]
         ta = [sum(r["median_s"][s] for s in analysis) for r in recs]
-        m["analysis"] = {"stages": analysis, "seconds": ta,
-                         "time_exponent": _fit([math.log(x) for x in n], [math.log(x) for x in ta])[0]}
+        m["analysis"] = {
+            "stages": analysis,
+            "seconds": ta,
+            "time_exponent": _fit([math.log(x) for x in n], [math.log(x) for x in ta])[0],
+        }
         out[model] = {"voxels": n, "stages": m}
     return out
 
@@ -262,22 +306,31 @@ def _print_scaling(sc):
             if s == "analysis":
                 print(f"  analysis stages: time ~ N^{f['time_exponent']:.2f}")
                 continue
-            bpv = f"{f['bytes_per_voxel']:7.1f} B/voxel + {f['intercept_mb']:6.0f} MB" if f["bytes_per_voxel"] is not None else ""
+            bpv = (
+                f"{f['bytes_per_voxel']:7.1f} B/voxel + {f['intercept_mb']:6.0f} MB"
+                if f["bytes_per_voxel"] is not None
+                else ""
+            )
             te = f"time ~ N^{f['time_exponent']:.2f}" if f["time_exponent"] is not None else ""
             print(f"  {s:<10} peak above base {bpv}   {te}")
 
 
 def _print_row(rec):
     if "median_s" not in rec:
-        print(f"{rec['model']:<34} {str(rec['resolution']):>5}  failed: {str(rec.get('error'))[:70]}")
+        print(f"{rec['model']:<34} {rec['resolution']!s:>5}  failed: {str(rec.get('error'))[:70]}")
         return
     st = "  ".join(f"{k} {v:6.2f}" for k, v in rec["median_s"].items())
     g = "x".join(map(str, rec["grid"]))
-    print(f"{rec['model']:<34} {str(rec['resolution']):>5} {g:>13}  {st}  total {rec['median_total_s']:6.2f} s"
-          f"  peak {rec['median_peak_memory_mb']:6.0f} MB")
+    print(
+        f"{rec['model']:<34} {rec['resolution']!s:>5} {g:>13}  {st}  total {rec['median_total_s']:6.2f} s"
+        f"  peak {rec['median_peak_memory_mb']:6.0f} MB"
+    )
     if "median_parts_s" in rec:
-        print(f"{'':<34} parts: " + "  ".join(f"{k} {v:.2f}" for k, v in rec["median_parts_s"].items())
-              + f"  checks passed: {rec['parts_ok']}")
+        print(
+            f"{'':<34} parts: "
+            + "  ".join(f"{k} {v:.2f}" for k, v in rec["median_parts_s"].items())
+            + f"  checks passed: {rec['parts_ok']}"
+        )
 
 
 if __name__ == "__main__":

@@ -17,13 +17,11 @@ import numpy as np
 
 
 def main(argv=None):
-    import sys
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from vdbmold.analysis import cut_mesh as M
+    from vdbmold.analysis import cut_mesh
     from vdbmold.analysis.escape import parting_cut
-    from vdbmold.grid import Grid
     from vdbmold.analysis.smoothing import smooth
+    from vdbmold.grid import Grid
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=256)
@@ -44,15 +42,23 @@ def main(argv=None):
     times = []
     for _ in range(3):
         t = time.perf_counter()
-        mesh = M.extract(cuts, g, side=lab)
+        mesh = cut_mesh.extract(cuts, g, side=lab)
         times.append(time.perf_counter() - t)
     t_ext = float(np.median(times))
     t = time.perf_counter()
     sm = smooth(mesh, g, iterations=10)
     t_smooth = time.perf_counter() - t
-    rec = {"grid": n, "cut_edges": n_edges, "faces": int(len(mesh.faces)), "extract_s": t_ext,
-           "edges_per_s": n_edges / t_ext, "smooth10_s": t_smooth, "area": mesh.area(), "smoothed_area": sm.area(),
-           "exact_area": float(4 * np.pi * (radii ** 2).sum())}
+    rec = {
+        "grid": n,
+        "cut_edges": n_edges,
+        "faces": int(len(mesh.faces)),
+        "extract_s": t_ext,
+        "edges_per_s": n_edges / t_ext,
+        "smooth10_s": t_smooth,
+        "area": mesh.area(),
+        "smoothed_area": sm.area(),
+        "exact_area": float(4 * np.pi * (radii**2).sum()),
+    }
     try:
         import vtk
         from vtk.util import numpy_support

@@ -6,25 +6,33 @@ the additional membranes, membrane edges / area / patches, and stage seconds, pe
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
+from vdbmold import pipeline
+from vdbmold.synthetic import shapes
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data"
 
-from vdbmold import pipeline
-from vdbmold.synthetic import shapes  # noqa: E402
 
-MODELS = [("linked rings (generated)", None, None), ("torus_oded.obj", 120, "torus parted along its axis"),
-          ("eight_genus2.off", 120, None), ("sphere_oded.obj", 100, None),
-          ("stanford_bunny_closed_hr.obj", 150, None), ("knot_tube.obj", 150, None),
-          ("trefoil_knot.obj", 150, None), ("torus_chain_3links.ply", 150, None),
-          ("fertility_genus4.off", 150, None), ("hand_closed.obj", 150, None),
-          ("stanford_armadillo_86k.obj", 150, None), ("victorian_goblet.stl", 100, None),
-          ("stanford_dragon_100k.ply", 200, None), ("birdbath_sfm_scan.ply", 200, None)]
+MODELS = [
+    ("linked rings (generated)", None, None),
+    ("torus_oded.obj", 120, "torus parted along its axis"),
+    ("eight_genus2.off", 120, None),
+    ("sphere_oded.obj", 100, None),
+    ("stanford_bunny_closed_hr.obj", 150, None),
+    ("knot_tube.obj", 150, None),
+    ("trefoil_knot.obj", 150, None),
+    ("torus_chain_3links.ply", 150, None),
+    ("fertility_genus4.off", 150, None),
+    ("hand_closed.obj", 150, None),
+    ("stanford_armadillo_86k.obj", 150, None),
+    ("victorian_goblet.stl", 100, None),
+    ("stanford_dragon_100k.ply", 200, None),
+    ("birdbath_sfm_scan.ply", 200, None),
+]
 
 
 def main(argv=None):
@@ -36,10 +44,12 @@ def main(argv=None):
     rings = Path(tempfile.mkdtemp()) / "linked_rings.stl"
     shapes.write_stl(rings, *shapes.linked_rings(30.0, 8.0, 64))
     rows = []
-    md = ["| model | voxel (mm) | pieces without membranes | after the loop test | pieces at the end | loop-test membrane edges "
-          "| tunnels cut at their thinnest section (cuts, edges) | membrane area (cm^2) | patches | membrane test s "
-          "| release s | total s |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    md = [
+        "| model | voxel (mm) | pieces without membranes | after the loop test | pieces at the end | loop-test membrane edges "
+        "| tunnels cut at their thinnest section (cuts, edges) | membrane area (cm^2) | patches | membrane test s "
+        "| release s | total s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, size, _ in MODELS:
         if args.models and name not in args.models:
             continue
@@ -51,22 +61,39 @@ def main(argv=None):
             total = time.perf_counter() - t
             steps = d.release_report["steps"]
             cut = [st for st in steps if st["step"] == "tunnels cut at their thinnest section"]
-            r = {"model": name, "voxel_size": h, "without": [p["betti"] for p in without.pieces],
-                 "after_loop_test": steps[0]["betti"],
-                 "targeted": ({"tunnels": cut[0]["tunnels_closed"], "cuts": len(cut[0]["cuts"]),
-                               "edges": cut[0]["membrane_edges_added"]} if cut else None),
-                 "with": [p["betti"] for p in d.pieces], "membrane_edges": d.cuts_report["membrane_edges"],
-                 "candidates": d.cuts_report["candidates"],
-                 "membrane_area_mm2": d.membrane_report["membrane_area_mm2"],
-                 "membrane_patches": d.membrane_report["membrane_count"], "cuts_s": d.timings["cuts"],
-                 "total_s": total, "timings": d.timings}
+            r = {
+                "model": name,
+                "voxel_size": h,
+                "without": [p["betti"] for p in without.pieces],
+                "after_loop_test": steps[0]["betti"],
+                "targeted": (
+                    {
+                        "tunnels": cut[0]["tunnels_closed"],
+                        "cuts": len(cut[0]["cuts"]),
+                        "edges": cut[0]["membrane_edges_added"],
+                    }
+                    if cut
+                    else None
+                ),
+                "with": [p["betti"] for p in d.pieces],
+                "membrane_edges": d.cuts_report["membrane_edges"],
+                "candidates": d.cuts_report["candidates"],
+                "membrane_area_mm2": d.membrane_report["membrane_area_mm2"],
+                "membrane_patches": d.membrane_report["membrane_count"],
+                "cuts_s": d.timings["cuts"],
+                "total_s": total,
+                "timings": d.timings,
+            }
             rows.append(r)
             t = r["targeted"]
-            md.append(f"| {name} | {h:g} | {r['without'][0]} {r['without'][1]} | "
-                      f"{r['after_loop_test'][0]} {r['after_loop_test'][1]} | {r['with'][0]} {r['with'][1]} | "
-                      f"{r['membrane_edges']} | " + (f"{t['tunnels']} ({t['cuts']}, {t['edges']})" if t else "-")
-                      + f" | {r['membrane_area_mm2'] / 100:.1f} | {r['membrane_patches']} | "
-                      f"{r['cuts_s']:.1f} | {d.timings['release']:.1f} | {total:.1f} |")
+            md.append(
+                f"| {name} | {h:g} | {r['without'][0]} {r['without'][1]} | "
+                f"{r['after_loop_test'][0]} {r['after_loop_test'][1]} | {r['with'][0]} {r['with'][1]} | "
+                f"{r['membrane_edges']} | "
+                + (f"{t['tunnels']} ({t['cuts']}, {t['edges']})" if t else "-")
+                + f" | {r['membrane_area_mm2'] / 100:.1f} | {r['membrane_patches']} | "
+                f"{r['cuts_s']:.1f} | {d.timings['release']:.1f} | {total:.1f} |"
+            )
             print(md[-1], flush=True)
     Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
     Path(args.out).with_suffix(".md").write_text("\n".join(md) + "\n")

@@ -33,7 +33,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
-sys.path.insert(0, str(ROOT))
 
 CHILD = r"""
 import json, sys, time
@@ -99,8 +98,13 @@ def bunny_scans(folder: Path, triangles: int, seed: int):
             break
     trimesh.Trimesh(v, f, process=False).export(folder / "bunny_closed.ply")
     trimesh.Trimesh(sv, sf, process=False).export(folder / "bunny_scans.ply")
-    return {"closed_volume_mm3": float(trimesh.Trimesh(v, f).volume), "scan_triangles": int(len(sf)),
-            "scans": 10, "stray_triangles": int((patch < 0).sum()), "seed": seed}
+    return {
+        "closed_volume_mm3": float(trimesh.Trimesh(v, f).volume),
+        "scan_triangles": int(len(sf)),
+        "scans": 10,
+        "stray_triangles": int((patch < 0).sum()),
+        "seed": seed,
+    }
 
 
 def median_of(runs):
@@ -131,15 +135,19 @@ def benchmark(args):
         doc["closed_volume_error"] = c["volume_mm3"] / doc["input"]["closed_volume_mm3"] - 1
     print(f"{doc['input']['scan_triangles']} triangles in 10 scans, {args.voxel_size} mm voxels")
     if "error" not in s1:
-        print(f"  solidified (load + grid + solid): {s1['timings']['load'] + s1['timings']['grid'] + s1['timings']['solid']:.1f} s "
-              f"(load {s1['timings']['load']:.1f}, solid {s1['timings']['solid']:.1f}), peak {s1['peak_memory_mb']:.0f} MB")
+        print(
+            f"  solidified (load + grid + solid): {s1['timings']['load'] + s1['timings']['grid'] + s1['timings']['solid']:.1f} s "
+            f"(load {s1['timings']['load']:.1f}, solid {s1['timings']['solid']:.1f}), peak {s1['peak_memory_mb']:.0f} MB"
+        )
     for name in ("design", "closed_design"):
         r = doc[name]
         if "error" in r:
             print(f"  {name}: FAILED {r['error']}")
             continue
-        print(f"  {name}: {r['total_s']:.1f} s, peak {r['peak_memory_mb']:.0f} MB, volume {r['volume_mm3'] / 1000:.1f} cm^3, "
-              f"hidden {r['hidden_area_fraction']:.1%}, invented {r['invented_share']:.1%}, pieces {r['betti']}")
+        print(
+            f"  {name}: {r['total_s']:.1f} s, peak {r['peak_memory_mb']:.0f} MB, volume {r['volume_mm3'] / 1000:.1f} cm^3, "
+            f"hidden {r['hidden_area_fraction']:.1%}, invented {r['invented_share']:.1%}, pieces {r['betti']}"
+        )
     if "volume_error" in doc:
         print(f"  volume error: scans {doc['volume_error']:+.2%}, closed {doc['closed_volume_error']:+.2%}")
     if "methods" in doc:
@@ -149,31 +157,46 @@ def benchmark(args):
 
 def parting_compare(args):
     """The parting stage on the input's triangles and on the solid's surface, shared closed models."""
-    from vdbmold.analysis import parting
     from vdbmold import pipeline
+    from vdbmold.analysis import parting
 
     catalog = json.loads((SHARED / "catalog.json").read_text())
     rows = []
     for e in catalog:
         if not e["watertight"] or (args.models and e["file"] not in args.models):
             continue
-        d = pipeline.run(SHARED / "meshes" / e["file"], {"resolution": args.resolution}, size=e["suggested_size_mm"],
-                         stages=["load", "grid", "solid"])
-        row = {"model": e["file"], "voxel_size": d.grid.voxel_size, "input_triangles": int(len(d.mesh.faces)),
-               "surface_triangles": int(len(d.object_surface[1]))}
+        d = pipeline.run(
+            SHARED / "meshes" / e["file"],
+            {"resolution": args.resolution},
+            size=e["suggested_size_mm"],
+            stages=["load", "grid", "solid"],
+        )
+        row = {
+            "model": e["file"],
+            "voxel_size": d.grid.voxel_size,
+            "input_triangles": int(len(d.mesh.faces)),
+            "surface_triangles": int(len(d.object_surface[1])),
+        }
         for key, (v, f) in (("input", (d.mesh.vertices, d.mesh.faces)), ("surface", d.object_surface)):
             times = []
             for _ in range(args.repeat):
                 t = time.perf_counter()
                 pd = parting.parting_directions(v, f, k=256, samples=20000)
                 times.append(time.perf_counter() - t)
-            row[key] = {"hidden_area_fraction": pd.hidden_fraction, "best_single": pd.best_single_hidden_fraction,
-                        "d1": pd.d1.tolist(), "d2": pd.d2.tolist(), "seconds": statistics.median(times)}
+            row[key] = {
+                "hidden_area_fraction": pd.hidden_fraction,
+                "best_single": pd.best_single_hidden_fraction,
+                "d1": pd.d1.tolist(),
+                "d2": pd.d2.tolist(),
+                "seconds": statistics.median(times),
+            }
         rows.append(row)
-        print(f"  {e['file']:<30} hidden {row['input']['hidden_area_fraction']:6.2%} -> {row['surface']['hidden_area_fraction']:6.2%}"
-              f"  single {row['input']['best_single']:6.2%} -> {row['surface']['best_single']:6.2%}"
-              f"  {row['input']['seconds']:5.2f} s -> {row['surface']['seconds']:5.2f} s"
-              f"  ({row['input_triangles']} -> {row['surface_triangles']} triangles)")
+        print(
+            f"  {e['file']:<30} hidden {row['input']['hidden_area_fraction']:6.2%} -> {row['surface']['hidden_area_fraction']:6.2%}"
+            f"  single {row['input']['best_single']:6.2%} -> {row['surface']['best_single']:6.2%}"
+            f"  {row['input']['seconds']:5.2f} s -> {row['surface']['seconds']:5.2f} s"
+            f"  ({row['input_triangles']} -> {row['surface_triangles']} triangles)"
+        )
     return {"resolution": args.resolution, "repeat": args.repeat, "models": rows}
 
 
@@ -182,9 +205,8 @@ def table(args):
     import trimesh
 
     from vdbmold import pipeline
-    from vdbmold.synthetic import scan_sim
-    from vdbmold.synthetic import shapes
     from vdbmold.errors import InputError
+    from vdbmold.synthetic import scan_sim, shapes
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -199,28 +221,45 @@ def table(args):
         ov, of, _ = scan_sim.range_scans(cv, cf, scans=1, triangles=8000, stray=0, seed=2)
         vv, vf = shapes.vessel(wall=6.0, base=8.0, h=1.0)
         bv, bf = scan_sim.remove_base(vv, vf)
-        cases = [("critter, 8 scans", save("c.stl", cv, cf), save("cs.ply", sv, sf), trimesh.Trimesh(cv, cf).volume),
-                 ("vessel, base removed", save("v.stl", vv, vf), save("vb.ply", bv, bf), trimesh.Trimesh(vv, vf).volume)]
+        cases = [
+            ("critter, 8 scans", save("c.stl", cv, cf), save("cs.ply", sv, sf), trimesh.Trimesh(cv, cf).volume),
+            ("vessel, base removed", save("v.stl", vv, vf), save("vb.ply", bv, bf), trimesh.Trimesh(vv, vf).volume),
+        ]
         for name, closed, scan, vol in cases:
             for h in (2.0, 1.0):
                 dc = pipeline.run(closed, {"voxel_size": h})
                 ds = pipeline.run(scan, {"voxel_size": h})
-                rows.append({"case": name, "voxel_size": h, "triangles": ds.mesh.report.triangles,
-                             "volume_error": ds.solid_report["volume_mm3"] / vol - 1,
-                             "closed_volume_error": dc.solid_report["volume_mm3"] / vol - 1,
-                             "hidden": ds.parting.hidden_fraction, "closed_hidden": dc.parting.hidden_fraction,
-                             "invented": ds.solid_report["invented_share"],
-                             "closed_invented": dc.solid_report["invented_share"],
-                             "betti": [p["betti"] for p in ds.pieces]})
+                rows.append(
+                    {
+                        "case": name,
+                        "voxel_size": h,
+                        "triangles": ds.mesh.report.triangles,
+                        "volume_error": ds.solid_report["volume_mm3"] / vol - 1,
+                        "closed_volume_error": dc.solid_report["volume_mm3"] / vol - 1,
+                        "hidden": ds.parting.hidden_fraction,
+                        "closed_hidden": dc.parting.hidden_fraction,
+                        "invented": ds.solid_report["invented_share"],
+                        "closed_invented": dc.solid_report["invented_share"],
+                        "betti": [p["betti"] for p in ds.pieces],
+                    }
+                )
                 print(rows[-1], flush=True)
-        for name, path, size in [("critter, one scan", save("co.ply", ov, of), None),
-                                 ("bun000 (one range scan)", SHARED / "meshes" / "bunny_rangescan_bun000.ply", 150),
-                                 ("birdbath (photogrammetry)", SHARED / "meshes" / "birdbath_sfm_scan.ply", 200),
-                                 ("bunny with holes", SHARED / "meshes" / "stanford_bunny_zipper_holes.ply", 150)]:
+        for name, path, size in [
+            ("critter, one scan", save("co.ply", ov, of), None),
+            ("bun000 (one range scan)", SHARED / "meshes" / "bunny_rangescan_bun000.ply", 150),
+            ("birdbath (photogrammetry)", SHARED / "meshes" / "birdbath_sfm_scan.ply", 200),
+            ("bunny with holes", SHARED / "meshes" / "stanford_bunny_zipper_holes.ply", 150),
+        ]:
             try:
                 d = pipeline.run(path, {"max_invented": 1.0}, size=size, stages=["load", "grid", "solid"])
-                rows.append({"case": name, "voxel_size": d.grid.voxel_size, "invented": d.solid_report["invented_share"],
-                             "volume_mm3": d.solid_report["volume_mm3"]})
+                rows.append(
+                    {
+                        "case": name,
+                        "voxel_size": d.grid.voxel_size,
+                        "invented": d.solid_report["invented_share"],
+                        "volume_mm3": d.solid_report["volume_mm3"],
+                    }
+                )
             except InputError as exc:
                 rows.append({"case": name, "error": str(exc)})
             print(rows[-1], flush=True)
@@ -233,8 +272,12 @@ def main(argv=None):
     ap.add_argument("--voxel-size", type=float, default=1.0, help="mm (default 1)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=1, help="runs per case; medians are reported")
-    ap.add_argument("--methods", action="store_true", help="also time the tree-only reference against the Poisson solve")
-    ap.add_argument("--parting", action="store_true", help="compare parting on input triangles and on the solid's surface")
+    ap.add_argument(
+        "--methods", action="store_true", help="also time the tree-only reference against the Poisson solve"
+    )
+    ap.add_argument(
+        "--parting", action="store_true", help="compare parting on input triangles and on the solid's surface"
+    )
     ap.add_argument("--models", nargs="*", help="with --parting: catalog files (default: every closed one)")
     ap.add_argument("--resolution", type=int, default=200, help="with --parting: grid resolution (default 200)")
     ap.add_argument("--table", action="store_true", help="the synthetic and shared scans of docs/scans.md")

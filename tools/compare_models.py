@@ -8,17 +8,22 @@ existing .md file only the part between the table markers is replaced, so the no
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
+from vdbmold.reference import compare
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data" / "meshes"
 
-from vdbmold.reference import compare  # noqa: E402
 
-MODELS = [("torus_oded.obj", 120), ("fertility_genus4.off", 150), ("knot_tube.obj", 150),
-          ("stanford_bunny_closed_hr.obj", 150), ("torus_chain_3links.ply", 150), ("birdbath_sfm_scan.ply", 200)]
+MODELS = [
+    ("torus_oded.obj", 120),
+    ("fertility_genus4.off", 150),
+    ("knot_tube.obj", 150),
+    ("stanford_bunny_closed_hr.obj", 150),
+    ("torus_chain_3links.ply", 150),
+    ("birdbath_sfm_scan.ply", 200),
+]
 
 
 def _b(pieces):
@@ -29,24 +34,30 @@ def row(doc):
     name, v, t, a = doc["model"], doc["voxel"], doc["tet"], doc["agreement"]
     h = v["voxel_size_mm"]
     if a is None:
-        return (f"| {name} | {h:g} | TetGen failed: {t['failed'][:80]} | | | "
-                f"{v['membrane_area_mm2'] / 100:.1f} ({v['membrane_patches']}) / - | {_b(v['pieces'])} | - | "
-                f"- | {v['matched_s']:.1f} | - | - |")
+        return (
+            f"| {name} | {h:g} | TetGen failed: {t['failed'][:80]} | | | "
+            f"{v['membrane_area_mm2'] / 100:.1f} ({v['membrane_patches']}) / - | {_b(v['pieces'])} | - | "
+            f"- | {v['matched_s']:.1f} | - | - |"
+        )
     ps = a["parting_surfaces_away_from_seam"]
-    return (f"| {name} | {h:g} / {t['median_edge_length_mm']:.2f} | {t['tets']} | "
-            f"{a['sides']['fraction']:.1%} | {ps['chamfer_mm']:.2f} / {ps['hausdorff_mm']:.1f} | "
-            f"{v['membrane_area_mm2'] / 100:.1f} ({v['membrane_patches']}) / "
-            f"{t['membrane_area_mm2'] / 100:.1f} ({t['membrane_patches']}) | {_b(v['pieces'])} "
-            f"({' '.join(str(tuple(b)) for b in v['pieces_after_loop_test'])}) | "
-            f"{_b(t['pieces'])} | {' '.join(str(tuple(b)) for b in t['pieces_without_membranes'])} | "
-            f"{v['matched_s']:.1f} | {t['matched_s']:.1f} | {a['tet_over_voxel_time']:.0f}x |")
+    return (
+        f"| {name} | {h:g} / {t['median_edge_length_mm']:.2f} | {t['tets']} | "
+        f"{a['sides']['fraction']:.1%} | {ps['chamfer_mm']:.2f} / {ps['hausdorff_mm']:.1f} | "
+        f"{v['membrane_area_mm2'] / 100:.1f} ({v['membrane_patches']}) / "
+        f"{t['membrane_area_mm2'] / 100:.1f} ({t['membrane_patches']}) | {_b(v['pieces'])} "
+        f"({' '.join(str(tuple(b)) for b in v['pieces_after_loop_test'])}) | "
+        f"{_b(t['pieces'])} | {' '.join(str(tuple(b)) for b in t['pieces_without_membranes'])} | "
+        f"{v['matched_s']:.1f} | {t['matched_s']:.1f} | {a['tet_over_voxel_time']:.0f}x |"
+    )
 
 
-HEADER = ["| model | voxel / tet edge (mm) | tets | sides agree | parting Chamfer / Hausdorff, away from the seam (mm) "
-          "| membranes voxel / tet (cm^2, patches) | pieces voxel (after the loop test) | pieces tet "
-          "| tet pieces without membranes "
-          "| voxel s | tet s | tet / voxel time |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+HEADER = [
+    "| model | voxel / tet edge (mm) | tets | sides agree | parting Chamfer / Hausdorff, away from the seam (mm) "
+    "| membranes voxel / tet (cm^2, patches) | pieces voxel (after the loop test) | pieces tet "
+    "| tet pieces without membranes "
+    "| voxel s | tet s | tet / voxel time |",
+    "|---|---|---|---|---|---|---|---|---|---|---|---|",
+]
 BEGIN, END = "<!-- table: tools/compare_models.py -->", "<!-- end of table -->"
 
 
@@ -54,7 +65,7 @@ def write_md(path, rows):
     table = "\n".join([BEGIN] + HEADER + rows + [END])
     old = path.read_text() if path.exists() else ""
     if BEGIN in old and END in old:
-        text = old[:old.index(BEGIN)] + table + old[old.index(END) + len(END):]
+        text = old[: old.index(BEGIN)] + table + old[old.index(END) + len(END) :]
     else:
         text = old + ("\n" if old else "") + table + "\n"
     path.write_text(text)
@@ -75,13 +86,19 @@ def main(argv=None):
     for name, size in MODELS:
         if args.models and name not in args.models:
             continue
-        _, _, doc = compare.run(SHARED / name, {"voxel_size": args.voxel_size}, size=size, samples=args.samples,
-                                tet_timeout_s=args.tet_timeout)
+        _, _, doc = compare.run(
+            SHARED / name,
+            {"voxel_size": args.voxel_size},
+            size=size,
+            samples=args.samples,
+            tet_timeout_s=args.tet_timeout,
+        )
         doc["model"] = name
         docs = [d for d in docs if not (d["model"] == name and d["voxel"]["voxel_size_mm"] == args.voxel_size)]
         docs.append(doc)
-        docs.sort(key=lambda d: (order.index(d["model"]) if d["model"] in order else len(order),
-                                 d["voxel"]["voxel_size_mm"]))
+        docs.sort(
+            key=lambda d: (order.index(d["model"]) if d["model"] in order else len(order), d["voxel"]["voxel_size_mm"])
+        )
         print(row(doc), flush=True)
         out.write_text(json.dumps(docs, indent=1) + "\n")
         write_md(out.with_suffix(".md"), [row(d) for d in docs])

@@ -15,23 +15,29 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
 
+from vdbmold import pipeline
+from vdbmold.analysis.escape import parting_cut
+from vdbmold.state import Design
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 SHARED = ROOT.parent / "shared" / "data"
 
-from vdbmold import pipeline  # noqa: E402
-from vdbmold.analysis.escape import parting_cut  # noqa: E402
-from vdbmold.state import Design  # noqa: E402
 
-DEFAULT_MODELS = ["torus_oded.obj", "eight_genus2.off", "fertility_genus4.off", "knot_tube.obj",
-                  "trefoil_knot.obj", "torus_chain_3links.ply", "stanford_bunny_closed_hr.obj"]
+DEFAULT_MODELS = [
+    "torus_oded.obj",
+    "eight_genus2.off",
+    "fertility_genus4.off",
+    "knot_tube.obj",
+    "trefoil_knot.obj",
+    "torus_chain_3links.ply",
+    "stanford_bunny_closed_hr.obj",
+]
 
 
 def seam_length(boundary, side, grid):
@@ -68,15 +74,26 @@ def run_model(path, size, resolution):
                 t2 = time.perf_counter()
                 er = d.escape_report
                 sides[(split, bias, solver)] = d.escape.side
-                rows.append({"split": split, "bias": bias, "solver": solver,
-                             "cut_area_mm2": round(er["parting_cut_area_mm2"], 1),
-                             "seam_length_mm": round(seam_length(d.hull_boundary, d.hull_side, d.grid), 1),
-                             "pieces_per_side": pieces(d.escape.side),
-                             "hull_s": round(t1 - t0, 2), "escape_s": round(t2 - t1, 2)})
+                rows.append(
+                    {
+                        "split": split,
+                        "bias": bias,
+                        "solver": solver,
+                        "cut_area_mm2": round(er["parting_cut_area_mm2"], 1),
+                        "seam_length_mm": round(seam_length(d.hull_boundary, d.hull_side, d.grid), 1),
+                        "pieces_per_side": pieces(d.escape.side),
+                        "hull_s": round(t1 - t0, 2),
+                        "escape_s": round(t2 - t1, 2),
+                    }
+                )
     omega = sides[("greedy", "none", "fmm")] > 0
     agree = float((sides[("greedy", "none", "fmm")] == sides[("greedy", "none", "dijkstra")])[omega].mean())
-    return {"voxel_size": base.grid.voxel_size, "directions": base.parting.to_dict(), "rows": rows,
-            "fmm_dijkstra_side_agreement": agree}
+    return {
+        "voxel_size": base.grid.voxel_size,
+        "directions": base.parting.to_dict(),
+        "rows": rows,
+        "fmm_dijkstra_side_agreement": agree,
+    }
 
 
 def main(argv=None):
@@ -87,18 +104,24 @@ def main(argv=None):
     args = ap.parse_args(argv)
     catalog = {e["file"]: e for e in json.loads((SHARED / "catalog.json").read_text())}
     doc = {"resolution": args.resolution, "models": {}}
-    md = [f"| model | split | bias | solver | cut area (cm^2) | seam length (mm) | pieces per side | hull s | escape s |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    md = [
+        "| model | split | bias | solver | cut area (cm^2) | seam length (mm) | pieces per side | hull s | escape s |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for name in args.models:
         e = catalog[name]
         res = run_model(SHARED / "meshes" / name, e["suggested_size_mm"], args.resolution)
         doc["models"][name] = res
         for r in res["rows"]:
-            md.append(f"| {name} | {r['split']} | {r['bias']} | {r['solver']} | {r['cut_area_mm2'] / 100:.0f} | "
-                      f"{r['seam_length_mm']:.0f} | {r['pieces_per_side'][0]}, {r['pieces_per_side'][1]} | "
-                      f"{r['hull_s']:.1f} | {r['escape_s']:.1f} |")
-        md.append(f"| {name} | fmm vs dijkstra (greedy, none): sides agree on {res['fmm_dijkstra_side_agreement']:.1%} of Omega | | | | | | | |")
-        print("\n".join(md[-len(res['rows']) - 1:]), flush=True)
+            md.append(
+                f"| {name} | {r['split']} | {r['bias']} | {r['solver']} | {r['cut_area_mm2'] / 100:.0f} | "
+                f"{r['seam_length_mm']:.0f} | {r['pieces_per_side'][0]}, {r['pieces_per_side'][1]} | "
+                f"{r['hull_s']:.1f} | {r['escape_s']:.1f} |"
+            )
+        md.append(
+            f"| {name} | fmm vs dijkstra (greedy, none): sides agree on {res['fmm_dijkstra_side_agreement']:.1%} of Omega | | | | | | | |"
+        )
+        print("\n".join(md[-len(res["rows"]) - 1 :]), flush=True)
     Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     Path(args.out).with_suffix(".md").write_text("\n".join(md) + "\n")
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.md')}")

@@ -6,13 +6,12 @@ shipped. tests/test_shapes.py checks that the shipped file is what this script w
 (within 1e-4 mm; the bytes differ between processors).
 """
 
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from vdbmold.synthetic import shapes
 
-from vdbmold.synthetic import shapes  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+
 
 DEFAULT_MODEL = ROOT / "data" / "trefoil_tube.stl"
 

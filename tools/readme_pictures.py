@@ -17,8 +17,16 @@ from pathlib import Path
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[1]
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def small(src: Path, dst: Path) -> None:
@@ -45,8 +53,11 @@ def main(argv=None) -> int:
         page.screenshot(path=str(shot), clip={"x": 0, "y": 0, "width": 1100, "height": 1120}, full_page=True)
         browser.close()
     small(shot, shot)
-    for src, name in (("object_parting.png", "report_parting.png"), ("silicone_1.png", "report_silicone_1.png"),
-                      ("resin.png", "report_resin.png")):
+    for src, name in (
+        ("object_parting.png", "report_parting.png"),
+        ("silicone_1.png", "report_silicone_1.png"),
+        ("resin.png", "report_resin.png"),
+    ):
         small(args.design / "figures" / src, args.out / name)
     small(args.design / "parts.png", args.out / "report_parts.png")
     return 0

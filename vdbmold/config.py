@@ -106,8 +106,16 @@ MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: stages at 0.5 and 0.35 mm); now 7-23 % above each stage's peak there (the parting stage's,
 #: far below the run's peak, 26-62 %) ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
-    "solid": 35.0, "parting": 14.0, "hull": 36.0, "escape": 24.0, "cuts": 6.0, "release": 30.0,
-    "membranes": 10.0, "smoothing": 10.0, "pouring": 16.0, "parts": 37.0,
+    "solid": 35.0,
+    "parting": 14.0,
+    "hull": 36.0,
+    "escape": 24.0,
+    "cuts": 6.0,
+    "release": 30.0,
+    "membranes": 10.0,
+    "smoothing": 10.0,
+    "pouring": 16.0,
+    "parts": 37.0,
 }
 #: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
 #: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
@@ -263,7 +271,7 @@ MIX_ALLOWANCE = 0.1
 #: layer count (winding.layer_counts).
 LAYER_SIGMA_MM = 1.0
 #: Largest grid for the layer count (cells); a larger model gets a coarser one.
-LAYER_GRID_CELLS = 200 ** 3
+LAYER_GRID_CELLS = 200**3
 #: Most layers counted at one place (more are rounded down to this).
 LAYER_MAX = 16
 #: Voxels next to an input triangle whose smoothed winding number (winding.poisson_winding) is

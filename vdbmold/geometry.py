@@ -20,7 +20,7 @@ def candidate_directions(k: int) -> np.ndarray:
     n = k - 6
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
-    phi = np.pi * (1 + 5 ** 0.5) * i
+    phi = np.pi * (1 + 5**0.5) * i
     r = np.sqrt(1 - z * z)
     fib = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
     return np.concatenate([axes, fib])

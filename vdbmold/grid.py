@@ -58,7 +58,7 @@ class Grid:
 
 #: The most voxels a grid may have: the kernels index voxels with int32 (escape.Escape.parent
 #: holds flat grid indices). Memory, not this, is the practical limit (memory.py, --max-memory).
-MAX_INDEXABLE_VOXELS = 2 ** 31 - 1
+MAX_INDEXABLE_VOXELS = 2**31 - 1
 
 
 def grid_extent(bounds, margin: float) -> np.ndarray:
@@ -80,8 +80,7 @@ def grid_shape(extent, voxel_size: float) -> tuple:
     return tuple(int(math.ceil(c)) + 5 for c in counts)
 
 
-def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None,
-                    resolution: int | None = None) -> Grid:
+def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None, resolution: int | None = None) -> Grid:
     """The grid that covers `bounds` grown by `margin` (mm) on every side.
 
     Either `voxel_size` (mm) or `resolution` (voxels on the longest side of the grown box) sets
@@ -105,7 +104,8 @@ def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None,
     if n > MAX_INDEXABLE_VOXELS:
         raise InputError(
             f"a {voxel_size:.3g} mm voxel gives a {shape[0]}x{shape[1]}x{shape[2]} grid ({n:.3g} voxels), more "
-            f"than the {MAX_INDEXABLE_VOXELS:.3g} the kernels can index; use a larger --voxel-size")
+            f"than the {MAX_INDEXABLE_VOXELS:.3g} the kernels can index; use a larger --voxel-size"
+        )
     centre = (lo + hi) / 2
     origin = centre - voxel_size * (np.asarray(shape, dtype=np.float64) - 1) / 2
     return Grid(voxel_size, tuple(float(x) for x in origin), tuple(int(x) for x in shape))

@@ -26,6 +26,9 @@ with the voxel size that would fit: the estimate scales with N, about 1 / voxel^
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import gc
 import math
 import os
 import re
@@ -38,34 +41,60 @@ from vdbmold.errors import InputError
 from vdbmold.grid import grid_shape
 from vdbmold.params import fab_voxel_size
 
-MB = 2 ** 20
+MB = 2**20
 
 #: Whole-grid arrays each stage adds to the design state, bytes per voxel (their dtypes).
 KEPT = {
     "solid": {"object_sdf (float32)": 4},
     "hull": {"hull_sdf (float32)": 4, "omega (bool)": 1},
-    "escape": {"escape.distance (float32)": 4, "escape.exit (int32)": 4, "escape.parent (int32)": 4,
-               "escape.side (int8)": 1, "parting_cuts (3 bool)": 3},
+    "escape": {
+        "escape.distance (float32)": 4,
+        "escape.exit (int32)": 4,
+        "escape.parent (int32)": 4,
+        "escape.side (int8)": 1,
+        "parting_cuts (3 bool)": 3,
+    },
     "cuts": {"loop_test_cuts (3 bool)": 3},
     "release": {"sides (int8)": 1, "cuts (3 bool)": 3, "cut_tags (3 int8)": 3, "membrane_cuts (3 bool)": 3},
 }
 
 #: What the pipeline frees before the parts stage (pipeline.FREE_BEFORE_PARTS), bytes per voxel:
 #: no later stage and no file of the design folder reads it.
-FREED_BEFORE_PARTS = {"omega (bool)": 1, "escape.exit (int32)": 4, "escape.parent (int32)": 4,
-                      "parting_cuts (3 bool)": 3, "loop_test_cuts (3 bool)": 3}
+FREED_BEFORE_PARTS = {
+    "omega (bool)": 1,
+    "escape.exit (int32)": 4,
+    "escape.parent (int32)": 4,
+    "parting_cuts (3 bool)": 3,
+    "loop_test_cuts (3 bool)": 3,
+}
 
 #: What the pipeline packs before the parts stage (pipeline.PACK_BEFORE_PARTS, Packed), bytes per
 #: voxel: read by the design folder's files alone. A packed array keeps a bit per voxel and its
 #: nonzero values: escape.distance is nonzero in Omega (a third of the knot's grid), counted here
 #: as half of the grid; the flags are nonzero on the cut surfaces only.
-PACKED_BEFORE_PARTS = {"escape.distance (float32)": 4 - (0.125 + 2), "escape.side (int8)": 1 - 0.125,
-                       "cuts (3 bool)": 3 - 0.375, "cut_tags (3 int8)": 3 - 0.375,
-                       "membrane_cuts (3 bool)": 3 - 0.375}
+PACKED_BEFORE_PARTS = {
+    "escape.distance (float32)": 4 - (0.125 + 2),
+    "escape.side (int8)": 1 - 0.125,
+    "cuts (3 bool)": 3 - 0.375,
+    "cut_tags (3 int8)": 3 - 0.375,
+    "membrane_cuts (3 bool)": 3 - 0.375,
+}
 
 #: The stages in pipeline order (pipeline.STAGES); those of KEPT keep whole-grid arrays.
-ORDER = ("load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing",
-         "pouring", "parts")
+ORDER = (
+    "load",
+    "grid",
+    "solid",
+    "parting",
+    "hull",
+    "escape",
+    "cuts",
+    "release",
+    "membranes",
+    "smoothing",
+    "pouring",
+    "parts",
+)
 
 
 def parse_memory(value) -> float:
@@ -80,7 +109,7 @@ def parse_memory(value) -> float:
         m = re.fullmatch(r"\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([kKmMgGtT]?)(i?[bB])?\s*", value)
         if not m:
             raise InputError(f"{what}, got {value!r}")
-        scale = {"": 1.0, "k": 1 / 1024, "m": 1.0, "g": 1024.0, "t": 1024.0 ** 2}[m.group(2).lower()]
+        scale = {"": 1.0, "k": 1 / 1024, "m": 1.0, "g": 1024.0, "t": 1024.0**2}[m.group(2).lower()]
         if m.group(2) == "" and m.group(3):  # "1000B": bytes
             scale = 1 / MB
         mb = float(m.group(1)) * scale
@@ -109,7 +138,7 @@ def physical_memory_mb() -> float | None:
             text = Path(f).read_text().strip()
         except OSError:
             continue
-        if text.isdigit() and int(text) < 2 ** 60:
+        if text.isdigit() and int(text) < 2**60:
             limit = int(text) / MB
             total = limit if total is None else min(total, limit)
     return total
@@ -164,13 +193,19 @@ def estimate(shape, voxel_size: float, triangles: int, params: dict, stages=None
     if not per_stage:
         fixed["load"], per_stage["load"] = base, (0.0, base)
     peak = max(per_stage, key=lambda s: per_stage[s][1])
-    return {"peak_mb": round(per_stage[peak][1], 1), "peak_stage": peak, "voxels": n,
-            "bytes_per_voxel": round(per_stage[peak][0], 1), "fixed_mb": round(fixed[peak], 1),
-            "stages_mb": {s: round(v[1], 1) for s, v in per_stage.items()}}
+    return {
+        "peak_mb": round(per_stage[peak][1], 1),
+        "peak_stage": peak,
+        "voxels": n,
+        "bytes_per_voxel": round(per_stage[peak][0], 1),
+        "fixed_mb": round(fixed[peak], 1),
+        "stages_mb": {s: round(v[1], 1) for s, v in per_stage.items()},
+    }
 
 
-def fitting_voxel_size(extent, voxel_size: float, triangles: int, params: dict, limit: float,
-                       stages=None) -> float | None:
+def fitting_voxel_size(
+    extent, voxel_size: float, triangles: int, params: dict, limit: float, stages=None
+) -> float | None:
     """The smallest voxel size (two significant digits, rounded up) at which the estimate fits
     `limit` MB on a box of `extent` (3,) mm; None when even a coarse grid does not fit."""
     est = estimate(grid_shape(extent, voxel_size), voxel_size, triangles, params, stages)
@@ -191,7 +226,7 @@ def fitting_voxel_size(extent, voxel_size: float, triangles: int, params: dict, 
 def _round_up(v: float) -> float:
     """v rounded up to two significant digits."""
     e = math.floor(math.log10(v)) - 1
-    return float(f"{math.ceil(v / 10 ** e - 1e-9) * 10 ** e:.{max(0, -e)}f}")
+    return float(f"{math.ceil(v / 10**e - 1e-9) * 10**e:.{max(0, -e)}f}")
 
 
 def check(est: dict, extent, voxel_size: float, triangles: int, params: dict, stages=None) -> tuple:
@@ -202,15 +237,19 @@ def check(est: dict, extent, voxel_size: float, triangles: int, params: dict, st
         return limit, source
     fit = fitting_voxel_size(extent, voxel_size, triangles, params, limit, stages)
     shape = grid_shape(extent, voxel_size)
-    advice = (f"use --voxel-size {fit:.2g} or larger, or raise --max-memory" if fit is not None else
-              f"even a coarse grid needs more than the {_fmt_mb(est['fixed_mb'])} that do not depend on it; "
-              "raise --max-memory")
+    advice = (
+        f"use --voxel-size {fit:.2g} or larger, or raise --max-memory"
+        if fit is not None
+        else f"even a coarse grid needs more than the {_fmt_mb(est['fixed_mb'])} that do not depend on it; "
+        "raise --max-memory"
+    )
     n = est["voxels"]
     count = f"{n / 1e6:.1f} M voxels" if n >= 1e5 else f"{n} voxels"
     raise InputError(
         f"a {voxel_size:.3g} mm voxel gives a {shape[0]}x{shape[1]}x{shape[2]} grid ({count}) needing about "
         f"{_fmt_mb(est['peak_mb'])} at its peak ({est['peak_stage']} stage), more than the {_fmt_mb(limit)} "
-        f"allowed ({source}); {advice}")
+        f"allowed ({source}); {advice}"
+    )
 
 
 def _fmt_mb(mb: float) -> str:
@@ -223,14 +262,9 @@ def return_freed() -> None:
     (malloc_trim; arrays below its mmap threshold live in its heaps and stay resident after
     they are freed). On the knot at 0.5 mm, after the analysis: 1561 -> 1357 MB in 0.02 s.
     Nothing where the C library is not glibc."""
-    import ctypes
-    import gc
-
     gc.collect()
-    try:
+    with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
 
 
 class Packed:
@@ -241,7 +275,7 @@ class Packed:
     as every function that takes an array does; on the knot at 0.5 mm the escape distances
     (nonzero in Omega) take 57 MB instead of 166, the cut flags 5 MB instead of 41 each."""
 
-    __slots__ = ("shape", "dtype", "_bits", "_values")
+    __slots__ = ("_bits", "_values", "dtype", "shape")
 
     def __init__(self, array):
         a = np.ascontiguousarray(array)

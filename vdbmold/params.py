@@ -52,14 +52,14 @@ def validate(params: dict) -> dict:
     _num(p, "tilt_deg", 0, 45)
     _num(p, "max_invented", 0, 1)
     _num(p, "debris", 0, 1, hi_open=True)
-    _num(p, "samples", 100, 10 ** 7, integer=True)
+    _num(p, "samples", 100, 10**7, integer=True)
     _num(p, "smoothing_iterations", 0, 1000, integer=True)
     _num(p, "refine", 1, config.REFINE_MAX, integer=True)
     _num(p, "fab_voxel_size", 0, lo_open=True)
     _num(p, "membrane_wall", 0.2, 20)
     _num(p, "registration_amplitude", 0, 20)
     _num(p, "registration_feature", 1, 1000)
-    _num(p, "seed", 0, 2 ** 32 - 1, integer=True)
+    _num(p, "seed", 0, 2**32 - 1, integer=True)
     _num(p, "pour_diameter", 1, 50)
     _num(p, "vent_diameter", 0.5, 20)
     _num(p, "bolt_diameter", 1, 30)
@@ -76,9 +76,11 @@ def validate(params: dict) -> dict:
             raise InputError(f"{name} must be true or false, got {p[name]!r}")
         p[name] = bool(p[name])
     if p["flange_width"] and p["flange_width"] < 2 * p["bolt_diameter"] + 2:
-        raise InputError(f"flange-width must be at least twice the bolt diameter plus 2 mm "
-                         f"({2 * p['bolt_diameter'] + 2:g} mm for {p['bolt_diameter']:g} mm bolts), "
-                         f"got {p['flange_width']:g}")
+        raise InputError(
+            f"flange-width must be at least twice the bolt diameter plus 2 mm "
+            f"({2 * p['bolt_diameter'] + 2:g} mm for {p['bolt_diameter']:g} mm bolts), "
+            f"got {p['flange_width']:g}"
+        )
     for name, allowed in config.CHOICES.items():
         if p[name] not in allowed:
             raise InputError(f"--{name.replace('_', '-')} must be one of {', '.join(allowed)}, got '{p[name]}'")

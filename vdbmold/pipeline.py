@@ -11,22 +11,12 @@ import time
 
 import numpy as np
 
-from vdbmold import config
-from vdbmold.analysis import loop_test
-from vdbmold.analysis import escape
-from vdbmold.analysis import hull
-from vdbmold.analysis import cut_mesh
-from vdbmold import memory
-from vdbmold.analysis import parting
-from vdbmold.analysis import pouring
-from vdbmold.analysis import refine
-from vdbmold.analysis import release
-from vdbmold.analysis import smoothing
-from vdbmold.analysis import solid
-from vdbmold.io import load as load_mod
+from vdbmold import config, memory
 from vdbmold import params as params_mod
+from vdbmold.analysis import cut_mesh, escape, hull, loop_test, parting, pouring, refine, release, smoothing, solid
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import grid_extent, grid_for_bounds
+from vdbmold.io import load as load_mod
 from vdbmold.state import Design
 
 
@@ -80,10 +70,13 @@ def check_invented(report: dict, max_invented: float, notes: list) -> None:
             f"({area / 100:.0f} cm^2 where no input triangle lies, more than the {max_invented:.0%} allowed), "
             f"as in a scan of one side only; vdbmold cannot guess the missing side. Scan the object all "
             f"round, or close the opening in a mesh editor (or allow it with --max-invented "
-            f"{min(1.0, share + 0.05):.2f})")
+            f"{min(1.0, share + 0.05):.2f})"
+        )
     if share > config.INVENTED_WARN:
-        notes.append(f"{share:.0%} of the solid's surface ({area / 100:.0f} cm^2) was invented where no "
-                     "input triangle lies (openings closed by the winding number); see invented.png")
+        notes.append(
+            f"{share:.0%} of the solid's surface ({area / 100:.0f} cm^2) was invented where no "
+            "input triangle lies (openings closed by the winding number); see invented.png"
+        )
 
 
 def stage_parting(design: Design) -> None:
@@ -104,9 +97,15 @@ def stage_hull(design: Design) -> None:
     boundary = hull.hull_boundary(omega, phi_h, design.object_sdf, g)
     pd = design.parting
     R = float(boundary.object_distance.max())
-    context = {"samples": pd.samples, "visible": [pd.visible[pd.pair[0]], pd.visible[pd.pair[1]]],
-               "h": g.voxel_size, "R": R, "grid": g, "phi_h": phi_h,
-               "ray_length": float(np.linalg.norm(np.ptp(boundary.point, axis=0)))}
+    context = {
+        "samples": pd.samples,
+        "visible": [pd.visible[pd.pair[0]], pd.visible[pd.pair[1]]],
+        "h": g.voxel_size,
+        "R": R,
+        "grid": g,
+        "phi_h": phi_h,
+        "ray_length": float(np.linalg.norm(np.ptp(boundary.point, axis=0))),
+    }
     side_b = hull.split_hull(boundary, [pd.d1, pd.d2], g, p["hull_split"], context)
     diag = float(np.linalg.norm(np.ptp(boundary.point, axis=0)))
     zone = p["seam_zone"] * diag
@@ -116,18 +115,30 @@ def stage_hull(design: Design) -> None:
         bias = hull.offset_bias(boundary.object_distance, R, p["epsilon"])
     else:
         bias = np.zeros(len(boundary.ijk))
-    design.add(hull_sdf=phi_h, omega=omega, hull_boundary=boundary, hull_side=side_b,
-               seam_distance=seam_d, escape_targets=target, escape_bias=bias,
-               hull_report={"offset_radius_R": R, "hull_bbox_diagonal": diag, "seam_zone_mm": zone,
-                            "boundary_voxels": int(len(boundary.ijk)),
-                            "side_voxels": [int((side_b == 1).sum()), int((side_b == 2).sum())],
-                            "escape_targets": [int((target & (side_b == 1)).sum()),
-                                               int((target & (side_b == 2)).sum())],
-                            "omega_voxels": int(omega.sum())})
+    design.add(
+        hull_sdf=phi_h,
+        omega=omega,
+        hull_boundary=boundary,
+        hull_side=side_b,
+        seam_distance=seam_d,
+        escape_targets=target,
+        escape_bias=bias,
+        hull_report={
+            "offset_radius_R": R,
+            "hull_bbox_diagonal": diag,
+            "seam_zone_mm": zone,
+            "boundary_voxels": int(len(boundary.ijk)),
+            "side_voxels": [int((side_b == 1).sum()), int((side_b == 2).sum())],
+            "escape_targets": [int((target & (side_b == 1)).sum()), int((target & (side_b == 2)).sum())],
+            "omega_voxels": int(omega.sum()),
+        },
+    )
     for s in (1, 2):
         if not np.any(target & (side_b == s)):
-            raise StageError(f"the seam zone ({p['seam_zone']} of the hull diagonal, {zone:.0f} mm) "
-                             f"leaves side {s} without escape targets; use a smaller --seam-zone")
+            raise StageError(
+                f"the seam zone ({p['seam_zone']} of the hull diagonal, {zone:.0f} mm) "
+                f"leaves side {s} without escape targets; use a smaller --seam-zone"
+            )
 
 
 def stage_escape(design: Design) -> None:
@@ -148,17 +159,33 @@ def stage_escape(design: Design) -> None:
         extra["refine"] = rep
     else:
         src_ijk = b.ijk[t]
-        esc = escape.escape_distances(design.omega, design.object_sdf, src_ijk, design.hull_side[t],
-                                      design.escape_bias[t], design.grid, p["epsilon"], p["escape_solver"])
+        esc = escape.escape_distances(
+            design.omega,
+            design.object_sdf,
+            src_ijk,
+            design.hull_side[t],
+            design.escape_bias[t],
+            design.grid,
+            p["epsilon"],
+            p["escape_solver"],
+        )
     pcuts = escape.parting_cut(esc.side)
     n_cut = int(sum(c.sum() for c in pcuts))
-    design.add(escape=esc, exit_points=b.point[t], parting_cuts=pcuts,
-               escape_report={"solver": p["escape_solver"], "bias": p["escape_bias"],
-                              "escape_targets": esc.sources, "unreached_voxels": esc.unreached,
-                              "parting_cut_edges": n_cut,
-                              "parting_cut_area_mm2": n_cut * design.grid.voxel_size ** 2,
-                              "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())],
-                              **extra})
+    design.add(
+        escape=esc,
+        exit_points=b.point[t],
+        parting_cuts=pcuts,
+        escape_report={
+            "solver": p["escape_solver"],
+            "bias": p["escape_bias"],
+            "escape_targets": esc.sources,
+            "unreached_voxels": esc.unreached,
+            "parting_cut_edges": n_cut,
+            "parting_cut_area_mm2": n_cut * design.grid.voxel_size**2,
+            "side_voxels": [int((esc.side == 1).sum()), int((esc.side == 2).sum())],
+            **extra,
+        },
+    )
 
 
 def stage_cuts(design: Design) -> None:
@@ -170,8 +197,9 @@ def stage_cuts(design: Design) -> None:
         design.free("refine_coarse", why="after the membranes were carried to the fine grid")
     elif design.params["membranes"]:
         e = design.escape
-        extra, report = loop_test.additional_membranes(e.side, e.exit, e.parent, design.exit_points, design.object_sdf,
-                                                  design.hull_sdf, pc, design.grid)
+        extra, report = loop_test.additional_membranes(
+            e.side, e.exit, e.parent, design.exit_points, design.object_sdf, design.hull_sdf, pc, design.grid
+        )
     else:
         extra = tuple(np.zeros_like(c) for c in pc)
         report = {"candidates": 0, "membrane_edges": 0, "skipped": "--no-membranes"}
@@ -184,16 +212,23 @@ def stage_release(design: Design) -> None:
     near = design.object_sdf < 1.5 * design.grid.voxel_size
     g = design.grid
     side, parting, membrane, pieces, report = release.make_release(
-        e.side, design.loop_test_cuts, near, cut_tunnels=design.params["membranes"], voxel_size=g.voxel_size,
+        e.side,
+        design.loop_test_cuts,
+        near,
+        cut_tunnels=design.params["membranes"],
+        voxel_size=g.voxel_size,
         origin=g.origin,
-        first_step="coarse membranes carried to this grid" if design.params["refine"] > 1 else "loop test")
-    h3 = design.grid.voxel_size ** 3
+        first_step="coarse membranes carried to this grid" if design.params["refine"] > 1 else "loop test",
+    )
+    h3 = design.grid.voxel_size**3
     for p in pieces:
         p["volume"] = p["voxels"] * h3
         p["ball"] = p["betti"] == [1, 0, 0]
     all_cuts = tuple(p | m for p, m in zip(parting, membrane))
-    tags = tuple(np.where(p, cut_mesh.TAG_PARTING, np.where(m, cut_mesh.TAG_MEMBRANE, 0)).astype(np.int8)
-                 for p, m in zip(parting, membrane))
+    tags = tuple(
+        np.where(p, cut_mesh.TAG_PARTING, np.where(m, cut_mesh.TAG_MEMBRANE, 0)).astype(np.int8)
+        for p, m in zip(parting, membrane)
+    )
     design.add(sides=side, cuts=all_cuts, cut_tags=tags, membrane_cuts=membrane, pieces=pieces, release_report=report)
     for p in pieces:
         if not p["ball"]:
@@ -202,38 +237,59 @@ def stage_release(design: Design) -> None:
             if b1 or b2:
                 p["tunnels_at"] = release.locate_tunnels(side == p["side"], all_cuts, g.voxel_size, g.origin)[:10]
                 w = p["tunnels_at"][0]
-                where = (f"; the largest closes at ({w['at_mm'][0]:.1f}, {w['at_mm'][1]:.1f}, {w['at_mm'][2]:.1f}) mm, "
-                         f"where a cut of {w['area_mm2'] / 100:.2f} cm^2 would open it")
-            design.notes.append(f"silicone piece {p['side']} is not a topological ball: {b0} component(s), "
-                                f"{b1} tunnel(s), {b2} cavit(y/ies){where}; it may not release"
-                                + ("" if design.params["membranes"] else " (membranes were switched off)"))
+                where = (
+                    f"; the largest closes at ({w['at_mm'][0]:.1f}, {w['at_mm'][1]:.1f}, {w['at_mm'][2]:.1f}) mm, "
+                    f"where a cut of {w['area_mm2'] / 100:.2f} cm^2 would open it"
+                )
+            design.notes.append(
+                f"silicone piece {p['side']} is not a topological ball: {b0} component(s), "
+                f"{b1} tunnel(s), {b2} cavit(y/ies){where}; it may not release"
+                + ("" if design.params["membranes"] else " (membranes were switched off)")
+            )
 
 
 def stage_membranes(design: Design) -> None:
     """The cut mesh C from the cut edges (stage 7)."""
-    c = cut_mesh.extract(design.cuts, design.grid, object_sdf=design.object_sdf, hull_sdf=design.hull_sdf,
-                          tags=design.cut_tags, side=design.sides)
+    c = cut_mesh.extract(
+        design.cuts,
+        design.grid,
+        object_sdf=design.object_sdf,
+        hull_sdf=design.hull_sdf,
+        tags=design.cut_tags,
+        side=design.sides,
+    )
     design.add(cut_mesh_raw=c)
 
 
 def stage_smoothing(design: Design) -> None:
     """Constrained smoothing of C (stage 8)."""
-    c = smoothing.smooth(design.cut_mesh_raw, design.grid, design.object_sdf, design.hull_sdf,
-                         iterations=design.params["smoothing_iterations"])
+    c = smoothing.smooth(
+        design.cut_mesh_raw,
+        design.grid,
+        design.object_sdf,
+        design.hull_sdf,
+        iterations=design.params["smoothing_iterations"],
+    )
     parting_area = c.part(cut_mesh.TAG_PARTING).area() if np.any(c.tags == cut_mesh.TAG_PARTING) else 0.0
     has_mem = np.any(c.tags == cut_mesh.TAG_MEMBRANE)
-    design.add(cut_mesh=c, membrane_report={
-        "faces": int(len(c.faces)), "vertices": int(len(c.vertices)),
-        "parting_area_mm2": parting_area,
-        "membrane_area_mm2": c.part(cut_mesh.TAG_MEMBRANE).area() if has_mem else 0.0,
-        "membrane_count": cut_mesh.patch_count(c.part(cut_mesh.TAG_MEMBRANE)) if has_mem else 0})
+    design.add(
+        cut_mesh=c,
+        membrane_report={
+            "faces": int(len(c.faces)),
+            "vertices": int(len(c.vertices)),
+            "parting_area_mm2": parting_area,
+            "membrane_area_mm2": c.part(cut_mesh.TAG_MEMBRANE).area() if has_mem else 0.0,
+            "membrane_count": cut_mesh.patch_count(c.part(cut_mesh.TAG_MEMBRANE)) if has_mem else 0,
+        },
+    )
 
 
 def stage_pouring(design: Design) -> None:
     """Pouring directions for the silicone and the resin, and the vents (stage 10)."""
     sv, sf = design.object_surface  # the solid's surface: inner triangles of a scan trap no air
-    plan = pouring.pouring_plan(sv, sf, design.sides, design.grid, design.params["tilt_deg"],
-                                design.params["directions"])
+    plan = pouring.pouring_plan(
+        sv, sf, design.sides, design.grid, design.params["tilt_deg"], design.params["directions"]
+    )
     design.add(pouring=plan)
 
 
@@ -254,8 +310,10 @@ def stage_parts(design) -> None:
         for n in bad_plates:
             del built[n]
             why = "; ".join(c["detail"] for c in chk if not c["ok"] and n in c["name"])
-            design.notes.append(f"{n} (the material-saving form) left out: {why}; use the block metamold, a finer "
-                                f"--voxel-size or a thicker --plate-thickness")
+            design.notes.append(
+                f"{n} (the material-saving form) left out: {why}; use the block metamold, a finer "
+                f"--voxel-size or a thicker --plate-thickness"
+            )
         chk = [c for c in chk if not any(n in c["name"] for n in bad_plates)]
         report["plates_left_out"] = bad_plates
     t0 = time.perf_counter()
@@ -267,13 +325,17 @@ def stage_parts(design) -> None:
             design.notes.append(f"check failed: {c['name']}: {c['detail']}")
     for name, w in det.get("walls", {}).items():
         if w.get("share_below_minimum", 0) > config.WALL_WARN_SHARE:
-            design.notes.append(f"{name}: {w['share_below_minimum']:.1%} of its surface is thinner than "
-                                f"{w['minimum_mm']:g} mm (thinnest {w['thinnest_mm']:.2f} mm at "
-                                f"({', '.join(f'{x:.1f}' for x in w['thinnest_at'])}) mm)")
+            design.notes.append(
+                f"{name}: {w['share_below_minimum']:.1%} of its surface is thinner than "
+                f"{w['minimum_mm']:g} mm (thinnest {w['thinnest_mm']:.2f} mm at "
+                f"({', '.join(f'{x:.1f}' for x in w['thinnest_at'])}) mm)"
+            )
     for c in report["channels"]:
         if not c["clear"]:
-            design.notes.append(f"the {c['part']} {c['kind']} at ({', '.join(f'{x:.1f}' for x in c['position'])}) mm "
-                                "finds no straight way out within 45 degrees of up; drill it by hand")
+            design.notes.append(
+                f"the {c['part']} {c['kind']} at ({', '.join(f'{x:.1f}' for x in c['position'])}) mm "
+                "finds no straight way out within 45 degrees of up; drill it by hand"
+            )
 
 
 #: Results no stage from the parts on and no file of the design folder reads, freed before the
@@ -307,8 +369,7 @@ def peak_memory_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run(input_path, params: dict | None = None, size=None, units=None, progress=None,
-        stages=None) -> Design:
+def run(input_path, params: dict | None = None, size=None, units=None, progress=None, stages=None) -> Design:
     """Run the pipeline on a mesh file and return the design state.
 
     Parameters
@@ -324,8 +385,12 @@ def run(input_path, params: dict | None = None, size=None, units=None, progress=
     if size is not None or units is not None:
         load_mod.scale_factor(1.0, size, units)  # refuse a bad --size/--units before reading
     design = Design(p)
-    design.add(input_path=str(input_path), size=size, units=units,
-               stages=tuple(n for n, _ in STAGES if stages is None or n in stages))
+    design.add(
+        input_path=str(input_path),
+        size=size,
+        units=units,
+        stages=tuple(n for n, _ in STAGES if stages is None or n in stages),
+    )
     for name, fn in STAGES:
         if stages is not None and name not in stages:
             continue

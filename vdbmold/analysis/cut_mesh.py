@@ -62,8 +62,9 @@ def _check_cuts(cuts, shape):
         want = list(shape)
         want[a] -= 1
         if tuple(np.shape(c)) != tuple(want):
-            raise InputError(f"cut array {a} must have shape {tuple(want)} for a grid of {tuple(shape)}, "
-                             f"got {np.shape(c)}")
+            raise InputError(
+                f"cut array {a} must have shape {tuple(want)} for a grid of {tuple(shape)}, got {np.shape(c)}"
+            )
 
 
 def trilinear(field, grid: Grid, pts):
@@ -77,8 +78,10 @@ def trilinear(field, grid: Grid, pts):
         qm = q.copy()
         qp[a] += 0.5
         qm[a] -= 0.5
-        grad[:, a] = (ndimage.map_coordinates(field, qp, order=1, mode="nearest")
-                      - ndimage.map_coordinates(field, qm, order=1, mode="nearest")) / h
+        grad[:, a] = (
+            ndimage.map_coordinates(field, qp, order=1, mode="nearest")
+            - ndimage.map_coordinates(field, qm, order=1, mode="nearest")
+        ) / h
     return val, grad
 
 
@@ -115,26 +118,45 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
         if len(ijk) == 0:
             continue
         u, v = (a + 1) % 3, (a + 2) % 3
-        if np.any(ijk[:, u] == 0) or np.any(ijk[:, v] == 0) or np.any(ijk[:, u] == shape[u] - 1) \
-                or np.any(ijk[:, v] == shape[v] - 1):
+        if (
+            np.any(ijk[:, u] == 0)
+            or np.any(ijk[:, v] == 0)
+            or np.any(ijk[:, u] == shape[u] - 1)
+            or np.any(ijk[:, v] == shape[v] - 1)
+        ):
             raise InputError("a cut edge lies on the border of the grid, where it has no four cells")
         ijks.append(ijk)
         axes.append(np.full(len(ijk), a, dtype=np.int64))
-        ftags.append(np.full(len(ijk), TAG_PARTING, np.int8) if tags is None
-                     else np.asarray(tags[a])[tuple(ijk.T)].astype(np.int8))
+        ftags.append(
+            np.full(len(ijk), TAG_PARTING, np.int8)
+            if tags is None
+            else np.asarray(tags[a])[tuple(ijk.T)].astype(np.int8)
+        )
         if side is not None:
             fdir.append(np.where(side[tuple(ijk.T)] == 2, -1, 1).astype(np.int8))  # normal from side 1 to 2
         else:
             fdir.append(np.ones(len(ijk), np.int8))
     if not ijks:
         empty = np.zeros((0, 3))
-        return CutMesh(empty, np.zeros((0, 3), np.int64), np.zeros(0, np.int8), np.zeros(0, np.int8),
-                       np.zeros((0, 3), np.int64), np.zeros(0, np.int64))
+        return CutMesh(
+            empty,
+            np.zeros((0, 3), np.int64),
+            np.zeros(0, np.int8),
+            np.zeros(0, np.int8),
+            np.zeros((0, 3), np.int64),
+            np.zeros(0, np.int64),
+        )
     ftags = np.concatenate(ftags)
     fdir = np.concatenate(fdir)
     scratch = np.full(int(np.prod(cell_shape)), -1, dtype=np.int32)
-    verts, qv, active = dual_quads(np.concatenate(ijks), np.concatenate(axes), np.asarray(shape, np.int64),
-                                   np.asarray(grid.origin, np.float64), float(grid.voxel_size), scratch)
+    verts, qv, active = dual_quads(
+        np.concatenate(ijks),
+        np.concatenate(axes),
+        np.asarray(shape, np.int64),
+        np.asarray(grid.origin, np.float64),
+        float(grid.voxel_size),
+        scratch,
+    )
     cell_ijk = np.stack(np.unravel_index(active, cell_shape), axis=1)
     vclass = np.zeros(len(active), np.int8)
     if hull_sdf is not None:
@@ -156,8 +178,7 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
     used = np.zeros(len(verts), dtype=bool)
     used[faces.ravel()] = True
     remap = np.cumsum(used) - 1
-    return CutMesh(verts[used], remap[faces].astype(np.int64), tags_f[keep], vclass[used], cell_ijk[used],
-                   edge_f[keep])
+    return CutMesh(verts[used], remap[faces].astype(np.int64), tags_f[keep], vclass[used], cell_ijk[used], edge_f[keep])
 
 
 def _cell_touch(mask, cell_ijk):
@@ -192,12 +213,14 @@ def write_ply(path, mesh: CutMesh) -> None:
     """Binary PLY with a per-face `tag` (1 parting, 2 membrane) and per-vertex `class`."""
     v = np.asarray(mesh.vertices, dtype="<f4")
     f = np.asarray(mesh.faces)
-    header = ("ply\nformat binary_little_endian 1.0\ncomment vdbmold cut mesh C: tag 1 parting, 2 membrane; "
-              "class 0 free, 1 on object, 2 on outer boundary\n"
-              f"element vertex {len(v)}\nproperty float x\nproperty float y\nproperty float z\n"
-              "property uchar class\n"
-              f"element face {len(f)}\nproperty list uchar int vertex_indices\nproperty uchar tag\n"
-              "end_header\n").encode()
+    header = (
+        "ply\nformat binary_little_endian 1.0\ncomment vdbmold cut mesh C: tag 1 parting, 2 membrane; "
+        "class 0 free, 1 on object, 2 on outer boundary\n"
+        f"element vertex {len(v)}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar class\n"
+        f"element face {len(f)}\nproperty list uchar int vertex_indices\nproperty uchar tag\n"
+        "end_header\n"
+    ).encode()
     vrec = np.zeros(len(v), dtype=[("p", "<f4", 3), ("c", "u1")])
     vrec["p"] = v
     vrec["c"] = mesh.vertex_class
@@ -223,8 +246,13 @@ def read_ply(path) -> CutMesh:
     if "property uchar class" not in header or "property uchar tag" not in header:
         raise InputError(f"{path} has no per-face tag or per-vertex class: not a vdbmold cut mesh")
     nv, nf = counts.get("vertex", 0), counts.get("face", 0)
-    body = data[end + len(b"end_header\n"):]
+    body = data[end + len(b"end_header\n") :]
     vrec = np.frombuffer(body, dtype=[("p", "<f4", 3), ("c", "u1")], count=nv)
     frec = np.frombuffer(body, dtype=[("n", "u1"), ("i", "<i4", 3), ("t", "u1")], count=nf, offset=vrec.nbytes)
-    return CutMesh(vrec["p"].astype(np.float64), frec["i"].astype(np.int64), frec["t"].astype(np.int8),
-                   vrec["c"].astype(np.int8), np.zeros((nv, 3), np.int64))
+    return CutMesh(
+        vrec["p"].astype(np.float64),
+        frec["i"].astype(np.int64),
+        frec["t"].astype(np.int8),
+        vrec["c"].astype(np.int8),
+        np.zeros((nv, 3), np.int64),
+    )

@@ -43,8 +43,9 @@ SOLVERS = {"fmm": fast_marching, "dijkstra": dijkstra26}
 BIASES = ("none", "offset")
 
 
-def escape_distances(omega, phi_m, source_ijk, source_side, source_bias, grid: Grid, eps: float,
-                     solver: str = "fmm") -> Escape:
+def escape_distances(
+    omega, phi_m, source_ijk, source_side, source_bias, grid: Grid, eps: float, solver: str = "fmm"
+) -> Escape:
     """Escape distances, exits, sides and parents on Omega.
 
     omega : (nx, ny, nz) bool; phi_m : (nx, ny, nz) float32 mm
@@ -65,22 +66,34 @@ def escape_distances(omega, phi_m, source_ijk, source_side, source_bias, grid: G
     src_ijk = np.asarray(source_ijk, dtype=np.int64).reshape(-1, 3)
     src = np.ravel_multi_index(tuple(src_ijk.T), grid.shape).astype(np.int64)
     if not np.all(domain.ravel()[src]):
-        raise StageError("an escape target lies outside the silicone volume or on the grid border "
-                         "(internal error)")
+        raise StageError("an escape target lies outside the silicone volume or on the grid border (internal error)")
     flat = domain.ravel()
     phi = np.ascontiguousarray(phi_m, dtype=np.float32).ravel()
     lab = np.arange(len(src), dtype=np.int32)
-    dist, exit_, parent = SOLVERS[solver](flat, np.asarray(grid.shape, dtype=np.int64), phi, float(eps),
-                                          float(grid.voxel_size), src,
-                                          np.asarray(source_bias, dtype=np.float64), lab)
+    dist, exit_, parent = SOLVERS[solver](
+        flat,
+        np.asarray(grid.shape, dtype=np.int64),
+        phi,
+        float(eps),
+        float(grid.voxel_size),
+        src,
+        np.asarray(source_bias, dtype=np.float64),
+        lab,
+    )
     shape = grid.shape
     reached = exit_ >= 0
     side = np.zeros(len(flat), dtype=np.int8)
     side[reached] = np.asarray(source_side, dtype=np.int8)[exit_[reached]]
     distance = np.where(reached, dist, 0.0).astype(np.float32).reshape(shape)
     unreached = int((flat & ~reached).sum()) + int(omega.sum() - flat.sum())
-    return Escape(distance=distance, exit=exit_.reshape(shape), side=side.reshape(shape),
-                  parent=parent.reshape(shape), sources=int(len(src)), unreached=unreached)
+    return Escape(
+        distance=distance,
+        exit=exit_.reshape(shape),
+        side=side.reshape(shape),
+        parent=parent.reshape(shape),
+        sources=int(len(src)),
+        unreached=unreached,
+    )
 
 
 def parting_cut(side: np.ndarray):

@@ -28,11 +28,11 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, cKDTree
 
+from vdbmold.analysis.solid import gradient_at, solidify
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 from vdbmold.kernels import edt
 from vdbmold.kernels.shortest_paths import grow_regions, node_components26
-from vdbmold.analysis.solid import gradient_at, solidify
 
 
 def convex_hull_mesh(vertices):
@@ -74,7 +74,8 @@ def silicone_domain(phi_m, phi_h, grid: Grid, r: float, min_voxels: int):
     if n < min_voxels:
         raise StageError(
             f"the silicone volume has only {n} voxels at {grid.voxel_size:.3g} mm; use "
-            f"--voxel-size {min(grid.voxel_size / 2, r / 4):.2g} or a larger --silicone-thickness")
+            f"--voxel-size {min(grid.voxel_size / 2, r / 4):.2g} or a larger --silicone-thickness"
+        )
     return omega
 
 

@@ -31,16 +31,18 @@ def membrane_candidates(side, exit_, exit_points, parting_cuts, grid: Grid, pref
     pts = np.ascontiguousarray(exit_points, dtype=np.float64)
     flat_exit = exit_.ravel()
     for a in range(3):
-        u = candidate_edges(side, exit_, pts, np.ascontiguousarray(parting_cuts[a], dtype=bool), a,
-                            float(prefilter * grid.voxel_size))
+        u = candidate_edges(
+            side, exit_, pts, np.ascontiguousarray(parting_cuts[a], dtype=bool), a, float(prefilter * grid.voxel_size)
+        )
         ijk = np.unravel_index(u, shape)
-        v = u + int(np.prod(shape[a + 1:]))
+        v = u + int(np.prod(shape[a + 1 :]))
         out.append((ijk, u, v, flat_exit[u], flat_exit[v]))
     return out
 
 
-def additional_membranes(side, exit_, parent, exit_points, object_sdf, hull_sdf, parting_cuts, grid: Grid,
-                         prefilter=PREFILTER_VOXELS):
+def additional_membranes(
+    side, exit_, parent, exit_points, object_sdf, hull_sdf, parting_cuts, grid: Grid, prefilter=PREFILTER_VOXELS
+):
     """Cut flags of the additional membranes (three arrays like the parting cut) and a report."""
     shape = grid.shape
     phi_m = np.ascontiguousarray(object_sdf, dtype=np.float32).ravel()
@@ -50,17 +52,33 @@ def additional_membranes(side, exit_, parent, exit_points, object_sdf, hull_sdf,
     cuts = []
     n_cand = 0
     n_long = 0
-    for a, (ijk, u, v, eu, ev) in enumerate(membrane_candidates(side, exit_, exit_points, parting_cuts, grid, prefilter)):
+    for a, (ijk, u, v, eu, ev) in enumerate(
+        membrane_candidates(side, exit_, exit_points, parting_cuts, grid, prefilter)
+    ):
         cut = np.zeros(parting_cuts[a].shape, dtype=bool)
         n_cand += len(u)
         if len(u):
-            res = loop_test(u, v, eu.astype(np.int64), ev.astype(np.int64), par,
-                            np.ascontiguousarray(exit_points, dtype=np.float64), phi_m, phi_h,
-                            np.asarray(shape, np.int64), np.asarray(grid.origin, np.float64),
-                            float(grid.voxel_size), max_loop)
+            res = loop_test(
+                u,
+                v,
+                eu.astype(np.int64),
+                ev.astype(np.int64),
+                par,
+                np.ascontiguousarray(exit_points, dtype=np.float64),
+                phi_m,
+                phi_h,
+                np.asarray(shape, np.int64),
+                np.asarray(grid.origin, np.float64),
+                float(grid.voxel_size),
+                max_loop,
+            )
             cut[tuple(x[res == 1] for x in ijk)] = True
             n_long += int((res < 0).sum())
         cuts.append(cut)
-    report = {"candidates": int(n_cand), "membrane_edges": int(sum(c.sum() for c in cuts)),
-              "loops_too_long": n_long, "prefilter_voxels": prefilter}
+    report = {
+        "candidates": int(n_cand),
+        "membrane_edges": int(sum(c.sum() for c in cuts)),
+        "loops_too_long": n_long,
+        "prefilter_voxels": prefilter,
+    }
     return tuple(cuts), report

@@ -18,9 +18,9 @@ import numpy as np
 
 from vdbmold import config
 from vdbmold.errors import InputError
+from vdbmold.geometry import candidate_directions, view_basis
 from vdbmold.kernels.pair_search import hidden_counts
 from vdbmold.kernels.raster import visibility
-from vdbmold.geometry import candidate_directions, view_basis
 
 
 def sample_surface(vertices, faces, n: int, seed: int = 0):
@@ -61,8 +61,14 @@ def visible_many(vertices, faces, points, normals, directions, pixel: float) -> 
     for i, d in enumerate(directions):
         bases[i] = view_basis(-np.asarray(d, dtype=np.float64))
     q = np.ascontiguousarray(points + 2 * pixel * normals)
-    vis = visibility(np.ascontiguousarray(vertices, dtype=np.float64),
-                     np.ascontiguousarray(faces, dtype=np.int64), q, bases, float(pixel), 0.5 * pixel)
+    vis = visibility(
+        np.ascontiguousarray(vertices, dtype=np.float64),
+        np.ascontiguousarray(faces, dtype=np.int64),
+        q,
+        bases,
+        float(pixel),
+        0.5 * pixel,
+    )
     facing = np.asarray(directions, dtype=np.float64) @ np.asarray(normals).T
     return vis & (facing >= -np.sin(np.radians(config.DRAFT_TOLERANCE_DEG)))
 
@@ -80,11 +86,15 @@ class PartingDirections:
     pair: tuple  # indices into candidates
 
     def to_dict(self):
-        return {"parting": [self.d1.tolist(), self.d2.tolist()],
-                "hidden_area_fraction": self.hidden_fraction,
-                "best_single": {"direction": self.best_single.tolist(),
-                                "hidden_area_fraction": self.best_single_hidden_fraction},
-                "candidates": int(len(self.candidates))}
+        return {
+            "parting": [self.d1.tolist(), self.d2.tolist()],
+            "hidden_area_fraction": self.hidden_fraction,
+            "best_single": {
+                "direction": self.best_single.tolist(),
+                "hidden_area_fraction": self.best_single_hidden_fraction,
+            },
+            "candidates": int(len(self.candidates)),
+        }
 
 
 def best_pair(visible: np.ndarray, candidates: np.ndarray):
@@ -104,8 +114,9 @@ def best_pair(visible: np.ndarray, candidates: np.ndarray):
     return (int(iu[best]), int(ju[best])), hidden
 
 
-def parting_directions(vertices, faces, k: int = 256, samples: int = 20000, pixel: float | None = None,
-                       seed: int = 0) -> PartingDirections:
+def parting_directions(
+    vertices, faces, k: int = 256, samples: int = 20000, pixel: float | None = None, seed: int = 0
+) -> PartingDirections:
     """The pair of draw directions that leaves the least surface hidden (DESIGN.md stage 2)."""
     v = np.asarray(vertices, dtype=np.float64)
     if samples < 100:
@@ -119,6 +130,13 @@ def parting_directions(vertices, faces, k: int = 256, samples: int = 20000, pixe
     n = vis.shape[1]
     single = int(np.argmin(np.diag(hidden)))
     return PartingDirections(
-        d1=cands[i], d2=cands[j], hidden_fraction=float(hidden[i, j] / n), best_single=cands[single],
-        best_single_hidden_fraction=float(hidden[single, single] / n), candidates=cands, visible=vis,
-        samples=(pts, nrm, a), pair=(i, j))
+        d1=cands[i],
+        d2=cands[j],
+        hidden_fraction=float(hidden[i, j] / n),
+        best_single=cands[single],
+        best_single_hidden_fraction=float(hidden[single, single] / n),
+        candidates=cands,
+        visible=vis,
+        samples=(pts, nrm, a),
+        pair=(i, j),
+    )

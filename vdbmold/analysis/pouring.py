@@ -26,8 +26,8 @@ import numpy as np
 from scipy import sparse
 
 from vdbmold.errors import InputError
-from vdbmold.kernels.persistence import sweep_pairs, trapped_areas
 from vdbmold.geometry import candidate_directions
+from vdbmold.kernels.persistence import sweep_pairs, trapped_areas
 
 MIN_POCKET_AREA = 0.5  # mm^2, the paper's relevance threshold
 RESIN_CONE_DEG = 10.0
@@ -55,8 +55,9 @@ def surface(vertices, faces) -> Surface:
     fa = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2
     area = np.bincount(f.ravel(), weights=np.repeat(fa / 3, 3), minlength=len(v))
     e = f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    adj = sparse.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                            shape=(len(v), len(v))).tocsr()
+    adj = sparse.coo_matrix(
+        (np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(len(v), len(v))
+    ).tocsr()
     adj.sum_duplicates()
     return Surface(v, f, area, adj.indptr.astype(np.int64), adj.indices.astype(np.int64))
 
@@ -89,7 +90,7 @@ def _unique_rows(rows, **kw):
     the unique rows themselves are not returned in their place), from one int64 key per row
     ordered as the rows are."""
     span = rows.max(axis=0).astype(np.int64) + 1 if len(rows) else np.ones(3, np.int64)
-    if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0 ** 62:
+    if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0**62:
         return np.unique(rows, axis=0, **kw)
     return np.unique((rows[:, 0] * span[1] + rows[:, 1]) * span[2] + rows[:, 2], **kw)
 
@@ -110,16 +111,24 @@ def pockets(surf: Surface, g, tilt_deg: float):
         depth = h[a] - h[b]
         horiz = np.sqrt(max(dx @ dx - (dx @ g) ** 2, 0.0))
         if depth > horiz * t:
-            out.append({"max_vertex": int(a), "saddle_vertex": int(b), "position": surf.points[a].tolist(),
-                        "area": float(ar), "depth": float(depth)})
+            out.append(
+                {
+                    "max_vertex": int(a),
+                    "saddle_vertex": int(b),
+                    "position": surf.points[a].tolist(),
+                    "area": float(ar),
+                    "depth": float(depth),
+                }
+            )
     return out, surf.points[top].tolist()
 
 
 def scores(surf: Surface, directions, tilt_deg: float):
     """Trapped area (mm^2) and pocket count for each direction (k, 3)."""
     d = np.ascontiguousarray(directions, dtype=np.float64)
-    return trapped_areas(surf.points, surf.area, surf.indptr, surf.indices, d,
-                         float(np.tan(np.radians(tilt_deg))), MIN_POCKET_AREA)
+    return trapped_areas(
+        surf.points, surf.area, surf.indptr, surf.indices, d, float(np.tan(np.radians(tilt_deg))), MIN_POCKET_AREA
+    )
 
 
 def cone(axis, half_angle_deg: float, n: int = 64):
@@ -168,8 +177,10 @@ def best_directions(resin_surf: Surface, piece_surfs, tilt_deg: float, k: int):
     dirs = candidate_directions(k)
     resin_scores, _ = scores(resin_surf, dirs, tilt_deg)
     best_resin = _pick(resin_scores, dirs)
-    result = {"resin_unconstrained": {"up": dirs[best_resin].tolist(), "score": float(resin_scores[best_resin])},
-              "score_map": {"directions": dirs.tolist(), "resin": resin_scores.tolist()}}
+    result = {
+        "resin_unconstrained": {"up": dirs[best_resin].tolist(), "score": float(resin_scores[best_resin])},
+        "score_map": {"directions": dirs.tolist(), "resin": resin_scores.tolist()},
+    }
     if piece_surfs:
         ps = [scores(s, dirs, tilt_deg)[0] for s in piece_surfs]
         cosmax = np.cos(np.radians(SILICONE_ALIGN_DEG))
@@ -179,8 +190,10 @@ def best_directions(resin_surf: Surface, piece_surfs, tilt_deg: float, k: int):
         zsum = dirs[:, 2][:, None] + dirs[:, 2][None, :]
         flat = np.lexsort((-zsum.ravel(), total.ravel()))[0]
         i, j = np.unravel_index(int(flat), total.shape)
-        result["silicone"] = [{"up": dirs[i].tolist(), "score": float(ps[0][i])},
-                              {"up": dirs[j].tolist(), "score": float(ps[1][j])}]
+        result["silicone"] = [
+            {"up": dirs[i].tolist(), "score": float(ps[0][i])},
+            {"up": dirs[j].tolist(), "score": float(ps[1][j])},
+        ]
         result["score_map"]["silicone"] = [p.tolist() for p in ps]
         bis = dirs[i] + dirs[j]
         axis = bis / np.linalg.norm(bis)
@@ -206,7 +219,7 @@ def piece_surface(side, s, grid):
     idx = [np.flatnonzero(own.any(axis=tuple(b for b in range(3) if b != a))) for a in range(3)]
     lo = np.array([max(int(i[0]) - 4, 0) for i in idx])
     hi = np.array([min(int(i[-1]) + 5, n) for i, n in zip(idx, side.shape)])
-    box = own[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    box = own[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
     del own
     mask = ndimage.gaussian_filter(box.astype(np.float32), 0.7)
     v, f, _, _ = measure.marching_cubes(mask, 0.5, spacing=(grid.voxel_size,) * 3)
@@ -243,7 +256,7 @@ def pocket_vertices(surf: Surface, g, pocket):
     seen[stack[0]] = True
     while stack:
         v = stack.pop()
-        for w in surf.indices[surf.indptr[v]:surf.indptr[v + 1]]:
+        for w in surf.indices[surf.indptr[v] : surf.indptr[v + 1]]:
             if not seen[w] and h[w] > level:
                 seen[w] = True
                 stack.append(w)
@@ -264,8 +277,9 @@ def pouring_plan(object_vertices, object_faces, side, grid, tilt_deg: float, k: 
         g = res["silicone"][i]["up"]
         ppk, ptop = gudhi_pockets(surf, g, tilt_deg)
         vents.append({"position": ptop, "part": f"silicone_{i + 1}", "kind": "pour hole"})
-        vents += [{"position": p["position"], "part": f"silicone_{i + 1}", "kind": "vent", "area": p["area"]}
-                  for p in ppk]
+        vents += [
+            {"position": p["position"], "part": f"silicone_{i + 1}", "kind": "vent", "area": p["area"]} for p in ppk
+        ]
     res["vents"] = vents
     res["resin_pockets"] = pk
     res["resin_surface"] = resin

@@ -44,10 +44,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from vdbmold import config
-from vdbmold.analysis import loop_test
-from vdbmold.analysis import escape
-from vdbmold.analysis import hull
-from vdbmold.analysis import release
+from vdbmold.analysis import escape, hull, loop_test, release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 from vdbmold.kernels.simple_points import fins, flip_simple
@@ -89,7 +86,7 @@ def upsample(coarse, n: int, shape) -> np.ndarray:
     a = np.asarray(coarse)
     for ax in range(3):
         a = np.repeat(a, n, axis=ax)
-    return np.ascontiguousarray(a[:shape[0], :shape[1], :shape[2]])
+    return np.ascontiguousarray(a[: shape[0], : shape[1], : shape[2]])
 
 
 def upsample_cuts(coarse_cuts, n: int, shape) -> tuple:
@@ -158,8 +155,10 @@ def coarse_escape(design, n: int) -> Coarse:
     phi_m = pool(design.object_sdf, n, "max")
     phi_h = pool(design.hull_sdf, n, "min")
     if int(omega.sum()) < config.MIN_SILICONE_VOXELS:
-        raise StageError(f"--refine {n}: the coarse grid ({gc.voxel_size:.3g} mm) holds only {int(omega.sum())} "
-                         f"silicone voxels; use a smaller --refine or a smaller --voxel-size")
+        raise StageError(
+            f"--refine {n}: the coarse grid ({gc.voxel_size:.3g} mm) holds only {int(omega.sum())} "
+            f"silicone voxels; use a smaller --refine or a smaller --voxel-size"
+        )
     cb = hull.hull_boundary(omega, phi_h, phi_m, gc)
     fb = design.hull_boundary
     _, nearest = cKDTree(fb.point).query(cb.point, workers=-1)
@@ -168,21 +167,37 @@ def coarse_escape(design, n: int) -> Coarse:
     target = hull.seam_distance(cb, side_b, gc, upper=zone) >= zone
     for s in (1, 2):
         if not np.any(target & (side_b == s)):
-            raise StageError(f"--refine {n}: on the coarse grid ({gc.voxel_size:.3g} mm) side {s} of the hull has "
-                             f"no escape target outside the seam zone; use a smaller --refine or --seam-zone")
+            raise StageError(
+                f"--refine {n}: on the coarse grid ({gc.voxel_size:.3g} mm) side {s} of the hull has "
+                f"no escape target outside the seam zone; use a smaller --refine or --seam-zone"
+            )
     if p["escape_bias"] == "offset":
         bias = hull.offset_bias(cb.object_distance, design.hull_report["offset_radius_R"], p["epsilon"])
     else:
         bias = np.zeros(len(cb.ijk))
     t1 = time.perf_counter()
-    esc = escape.escape_distances(omega, phi_m, cb.ijk[target], side_b[target], bias[target], gc, p["epsilon"],
-                                  p["escape_solver"])
+    esc = escape.escape_distances(
+        omega, phi_m, cb.ijk[target], side_b[target], bias[target], gc, p["epsilon"], p["escape_solver"]
+    )
     t2 = time.perf_counter()
-    report = {"factor": n, "coarse_voxel_size": gc.voxel_size, "coarse_shape": list(gc.shape),
-              "coarse_omega_voxels": int(omega.sum()), "coarse_escape_targets": int(target.sum()),
-              "timings": {"coarse_fields": round(t1 - t0, 3), "coarse_escape": round(t2 - t1, 3)}}
-    return Coarse(grid=gc, n=n, object_sdf=phi_m, hull_sdf=phi_h, omega=omega, exit_points=cb.point[target],
-                  escape=esc, report=report)
+    report = {
+        "factor": n,
+        "coarse_voxel_size": gc.voxel_size,
+        "coarse_shape": list(gc.shape),
+        "coarse_omega_voxels": int(omega.sum()),
+        "coarse_escape_targets": int(target.sum()),
+        "timings": {"coarse_fields": round(t1 - t0, 3), "coarse_escape": round(t2 - t1, 3)},
+    }
+    return Coarse(
+        grid=gc,
+        n=n,
+        object_sdf=phi_m,
+        hull_sdf=phi_h,
+        omega=omega,
+        exit_points=cb.point[target],
+        escape=esc,
+        report=report,
+    )
 
 
 def band(side_c, n: int, omega, width: int) -> np.ndarray:
@@ -234,8 +249,11 @@ def refine_escape(design, coarse: Coarse):
     # every fine voxel of Omega lies in a coarse voxel of Omega (pool "any"), so each has a side
     side = upsample(side_c, n, g.shape)
     side[~omega] = 0
-    membrane_c = coarse.membrane if coarse.membrane is not None else \
-        tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
+    membrane_c = (
+        coarse.membrane
+        if coarse.membrane is not None
+        else tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
+    )
     membrane = transfer_membranes(membrane_c, n, side)
     b = band(side_c, n, omega, config.REFINE_BAND)
     rim = ndimage.binary_dilation(b, ndimage.generate_binary_structure(3, 1)) & omega & ~b
@@ -255,15 +273,23 @@ def refine_escape(design, coarse: Coarse):
     want = 0
     moved = 0
     if band_voxels and len(src_ijk):
-        fe = escape.escape_distances(b | rim, design.object_sdf, src_ijk, src_side, src_bias, g, p["epsilon"],
-                                     p["escape_solver"])
+        fe = escape.escape_distances(
+            b | rim, design.object_sdf, src_ijk, src_side, src_bias, g, p["epsilon"], p["escape_solver"]
+        )
         got = b & (fe.side > 0)
         distance[got] = fe.distance[got]
         cand = np.argwhere(got & (fe.side != side))
         want = len(cand)
         t2 = time.perf_counter()
-        moved = int(flip_simple(side, *[np.ascontiguousarray(m) for m in membrane], cand.astype(np.int64),
-                                fe.side[tuple(cand.T)].astype(np.int8), config.REFINE_FLIP_PASSES))
+        moved = int(
+            flip_simple(
+                side,
+                *[np.ascontiguousarray(m) for m in membrane],
+                cand.astype(np.int64),
+                fe.side[tuple(cand.T)].astype(np.int8),
+                config.REFINE_FLIP_PASSES,
+            )
+        )
         del fe
         fin_moves = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
     else:
@@ -272,13 +298,28 @@ def refine_escape(design, coarse: Coarse):
     t3 = time.perf_counter()
     distance[~omega] = 0
     membrane = tuple(m & (f0 == f1) for m, (f0, f1) in zip(membrane, (_pair(side, a) for a in range(3))))
-    esc = escape.Escape(distance=distance, exit=None, side=side, parent=None, sources=int(ce.sources),
-                        unreached=int((omega & (side == 0)).sum()))
-    report = {"band_voxels": band_voxels, "band_share_of_omega": round(band_voxels / max(1, int(omega.sum())), 4),
-              "band_sources": int(len(src_ijk)), "band_voxels_to_move": int(want), "band_voxels_moved": moved,
-              "band_voxels_kept_for_topology": int(want - moved), "fin_voxels_moved": int(fin_moves),
-              "timings": {"band": round(t1 - t0, 3), "band_escape": round(t2 - t1, 3),
-                          "topology_preserving_moves": round(t3 - t2, 3)}}
+    esc = escape.Escape(
+        distance=distance,
+        exit=None,
+        side=side,
+        parent=None,
+        sources=int(ce.sources),
+        unreached=int((omega & (side == 0)).sum()),
+    )
+    report = {
+        "band_voxels": band_voxels,
+        "band_share_of_omega": round(band_voxels / max(1, int(omega.sum())), 4),
+        "band_sources": int(len(src_ijk)),
+        "band_voxels_to_move": int(want),
+        "band_voxels_moved": moved,
+        "band_voxels_kept_for_topology": int(want - moved),
+        "fin_voxels_moved": int(fin_moves),
+        "timings": {
+            "band": round(t1 - t0, 3),
+            "band_escape": round(t2 - t1, 3),
+            "topology_preserving_moves": round(t3 - t2, 3),
+        },
+    }
     return esc, membrane, report
 
 
@@ -310,20 +351,26 @@ def coarse_release(design, coarse: Coarse) -> None:
     t0 = time.perf_counter()
     pcuts = escape.parting_cut(ce.side)
     if p["membranes"]:
-        extra, loop_report = loop_test.additional_membranes(ce.side, ce.exit, ce.parent, coarse.exit_points,
-                                                       coarse.object_sdf, coarse.hull_sdf, pcuts, gc)
+        extra, loop_report = loop_test.additional_membranes(
+            ce.side, ce.exit, ce.parent, coarse.exit_points, coarse.object_sdf, coarse.hull_sdf, pcuts, gc
+        )
     else:
         extra = tuple(np.zeros_like(c) for c in pcuts)
         loop_report = {"candidates": 0, "membrane_edges": 0, "skipped": "--no-membranes"}
     t1 = time.perf_counter()
     near = coarse.object_sdf < 1.5 * gc.voxel_size
     side_c, _, membrane_c, pieces_c, rel = release.make_release(
-        ce.side, extra, near, cut_tunnels=p["membranes"], voxel_size=gc.voxel_size, origin=gc.origin)
+        ce.side, extra, near, cut_tunnels=p["membranes"], voxel_size=gc.voxel_size, origin=gc.origin
+    )
     t2 = time.perf_counter()
     report = dict(loop_report)
-    report["coarse"] = {"grid": gc.to_dict(), "membrane_edges": int(sum(m.sum() for m in membrane_c)),
-                        "pieces_betti": [pc["betti"] for pc in pieces_c], "balls": rel["balls"],
-                        "release_steps": [s["step"] for s in rel["steps"]]}
+    report["coarse"] = {
+        "grid": gc.to_dict(),
+        "membrane_edges": int(sum(m.sum() for m in membrane_c)),
+        "pieces_betti": [pc["betti"] for pc in pieces_c],
+        "balls": rel["balls"],
+        "release_steps": [s["step"] for s in rel["steps"]],
+    }
     coarse.side = side_c
     coarse.membrane = membrane_c
     coarse.cuts_report = report
@@ -360,16 +407,22 @@ def agreement(side_uniform, side_refined, voxel_size: float) -> dict:
     if a.shape != b.shape:
         raise InputError(f"agreement: the two side grids differ in shape ({a.shape} and {b.shape})")
     omega = (a > 0) | (b > 0)
-    out = {"omega_voxels": int(omega.sum()),
-           "same_side_share": float(((a == b) & omega).sum() / max(1, int(omega.sum())))}
+    out = {
+        "omega_voxels": int(omega.sum()),
+        "same_side_share": float(((a == b) & omega).sum() / max(1, int(omega.sum()))),
+    }
     faces = [_parting_face_centres(s) for s in (a, b)]
     for name, (p, q) in (("refined_to_uniform", (faces[1], faces[0])), ("uniform_to_refined", (faces[0], faces[1]))):
         if not len(p) or not len(q):
             out[name] = None
             continue
         d, _ = cKDTree(q).query(p)
-        out[name] = {"median": float(np.median(d)), "p95": float(np.percentile(d, 95)), "max": float(d.max()),
-                     "within_one_voxel": float((d <= 1.0 + 1e-9).mean())}
+        out[name] = {
+            "median": float(np.median(d)),
+            "p95": float(np.percentile(d, 95)),
+            "max": float(d.max()),
+            "within_one_voxel": float((d <= 1.0 + 1e-9).mean()),
+        }
     out["voxel_size"] = float(voxel_size)
     return out
 

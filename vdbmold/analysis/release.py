@@ -21,8 +21,8 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from vdbmold.errors import InputError, StageError
 from vdbmold.analysis.escape import parting_cut
+from vdbmold.errors import InputError, StageError
 from vdbmold.grid import mask_box
 from vdbmold.kernels.fabrication import count_components
 from vdbmold.kernels.topology import count_components26, doubled_complex, grow_ball
@@ -53,8 +53,9 @@ def betti_numbers(piece, cuts):
         return (0, 0, 0)
     lo, hi = mask_box(piece)
     D = np.empty(tuple(2 * (hi - lo) + 1), dtype=bool)
-    V, E, F, C = doubled_complex(np.ascontiguousarray(piece), *(np.ascontiguousarray(c, dtype=bool) for c in cuts),
-                                 lo, hi, D)
+    V, E, F, C = doubled_complex(
+        np.ascontiguousarray(piece), *(np.ascontiguousarray(c, dtype=bool) for c in cuts), lo, hi, D
+    )
     # b0: the complex's cells joined face to face (a link joins its two voxels; a square or a cube
     # only lies beside links already joined) and b2: the bounded 26-connected components of the
     # complement, both from runs, at once (the kernels let go of the GIL)
@@ -83,8 +84,14 @@ def _complex(piece, cuts):
     F = int(sum(s.sum() for s in sq.values()))
     # cubes: the six squares around them present
     s01, s02, s12 = sq[(0, 1)], sq[(0, 2)], sq[(1, 2)]
-    cube = (s01[_sl(2, True)] & s01[_sl(2, False)] & s02[_sl(1, True)] & s02[_sl(1, False)]
-            & s12[_sl(0, True)] & s12[_sl(0, False)])
+    cube = (
+        s01[_sl(2, True)]
+        & s01[_sl(2, False)]
+        & s02[_sl(1, True)]
+        & s02[_sl(1, False)]
+        & s12[_sl(0, True)]
+        & s12[_sl(0, False)]
+    )
     C = int(cube.sum())
     return L, sq, cube, V - E + F - C
 
@@ -92,8 +99,10 @@ def _complex(piece, cuts):
 def _chi_in_box(piece, cuts, lo, hi):
     """chi of the part of the complex inside the voxel box [lo, hi)."""
     box = tuple(slice(int(l), int(h)) for l, h in zip(lo, hi))
-    sub = tuple(c[tuple(slice(int(l), int(h) - (1 if ax == a else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
-                for a, c in enumerate(cuts))
+    sub = tuple(
+        c[tuple(slice(int(l), int(h) - (1 if ax == a else 0)) for ax, (l, h) in enumerate(zip(lo, hi)))]
+        for a, c in enumerate(cuts)
+    )
     return _complex(piece[box], sub)[3]
 
 
@@ -112,9 +121,9 @@ def pack_cuts(cuts, tags=None):
     shape = (cuts[0].shape[0] + 1, cuts[0].shape[1], cuts[0].shape[2])
     out = np.zeros(shape, dtype=np.uint8)
     for a in range(3):
-        out[_sl(a, True)] |= (np.asarray(cuts[a], bool).astype(np.uint8) << a)
+        out[_sl(a, True)] |= np.asarray(cuts[a], bool).astype(np.uint8) << a
         if tags is not None:
-            out[_sl(a, True)] |= ((np.asarray(tags[a]) == 2).astype(np.uint8) << (3 + a))
+            out[_sl(a, True)] |= (np.asarray(tags[a]) == 2).astype(np.uint8) << (3 + a)
     return out
 
 
@@ -171,8 +180,13 @@ def restore_crumbs(side, parting, membrane):
             for a in range(3):
                 la, lb = lab[_sl(a, True)], lab[_sl(a, False)]
                 # a membrane edge between the main component and another one
-                cand = membrane[a] & piece[_sl(a, True)] & piece[_sl(a, False)] & (la != lb) & \
-                    ((la == main) | (lb == main))
+                cand = (
+                    membrane[a]
+                    & piece[_sl(a, True)]
+                    & piece[_sl(a, False)]
+                    & (la != lb)
+                    & ((la == main) | (lb == main))
+                )
                 if cand.any():
                     # one edge per component that touches the main one
                     other = np.where(la == main, lb, la)[cand]
@@ -389,8 +403,13 @@ def patch_summary(edges, shape, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
     out = []
     for k in np.argsort(-count[1:], kind="stable") + 1:
         c = np.asarray(origin, float) + voxel_size * csum[k] / count[k]
-        out.append({"edges": int(count[k]), "area_mm2": float(count[k] * voxel_size ** 2),
-                    "at_mm": [round(float(x), 2) for x in c]})
+        out.append(
+            {
+                "edges": int(count[k]),
+                "area_mm2": float(count[k] * voxel_size**2),
+                "at_mm": [round(float(x), 2) for x in c],
+            }
+        )
     return out
 
 
@@ -402,8 +421,16 @@ def _is_ball(pieces):
     return all(p["betti"] == [1, 0, 0] for p in pieces)
 
 
-def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges=4, voxel_size=1.0,
-                 origin=(0.0, 0.0, 0.0), first_step="loop test"):
+def make_release(
+    side,
+    membrane,
+    near_object,
+    cut_tunnels=True,
+    max_island_edges=4,
+    voxel_size=1.0,
+    origin=(0.0, 0.0, 0.0),
+    first_step="loop test",
+):
     """Check the pieces and repair what the loop criterion missed, step by step.
 
     side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays;
@@ -428,8 +455,15 @@ def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges
         # `known`: the pieces' Betti numbers when already computed (or unchanged by the step)
         pieces = known if known is not None else check_pieces(side, tuple(p | m for p, m in zip(parting, membrane)))
         before = steps[-1]["tunnels"] if steps else None
-        steps.append(dict(step=name, betti=[p["betti"] for p in pieces], tunnels=_tunnels(pieces),
-                          tunnels_closed=None if before is None else before - _tunnels(pieces), **extra))
+        steps.append(
+            dict(
+                step=name,
+                betti=[p["betti"] for p in pieces],
+                tunnels=_tunnels(pieces),
+                tunnels_closed=None if before is None else before - _tunnels(pieces),
+                **extra,
+            )
+        )
         return pieces
 
     pieces = record(first_step)
@@ -445,7 +479,9 @@ def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges
     trimmed, removed = remove_membrane_islands(side, parting, membrane, near_object, max_island_edges)
     if removed:
         trial = check_pieces(side, tuple(p | m for p, m in zip(parting, trimmed)))
-        if _tunnels(trial) <= _tunnels(pieces) and sum(p["betti"][0] for p in trial) <= sum(p["betti"][0] for p in pieces):
+        if _tunnels(trial) <= _tunnels(pieces) and sum(p["betti"][0] for p in trial) <= sum(
+            p["betti"][0] for p in pieces
+        ):
             membrane = trimmed
             pieces = record("membrane islands removed", known=trial, patches=removed)
     if cut_tunnels and not _is_ball(pieces):
@@ -460,8 +496,12 @@ def make_release(side, membrane, near_object, cut_tunnels=True, max_island_edges
                 for a in range(3):
                     added[a] |= new[a]
         membrane = tuple(m | n for m, n in zip(membrane, added))
-        pieces = record("tunnels cut at their thinnest section", membrane_edges_added=int(sum(n.sum() for n in added)),
-                        cuts=patch_summary(added, side.shape, voxel_size, origin), unneeded_cuts_dropped=dropped)
+        pieces = record(
+            "tunnels cut at their thinnest section",
+            membrane_edges_added=int(sum(n.sum() for n in added)),
+            cuts=patch_summary(added, side.shape, voxel_size, origin),
+            unneeded_cuts_dropped=dropped,
+        )
     report = {"steps": steps, "balls": _is_ball(pieces)}
     if not _is_ball(pieces):
         report["unresolved"] = [{"side": p["side"], "betti": p["betti"]} for p in pieces if p["betti"] != [1, 0, 0]]

@@ -15,9 +15,9 @@ from __future__ import annotations
 import numpy as np
 from scipy import sparse
 
+from vdbmold.analysis.cut_mesh import CLASS_HULL, CLASS_OBJECT, CutMesh, project
 from vdbmold.errors import InputError
 from vdbmold.grid import Grid
-from vdbmold.analysis.cut_mesh import CLASS_HULL, CLASS_OBJECT, CutMesh, project
 
 
 def _edges(faces):
@@ -29,8 +29,9 @@ def _edges(faces):
 
 
 def _adjacency(n, edges):
-    a = sparse.coo_matrix((np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
-                          shape=(n, n)).tocsr()
+    a = sparse.coo_matrix(
+        (np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])), shape=(n, n)
+    ).tocsr()
     a.data[:] = 1.0
     return a
 
@@ -39,8 +40,14 @@ def _normals(v, f):
     a = v[f[:, 0]]
     u = v[f[:, 1]] - a
     w = v[f[:, 2]] - a
-    return np.stack([u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1], u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2],
-                     u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0]], axis=1)
+    return np.stack(
+        [
+            u[:, 1] * w[:, 2] - u[:, 2] * w[:, 1],
+            u[:, 2] * w[:, 0] - u[:, 0] * w[:, 2],
+            u[:, 0] * w[:, 1] - u[:, 1] * w[:, 0],
+        ],
+        axis=1,
+    )
 
 
 def feature_vertices(mesh: CutMesh, edges=None, count=None):
@@ -54,8 +61,9 @@ def feature_vertices(mesh: CutMesh, edges=None, count=None):
     return deg > 0, adj, deg
 
 
-def smooth(mesh: CutMesh, grid: Grid, object_sdf=None, hull_sdf=None, iterations: int = 10,
-           damping: float = 0.5) -> CutMesh:
+def smooth(
+    mesh: CutMesh, grid: Grid, object_sdf=None, hull_sdf=None, iterations: int = 10, damping: float = 0.5
+) -> CutMesh:
     """A smoothed copy of C (faces, tags and classes unchanged)."""
     if not 0 < damping <= 1:
         raise InputError(f"damping must be in (0, 1], got {damping}")

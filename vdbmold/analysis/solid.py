@@ -35,14 +35,14 @@ import numpy as np
 from scipy import ndimage
 
 from vdbmold import config
-from vdbmold.io import vdb
 from vdbmold.analysis import winding
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid
+from vdbmold.io import vdb
 from vdbmold.kernels import edt
 from vdbmold.kernels.fabrication import count_components
-from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 from vdbmold.kernels.fast_winding import mark_near
+from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 
 
 def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.ndarray:
@@ -57,7 +57,7 @@ def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.nda
     votes = np.zeros(grid.shape, dtype=np.int8)
     for axis in range(3):
         w = winding_along_axis(tri, axis, shape, RAY_JITTER[0], RAY_JITTER[1])
-        votes += (w != 0)
+        votes += w != 0
         del w
     return votes >= votes_needed
 
@@ -93,11 +93,13 @@ def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndar
     # seeds: band voxels within one voxel (26-neighbourhood) of a sign change; a surface
     # without a sign change across it (a dropped crumb, an inner face) seeds nothing.
     # (a 5^3 window holding both signs: within two voxels of a sign change)
-    seeds = seeds_near_sign_change(np.ascontiguousarray(inside, dtype=bool), mag,
-                                   np.float32(config.EXTENSION_SEED_BAND * h), 2)
+    seeds = seeds_near_sign_change(
+        np.ascontiguousarray(inside, dtype=bool), mag, np.float32(config.EXTENSION_SEED_BAND * h), 2
+    )
     if not seeds.any():
-        raise StageError("the surface passes between no two voxel centres at this voxel size; "
-                         "use a smaller --voxel-size")
+        raise StageError(
+            "the surface passes between no two voxel centres at this voxel size; use a smaller --voxel-size"
+        )
     signed = np.where(inside, -mag, mag)
     si = np.nonzero(seeds)
     idx = np.stack(si, axis=1)
@@ -123,7 +125,8 @@ def _no_solid(grid):
     return StageError(
         f"no voxel centre lies inside the object at {grid.voxel_size:.3g} mm voxels: it is "
         f"thinner than a voxel, or its surface is open; use a smaller --voxel-size "
-        f"(e.g. {grid.voxel_size / 4:.2g}) or close the surface")
+        f"(e.g. {grid.voxel_size / 4:.2g}) or close the surface"
+    )
 
 
 def _drop_crumbs(inside, debris, report):
@@ -167,7 +170,7 @@ def solidify(vertices, faces, grid: Grid, clean: bool, debris: float = config.DE
     if inside is None:
         raise _no_solid(grid)
     sdf = extend_distance(band, inside, grid)
-    report["volume_mm3"] = float(inside.sum() * grid.voxel_size ** 3)
+    report["volume_mm3"] = float(inside.sum() * grid.voxel_size**3)
     return sdf, report
 
 
@@ -205,9 +208,11 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
     near = mark_near(tree.tri, np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size), shape)
     w = winding.poisson_winding(tree, grid)
     hist = np.bincount(counts)
-    report = {"sign": "generalized winding numbers of all parts together, each triangle weighted by "
-                      "1 / the layers where it lies",
-              "layers": {str(k): int(c) for k, c in enumerate(hist) if k and c}}
+    report = {
+        "sign": "generalized winding numbers of all parts together, each triangle weighted by "
+        "1 / the layers where it lies",
+        "layers": {str(k): int(c) for k, c in enumerate(hist) if k and c},
+    }
     trees = [tree]
     fv, ff = flat_caps(v, f, tree, grid)
     if len(ff):
@@ -215,8 +220,10 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
         w += winding.poisson_winding(flat_tree, grid)
         trees.append(flat_tree)
         t = fv[ff]  # (a ragged rim's fan folds over itself: its net area is the cap's)
-        report["flat_caps"] = {"triangles": int(len(ff)), "area_mm2": float(np.linalg.norm(
-            np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]).sum(axis=0)) / 2)}
+        report["flat_caps"] = {
+            "triangles": int(len(ff)),
+            "area_mm2": float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]).sum(axis=0)) / 2),
+        }
     cv, cf = vdb.level_set_to_mesh(np.float32(0.5) - w, grid)
     if len(cf):
         caps = invented_faces(cv, cf, v, f, tol, near_input)
@@ -237,8 +244,9 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
     # outside pockets that do not reach the grid's border are inside
     labels, n = ndimage.label(~inside)
     if n > 1:
-        border = np.unique(np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(),
-                                           labels[:, :, [0, -1]].ravel()]))
+        border = np.unique(
+            np.concatenate([labels[[0, -1]].ravel(), labels[:, [0, -1]].ravel(), labels[:, :, [0, -1]].ravel()])
+        )
         pocket = np.ones(n + 1, dtype=bool)
         pocket[border] = False
         pocket[0] = False
@@ -261,7 +269,7 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
         raise _no_solid(grid)
     band = vdb.mesh_to_level_set(sv, sf, grid, config.VDB_HALF_WIDTH)
     sdf = extend_distance(band, inside, grid)
-    report["volume_mm3"] = float(inside.sum() * grid.voxel_size ** 3)
+    report["volume_mm3"] = float(inside.sum() * grid.voxel_size**3)
     return sdf, (sv, sf), report
 
 
@@ -376,8 +384,9 @@ class Solid:
     report: dict
 
 
-def make_solid(vertices, faces, grid: Grid, clean: bool, closed: bool,
-               debris: float = config.DEFAULTS["debris"]) -> Solid:
+def make_solid(
+    vertices, faces, grid: Grid, clean: bool, closed: bool, debris: float = config.DEFAULTS["debris"]
+) -> Solid:
     """The solid of a repaired input mesh: `solidify` when it is closed, `solidify_open` when not,
     and its surface: the zero level of phi_M (OpenVDB, adaptivity config.SURFACE_ADAPTIVITY).
 
@@ -397,8 +406,11 @@ def make_solid(vertices, faces, grid: Grid, clean: bool, closed: bool,
     tri = sv[sf]
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2
     total = float(area.sum())
-    report.update(surface_triangles=int(len(sf)), surface_area_mm2=total,
-                  invented_area_mm2=float(area[invented].sum()),
-                  invented_share=float(area[invented].sum() / total) if total > 0 else 0.0,
-                  invented_tolerance_mm=tol)
+    report.update(
+        surface_triangles=int(len(sf)),
+        surface_area_mm2=total,
+        invented_area_mm2=float(area[invented].sum()),
+        invented_share=float(area[invented].sum() / total) if total > 0 else 0.0,
+        invented_tolerance_mm=tol,
+    )
     return Solid(sdf, surface, invented, report)

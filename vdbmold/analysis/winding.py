@@ -47,7 +47,7 @@ def _morton(points, bits=21):
     """Morton (z-order) keys of points (n, 3), uint64."""
     lo = points.min(axis=0)
     span = max(float(np.ptp(points, axis=0).max()), 1e-300)
-    q = ((points - lo) / span * (2 ** bits - 1)).astype(np.uint64)
+    q = ((points - lo) / span * (2**bits - 1)).astype(np.uint64)
 
     def spread(x):
         x = x & np.uint64(0x1FFFFF)
@@ -131,7 +131,7 @@ def layer_counts(vertices, faces, sigma: float = config.LAYER_SIGMA_MM, max_cell
         read[:, c] = ndimage.map_coordinates(g, x, order=1, mode="nearest")
     del dens, g
     read /= step  # splatted values are mm^2 / step^2; the density is per mm^3
-    s_total = np.sqrt(sig ** 2 + step ** 2 / 3.0)  # + two trilinear tents of variance step^2 / 6
+    s_total = np.sqrt(sig**2 + step**2 / 3.0)  # + two trilinear tents of variance step^2 / 6
     along = np.einsum("ij,ij->i", read, unit) > 0
     count = np.where(along, np.linalg.norm(read, axis=1), 0.0) * np.sqrt(2 * np.pi) * s_total
     return np.clip(np.rint(count), 1, config.LAYER_MAX).astype(np.int64)
@@ -153,8 +153,13 @@ def poisson_winding(tree: WindingTree, grid: Grid) -> np.ndarray:
     shape = tuple(grid.shape)
     if min(shape) < 3:
         raise InputError(f"the grid needs at least 3 voxels along each axis, got {shape}")
-    S = splat_area_vectors(tree.tri, tree.weight, np.asarray(grid.origin, dtype=np.float64),
-                           float(grid.voxel_size), np.asarray(shape, dtype=np.int64))
+    S = splat_area_vectors(
+        tree.tri,
+        tree.weight,
+        np.asarray(grid.origin, dtype=np.float64),
+        float(grid.voxel_size),
+        np.asarray(shape, dtype=np.int64),
+    )
     b = np.zeros(tuple(n - 2 for n in shape), dtype=np.float32)
     inner = (slice(1, -1),) * 3
     for a in range(3):
@@ -232,7 +237,7 @@ def inside_on_grid(tree: WindingTree, grid: Grid, near: np.ndarray, coarse_step:
     full = tuple(coarse_step * (n - 1) + 1 for n in _pad_shape(shape, coarse_step))
     w = np.full(full, np.nan, dtype=np.float32)
     near_full = np.zeros(full, dtype=bool)
-    near_full[:shape[0], :shape[1], :shape[2]] = near
+    near_full[: shape[0], : shape[1], : shape[2]] = near
     evaluated = 0
 
     def evaluate(flat):
@@ -262,7 +267,7 @@ def inside_on_grid(tree: WindingTree, grid: Grid, near: np.ndarray, coarse_step:
         cell_in = np.zeros(ncell, dtype=bool)
         cell_in[tuple(cells[resolved & clear_in].T)] = True
         up = cell_in.repeat(s, 0).repeat(s, 1).repeat(s, 2)
-        inside[:up.shape[0], :up.shape[1], :up.shape[2]] |= up
+        inside[: up.shape[0], : up.shape[1], : up.shape[2]] |= up
         s //= 2
         cells = (cells[~resolved][:, None, :] * 2 + corners[None]).reshape(-1, 3)
     exact = ~np.isnan(w)
@@ -281,7 +286,7 @@ def _block_any(mask, s):
         src[a] = slice(1, None)
         m[tuple(dst)] |= m[tuple(src)]
     n = [(x - 1) // s for x in mask.shape]
-    m = m[:n[0] * s, :n[1] * s, :n[2] * s]
+    m = m[: n[0] * s, : n[1] * s, : n[2] * s]
     return m.reshape(n[0], s, n[1], s, n[2], s).any(axis=(1, 3, 5))
 
 
@@ -326,7 +331,7 @@ def outward_flips(vertices, faces, labels, parts, samples: int = 16, offset: flo
     # samples in front of and behind each judged part, outward as the part now stands
     pts, owner = [], []
     for k in np.nonzero(judged)[0]:
-        own = order[lo[k]:hi[k]]
+        own = order[lo[k] : hi[k]]
         pick = own[np.linspace(0, len(own) - 1, min(samples, len(own))).astype(np.int64)]
         n = av[pick] / np.maximum(area[pick], 1e-300)[:, None]
         pts += [c[pick] - offset * n, c[pick] + offset * n]
@@ -339,7 +344,7 @@ def outward_flips(vertices, faces, labels, parts, samples: int = 16, offset: flo
     W = np.zeros((len(parts), len(q)))
     rest = np.ones(len(f), dtype=bool)
     for k in np.nonzero(judged)[0]:
-        own = order[lo[k]:hi[k]]
+        own = order[lo[k] : hi[k]]
         rest[own] = False
         W[k] = WindingTree(v, f[own])(q)
     W_rest = np.zeros(len(q))

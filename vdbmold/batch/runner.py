@@ -42,12 +42,11 @@ import sys
 import tempfile
 import time
 import uuid
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import quote
 
-from vdbmold import config
-from vdbmold import __version__
+from vdbmold import __version__, config
 from vdbmold.errors import EnvironmentProblem, InputError, VdbmoldError
 from vdbmold.io.load import SUPPORTED
 
@@ -55,8 +54,19 @@ from vdbmold.io.load import SUPPORTED
 RECORD = "batch.json"
 RECORD_VERSION = 1
 #: The summary table's columns (batch.csv; batch.html shows the same).
-COLUMNS = ("model", "status", "note", "seconds", "peak_memory_mb", "release_check", "membrane_area_mm2", "parts",
-           "error", "input", "report")
+COLUMNS = (
+    "model",
+    "status",
+    "note",
+    "seconds",
+    "peak_memory_mb",
+    "release_check",
+    "membrane_area_mm2",
+    "parts",
+    "error",
+    "input",
+    "report",
+)
 #: What a process designs in run_isolated unless the job names another function ("module:function").
 DEFAULT_TASK = "vdbmold.batch.runner:run_model"
 
@@ -66,6 +76,7 @@ class SchedulerError(VdbmoldError):
 
 
 # --- the inputs ------------------------------------------------------------------------------
+
 
 def find_models(source) -> list[Path]:
     """The meshes a batch designs, as absolute paths: every file of the folder `source` whose
@@ -81,16 +92,20 @@ def find_models(source) -> list[Path]:
     if not src.exists():
         raise InputError(f"{src} does not exist: give a folder of meshes or a text file listing them, one a line")
     if src.is_dir():
-        models = sorted((p for p in src.iterdir()
-                         if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in SUPPORTED),
-                        key=lambda p: p.name)
+        models = sorted(
+            (p for p in src.iterdir() if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in SUPPORTED),
+            key=lambda p: p.name,
+        )
         if not models:
-            raise InputError(f"{src} holds no mesh file ({', '.join(SUPPORTED)}); give a folder of meshes "
-                             "or a text file listing them")
+            raise InputError(
+                f"{src} holds no mesh file ({', '.join(SUPPORTED)}); give a folder of meshes "
+                "or a text file listing them"
+            )
     else:
         if src.suffix.lower() in SUPPORTED:
-            raise InputError(f"{src} is a mesh, not a folder or a list of meshes; "
-                             f"'vdbmold design {src} -o OUT' designs one")
+            raise InputError(
+                f"{src} is a mesh, not a folder or a list of meshes; 'vdbmold design {src} -o OUT' designs one"
+            )
         try:
             text = src.read_text()
         except UnicodeDecodeError:
@@ -152,13 +167,23 @@ def prepare_out(out) -> Path:
 
 # --- one model, in the process that designs it -------------------------------------------------
 
+
 def _one_line(exc) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _failed(job, error, seconds=None, peak=None, code=1) -> dict:
-    return {"model": job["model"], "status": "failed", "code": code, "error": error, "seconds": seconds,
-            "peak_memory_mb": peak, "written": False, "host": socket.gethostname(), "pid": os.getpid()}
+    return {
+        "model": job["model"],
+        "status": "failed",
+        "code": code,
+        "error": error,
+        "seconds": seconds,
+        "peak_memory_mb": peak,
+        "written": False,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
 
 
 def run_model(job: dict) -> dict:
@@ -173,8 +198,9 @@ def run_model(job: dict) -> dict:
     t0 = time.perf_counter()
     code, error, written = 0, None, False
     try:
-        code, lines = cli.design_to_folder(job["mesh"], job["out"], job["params"], job.get("size"), job.get("units"),
-                                           force=True, quiet=True)
+        code, lines = cli.design_to_folder(
+            job["mesh"], job["out"], job["params"], job.get("size"), job.get("units"), force=True, quiet=True
+        )
         written = True
         if code:
             errs = [ln.removeprefix("error: ") for ln in lines if ln.startswith("error: ")]
@@ -186,12 +212,19 @@ def run_model(job: dict) -> dict:
         code, error = 5, "out of memory; use a larger --voxel-size"
     except OSError as exc:
         code, error = 1, _one_line(exc)
-    except Exception as exc:  # noqa: BLE001 -- a bug in one model must not stop the batch; it is recorded
+    except Exception as exc:
         code, error = 70, f"internal error (a bug): {type(exc).__name__}: {_one_line(exc)}"
-    res = {"model": job["model"], "status": "ok" if code == 0 else "failed", "code": code, "error": error,
-           "seconds": round(time.perf_counter() - t0, 2),
-           "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
-           "written": written, "host": socket.gethostname(), "pid": os.getpid()}
+    res = {
+        "model": job["model"],
+        "status": "ok" if code == 0 else "failed",
+        "code": code,
+        "error": error,
+        "seconds": round(time.perf_counter() - t0, 2),
+        "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+        "written": written,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
     if written:
         res.update(folder_summary(job["out"]))
     return res
@@ -217,10 +250,15 @@ def folder_summary(folder) -> dict:
             release = "both balls" if len(pieces) == 2 else f"all {len(pieces)} balls"
         else:
             release = "not balls: " + ", ".join(
-                f"piece {p.get('side')} Betti ({', '.join(str(b) for b in p.get('betti') or [])})" for p in bad)
+                f"piece {p.get('side')} Betti ({', '.join(str(b) for b in p.get('betti') or [])})" for p in bad
+            )
     area = f.get("metrics", "membrane_area")
-    return {"release_check": release, "membrane_area_mm2": round(float(area), 1) if area is not None else None,
-            "parts": len(f.parts), "report": f.has("report.html")}
+    return {
+        "release_check": release,
+        "membrane_area_mm2": round(float(area), 1) if area is not None else None,
+        "parts": len(f.parts),
+        "report": f.has("report.html"),
+    }
 
 
 def _resolve(name: str):
@@ -242,8 +280,13 @@ def run_isolated(job: dict) -> dict:
     with tempfile.TemporaryDirectory(prefix="vdbmold-batch-") as tmp:
         jf, rf = Path(tmp) / "job.json", Path(tmp) / "result.json"
         jf.write_text(json.dumps(job))
-        proc = subprocess.Popen([sys.executable, "-m", "vdbmold.batch.runner", str(jf), str(rf)], stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "vdbmold.batch.runner", str(jf), str(rf)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            stdin=subprocess.DEVNULL,
+        )
         try:
             _, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -309,7 +352,11 @@ def _pool_task(task, job):
     if job.get("timeout_s"):  # a child of this process designs it, so that it can be stopped
         name = task.__module__
         # a task from outside the package (the tests'): where its module is, for the child to import it
-        where = None if name.split(".")[0] == "vdbmold" else os.path.dirname(getattr(sys.modules.get(name), "__file__", "") or "")
+        where = (
+            None
+            if name.split(".")[0] == "vdbmold"
+            else os.path.dirname(getattr(sys.modules.get(name), "__file__", "") or "")
+        )
         return run_isolated(dict(job, task=f"{name}:{task.__name__}", task_path=where or None))
     return task(job)
 
@@ -329,8 +376,9 @@ def _pool_round(ctx, queue, jobs, n, task, events):
                 started.add(model)
                 events.started(model, f"pid {pid}")
 
-    with cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, max_tasks_per_child=1, initializer=_init_worker,
-                                initargs=(queue,)) as pool:
+    with cf.ProcessPoolExecutor(
+        max_workers=n, mp_context=ctx, max_tasks_per_child=1, initializer=_init_worker, initargs=(queue,)
+    ) as pool:
         futs = {pool.submit(_pool_task, task, job): job for job in jobs}
         pending = set(futs)
         while pending:
@@ -342,7 +390,7 @@ def _pool_round(ctx, queue, jobs, n, task, events):
                     res = fut.result()
                 except BrokenProcessPool:
                     continue
-                except Exception as exc:  # noqa: BLE001 -- the job could not be run (pickling, say): recorded
+                except Exception as exc:
                     res = _failed(job, f"could not run it in the pool: {type(exc).__name__}: {_one_line(exc)}")
                 done.add(job["model"])
                 events.finished(res)
@@ -381,11 +429,17 @@ def run_local(jobs, workers: int, events, task=run_model) -> None:
             started, not_started = _pool_round(ctx, queue, [job], 1, task, events)
             if started or not_started:
                 _remove_leftovers(job)
-                events.finished(_failed(job, "the process designing it died (a crash, or killed: out of memory?), "
-                                             "also when it ran alone", seconds=round(time.perf_counter() - t0, 2)))
+                events.finished(
+                    _failed(
+                        job,
+                        "the process designing it died (a crash, or killed: out of memory?), also when it ran alone",
+                        seconds=round(time.perf_counter() - t0, 2),
+                    )
+                )
 
 
 # --- Dask distributed ----------------------------------------------------------------------------
+
 
 def _dask_task(job, topic):
     """One model on a Dask worker: a start event for the client's progress, then the model in a
@@ -394,7 +448,7 @@ def _dask_task(job, topic):
         from distributed import get_worker
 
         get_worker().log_event(topic, {"model": job["model"], "host": socket.gethostname(), "pid": os.getpid()})
-    except Exception:  # noqa: BLE001 -- the start line is progress only; the model runs without it
+    except Exception:
         pass
     return run_isolated(job)
 
@@ -408,8 +462,10 @@ def scheduler_address(address: str) -> str:
     if "://" not in a:
         a = "tcp://" + a
     if not re.fullmatch(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+):\d{1,5}", a):
-        raise InputError(f"--scheduler must be the address of a Dask scheduler, tcp://HOST:PORT "
-                         f"(the one 'dask scheduler' prints), not {address!r}")
+        raise InputError(
+            f"--scheduler must be the address of a Dask scheduler, tcp://HOST:PORT "
+            f"(the one 'dask scheduler' prints), not {address!r}"
+        )
     return a
 
 
@@ -419,15 +475,18 @@ def connect(address: str):
     try:
         from distributed import Client
     except ImportError as exc:
-        raise EnvironmentProblem(f"--scheduler needs Dask distributed ({exc}): pip install distributed, "
-                                 "or bash tools/setup.sh") from None
+        raise EnvironmentProblem(
+            f"--scheduler needs Dask distributed ({exc}): pip install distributed, or bash tools/setup.sh"
+        ) from None
     timeout = config.BATCH_SCHEDULER_TIMEOUT_S
     try:
         return Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:  # not there, or not a scheduler
-        raise SchedulerError(f"cannot reach the Dask scheduler at {address} within {timeout:g} s ({_one_line(exc)}); "
-                             f"start one ('dask scheduler') and its workers ('dask worker {address}'), or leave "
-                             "out --scheduler to design on this machine") from None
+        raise SchedulerError(
+            f"cannot reach the Dask scheduler at {address} within {timeout:g} s ({_one_line(exc)}); "
+            f"start one ('dask scheduler') and its workers ('dask worker {address}'), or leave "
+            "out --scheduler to design on this machine"
+        ) from None
 
 
 def run_dask(jobs, client, events) -> None:
@@ -438,21 +497,25 @@ def run_dask(jobs, client, events) -> None:
     run_id = uuid.uuid4().hex[:12]
     topic = f"vdbmold-batch-{run_id}"
     with client:
-        client.subscribe_topic(topic, lambda event: events.started(
-            event[1]["model"], f"{event[1]['host']} pid {event[1]['pid']}"))
-        futs = {client.submit(_dask_task, job, topic, key=f"vdbmold-{job['model']}-{run_id}", pure=False): job
-                for job in jobs}
+        client.subscribe_topic(
+            topic, lambda event: events.started(event[1]["model"], f"{event[1]['host']} pid {event[1]['pid']}")
+        )
+        futs = {
+            client.submit(_dask_task, job, topic, key=f"vdbmold-{job['model']}-{run_id}", pure=False): job
+            for job in jobs
+        }
         for fut in as_completed(futs, loop=client.loop):
             job = futs[fut]
             try:
                 res = fut.result()
-            except Exception as exc:  # noqa: BLE001 -- KilledWorker, a lost task: this model failed, not the batch
+            except Exception as exc:
                 res = _failed(job, f"the Dask task failed: {type(exc).__name__}: {_one_line(exc)}")
             events.finished(res)
         client.unsubscribe_topic(topic)
 
 
 # --- the batch --------------------------------------------------------------------------------
+
 
 class _Events:
     """Progress lines (stderr; none when quiet) and the record, as models start and finish."""
@@ -490,19 +553,23 @@ class _Events:
         model = res["model"]
         job = self.jobs[model]
         self.results[model] = res
-        entry = {"input": job["fingerprint"], "parameters": job["parameters"], "finished": _now(),
-                 **{k: res.get(k) for k in ("status", "code", "error", "seconds", "peak_memory_mb", "host")}}
+        entry = {
+            "input": job["fingerprint"],
+            "parameters": job["parameters"],
+            "finished": _now(),
+            **{k: res.get(k) for k in ("status", "code", "error", "seconds", "peak_memory_mb", "host")},
+        }
         with self.lock:
             self.record["models"][model] = entry
             write_record(self.out, self.record)
         mb = f"{res['peak_memory_mb']:6.0f} MB" if res.get("peak_memory_mb") is not None else "     - MB"
         s = f"{res['seconds']:7.1f} s" if res.get("seconds") is not None else "      - s"
-        tail = (f"  {res.get('release_check') or ''}" if res["status"] == "ok" else f"  {res['error']}")
+        tail = f"  {res.get('release_check') or ''}" if res["status"] == "ok" else f"  {res['error']}"
         self.say(f"  {'ok' if res['status'] == 'ok' else 'FAILED':<7} {model:<{self.width}}  {s} {mb}{tail}")
 
 
 def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 def read_record(out: Path) -> dict:
@@ -545,8 +612,21 @@ def done_earlier(out: Path, model: str, entry, fp, parameters) -> bool:
     return bool(folder_summary(folder).get("report"))
 
 
-def run(source, out, params: dict, size=None, units=None, *, workers=None, scheduler=None, force=False, quiet=False,
-        timeout=None, task=run_model, stream=None) -> dict:
+def run(
+    source,
+    out,
+    params: dict,
+    size=None,
+    units=None,
+    *,
+    workers=None,
+    scheduler=None,
+    force=False,
+    quiet=False,
+    timeout=None,
+    task=run_model,
+    stream=None,
+) -> dict:
     """Design every model of `source` (find_models) into OUT/<stem>/ with `params` (as
     `vdbmold design` takes them), locally in `workers` processes (default: the CPUs this process
     may use) or on the Dask cluster at `scheduler`; skip the models done earlier unless `force`;
@@ -559,13 +639,15 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
     Returns {"rows": [one dict per model, COLUMNS], "csv": Path, "html": Path, "seconds": float}.
     Raises InputError for bad inputs, parameters or OUT, SchedulerError for an unreachable scheduler.
     """
-    from vdbmold.io import load
     from vdbmold import params as params_mod
+    from vdbmold.io import load
 
     t0 = time.perf_counter()
     if scheduler is not None and workers is not None:
-        raise InputError("--workers is for the local pool; with --scheduler the cluster's workers design the "
-                         "models (start them with 'dask worker ADDR --nthreads 1')")
+        raise InputError(
+            "--workers is for the local pool; with --scheduler the cluster's workers design the "
+            "models (start them with 'dask worker ADDR --nthreads 1')"
+        )
     if workers is None:
         workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if workers < 1:
@@ -588,9 +670,16 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
     for mesh in models:
         model = mesh.stem
         fp = fingerprint(mesh)
-        job = {"model": model, "mesh": str(mesh), "out": str(out / model), "params": p, "size": size,
-               "units": units, "fingerprint": fp or {"path": str(mesh), "bytes": None, "sha256": None},
-               "parameters": parameters}
+        job = {
+            "model": model,
+            "mesh": str(mesh),
+            "out": str(out / model),
+            "params": p,
+            "size": size,
+            "units": units,
+            "fingerprint": fp or {"path": str(mesh), "bytes": None, "sha256": None},
+            "parameters": parameters,
+        }
         if timeout is not None:
             job["timeout_s"] = float(timeout)
         jobs[model] = job
@@ -607,11 +696,16 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
             raise
     events = _Events(out, record, jobs, quiet, stream)
     events.total = len(todo)
-    where = (f"on the Dask cluster at {scheduler}" if scheduler is not None
-             else f"in {min(workers, max(len(todo), 1))} local process(es)")
-    events.say(f"vdbmold {__version__} batch: {len(models)} model(s) from {source} into {out}/"
-               + (f"; {len(skipped)} done earlier" if skipped else "")
-               + (f"; designing {len(todo)} {where}" if todo else ""))
+    where = (
+        f"on the Dask cluster at {scheduler}"
+        if scheduler is not None
+        else f"in {min(workers, max(len(todo), 1))} local process(es)"
+    )
+    events.say(
+        f"vdbmold {__version__} batch: {len(models)} model(s) from {source} into {out}/"
+        + (f"; {len(skipped)} done earlier" if skipped else "")
+        + (f"; designing {len(todo)} {where}" if todo else "")
+    )
     for m in skipped:
         events.say(f"  skipped {m:<{events.width}}  done earlier (the same input and parameters); --force redoes it")
     if todo:
@@ -626,26 +720,54 @@ def run(source, out, params: dict, size=None, units=None, *, workers=None, sched
         folder = out / model
         if model in skipped:
             e = record["models"][model]
-            row = {"status": "skipped", "note": "done earlier", "seconds": e.get("seconds"),
-                   "peak_memory_mb": e.get("peak_memory_mb"), "error": None, **folder_summary(folder)}
+            row = {
+                "status": "skipped",
+                "note": "done earlier",
+                "seconds": e.get("seconds"),
+                "peak_memory_mb": e.get("peak_memory_mb"),
+                "error": None,
+                **folder_summary(folder),
+            }
         else:
             res = events.results.get(model) or _failed(job, "no result came back")
-            row = {"status": res["status"], "note": None, **{k: res.get(k) for k in (
-                "seconds", "peak_memory_mb", "error", "release_check", "membrane_area_mm2", "parts", "report")}}
-        row.update(model=model, input=job["mesh"],
-                   report=f"{model}/report.html" if row.get("report") else None)
+            row = {
+                "status": res["status"],
+                "note": None,
+                **{
+                    k: res.get(k)
+                    for k in (
+                        "seconds",
+                        "peak_memory_mb",
+                        "error",
+                        "release_check",
+                        "membrane_area_mm2",
+                        "parts",
+                        "report",
+                    )
+                },
+            }
+        row.update(model=model, input=job["mesh"], report=f"{model}/report.html" if row.get("report") else None)
         rows.append({k: row.get(k) for k in COLUMNS})
     seconds = time.perf_counter() - t0
     write_csv(out / "batch.csv", rows)
-    write_html(out / "batch.html", rows, out, parameters, seconds,
-               f"the Dask cluster at {scheduler}" if scheduler else f"{workers} local process(es)")
+    write_html(
+        out / "batch.html",
+        rows,
+        out,
+        parameters,
+        seconds,
+        f"the Dask cluster at {scheduler}" if scheduler else f"{workers} local process(es)",
+    )
     n = {s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "skipped")}
-    events.say(f"wrote {out / 'batch.csv'} and {out / 'batch.html'}: {n['ok']} ok, {n['failed']} failed, "
-               f"{n['skipped']} skipped (done earlier), {seconds:.1f} s")
+    events.say(
+        f"wrote {out / 'batch.csv'} and {out / 'batch.html'}: {n['ok']} ok, {n['failed']} failed, "
+        f"{n['skipped']} skipped (done earlier), {seconds:.1f} s"
+    )
     return {"rows": rows, "csv": out / "batch.csv", "html": out / "batch.html", "seconds": seconds}
 
 
 # --- the summary ------------------------------------------------------------------------------
+
 
 def write_csv(path: Path, rows) -> None:
     buf = io.StringIO()
@@ -674,29 +796,34 @@ def write_html(path: Path, rows, out: Path, parameters: dict, seconds: float, en
     n = {s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "skipped")}
     body = []
     for r in rows:
-        name = (f'<a href="{E(quote(r["report"]))}">{E(r["model"])}</a>' if r["report"] else E(r["model"]))
+        name = f'<a href="{E(quote(r["report"]))}">{E(r["model"])}</a>' if r["report"] else E(r["model"])
         status = r["status"] + (f" ({r['note']})" if r["note"] else "")
-        body.append(f'<tr><td>{name}</td><td class="{E(r["status"])}">{E(status)}</td>'
-                    f'<td class="n">{num(r["seconds"], "{:.1f}")}</td><td class="n">{num(r["peak_memory_mb"], "{:.0f}")}</td>'
-                    f'<td>{E(r["release_check"] or "")}</td><td class="n">{num(r["membrane_area_mm2"], "{:.0f}")}</td>'
-                    f'<td class="n">{num(r["parts"], "{}")}</td><td>{E(r["error"] or "")}</td>'
-                    f'<td><code>{E(r["input"])}</code></td></tr>')
-    params = "".join(f"<tr><td><code>{E(str(k))}</code></td><td>{E(json.dumps(v))}</td></tr>"
-                     for k, v in sorted(parameters.items()))
+        body.append(
+            f'<tr><td>{name}</td><td class="{E(r["status"])}">{E(status)}</td>'
+            f'<td class="n">{num(r["seconds"], "{:.1f}")}</td><td class="n">{num(r["peak_memory_mb"], "{:.0f}")}</td>'
+            f'<td>{E(r["release_check"] or "")}</td><td class="n">{num(r["membrane_area_mm2"], "{:.0f}")}</td>'
+            f'<td class="n">{num(r["parts"], "{}")}</td><td>{E(r["error"] or "")}</td>'
+            f"<td><code>{E(r['input'])}</code></td></tr>"
+        )
+    params = "".join(
+        f"<tr><td><code>{E(str(k))}</code></td><td>{E(json.dumps(v))}</td></tr>" for k, v in sorted(parameters.items())
+    )
     title = f"vdbmold batch: {out.name}"
-    page = (f'<!doctype html><html lang="en"><head><meta charset="utf-8"><title>{E(title)}</title>'
-            '<meta name="viewport" content="width=device-width, initial-scale=1">'
-            "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'\">"
-            f"<style>{CSS}</style></head><body><h1>{E(title)}</h1>"
-            f'<p class="sub">{len(rows)} model(s): {n["ok"]} ok, {n["failed"]} failed, {n["skipped"]} skipped (done '
-            f"earlier, with the same input and parameters); {seconds:.1f} s on {E(engine)}; written {E(_now())} by "
-            f"vdbmold {E(__version__)}. Seconds and peak memory are those of the process that designed the model "
-            "(for a skipped one, of the run that did). A model's name links its report.</p>"
-            "<table><thead><tr><th>model</th><th>status</th><th>seconds</th><th>peak memory (MB)</th>"
-            "<th>release check</th><th>membrane area (mm<sup>2</sup>)</th><th>parts</th><th>error</th><th>input</th>"
-            f"</tr></thead><tbody>{''.join(body)}</tbody></table>"
-            f"<details><summary>parameters</summary><table>{params}</table></details>"
-            "</body></html>\n")
+    page = (
+        f'<!doctype html><html lang="en"><head><meta charset="utf-8"><title>{E(title)}</title>'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; style-src 'unsafe-inline'\">"
+        f"<style>{CSS}</style></head><body><h1>{E(title)}</h1>"
+        f'<p class="sub">{len(rows)} model(s): {n["ok"]} ok, {n["failed"]} failed, {n["skipped"]} skipped (done '
+        f"earlier, with the same input and parameters); {seconds:.1f} s on {E(engine)}; written {E(_now())} by "
+        f"vdbmold {E(__version__)}. Seconds and peak memory are those of the process that designed the model "
+        "(for a skipped one, of the run that did). A model's name links its report.</p>"
+        "<table><thead><tr><th>model</th><th>status</th><th>seconds</th><th>peak memory (MB)</th>"
+        "<th>release check</th><th>membrane area (mm<sup>2</sup>)</th><th>parts</th><th>error</th><th>input</th>"
+        f"</tr></thead><tbody>{''.join(body)}</tbody></table>"
+        f"<details><summary>parameters</summary><table>{params}</table></details>"
+        "</body></html>\n"
+    )
     _write_atomic(path, page)
 
 

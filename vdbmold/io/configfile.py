@@ -67,6 +67,7 @@ def read(path) -> dict:
             raise InputError(f"--config {path}: {key} must be a single value, not a {type(value).__name__}")
         out[name] = value
     if unknown:
-        raise InputError(f"--config {path}: unknown parameter(s) {', '.join(unknown)} "
-                         f"(known: {', '.join(known_names())})")
+        raise InputError(
+            f"--config {path}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(known_names())})"
+        )
     return out

@@ -42,8 +42,9 @@ class DesignFolder:
             raise InputError(f"{self.path} is not a folder: give a folder written by 'vdbmold design'")
         dj = self.path / "design.json"
         if not dj.is_file():
-            raise InputError(f"{self.path} is not a design folder (it has no design.json): "
-                             "give a folder written by 'vdbmold design'")
+            raise InputError(
+                f"{self.path} is not a design folder (it has no design.json): give a folder written by 'vdbmold design'"
+            )
         try:
             doc = json.loads(dj.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -58,9 +59,9 @@ class DesignFolder:
         """doc[k0][k1]..., or `default` where a key is missing or a level is not a dict."""
         x = self.doc
         for k in keys:
-            if isinstance(x, dict) and k in x and x[k] is not None:
-                x = x[k]
-            elif isinstance(x, list) and isinstance(k, int) and -len(x) <= k < len(x):
+            if (isinstance(x, dict) and k in x and x[k] is not None) or (
+                isinstance(x, list) and isinstance(k, int) and -len(x) <= k < len(x)
+            ):
                 x = x[k]
             else:
                 return default
@@ -190,8 +191,9 @@ def level_surface(field, grid, level: float, gradient_direction: str = "descent"
 
     if not (np.nanmin(field) < level < np.nanmax(field)):
         return None
-    v, f, _, _ = measure.marching_cubes(np.asarray(field, np.float32), level, spacing=(grid.voxel_size,) * 3,
-                                        gradient_direction=gradient_direction)
+    v, f, _, _ = measure.marching_cubes(
+        np.asarray(field, np.float32), level, spacing=(grid.voxel_size,) * 3, gradient_direction=gradient_direction
+    )
     return v + np.asarray(grid.origin), f.astype(np.int64)
 
 

@@ -84,24 +84,27 @@ def read_mesh(path):
             warnings.simplefilter("ignore")
             loaded = trimesh.load(str(path), process=False)
     except Exception as exc:  # trimesh raises many types on garbage; all mean "not a mesh"
-        raise InputError(f"{path} could not be read as a {path.suffix[1:].upper()} mesh "
-                         f"({type(exc).__name__}: {exc}); check that the file is complete") from None
+        raise InputError(
+            f"{path} could not be read as a {path.suffix[1:].upper()} mesh "
+            f"({type(exc).__name__}: {exc}); check that the file is complete"
+        ) from None
     if isinstance(loaded, trimesh.Scene):
         meshes = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)] if loaded.geometry else []
         if not meshes:
             raise InputError(f"{path} holds no triangle mesh")
         loaded = trimesh.util.concatenate(meshes)
     if not isinstance(loaded, trimesh.Trimesh):
-        raise InputError(f"{path} holds {type(loaded).__name__} data, not triangles; "
-                         "vdbmold needs a triangle mesh")
+        raise InputError(f"{path} holds {type(loaded).__name__} data, not triangles; vdbmold needs a triangle mesh")
     vertices = np.asarray(loaded.vertices, dtype=np.float64)
     faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0 or len(vertices) == 0:
         raise InputError(f"{path} has no triangles")
     if not np.all(np.isfinite(vertices)):
         bad = int((~np.isfinite(vertices)).any(axis=1).sum())
-        raise InputError(f"{path} has {bad} vertices with NaN or infinite coordinates; "
-                         "fix or remove them in the program that wrote the file")
+        raise InputError(
+            f"{path} has {bad} vertices with NaN or infinite coordinates; "
+            "fix or remove them in the program that wrote the file"
+        )
     if faces.min() < 0 or faces.max() >= len(vertices):
         raise InputError(f"{path} has faces that refer to missing vertices")
     return vertices, faces
@@ -111,7 +114,7 @@ def _duplicate_faces(faces):
     """Index of the first copy of each distinct face (vertex order ignored), sorted."""
     srt = np.sort(faces, axis=1)
     n = int(faces.max()) + 1
-    if n < 2 ** 20:  # one int64 key per face: much faster than a row-wise unique
+    if n < 2**20:  # one int64 key per face: much faster than a row-wise unique
         keys = (srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2]
         _, first = np.unique(keys, return_index=True)
     else:
@@ -204,8 +207,12 @@ def _diagnose(vertices, faces):
     tri = vertices[faces]
     area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     scale = max(float(np.ptp(vertices, axis=0).max()), 1e-300)
-    degenerate = (area2 <= (1e-12 * scale) ** 2) | (faces[:, 0] == faces[:, 1]) | \
-        (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
+    degenerate = (
+        (area2 <= (1e-12 * scale) ** 2)
+        | (faces[:, 0] == faces[:, 1])
+        | (faces[:, 1] == faces[:, 2])
+        | (faces[:, 2] == faces[:, 0])
+    )
     duplicate = len(faces) - len(_duplicate_faces(faces))
     table = _edge_table(faces)
     directed, keys, uniq, inverse, counts = table
@@ -226,21 +233,34 @@ def _diagnose(vertices, faces):
     lo = vertices[used].min(axis=0)
     hi = vertices[used].max(axis=0)
     return MeshReport(
-        triangles=int(len(faces)), vertices=int(used.sum()), closed=bool(closed),
-        components=int(n_comp_used), boundary_loops=len(loops), largest_hole=largest,
-        nonmanifold_edges=nonmanifold, winding_consistent=bool(consistent),
-        degenerate_faces=int(degenerate.sum()), duplicate_faces=int(duplicate), genus=genus,
-        bounds=[lo.tolist(), hi.tolist()], extents=(hi - lo).tolist()), (table, (n_comp, vlab, flab), loops)
+        triangles=int(len(faces)),
+        vertices=int(used.sum()),
+        closed=bool(closed),
+        components=int(n_comp_used),
+        boundary_loops=len(loops),
+        largest_hole=largest,
+        nonmanifold_edges=nonmanifold,
+        winding_consistent=bool(consistent),
+        degenerate_faces=int(degenerate.sum()),
+        duplicate_faces=int(duplicate),
+        genus=genus,
+        bounds=[lo.tolist(), hi.tolist()],
+        extents=(hi - lo).tolist(),
+    ), (table, (n_comp, vlab, flab), loops)
 
 
 def likely_units(longest: float) -> str | None:
     """A warning for a model whose size suggests it is not in millimetres, else None."""
     if longest < config.UNIT_WARN_LOW:
-        return (f"the model is {longest:.4g} units across: that looks like metres "
-                f"({longest * 1000:.0f} mm if so); say --units m or --size MM")
+        return (
+            f"the model is {longest:.4g} units across: that looks like metres "
+            f"({longest * 1000:.0f} mm if so); say --units m or --size MM"
+        )
     if longest > config.UNIT_WARN_HIGH:
-        return (f"the model is {longest:.4g} units across: that looks like micrometres "
-                f"({longest / 1000:.0f} mm if so); say --size MM or --units")
+        return (
+            f"the model is {longest:.4g} units across: that looks like micrometres "
+            f"({longest / 1000:.0f} mm if so); say --size MM or --units"
+        )
     return None
 
 
@@ -309,8 +329,12 @@ def _repair(vertices, faces, params: dict, topology=None):
     diag = float(np.linalg.norm(np.ptp(vertices, axis=0)))
     if diag == 0:
         raise InputError("the mesh has zero extent (all vertices coincide)")
-    bad = (area2 <= (1e-12 * diag) ** 2) | (faces[:, 0] == faces[:, 1]) | \
-        (faces[:, 1] == faces[:, 2]) | (faces[:, 2] == faces[:, 0])
+    bad = (
+        (area2 <= (1e-12 * diag) ** 2)
+        | (faces[:, 0] == faces[:, 1])
+        | (faces[:, 1] == faces[:, 2])
+        | (faces[:, 2] == faces[:, 0])
+    )
     if bad.any():
         note("removed degenerate faces", bad.sum(), "zero-area triangles")
         faces = faces[~bad]
@@ -335,9 +359,12 @@ def _repair(vertices, faces, params: dict, topology=None):
     small = has_faces & (comp_area < params["debris"] * comp_area.max())
     if small.any():
         drop = small[flab]
-        note("dropped debris", int(small.sum()),
-             f"{int(drop.sum())} triangles in parts below {params['debris']:.0%} of the largest "
-             f"part's area ({comp_area[small].sum():.1f} mm^2 in all)")
+        note(
+            "dropped debris",
+            int(small.sum()),
+            f"{int(drop.sum())} triangles in parts below {params['debris']:.0%} of the largest "
+            f"part's area ({comp_area[small].sum():.1f} mm^2 in all)",
+        )
         faces = faces[~drop]
         clean = False
 
@@ -356,22 +383,31 @@ def _repair(vertices, faces, params: dict, topology=None):
         if len(flab) != len(faces):
             n_comp, vlab, flab = _components(len(vertices), faces)
         tri = vertices[faces]
-        part_area = np.bincount(flab, weights=np.linalg.norm(
-            np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2, minlength=n_comp)
+        part_area = np.bincount(
+            flab,
+            weights=np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2,
+            minlength=n_comp,
+        )
         width = np.array([_loop_shape(vertices, lp)[0] for lp in loops])
         part = np.array([vlab[lp[0, 0]] for lp in loops])
-        small = (width <= config.SMALL_HOLE_MM) & (part_area[part] >= config.SMALL_HOLE_PART_RATIO * width ** 2)
+        small = (width <= config.SMALL_HOLE_MM) & (part_area[part] >= config.SMALL_HOLE_PART_RATIO * width**2)
         if small.any():
             vertices, faces = _fill_loops(vertices, faces, [lp for lp, s in zip(loops, small) if s])
             table = _edge_table(faces)
             n_comp = None
-            note("filled small holes", int(small.sum()),
-                 f"holes up to {config.SMALL_HOLE_MM:g} mm across in larger parts, each closed by a fan from its centre")
+            note(
+                "filled small holes",
+                int(small.sum()),
+                f"holes up to {config.SMALL_HOLE_MM:g} mm across in larger parts, each closed by a fan from its centre",
+            )
         if (~small).any():
             closed = False
-            note("left openings to the winding number", int((~small).sum()),
-                 f"boundary loops, the widest {width[~small].max():.1f} mm across; no triangle is added: the "
-                 "solid's sign comes from the generalized winding number of all parts together, which spans them")
+            note(
+                "left openings to the winding number",
+                int((~small).sum()),
+                f"boundary loops, the widest {width[~small].max():.1f} mm across; no triangle is added: the "
+                "solid's sign comes from the generalized winding number of all parts together, which spans them",
+            )
     # orientation
     if not _consistent(table[0], table[3], table[4]):
         import trimesh
@@ -399,8 +435,11 @@ def _repair(vertices, faces, params: dict, topology=None):
         flip = inverted[flab]
         faces = faces.copy()
         faces[flip] = faces[flip][:, ::-1]
-        note("turned inside-out parts outward", int(inverted.sum()),
-             f"{int(flip.sum())} triangles of closed parts with negative volume reversed")
+        note(
+            "turned inside-out parts outward",
+            int(inverted.sum()),
+            f"{int(flip.sum())} triangles of closed parts with negative volume reversed",
+        )
         clean = False
 
     # open parts facing inward (a range scan stored facing away from its scanner): the winding
@@ -414,14 +453,20 @@ def _repair(vertices, faces, params: dict, topology=None):
             flip = np.isin(flab, turn)
             faces = faces.copy()
             faces[flip] = faces[flip][:, ::-1]
-            note("turned open parts outward", len(turn),
-                 f"{int(flip.sum())} triangles of open parts that faced inward reversed")
+            note(
+                "turned open parts outward",
+                len(turn),
+                f"{int(flip.sum())} triangles of open parts that faced inward reversed",
+            )
             clean = False
 
     if (counts > 2).any():
         clean = False
-        note("found non-manifold edges", int((counts > 2).sum()),
-             "kept; the solid's sign comes from winding numbers, which tolerate them")
+        note(
+            "found non-manifold edges",
+            int((counts > 2).sum()),
+            "kept; the solid's sign comes from winding numbers, which tolerate them",
+        )
 
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
@@ -456,18 +501,47 @@ def load(path, size=None, units=None, params=None, strict: bool = True) -> Loade
     # so that the diagnosis is about the surface, not the file format.
     vertices, faces, merged = _weld(vertices, faces)
     report, topology = _diagnose(vertices, faces)
-    welded = [{"what": "welded vertices", "count": int(merged),
-               "detail": "vertices at identical positions (seams of the file format) merged"}] if merged else []
+    welded = (
+        [
+            {
+                "what": "welded vertices",
+                "count": int(merged),
+                "detail": "vertices at identical positions (seams of the file format) merged",
+            }
+        ]
+        if merged
+        else []
+    )
     try:
         if min(report.extents) <= 1e-9 * max(max(report.extents), 1e-300):
-            raise InputError(f"{path} is flat (zero thickness along one axis): a sheet has no volume "
-                             "to cast; give a closed surface that bounds a solid")
+            raise InputError(
+                f"{path} is flat (zero thickness along one axis): a sheet has no volume "
+                "to cast; give a closed surface that bounds a solid"
+            )
         v, f, repairs, clean, closed = _repair(vertices, faces, p, topology)
     except InputError as exc:
         if strict:
             raise
-        return LoadedMesh(vertices=vertices, faces=faces, path=str(path), scale=s, report=report,
-                          repairs=welded, clean=False, warnings=warns, closed=report.closed, refusal=str(exc))
-    return LoadedMesh(vertices=v, faces=f, path=str(path), scale=s, report=report,
-                      repairs=welded + repairs, clean=clean and report.closed and report.winding_consistent,
-                      warnings=warns, closed=closed)
+        return LoadedMesh(
+            vertices=vertices,
+            faces=faces,
+            path=str(path),
+            scale=s,
+            report=report,
+            repairs=welded,
+            clean=False,
+            warnings=warns,
+            closed=report.closed,
+            refusal=str(exc),
+        )
+    return LoadedMesh(
+        vertices=v,
+        faces=f,
+        path=str(path),
+        scale=s,
+        report=report,
+        repairs=welded + repairs,
+        clean=clean and report.closed and report.winding_consistent,
+        warnings=warns,
+        closed=closed,
+    )

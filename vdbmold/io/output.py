@@ -16,19 +16,28 @@ from pathlib import Path
 
 import numpy as np
 
-from vdbmold.analysis import cut_mesh
-from vdbmold.analysis import release
-from vdbmold.report import pictures
-from vdbmold.io import vdb
 from vdbmold import __version__
+from vdbmold.analysis import cut_mesh, release
 from vdbmold.errors import InputError
+from vdbmold.io import vdb
+from vdbmold.report import pictures
 
 FORMAT_VERSION = 1
 
 #: the distributions whose versions shape a design (design.json "versions"): the pipeline's
 #: numerics, the mesh libraries, the compiler of the kernels, the pictures' renderer
-VERSIONED = ("numpy", "scipy", "scikit-image", "trimesh", "manifold3d", "gudhi", "numba", "llvmlite",
-             "matplotlib", "networkx")
+VERSIONED = (
+    "numpy",
+    "scipy",
+    "scikit-image",
+    "trimesh",
+    "manifold3d",
+    "gudhi",
+    "numba",
+    "llvmlite",
+    "matplotlib",
+    "networkx",
+)
 
 
 def check_target(out, force: bool) -> Path:
@@ -123,22 +132,33 @@ def design_json(design, peak_mb: float) -> dict:
         "parameters": dict(design.params, size=design.size, units=design.units),
         "grid": design.grid.to_dict(),
         "solid": design.solid_report,
-        "directions": dict(design.parting.to_dict(), **{k: design.pouring[k] for k in ("silicone", "resin", "resin_unconstrained") if k in design.pouring})
-        if design.has("pouring") else (design.parting.to_dict() if design.has("parting") else None),
+        "directions": dict(
+            design.parting.to_dict(),
+            **{k: design.pouring[k] for k in ("silicone", "resin", "resin_unconstrained") if k in design.pouring},
+        )
+        if design.has("pouring")
+        else (design.parting.to_dict() if design.has("parting") else None),
         "vents": design.pouring["vents"] if design.has("pouring") else None,
         # trapped area (mm^2) per candidate up direction: the report's direction maps
         "pouring_maps": dict(design.pouring["score_map"], tilt_deg=design.params["tilt_deg"])
-        if design.has("pouring") else None,
+        if design.has("pouring")
+        else None,
         "hull": dict(design.hull_report, split=design.params["hull_split"]) if design.has("hull_report") else None,
         "escape": design.escape_report if design.has("escape_report") else None,
-        "metrics": {"parting_area": design.membrane_report["parting_area_mm2"],
-                    "membrane_area": design.membrane_report["membrane_area_mm2"],
-                    "membrane_count": design.membrane_report["membrane_count"],
-                    "cut_mesh_faces": design.membrane_report["faces"],
-                    "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)) if design.has("membrane_cuts") else 0,
-                    "pieces": [{k: p[k] for k in ("side", "volume", "betti", "tunnels_at") if k in p}
-                               for p in design.pieces]
-                    if design.has("pieces") else None} if design.has("membrane_report") else None,
+        "metrics": {
+            "parting_area": design.membrane_report["parting_area_mm2"],
+            "membrane_area": design.membrane_report["membrane_area_mm2"],
+            "membrane_count": design.membrane_report["membrane_count"],
+            "cut_mesh_faces": design.membrane_report["faces"],
+            "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts))
+            if design.has("membrane_cuts")
+            else 0,
+            "pieces": [{k: p[k] for k in ("side", "volume", "betti", "tunnels_at") if k in p} for p in design.pieces]
+            if design.has("pieces")
+            else None,
+        }
+        if design.has("membrane_report")
+        else None,
         "membrane_test": design.cuts_report if design.has("cuts_report") else None,
         "release": design.release_report if design.has("release_report") else None,
         "parts": design.parts_json if design.has("parts_json") else None,
@@ -183,29 +203,37 @@ def atomic_folder(out, force: bool):
 def write_design_files(design, folder, peak_mb: float) -> None:
     """The design folder's files, written into an existing folder."""
     tmp = Path(folder)
-    vdb.write_grids(tmp / "object_sdf.vdb",
-                    [("object_sdf", design.object_sdf, "level_set", design.grid)])
+    vdb.write_grids(tmp / "object_sdf.vdb", [("object_sdf", design.object_sdf, "level_set", design.grid)])
     if design.has("object_surface"):
-        pictures.invented_figure(tmp / "invented.png", *design.object_surface, design.invented_faces,
-                               design.solid_report["invented_share"])
+        pictures.invented_figure(
+            tmp / "invented.png", *design.object_surface, design.invented_faces, design.solid_report["invented_share"]
+        )
     if design.has("escape"):
         e = design.escape
         sides = design.sides if design.has("sides") else e.side
         pd = design.parting
         vdb.write_grids(tmp / "escape.vdb", [("escape", e.distance, "float", design.grid)])
         vdb.write_grids(tmp / "sides.vdb", [("sides", sides, "int", design.grid)])
-        pictures.side_slices(tmp / "sides.png", sides, design.object_sdf, design.grid, [pd.d1, pd.d2],
-                           title=f"silicone sides ({design.params['hull_split']} split, "
-                                 f"{design.params['escape_solver']}); orange: side 1, blue: side 2")
+        pictures.side_slices(
+            tmp / "sides.png",
+            sides,
+            design.object_sdf,
+            design.grid,
+            [pd.d1, pd.d2],
+            title=f"silicone sides ({design.params['hull_split']} split, "
+            f"{design.params['escape_solver']}); orange: side 1, blue: side 2",
+        )
     if design.has("cuts"):
-        vdb.write_grids(tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int",
-                                            design.grid)])
+        vdb.write_grids(
+            tmp / "cuts.vdb", [("cuts", release.pack_cuts(design.cuts, design.cut_tags), "int", design.grid)]
+        )
     if design.has("cut_mesh"):
         c = design.cut_mesh
         cut_mesh.write_ply(tmp / "membranes.ply", c)
         cut_mesh.write_ply(tmp / "parting.ply", c.part(cut_mesh.TAG_PARTING))
-        pictures.cut_mesh_figure(tmp / "membranes.png", c, *design.object_surface,
-                               [design.parting.d1, design.parting.d2])
+        pictures.cut_mesh_figure(
+            tmp / "membranes.png", c, *design.object_surface, [design.parting.d1, design.parting.d2]
+        )
     if design.has("pouring"):
         pictures.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
     if design.has("parts"):
@@ -217,7 +245,9 @@ def write_design_files(design, folder, peak_mb: float) -> None:
         dirs = {"silicone_1": design.parting.d1, "silicone_2": design.parting.d2}
         dirs.update({f"shell_{k}": design.parts_report["pull"][f"shell_{k}"]["direction"] for k in (1, 2)})
         meshes = {"object": (obj.vertices, obj.faces)}
-        meshes.update({n: (pt.mesh.vertices, pt.mesh.faces) for n, pt in design.parts.items() if not n.startswith("pin_")})
+        meshes.update(
+            {n: (pt.mesh.vertices, pt.mesh.faces) for n, pt in design.parts.items() if not n.startswith("pin_")}
+        )
         pictures.parts_figure(tmp / "parts.png", meshes, COLOURS, dirs)
     write_json(tmp / "design.json", design_json(design, peak_mb))
 

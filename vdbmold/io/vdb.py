@@ -20,9 +20,11 @@ from vdbmold.grid import Grid
 
 _MODULE = None
 
-_FIX = ("install it with: apt-get install python3-openvdb, then link "
-        "/usr/lib/python3/dist-packages/pyopenvdb*.so into the virtual environment "
-        "(tools/setup.sh does both)")
+_FIX = (
+    "install it with: apt-get install python3-openvdb, then link "
+    "/usr/lib/python3/dist-packages/pyopenvdb*.so into the virtual environment "
+    "(tools/setup.sh does both)"
+)
 
 
 def openvdb():
@@ -41,7 +43,8 @@ def openvdb():
     if version < (12, 0, 0) and int(np.__version__.split(".")[0]) >= 2:
         raise EnvironmentProblem(
             f"OpenVDB {'.'.join(map(str, version))} is built for numpy 1.x but numpy "
-            f"{np.__version__} is installed, which crashes it; run: pip install 'numpy<2'")
+            f"{np.__version__} is installed, which crashes it; run: pip install 'numpy<2'"
+        )
     _MODULE = mod
     return mod
 
@@ -90,16 +93,15 @@ def mesh_to_level_set(vertices, faces, grid: Grid, half_width: float) -> np.ndar
     pts = np.ascontiguousarray((vertices - np.asarray(grid.origin)) / grid.voxel_size, dtype=np.float32)
     tris = np.ascontiguousarray(faces, dtype=np.int32)
     level_set = vdb.FloatGrid.createLevelSetFromPolygons(
-        pts, triangles=tris, transform=vdb.createLinearTransform(1.0),
-        halfWidth=float(half_width))
+        pts, triangles=tris, transform=vdb.createLinearTransform(1.0), halfWidth=float(half_width)
+    )
     out = np.empty(grid.shape, dtype=np.float32)
     level_set.copyToArray(out, ijk=(0, 0, 0))
     out *= np.float32(grid.voxel_size)
     return out
 
 
-def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0,
-                      adaptivity: float = 0.0):
+def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adaptivity: float = 0.0):
     """Triangle mesh of the `isovalue` level of a dense signed distance array (mm).
 
     Returns (vertices (n, 3) float64 mm, faces (m, 3) int64); quads are split in two.
@@ -110,11 +112,11 @@ def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0,
     g.copyFromArray(sdf, ijk=(0, 0, 0), tolerance=0.0)
     g.transform = _transform(grid)
     g.gridClass = vdb.GridClass.LEVEL_SET
-    points, triangles, quads = g.convertToPolygons(isovalue=float(isovalue),
-                                                   adaptivity=float(adaptivity))
+    points, triangles, quads = g.convertToPolygons(isovalue=float(isovalue), adaptivity=float(adaptivity))
     quads = np.asarray(quads, dtype=np.int64).reshape(-1, 4)
-    tris = np.concatenate([np.asarray(triangles, dtype=np.int64).reshape(-1, 3),
-                           quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+    tris = np.concatenate(
+        [np.asarray(triangles, dtype=np.int64).reshape(-1, 3), quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]
+    )
     # OpenVDB emits faces wound clockwise seen from outside; flip to the usual CCW.
     return np.asarray(points, dtype=np.float64), tris[:, ::-1].copy()
 
@@ -162,11 +164,14 @@ def _stamp_content_uuid(path) -> None:
 
     with open(path, "r+b") as f:
         data = bytearray(f.read())
-        head = bytes(data[_UUID_AT:_UUID_AT + _UUID_LEN])
-        if (len(data) < _UUID_AT + _UUID_LEN or int.from_bytes(data[:8], "little") != _VDB_MAGIC
-                or head.count(b"-") != 4):
+        head = bytes(data[_UUID_AT : _UUID_AT + _UUID_LEN])
+        if (
+            len(data) < _UUID_AT + _UUID_LEN
+            or int.from_bytes(data[:8], "little") != _VDB_MAGIC
+            or head.count(b"-") != 4
+        ):
             return
-        data[_UUID_AT:_UUID_AT + _UUID_LEN] = b"0" * _UUID_LEN
+        data[_UUID_AT : _UUID_AT + _UUID_LEN] = b"0" * _UUID_LEN
         digest = hashlib.sha256(data).digest()
         stamp = str(uuid.UUID(bytes=digest[:16], version=4)).encode()  # the random UUID's format
         f.seek(_UUID_AT)

@@ -137,7 +137,7 @@ def _as_seeds(mask):
     m = np.ascontiguousarray(mask, dtype=bool)
     if m.ndim != 3:
         raise ValueError(f"a 3-D voxel mask is needed, got {m.ndim} dimensions")
-    if m.size >= 2 ** 31:
+    if m.size >= 2**31:
         raise ValueError(f"a grid of {m.size} voxels is too large for int32 voxel indices")
     return m
 

@@ -5,7 +5,8 @@ from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
 from vdbmold.kernels.runs import z_runs
-from vdbmold.kernels.unionfind import find as _find, union as _union
+from vdbmold.kernels.unionfind import find as _find
+from vdbmold.kernels.unionfind import union as _union
 
 
 @njit(**NUMBA_PARALLEL)
@@ -318,7 +319,7 @@ def seeded_mask(solid, seeds, at, min_size):
             n += 1
             ident[q] = n
             sizes[n] = size[q]
-    sizes = sizes[:n + 1]
+    sizes = sizes[: n + 1]
     mask = np.zeros((nx, ny, nz), dtype=np.bool_)
     for r in range(nrows):
         i = r // ny
@@ -444,8 +445,12 @@ def _ambiguity_flags(s, i, j, k):
             out |= 4
         if cnt == 2 or cnt == 6:
             w = cnt == 2  # the four diagonals, (0, dj, dk) to (1, 1 - dj, 1 - dk), both `w`
-            if (a0 == w and c111 == w) or (c001 == w and c110 == w) or (c010 == w and c101 == w) or \
-                    (c011 == w and c100 == w):
+            if (
+                (a0 == w and c111 == w)
+                or (c001 == w and c110 == w)
+                or (c010 == w and c101 == w)
+                or (c011 == w and c100 == w)
+            ):
                 out |= 8
         return out
     out = 0  # a face in the grid's last layers, without its cell
@@ -471,9 +476,16 @@ def _ambiguity_bits(s):
             if i + 1 < nx and j + 1 < ny:
                 r00, r10, r01, r11 = s[i, j], s[i + 1, j], s[i, j + 1], s[i + 1, j + 1]
                 for k in range(nz - 1):
-                    cnt = (np.uint8(r00[k] < 0) + np.uint8(r10[k] < 0) + np.uint8(r01[k] < 0) + np.uint8(r11[k] < 0)
-                           + np.uint8(r00[k + 1] < 0) + np.uint8(r10[k + 1] < 0) + np.uint8(r01[k + 1] < 0)
-                           + np.uint8(r11[k + 1] < 0))
+                    cnt = (
+                        np.uint8(r00[k] < 0)
+                        + np.uint8(r10[k] < 0)
+                        + np.uint8(r01[k] < 0)
+                        + np.uint8(r11[k] < 0)
+                        + np.uint8(r00[k + 1] < 0)
+                        + np.uint8(r10[k + 1] < 0)
+                        + np.uint8(r01[k + 1] < 0)
+                        + np.uint8(r11[k + 1] < 0)
+                    )
                     if cnt != 0 and cnt != 8:
                         flags[i, j, k] = _ambiguity_flags(s, i, j, k)
                 flags[i, j, nz - 1] = _ambiguity_flags(s, i, j, nz - 1)
@@ -654,8 +666,16 @@ def outside_zone(D, zone, value):
             for z in range(nz):
                 k0 = z // 2
                 k1 = (z + 1) // 2
-                if not (zone[i0, j0, k0] or zone[i1, j0, k0] or zone[i0, j1, k0] or zone[i1, j1, k0]
-                        or zone[i0, j0, k1] or zone[i1, j0, k1] or zone[i0, j1, k1] or zone[i1, j1, k1]):
+                if not (
+                    zone[i0, j0, k0]
+                    or zone[i1, j0, k0]
+                    or zone[i0, j1, k0]
+                    or zone[i1, j1, k0]
+                    or zone[i0, j0, k1]
+                    or zone[i1, j0, k1]
+                    or zone[i0, j1, k1]
+                    or zone[i1, j1, k1]
+                ):
                     if D[x, y, z] < value:
                         D[x, y, z] = value
                     n += 1

@@ -39,8 +39,12 @@ def solid_angle(ax, ay, az, bx, by, bz, cx, cy, cz):
     lb = np.sqrt(bx * bx + by * by + bz * bz)
     lc = np.sqrt(cx * cx + cy * cy + cz * cz)
     det = ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-    den = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (bx * cx + by * cy + bz * cz) * la
-           + (cx * ax + cy * ay + cz * az) * lb)
+    den = (
+        la * lb * lc
+        + (ax * bx + ay * by + az * bz) * lc
+        + (bx * cx + by * cy + bz * cz) * la
+        + (cx * ax + cy * ay + cz * az) * lb
+    )
     return 2.0 * np.arctan2(det, den)
 
 
@@ -109,8 +113,11 @@ def build_tree(tri, weight, leaf_size):
                 vx = tri[t, 2, 0] - tri[t, 0, 0]
                 vy = tri[t, 2, 1] - tri[t, 0, 1]
                 vz = tri[t, 2, 2] - tri[t, 0, 2]
-                nv = (weight[t] * 0.5 * (uy * vz - uz * vy), weight[t] * 0.5 * (uz * vx - ux * vz),
-                      weight[t] * 0.5 * (ux * vy - uy * vx))
+                nv = (
+                    weight[t] * 0.5 * (uy * vz - uz * vy),
+                    weight[t] * 0.5 * (uz * vx - ux * vz),
+                    weight[t] * 0.5 * (ux * vy - uy * vx),
+                )
                 for k in range(3):
                     ck = (tri[t, 0, k] + tri[t, 1, k] + tri[t, 2, k]) / 3.0 - centre[i, k]
                     for j in range(3):
@@ -145,14 +152,17 @@ def build_tree(tri, weight, leaf_size):
             # moments about the new centre: M = M_c + N_c (p_c - p)^T for each child c
             for j in range(3):
                 for k in range(3):
-                    moment[i, j, k] = (moment[ca, j, k] + normal[ca, j] * (centre[ca, k] - centre[i, k])
-                                       + moment[cb, j, k] + normal[cb, j] * (centre[cb, k] - centre[i, k]))
+                    moment[i, j, k] = (
+                        moment[ca, j, k]
+                        + normal[ca, j] * (centre[ca, k] - centre[i, k])
+                        + moment[cb, j, k]
+                        + normal[cb, j] * (centre[cb, k] - centre[i, k])
+                    )
     return start[:n], end[:n], left[:n], right[:n], centre, normal, moment, radius
 
 
 @njit(**NUMBA)
-def _winding_one(qx, qy, qz, tri, weight, start, end, left, right, centre, normal, moment, radius,
-                 beta2, stack):
+def _winding_one(qx, qy, qz, tri, weight, start, end, left, right, centre, normal, moment, radius, beta2, stack):
     total = 0.0
     top = 0
     stack[0] = 0
@@ -177,9 +187,16 @@ def _winding_one(qx, qy, qz, tri, weight, start, end, left, right, centre, norma
         elif left[i] < 0:
             for t in range(start[i], end[i]):
                 total += weight[t] * solid_angle(
-                    tri[t, 0, 0] - qx, tri[t, 0, 1] - qy, tri[t, 0, 2] - qz,
-                    tri[t, 1, 0] - qx, tri[t, 1, 1] - qy, tri[t, 1, 2] - qz,
-                    tri[t, 2, 0] - qx, tri[t, 2, 1] - qy, tri[t, 2, 2] - qz)
+                    tri[t, 0, 0] - qx,
+                    tri[t, 0, 1] - qy,
+                    tri[t, 0, 2] - qz,
+                    tri[t, 1, 0] - qx,
+                    tri[t, 1, 1] - qy,
+                    tri[t, 1, 2] - qz,
+                    tri[t, 2, 0] - qx,
+                    tri[t, 2, 1] - qy,
+                    tri[t, 2, 2] - qz,
+                )
         else:
             if top + 2 > stack.shape[0]:
                 # cannot happen for trees of fewer than 2^120 leaves; keep the kernel total
@@ -201,8 +218,23 @@ def winding_numbers(points, tri, weight, start, end, left, right, centre, normal
     for c in prange(nchunks):
         stack = np.empty(_STACK, np.int64)
         for p in range(c * chunk, min(n, (c + 1) * chunk)):
-            out[p] = _winding_one(points[p, 0], points[p, 1], points[p, 2], tri, weight, start, end, left,
-                                  right, centre, normal, moment, radius, beta2, stack)
+            out[p] = _winding_one(
+                points[p, 0],
+                points[p, 1],
+                points[p, 2],
+                tri,
+                weight,
+                start,
+                end,
+                left,
+                right,
+                centre,
+                normal,
+                moment,
+                radius,
+                beta2,
+                stack,
+            )
     return out
 
 
@@ -218,9 +250,16 @@ def winding_exact(points, tri, weight):
         s = 0.0
         for t in range(tri.shape[0]):
             s += weight[t] * solid_angle(
-                tri[t, 0, 0] - qx, tri[t, 0, 1] - qy, tri[t, 0, 2] - qz,
-                tri[t, 1, 0] - qx, tri[t, 1, 1] - qy, tri[t, 1, 2] - qz,
-                tri[t, 2, 0] - qx, tri[t, 2, 1] - qy, tri[t, 2, 2] - qz)
+                tri[t, 0, 0] - qx,
+                tri[t, 0, 1] - qy,
+                tri[t, 0, 2] - qz,
+                tri[t, 1, 0] - qx,
+                tri[t, 1, 1] - qy,
+                tri[t, 1, 2] - qz,
+                tri[t, 2, 0] - qx,
+                tri[t, 2, 1] - qy,
+                tri[t, 2, 2] - qz,
+            )
         out[p] = s / (4.0 * np.pi)
     return out
 
@@ -251,8 +290,7 @@ def splat_area_vectors(tri, weight, origin, h, shape):
             oi = corner & 1
             oj = (corner >> 1) & 1
             ok = (corner >> 2) & 1
-            wgt = ((x[0] if oi else 1.0 - x[0]) * (x[1] if oj else 1.0 - x[1])
-                   * (x[2] if ok else 1.0 - x[2]))
+            wgt = (x[0] if oi else 1.0 - x[0]) * (x[1] if oj else 1.0 - x[1]) * (x[2] if ok else 1.0 - x[2])
             for c in range(3):
                 out[c, i0[0] + oi, i0[1] + oj, i0[2] + ok] += wgt * a[c]
     return out

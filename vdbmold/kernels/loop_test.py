@@ -35,12 +35,18 @@ def _project(f, nx, ny, nz, ox, oy, oz, h, p):
     """Two Newton steps of p onto the zero level of f (in place)."""
     for _ in range(2):
         v = _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2])
-        gx = (_trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0] + 0.5 * h, p[1], p[2])
-              - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0] - 0.5 * h, p[1], p[2])) / h
-        gy = (_trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1] + 0.5 * h, p[2])
-              - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1] - 0.5 * h, p[2])) / h
-        gz = (_trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2] + 0.5 * h)
-              - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2] - 0.5 * h)) / h
+        gx = (
+            _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0] + 0.5 * h, p[1], p[2])
+            - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0] - 0.5 * h, p[1], p[2])
+        ) / h
+        gy = (
+            _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1] + 0.5 * h, p[2])
+            - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1] - 0.5 * h, p[2])
+        ) / h
+        gz = (
+            _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2] + 0.5 * h)
+            - _trilinear(f, nx, ny, nz, ox, oy, oz, h, p[0], p[1], p[2] - 0.5 * h)
+        ) / h
         g2 = gx * gx + gy * gy + gz * gz
         if g2 < 1e-12:
             return
@@ -177,8 +183,9 @@ def _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
 
 
 @njit(**NUMBA_PARALLEL)
-def loop_test_graph(cand_u, cand_v, parent, coords, exit_u, exit_v, phi_m, phi_h, shape, origin, h, max_loop,
-                    end_margin):
+def loop_test_graph(
+    cand_u, cand_v, parent, coords, exit_u, exit_v, phi_m, phi_h, shape, origin, h, max_loop, end_margin
+):
     """The loop test on any graph (the tetrahedral reference): paths follow `parent` through
     node positions `coords`; exit_u/exit_v (c, 3) are the exit points; phi_M and phi_H are
     sampled on the voxel grid (flat fields, shape, origin, h); rays stop end_margin (mm) short
@@ -231,13 +238,14 @@ def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h,
             t = order[r]
             if key[t] != last:
                 last = key[t]
-                n_seg = _append_hull_segment(seg, 0, exit_points[exit_u[t]], exit_points[exit_v[t]], phi_h,
-                                             nx, ny, nz, ox, oy, oz, h)
+                n_seg = _append_hull_segment(
+                    seg, 0, exit_points[exit_u[t]], exit_points[exit_v[t]], phi_h, nx, ny, nz, ox, oy, oz, h
+                )
             n = _append_path(buf, 0, cand_u[t], parent, nx, ny, nz, ox, oy, oz, h, False)
             if n < 0 or n_seg < 0 or n + n_seg > max_loop:
                 out[t] = -1
                 continue
-            buf[n:n + n_seg] = seg[:n_seg]
+            buf[n : n + n_seg] = seg[:n_seg]
             n = _append_path(buf, n + n_seg, cand_v[t], parent, nx, ny, nz, ox, oy, oz, h, True)
             if n < 0:
                 out[t] = -1
@@ -269,7 +277,7 @@ def candidate_edges(side, exit_, exit_points, cut, axis, threshold):
         start[i + 1] = start[i] + counts[i]
     u = np.empty(start[ex], dtype=np.int64)
     for i in prange(ex):
-        _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, u[start[i]:start[i + 1]])
+        _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, u[start[i] : start[i + 1]])
     return u
 
 

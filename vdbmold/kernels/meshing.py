@@ -1,7 +1,6 @@
 """Kernels of the marching-cubes surfaces (parts/meshes.field_surface) and of the silicone pieces'
 doubled fields they mesh (parts/fields.enforce_complex)."""
 
-import numpy as np
 from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL

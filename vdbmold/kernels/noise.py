@@ -13,8 +13,23 @@ from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
-_GRAD = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1], [1, 0, -1],
-                  [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1]], dtype=np.float64)
+_GRAD = np.array(
+    [
+        [1, 1, 0],
+        [-1, 1, 0],
+        [1, -1, 0],
+        [-1, -1, 0],
+        [1, 0, 1],
+        [-1, 0, 1],
+        [1, 0, -1],
+        [-1, 0, -1],
+        [0, 1, 1],
+        [0, -1, 1],
+        [0, 1, -1],
+        [0, -1, -1],
+    ],
+    dtype=np.float64,
+)
 
 
 @njit(**NUMBA)
@@ -89,14 +104,15 @@ def displace(g, w, zone, origin, h, perm, grad, feature, sep, amplitude, safety,
             i = f // (ny * nz)
             j = (f // nz) % ny
             k = f % nz
-            noise = _noise_at((origin[0] + i * h) / feature, (origin[1] + j * h) / feature,
-                              (origin[2] + k * h) / feature, perm, grad)
+            noise = _noise_at(
+                (origin[0] + i * h) / feature, (origin[1] + j * h) / feature, (origin[2] + k * h) / feature, perm, grad
+            )
             n0 = _grad_component(g, i, j, k, 0, h)
             n1 = _grad_component(g, i, j, k, 1, h)
             n2 = _grad_component(g, i, j, k, 2, h)
             ln = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-12)
             margin = min(max((n0 / ln) * sep[0] + (n1 / ln) * sep[1] + (n2 / ln) * sep[2], 0.0), 1.0)
-            allowed = margin / np.sqrt(max(1.0 - margin ** 2, 1e-12)) if margin < 1.0 else np.inf
+            allowed = margin / np.sqrt(max(1.0 - margin**2, 1e-12)) if margin < 1.0 else np.inf
             wv = w[i, j, k]
             a = min(amplitude, safety * allowed / slope) * wv
             gz = g[i, j, k]

@@ -13,19 +13,22 @@ import numpy as np
 from numba import njit
 
 from vdbmold.config import NUMBA
-from vdbmold.kernels.unionfind import find as _find, union as _union
+from vdbmold.kernels.unionfind import find as _find
+from vdbmold.kernels.unionfind import union as _union
 
 INF = np.inf
 
 # the 26 neighbour offsets, their lengths (in voxels)
-_OFF = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)
-                 if (a, b, c) != (0, 0, 0)], dtype=np.int64)
+_OFF = np.array(
+    [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)], dtype=np.int64
+)
 OFFSETS26 = _OFF
-LENGTHS26 = np.sqrt((_OFF ** 2).sum(axis=1)).astype(np.float64)
+LENGTHS26 = np.sqrt((_OFF**2).sum(axis=1)).astype(np.float64)
 
 
 # The heap keeps each entry's key beside it (hk), so sifting reads contiguous memory;
 # pos[v] is v's place in the heap, -1 when never queued, -2 once finished.
+
 
 @njit(**NUMBA)
 def _sift_up(hk, hv, pos, i, k, node):
@@ -144,12 +147,12 @@ def dijkstra26(domain, shape, phi, eps, h, src, src_dist, src_label):
 def _solve_eikonal(t1, t2, t3, f):
     """Smallest T with sum_i max(T - t_i, 0)^2 = f^2 (t sorted ascending; h = 1 units)."""
     T = t1 + f
-    if T <= t2:
+    if t2 >= T:
         return T
     s = t1 + t2
     d = 2 * f * f - (t1 - t2) ** 2
     T = 0.5 * (s + np.sqrt(d)) if d >= 0 else t2 + f
-    if T <= t3:
+    if t3 >= T:
         return T
     s = t1 + t2 + t3
     q = t1 * t1 + t2 * t2 + t3 * t3

@@ -102,9 +102,14 @@ def simple(side, cx, cy, cz, i, j, k, s, L):
         for sy in range(2):
             for sz in range(2):
                 x, y, z = sx, sy, sz  # the octant's lower corner in the local block
-                if (_square(L, 0, 1, x, y, z) and _square(L, 0, 1, x, y, z + 1) and _square(L, 0, 2, x, y, z)
-                        and _square(L, 0, 2, x, y + 1, z) and _square(L, 1, 2, x, y, z)
-                        and _square(L, 1, 2, x + 1, y, z)):
+                if (
+                    _square(L, 0, 1, x, y, z)
+                    and _square(L, 0, 1, x, y, z + 1)
+                    and _square(L, 0, 2, x, y, z)
+                    and _square(L, 0, 2, x, y + 1, z)
+                    and _square(L, 1, 2, x, y, z)
+                    and _square(L, 1, 2, x + 1, y, z)
+                ):
                     nf += 1
     roots = 0
     for u in range(6):
@@ -166,9 +171,11 @@ def fins(side, within):
                     if s <= 0 or not within[i, j, k]:
                         continue
                     t = 3 - s
-                    if (side[i - 1, j, k] == t and side[i + 1, j, k] == t) or \
-                            (side[i, j - 1, k] == t and side[i, j + 1, k] == t) or \
-                            (side[i, j, k - 1] == t and side[i, j, k + 1] == t):
+                    if (
+                        (side[i - 1, j, k] == t and side[i + 1, j, k] == t)
+                        or (side[i, j - 1, k] == t and side[i, j + 1, k] == t)
+                        or (side[i, j, k - 1] == t and side[i, j, k + 1] == t)
+                    ):
                         if step == 1:
                             ijk[count, 0] = i
                             ijk[count, 1] = j

@@ -20,9 +20,9 @@ import numpy as np
 from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
-from vdbmold.kernels.shortest_paths import _pop, _push_or_decrease
 from vdbmold.kernels.runs import z_runs
-from vdbmold.kernels.unionfind import find as _find, union as _union
+from vdbmold.kernels.shortest_paths import _pop, _push_or_decrease
+from vdbmold.kernels.unionfind import union as _union
 
 # directions 0..5: +x, -x, +y, -y, +z, -z
 _AXIS = np.array([0, 0, 1, 1, 2, 2], dtype=np.int64)
@@ -121,8 +121,13 @@ def grow_ball(piece, cut, cost, shape, seeds):
                     a = _PAIRS[p, 0]
                     b = _PAIRS[p, 1]
                     c = v + off[a] + off[b]
-                    sq[p] = (in_r[c] == 1 and (avail >> a) & 1 == 1 and (avail >> b) & 1 == 1
-                             and _linked(piece, cut, off, v + off[a], b) and _linked(piece, cut, off, v + off[b], a))
+                    sq[p] = (
+                        in_r[c] == 1
+                        and (avail >> a) & 1 == 1
+                        and (avail >> b) & 1 == 1
+                        and _linked(piece, cut, off, v + off[a], b)
+                        and _linked(piece, cut, off, v + off[b], a)
+                    )
                 for t in range(8):
                     a = _TRIPLES[t, 0]
                     b = _TRIPLES[t, 1]
@@ -134,12 +139,14 @@ def grow_ball(piece, cut, cost, shape, seeds):
                         for p in range(_PAIRS.shape[0]):
                             x = _PAIRS[p, 0]
                             y = _PAIRS[p, 1]
-                            if (x == a or x == b or x == c) and (y == a or y == b or y == c) and not sq[p]:
+                            if (x == a or x == b or x == c) and (y == a or y == b or y == c) and not sq[p]:  # noqa: SIM109 (numba)
                                 ok = False
                     if ok:
-                        ok = (_linked(piece, cut, off, v + off[a] + off[b], c)
-                              and _linked(piece, cut, off, v + off[a] + off[c], b)
-                              and _linked(piece, cut, off, v + off[b] + off[c], a))
+                        ok = (
+                            _linked(piece, cut, off, v + off[a] + off[b], c)
+                            and _linked(piece, cut, off, v + off[a] + off[c], b)
+                            and _linked(piece, cut, off, v + off[b] + off[c], a)
+                        )
                     cube[t] = ok
                 take = 0
                 for m in range(_MASKS.shape[0]):
@@ -226,7 +233,7 @@ def doubled_complex(piece, cx, cy, cz, lo, hi, D):
     zx = ny * (nz - 1)  # cz's steps along x and y
     zy = nz - 1
     counts = np.zeros((n0, 4), dtype=np.int64)
-    Df[:m1 * m2] = False
+    Df[: m1 * m2] = False
     for a in prange(n0):
         i = lo[0] + a
         x_in = a + 1 < n0
@@ -259,8 +266,15 @@ def doubled_complex(piece, cx, cy, cz, lo, hi, D):
                 sxz = lx and lz and P[q + sx + 1] and not CX[q + 1] and not CZ[qz + zx]
                 syz = ly and lz and P[q + nz + 1] and not CY[qy + 1] and not CZ[qz + zy]
                 # the three squares at the lower corner hold nine of the cube's twelve edges
-                cube = (sxy and sxz and syz and P[q + sx + nz + 1] and not CX[q + nz + 1]
-                        and not CY[qy + yx + 1] and not CZ[qz + zx + zy])
+                cube = (
+                    sxy
+                    and sxz
+                    and syz
+                    and P[q + sx + nz + 1]
+                    and not CX[q + nz + 1]
+                    and not CY[qy + yx + 1]
+                    and not CZ[qz + zx + zy]
+                )
                 d = ((2 * a + 1) * m1 + 2 * b + 1) * m2 + 2 * c + 1
                 Df[d] = p
                 Df[d + m1 * m2] = lx

@@ -33,18 +33,24 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vdbmold import config
+from vdbmold.analysis.cut_mesh import TAG_MEMBRANE, trilinear
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid, mask_box
 from vdbmold.params import fab_voxel_size
 from vdbmold.parts import channels as ch_mod
-from vdbmold.parts import checks
-from vdbmold.parts import fields
-from vdbmold.parts import metamold
-from vdbmold.parts import prism
-from vdbmold.parts import shell
-from vdbmold.parts import silicone
-from vdbmold.analysis.cut_mesh import TAG_MEMBRANE, trilinear
-from vdbmold.parts.meshes import NotManifold, TriMesh, counts, drop_small_bodies, face_components, slicer_mesh, field_manifold, from_manifold, to_manifold, _manifold3d
+from vdbmold.parts import checks, fields, metamold, prism, shell, silicone
+from vdbmold.parts.meshes import (
+    NotManifold,
+    TriMesh,
+    _manifold3d,
+    counts,
+    drop_small_bodies,
+    face_components,
+    field_manifold,
+    from_manifold,
+    slicer_mesh,
+    to_manifold,
+)
 
 COLOURS = {
     "object": (0.85, 0.85, 0.82, 1.0),
@@ -125,8 +131,8 @@ def build(design):
     d1, d2 = np.asarray(pd.d1, float), np.asarray(pd.d2, float)
     sep = _unit(d2 - d1) if np.linalg.norm(d2 - d1) > 1e-6 else _unit(d2)
     W = p["flange_width"]
-    crumb = config.CRUMB_VOXELS * hf ** 3
-    sliver = config.SLIVER_VOXELS * hf ** 3
+    crumb = config.CRUMB_VOXELS * hf**3
+    sliver = config.SLIVER_VOXELS * hf**3
 
     # --- the object as an exact mesh, where it is one
     M, m_why = None, ""
@@ -146,8 +152,9 @@ def build(design):
     with clock("side field"):
         g0 = fields.side_distance(design.sides, g)
         if p["registration"] and p["registration_amplitude"] > 0:
-            gk, reg = fields.registration(g0, phi_m, phi_h, g, sep, p["registration_amplitude"],
-                                          p["registration_feature"], p["seed"])
+            gk, reg = fields.registration(
+                g0, phi_m, phi_h, g, sep, p["registration_amplitude"], p["registration_feature"], p["seed"]
+            )
         else:
             gk, reg = g0, {"off": True}
         del g0  # (gk is a copy of it with the noise, or it)
@@ -168,11 +175,17 @@ def build(design):
         big = float(np.abs(phi_m).max())
         clip = np.float32(W + 2 * hf)  # fields are cut at sdf_p - clip, computed where used (one grid less alive)
         gnorm = shell.gradient_norm(G, hf)  # the flange's and the fasteners'
-        F = _nudged(_cropped_manifold(shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"], gnorm), sg, "dual",
-                                      overwrite=True), hf, 2)
+        F = _nudged(
+            _cropped_manifold(
+                shell.flange_field(sdf_p, G, sg, W, p["shell_thickness"], gnorm), sg, "dual", overwrite=True
+            ),
+            hf,
+            2,
+        )
         P_fl = P.manifold + F
         # the shells' pull directions and the flange's fasteners, now that |grad G| is at hand
         from scipy import ndimage
+
         c = Hmesh.vertices[Hmesh.faces].mean(axis=1)
         side_h = ndimage.map_coordinates(G, sg.world_to_index(c).T, order=1, mode="nearest")
         hn, ha = Hmesh.face_normals(), Hmesh.face_areas()
@@ -183,14 +196,17 @@ def build(design):
 
     # --- resin channels, formed by pins
     with clock("channels"):
+
         def object_inside(pts, radius):
             from scipy import ndimage
+
             val = ndimage.map_coordinates(phi_m, g.world_to_index(pts).T, order=1, mode="constant", cval=big)
             return val < radius
 
         outer = to_manifold(from_manifold(P_fl))  # evaluated once: rays are cheap on it
-        resin = ch_mod.resin_channels(object_mesh(design).vertices, design.pouring, P, object_inside, p, 0.5 * h,
-                                      outer, W + 2 * hf)
+        resin = ch_mod.resin_channels(
+            object_mesh(design).vertices, design.pouring, P, object_inside, p, 0.5 * h, outer, W + 2 * hf
+        )
         r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in resin]
         resin_cut = _union([ch_mod.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(resin, r_pin)])
 
@@ -218,8 +234,12 @@ def build(design):
                     D, left = silicone.find_reach(pf, exact=True)
                     if left and p["booleans"] == "auto":
                         raise _NotABall(f"its doubled voxels have {left} tunnels")
-                report["complex_reach"][k] = {"voxels": pf.reach, "places": pf.places, "tunnels_left": int(left),
-                                              "path": path}
+                report["complex_reach"][k] = {
+                    "voxels": pf.reach,
+                    "places": pf.places,
+                    "tunnels_left": int(left),
+                    "path": path,
+                }
                 zones = silicone.split(pf) if split else None
                 if zones is not None:
                     report["complex_reach"][k]["split"] = zones.report()
@@ -231,15 +251,16 @@ def build(design):
                 return out - M if path == "exact" else out
 
         for k in (1, 2):
-            pfs[k] = silicone.piece_fields(k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g,
-                                           p["membrane_wall"])
+            pfs[k] = silicone.piece_fields(
+                k, gk, phi_m, phi_h, design.sides, design.membrane_cuts, g, p["membrane_wall"]
+            )
             if k == 2:
                 del gk  # (piece 2's fields hold their own copy of its box: the side field is done with)
             piece = None
             path, why = "exact", ""
             if M is not None:
                 # split first (silicone.split); where that fails, the whole region on the doubled lattice
-                for split in ((True, False) if config.PIECE_SPLIT else (False,)):
+                for split in (True, False) if config.PIECE_SPLIT else (False,):
                     try:
                         big = region(k, "exact", split)
                         base = big ^ H
@@ -255,7 +276,8 @@ def build(design):
                             piece = None
                         else:
                             why = "the input is a closed manifold" + (
-                                "; it failed its checks (" + "; ".join(problems) + ")" if problems else "")
+                                "; it failed its checks (" + "; ".join(problems) + ")" if problems else ""
+                            )
                     except NotManifold as exc:
                         why, piece = f"the exact booleans failed ({exc})", None
                         if split and "split" in report["complex_reach"].get(k, {}):
@@ -277,8 +299,9 @@ def build(design):
                     plugged[k] = _plugged(slicer_mesh(base), h)
             del pfs[k], base  # (the piece's release proof is counted: its base is done with)
             bigs[k] = big - resin_cut
-            parts[f"silicone_{k}"] = _finish(Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None,
-                                                  path, why), piece, crumb, pmesh)
+            parts[f"silicone_{k}"] = _finish(
+                Part(f"silicone_{k}", f"silicone piece {k}", "silicone", None, None, path, why), piece, crumb, pmesh
+            )
 
     # --- shells: bolts, alignment pins, the split
     with clock("shells"):
@@ -289,8 +312,11 @@ def build(design):
         sil = {}
         for k in (1, 2):
             up = design.pouring["silicone"][k - 1]["up"]
-            pockets = [v["position"] for v in design.pouring.get("vents", [])
-                       if v.get("part") == f"silicone_{k}" and v.get("kind") == "vent"]
+            pockets = [
+                v["position"]
+                for v in design.pouring.get("vents", [])
+                if v.get("part") == f"silicone_{k}" and v.get("kind") == "vent"
+            ]
 
             def piece_inside(pts, radius, k=k):
                 q = np.rint(g.world_to_index(pts)).astype(np.int64)
@@ -299,32 +325,56 @@ def build(design):
                 out[ok] = design.sides[tuple(q[ok].T)] == k
                 return out
 
-            sil[k] = ch_mod.silicone_channels(k, parts[f"silicone_{k}"].mesh.vertices, up, pockets, P, piece_inside,
-                                              p, 0.5 * h, outer, W + 2 * hf)
+            sil[k] = ch_mod.silicone_channels(
+                k, parts[f"silicone_{k}"].mesh.vertices, up, pockets, P, piece_inside, p, 0.5 * h, outer, W + 2 * hf
+            )
         sil_holes = {k: _union([ch_mod.channel_hole(c, c.diameter / 2) for c in sil[k]]) for k in (1, 2)}
     with clock("shells"):
         Q1 = field_manifold(np.maximum(G, sdf_p - clip), sg, method="mc")
         outer = {1: Q1 - H, 2: (_box(sg) - Q1) - H}  # each half's place beyond H
-        shells = {1: _clean_cut(((P_fl ^ outer[1]) + pins) - B - sil_holes[1], resin_holes, h),
-                  2: _clean_cut(((P_fl ^ outer[2]) - sockets) - B - sil_holes[2], resin_holes, h)}
+        shells = {
+            1: _clean_cut(((P_fl ^ outer[1]) + pins) - B - sil_holes[1], resin_holes, h),
+            2: _clean_cut(((P_fl ^ outer[2]) - sockets) - B - sil_holes[2], resin_holes, h),
+        }
         for k in (1, 2):
             parts[f"shell_{k}"] = None  # finished with the metamolds, which may give it membrane walls
     with clock("metamolds"):
-        sockets_in_object = _union([ch_mod.channel_hole(c, c.diameter / 2, below=config.SOCKET_DEPTH)
-                                    for c in resin])
+        sockets_in_object = _union([ch_mod.channel_hole(c, c.diameter / 2, below=config.SOCKET_DEPTH) for c in resin])
         for k in (1, 2):
             # metamold k stands in for the other shell half: its sockets (k = 1) or pins (k = 2)
             holes = B + sockets_in_object + sil_holes[k] + (sockets if k == 1 else mf.Manifold())
             mm = metamold.metamold(P_fl, outer[k], bigs[k], holes, pins if k == 2 else mf.Manifold())
-            mm, walls, slivers, crumbs = _walls_at_the_hull(mm, phi_h, g, h, config.CRUMB_VOXELS * h ** 3)
+            mm, walls, slivers, crumbs = _walls_at_the_hull(mm, phi_h, g, h, config.CRUMB_VOXELS * h**3)
             if walls is not None:  # membrane walls standing on dH belong to the shell half there
                 shells[k] = shells[k] + walls
-            parts[f"shell_{k}"] = _finish(Part(f"shell_{k}", f"shell half {k}", "printed", None, None, "exact",
-                                               "made of closed meshes (prism, H, split, flange)"), shells[k], sliver)
+            parts[f"shell_{k}"] = _finish(
+                Part(
+                    f"shell_{k}",
+                    f"shell half {k}",
+                    "printed",
+                    None,
+                    None,
+                    "exact",
+                    "made of closed meshes (prism, H, split, flange)",
+                ),
+                shells[k],
+                sliver,
+            )
             if walls is not None:
                 parts[f"shell_{k}"].info["membrane_walls"] = len(walls.decompose())
-            parts[f"metamold_{k}"] = _finish(Part(f"metamold_{k}", f"metamold {k}", "printed", None, None, "exact",
-                                                  "the prism less shell half and silicone piece"), mm, sliver)
+            parts[f"metamold_{k}"] = _finish(
+                Part(
+                    f"metamold_{k}",
+                    f"metamold {k}",
+                    "printed",
+                    None,
+                    None,
+                    "exact",
+                    "the prism less shell half and silicone piece",
+                ),
+                mm,
+                sliver,
+            )
             if slivers:
                 parts[f"metamold_{k}"].info["dropped_slivers"] = slivers
             if crumbs:
@@ -334,28 +384,71 @@ def build(design):
                     design.notes.append(
                         f"metamold_{k}: a membrane wall's tip of {v:.2f} mm^3 at ({at}) mm, cut off by a channel hole, "
                         f"is left out; silicone piece {k} has a bridge that thin across its slit there: cut it when "
-                        "demoulding")
-            pl = metamold.plate(mm, G, k, sdf_p, clip, sg, p["plate_thickness"],
-                                (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist())
+                        "demoulding"
+                    )
+            pl = metamold.plate(
+                mm, G, k, sdf_p, clip, sg, p["plate_thickness"], (config.LATTICE_NUDGE * hf * _NUDGE[3]).tolist()
+            )
             parts[f"metamold_{k}_plate"] = _finish(
-                Part(f"metamold_{k}_plate", f"metamold {k}, material-saving plate", "printed", None, None, "exact",
-                     "the block metamold within the plate thickness of its piece's side"), pl, sliver)
+                Part(
+                    f"metamold_{k}_plate",
+                    f"metamold {k}, material-saving plate",
+                    "printed",
+                    None,
+                    None,
+                    "exact",
+                    "the block metamold within the plate thickness of its piece's side",
+                ),
+                pl,
+                sliver,
+            )
     with clock("pins"):
         for i, (c, r) in enumerate(zip(resin, r_pin), start=1):
-            pin = ch_mod.cylinder(c.start - config.SOCKET_DEPTH * c.direction, c.end + config.PIN_HANDLE * c.direction, r)
-            parts[f"pin_{i}"] = _finish(Part(f"pin_{i}", f"channel pin {i} (resin {c.kind})", "printed", None, None,
-                                             "exact", "a cylinder"), pin, sliver)
+            pin = ch_mod.cylinder(
+                c.start - config.SOCKET_DEPTH * c.direction, c.end + config.PIN_HANDLE * c.direction, r
+            )
+            parts[f"pin_{i}"] = _finish(
+                Part(f"pin_{i}", f"channel pin {i} (resin {c.kind})", "printed", None, None, "exact", "a cylinder"),
+                pin,
+                sliver,
+            )
 
     report["channels"] = [c.to_dict() for c in resin] + [c.to_dict() for k in (1, 2) for c in sil[k]]
     report["fasteners"] = [f.to_dict() for f in fast]
-    report["pull"] = {f"shell_{k}": {"direction": pulls[k][0].tolist(), "negative_draft_mm2": round(pulls[k][1], 2),
-                                     "worst_draft_deg": round(pulls[k][2], 2)} for k in (1, 2)}
+    report["pull"] = {
+        f"shell_{k}": {
+            "direction": pulls[k][0].tolist(),
+            "negative_draft_mm2": round(pulls[k][1], 2),
+            "worst_draft_deg": round(pulls[k][2], 2),
+        }
+        for k in (1, 2)
+    }
     report["shell_separation"] = shell_sep.tolist()
-    report["prism"] = {"up": P.up.tolist(), "low_mm": P.low, "high_mm": P.high,
-                       "height_mm": round(P.high - P.low, 2), "base_vertices": int(len(P.base))}
-    report["_internal"] = {"H": H, "M": M, "plugged": plugged, "resin": resin, "sil": sil, "cut_mesh": design.cut_mesh,
-                           "resin_holes": resin_holes, "sil_holes": sil_holes, "P_fl": P_fl, "resin_cut": resin_cut,
-                           "bigs": bigs, "F": F, "P": P, "B": B, "pins": pins, "sockets": sockets}
+    report["prism"] = {
+        "up": P.up.tolist(),
+        "low_mm": P.low,
+        "high_mm": P.high,
+        "height_mm": round(P.high - P.low, 2),
+        "base_vertices": int(len(P.base)),
+    }
+    report["_internal"] = {
+        "H": H,
+        "M": M,
+        "plugged": plugged,
+        "resin": resin,
+        "sil": sil,
+        "cut_mesh": design.cut_mesh,
+        "resin_holes": resin_holes,
+        "sil_holes": sil_holes,
+        "P_fl": P_fl,
+        "resin_cut": resin_cut,
+        "bigs": bigs,
+        "F": F,
+        "P": P,
+        "B": B,
+        "pins": pins,
+        "sockets": sockets,
+    }
     report["timings"] = clock.t
     return parts, report
 
@@ -365,8 +458,9 @@ class _NotABall(Exception):
 
 
 #: Directions of the nudges that move each field surface off the lattice of E_1 (and of each other).
-_NUDGE = np.array([[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0],
-                   [2.828, 1.0, -1.618]])
+_NUDGE = np.array(
+    [[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0], [2.828, 1.0, -1.618]]
+)
 
 
 def _box(grid):
@@ -392,8 +486,10 @@ def _cropped_manifold(field, grid, method, overwrite=False):
         return _manifold3d().Manifold()
     lo = np.maximum(box[0] - 2, 0)
     hi = np.minimum(box[1] + 2, np.asarray(grid.shape))
-    sub = Grid(grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo))
-    box = field[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]]
+    sub = Grid(
+        grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo)
+    )
+    box = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
     return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)
 
 
@@ -439,14 +535,16 @@ def _walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
         return TriMesh(mesh.vertices[used], f.reshape(-1, 3))
 
     slivers = int((kind == 1).sum())
-    crumbs = [(mesh.vertices[np.unique(mesh.faces[order[start[b]:start[b + 1]]])].mean(axis=0), float(vol[b]))
-              for b in np.flatnonzero(kind == 3)]
+    crumbs = [
+        (mesh.vertices[np.unique(mesh.faces[order[start[b] : start[b + 1]]])].mean(axis=0), float(vol[b]))
+        for b in np.flatnonzero(kind == 3)
+    ]
     if not (kind == 2).any():
         kept = to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers or crumbs else block
         return kept, None, slivers, crumbs
     walls = []
     for b in np.flatnonzero(kind == 2):
-        w = sub_faces(mesh.faces[order[start[b]:start[b + 1]]])
+        w = sub_faces(mesh.faces[order[start[b] : start[b + 1]]])
         _, grad = trilinear(phi_h, grid, w.vertices)
         g = grad.mean(axis=0)
         g = g / max(np.linalg.norm(g), 1e-12)
@@ -454,8 +552,12 @@ def _walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
         w = to_manifold(w)
         walls.append(w + w.translate((shift * g).tolist()))
     mf = _manifold3d()
-    return (to_manifold(sub_faces(mesh.faces[kind[lab] == 0])), mf.Manifold.batch_boolean(walls, mf.OpType.Add),
-            slivers, crumbs)
+    return (
+        to_manifold(sub_faces(mesh.faces[kind[lab] == 0])),
+        mf.Manifold.batch_boolean(walls, mf.OpType.Add),
+        slivers,
+        crumbs,
+    )
 
 
 def _clean_cut(a, b, h):
@@ -479,7 +581,7 @@ def _finish(part, m, min_volume, mesh=None):
 def _plugged(base_mesh, h):
     """The counts of a piece with its channels plugged (its base, as a slicer reads it) for the
     release proof's check (verify): without the bodies below CRUMB_VOXELS analysis voxels."""
-    return counts(drop_small_bodies(base_mesh, config.CRUMB_VOXELS * h ** 3)[0])
+    return counts(drop_small_bodies(base_mesh, config.CRUMB_VOXELS * h**3)[0])
 
 
 def _piece_problems(base, piece, crumb, h):
@@ -545,16 +647,33 @@ def verify(design, parts, report):
     # the walls and the fidelity (rays and point-triangle distances) on a thread of their own
     # beside the voxel checks, which leave a core idle while they read and write whole grids
     with ThreadPoolExecutor(1) as pool:
-        later = pool.submit(_measures, parts, obj, [parts[f"silicone_{k}"].mesh for k in (1, 2)], g,
-                            _exclusion(report, p["membrane_wall"], h))
-        chk, det = checks.fabrication_checks(meshes, channels, obj, checks.check_voxel(h, p["pour_diameter"]),
-                                             {n: pt.path for n, pt in parts.items()}, bores_of)
+        later = pool.submit(
+            _measures,
+            parts,
+            obj,
+            [parts[f"silicone_{k}"].mesh for k in (1, 2)],
+            g,
+            _exclusion(report, p["membrane_wall"], h),
+        )
+        chk, det = checks.fabrication_checks(
+            meshes,
+            channels,
+            obj,
+            checks.check_voxel(h, p["pour_diameter"]),
+            {n: pt.path for n, pt in parts.items()},
+            bores_of,
+        )
         det["walls"], det["fidelity"] = later.result()
     for k in (1, 2):
         c = plugged[k]
         det.setdefault(f"silicone_{k}", {})["euler_channels_plugged"] = c.euler
-        chk.append({"name": f"silicone_{k} with its channels plugged is one body with Euler characteristic 2",
-                    "ok": c.bodies == 1 and c.euler == 2, "detail": f"{c.bodies} body(ies), Euler characteristic {c.euler}"})
+        chk.append(
+            {
+                "name": f"silicone_{k} with its channels plugged is one body with Euler characteristic 2",
+                "ok": c.bodies == 1 and c.euler == 2,
+                "detail": f"{c.bodies} body(ies), Euler characteristic {c.euler}",
+            }
+        )
     # the pieces, the object, the slits and the channels fill H
     H = I["H"]
     vH = H.volume()
@@ -562,12 +681,20 @@ def verify(design, parts, report):
     M = I["M"] if I["M"] is not None else _cropped_manifold(design.object_sdf, design.grid, "mc")  # voxel path
     rest = (H ^ _union([M, I["resin_cut"]])).volume()
     gap = vH - s - rest  # the slits, and any gap between the pieces
-    det["fill"] = {"hull_cm3": round(vH / 1000, 3), "silicone_cm3": round(s / 1000, 3),
-                   "object_channels_cm3": round(rest / 1000, 3), "slits_and_gaps_cm3": round(gap / 1000, 3),
-                   "unfilled_share": round(gap / vH, 5)}
-    chk.append({"name": "the silicone pieces, the object, the channels and the slits fill H",
-                "ok": abs(gap) <= config.FILL_TOLERANCE * vH,
-                "detail": f"the slits and any gaps are {gap / vH:+.3%} of H's {vH / 1000:.1f} cm^3"})
+    det["fill"] = {
+        "hull_cm3": round(vH / 1000, 3),
+        "silicone_cm3": round(s / 1000, 3),
+        "object_channels_cm3": round(rest / 1000, 3),
+        "slits_and_gaps_cm3": round(gap / 1000, 3),
+        "unfilled_share": round(gap / vH, 5),
+    }
+    chk.append(
+        {
+            "name": "the silicone pieces, the object, the channels and the slits fill H",
+            "ok": abs(gap) <= config.FILL_TOLERANCE * vH,
+            "detail": f"the slits and any gaps are {gap / vH:+.3%} of H's {vH / 1000:.1f} cm^3",
+        }
+    )
     det["fidelity"]["paths"] = sorted({parts[f"silicone_{k}"].path for k in (1, 2)})
     return chk, det
 
@@ -598,10 +725,16 @@ def describe(design, parts, report, chk, det):
         m = pt.mesh
         c = counts(m)
         bb = m.bounds()
-        e = {"file": f"{name}.stl", "role": pt.role, "material": pt.material,
-             "volume_cm3": round(c.volume / 1000, 3), "bbox_mm": [[round(x, 2) for x in bb[0]], [round(x, 2) for x in bb[1]]],
-             "faces": int(len(m.faces)), "boolean": {"path": pt.path, "why": pt.why},
-             "checks": c.to_dict()}
+        e = {
+            "file": f"{name}.stl",
+            "role": pt.role,
+            "material": pt.material,
+            "volume_cm3": round(c.volume / 1000, 3),
+            "bbox_mm": [[round(x, 2) for x in bb[0]], [round(x, 2) for x in bb[1]]],
+            "faces": int(len(m.faces)),
+            "boolean": {"path": pt.path, "why": pt.why},
+            "checks": c.to_dict(),
+        }
         e.update(pt.info)
         if pt.material == "silicone":
             ml = c.volume / 1000
@@ -610,15 +743,17 @@ def describe(design, parts, report, chk, det):
             k = int(name[-1])
             e["pour_up"] = list(design.pouring["silicone"][k - 1]["up"])
             e["pull_direction"] = list(design.parting.d1 if k == 1 else design.parting.d2)
-            e.update({key: v for key, v in det.get(name, {}).items()})
+            e.update(det.get(name, {}))
         else:
             placed, _, down = print_pose(m)
             size = np.ptp(placed.vertices, axis=0)
             e["print_file"] = "pins.3mf" if name.startswith("pin_") else f"{name}.3mf"
             e["print_volume_cm3"] = round(c.volume / 1000, 3)
             e["print_size_mm"] = [round(float(x), 1) for x in size]
-            e["print_orientation"] = {"base_normal": [round(float(x), 4) for x in down],
-                                      "note": "the part lies on this face of its own (outward normal, design frame)"}
+            e["print_orientation"] = {
+                "base_normal": [round(float(x), 4) for x in down],
+                "note": "the part lies on this face of its own (outward normal, design frame)",
+            }
         if name.startswith("shell_"):
             pull = report["pull"][name]
             e["pull_direction"] = pull["direction"]
@@ -627,39 +762,62 @@ def describe(design, parts, report, chk, det):
         if name.startswith("metamold_"):
             k = int(name.split("_")[1])
             e["pull_direction"] = list(-np.asarray(design.parting.d1 if k == 1 else design.parting.d2, float))
-            e["demould"] = ("pull the channel pins, unbolt and lift shell %d off, then peel silicone piece %d off "
-                            "this metamold the way it will come off the cast: it opens along its slits and the "
-                            "membrane walls slide out" % (k, k))
+            e["demould"] = (
+                f"pull the channel pins, unbolt and lift shell {k} off, then peel silicone piece {k} off "
+                "this metamold the way it will come off the cast: it opens along its slits and the "
+                "membrane walls slide out"
+            )
         if "walls" in det and name in det["walls"]:
             e["walls"] = det["walls"][name]
         out[name] = e
-    obj_cm3 = counts(object_mesh(design)).volume / 1000 if design.mesh.clean else design.solid_report["volume_mm3"] / 1000
-    channels_cm3 = sum(np.pi * (c["diameter_mm"] / 2) ** 2 * c["length_mm"] for c in report["channels"]
-                       if c["part"] == "resin") / 1000
+    obj_cm3 = (
+        counts(object_mesh(design)).volume / 1000 if design.mesh.clean else design.solid_report["volume_mm3"] / 1000
+    )
+    channels_cm3 = (
+        sum(np.pi * (c["diameter_mm"] / 2) ** 2 * c["length_mm"] for c in report["channels"] if c["part"] == "resin")
+        / 1000
+    )
     walls = det.get("walls", {})
     sil = [w for n, w in walls.items() if n.startswith("silicone") and w.get("thinnest_mm") is not None]
     prn = [w for n, w in walls.items() if not n.startswith("silicone") and w.get("thinnest_mm") is not None]
     thin_s = min(sil, key=lambda w: w["thinnest_mm"]) if sil else {}
     thin_p = min(prn, key=lambda w: w["thinnest_mm"]) if prn else {}
     fab = {
-        "silicone_density_g_ml": p["silicone_density"], "resin_density_g_ml": p["resin_density"],
-        "resin_ml": round(obj_cm3, 2), "resin_with_channels_ml": round(obj_cm3 + channels_cm3, 2),
+        "silicone_density_g_ml": p["silicone_density"],
+        "resin_density_g_ml": p["resin_density"],
+        "resin_ml": round(obj_cm3, 2),
+        "resin_with_channels_ml": round(obj_cm3 + channels_cm3, 2),
         "resin_g": round(obj_cm3 * p["resin_density"], 1),
         "resin_up": list(design.pouring["resin"]["up"]),
         "pour_holes": [c for c in report["channels"] if c["kind"] == "pour hole"],
         "vents": [c for c in report["channels"] if c["kind"] == "vent"],
-        "closure": {"kind": "bolts", "bolt_diameter_mm": p["bolt_diameter"], "flange_width_mm": p["flange_width"],
-                    "bolts": [f for f in report["fasteners"] if f["kind"] == "bolt"],
-                    "pins": [f for f in report["fasteners"] if f["kind"] == "pin"],
-                    "bolt_length_mm": round(2 * p["shell_thickness"] + 10, 1)},
-        "shell_separation": report["shell_separation"], "prism": report["prism"],
-        "registration": report["registration"], "membrane_wall_mm": p["membrane_wall"],
-        "thinnest": {"silicone_mm": thin_s.get("thinnest_mm"), "silicone_at": thin_s.get("thinnest_at"),
-                     "silicone_p1_mm": thin_s.get("p1_mm"), "printed_mm": thin_p.get("thinnest_mm"),
-                     "printed_at": thin_p.get("thinnest_at"), "printed_p1_mm": thin_p.get("p1_mm")},
-        "fidelity": det.get("fidelity"), "fill": det.get("fill"), "overlaps_mm3": det.get("overlaps_mm3"),
-        "containers": det.get("containers"), "assembly": det.get("assembly"),
-        "checks": chk, "ok": all(c["ok"] for c in chk),
+        "closure": {
+            "kind": "bolts",
+            "bolt_diameter_mm": p["bolt_diameter"],
+            "flange_width_mm": p["flange_width"],
+            "bolts": [f for f in report["fasteners"] if f["kind"] == "bolt"],
+            "pins": [f for f in report["fasteners"] if f["kind"] == "pin"],
+            "bolt_length_mm": round(2 * p["shell_thickness"] + 10, 1),
+        },
+        "shell_separation": report["shell_separation"],
+        "prism": report["prism"],
+        "registration": report["registration"],
+        "membrane_wall_mm": p["membrane_wall"],
+        "thinnest": {
+            "silicone_mm": thin_s.get("thinnest_mm"),
+            "silicone_at": thin_s.get("thinnest_at"),
+            "silicone_p1_mm": thin_s.get("p1_mm"),
+            "printed_mm": thin_p.get("thinnest_mm"),
+            "printed_at": thin_p.get("thinnest_at"),
+            "printed_p1_mm": thin_p.get("p1_mm"),
+        },
+        "fidelity": det.get("fidelity"),
+        "fill": det.get("fill"),
+        "overlaps_mm3": det.get("overlaps_mm3"),
+        "containers": det.get("containers"),
+        "assembly": det.get("assembly"),
+        "checks": chk,
+        "ok": all(c["ok"] for c in chk),
         "grid": report["fab_grid"],
     }
     return out, fab

@@ -44,10 +44,17 @@ class Channel:
         return self.start + self.length * self.direction
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "part": self.part, "position": self.start.tolist(),
-                "direction": self.direction.tolist(), "diameter_mm": self.diameter,
-                "length_mm": round(self.length, 2), "clear": bool(self.clear),
-                "tilt_deg": round(self.tilt_deg, 1), "through": list(self.through)}
+        return {
+            "kind": self.kind,
+            "part": self.part,
+            "position": self.start.tolist(),
+            "direction": self.direction.tolist(),
+            "diameter_mm": self.diameter,
+            "length_mm": round(self.length, 2),
+            "clear": bool(self.clear),
+            "tilt_deg": round(self.tilt_deg, 1),
+            "through": list(self.through),
+        }
 
 
 def exit_length(start, direction, prism, beyond: float, outer=None, reach: float = 0.0) -> float:
@@ -121,8 +128,9 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step,
     return out
 
 
-def silicone_channels(k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step, outer=None,
-                      reach=0.0):
+def silicone_channels(
+    k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step, outer=None, reach=0.0
+):
     """Pour hole and vents for casting silicone piece k (list of Channel)."""
     v = np.asarray(piece_vertices, dtype=np.float64)
     u = np.asarray(up, dtype=np.float64)

@@ -85,7 +85,7 @@ def _packed_nonzero(w: np.ndarray, slab: int = 16):
     layers at a time, each a multiple of 8 voxels but the last, so the bits join up."""
     bits, n = [], 0
     for i in range(0, max(w.shape[0], 1), slab):
-        b = w[i:i + slab] != 0
+        b = w[i : i + slab] != 0
         n += int(np.count_nonzero(b))
         bits.append(np.packbits(b, axis=None))
     return np.concatenate(bits), n
@@ -198,7 +198,7 @@ def count_and(a: np.ndarray, b: np.ndarray, b_not: bool = False, slab: int = 16)
     voxels at 0.5 mm)."""
     n = 0
     for i in range(0, a.shape[0], slab):
-        x, y = a[i:i + slab], b[i:i + slab]
+        x, y = a[i : i + slab], b[i : i + slab]
         n += int(np.count_nonzero(np.greater(x, y) if b_not else np.logical_and(x, y)))
     return n
 
@@ -228,10 +228,15 @@ def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
         vox.remove_from(opened, key)
     still = enclosed(opened, want, 0, at)[0]
     reach = count_and(want, still[sl], b_not=True) > 0.99 * n_want if n_want else False
-    h3 = grid.voxel_size ** 3
-    return {"cavity_cm3": round(n_cav * h3 / 1000, 3), "piece_cm3": round(n_want * h3 / 1000, 3),
-            "mismatch_share": round(sym / max(n_want, 1), 4), "cavities": int(ncav),
-            "open_through_pour_hole": bool(reach), "voxel_mm": grid.voxel_size}
+    h3 = grid.voxel_size**3
+    return {
+        "cavity_cm3": round(n_cav * h3 / 1000, 3),
+        "piece_cm3": round(n_want * h3 / 1000, 3),
+        "mismatch_share": round(sym / max(n_want, 1), 4),
+        "cavities": int(ncav),
+        "open_through_pour_hole": bool(reach),
+        "voxel_mm": grid.voxel_size,
+    }
 
 
 def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
@@ -256,11 +261,14 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
         vox.add_to(solid, key)
     cav_plugged = enclosed(solid, obj, 0, at)[0]
     in_plugged = count_and(obj, cav_plugged[sl])
-    h3 = grid.voxel_size ** 3
-    return {"enclosed_when_plugged": bool(in_plugged >= 0.99 * n_obj),
-            "open_through_pour_hole": bool(in_open <= 0.01 * n_obj),
-            "cavity_cm3": round(int(np.count_nonzero(cav_plugged)) * h3 / 1000, 3),
-            "object_cm3": round(object_mesh.volume() / 1000, 3), "voxel_mm": grid.voxel_size}
+    h3 = grid.voxel_size**3
+    return {
+        "enclosed_when_plugged": bool(in_plugged >= 0.99 * n_obj),
+        "open_through_pour_hole": bool(in_open <= 0.01 * n_obj),
+        "cavity_cm3": round(int(np.count_nonzero(cav_plugged)) * h3 / 1000, 3),
+        "object_cm3": round(object_mesh.volume() / 1000, 3),
+        "voxel_mm": grid.voxel_size,
+    }
 
 
 def thickness(mesh: TriMesh, samples: int, seed: int = 0):
@@ -279,8 +287,9 @@ def thickness(mesh: TriMesh, samples: int, seed: int = 0):
     c = mesh.vertices[mesh.faces[pick]].mean(axis=1)
     span = config.WALL_PROBE  # walls thicker than this are thick enough, and long rays are slow
     tri = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64)
-    t = first_hits(tri, *build_bvh(tri), np.ascontiguousarray(c - 1e-4 * n), np.ascontiguousarray(-span * n),
-                   1e-6 / span)
+    t = first_hits(
+        tri, *build_bvh(tri), np.ascontiguousarray(c - 1e-4 * n), np.ascontiguousarray(-span * n), 1e-6 / span
+    )
     return np.where(np.isfinite(t), t * span, span), c
 
 
@@ -288,9 +297,14 @@ def wall_report(th, pts, minimum: float) -> dict:
     if len(th) == 0:
         return {"thinnest_mm": None}
     i = int(np.argmin(th))
-    return {"thinnest_mm": round(float(th[i]), 3), "thinnest_at": [round(float(x), 2) for x in pts[i]],
-            "p1_mm": round(float(np.percentile(th, 1)), 3), "median_mm": round(float(np.median(th)), 3),
-            "minimum_mm": minimum, "share_below_minimum": round(float(np.mean(th < minimum)), 4)}
+    return {
+        "thinnest_mm": round(float(th[i]), 3),
+        "thinnest_at": [round(float(x), 2) for x in pts[i]],
+        "p1_mm": round(float(np.percentile(th, 1)), 3),
+        "median_mm": round(float(np.median(th)), 3),
+        "minimum_mm": minimum,
+        "share_below_minimum": round(float(np.mean(th < minimum)), 4),
+    }
 
 
 def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
@@ -342,7 +356,7 @@ def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
     def settle(pi, ti):  # the exact distance for each distinct (point, triangle) pair
         key = np.unique(pi.astype(np.int64) * nt + ti)
         for lo in range(0, len(key), 1 << 20):
-            kk = key[lo:lo + (1 << 20)]
+            kk = key[lo : lo + (1 << 20)]
             pp, tri = kk // nt, t[kk % nt]
             d = np.linalg.norm(p[pp] - _closest_on_triangles(p[pp], tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
             np.minimum.at(best, pp, d)
@@ -351,8 +365,10 @@ def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
     for k in (32, 256, None):  # the k nearest samples, until they hold every one in reach
         if k is None or k >= len(samples):  # the few left: every sample in the ball
             hits = tree.query_ball_point(p[todo], reach, workers=-1)
-            settle(np.repeat(todo, [len(x) for x in hits]),
-                   owner[np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])])
+            settle(
+                np.repeat(todo, [len(x) for x in hits]),
+                owner[np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])],
+            )
             break
         dk, ik = tree.query(p[todo], k=k, workers=-1)
         if reach is None:  # d_up: the distance to the nearest sample's triangle, at least the true one
@@ -373,6 +389,7 @@ def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
 def _closest_on_triangles(p, a, b, c):
     """The closest point of each triangle (a, b, c) to each p, row by row (Ericson, Real-Time
     Collision Detection, 5.1.5: by the Voronoi region of the triangle that p projects into)."""
+
     def dot(u, v):
         return np.einsum("ij,ij->i", u, v)
 
@@ -425,11 +442,15 @@ def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 2
     band = 2.9 * grid.voxel_size
     best = closest_distance(pts, concat([m for m in pieces if len(m.faces)]), cap=band)
     far = best >= band
-    return {"samples": int(len(pts)), "excluded": int((~keep).sum()),
-            "mean_mm": round(float(np.mean(np.minimum(best, band))), 4),
-            "p99_mm": round(float(np.percentile(np.minimum(best, band), 99)), 4),
-            "max_mm": round(float(np.max(np.minimum(best, band))), 4),
-            "beyond_band": int(far.sum()), "band_mm": round(band, 3)}
+    return {
+        "samples": int(len(pts)),
+        "excluded": int((~keep).sum()),
+        "mean_mm": round(float(np.mean(np.minimum(best, band))), 4),
+        "p99_mm": round(float(np.percentile(np.minimum(best, band), 99)), 4),
+        "max_mm": round(float(np.max(np.minimum(best, band))), 4),
+        "beyond_band": int(far.sum()),
+        "band_mm": round(band, 3),
+    }
 
 
 def bores(manifold, channel) -> int:
@@ -439,8 +460,11 @@ def bores(manifold, channel) -> int:
 
     a = np.asarray(channel["position"], dtype=np.float64)
     d = np.asarray(channel["direction"], dtype=np.float64)
-    sleeve = cylinder(a - config.SOCKET_DEPTH * d, a + float(channel["length_mm"]) * d,
-                      channel["diameter_mm"] / 2 + config.BORE_SLEEVE)
+    sleeve = cylinder(
+        a - config.SOCKET_DEPTH * d,
+        a + float(channel["length_mm"]) * d,
+        channel["diameter_mm"] / 2 + config.BORE_SLEEVE,
+    )
     rings = (manifold ^ sleeve).decompose()
     return sum(1 for r in rings if r.volume() > 1e-6)
 
@@ -450,8 +474,14 @@ def overlap(a, b) -> float:
     return float(max((a ^ b).volume(), 0.0))
 
 
-def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None, voxel: float,
-                       paths: dict | None = None, bores_of: dict | None = None) -> tuple:
+def fabrication_checks(
+    meshes: dict,
+    channels: list,
+    object_mesh: TriMesh | None,
+    voxel: float,
+    paths: dict | None = None,
+    bores_of: dict | None = None,
+) -> tuple:
     """The checks that need only the parts' meshes (and the channels of design.json), so that
     `vdbmold design` and `vdbmold check OUT` run the same ones.
 
@@ -490,21 +520,33 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
                 nb = 0
         ok = c.bodies == 1 and c.euler + 2 * nb == 2
         details[n] = {"euler": c.euler, "bores": nb, "genus_with_channels_plugged": (2 - c.euler - 2 * nb) // 2}
-        add(f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)", ok,
-            f"one body, Euler characteristic {c.euler}, {nb} bore(s)" if ok else
-            f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
-            f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels")
+        add(
+            f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)",
+            ok,
+            f"one body, Euler characteristic {c.euler}, {nb} bore(s)"
+            if ok
+            else f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
+            f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels",
+        )
     # everything on one grid, each part voxelised once
-    everything = [m for m in meshes.values()] + ([object_mesh] if object_mesh is not None else [])
+    everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
     grid = check_grid(everything, voxel)
     vox = Voxels(grid, {**meshes, **({"object": object_mesh} if object_mesh is not None else {})})
 
-    h3 = voxel ** 3
+    h3 = voxel**3
     # overlaps: voxel centres inside two parts
-    pairs = [("silicone_1", "silicone_2"), ("silicone_1", "shell_1"), ("silicone_1", "shell_2"),
-             ("silicone_2", "shell_1"), ("silicone_2", "shell_2"), ("shell_1", "shell_2"),
-             ("silicone_1", "metamold_1"), ("silicone_2", "metamold_2"), ("shell_1", "metamold_1"),
-             ("shell_2", "metamold_2")]
+    pairs = [
+        ("silicone_1", "silicone_2"),
+        ("silicone_1", "shell_1"),
+        ("silicone_1", "shell_2"),
+        ("silicone_2", "shell_1"),
+        ("silicone_2", "shell_2"),
+        ("shell_1", "shell_2"),
+        ("silicone_1", "metamold_1"),
+        ("silicone_2", "metamold_2"),
+        ("shell_1", "metamold_1"),
+        ("shell_2", "metamold_2"),
+    ]
     if object_mesh is not None:
         pairs += [("silicone_1", "object"), ("silicone_2", "object")]
     pairs = [(a, b) for a, b in pairs if a in meshes and (b in meshes or b == "object")]
@@ -518,8 +560,11 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
         if b == "object":
             tol = max(tol, (0.5 * voxel * object_mesh.area()) if paths.get(a) == "voxel" else 0.0)
         ov[f"{a} & {b}"] = round(v, 3)
-        add(f"{a} and {b} do not overlap", v <= tol,
-            f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)")
+        add(
+            f"{a} and {b} do not overlap",
+            v <= tol,
+            f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)",
+        )
     details["overlaps_mm3"] = ov
     # containers: shell k + metamold k (block and plate) hold exactly piece k
     resin_plugs = []
@@ -541,28 +586,43 @@ def fabrication_checks(meshes: dict, channels: list, object_mesh: TriMesh | None
                 jobs.append((k, form, names[:2], plugs, pour, names[2]))
     names = ("shell_1", "shell_2", "silicone_1", "silicone_2")
     final = object_mesh is not None and all(n in meshes for n in names)
-    vox.prepare(dict.fromkeys([n for j in jobs for n in (*j[2], *j[3], j[5])] +
-                              (list(names) + resin_plugs + ["object"] if final else [])))
+    vox.prepare(
+        dict.fromkeys(
+            [n for j in jobs for n in (*j[2], *j[3], j[5])] + (list(names) + resin_plugs + ["object"] if final else [])
+        )
+    )
     # the containers and the final mold on two threads (each makes its own whole grids)
-    done = in_threads([lambda j=j: container(vox, *j[2:]) for j in jobs] +
-                      ([lambda: assembly(vox, names, resin_plugs, "object", object_mesh)] if final else []))
+    done = in_threads(
+        [lambda j=j: container(vox, *j[2:]) for j in jobs]
+        + ([lambda: assembly(vox, names, resin_plugs, "object", object_mesh)] if final else [])
+    )
     for (k, form, *_), r in zip(jobs, done):
         details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
-        add(f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
+        add(
+            f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
             r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
             f"{r['cavities']} cavity(ies), {r['cavity_cm3']} cm^3 for a {r['piece_cm3']} cm^3 piece, "
-            f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)")
-        add(f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
-            r["open_through_pour_hole"], "yes" if r["open_through_pour_hole"] else
-            "the cavity stays closed with the pour hole open")
+            f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)",
+        )
+        add(
+            f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
+            r["open_through_pour_hole"],
+            "yes" if r["open_through_pour_hole"] else "the cavity stays closed with the pour hole open",
+        )
     # the final mold
     if final:
         r = done[-1]
         details["assembly"] = r
-        add("the closed mold encloses the object's cavity (resin channels plugged)", r["enclosed_when_plugged"],
-            f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object")
-        add("the object's cavity reaches the outside through the resin pour hole", r["open_through_pour_hole"],
-            "yes" if r["open_through_pour_hole"] else "no: the resin cannot get in")
+        add(
+            "the closed mold encloses the object's cavity (resin channels plugged)",
+            r["enclosed_when_plugged"],
+            f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object",
+        )
+        add(
+            "the object's cavity reaches the outside through the resin pour hole",
+            r["open_through_pour_hole"],
+            "yes" if r["open_through_pour_hole"] else "no: the resin cannot get in",
+        )
     return out, details
 
 

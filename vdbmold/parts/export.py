@@ -42,7 +42,7 @@ def read_stl(path) -> TriMesh:
 
     try:
         m = trimesh.load(str(path), file_type="stl", process=False, force="mesh")
-    except Exception as exc:  # noqa: BLE001 - a file we cannot read is the user's problem, said so
+    except Exception as exc:
         raise InputError(f"{path}: not a readable STL file ({exc})") from None
     if len(m.faces) == 0:
         raise InputError(f"{path}: not a readable STL file (no triangles in it)")
@@ -54,24 +54,30 @@ def write_stl(path, mesh: TriMesh, name: str = "vdbmold") -> None:
         fh.write(stl_bytes(mesh, name))
 
 
-_CONTENT_TYPES = ('<?xml version="1.0" encoding="UTF-8"?>\n'
-                  '<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">'
-                  '<Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/>'
-                  '<Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/>'
-                  '</Types>\n')
-_RELS = ('<?xml version="1.0" encoding="UTF-8"?>\n'
-         '<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
-         '<Relationship Target="/3D/3dmodel.model" Id="rel0" '
-         'Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>\n')
+_CONTENT_TYPES = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
+    '<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">'
+    '<Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/>'
+    '<Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/>'
+    "</Types>\n"
+)
+_RELS = (
+    '<?xml version="1.0" encoding="UTF-8"?>\n'
+    '<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">'
+    '<Relationship Target="/3D/3dmodel.model" Id="rel0" '
+    'Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/></Relationships>\n'
+)
 
 
 def threemf_bytes(objects) -> bytes:
     """objects : list of (name, TriMesh) placed as they are (mm)."""
     out = io.StringIO()
-    out.write('<?xml version="1.0" encoding="UTF-8"?>\n'
-              '<model unit="millimeter" xml:lang="en-US" '
-              'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">\n'
-              '<metadata name="Application">vdbmold</metadata>\n<resources>\n')
+    out.write(
+        '<?xml version="1.0" encoding="UTF-8"?>\n'
+        '<model unit="millimeter" xml:lang="en-US" '
+        'xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">\n'
+        '<metadata name="Application">vdbmold</metadata>\n<resources>\n'
+    )
     for i, (name, m) in enumerate(objects, start=1):
         out.write(f'<object id="{i}" name="{name}" type="model"><mesh><vertices>\n')
         v = np.asarray(m.vertices, dtype=np.float64)
@@ -87,8 +93,11 @@ def threemf_bytes(objects) -> bytes:
     out.write("</build>\n</model>\n")
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as z:
-        for name, text in (("[Content_Types].xml", _CONTENT_TYPES), ("_rels/.rels", _RELS),
-                           ("3D/3dmodel.model", out.getvalue())):
+        for name, text in (
+            ("[Content_Types].xml", _CONTENT_TYPES),
+            ("_rels/.rels", _RELS),
+            ("3D/3dmodel.model", out.getvalue()),
+        ):
             info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
@@ -132,8 +141,16 @@ def glb_bytes(objects) -> bytes:
         nrm = _vertex_normals(v, f).astype("<f4")
         idx = f.astype("<u4")
         pv = add_view(pos.tobytes(), 34962)
-        accessors.append({"bufferView": pv, "componentType": 5126, "count": int(len(pos)), "type": "VEC3",
-                          "min": [float(x) for x in pos.min(axis=0)], "max": [float(x) for x in pos.max(axis=0)]})
+        accessors.append(
+            {
+                "bufferView": pv,
+                "componentType": 5126,
+                "count": int(len(pos)),
+                "type": "VEC3",
+                "min": [float(x) for x in pos.min(axis=0)],
+                "max": [float(x) for x in pos.max(axis=0)],
+            }
+        )
         pa = len(accessors) - 1
         nv = add_view(nrm.tobytes(), 34962)
         accessors.append({"bufferView": nv, "componentType": 5126, "count": int(len(nrm)), "type": "VEC3"})
@@ -141,22 +158,44 @@ def glb_bytes(objects) -> bytes:
         iv = add_view(idx.tobytes(), 34963)
         accessors.append({"bufferView": iv, "componentType": 5125, "count": int(idx.size), "type": "SCALAR"})
         ia = len(accessors) - 1
-        materials.append({"name": name, "pbrMetallicRoughness": {
-            "baseColorFactor": [float(c) for c in rgba], "metallicFactor": 0.0, "roughnessFactor": 0.7},
-            "doubleSided": True, **({"alphaMode": "BLEND"} if rgba[3] < 1 else {})})
-        meshes.append({"name": name, "primitives": [{"attributes": {"POSITION": pa, "NORMAL": na}, "indices": ia,
-                                                     "material": i}]})
+        materials.append(
+            {
+                "name": name,
+                "pbrMetallicRoughness": {
+                    "baseColorFactor": [float(c) for c in rgba],
+                    "metallicFactor": 0.0,
+                    "roughnessFactor": 0.7,
+                },
+                "doubleSided": True,
+                **({"alphaMode": "BLEND"} if rgba[3] < 1 else {}),
+            }
+        )
+        meshes.append(
+            {"name": name, "primitives": [{"attributes": {"POSITION": pa, "NORMAL": na}, "indices": ia, "material": i}]}
+        )
         nodes.append({"name": name, "mesh": i})
-    doc = {"asset": {"version": "2.0", "generator": "vdbmold"}, "scene": 0,
-           "scenes": [{"name": "mold", "nodes": list(range(len(nodes)))}], "nodes": nodes, "meshes": meshes,
-           "materials": materials, "accessors": accessors, "bufferViews": views,
-           "buffers": [{"byteLength": offset}]}
+    doc = {
+        "asset": {"version": "2.0", "generator": "vdbmold"},
+        "scene": 0,
+        "scenes": [{"name": "mold", "nodes": list(range(len(nodes)))}],
+        "nodes": nodes,
+        "meshes": meshes,
+        "materials": materials,
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": offset}],
+    }
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * ((-len(js)) % 4)
     binary = b"".join(bin_parts)
     total = 12 + 8 + len(js) + 8 + len(binary)
-    return (struct.pack("<4sII", b"glTF", 2, total) + struct.pack("<I4s", len(js), b"JSON") + js
-            + struct.pack("<I4s", len(binary), b"BIN\x00") + binary)
+    return (
+        struct.pack("<4sII", b"glTF", 2, total)
+        + struct.pack("<I4s", len(js), b"JSON")
+        + js
+        + struct.pack("<I4s", len(binary), b"BIN\x00")
+        + binary
+    )
 
 
 def write_glb(path, objects) -> None:
@@ -187,7 +226,7 @@ def print_pose(mesh: TriMesh):
     for j in np.argsort(-np.bincount(inv, weights=a))[:24]:
         d = uk[j] / max(np.linalg.norm(uk[j]), 1e-12)
         support = float((v @ d).max())
-        f = by_group[start[j]:start[j + 1]]
+        f = by_group[start[j] : start[j + 1]]
         on = np.abs(v[mesh.faces[f, 0]] @ d - support) < 1e-3 * max(1.0, abs(support))
         area = float(a[f[on]].sum())
         if area > best_area:
@@ -239,9 +278,15 @@ def write_parts(folder, parts, object_mesh, colours, pin_gap: float = 5.0) -> li
         write_3mf(folder / "pins.3mf", plate)
         written.append("pins.3mf")
     scene = [("object", object_mesh, colours["object"])]
-    scene += [(n, pt.mesh, colours.get(n.rsplit("_plate", 1)[0], colours["pin"] if n.startswith("pin_") else
-                                       (0.6, 0.6, 0.6, 1.0)))
-              for n, pt in parts.items() if not n.endswith("_plate")]
+    scene += [
+        (
+            n,
+            pt.mesh,
+            colours.get(n.rsplit("_plate", 1)[0], colours["pin"] if n.startswith("pin_") else (0.6, 0.6, 0.6, 1.0)),
+        )
+        for n, pt in parts.items()
+        if not n.endswith("_plate")
+    ]
     write_glb(folder / "assembly.glb", scene)
     written.append("assembly.glb")
     return written

@@ -91,8 +91,16 @@ def _smoothstep(t):
     return out
 
 
-def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid, separation,
-                 amplitude: float, feature: float, seed: int):
+def registration(
+    g: np.ndarray,
+    phi_m: np.ndarray,
+    phi_h: np.ndarray,
+    grid: Grid,
+    separation,
+    amplitude: float,
+    feature: float,
+    seed: int,
+):
     """The side field with the registration noise added (step 3), and a report.
 
     The noise (feature size `feature`, at most `amplitude` mm) is added where the weight w (a
@@ -111,9 +119,9 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     start = 2.0 * h
     w = np.empty(g.shape, dtype=np.float32)
     for i in range(0, g.shape[0], 16):  # slab by slab: the weights' temporaries stay small
-        wm = _smoothstep((phi_m[i:i + 16] - start) / fade)
-        wm *= _smoothstep((-phi_h[i:i + 16] - start) / fade)
-        w[i:i + 16] = wm
+        wm = _smoothstep((phi_m[i : i + 16] - start) / fade)
+        wm *= _smoothstep((-phi_h[i : i + 16] - start) / fade)
+        w[i : i + 16] = wm
     del wm
     zone = np.flatnonzero(w > 0)
     out = g.copy()
@@ -124,20 +132,40 @@ def registration(g: np.ndarray, phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid
     # slope of the noise per unit amplitude, measured on these points (central differences; on
     # every k-th of them beyond 200 000: a percentile needs no more)
     step = 0.25 * feature
-    xs = grid.index_to_world(np.stack(np.unravel_index(zone[::max(len(zone) // 200_000, 1)], g.shape), axis=1))
-    grad = np.stack([(perlin(xs + step * e, seed, feature) - perlin(xs - step * e, seed, feature)) / (2 * step)
-                     for e in np.eye(3)], axis=1)
+    xs = grid.index_to_world(np.stack(np.unravel_index(zone[:: max(len(zone) // 200_000, 1)], g.shape), axis=1))
+    grad = np.stack(
+        [(perlin(xs + step * e, seed, feature) - perlin(xs - step * e, seed, feature)) / (2 * step) for e in np.eye(3)],
+        axis=1,
+    )
     slope = float(np.percentile(np.linalg.norm(grad, axis=1), 99.5)) if len(grad) else 0.0
     sep = np.asarray(separation, dtype=np.float64)
     sep = sep / np.linalg.norm(sep)
     eps = np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)
-    biggest, clamped, steep = displace(np.ascontiguousarray(g), w, zone, np.asarray(grid.origin, dtype=np.float64),
-                                       float(h), permutation(seed), _GRAD, float(feature), sep, float(amplitude),
-                                       float(config.REGISTRATION_DRAFT_SAFETY), max(slope, 1e-12), eps, out)
-    report.update({"displaced_voxels": int(len(zone)), "max_displacement_mm": round(float(biggest), 3),
-                   "clamped_share": round(int(clamped) / len(zone), 4),
-                   "noise_slope_per_mm": round(slope, 4),
-                   "steep_share": round(int(steep) / len(zone), 4)})
+    biggest, clamped, steep = displace(
+        np.ascontiguousarray(g),
+        w,
+        zone,
+        np.asarray(grid.origin, dtype=np.float64),
+        float(h),
+        permutation(seed),
+        _GRAD,
+        float(feature),
+        sep,
+        float(amplitude),
+        float(config.REGISTRATION_DRAFT_SAFETY),
+        max(slope, 1e-12),
+        eps,
+        out,
+    )
+    report.update(
+        {
+            "displaced_voxels": int(len(zone)),
+            "max_displacement_mm": round(float(biggest), 3),
+            "clamped_share": round(int(clamped) / len(zone), 4),
+            "noise_slope_per_mm": round(slope, 4),
+            "steep_share": round(int(steep) / len(zone), 4),
+        }
+    )
     return out, report
 
 
@@ -180,15 +208,20 @@ def resample(field: np.ndarray, src: Grid, dst: Grid, fill: float) -> np.ndarray
         d_lo = [max(0, o) for o in off]
         n = [min(src.shape[a] - s_lo[a], dst.shape[a] - d_lo[a]) for a in range(3)]
         if min(n) > 0:
-            out[d_lo[0]:d_lo[0] + n[0], d_lo[1]:d_lo[1] + n[1], d_lo[2]:d_lo[2] + n[2]] = \
-                field[s_lo[0]:s_lo[0] + n[0], s_lo[1]:s_lo[1] + n[1], s_lo[2]:s_lo[2] + n[2]]
+            out[d_lo[0] : d_lo[0] + n[0], d_lo[1] : d_lo[1] + n[1], d_lo[2] : d_lo[2] + n[2]] = field[
+                s_lo[0] : s_lo[0] + n[0], s_lo[1] : s_lo[1] + n[1], s_lo[2] : s_lo[2] + n[2]
+            ]
         return out
     from vdbmold.kernels.fabrication import resample_trilinear
 
     # dst's voxel (i, j, k) in src's index space: start + (i, j, k) * step
     start = src.world_to_index(np.asarray(dst.origin, dtype=np.float64)[None])[0]
-    return resample_trilinear(np.ascontiguousarray(field, dtype=np.float32), start.astype(np.float64),
-                              float(dst.voxel_size / src.voxel_size), np.asarray(dst.shape, dtype=np.int64))
+    return resample_trilinear(
+        np.ascontiguousarray(field, dtype=np.float32),
+        start.astype(np.float64),
+        float(dst.voxel_size / src.voxel_size),
+        np.asarray(dst.shape, dtype=np.int64),
+    )
 
 
 def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: float) -> np.ndarray:
@@ -283,8 +316,12 @@ def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: 
         b, c = [x for x in range(3) if x != a]
         eb, ec = np.eye(3, dtype=np.int64)[b], np.eye(3, dtype=np.int64)[c]
         base = 2 * ijk + e
-        offsets = [np.zeros(3, np.int64)] + [s * eb for s in (1, -1)] + [s * ec for s in (1, -1)] + \
-                  [sb * eb + sc * ec for sb in (1, -1) for sc in (1, -1)]
+        offsets = (
+            [np.zeros(3, np.int64)]
+            + [s * eb for s in (1, -1)]
+            + [s * ec for s in (1, -1)]
+            + [sb * eb + sc * ec for sb in (1, -1) for sc in (1, -1)]
+        )
         for off in offsets:
             q = base + off
             ok = np.all((q >= 0) & (q < shape), axis=1)

@@ -87,8 +87,14 @@ class NotManifold(StageError):
     """A mesh or boolean result that manifold3d cannot take as a closed oriented 2-manifold."""
 
 
-def field_surface(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual",
-                  adaptivity: float | None = None, overwrite: bool = False) -> TriMesh:
+def field_surface(
+    field: np.ndarray,
+    grid: Grid,
+    level: float = 0.0,
+    method: str = "dual",
+    adaptivity: float | None = None,
+    overwrite: bool = False,
+) -> TriMesh:
     """The closed surface {field = level} of a signed field (negative inside) on `grid`,
     outward-oriented. The field is padded by one voxel of 'outside' so that the surface closes at
     the grid's border; `overwrite`: the field (float32) may be changed, and where its border is
@@ -170,8 +176,8 @@ def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
     vs, fs, count = [], [], 0
     mask = np.empty((min(slab, n0 - 1) + 1,) + f.shape[1:], dtype=bool)
     for s0 in range(0, n0 - 1, slab):
-        sub = f[s0:min(s0 + slab, n0 - 1) + 1]
-        m = mask[:len(sub)]
+        sub = f[s0 : min(s0 + slab, n0 - 1) + 1]
+        m = mask[: len(sub)]
         if mixed_cubes(sub, m) == 0:
             continue
         v, fc, _, _ = measure.marching_cubes(sub, 0.0, mask=m, allow_degenerate=False)
@@ -270,9 +276,15 @@ class MeshCounts:
     area: float  # mm^2
 
     def to_dict(self) -> dict:
-        return {"closed": self.closed, "manifold": self.manifold, "oriented": self.oriented,
-                "bodies": self.bodies, "euler": self.euler, "volume_cm3": round(self.volume / 1000.0, 4),
-                "area_cm2": round(self.area / 100.0, 3)}
+        return {
+            "closed": self.closed,
+            "manifold": self.manifold,
+            "oriented": self.oriented,
+            "bodies": self.bodies,
+            "euler": self.euler,
+            "volume_cm3": round(self.volume / 1000.0, 4),
+            "area_cm2": round(self.area / 100.0, 3),
+        }
 
 
 def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
@@ -295,8 +307,15 @@ def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     n_fans = len(np.unique(fan_root))
     n_used = int(np.count_nonzero(np.bincount(f.ravel(), minlength=len(mesh.vertices))))
     vol = mesh.volume()
-    out = MeshCounts(closed=bool(closed), manifold=bool(closed and n_fans == n_used), oriented=bool(closed and vol > 0),
-                     bodies=int(bodies), euler=int(euler), volume=vol, area=mesh.area())
+    out = MeshCounts(
+        closed=bool(closed),
+        manifold=bool(closed and n_fans == n_used),
+        oriented=bool(closed and vol > 0),
+        bodies=int(bodies),
+        euler=int(euler),
+        volume=vol,
+        area=mesh.area(),
+    )
     original._counts = out
     return out
 

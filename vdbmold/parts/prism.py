@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from vdbmold.analysis.hull import convex_hull_mesh
 from vdbmold.errors import StageError
 from vdbmold.geometry import orthonormal_basis
-from vdbmold.analysis.hull import convex_hull_mesh
 from vdbmold.parts.meshes import TriMesh, _manifold3d, from_manifold
 
 
@@ -69,9 +69,13 @@ class Prism:
         """The plane-max distance on every voxel centre of `grid`, float32."""
         from vdbmold.kernels.fabrication import planes_max
 
-        return planes_max(np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size),
-                          np.asarray(grid.shape, dtype=np.int64), np.ascontiguousarray(self.normals),
-                          np.ascontiguousarray(self.offsets))
+        return planes_max(
+            np.asarray(grid.origin, dtype=np.float64),
+            float(grid.voxel_size),
+            np.asarray(grid.shape, dtype=np.int64),
+            np.ascontiguousarray(self.normals),
+            np.ascontiguousarray(self.offsets),
+        )
 
     def mesh(self) -> TriMesh:
         return from_manifold(self.manifold)
@@ -133,8 +137,9 @@ def prism(H_vertices, up, wall: float, segments: int = 24) -> Prism:
     base = fewer_edges(grown[h2.vertices], 0.02 * wall)  # counter-clockwise (as scipy orders 2-D hulls)
     low = float((P @ u).min() - wall)
     high = float((P @ u).max() + wall)
-    pts3 = np.concatenate([base[:, :1] * e1 + base[:, 1:] * e2 + low * u,
-                           base[:, :1] * e1 + base[:, 1:] * e2 + high * u])
+    pts3 = np.concatenate(
+        [base[:, :1] * e1 + base[:, 1:] * e2 + low * u, base[:, :1] * e1 + base[:, 1:] * e2 + high * u]
+    )
     man = mf.Manifold.hull_points(pts3)
     # face planes: the base edges' outward normals, and the two caps
     nxt = np.roll(base, -1, axis=0)

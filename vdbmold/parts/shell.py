@@ -39,8 +39,13 @@ class Fastener:
     length: float
 
     def to_dict(self):
-        return {"kind": self.kind, "position": self.position.tolist(), "axis": self.axis.tolist(),
-                "diameter_mm": self.diameter, "length_mm": round(self.length, 2)}
+        return {
+            "kind": self.kind,
+            "position": self.position.tolist(),
+            "axis": self.axis.tolist(),
+            "diameter_mm": self.diameter,
+            "length_mm": round(self.length, 2),
+        }
 
 
 def gradient_norm(G, h: float) -> np.ndarray:
@@ -57,8 +62,14 @@ def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)
     # it reaches two voxels into P, so that P u F has no coincident faces
-    return kernel(np.ascontiguousarray(sdf_p, dtype=np.float32), np.ascontiguousarray(G, dtype=np.float32),
-                  np.ascontiguousarray(gnorm, dtype=np.float32), float(width), float(wall), 2.0 * grid.voxel_size)
+    return kernel(
+        np.ascontiguousarray(sdf_p, dtype=np.float32),
+        np.ascontiguousarray(G, dtype=np.float32),
+        np.ascontiguousarray(gnorm, dtype=np.float32),
+        float(width),
+        float(wall),
+        2.0 * grid.voxel_size,
+    )
 
 
 def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gnorm=None):
@@ -107,8 +118,11 @@ def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gno
 
 def bolt_holes(fast, clearance: float):
     mf = _manifold3d()
-    holes = [cylinder(f.position - 0.5 * f.length * f.axis, f.position + 0.5 * f.length * f.axis,
-                      f.diameter / 2 + clearance) for f in fast if f.kind == "bolt"]
+    holes = [
+        cylinder(f.position - 0.5 * f.length * f.axis, f.position + 0.5 * f.length * f.axis, f.diameter / 2 + clearance)
+        for f in fast
+        if f.kind == "bolt"
+    ]
     return mf.Manifold.batch_boolean(holes, mf.OpType.Add) if holes else mf.Manifold()
 
 
@@ -123,8 +137,9 @@ def pins_and_sockets(fast, clearance: float):
         if f.kind != "pin":
             continue
         pins.append(cylinder(f.position - 1.0 * f.axis, f.position + f.length * f.axis, f.diameter / 2))
-        sockets.append(cylinder(f.position - 1.0 * f.axis, f.position + (f.length + 0.5) * f.axis,
-                                f.diameter / 2 + clearance))
+        sockets.append(
+            cylinder(f.position - 1.0 * f.axis, f.position + (f.length + 0.5) * f.axis, f.diameter / 2 + clearance)
+        )
     if not pins:
         return mf.Manifold(), mf.Manifold()
     return mf.Manifold.batch_boolean(pins, mf.OpType.Add), mf.Manifold.batch_boolean(sockets, mf.OpType.Add)

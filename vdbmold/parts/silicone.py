@@ -62,8 +62,11 @@ def box_around(mask, shape, pad: int = 2):
 
 def doubled_grid(grid: Grid, lo, hi) -> Grid:
     """The lattice twice as fine over the voxel box [lo, hi) of `grid`."""
-    return Grid(grid.voxel_size / 2, tuple(float(x) for x in grid.index_to_world(np.asarray(lo)[None])[0]),
-                tuple(int(2 * (b - a) - 1) for a, b in zip(lo, hi)))
+    return Grid(
+        grid.voxel_size / 2,
+        tuple(float(x) for x in grid.index_to_world(np.asarray(lo)[None])[0]),
+        tuple(int(2 * (b - a) - 1) for a, b in zip(lo, hi)),
+    )
 
 
 @dataclass
@@ -95,9 +98,16 @@ class PieceFields:
         from vdbmold.kernels.fabrication import piece_region_field
 
         layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
-        return piece_region_field(self.g, self.phi_m, self.phi_h, self.unreached, np.float32(0.5 * self.h), layer,
-                                  np.float32(config.PIECE_OVERLAP * self.h),
-                                  np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h))
+        return piece_region_field(
+            self.g,
+            self.phi_m,
+            self.phi_h,
+            self.unreached,
+            np.float32(0.5 * self.h),
+            layer,
+            np.float32(config.PIECE_OVERLAP * self.h),
+            np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h),
+        )
 
     def doubled(self, F: np.ndarray, reach: int, places=None) -> np.ndarray:
         D = fields.doubled(F)
@@ -112,10 +122,18 @@ def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: floa
     box = tuple(slice(a, b) for a, b in zip(lo, hi))
     # made over the box only (a negated or masked whole grid behind a view stayed alive with it)
     unreached = (side[box] == 0) & (phi_h[box] < 0) & (phi_m[box] > 0)
-    return PieceFields(k=k, box=box, grid=doubled_grid(grid, lo, hi),
-                       edges=[e - lo for e in membrane_edges(membrane_cuts, side, k)],
-                       g=g[box] if k == 1 else np.negative(g[box]), phi_m=phi_m[box], phi_h=phi_h[box],
-                       unreached=unreached, h=grid.voxel_size, wall=wall)
+    return PieceFields(
+        k=k,
+        box=box,
+        grid=doubled_grid(grid, lo, hi),
+        edges=[e - lo for e in membrane_edges(membrane_cuts, side, k)],
+        g=g[box] if k == 1 else np.negative(g[box]),
+        phi_m=phi_m[box],
+        phi_h=phi_h[box],
+        unreached=unreached,
+        h=grid.voxel_size,
+        wall=wall,
+    )
 
 
 def find_reach(pf: PieceFields, exact: bool = False):
@@ -156,8 +174,10 @@ class Split:
     coarse: TriMesh  # the coarse region's surface (marching cubes on the analysis lattice)
 
     def report(self) -> dict:
-        return {"fine_voxel_share": round(float(np.count_nonzero(self.fine)) / self.fine.size, 4),
-                "coarse_faces": int(len(self.coarse.faces))}
+        return {
+            "fine_voxel_share": round(float(np.count_nonzero(self.fine)) / self.fine.size, 4),
+            "coarse_faces": int(len(self.coarse.faces)),
+        }
 
 
 def split(pf: PieceFields) -> Split | None:
@@ -210,8 +230,9 @@ def split(pf: PieceFields) -> Split | None:
         return None
     # meshed now, so that its field is not alive beside the doubled field's meshing; the doubled
     # grid's point 0 is the box's voxel 0: the same origin
-    surface = field_surface(coarse, Grid(h, pf.grid.origin, tuple(int(n) for n in pf.g.shape)),
-                            method=config.PIECE_MESHER, overwrite=True)
+    surface = field_surface(
+        coarse, Grid(h, pf.grid.origin, tuple(int(n) for n in pf.g.shape)), method=config.PIECE_MESHER, overwrite=True
+    )
     return Split(fine=fine, coarse=surface)
 
 
@@ -234,9 +255,14 @@ def region(pf: PieceFields, held: list, zones: Split | None = None):
         # the cut leaves specks of a doubled point or two next to it, in the coarse region or
         # outside H less the object: dropped, so that simplifying (which flattens them) keeps
         # the surface's Euler characteristic
-        surface = drop_small_bodies(surface, config.CRUMB_VOXELS * pf.h ** 3)[0]
-    out = surface_manifold(surface, pf.grid.voxel_size, config.PIECE_MESHER, consume=True,
-                           specks=config.CRUMB_VOXELS * pf.h ** 3 if zones is not None else 0.0)
+        surface = drop_small_bodies(surface, config.CRUMB_VOXELS * pf.h**3)[0]
+    out = surface_manifold(
+        surface,
+        pf.grid.voxel_size,
+        config.PIECE_MESHER,
+        consume=True,
+        specks=config.CRUMB_VOXELS * pf.h**3 if zones is not None else 0.0,
+    )
     if zones is not None:
         coarse, zones.coarse = zones.coarse, None
         coarse = surface_manifold(coarse, pf.h, config.PIECE_MESHER, consume=True)

@@ -24,12 +24,11 @@ import time
 import numpy as np
 from scipy.spatial import cKDTree
 
-from vdbmold.analysis import cut_mesh
-from vdbmold.analysis import parting
 from vdbmold import pipeline
-from vdbmold.report import pictures
-from vdbmold.reference import tet
+from vdbmold.analysis import cut_mesh, parting
 from vdbmold.errors import StageError
+from vdbmold.reference import tet
+from vdbmold.report import pictures
 
 #: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
 PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
@@ -61,9 +60,13 @@ def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
         db = db[b_keep]
     if len(da) == 0 or len(db) == 0:
         return {"chamfer_mm": None, "hausdorff_mm": None, "points": [len(da), len(db)]}
-    return {"chamfer_mm": float(0.5 * (da.mean() + db.mean())), "hausdorff_mm": float(max(da.max(), db.max())),
-            "voxel_to_tet_mean_mm": float(da.mean()), "tet_to_voxel_mean_mm": float(db.mean()),
-            "points": [int(len(da)), int(len(db))]}
+    return {
+        "chamfer_mm": float(0.5 * (da.mean() + db.mean())),
+        "hausdorff_mm": float(max(da.max(), db.max())),
+        "voxel_to_tet_mean_mm": float(da.mean()),
+        "tet_to_voxel_mean_mm": float(db.mean()),
+        "points": [int(len(da)), int(len(db))],
+    }
 
 
 def side_agreement(design, res: tet.TetResult, n, rng):
@@ -88,8 +91,17 @@ def side_agreement(design, res: tet.TetResult, n, rng):
     return {"fraction": agree / got if got else None, "samples": got}
 
 
-def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000, progress=None, seed=0,
-        tet_timeout_s=3600.0):
+def run(
+    input_path,
+    params,
+    size=None,
+    units=None,
+    tet_edge=None,
+    samples=100000,
+    progress=None,
+    seed=0,
+    tet_timeout_s=3600.0,
+):
     """Both methods on one input; tet_edge: mm, None for the voxel size, or "paper".
     Returns (voxel design, tet result or None, compare dict)."""
     memory = {}
@@ -104,16 +116,21 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
 
     design = pipeline.run(input_path, params, size=size, units=units, progress=watch)
     g = design.grid
-    voxel = {"timings_s": dict(design.timings), "peak_memory_mb": memory,
-             "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
-             "voxel_size_mm": g.voxel_size, "grid": list(g.shape), "omega_voxels": design.hull_report["omega_voxels"],
-             "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
-             # the paper's method alone: before the release stage's repairs
-             "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
-             "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
-             "membrane_patches": design.membrane_report["membrane_count"],
-             "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
-             "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area()}
+    voxel = {
+        "timings_s": dict(design.timings),
+        "peak_memory_mb": memory,
+        "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
+        "voxel_size_mm": g.voxel_size,
+        "grid": list(g.shape),
+        "omega_voxels": design.hull_report["omega_voxels"],
+        "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
+        # the paper's method alone: before the release stage's repairs
+        "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
+        "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
+        "membrane_patches": design.membrane_report["membrane_count"],
+        "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
+        "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area(),
+    }
     doc = {"input": str(input_path), "voxel": voxel, "tet": None}
     try:
         t0 = time.perf_counter()
@@ -125,9 +142,14 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
         doc["tet"] = {"failed": str(exc)}
         doc["agreement"] = None
         return design, None, doc
-    doc["tet"] = dict(res.report, timings_s=res.timings, peak_memory_mb=res.memory_mb,
-                      matched_s=round(sum(res.timings[s] for s in TET_MATCHED), 3), total_s=round(total, 3),
-                      pieces=res.pieces)
+    doc["tet"] = dict(
+        res.report,
+        timings_s=res.timings,
+        peak_memory_mb=res.memory_mb,
+        matched_s=round(sum(res.timings[s] for s in TET_MATCHED), 3),
+        total_s=round(total, 3),
+        pieces=res.pieces,
+    )
     rng = np.random.default_rng(seed)
     vp = design.cut_mesh.part(cut_mesh.TAG_PARTING)
     a = sample_surface(vp.vertices, vp.faces, samples, seed)
@@ -139,12 +161,16 @@ def run(input_path, params, size=None, units=None, tet_edge=None, samples=100000
         "sides": side_agreement(design, res, samples, rng),
         "parting_surfaces": surface_distances(a, b),
         "parting_surfaces_away_from_seam": dict(surface_distances(a, b, a_keep, b_keep), band_mm=band),
-        "voxel_over_tet_time": (round(voxel["matched_s"] / doc["tet"]["matched_s"], 4)
-                                if doc["tet"]["matched_s"] > 0 else None),
-        "tet_over_voxel_time": (round(doc["tet"]["matched_s"] / voxel["matched_s"], 2)
-                                if voxel["matched_s"] > 0 else None),
-        "releases": {"voxel": all(p["betti"] == [1, 0, 0] for p in voxel["pieces"]),
-                     "tet": all(p["betti"] == [1, 0, 0] for p in res.pieces)},
+        "voxel_over_tet_time": (
+            round(voxel["matched_s"] / doc["tet"]["matched_s"], 4) if doc["tet"]["matched_s"] > 0 else None
+        ),
+        "tet_over_voxel_time": (
+            round(doc["tet"]["matched_s"] / voxel["matched_s"], 2) if voxel["matched_s"] > 0 else None
+        ),
+        "releases": {
+            "voxel": all(p["betti"] == [1, 0, 0] for p in voxel["pieces"]),
+            "tet": all(p["betti"] == [1, 0, 0] for p in res.pieces),
+        },
     }
     return design, res, doc
 
@@ -161,8 +187,14 @@ def write_outputs(folder, design, res, doc):
     if len(mf):
         trimesh.Trimesh(mv, mf, process=False).export(folder / "tet_membranes.ply")
     vp = design.cut_mesh.part(cut_mesh.TAG_PARTING)
-    pictures.compare_figure(folder / "compare.png", design.mesh.vertices, design.mesh.faces,
-                          [(vp.vertices, vp.faces), (pv, pf)],
-                          [f"voxel parting surface ({design.grid.voxel_size:.2g} mm voxels)",
-                           f"tetrahedral reference ({res.report['median_edge_length_mm']:.2g} mm edges)"],
-                          design.parting.d1)
+    pictures.compare_figure(
+        folder / "compare.png",
+        design.mesh.vertices,
+        design.mesh.faces,
+        [(vp.vertices, vp.faces), (pv, pf)],
+        [
+            f"voxel parting surface ({design.grid.voxel_size:.2g} mm voxels)",
+            f"tetrahedral reference ({res.report['median_edge_length_mm']:.2g} mm edges)",
+        ],
+        design.parting.d1,
+    )

@@ -47,9 +47,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from vdbmold.io import vdb
 from vdbmold.analysis.loop_test import PREFILTER_VOXELS
 from vdbmold.errors import EnvironmentProblem, InputError, StageError
+from vdbmold.io import vdb
 from vdbmold.kernels.loop_test import loop_test_graph
 
 # the six edges and four faces of a tetrahedron (local vertex numbers)
@@ -96,8 +96,9 @@ def _tetgen():
     try:
         import tetgen
     except ImportError as exc:  # pragma: no cover - a dependency
-        raise EnvironmentProblem("the tetrahedral reference needs the 'tetgen' package: "
-                                 "pip install tetgen (tools/setup.sh installs it)") from exc
+        raise EnvironmentProblem(
+            "the tetrahedral reference needs the 'tetgen' package: pip install tetgen (tools/setup.sh installs it)"
+        ) from exc
     return tetgen
 
 
@@ -147,21 +148,38 @@ def mesh_omega(obj_v, obj_f, hull_v, hull_f, holes, edge_length: float, timeout_
     F = np.vstack([np.asarray(hull_f, np.int64), np.asarray(obj_f, np.int64) + len(hull_v)]).astype(np.int32)
     with tempfile.TemporaryDirectory(prefix="vdbmold-tet-") as tmp:
         src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
-        np.savez(src, vertices=V, faces=F, holes=np.asarray(holes, float).reshape(-1, 3),
-                 maxvolume=(float(edge_length) / EDGE_TO_VOLUME_EDGE) ** 3 / (6 * np.sqrt(2)))
+        np.savez(
+            src,
+            vertices=V,
+            faces=F,
+            holes=np.asarray(holes, float).reshape(-1, 3),
+            maxvolume=(float(edge_length) / EDGE_TO_VOLUME_EDGE) ** 3 / (6 * np.sqrt(2)),
+        )
         try:
             # in the temporary folder: TetGen writes files of what it skipped into its working folder
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-                [str(Path(__file__).resolve().parents[1])] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
-            proc = subprocess.run([sys.executable, "-m", "vdbmold.reference.tet", str(src), str(dst)], capture_output=True,
-                                  text=True, timeout=timeout_s, cwd=tmp, env=env)
+            env = dict(
+                os.environ,
+                PYTHONPATH=os.pathsep.join(
+                    [str(Path(__file__).resolve().parents[1])] + [p for p in [os.environ.get("PYTHONPATH")] if p]
+                ),
+            )
+            proc = subprocess.run(
+                [sys.executable, "-m", "vdbmold.reference.tet", str(src), str(dst)],
+                capture_output=True,
+                text=True,
+                timeout=timeout_s,
+                cwd=tmp,
+                env=env,
+            )
         except subprocess.TimeoutExpired as exc:
             raise StageError(f"TetGen did not finish within {timeout_s:.0f} s") from exc
         if proc.returncode != 0 or not dst.exists():
             why = (proc.stderr or proc.stdout).strip().splitlines()
             why = why[-1] if why else f"exit status {proc.returncode}"
-            raise StageError(f"TetGen could not tetrahedralise Omega ({why}); the object's surface is probably "
-                             f"self-intersecting or not closed, as scans often are")
+            raise StageError(
+                f"TetGen could not tetrahedralise Omega ({why}); the object's surface is probably "
+                f"self-intersecting or not closed, as scans often are"
+            )
         with np.load(dst) as z:
             nodes, tets, peak = z["nodes"], z["tets"].astype(np.int64), float(z["peak_mb"])
     if len(tets) == 0:
@@ -178,8 +196,9 @@ def _worker(src, dst) -> int:
         tg = tetgen.TetGen(z["vertices"], z["faces"])
         for p in z["holes"]:
             tg.add_hole(np.asarray(p, float))
-        nodes, tets = tg.tetrahedralize(quality=True, minratio=1.5, fixedvolume=True,
-                                        maxvolume=float(z["maxvolume"]), verbose=0)[:2]
+        nodes, tets = tg.tetrahedralize(
+            quality=True, minratio=1.5, fixedvolume=True, maxvolume=float(z["maxvolume"]), verbose=0
+        )[:2]
     np.savez(dst, nodes=np.asarray(nodes, float), tets=np.asarray(tets, np.int32), peak_mb=_peak_mb())
     return 0
 
@@ -240,13 +259,21 @@ def membranes_loop_test(mesh: TetMesh, side, exit_, parent, parting, object_sdf,
     cand = np.nonzero(ok & (np.linalg.norm(wa - wb, axis=1) > PREFILTER_VOXELS * spacing))[0]
     cut = np.zeros(len(mesh.edges), bool)
     if len(cand):
-        res = loop_test_graph(a[cand].astype(np.int64), b[cand].astype(np.int64), parent,
-                              np.ascontiguousarray(mesh.nodes), np.ascontiguousarray(wa[cand]),
-                              np.ascontiguousarray(wb[cand]),
-                              np.ascontiguousarray(object_sdf, np.float32).ravel(),
-                              np.ascontiguousarray(hull_sdf, np.float32).ravel(),
-                              np.array(grid.shape, np.int64), np.array(grid.origin, float), float(grid.voxel_size),
-                              8 * int(sum(grid.shape)), 0.5 * spacing)
+        res = loop_test_graph(
+            a[cand].astype(np.int64),
+            b[cand].astype(np.int64),
+            parent,
+            np.ascontiguousarray(mesh.nodes),
+            np.ascontiguousarray(wa[cand]),
+            np.ascontiguousarray(wb[cand]),
+            np.ascontiguousarray(object_sdf, np.float32).ravel(),
+            np.ascontiguousarray(hull_sdf, np.float32).ravel(),
+            np.array(grid.shape, np.int64),
+            np.array(grid.origin, float),
+            float(grid.voxel_size),
+            8 * int(sum(grid.shape)),
+            0.5 * spacing,
+        )
         cut[cand[res == 1]] = True
     return cut, len(cand)
 
@@ -269,7 +296,7 @@ def _partition_table():
     for pat in range(64):
         par = list(range(4))
 
-        def find(x):
+        def find(x, par=par):
             while par[x] != x:
                 x = par[x]
             return x
@@ -286,7 +313,7 @@ def _partition_table():
                 g0, g1 = g1, g0
             eid = {tuple(e): k for k, e in enumerate(TET_EDGES.tolist())}
 
-            def edge(x, y):
+            def edge(x, y, eid=eid):
                 return eid[(min(x, y), max(x, y))]
 
             if len(g0) == 1:
@@ -501,30 +528,56 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
     mesh = stage("tetrahedralise", build)
     b = design.hull_boundary
     side, exit_, parent, dist, unreached, n_src = stage(
-        "escape", lambda: escape(mesh, design.object_sdf, g, b.point, design.hull_side, design.escape_targets,
-                                 design.hull_sdf, design.params["epsilon"]))
+        "escape",
+        lambda: escape(
+            mesh,
+            design.object_sdf,
+            g,
+            b.point,
+            design.hull_side,
+            design.escape_targets,
+            design.hull_sdf,
+            design.params["epsilon"],
+        ),
+    )
     parting = side[mesh.edges[:, 0]] != side[mesh.edges[:, 1]]
     parting &= (side[mesh.edges[:, 0]] > 0) & (side[mesh.edges[:, 1]] > 0)
     spacing = mesh.edge_length
-    membrane, n_cand = stage("membranes", lambda: membranes_loop_test(
-        mesh, side, exit_, parent, parting, design.object_sdf, design.hull_sdf, g, spacing))
+    membrane, n_cand = stage(
+        "membranes",
+        lambda: membranes_loop_test(mesh, side, exit_, parent, parting, design.object_sdf, design.hull_sdf, g, spacing),
+    )
     cuts = parting | membrane
 
     def check():
-        return [{"side": s, "nodes": int((side == s).sum()), "betti": list(betti_numbers(mesh, side, cuts, s))}
-                for s in (1, 2)]
+        return [
+            {"side": s, "nodes": int((side == s).sum()), "betti": list(betti_numbers(mesh, side, cuts, s))}
+            for s in (1, 2)
+        ]
 
     pieces = stage("release", check)
     # the same without the membranes, to tell tunnels the membranes closed from label artefacts
     bare = [list(betti_numbers(mesh, side, parting, s)) for s in (1, 2)]
     psurf = stage("parting surface", lambda: parting_surface(mesh, side))
     mv, mf = cut_surface(mesh, membrane)
-    report = {"mesher": "TetGen", "nodes": int(len(mesh.nodes)), "tets": int(len(mesh.tets)),
-              "edges": int(len(mesh.edges)), "target_edge_length_mm": L, "median_edge_length_mm": spacing,
-              "tetgen_peak_memory_mb": round(mesh.mesher_peak_mb, 1), "escape_targets": n_src, "unreached_nodes": unreached, "parting_cut_edges": int(parting.sum()),
-              "pieces_without_membranes": bare, "membrane_candidates": n_cand, "membrane_edges": int(membrane.sum()),
-              "membrane_area_mm2": area(mv, mf), "membrane_patches": patches(mesh, membrane),
-              "parting_surface_area_mm2": area(*psurf)}
+    report = {
+        "mesher": "TetGen",
+        "nodes": int(len(mesh.nodes)),
+        "tets": int(len(mesh.tets)),
+        "edges": int(len(mesh.edges)),
+        "target_edge_length_mm": L,
+        "median_edge_length_mm": spacing,
+        "tetgen_peak_memory_mb": round(mesh.mesher_peak_mb, 1),
+        "escape_targets": n_src,
+        "unreached_nodes": unreached,
+        "parting_cut_edges": int(parting.sum()),
+        "pieces_without_membranes": bare,
+        "membrane_candidates": n_cand,
+        "membrane_edges": int(membrane.sum()),
+        "membrane_area_mm2": area(mv, mf),
+        "membrane_patches": patches(mesh, membrane),
+        "parting_surface_area_mm2": area(*psurf),
+    }
     return TetResult(mesh, side, exit_, parent, parting, membrane, pieces, psurf, (mv, mf), timings, memory, report)
 
 

@@ -48,6 +48,7 @@ class Instructions:
 
 # --- numbers and directions in words ---------------------------------------------------------------
 
+
 def vec(v, digits=2) -> str:
     """(+0.12, -0.99, +0.00)"""
     return "(" + ", ".join(f"{x:+.{digits}f}" for x in np.asarray(v, dtype=np.float64)) + ")"
@@ -96,14 +97,18 @@ def _num(x):
 
 # --- what the folder says ---------------------------------------------------------------------------
 
+
 def facts(folder) -> dict:
     """Volumes, masses and densities the instructions state, each with where it came from."""
     fab = folder.fabrication
     density = _num(fab.get("silicone_density_g_ml")) or config.SILICONE_DENSITY_G_ML
-    out = {"density_g_ml": density,
-           "density_source": "design.json fabrication" if _num(fab.get("silicone_density_g_ml"))
-           else "a typical platinum-cure silicone (use your silicone's datasheet)",
-           "silicone": {}}
+    out = {
+        "density_g_ml": density,
+        "density_source": "design.json fabrication"
+        if _num(fab.get("silicone_density_g_ml"))
+        else "a typical platinum-cure silicone (use your silicone's datasheet)",
+        "silicone": {},
+    }
     pieces = {p.get("side"): p for p in folder.pieces()}
     for k in (1, 2):
         part = folder.parts.get(f"silicone_{k}", {})
@@ -113,8 +118,11 @@ def facts(folder) -> dict:
             ml = pieces[k]["volume"] / 1000.0
             src = "the voxel design"
         g = _num(part.get("silicone_g"))
-        out["silicone"][k] = {"ml": ml, "g": g if g is not None else (ml * density if ml is not None else None),
-                              "source": src}
+        out["silicone"][k] = {
+            "ml": ml,
+            "g": g if g is not None else (ml * density if ml is not None else None),
+            "source": src,
+        }
     resin = _num(fab.get("resin_ml"))
     src = "design.json fabrication"
     if resin is None and _num(folder.get("solid", "volume_mm3")) is not None:
@@ -157,14 +165,24 @@ def printed_parts(folder) -> list:
         p = parts.get(n, {})
         f = p.get("print_file") or (f"{n}.3mf" if folder.has(f"{n}.3mf") else p.get("file") or f"{n}.stl")
         up = (p.get("print_orientation") or {}).get("up") if isinstance(p.get("print_orientation"), dict) else None
-        orient = ("flat base on the bed, as placed in the file" + (f"; {up_phrase(up)}" if up is not None else "")
-                  if f.endswith(".3mf") or up is not None else "flat base on the bed")
+        orient = (
+            "flat base on the bed, as placed in the file" + (f"; {up_phrase(up)}" if up is not None else "")
+            if f.endswith(".3mf") or up is not None
+            else "flat base on the bed"
+        )
         role = p.get("role") or n.replace("_", " ")
         if n.endswith("_plate"):
             role += f" (uses less material than {n[:-6]}: print one or the other)"
-        rows.append({"part": n, "file": f, "role": role,
-                     "material": p.get("print_material") or PRINT_ADVICE.get(n.split("_")[0], FALLBACK_ADVICE),
-                     "orientation": orient, "print_volume_cm3": _num(p.get("print_volume_cm3"))})
+        rows.append(
+            {
+                "part": n,
+                "file": f,
+                "role": role,
+                "material": p.get("print_material") or PRINT_ADVICE.get(n.split("_")[0], FALLBACK_ADVICE),
+                "orientation": orient,
+                "print_volume_cm3": _num(p.get("print_volume_cm3")),
+            }
+        )
     return rows
 
 
@@ -189,16 +207,26 @@ def build(folder, figures: dict | None = None) -> Instructions:
     later = "(comes with the parts: not built in this design yet)"
     notes = []
     if not built:
-        notes.append("The printable parts (shells, metamolds) are not built in this design folder yet: the steps "
-                     "below say what to do with them, and the volumes come from the voxel design.")
+        notes.append(
+            "The printable parts (shells, metamolds) are not built in this design folder yet: the steps "
+            "below say what to do with them, and the volumes come from the voxel design."
+        )
     rows = printed_parts(folder)
     steps = []
 
-    items = [f"{r['file']}: {r['role']}; {r['material']}; {r['orientation']}"
-             + (f"; about {r['print_volume_cm3']:.0f} cm^3 of filament" if r["print_volume_cm3"] else "")
-             for r in rows]
-    steps.append(Step("Print the parts", items or [f"shell_1, metamold_1, shell_2, metamold_2 {later}"],
-                      figures.get("parts"), "every part, exploded"))
+    items = [
+        f"{r['file']}: {r['role']}; {r['material']}; {r['orientation']}"
+        + (f"; about {r['print_volume_cm3']:.0f} cm^3 of filament" if r["print_volume_cm3"] else "")
+        for r in rows
+    ]
+    steps.append(
+        Step(
+            "Print the parts",
+            items or [f"shell_1, metamold_1, shell_2, metamold_2 {later}"],
+            figures.get("parts"),
+            "every part, exploded",
+        )
+    )
 
     ext = fx["density_g_ml"]
     for k in (1, 2):
@@ -206,73 +234,122 @@ def build(folder, figures: dict | None = None) -> Instructions:
         up = folder.get("directions", "silicone", k - 1, "up")
         s = fx["silicone"][k]
         holes, vents = openings(folder, f"silicone_{k}")
-        steps.append(Step(f"Assemble shell half {k} with metamold {k}", [
-            f"Fit {meta} into {shell}: together they close the space where silicone piece {k} is cast "
-            f"(the metamold's thin walls make the slits of the membranes).",
-            "Seal the joint from outside with clay or hot glue, so that silicone cannot leak.",
-            "Silicone does not stick to PLA or PETG; a thin coat of mold release makes demoulding easier.",
-        ]))
+        steps.append(
+            Step(
+                f"Assemble shell half {k} with metamold {k}",
+                [
+                    f"Fit {meta} into {shell}: together they close the space where silicone piece {k} is cast "
+                    f"(the metamold's thin walls make the slits of the membranes).",
+                    "Seal the joint from outside with clay or hot glue, so that silicone cannot leak.",
+                    "Silicone does not stick to PLA or PETG; a thin coat of mold release makes demoulding easier.",
+                ],
+            )
+        )
         mix = s["ml"] * (1 + config.MIX_ALLOWANCE) if s["ml"] is not None else None
-        lines = [f"Silicone piece {k}: {_ml(s['ml'])}"
-                 + (f" = {s['g']:.0f} g at {ext:.2f} g/ml" if s["g"] is not None else "")
-                 + (f" (from {s['source']})" if s["source"] else "")
-                 + (f"; mix about {mix:.0f} ml ({mix * ext:.0f} g) for what stays in the cup" if mix else "") + ".",
-                 "Mix parts A and B by weight as the silicone's datasheet says, stir slowly and degas if you can."]
+        lines = [
+            f"Silicone piece {k}: {_ml(s['ml'])}"
+            + (f" = {s['g']:.0f} g at {ext:.2f} g/ml" if s["g"] is not None else "")
+            + (f" (from {s['source']})" if s["source"] else "")
+            + (f"; mix about {mix:.0f} ml ({mix * ext:.0f} g) for what stays in the cup" if mix else "")
+            + ".",
+            "Mix parts A and B by weight as the silicone's datasheet says, stir slowly and degas if you can.",
+        ]
         if up is not None:
-            lines.append(f"Hold the assembly with {up_phrase(up)}: every air pocket of the cavity then has a way up "
-                         "(the picture shows the piece this way up).")
+            lines.append(
+                f"Hold the assembly with {up_phrase(up)}: every air pocket of the cavity then has a way up "
+                "(the picture shows the piece this way up)."
+            )
         for h in holes:
-            lines.append(f"Pour slowly into the pour hole {_opening(h)}, in a thin stream, until the silicone "
-                         "rises in every vent.")
+            lines.append(
+                f"Pour slowly into the pour hole {_opening(h)}, in a thin stream, until the silicone "
+                "rises in every vent."
+            )
         if not holes:
             lines.append("Pour slowly into the pour hole at the top, in a thin stream.")
         for v in vents:
             lines.append(f"Vent {_opening(v)}: leave it open; air escapes there.")
         if not vents:
             lines.append("No other vent is needed with this side up: no air is trapped.")
-        steps.append(Step(f"Mix and pour silicone piece {k}", lines, figures.get(f"silicone_{k}"),
-                          f"silicone piece {k}: its outside, its parting face with the slits (red), and as poured"))
+        steps.append(
+            Step(
+                f"Mix and pour silicone piece {k}",
+                lines,
+                figures.get(f"silicone_{k}"),
+                f"silicone piece {k}: its outside, its parting face with the slits (red), and as poured",
+            )
+        )
 
-    steps.append(Step("Let the silicone cure", [
-        "Leave both assemblies still, at room temperature, for the cure time on the silicone's datasheet "
-        "(often 4 to 24 h); do not demould early.",
-    ]))
+    steps.append(
+        Step(
+            "Let the silicone cure",
+            [
+                "Leave both assemblies still, at room temperature, for the cure time on the silicone's datasheet "
+                "(often 4 to 24 h); do not demould early.",
+            ],
+        )
+    )
 
     lines = []
     for k in (1, 2):
         for name, what in ((f"metamold_{k}", f"metamold {k}"), (f"shell_{k}", f"shell half {k}")):
             p = _pull(folder, name)
-            lines.append(f"Take {what} off silicone piece {k} "
-                         + (f"by pulling it {along(p)}" if p is not None else "(its pull direction comes with the parts)")
-                         + ".")
-    lines.append("Flex the silicone to open its slits where a metamold wall formed them; check that no part of "
-                 "the silicone tore.")
+            lines.append(
+                f"Take {what} off silicone piece {k} "
+                + (f"by pulling it {along(p)}" if p is not None else "(its pull direction comes with the parts)")
+                + "."
+            )
+    lines.append(
+        "Flex the silicone to open its slits where a metamold wall formed them; check that no part of "
+        "the silicone tore."
+    )
     steps.append(Step("Demould the silicone pieces", lines))
 
-    steps.append(Step("Put both silicone pieces in their shells", [
-        "Silicone piece 1 goes back into shell half 1, piece 2 into shell half 2, each seated the way it was cast.",
-        "Close every slit: press its faces together so that resin cannot enter.",
-    ]))
+    steps.append(
+        Step(
+            "Put both silicone pieces in their shells",
+            [
+                "Silicone piece 1 goes back into shell half 1, piece 2 into shell half 2, each seated the way it was cast.",
+                "Close every slit: press its faces together so that resin cannot enter.",
+            ],
+        )
+    )
 
     clo = fx_closure(folder)
-    steps.append(Step("Close the mold", clo, figures.get("object_parting"),
-                      "the object with its parting line: where the two silicone pieces meet"))
+    steps.append(
+        Step(
+            "Close the mold",
+            clo,
+            figures.get("object_parting"),
+            "the object with its parting line: where the two silicone pieces meet",
+        )
+    )
 
     up = folder.get("directions", "resin", "up")
     holes, vents = openings(folder, "resin")
     r = fx["resin_ml"]
-    lines = [f"Resin: {_ml(r)}" + (f" (from {fx['resin_source']})" if fx["resin_source"] else "")
-             + (f"; mix about {r * (1 + config.MIX_ALLOWANCE):.0f} ml" if r is not None else "") + "."]
+    lines = [
+        f"Resin: {_ml(r)}"
+        + (f" (from {fx['resin_source']})" if fx["resin_source"] else "")
+        + (f"; mix about {r * (1 + config.MIX_ALLOWANCE):.0f} ml" if r is not None else "")
+        + "."
+    ]
     if up is not None:
         lines.append(f"Hold the closed mold with {up_phrase(up)}.")
     for h in holes:
         lines.append(f"Pour into the pour hole {_opening(h)}, slowly, until resin shows in every vent.")
     for v in vents:
-        lines.append(f"Vent {_opening(v)}: an air pocket of the cavity; it must be open to the top"
-                     + (" (drill it through the silicone and the shell if the parts have no hole there)"
-                        if not folder.fabrication.get("vents") else "") + ".")
-    steps.append(Step("Mix and pour the resin", lines, figures.get("resin"),
-                      "the cast as poured: pour hole black, vents red"))
+        lines.append(
+            f"Vent {_opening(v)}: an air pocket of the cavity; it must be open to the top"
+            + (
+                " (drill it through the silicone and the shell if the parts have no hole there)"
+                if not folder.fabrication.get("vents")
+                else ""
+            )
+            + "."
+        )
+    steps.append(
+        Step("Mix and pour the resin", lines, figures.get("resin"), "the cast as poured: pour hole black, vents red")
+    )
 
     lines = ["Let the resin cure as its datasheet says."]
     for k in (1, 2):
@@ -280,9 +357,11 @@ def build(folder, figures: dict | None = None) -> Instructions:
         lines.append(f"Open shell half {k}" + (f": pull it {along(p)}" if p is not None else "") + ".")
     for k in (1, 2):
         d = folder.parting_direction(k)
-        lines.append(f"Peel silicone piece {k} off the cast" + (f" {along(d)}, its parting direction"
-                                                               if d is not None else "")
-                     + ", opening its slits to free the parts of the cast they wrap.")
+        lines.append(
+            f"Peel silicone piece {k} off the cast"
+            + (f" {along(d)}, its parting direction" if d is not None else "")
+            + ", opening its slits to free the parts of the cast they wrap."
+        )
     lines.append("Cut off the sprue and the vent stubs.")
     steps.append(Step("Demould the cast", lines))
     return Instructions(rows, steps, fx, notes)
@@ -291,8 +370,10 @@ def build(folder, figures: dict | None = None) -> Instructions:
 def fx_closure(folder) -> list:
     """The lines of 'close the mold': pins, bolts or a clamp, from the fabrication's closure."""
     c = folder.fabrication.get("closure")
-    lines = ["Put the two shell halves together, silicone faces meeting; the registration bumps of the silicone "
-             "let them seat one way only."]
+    lines = [
+        "Put the two shell halves together, silicone faces meeting; the registration bumps of the silicone "
+        "let them seat one way only."
+    ]
     if not isinstance(c, dict):
         lines.append("Hold them together with clamps or strong tape (the closure of the shells comes with the parts).")
         return lines
@@ -301,9 +382,15 @@ def fx_closure(folder) -> list:
     if pins:
         lines.append(f"Align the halves on the {len(pins)} pin(s): " + "; ".join(_opening(p) for p in pins) + ".")
     if c.get("kind") == "bolts" and bolts:
-        lines.append(f"Bolt them with {len(bolts)} bolt(s): " + "; ".join(
-            (f"M{b['diameter_mm']:.0f} " if _num(b.get("diameter_mm")) else "") + _opening({"position": b.get("position")})
-            for b in bolts) + "; tighten evenly, firmly but not so hard that the shells bend.")
+        lines.append(
+            f"Bolt them with {len(bolts)} bolt(s): "
+            + "; ".join(
+                (f"M{b['diameter_mm']:.0f} " if _num(b.get("diameter_mm")) else "")
+                + _opening({"position": b.get("position")})
+                for b in bolts
+            )
+            + "; tighten evenly, firmly but not so hard that the shells bend."
+        )
     else:
         lines.append("Clamp them together around the seam, evenly.")
     return lines
@@ -311,13 +398,18 @@ def fx_closure(folder) -> list:
 
 # --- INSTRUCTIONS.md ----------------------------------------------------------------------------------
 
+
 def markdown(folder, ins: Instructions) -> str:
     """INSTRUCTIONS.md: the print list, then the numbered steps (pictures as relative links)."""
-    out = [f"# Casting instructions: {folder.name}", "",
-           f"Made by vdbmold {folder.get('vdbmold', default='?')} from the design in this folder "
-           "(`report.html` shows the same steps with the design report). Lengths in mm, volumes in ml "
-           "(1 ml = 1 cm^3), masses in g; directions are unit vectors in the model's own axes (the x, y, z of "
-           "the input file), and 'up' is the direction that points up while pouring.", ""]
+    out = [
+        f"# Casting instructions: {folder.name}",
+        "",
+        f"Made by vdbmold {folder.get('vdbmold', default='?')} from the design in this folder "
+        "(`report.html` shows the same steps with the design report). Lengths in mm, volumes in ml "
+        "(1 ml = 1 cm^3), masses in g; directions are unit vectors in the model's own axes (the x, y, z of "
+        "the input file), and 'up' is the direction that points up while pouring.",
+        "",
+    ]
     for n in ins.notes:
         out += [f"> {n}", ""]
     out += ["## What to print", ""]

@@ -95,14 +95,17 @@ def side_slices(path, side, object_sdf, grid, directions=None, title="", positio
         other = [b for b in range(3) if b != a]
         x0, x1 = grid.axis(other[0])[[0, -1]]
         y0, y1 = grid.axis(other[1])[[0, -1]]
-        ax.imshow(SIDE_COLORS[lab].transpose(1, 0, 2), origin="lower", extent=[x0, x1, y0, y1],
-                  interpolation="nearest")
+        ax.imshow(SIDE_COLORS[lab].transpose(1, 0, 2), origin="lower", extent=[x0, x1, y0, y1], interpolation="nearest")
         if directions is not None:
             c = [(x0 + x1) / 2, (y0 + y1) / 2]
             L = 0.3 * min(x1 - x0, y1 - y0)
             for d, col in zip(directions, ("#c05000", "#1040a0")):
-                ax.annotate("", xy=(c[0] + L * d[other[0]], c[1] + L * d[other[1]]), xytext=c,
-                            arrowprops=dict(arrowstyle="->", color=col, lw=2))
+                ax.annotate(
+                    "",
+                    xy=(c[0] + L * d[other[0]], c[1] + L * d[other[1]]),
+                    xytext=c,
+                    arrowprops=dict(arrowstyle="->", color=col, lw=2),
+                )
         ax.set_xlabel("xyz"[other[0]] + " (mm)")
         ax.set_ylabel("xyz"[other[1]] + " (mm)")
         ax.set_title(f"{'xyz'[a]} = {grid.axis(a)[k]:.1f} mm", fontsize=10)
@@ -121,8 +124,14 @@ def _image_layout(fig, suptitle: bool = True):
     (tight_layout measures every text of the figure: a tenth of a second a figure)."""
     height = fig.get_figheight()
     rows = fig.axes[0].get_gridspec().nrows if fig.axes else 1
-    fig.subplots_adjust(left=0.005, right=0.995, bottom=0.1 / height, top=1 - (0.7 if suptitle else 0.3) / height,
-                        wspace=0.02, hspace=0.35 / (height / rows) if rows > 1 else 0.0)
+    fig.subplots_adjust(
+        left=0.005,
+        right=0.995,
+        bottom=0.1 / height,
+        top=1 - (0.7 if suptitle else 0.3) / height,
+        wspace=0.02,
+        hspace=0.35 / (height / rows) if rows > 1 else 0.0,
+    )
 
 
 def invented_figure(path, vertices, faces, invented, share, size=420):
@@ -159,8 +168,12 @@ def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=42
 
     v = np.concatenate([obj_vertices, cut_mesh.vertices])
     f = np.concatenate([obj_faces, cut_mesh.faces + len(obj_vertices)])
-    col = np.concatenate([np.tile([0.7, 0.7, 0.72], (len(obj_faces), 1)),
-                          np.array([TAG_COLORS.get(int(t), (0.5, 0.5, 0.5)) for t in cut_mesh.tags]).reshape(-1, 3)])
+    col = np.concatenate(
+        [
+            np.tile([0.7, 0.7, 0.72], (len(obj_faces), 1)),
+            np.array([TAG_COLORS.get(int(t), (0.5, 0.5, 0.5)) for t in cut_mesh.tags]).reshape(-1, 3),
+        ]
+    )
     d = np.asarray(directions[0], dtype=np.float64)
     side = np.cross(d, [0.3, 0.5, 0.8])
     side /= np.linalg.norm(side)
@@ -205,8 +218,11 @@ def pouring_figure(path, plan, tilt_deg):
     ax = fig.add_subplot(1, 2, 1)
     ax.imshow(shade(surf.points, surf.faces, direction=-view, size=420, colors=fcol))
     ax.set_axis_off()
-    ax.set_title(f"resin poured with up = ({up[0]:+.2f}, {up[1]:+.2f}, {up[2]:+.2f}): "
-                 f"{len(plan['resin_pockets'])} pocket(s), {plan['resin']['score']:.0f} mm^2", fontsize=10)
+    ax.set_title(
+        f"resin poured with up = ({up[0]:+.2f}, {up[1]:+.2f}, {up[2]:+.2f}): "
+        f"{len(plan['resin_pockets'])} pocket(s), {plan['resin']['score']:.0f} mm^2",
+        fontsize=10,
+    )
     d = np.asarray(plan["score_map"]["directions"])
     sc = np.asarray(plan["score_map"]["resin"])
     ax2 = fig.add_subplot(1, 2, 2)
@@ -218,8 +234,9 @@ def pouring_figure(path, plan, tilt_deg):
         ax2.scatter([np.degrees(np.arctan2(g[1], g[0]))], [np.degrees(np.arcsin(g[2]))], marker=mark, c="red", s=120)
     ax2.set_xlabel("longitude of the up direction (deg)")
     ax2.set_ylabel("latitude (deg)")
-    ax2.set_title(f"trapped resin area (mm^2) per direction, tilt {tilt_deg:g} deg; * chosen, x unconstrained",
-                  fontsize=10)
+    ax2.set_title(
+        f"trapped resin area (mm^2) per direction, tilt {tilt_deg:g} deg; * chosen, x unconstrained", fontsize=10
+    )
     fig.colorbar(s, ax=ax2)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
@@ -243,8 +260,7 @@ def compare_figure(path, obj_vertices, obj_faces, surfaces, titles, direction, s
     for row, ((sv, sf), title) in enumerate(zip(surfaces, titles)):
         v = np.concatenate([obj_vertices, sv]) if len(sv) else np.asarray(obj_vertices)
         f = np.concatenate([obj_faces, np.asarray(sf) + len(obj_vertices)]) if len(sf) else np.asarray(obj_faces)
-        col = np.concatenate([np.tile([0.7, 0.7, 0.72], (len(obj_faces), 1)),
-                              np.tile(TAG_COLORS[1], (len(sf), 1))])
+        col = np.concatenate([np.tile([0.7, 0.7, 0.72], (len(obj_faces), 1)), np.tile(TAG_COLORS[1], (len(sf), 1))])
         for c, view in enumerate(views):
             r, u, fw = view_basis(-view)
             p = np.stack([allv @ r, -(allv @ u)], axis=1)
@@ -359,8 +375,12 @@ def panels_figure(path, panels, suptitle="", size=420):
         up = p.get("up", (0.0, 0.0, 1.0))
         ax.imshow(shade(v, f, direction=p["direction"], size=size, colors=c, up=up, bounds=p.get("bounds")))
         if p.get("arrow"):
-            ax.annotate("", xy=(0.06 * size, 0.08 * size), xytext=(0.06 * size, 0.3 * size),
-                        arrowprops=dict(arrowstyle="-|>", color="k", lw=2.5))
+            ax.annotate(
+                "",
+                xy=(0.06 * size, 0.08 * size),
+                xytext=(0.06 * size, 0.3 * size),
+                arrowprops=dict(arrowstyle="-|>", color="k", lw=2.5),
+            )
             ax.text(0.1 * size, 0.12 * size, p["arrow"], fontsize=9, va="top")
         ax.set_title(p.get("title", ""), fontsize=9)
         ax.set_axis_off()
@@ -389,8 +409,14 @@ def direction_maps_figure(path, directions, maps, tilt_deg):
     for ax, (title, score, up) in zip(axs[0], maps):
         s = ax.scatter(lon, lat, c=np.asarray(score, dtype=np.float64), cmap="viridis", s=22)
         g = np.asarray(up, dtype=np.float64)
-        ax.scatter([np.degrees(np.arctan2(g[1], g[0]))], [np.degrees(np.arcsin(np.clip(g[2], -1, 1)))],
-                   marker="*", c="red", s=160, edgecolors="k")
+        ax.scatter(
+            [np.degrees(np.arctan2(g[1], g[0]))],
+            [np.degrees(np.arcsin(np.clip(g[2], -1, 1)))],
+            marker="*",
+            c="red",
+            s=160,
+            edgecolors="k",
+        )
         ax.set_xlabel("longitude of the up direction (deg)")
         ax.set_ylabel("latitude (deg)")
         ax.set_title(title, fontsize=10)
@@ -450,18 +476,33 @@ def parts_figure(path, meshes, colours, directions, size=460):
         n = f"silicone_{k}"
         if n in meshes:
             d = np.asarray(directions[n], dtype=np.float64)
-            panels.append((_scene([moved(n, 0)]), d + 0.25 * side,
-                           f"silicone piece {k} alone, on its parting face (slits and channels)"))
+            panels.append(
+                (
+                    _scene([moved(n, 0)]),
+                    d + 0.25 * side,
+                    f"silicone piece {k} alone, on its parting face (slits and channels)",
+                )
+            )
     for k in (1, 2):
         sh, mm = f"shell_{k}", f"metamold_{k}"
         if sh in meshes and mm in meshes:
             D = np.asarray(directions[sh], dtype=np.float64)
-            panels.append((_scene([moved(mm, 0), moved(sh, 1.2 * E * D)]), view,
-                           f"casting silicone {k}: metamold {k}, shell half {k} lifted off"))
+            panels.append(
+                (
+                    _scene([moved(mm, 0), moved(sh, 1.2 * E * D)]),
+                    view,
+                    f"casting silicone {k}: metamold {k}, shell half {k} lifted off",
+                )
+            )
     plates = [n for n in ("metamold_1_plate", "metamold_2_plate") if n in meshes]
     if plates:
-        panels.append((_scene([moved(n, (i * 2 - 1) * 0.6 * E * sep) for i, n in enumerate(plates)]), view,
-                       "the material-saving metamolds (plates)"))
+        panels.append(
+            (
+                _scene([moved(n, (i * 2 - 1) * 0.6 * E * sep) for i, n in enumerate(plates)]),
+                view,
+                "the material-saving metamolds (plates)",
+            )
+        )
     cols = 3
     rows = (len(panels) + cols - 1) // cols
     fig, axs = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
@@ -470,8 +511,9 @@ def parts_figure(path, meshes, colours, directions, size=460):
     for ax, ((v, f, c), d, title) in zip(axs.ravel(), panels):
         ax.imshow(shade(v, f, direction=d, size=size, colors=c))
         ax.set_title(title, fontsize=9)
-    fig.suptitle("the parts (silicone orange and blue, shells grey, metamolds green and purple, object light grey)",
-                 fontsize=11)
+    fig.suptitle(
+        "the parts (silicone orange and blue, shells grey, metamolds green and purple, object light grey)", fontsize=11
+    )
     _image_layout(fig)
     fig.savefig(path, dpi=80)
     plt.close(fig)

@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from vdbmold.errors import InputError
-from vdbmold.kernels.raster import zbuffer
 from vdbmold.geometry import view_basis
+from vdbmold.kernels.raster import zbuffer
 
 
 def scanner_directions(n: int, seed: int = 0, elevations=(12.0, 35.0, 60.0)):
@@ -31,15 +31,22 @@ def scanner_directions(n: int, seed: int = 0, elevations=(12.0, 35.0, 60.0)):
         raise InputError(f"need at least one scanner position, got {n}")
     rng = np.random.default_rng(seed)
     az = 2 * np.pi * (np.arange(n) + rng.uniform(-0.2, 0.2, n)) / n
-    el = np.radians(np.asarray(elevations, dtype=np.float64)[np.arange(n) % len(elevations)]
-                    + rng.uniform(-4, 4, n))
+    el = np.radians(np.asarray(elevations, dtype=np.float64)[np.arange(n) % len(elevations)] + rng.uniform(-4, 4, n))
     el = np.clip(el, np.radians(2.0), np.radians(88.0))
     pos = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     return -pos
 
 
-def range_image(vertices, faces, direction, pixel: float, noise: float = 0.0, rng=None,
-                max_angle_deg: float = 80.0, return_source: bool = False):
+def range_image(
+    vertices,
+    faces,
+    direction,
+    pixel: float,
+    noise: float = 0.0,
+    rng=None,
+    max_angle_deg: float = 80.0,
+    return_source: bool = False,
+):
     """One range scan: (vertices (n, 3), faces (m, 3)) of the surface seen along `direction`,
     sampled every `pixel` mm, triangles facing the scanner; with `return_source`, also the model
     face each scan vertex lies on (n,)."""
@@ -108,7 +115,7 @@ def stray_triangles(vertices, faces, n: int, rng, size: float = 2.0, depth=(2.0,
 
     if n <= 0:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
-    pts, nrm, _ = sample_surface(vertices, faces, 4 * n, seed=int(rng.integers(2 ** 31)))
+    pts, nrm, _ = sample_surface(vertices, faces, 4 * n, seed=int(rng.integers(2**31)))
     c = pts - nrm * rng.uniform(depth[0], depth[1], len(pts))[:, None]
     inside = WindingTree(vertices, faces)(c) > 0.5
     c = c[inside][:n]
@@ -124,8 +131,17 @@ def stray_triangles(vertices, faces, n: int, rng, size: float = 2.0, depth=(2.0,
     return np.concatenate(out_v), np.concatenate(out_f)
 
 
-def range_scans(vertices, faces, scans: int = 10, triangles: int = 60000, noise: float = 0.15,
-                misalign_mm: float = 0.25, misalign_deg: float = 0.1, stray: int = 20, seed: int = 0):
+def range_scans(
+    vertices,
+    faces,
+    scans: int = 10,
+    triangles: int = 60000,
+    noise: float = 0.15,
+    misalign_mm: float = 0.25,
+    misalign_deg: float = 0.1,
+    stray: int = 20,
+    seed: int = 0,
+):
     """Overlapping raw range scans of a closed model, aligned but not merged.
 
     Parameters
@@ -148,7 +164,7 @@ def range_scans(vertices, faces, scans: int = 10, triangles: int = 60000, noise:
     # the sampling step: a coarse image of the first view gives the seen area
     probe = np.ptp(v, axis=0).max() / 150
     pv, pf = range_image(v, f, dirs[0], probe)
-    seen = max(len(pf), 1) * probe ** 2 / 2
+    seen = max(len(pf), 1) * probe**2 / 2
     pixel = float(np.sqrt(seen / (triangles / 2)))
     out_v, out_f, patch = [], [], []
     n = 0
@@ -167,8 +183,9 @@ def range_scans(vertices, faces, scans: int = 10, triangles: int = 60000, noise:
     return np.concatenate(out_v), np.concatenate(out_f), np.concatenate(patch)
 
 
-def remove_base(vertices, faces, height: float = 0.3, rim: float = 2.0, rim_drop: float = 0.2,
-                noise: float = 0.1, seed: int = 0):
+def remove_base(
+    vertices, faces, height: float = 0.3, rim: float = 2.0, rim_drop: float = 0.2, noise: float = 0.1, seed: int = 0
+):
     """A scan of an object that stood on a table: faces below `height` mm above its lowest point
     that look down are gone; faces within `rim` mm above that which do not look up (the outer
     wall near the table, not a floor seen from above) are dropped at random with probability

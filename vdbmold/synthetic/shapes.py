@@ -39,8 +39,10 @@ def _frames(points):
     twist = np.arctan2(closing @ b0, closing @ normals[0])
     angles = -twist * np.arange(n) / n
     binormals = np.cross(tang, normals)
-    normals, binormals = (np.cos(angles)[:, None] * normals + np.sin(angles)[:, None] * binormals,
-                          -np.sin(angles)[:, None] * normals + np.cos(angles)[:, None] * binormals)
+    normals, binormals = (
+        np.cos(angles)[:, None] * normals + np.sin(angles)[:, None] * binormals,
+        -np.sin(angles)[:, None] * normals + np.cos(angles)[:, None] * binormals,
+    )
     return tang, normals, binormals
 
 
@@ -151,7 +153,7 @@ def crown(prongs=5, radius=30.0, wall=6.0, height=20.0, prong_height=15.0, prong
         raise InputError(f"a crown needs at least one prong, got {prongs}")
 
     def sdf(X, Y, Z):
-        r = np.sqrt(X ** 2 + Y ** 2)
+        r = np.sqrt(X**2 + Y**2)
         ring = np.maximum(np.abs(r - radius) - wall / 2, np.abs(Z - height / 2) - height / 2)
         d = ring
         for k in range(prongs):
@@ -188,11 +190,12 @@ def vessel(height=90.0, radius=32.0, wall=4.0, base=6.0, h=1.0):
     def outer(z):
         t = np.clip(z / height, 0.0, 1.0)
         # belly at a third of the height, neck at 80 %, lip flaring at the top
-        return radius * (0.72 + 0.28 * np.sin(np.pi * np.clip(t / 0.8, 0, 1)) ** 1.5
-                         + 0.35 * np.clip((t - 0.8) / 0.2, 0, 1) ** 2)
+        return radius * (
+            0.72 + 0.28 * np.sin(np.pi * np.clip(t / 0.8, 0, 1)) ** 1.5 + 0.35 * np.clip((t - 0.8) / 0.2, 0, 1) ** 2
+        )
 
     def sdf(X, Y, Z):
-        r = np.sqrt(X ** 2 + Y ** 2)
+        r = np.sqrt(X**2 + Y**2)
         ro = outer(Z)
         body = np.maximum(np.maximum(r - ro, -Z), Z - height)
         cavity = np.maximum(r - (ro - wall), base - Z)
@@ -223,10 +226,11 @@ def critter(h=1.0):
 
     def sdf(X, Y, Z):
         body = (np.sqrt((X / 34.0) ** 2 + (Y / 22.0) ** 2 + ((Z - 22.0) / 26.0) ** 2) - 1.0) * 22.0
-        head = np.sqrt((X - 30.0) ** 2 + Y ** 2 + (Z - 52.0) ** 2) - 15.0
-        ears = np.minimum(capsule(X, Y, Z, (30, 6, 60), (36, 10, 82), 4.5),
-                          capsule(X, Y, Z, (30, -6, 60), (36, -10, 82), 4.5))
-        tail = np.sqrt((X + 36.0) ** 2 + Y ** 2 + (Z - 24.0) ** 2) - 7.0
+        head = np.sqrt((X - 30.0) ** 2 + Y**2 + (Z - 52.0) ** 2) - 15.0
+        ears = np.minimum(
+            capsule(X, Y, Z, (30, 6, 60), (36, 10, 82), 4.5), capsule(X, Y, Z, (30, -6, 60), (36, -10, 82), 4.5)
+        )
+        tail = np.sqrt((X + 36.0) ** 2 + Y**2 + (Z - 24.0) ** 2) - 7.0
         d = _smooth_union(body, head, 6.0)
         d = _smooth_union(d, ears, 3.0)
         d = _smooth_union(d, tail, 4.0)

@@ -85,8 +85,8 @@ def design_scene(folder):
     analysis: the object, the two silicone pieces (voxel surfaces), the parting surface and the
     membranes.
     """
-    from vdbmold.io.folder import glb_meshes
     from vdbmold.analysis.cut_mesh import TAG_MEMBRANE, TAG_PARTING
+    from vdbmold.io.folder import glb_meshes
 
     if folder.has("assembly.glb"):
         meshes = glb_meshes(folder.path / "assembly.glb")
@@ -102,5 +102,8 @@ def design_scene(folder):
             if np.any(c.tags == tag):
                 p = c.part(tag)
                 meshes[name] = (p.vertices, p.faces)
-    return scene_glb(meshes), "a preview from the analysis (the parts are not built): object, silicone pieces " \
-                              "(voxel surfaces), parting surface and membranes"
+    return (
+        scene_glb(meshes),
+        "a preview from the analysis (the parts are not built): object, silicone pieces "
+        "(voxel surfaces), parting surface and membranes",
+    )
