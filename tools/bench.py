@@ -33,6 +33,7 @@ SHARED = ROOT.parent / "shared" / "data"
 CHILD = r"""
 import json, sys, time
 from vdbmold import pipeline
+from vdbmold.memory import peak_memory_mb
 from vdbmold.errors import VdbmoldError
 path, size, res = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 stages = sys.argv[4].split(",") if len(sys.argv) > 4 and sys.argv[4] else None
@@ -87,7 +88,7 @@ try:
 except VdbmoldError as exc:
     rec = {"ok": False, "error": str(exc)}
 rec["total_s"] = time.perf_counter() - t0
-rec["peak_memory_mb"] = pipeline.peak_memory_mb()
+rec["peak_memory_mb"] = peak_memory_mb()
 if probe is not None and probe.stages:  # resetting VmHWM resets ru_maxrss too: the run's peak is its stages'
     rec["peak_memory_mb"] = max(st.get("peak_mb", 0.0) for st in probe.stages.values())
 print("BENCH" + json.dumps(rec))

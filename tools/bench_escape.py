@@ -18,7 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CHILD = r"""
 import json, sys, time
 import numpy as np
-from vdbmold import escape, pipeline
+from vdbmold.memory import peak_memory_mb
+from vdbmold.analysis import escape
 from vdbmold.grid import Grid
 n, solver = int(sys.argv[1]), sys.argv[2]
 g = Grid(1.0, (0.0, 0.0, 0.0), (n, n, n))
@@ -39,7 +40,7 @@ t = time.perf_counter()
 e = escape.escape_distances(omega, phi, src, side, np.zeros(len(src)), g, 0.25, solver)
 dt = time.perf_counter() - t
 print("BENCH" + json.dumps({"solver": solver, "n": n, "omega_voxels": int(omega.sum()), "seconds": dt,
-                            "peak_memory_mb": pipeline.peak_memory_mb(), "unreached": e.unreached}))
+                            "peak_memory_mb": peak_memory_mb(), "unreached": e.unreached}))
 """
 
 

@@ -37,12 +37,13 @@ SHARED = ROOT.parent / "shared" / "data"
 CHILD = r"""
 import json, sys, time
 from vdbmold import pipeline
+from vdbmold.memory import peak_memory_mb
 path, h, stages = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 t0 = time.perf_counter()
 d = pipeline.run(path, {"voxel_size": h}, stages=stages.split(",") if stages else None)
 rec = {"timings": d.timings, "total_s": round(time.perf_counter() - t0, 3), "grid": list(d.grid.shape),
        "triangles": d.mesh.report.triangles, "volume_mm3": d.solid_report["volume_mm3"],
-       "invented_share": d.solid_report["invented_share"], "peak_memory_mb": round(pipeline.peak_memory_mb(), 1)}
+       "invented_share": d.solid_report["invented_share"], "peak_memory_mb": round(peak_memory_mb(), 1)}
 if d.has("parting"):
     rec["hidden_area_fraction"] = d.parting.hidden_fraction
 if d.has("pieces"):
@@ -53,9 +54,11 @@ print("BENCH" + json.dumps(rec))
 METHODS = r"""
 import json, sys, time
 import numpy as np
-from vdbmold import load, solid, winding, config
+from vdbmold import config
+from vdbmold.analysis import solid, winding
+from vdbmold.io import load
 from vdbmold.grid import grid_for_bounds
-from vdbmold.kernels.winding import mark_near
+from vdbmold.kernels.fast_winding import mark_near
 m = load.load(sys.argv[1])
 g = grid_for_bounds(np.array([m.vertices.min(0), m.vertices.max(0)]), 20.0, voxel_size=float(sys.argv[2]))
 tree = winding.WindingTree(m.vertices, m.faces, 1.0 / winding.layer_counts(m.vertices, m.faces))

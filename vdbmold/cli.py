@@ -15,7 +15,7 @@ import traceback
 
 import numpy as np
 
-from vdbmold import __version__, config
+from vdbmold import __version__, config, memory
 from vdbmold.errors import InputError, VdbmoldError
 
 
@@ -763,7 +763,7 @@ def design_to_folder(
     with output.atomic_folder(out, force) as tmp:
         progress("write", "start", None)
         with design.timed("write"):
-            output.write_design_files(design, tmp, pipeline.peak_memory_mb())
+            output.write_design_files(design, tmp, memory.peak_memory_mb())
         progress("write", "done", design.timings["write"])
         report_error = _write_report(tmp, progress, debug)
     out = Path(out)
@@ -772,7 +772,7 @@ def design_to_folder(
     progress.message(
         f"  grid {g.shape[0]}x{g.shape[1]}x{g.shape[2]} at {g.voxel_size:.3g} mm; "
         f"solid {sr['volume_mm3'] / 1000:.1f} cm^3, {sr['invented_share']:.1%} of its surface invented; "
-        f"peak memory {pipeline.peak_memory_mb():.0f} MB"
+        f"peak memory {memory.peak_memory_mb():.0f} MB"
     )
     pdir = design.parting
     progress.message(
@@ -955,7 +955,6 @@ def _check_parts(out) -> int:
 
 
 def cmd_compare(args) -> int:
-    from vdbmold import pipeline
     from vdbmold.io import output
     from vdbmold.reference import compare
 
@@ -978,7 +977,7 @@ def cmd_compare(args) -> int:
     )
     with output.atomic_folder(args.out, args.force) as tmp:
         (tmp / "voxel").mkdir()
-        output.write_design_files(design, tmp / "voxel", pipeline.peak_memory_mb())
+        output.write_design_files(design, tmp / "voxel", memory.peak_memory_mb())
         compare.write_outputs(tmp, design, res, doc)
         output.write_json(tmp / "compare.json", doc)
     v = doc["voxel"]

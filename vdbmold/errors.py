@@ -29,3 +29,9 @@ class EnvironmentProblem(VdbmoldError, ImportError):
     """A dependency is missing or broken; the message says how to fix it."""
 
     exit_code = 4
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception's message on one line (its type's name when it has none): what the CLI and a
+    batch's table print."""
+    return " ".join(str(exc).split()) or type(exc).__name__

@@ -32,6 +32,7 @@ import gc
 import math
 import os
 import re
+import resource
 from pathlib import Path
 
 import numpy as np
@@ -254,6 +255,12 @@ def check(est: dict, extent, voxel_size: float, triangles: int, params: dict, st
 
 def _fmt_mb(mb: float) -> str:
     return f"{mb / 1024:.1f} GB" if mb >= 1024 else f"{mb:.0f} MB"
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process so far, MB (the one measure design.json, the batch
+    table and the benchmark report)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def return_freed() -> None:

@@ -6,7 +6,6 @@ adds its own with `design.add(...)`. STAGES lists them in pipeline order (DESIGN
 
 from __future__ import annotations
 
-import resource
 import time
 
 import numpy as np
@@ -362,11 +361,6 @@ STAGES = [
     ("pouring", stage_pouring),
     ("parts", stage_parts),
 ]
-
-
-def peak_memory_mb() -> float:
-    """Peak resident memory of this process so far, MB."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def run(input_path, params: dict | None = None, size=None, units=None, progress=None, stages=None) -> Design:
