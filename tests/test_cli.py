@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -312,9 +313,8 @@ def test_a_bug_is_one_line_too_and_debug_shows_where(monkeypatch, capsys):
 def _params(argv):
     from vdbmold import cli
 
-    args = cli.build_parser().parse_args(argv)
-    args.argv = argv
-    return cli.design_params(args)
+    p = cli.design_params(cli.build_parser().parse_args(argv))
+    return p, p["size"], p["units"]
 
 
 def test_config_file_gives_any_parameter_and_options_override_it(tmp_path):
@@ -392,24 +392,25 @@ def test_progress_shows_a_bar_on_a_terminal_only():
 
     for tty in (True, False):
         s = _Stream(tty)
-        p = Progress(False, stream=s, total=4)
-        for i, stage in enumerate(("load", "grid", "solid", "parting")):
-            p(stage, "start", None)
-            p(stage, "done", 0.5 * i)
-        lines = [ln for ln in s.text.replace("\r", "\n").splitlines() if ln.strip()]
+        with Progress(False, stream=s, total=4) as p:
+            for i, stage in enumerate(("load", "grid", "solid", "parting")):
+                p(stage, "start", None)
+                if tty and stage == "grid":
+                    p._bar.refresh()  # what rich's refresh thread draws a moment later
+                    assert "25%" in s.text and "grid" in s.text  # the bar: a quarter done, grid running
+                p(stage, "done", 0.5 * i)
+        plain = re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", s.text).replace("\r", "\n")
+        lines = [ln.split() for ln in plain.splitlines() if ln.strip()]
+        done = [["load", "0.00", "s"], ["grid", "0.50", "s"], ["solid", "1.00", "s"], ["parting", "1.50", "s"]]
         if tty:
-            assert "[#####---------------]  25%  grid" in s.text and "\r" in s.text
+            assert "\x1b[" in s.text  # drawn live, then taken down: the finished steps' lines stay
+            assert [ln for ln in lines if ln in done] == done
         else:
-            assert "%" not in s.text and "\r" not in s.text
-            assert [ln.split() for ln in lines] == [
-                ["load", "0.00", "s"],
-                ["grid", "0.50", "s"],
-                ["solid", "1.00", "s"],
-                ["parting", "1.50", "s"],
-            ]
+            assert "%" not in s.text and "\x1b" not in s.text and "\r" not in s.text
+            assert lines == done
     s = _Stream(True)
-    p = Progress(True, stream=s, total=4)
-    p("load", "start", None)
-    p("load", "done", 1.0)
-    p.message("hello")
+    with Progress(True, stream=s, total=4) as p:
+        p("load", "start", None)
+        p("load", "done", 1.0)
+        p.message("hello")
     assert s.text == ""

@@ -16,10 +16,11 @@ import trimesh
 from vdbmold import cli, config, memory, pipeline
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds, grid_shape
-from vdbmold.params import validate
+from vdbmold.params import parse_memory, validate
 from vdbmold.state import Design
 
 ROOT = Path(__file__).resolve().parents[1]
+STAGES = pipeline.STAGE_NAMES
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +44,7 @@ def sphere(tmp_path_factory):
     ],
 )
 def test_sizes_are_parsed_to_mb(text, mb):
-    assert memory.parse_memory(text) == pytest.approx(mb)
+    assert parse_memory(text) == pytest.approx(mb)
     assert validate({"max_memory": text})["max_memory"] == pytest.approx(mb)
 
 
@@ -73,8 +74,8 @@ def _grid_only(path, params):
 
 def test_the_estimate_grows_with_the_voxel_count(sphere):
     p = validate({})
-    base = memory.estimate((100, 100, 100), 1.0, 1000, p)
-    big = memory.estimate((200, 200, 200), 1.0, 1000, p)
+    base = memory.estimate((100, 100, 100), 1.0, 1000, p, STAGES)
+    big = memory.estimate((200, 200, 200), 1.0, 1000, p, STAGES)
     grid_part = lambda e: e["peak_mb"] - e["fixed_mb"]  # noqa: E731
     assert grid_part(big) == pytest.approx(8 * grid_part(base), rel=1e-3)
     assert base["peak_stage"] == "parts" and base["fixed_mb"] > 100
@@ -84,7 +85,7 @@ def test_the_estimate_grows_with_the_voxel_count(sphere):
     assert ratio == pytest.approx(e[1.0]["voxels"] / e[2.0]["voxels"], rel=0.01)
     assert 6 < ratio < 9
     # a refined design's parts take more (its coarse membranes' larger shells and metamolds)
-    refined = memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2}))
+    refined = memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2}), STAGES)
     assert refined["peak_stage"] == "parts"
     assert refined["peak_mb"] - big["peak_mb"] == pytest.approx(
         config.MEMORY_REFINE_BYTES_PER_VOXEL["parts"] * 200**3 / 2**20, abs=0.2
@@ -95,13 +96,13 @@ def test_the_estimate_grows_with_the_voxel_count(sphere):
     )
     assert refined["stages_mb"]["release"] == big["stages_mb"]["release"]
     assert (
-        memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2, "parts": False}))["peak_mb"]
-        == memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))["peak_mb"]
+        memory.estimate((200, 200, 200), 1.0, 1000, validate({"refine": 2, "parts": False}), STAGES)["peak_mb"]
+        == memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}), STAGES)["peak_mb"]
     )
     # without the parts the peak is an analysis stage, and lower
-    no_parts = memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}))
+    no_parts = memory.estimate((200, 200, 200), 1.0, 1000, validate({"parts": False}), STAGES)
     assert no_parts["peak_stage"] != "parts"
-    assert no_parts["peak_mb"] < memory.estimate((200, 200, 200), 1.0, 1000, p)["peak_mb"]
+    assert no_parts["peak_mb"] < memory.estimate((200, 200, 200), 1.0, 1000, p, STAGES)["peak_mb"]
 
 
 def test_a_tiny_limit_refuses_before_any_grid_stage_with_a_voxel_size_that_fits(sphere):
@@ -180,14 +181,10 @@ def test_a_design_records_the_estimate_and_its_limit(sphere, tmp_path):
     assert "parts" not in est["stages_mb"] and est["voxels"] == int(np.prod(doc["grid"]["shape"]))
     assert doc["peak_memory_mb"] > 0
     # --config reuses it, and the command line overrides it
-    args = cli.build_parser().parse_args(["design", str(sphere), "-o", "x", "--config", str(out / "design.json")])
-    args.argv = ["design", str(sphere), "-o", "x", "--config", str(out / "design.json")]
-    params, _, _ = cli.design_params(args)
-    assert validate(params)["max_memory"] == 3072.0
-    argv = args.argv + ["--max-memory", "5GB"]
-    args = cli.build_parser().parse_args(argv)
-    args.argv = argv
-    assert validate(cli.design_params(args)[0])["max_memory"] == 5120.0
+    argv = ["design", str(sphere), "-o", "x", "--config", str(out / "design.json")]
+    assert cli.design_params(cli.build_parser().parse_args(argv))["max_memory"] == 3072.0
+    argv += ["--max-memory", "5GB"]
+    assert cli.design_params(cli.build_parser().parse_args(argv))["max_memory"] == 5120.0
 
 
 CHILD = r"""
@@ -334,8 +331,10 @@ def test_the_fabrication_grid_is_a_whole_multiple_of_the_analysis_voxel_up_to_1m
         assert fab_voxel_size(p, h) == pytest.approx(want, rel=1e-12), h
     assert fab_voxel_size(validate({"fab_voxel_size": 0.5}), 0.5) == 0.5  # as asked
     assert fab_voxel_size(validate({"fab_voxel_size": 1.0}), 0.35) == 1.0
-    same = memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 0.5}), 0.5)["parts"]
+    same = memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 0.5}), 0.5, STAGES)["parts"]
     # a coarser fabrication grid: the fab-grid figure at (h / h_fab)^3 of a voxel per voxel
-    coarse = memory.stage_bytes_per_voxel(p, 0.5)["parts"]
-    assert coarse == pytest.approx(memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5)["parts"])
+    coarse = memory.stage_bytes_per_voxel(p, 0.5, STAGES)["parts"]
+    assert coarse == pytest.approx(
+        memory.stage_bytes_per_voxel(validate({"fab_voxel_size": 1.0}), 0.5, STAGES)["parts"]
+    )
     assert same - coarse == pytest.approx(config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL * (1 - 0.5**3))

@@ -8,52 +8,6 @@ documented and reported in `design.json`. Lengths are millimetres.
 NUMBA = dict(cache=True, nogil=True, fastmath=False)
 NUMBA_PARALLEL = dict(NUMBA, parallel=True)
 
-#: Parameters of `vdbmold design`, with their defaults (DESIGN.md; the paper's values).
-DEFAULTS = {
-    "silicone_thickness": 15.0,  # r, the hull offset (paper: 15 mm for 95-300 mm objects)
-    "shell_thickness": 5.0,  # rigid shell wall; the grid keeps room for it
-    "resolution": 200,  # voxels across the longest side of the mold's bounding box
-    "voxel_size": None,  # mm; overrides resolution when given
-    "epsilon": 0.25,  # mm^2, edge weight 1 / (d^2 + epsilon)
-    "seam_zone": 0.15,  # fraction of the hull bbox diagonal
-    "directions": 256,  # candidate parting directions on the sphere
-    "tilt_deg": 10.0,  # alpha, pouring tilt
-    "max_invented": 0.3,  # refuse when more of the solid's surface than this was invented (INVENTED_*)
-    "debris": 0.01,  # solid parts below this fraction of the largest one are dropped
-    "samples": 20000,  # surface samples for the visibility of parting directions
-    "hull_split": "region-grow",  # greedy | region-grow | normal+distance (docs/parting_strategies.md)
-    "escape_bias": "none",  # none | offset (lambda_w)
-    "escape_solver": "fmm",  # fmm | dijkstra (escape.SOLVERS)
-    "smoothing_iterations": 10,
-    "membranes": True,  # additional membranes (False: --no-membranes, the parting cut alone)
-    "refine": 1,  # N > 1: topology on a grid N times coarser, the parting surface refined in a band (refine.py)
-    # fabrication (stage 9, vdbmold/parts)
-    "parts": True,  # build the printable and castable parts (False: --no-parts, the analysis only)
-    "booleans": "auto",  # auto | exact | voxel (parts/__init__.py)
-    "fab_voxel_size": None,  # mm; the fabrication grid (default: params.fab_voxel_size, FAB_VOXEL_MAX)
-    "membrane_wall": 1.0,  # mm, the metamold wall that forms each membrane slit (printable)
-    "registration": True,  # noise on the silicone-to-silicone parting surface (the paper's Perlin noise)
-    "registration_amplitude": 1.0,  # mm
-    "registration_feature": 15.0,  # mm, the noise's lattice spacing
-    "seed": 0,  # the registration noise's seed
-    "pour_diameter": 5.0,  # mm, resin and silicone pour holes
-    "vent_diameter": 1.5,  # mm
-    "bolt_diameter": 4.0,  # mm (M4); the holes get FIT_CLEARANCE
-    "flange_width": 14.0,  # mm, the rim the bolts go through
-    "plate_thickness": 3.0,  # mm, the material-saving metamold
-    "silicone_density": 1.15,  # g/ml (platinum-cure mould silicones: 1.08-1.24)
-    "resin_density": 1.10,  # g/ml (casting polyurethanes: about 1.05-1.15)
-    "max_memory": None,  # MB; refuse a run whose estimated peak is larger (None: MAX_MEMORY_SHARE of the machine's)
-}
-
-#: Parameters that take one of a few names.
-CHOICES = {
-    "hull_split": ("greedy", "region-grow", "normal+distance"),
-    "escape_bias": ("none", "offset"),
-    "escape_solver": ("fmm", "dijkstra"),
-    "booleans": ("auto", "exact", "voxel"),
-}
-
 #: --refine: the band where the fine grid solves the escape distances again, in coarse voxels
 #: round the coarse parting surface (refine.py) ...
 REFINE_BAND = 2

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vdbmold import config
 from vdbmold.errors import InputError
 
 
@@ -84,7 +83,7 @@ def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None, reso
     """The grid that covers `bounds` grown by `margin` (mm) on every side.
 
     Either `voxel_size` (mm) or `resolution` (voxels on the longest side of the grown box) sets
-    the voxel size; `voxel_size` wins when both are given. Whether its arrays fit in memory is
+    the voxel size; `voxel_size` wins when both are given, and one of them must be. Whether its arrays fit in memory is
     memory.py's question (asked by the pipeline before any is allocated); here only grids the
     kernels cannot index (MAX_INDEXABLE_VOXELS) are refused.
     """
@@ -92,7 +91,7 @@ def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None, reso
     extent = hi - lo
     if voxel_size is None:
         if resolution is None:
-            resolution = config.DEFAULTS["resolution"]
+            raise InputError("give a voxel size or a resolution for the grid")
         if int(resolution) < 8:
             raise InputError(f"resolution must be >= 8 voxels, got {resolution}")
         voxel_size = float(extent.max()) / (int(resolution) - 4)

@@ -17,7 +17,7 @@ kept, on knot_tube.obj at 150 mm, 0.75 to 0.35 mm. The parts stage (vdbmold/part
 figure per analysis voxel and one per voxel of the fabrication grid
 (config.MEMORY_PARTS_FAB_BYTES_PER_VOXEL); a refined design's escape stage and parts stage take
 more per analysis voxel (config.MEMORY_REFINE_BYTES_PER_VOXEL). Memory is in MB of 2^20 bytes, as
-pipeline.peak_memory_mb.
+peak_memory_mb.
 
 A run whose estimate exceeds --max-memory (default config.MAX_MEMORY_SHARE of the machine's
 physical memory, or of the container's limit when lower) stops before any grid-sized array exists,
@@ -31,8 +31,8 @@ import ctypes
 import gc
 import math
 import os
-import re
 import resource
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -81,45 +81,6 @@ PACKED_BEFORE_PARTS = {
     "membrane_cuts (3 bool)": 3 - 0.375,
 }
 
-#: The stages in pipeline order (pipeline.STAGES); those of KEPT keep whole-grid arrays.
-ORDER = (
-    "load",
-    "grid",
-    "solid",
-    "parting",
-    "hull",
-    "escape",
-    "cuts",
-    "release",
-    "membranes",
-    "smoothing",
-    "pouring",
-    "parts",
-)
-
-
-def parse_memory(value) -> float:
-    """A memory size in MB (2^20 bytes): a number (MB) or a string such as "8GB", "8000MB",
-    "8 GiB", "512M", "1.5T". Raises InputError for anything else, zero or negative."""
-    what = "--max-memory must be a size such as 8GB, 8000MB or a number of MB"
-    if isinstance(value, bool):
-        raise InputError(f"{what}, got {value!r}")
-    if isinstance(value, (int, float)):
-        mb = float(value)
-    elif isinstance(value, str):
-        m = re.fullmatch(r"\s*([-+]?[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*([kKmMgGtT]?)(i?[bB])?\s*", value)
-        if not m:
-            raise InputError(f"{what}, got {value!r}")
-        scale = {"": 1.0, "k": 1 / 1024, "m": 1.0, "g": 1024.0, "t": 1024.0**2}[m.group(2).lower()]
-        if m.group(2) == "" and m.group(3):  # "1000B": bytes
-            scale = 1 / MB
-        mb = float(m.group(1)) * scale
-    else:
-        raise InputError(f"{what}, got {value!r}")
-    if not math.isfinite(mb) or mb <= 0:
-        raise InputError(f"--max-memory must be more than 0 MB, got {value!r}")
-    return mb
-
 
 def physical_memory_mb() -> float | None:
     """The memory this process may use, MB: the machine's physical memory, or the container's
@@ -145,7 +106,7 @@ def physical_memory_mb() -> float | None:
     return total
 
 
-def limit_mb(max_memory) -> tuple:
+def limit_mb(max_memory: float | None) -> tuple[float, str]:
     """(limit MB, where it comes from) for the parameter max_memory (MB, or None: the default)."""
     if max_memory is not None:
         return float(max_memory), "--max-memory"
@@ -155,16 +116,15 @@ def limit_mb(max_memory) -> tuple:
     return config.MAX_MEMORY_SHARE * phys, f"{config.MAX_MEMORY_SHARE:.0%} of {phys / 1024:.1f} GB of memory"
 
 
-def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
+def stage_bytes_per_voxel(params: dict, voxel_size: float, stages: Sequence[str]) -> dict:
     """{stage: peak bytes per (analysis) voxel above the fixed part} of the stages that run
-    (`stages`: their names, default all; the parts only with params["parts"])."""
+    (`stages`: their names in pipeline order, pipeline.STAGE_NAMES or some of them; the parts
+    only with params["parts"])."""
     working = config.MEMORY_WORKING_BYTES_PER_VOXEL
     refined = int(params.get("refine") or 1) > 1
     out = {}
     kept = 0.0
-    for stage in ORDER:
-        if stages is not None and stage not in stages:
-            continue
+    for stage in stages:
         if stage == "parts":
             if not params.get("parts", True):
                 continue
@@ -181,7 +141,7 @@ def stage_bytes_per_voxel(params: dict, voxel_size: float, stages=None) -> dict:
     return out
 
 
-def estimate(shape, voxel_size: float, triangles: int, params: dict, stages=None) -> dict:
+def estimate(shape: Sequence[int], voxel_size: float, triangles: int, params: dict, stages: Sequence[str]) -> dict:
     """The estimated peak memory (MB) of a design on a grid of `shape` from an input of `triangles`:
     the peak, its stage, the fixed part (not grid-sized) and each stage's peak."""
     n = math.prod(int(x) for x in shape)
@@ -205,7 +165,7 @@ def estimate(shape, voxel_size: float, triangles: int, params: dict, stages=None
 
 
 def fitting_voxel_size(
-    extent, voxel_size: float, triangles: int, params: dict, limit: float, stages=None
+    extent: np.ndarray, voxel_size: float, triangles: int, params: dict, limit: float, stages: Sequence[str]
 ) -> float | None:
     """The smallest voxel size (two significant digits, rounded up) at which the estimate fits
     `limit` MB on a box of `extent` (3,) mm; None when even a coarse grid does not fit."""
@@ -230,7 +190,9 @@ def _round_up(v: float) -> float:
     return float(f"{math.ceil(v / 10**e - 1e-9) * 10**e:.{max(0, -e)}f}")
 
 
-def check(est: dict, extent, voxel_size: float, triangles: int, params: dict, stages=None) -> tuple:
+def check(
+    est: dict, extent: np.ndarray, voxel_size: float, triangles: int, params: dict, stages: Sequence[str]
+) -> tuple:
     """Refuse (InputError) a design whose estimate exceeds its memory limit. Returns (limit MB,
     where the limit comes from)."""
     limit, source = limit_mb(params.get("max_memory"))
@@ -284,7 +246,7 @@ class Packed:
 
     __slots__ = ("_bits", "_values", "dtype", "shape")
 
-    def __init__(self, array):
+    def __init__(self, array: np.ndarray) -> None:
         a = np.ascontiguousarray(array)
         self.shape, self.dtype = a.shape, a.dtype
         flat = a.reshape(-1)

@@ -1,22 +1,33 @@
-"""The stages of `vdbmold design`, in order, and the runner that times them.
+"""The stages of `vdbmold design`, in order, the runner that times them, and the design folder.
 
 A stage is a function `stage(design) -> None` that reads earlier results from the design and
-adds its own with `design.add(...)`. STAGES lists them in pipeline order (DESIGN.md).
+adds its own with `design.add(...)`. STAGES lists them in pipeline order (docs/method.md);
+`run` runs them, `design_to_folder` runs them and writes the design folder and its report
+(`vdbmold design`, and each model of `vdbmold batch`).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from vdbmold import config, memory
 from vdbmold import params as params_mod
 from vdbmold.analysis import cut_mesh, escape, hull, loop_test, parting, pouring, refine, release, smoothing, solid
-from vdbmold.errors import InputError, StageError
+from vdbmold.errors import InputError, StageError, one_line
 from vdbmold.grid import grid_extent, grid_for_bounds
 from vdbmold.io import load as load_mod
+from vdbmold.io import output
+from vdbmold.parts import build as parts
+from vdbmold.report import page
 from vdbmold.state import Design
+
+#: progress(step, event, seconds): event "start" (seconds None) or "done"
+Progress = Callable[[str, str, float | None], None]
 
 
 def stage_load(design: Design) -> None:
@@ -38,7 +49,7 @@ def stage_grid(design: Design) -> None:
     grid = grid_for_bounds(bounds, margin, voxel_size=p["voxel_size"], resolution=p["resolution"])
     lo, hi = grid_extent(bounds, margin)
     triangles = int(len(design.mesh.faces))
-    run = design.stages if design.has("stages") else None
+    run = design.stages if design.has("stages") else STAGE_NAMES
     est = memory.estimate(grid.shape, grid.voxel_size, triangles, p, run)
     limit, source = memory.limit_mb(p["max_memory"])
     est.update(limit_mb=round(limit, 1) if np.isfinite(limit) else None, limit=source)
@@ -292,12 +303,10 @@ def stage_pouring(design: Design) -> None:
     design.add(pouring=plan)
 
 
-def stage_parts(design) -> None:
+def stage_parts(design: Design) -> None:
     """The printable and castable parts, and the checks on them (stage 9, vdbmold/parts)."""
     if not design.params["parts"]:
         return
-    from vdbmold.parts import build as parts
-
     built, report = parts.build(design)
     t0 = time.perf_counter()
     chk, det = parts.verify(design, built, report)
@@ -362,31 +371,45 @@ STAGES = [
     ("parts", stage_parts),
 ]
 
+#: The stages' names, in pipeline order.
+STAGE_NAMES = tuple(name for name, _ in STAGES)
 
-def run(input_path, params: dict | None = None, size=None, units=None, progress=None, stages=None) -> Design:
+
+def run(
+    input_path: str | Path,
+    params: dict | None = None,
+    size: float | None = None,
+    units: str | None = None,
+    progress: Progress | None = None,
+    stages: Sequence[str] | None = None,
+) -> Design:
     """Run the pipeline on a mesh file and return the design state.
 
     Parameters
     ----------
     input_path : str or Path
-    params : dict, optional — overrides of config.DEFAULTS (validated first)
-    size : float, mm, optional — scale so the longest side is this long
-    units : str, optional — the file's units (mm, cm, m, in)
-    progress : callable(stage, event, seconds), optional
-    stages : list of stage names to run (default: all)
+    params : dict, optional — {name: value} of the parameters to set (params.PARAMETERS; the
+        others take their defaults); validated before anything is read
+    size : float, mm, optional — scale so the longest side is this long (the parameter `size`)
+    units : str, optional — the file's units, mm, cm, m or in (the parameter `units`)
+    progress : callable(stage, event, seconds), optional — event "start" (seconds None) or "done"
+    stages : names of the stages to run (default: all, STAGE_NAMES)
     """
-    p = params_mod.validate(params or {})
-    if size is not None or units is not None:
-        load_mod.scale_factor(1.0, size, units)  # refuse a bad --size/--units before reading
+    given = dict(params or {})
+    if size is not None:
+        given["size"] = size
+    if units is not None:
+        given["units"] = units
+    p = params_mod.validate(given)
     design = Design(p)
     design.add(
         input_path=str(input_path),
-        size=size,
-        units=units,
-        stages=tuple(n for n, _ in STAGES if stages is None or n in stages),
+        size=p["size"],
+        units=p["units"],
+        stages=tuple(n for n in STAGE_NAMES if stages is None or n in stages),
     )
     for name, fn in STAGES:
-        if stages is not None and name not in stages:
+        if name not in design.stages:
             continue
         if name == "parts" and p["parts"]:
             design.free(*FREE_BEFORE_PARTS, why="before the parts stage")
@@ -399,3 +422,97 @@ def run(input_path, params: dict | None = None, size=None, units=None, progress=
         if progress:
             progress(name, "done", design.timings[name])
     return design
+
+
+# --- the design folder ---------------------------------------------------------------------
+
+#: The steps `design` reports to its progress callback: the stages, then the files, the report.
+DESIGN_STEPS = (*STAGE_NAMES, "write", "report")
+
+
+@dataclass
+class DesignResult:
+    """What `design` made.
+
+    code : 0 the design is complete; 3 a check on the parts failed; 1 the report failed (the
+        folder is written in both cases)
+    errors : the lines that say why (empty when code is 0)
+    failed_checks : the checks on the parts that failed (design.json's fabrication.checks)
+    report_error : the exception the report raised, or None
+    """
+
+    design: Design
+    folder: Path
+    code: int = 0
+    errors: list[str] = field(default_factory=list)
+    failed_checks: list[dict] = field(default_factory=list)
+    report_error: BaseException | None = None
+
+
+def design_to_folder(
+    mesh: str | Path,
+    out: str | Path,
+    params: dict | None = None,
+    *,
+    size: float | None = None,
+    units: str | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
+    log: Callable[[str], None] | None = None,
+) -> DesignResult:
+    """Design a mold for `mesh` into the folder `out` (`vdbmold design MESH -o OUT`): the
+    pipeline, then the design folder written whole or not at all, then its report.
+
+    `out` must be new or empty unless `force`, checked before any work. `log(text)` gets the
+    notes and repairs as the design makes them. Raises what pipeline.run raises, and then
+    nothing is written.
+    """
+    output.check_target(out, force)
+    step = progress or _quiet
+    design = run(mesh, params, size=size, units=units, progress=step)
+    if log:
+        for w in design.notes:
+            log(f"  note: {w}")
+        for rep in design.mesh.repairs:
+            log(f"  repair: {rep['what']}: {rep['count']} ({rep['detail']})")
+    with output.atomic_folder(out, force) as tmp:
+        step("write", "start", None)
+        with design.timed("write"):
+            output.write_design_files(design, tmp, memory.peak_memory_mb())
+        step("write", "done", design.timings["write"])
+        report_error = _write_report(tmp, step)
+    out = Path(out)
+    result = DesignResult(design, out, report_error=report_error)
+    if design.has("fabrication_json"):
+        result.failed_checks = [c for c in design.fabrication_json["checks"] if not c["ok"]]
+    if result.failed_checks:
+        result.code = 3
+        result.errors = [f"check failed: {c['name']}: {c['detail']}" for c in result.failed_checks] + [
+            f"error: {len(result.failed_checks)} check(s) on the parts failed; the design is in {out}/ for a look, "
+            "but do not print it as it is"
+        ]
+    elif report_error is not None:
+        result.code = 1
+        result.errors = [
+            f"error: the design is complete in {out}/, but its report failed: {one_line(report_error)}; "
+            f"'vdbmold report {out} --debug' shows why"
+        ]
+    return result
+
+
+def _quiet(step: str, event: str, seconds: float | None) -> None:
+    """A progress callback that reports nothing."""
+
+
+def _write_report(folder: Path, progress: Progress) -> BaseException | None:
+    """The report into a finished design folder; returns the exception if it failed (the design is
+    kept either way: `vdbmold report` can rebuild its report)."""
+    progress("report", "start", None)
+    t = time.perf_counter()
+    try:
+        page.write(folder)
+    except Exception as exc:  # a failed report must not throw the design away
+        return exc
+    finally:
+        progress("report", "done", time.perf_counter() - t)
+    return None

@@ -16,6 +16,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
+from vdbmold.memory import Packed
+
 
 class Design:
     """Results of the stages run so far, plus parameters, timings and notes."""
@@ -57,8 +59,6 @@ class Design:
         fraction of their bytes (memory.Packed; an array, a tuple of arrays, or `name.attr` one
         array of a dataclass result): reading one then gives a Packed, which np.asarray makes an
         array again. Names not present are ignored."""
-        from vdbmold.memory import Packed
-
         for name in names:
             base, _, attr = name.partition(".")
             if base not in self._fields:

@@ -43,6 +43,10 @@ from vdbmold.kernels import edt
 from vdbmold.kernels.fabrication import count_components
 from vdbmold.kernels.fast_winding import mark_near
 from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
+from vdbmold.params import defaults
+
+#: the default share below which a solid part is debris (the parameter `debris`)
+DEBRIS = defaults()["debris"]
 
 
 def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.ndarray:
@@ -149,7 +153,7 @@ def _drop_crumbs(inside, debris, report):
     return inside
 
 
-def solidify(vertices, faces, grid: Grid, clean: bool, debris: float = config.DEFAULTS["debris"]):
+def solidify(vertices, faces, grid: Grid, clean: bool, debris: float = DEBRIS):
     """phi_M on `grid` for a closed mesh, and a report of how its sign was found.
 
     Returns (sdf (nx, ny, nz) float32 mm, report dict).
@@ -174,7 +178,7 @@ def solidify(vertices, faces, grid: Grid, clean: bool, debris: float = config.DE
     return sdf, report
 
 
-def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["debris"], near_input=None):
+def solidify_open(vertices, faces, grid: Grid, debris: float = DEBRIS, near_input=None):
     """phi_M of an open soup of triangles, its surface, and a report.
 
     1. Weights: 1 / the number of layers where each triangle lies (winding.layer_counts), so
@@ -384,9 +388,7 @@ class Solid:
     report: dict
 
 
-def make_solid(
-    vertices, faces, grid: Grid, clean: bool, closed: bool, debris: float = config.DEFAULTS["debris"]
-) -> Solid:
+def make_solid(vertices, faces, grid: Grid, clean: bool, closed: bool, debris: float = DEBRIS) -> Solid:
     """The solid of a repaired input mesh: `solidify` when it is closed, `solidify_open` when not,
     and its surface: the zero level of phi_M (OpenVDB, adaptivity config.SURFACE_ADAPTIVITY).
 

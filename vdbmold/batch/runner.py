@@ -46,7 +46,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import quote
 
-from vdbmold import __version__, config
+from vdbmold import __version__, config, pipeline
 from vdbmold.errors import EnvironmentProblem, InputError, VdbmoldError
 from vdbmold.io.load import SUPPORTED
 
@@ -193,14 +193,13 @@ def run_model(job: dict) -> dict:
     "failed"), "code" (design's exit status), "error" (one line or None), "seconds",
     "peak_memory_mb", "written" (the design folder was written), "host", "pid"} and, when the
     folder was written, its summary (folder_summary)."""
-    from vdbmold import cli
-
     t0 = time.perf_counter()
     code, error, written = 0, None, False
     try:
-        code, lines = cli.design_to_folder(
-            job["mesh"], job["out"], job["params"], job.get("size"), job.get("units"), force=True, quiet=True
+        result = pipeline.design_to_folder(
+            job["mesh"], job["out"], job["params"], size=job.get("size"), units=job.get("units"), force=True
         )
+        code, lines = result.code, result.errors
         written = True
         if code:
             errs = [ln.removeprefix("error: ") for ln in lines if ln.startswith("error: ")]

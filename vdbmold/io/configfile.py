@@ -1,7 +1,7 @@
 """Design parameters from a file: `vdbmold design MESH --config FILE`.
 
-FILE is either a TOML file whose keys are parameter names (those of config.DEFAULTS, plus `size`
-and `units`; dashes or underscores, as on the command line), e.g.
+FILE is either a TOML file whose keys are parameter names (those of the parameter table,
+vdbmold.params.PARAMETERS; dashes or underscores, as on the command line), e.g.
 
     resolution = 120
     silicone-thickness = 12.0
@@ -19,18 +19,11 @@ import json
 import tomllib
 from pathlib import Path
 
-from vdbmold import config
+from vdbmold import params
 from vdbmold.errors import InputError
 
-#: Names a file may give besides config.DEFAULTS (they are arguments of the pipeline, not params).
-EXTRA = ("size", "units")
 
-
-def known_names():
-    return sorted(set(config.DEFAULTS) | set(EXTRA))
-
-
-def read(path) -> dict:
+def read(path: str | Path) -> dict:
     """{parameter name (underscores): value} from a TOML file or a design.json.
 
     Raises InputError when the file is missing, cannot be parsed, or names an unknown parameter.
@@ -58,9 +51,10 @@ def read(path) -> dict:
         doc = doc["parameters"]
     out = {}
     unknown = []
+    known = set(params.names())
     for key, value in doc.items():
         name = str(key).strip().replace("-", "_")
-        if name not in config.DEFAULTS and name not in EXTRA:
+        if name not in known:
             unknown.append(str(key))
             continue
         if isinstance(value, (dict, list)):
@@ -68,6 +62,6 @@ def read(path) -> dict:
         out[name] = value
     if unknown:
         raise InputError(
-            f"--config {path}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(known_names())})"
+            f"--config {path}: unknown parameter(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})"
         )
     return out

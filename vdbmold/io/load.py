@@ -23,6 +23,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from vdbmold import config
+from vdbmold import params as params_mod
 from vdbmold.errors import InputError
 
 SUPPORTED = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
@@ -482,11 +483,11 @@ def load(path, size=None, units=None, params=None, strict: bool = True) -> Loade
     path : str or Path
     size : float, mm, optional — the longest side after scaling
     units : {"mm", "cm", "m", "in"}, optional
-    params : dict, optional — `debris` (config.DEFAULTS)
+    params : dict, optional — `debris` (its default: params.PARAMETERS)
     strict : bool — raise InputError for a readable mesh that cannot bound a solid (flat, no
         area); when False, return it unrepaired with the reason in `refusal` (`vdbmold info`)
     """
-    p = dict(config.DEFAULTS)
+    p = params_mod.defaults()
     p.update(params or {})
     vertices, faces = read_mesh(path)
     longest = float(np.ptp(vertices[np.unique(faces)], axis=0).max())
