@@ -26,7 +26,9 @@ def candidate_directions(k: int) -> np.ndarray:
     return np.concatenate([axes, fib])
 
 
-def view_basis(direction, up=(0.0, 0.0, 1.0)):
+def view_basis(
+    direction: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Right, up and forward unit vectors of a camera looking along `direction`."""
     f = np.asarray(direction, dtype=np.float64)
     f = f / np.linalg.norm(f)
@@ -38,7 +40,7 @@ def view_basis(direction, up=(0.0, 0.0, 1.0)):
     return r, np.cross(r, f), f
 
 
-def orthonormal_basis(u) -> np.ndarray:
+def orthonormal_basis(u: np.ndarray) -> np.ndarray:
     """Rows e1, e2, u: a right-handed orthonormal basis whose third axis is u."""
     u = np.asarray(u, dtype=np.float64)
     u = u / np.linalg.norm(u)

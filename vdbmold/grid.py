@@ -39,11 +39,11 @@ class Grid:
         """Centres along axis `a`, (shape[a],) float64, mm."""
         return self.origin[a] + self.voxel_size * np.arange(self.shape[a])
 
-    def index_to_world(self, ijk) -> np.ndarray:
+    def index_to_world(self, ijk: np.ndarray) -> np.ndarray:
         """(n, 3) voxel indices (int or fractional) to (n, 3) points, mm."""
         return np.asarray(self.origin) + self.voxel_size * np.asarray(ijk, dtype=np.float64)
 
-    def world_to_index(self, xyz) -> np.ndarray:
+    def world_to_index(self, xyz: np.ndarray) -> np.ndarray:
         """(n, 3) points, mm, to fractional voxel indices."""
         return (np.asarray(xyz, dtype=np.float64) - np.asarray(self.origin)) / self.voxel_size
 
@@ -60,7 +60,7 @@ class Grid:
 MAX_INDEXABLE_VOXELS = 2**31 - 1
 
 
-def grid_extent(bounds, margin: float) -> np.ndarray:
+def grid_extent(bounds: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """(lo, hi) of the box `bounds` grown by `margin` (mm) on every side; checks both."""
     bounds = np.asarray(bounds, dtype=np.float64)
     if bounds.shape != (2, 3) or not np.all(np.isfinite(bounds)):
@@ -70,7 +70,7 @@ def grid_extent(bounds, margin: float) -> np.ndarray:
     return bounds[0] - margin, bounds[1] + margin
 
 
-def grid_shape(extent, voxel_size: float) -> tuple:
+def grid_shape(extent: np.ndarray, voxel_size: float) -> tuple[int, int, int]:
     """Voxels along x, y, z of the grid over a box of `extent` (3,) mm: the box plus a two-voxel pad
     each side. Python ints (no overflow, however small the voxel)."""
     counts = [float(e) / voxel_size for e in extent]
@@ -79,13 +79,15 @@ def grid_shape(extent, voxel_size: float) -> tuple:
     return tuple(int(math.ceil(c)) + 5 for c in counts)
 
 
-def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None, resolution: int | None = None) -> Grid:
+def grid_for_bounds(
+    bounds: np.ndarray, margin: float, voxel_size: float | None = None, resolution: int | None = None
+) -> Grid:
     """The grid that covers `bounds` grown by `margin` (mm) on every side.
 
     Either `voxel_size` (mm) or `resolution` (voxels on the longest side of the grown box) sets
-    the voxel size; `voxel_size` wins when both are given, and one of them must be. Whether its arrays fit in memory is
-    memory.py's question (asked by the pipeline before any is allocated); here only grids the
-    kernels cannot index (MAX_INDEXABLE_VOXELS) are refused.
+    the voxel size; `voxel_size` wins when both are given, and one of them must be. Whether its
+    arrays fit in memory is memory.py's question (asked by the pipeline before any is
+    allocated); here only grids the kernels cannot index (MAX_INDEXABLE_VOXELS) are refused.
     """
     lo, hi = grid_extent(bounds, margin)
     extent = hi - lo
@@ -110,7 +112,7 @@ def grid_for_bounds(bounds, margin: float, voxel_size: float | None = None, reso
     return Grid(voxel_size, tuple(float(x) for x in origin), tuple(int(x) for x in shape))
 
 
-def mask_box(mask):
+def mask_box(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Index box (lo, hi) of a 3D mask's True voxels, (3,) int64 each (hi exclusive), or None when
     there are none. From the mask's projections onto the axes (three reductions), not from the
     indices of every True voxel: `np.argwhere` of a silicone piece at 0.5 mm makes a 170 MB

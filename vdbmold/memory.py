@@ -258,7 +258,7 @@ class Packed:
         self._values = flat[nonzero]
 
     @classmethod
-    def of(cls, value):
+    def of(cls, value: object) -> object:
         """`value` packed: an array, or a tuple or list of arrays (the three axes' cut flags)."""
         if isinstance(value, (tuple, list)):
             return tuple(cls.of(v) for v in value)

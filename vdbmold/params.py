@@ -258,7 +258,7 @@ def _check_together(p: dict) -> None:
 MB = 2**20
 
 
-def parse_memory(value) -> float:
+def parse_memory(value: float | str) -> float:
     """A memory size in MB (2^20 bytes): a number (MB) or a string such as "8GB", "8000MB",
     "8 GiB", "512M", "1.5T". Raises InputError for anything else, zero or negative."""
     what = "--max-memory must be a size such as 8GB, 8000MB or a number of MB"

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
 
 import numpy as np
@@ -29,7 +30,7 @@ class Design:
         object.__setattr__(self, "notes", [])
         object.__setattr__(self, "_freed", {})
 
-    def add(self, **fields) -> None:
+    def add(self, **fields: object) -> None:
         """Add results; a name that already exists is an error (stages never overwrite)."""
         for name, value in fields.items():
             if name in self._fields:
@@ -38,7 +39,7 @@ class Design:
                 value.setflags(write=False)
             self._fields[name] = value
 
-    def free(self, *names, why: str = "") -> None:
+    def free(self, *names: str, why: str = "") -> None:
         """Drop results to save memory: `name` drops a whole result, `name.attr` one array of a
         dataclass result (the rest of it stays). Names not present are ignored."""
         for name in names:
@@ -54,7 +55,7 @@ class Design:
                 del self._fields[base]
             self._freed[name] = why
 
-    def pack(self, *names) -> None:
+    def pack(self, *names: str) -> None:
         """Keep results that the later stages read once or not at all (only the outputs do) in a
         fraction of their bytes (memory.Packed; an array, a tuple of arrays, or `name.attr` one
         array of a dataclass result): reading one then gives a Packed, which np.asarray makes an
@@ -87,7 +88,7 @@ class Design:
         raise AttributeError("use Design.add(name=value); results are never reassigned")
 
     @contextmanager
-    def timed(self, stage: str):
+    def timed(self, stage: str) -> Iterator[None]:
         """Record the wall time of a stage under `stage`."""
         t0 = time.perf_counter()
         try:
@@ -95,5 +96,5 @@ class Design:
         finally:
             self.timings[stage] = round(time.perf_counter() - t0, 4)
 
-    def names(self):
+    def names(self) -> list[str]:
         return list(self._fields)
