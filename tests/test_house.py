@@ -146,10 +146,10 @@ def test_public_functions_are_annotated():
     for mod, path in _modules().items():
         tree = ast.parse(path.read_text())
 
-        def walk(body, owner=""):
+        def walk(body, owner="", mod=mod):
             for node in body:
                 if isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
-                    walk(node.body, f"{node.name}.")
+                    walk(node.body, f"{node.name}.", mod)
                 elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and not node.name.startswith("_"):
                     a = node.args
                     args = [x for x in a.posonlyargs + a.args + a.kwonlyargs if x.arg not in ("self", "cls")]

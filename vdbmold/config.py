@@ -50,15 +50,14 @@ MEMORY_PARTS_BASE_MB = 650.0
 MEMORY_BYTES_PER_TRIANGLE = 450.0
 #: Each stage's working arrays at its peak, bytes per voxel of the grid, above the whole-grid
 #: arrays earlier stages keep (memory.KEPT counts those from their dtypes): the stage's peak RSS
-#: above the fixed part, over the voxel count, less what is kept, the largest over the runs at
-#: 0.75, 0.5 and 0.35 mm of knot_tube.obj at 150 mm (13, 43 and 125 M voxels; tools/bench.py
-#: --memory, docs/bench_scale.json, docs/memory.md), rounded up by a few bytes. It holds the
-#: stage's own arrays and what the allocator keeps of freed ones. The parts stage's figure is per
-#: analysis voxel (the pieces' doubled fields and surfaces, the check grid). Measured December 20
-#: (the code of f13e74d): the analysis stages' figures had been fitted over 2-0.75 mm before the
-#: cuts and release stages were made leaner (cuts 44, release 56, the estimate 50-60 % above those
-#: stages at 0.5 and 0.35 mm); now 7-23 % above each stage's peak there (the parting stage's,
-#: far below the run's peak, 26-62 %) ...
+#: above the fixed part, over the voxel count, less what is kept, the largest over the runs of
+#: knot_tube.obj at 150 mm at 0.75, 0.5 and 0.35 mm (13, 43 and 125 M voxels), rounded up by a few
+#: bytes (`tools/bench.py --models knot_tube.obj --voxel-sizes 0.75 0.5 0.35 --memory`,
+#: docs/bench_scale.json, docs/memory.md). It holds the stage's own arrays and what the allocator
+#: keeps of freed ones; the estimate is 7-23 % above each analysis stage's measured peak there (the
+#: parting stage's, far below the run's peak, 26-62 %). The parts stage's figure is per analysis
+#: voxel (the pieces' doubled fields and surfaces, the check grid): its runs took 35.3, 28.4 and
+#: 31.4 B there ...
 MEMORY_WORKING_BYTES_PER_VOXEL = {
     "solid": 35.0,
     "parting": 14.0,
@@ -72,26 +71,13 @@ MEMORY_WORKING_BYTES_PER_VOXEL = {
     "parts": 37.0,
 }
 #: ... and the parts stage's per voxel of the fabrication grid (the split field, the prism's
-#: distance, the flange, the shells' and plates' fields). The two from four runs of the knot at
-#: 0.75 and 0.5 mm, each with a fabrication voxel of the analysis voxel and of 1 mm (peaks 2732,
-#: 2371, 6920 and 5029 MB): 47-50 B per fabrication voxel, 68 per analysis voxel, 929 MB fixed;
-#: the run at 0.35 mm (125 M voxels) peaked at 13 735 MB, 85 B per analysis voxel, and the figure
-#: was 88. December 20, with the side field and the checks in less memory (docs/memory.md): the
-#: knot at 0.75, 0.5 and 0.35 mm peaked at 2719, 4965 and 11 028 MB (72, 71 and 58 B per analysis
-#: voxel above the fabrication grid's and what is kept): the figure above was 80 (the estimates
-#: 7, 11 and 27 % above those runs). With the grids the parts stage does not read packed and its
-#: surfaces let go sooner (f13e74d), 2346, 3872 and 8113 MB (46, 51 and 41 B): it was 55 (the
-#: estimates 5, 4 and 20 % above those runs). December 21, with the exact path's piece regions
-#: meshed fine only near the parting surface and the slits (parts/silicone.split): 2209, 2933 and
-#: 6945 MB (35.3, 28.4 and 31.4 B): it is 37.
+#: distance, the flange, the shells' and plates' fields): 47-50 B in runs of the knot at 0.75 and
+#: 0.5 mm with a fabrication voxel of the analysis voxel and of 1 mm (docs/memory.md) ...
 MEMORY_PARTS_FAB_BYTES_PER_VOXEL = 50.0
 #: ... and what a refined design's stages take more, per analysis voxel (docs/refine.md). Its
 #: escape stage holds the coarse analysis beside the band's solve, whose arrays span the fine grid:
 #: knot at 0.5 mm, --refine 2, 2914 MB against a uniform run's 2215 (14 B per voxel more; rounded
-#: up). Its parts: the coarse membranes make larger shells and metamold blocks, whose booleans
-#: peaked 2.2 GB higher on the knot at 0.5 mm when the fabrication grid was the analysis voxel
-#: (8858 MB against 6659; the figure was 53, then 63); on the 1 mm fabrication grid the shells and
-#: blocks are coarse in both: December 20 (f13e74d), 3951 MB against 3872 (2 B per voxel; one
+#: up). Its parts, on the 1 mm fabrication grid: 3951 MB against 3872 (2 B per voxel; one
 #: measurement each, rounded up).
 MEMORY_REFINE_BYTES_PER_VOXEL = {"escape": 16.0, "parts": 10.0}
 
@@ -244,7 +230,7 @@ INVENTED_TOLERANCE_MM = 1.0
 #: Up to this share of the solid's surface invented, openings are closed silently (the holes of
 #: a good scan: the shared bunny with holes 1 %); above it with a note (an object scanned on a
 #: table misses its base: measured 4-5 % for the critter and the vessel, 11 % for ten scans of the
-#: bunny, 20 % for the shared birdbath). Above DEFAULTS["max_invented"] design refuses (a single
+#: bunny, 20 % for the shared birdbath). Above the parameter max_invented design refuses (a single
 #: range scan: 39 % simulated, 42 % for the shared bun000).
 INVENTED_WARN = 0.05
 #: Faces of the first zero level of an open soup farther than this many voxels from every input
