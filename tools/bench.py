@@ -27,8 +27,10 @@ import sys
 import time
 from pathlib import Path
 
+from common import DATA
+
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
+SHARED = DATA
 
 CHILD = r"""
 import json, sys, time

@@ -10,11 +10,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from common import DATA, write_table
+
 from vdbmold import pipeline
 from vdbmold.synthetic import shapes
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
+SHARED = DATA
 
 
 MODELS = [
@@ -96,7 +98,7 @@ def main(argv=None):
             )
             print(md[-1], flush=True)
     Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
-    Path(args.out).with_suffix(".md").write_text("\n".join(md) + "\n")
+    write_table(Path(args.out).with_suffix(".md"), "tools/bench_release.py", md)
 
 
 if __name__ == "__main__":

@@ -31,8 +31,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from common import DATA
+
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
+SHARED = DATA
 
 CHILD = r"""
 import json, sys, time

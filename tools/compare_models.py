@@ -10,10 +10,12 @@ import argparse
 import json
 from pathlib import Path
 
+from common import MESHES, write_table
+
 from vdbmold.reference import compare
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data" / "meshes"
+SHARED = MESHES
 
 
 MODELS = [
@@ -58,17 +60,6 @@ HEADER = [
     "| voxel s | tet s | tet / voxel time |",
     "|---|---|---|---|---|---|---|---|---|---|---|---|",
 ]
-BEGIN, END = "<!-- table: tools/compare_models.py -->", "<!-- end of table -->"
-
-
-def write_md(path, rows):
-    table = "\n".join([BEGIN] + HEADER + rows + [END])
-    old = path.read_text() if path.exists() else ""
-    if BEGIN in old and END in old:
-        text = old[: old.index(BEGIN)] + table + old[old.index(END) + len(END) :]
-    else:
-        text = old + ("\n" if old else "") + table + "\n"
-    path.write_text(text)
 
 
 def main(argv=None):
@@ -101,7 +92,7 @@ def main(argv=None):
         )
         print(row(doc), flush=True)
         out.write_text(json.dumps(docs, indent=1) + "\n")
-        write_md(out.with_suffix(".md"), [row(d) for d in docs])
+        write_table(out.with_suffix(".md"), "tools/compare_models.py", HEADER + [row(d) for d in docs])
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from common import DATA
 from scipy.spatial import cKDTree
 
 from vdbmold import config, pipeline
@@ -46,7 +47,7 @@ from vdbmold.analysis import (
 from vdbmold.grid import Grid
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
+SHARED = DATA
 
 
 ANALYSIS = ["load", "grid", "solid", "parting", "hull", "escape", "cuts", "release", "membranes", "smoothing"]

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from common import DATA, write_table
 from scipy import ndimage
 
 from vdbmold import pipeline
@@ -26,7 +27,7 @@ from vdbmold.analysis.escape import parting_cut
 from vdbmold.state import Design
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared" / "data"
+SHARED = DATA
 
 
 DEFAULT_MODELS = [
@@ -123,7 +124,7 @@ def main(argv=None):
         )
         print("\n".join(md[-len(res["rows"]) - 1 :]), flush=True)
     Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
-    Path(args.out).with_suffix(".md").write_text("\n".join(md) + "\n")
+    write_table(Path(args.out).with_suffix(".md"), "tools/compare_splits.py", md)
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.md')}")
 
 
