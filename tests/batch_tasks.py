@@ -5,23 +5,22 @@ would), and the others wait a little first, so that they are running when it die
 import os
 import time
 
-from vdbmold.batch import runner as batch
+from vdbmold.batch.task import run_model
+from vdbmold.io.atomic import atomic_folder
 
 
 def crash_or_delay(job):
     if job["model"] == "crash":
         os._exit(7)
     time.sleep(1.5)
-    return batch.run_model(job)
+    return run_model(job)
 
 
 def hang_or_design(job):
     """A model named "hang" starts writing its design folder (the temporary folder beside OUT that
-    output.atomic_folder makes) and then never finishes; the others are designed."""
+    io.atomic.atomic_folder makes) and then never finishes; the others are designed."""
     if job["model"] == "hang":
-        from vdbmold.io import output
-
-        with output.atomic_folder(job["out"], True) as tmp:
+        with atomic_folder(job["out"], True) as tmp:
             (tmp / "design.json").write_text("{}")
             time.sleep(600)
-    return batch.run_model(job)
+    return run_model(job)

@@ -1,5 +1,5 @@
 """`vdbmold batch`: many models locally in a process pool or on a Dask cluster; failures kept
-apart, resumable, the summary as CSV and HTML (vdbmold/batch.py)."""
+apart, resumable, the summary as CSV and HTML (vdbmold/batch/)."""
 
 import csv
 import io
@@ -14,8 +14,12 @@ import pytest
 from conftest import run_cli
 
 from vdbmold import config
-from vdbmold.batch import runner as batch
+from vdbmold.batch import runner
+from vdbmold.batch.child import run_isolated
+from vdbmold.batch.models import done_earlier, fingerprint
+from vdbmold.batch.summary import folder_summary
 from vdbmold.cli import main
+from vdbmold.errors import InputError
 from vdbmold.synthetic import shapes
 
 #: Coarse and without the parts: each model takes a few seconds.
@@ -79,7 +83,7 @@ def test_failures_are_kept_apart_and_summarised(local_batch, inputs):
     assert "default-src 'none'" in page and not re.search(r"(src|href)=\"(https?:)?//", page)
     assert ">failed<" in page and "holds no triangle mesh" in page
     rec = json.loads((out / "batch.json").read_text())
-    assert rec["models"]["ring"]["input"]["sha256"] == batch.fingerprint(inputs / "ring.stl")["sha256"]
+    assert rec["models"]["ring"]["input"]["sha256"] == fingerprint(inputs / "ring.stl")["sha256"]
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
 
 
@@ -140,7 +144,7 @@ def test_the_same_statuses_on_a_dask_cluster(local_batch, inputs, tmp_path):
     out, _ = local_batch
     stream = io.StringIO()
     with LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
-        res = batch.run(inputs, tmp_path / "d", FAST_PARAMS, scheduler=cluster.scheduler_address, stream=stream)
+        res = runner.run(inputs, tmp_path / "d", FAST_PARAMS, scheduler=cluster.scheduler_address, stream=stream)
     local = _rows(out)
     dask_rows = {r["model"]: r for r in res["rows"]}
     assert list(dask_rows) == list(local)
@@ -170,7 +174,7 @@ def test_a_crashing_worker_process_fails_only_its_model(tmp_path):
     for m in ("crash", "a", "b"):
         (d / f"{m}.stl").write_text("no mesh\n")  # a and b fail fast, with load's own error
     stream = io.StringIO()
-    res = batch.run(d, tmp_path / "out", FAST_PARAMS, workers=2, task=batch_tasks.crash_or_delay, stream=stream)
+    res = runner.run(d, tmp_path / "out", FAST_PARAMS, workers=2, task=batch_tasks.crash_or_delay, stream=stream)
     rows = {r["model"]: r for r in res["rows"]}
     assert [rows[m]["status"] for m in ("a", "b", "crash")] == ["failed"] * 3
     assert "died" in rows["crash"]["error"] and "alone" in rows["crash"]["error"]
@@ -193,14 +197,16 @@ def test_a_model_past_the_timeout_is_stopped_and_leaves_nothing(tmp_path, monkey
     shutil.copy(inputs / "ring.stl", d / "ring.stl")
     shutil.copy(inputs / "ring.stl", d / "hang.stl")
     out = tmp_path / "out"
-    res = batch.run(d, out, FAST_PARAMS, workers=2, timeout=20.0, task=batch_tasks.hang_or_design, stream=io.StringIO())
+    res = runner.run(
+        d, out, FAST_PARAMS, workers=2, timeout=20.0, task=batch_tasks.hang_or_design, stream=io.StringIO()
+    )
     rows = {r["model"]: r for r in res["rows"]}
     assert rows["ring"]["status"] == "ok", rows["ring"]["error"]
     assert rows["hang"]["status"] == "failed" and "--timeout" in rows["hang"]["error"], rows["hang"]["error"]
     assert 20.0 <= float(rows["hang"]["seconds"]) < 20.0 + config.BATCH_STOP_GRACE_S + 10
     assert not (out / "hang").exists() and not list(out.glob(".hang.tmp-*"))
-    with pytest.raises(batch.InputError, match="--timeout"):
-        batch.run(d, tmp_path / "out2", FAST_PARAMS, timeout=0)
+    with pytest.raises(InputError, match="--timeout"):
+        runner.run(d, tmp_path / "out2", FAST_PARAMS, timeout=0)
 
 
 def test_a_child_that_dies_is_reported(tmp_path, monkeypatch):
@@ -214,9 +220,9 @@ def test_a_child_that_dies_is_reported(tmp_path, monkeypatch):
         "params": FAST_PARAMS,
         "task": "batch_tasks:crash_or_delay",
     }
-    res = batch.run_isolated(job)
+    res = run_isolated(job)
     assert res["status"] == "failed" and "died (exit status 7)" in res["error"]
-    res = batch.run_isolated(dict(job, model="x", task=None))  # the real run_model: a missing mesh
+    res = run_isolated(dict(job, model="x", task=None))  # the real run_model: a missing mesh
     assert res["status"] == "failed" and res["code"] == 2 and "x.stl" in res["error"]
 
 
@@ -285,7 +291,7 @@ def test_summary_of_a_design_json_and_what_counts_as_done(tmp_path):
         "parts": {"silicone_1": {}, "silicone_2": {}, "shell_1": {}},
     }
     (f / "design.json").write_text(json.dumps(doc))
-    s = batch.folder_summary(f)
+    s = folder_summary(f)
     assert s == {
         "release_check": "not balls: piece 2 Betti (1, 1, 0)",
         "membrane_area_mm2": 123.5,
@@ -294,16 +300,16 @@ def test_summary_of_a_design_json_and_what_counts_as_done(tmp_path):
     }
     doc["metrics"]["pieces"][1]["betti"] = [1, 0, 0]
     (f / "design.json").write_text(json.dumps(doc))
-    assert batch.folder_summary(f)["release_check"] == "both balls"
-    assert batch.folder_summary(tmp_path / "none") == {}
+    assert folder_summary(f)["release_check"] == "both balls"
+    assert folder_summary(tmp_path / "none") == {}
     mesh = tmp_path / "m.stl"
     mesh.write_text("x")
-    fp = batch.fingerprint(mesh)
+    fp = fingerprint(mesh)
     entry = {"status": "ok", "input": fp, "parameters": {"resolution": 32}}
-    assert not batch.done_earlier(tmp_path, "m", entry, fp, {"resolution": 32})  # no report.html yet
+    assert not done_earlier(tmp_path, "m", entry, fp, {"resolution": 32})  # no report.html yet
     (f / "report.html").write_text("<html></html>")
-    assert batch.done_earlier(tmp_path, "m", entry, fp, {"resolution": 32})
-    assert not batch.done_earlier(tmp_path, "m", entry, fp, {"resolution": 40})
-    assert not batch.done_earlier(tmp_path, "m", dict(entry, status="failed"), fp, {"resolution": 32})
+    assert done_earlier(tmp_path, "m", entry, fp, {"resolution": 32})
+    assert not done_earlier(tmp_path, "m", entry, fp, {"resolution": 40})
+    assert not done_earlier(tmp_path, "m", dict(entry, status="failed"), fp, {"resolution": 32})
     mesh.write_text("y")
-    assert not batch.done_earlier(tmp_path, "m", entry, batch.fingerprint(mesh), {"resolution": 32})
+    assert not done_earlier(tmp_path, "m", entry, fingerprint(mesh), {"resolution": 32})

@@ -58,12 +58,12 @@ def test_design_on_the_default_model_writes_the_design_folder(default_design):
     import platform
     from importlib import metadata
 
-    from vdbmold.io import output
+    from vdbmold.io.design_json import VERSIONED
 
     v = doc["versions"]
-    assert set(v) == set(output.VERSIONED) | {"openvdb", "python"}
+    assert set(v) == set(VERSIONED) | {"openvdb", "python"}
     assert v["openvdb"] == vdb.library_version() and v["python"] == platform.python_version()
-    for name in output.VERSIONED:
+    for name in VERSIONED:
         assert v[name] == metadata.version(name)
     assert doc["input"]["invented_share"] == 0.0  # a closed mesh: nothing invented
     assert set(doc["timings"]) >= {"load", "grid", "solid", "parting", "hull", "escape", "membranes", "smoothing"}
@@ -263,9 +263,9 @@ def test_check_target_tries_to_write(tmp_path, monkeypatch):
     import tempfile
 
     from vdbmold.errors import InputError
-    from vdbmold.io import output
+    from vdbmold.io.atomic import check_target
 
-    assert output.check_target(tmp_path / "new", force=False) == tmp_path / "new"
+    assert check_target(tmp_path / "new", force=False) == tmp_path / "new"
     assert list(tmp_path.iterdir()) == []
 
     def read_only(*a, **k):
@@ -273,7 +273,7 @@ def test_check_target_tries_to_write(tmp_path, monkeypatch):
 
     monkeypatch.setattr(tempfile, "mkdtemp", read_only)
     with pytest.raises(InputError, match=r"cannot write in .*Read-only file system"):
-        output.check_target(tmp_path / "new", force=False)
+        check_target(tmp_path / "new", force=False)
 
 
 @pytest.mark.parametrize("command", [None, "design", "report", "check", "info", "compare", "batch"])

@@ -712,9 +712,9 @@ def _write_report(folder, progress, debug):
 
 
 def cmd_design(args) -> int:
-    from vdbmold.io import output
+    from vdbmold.io.atomic import check_target
 
-    output.check_target(args.out, args.force)  # refuse early, before any work
+    check_target(args.out, args.force)  # refuse early, before any work
     params, size, units = design_params(args)
     code, errors = design_to_folder(
         args.mesh,
@@ -747,9 +747,10 @@ def design_to_folder(
     from pathlib import Path
 
     from vdbmold import pipeline
-    from vdbmold.io import output
+    from vdbmold.io.atomic import atomic_folder, check_target
+    from vdbmold.report.folder import write_design_files
 
-    output.check_target(out, force)
+    check_target(out, force)
     progress = Progress(quiet, total=len(pipeline.STAGES) + 2)  # the stages, then write and report
     progress.message(
         f"vdbmold {__version__}: designing a mold for {mesh}"
@@ -760,10 +761,10 @@ def design_to_folder(
         progress.message(f"  note: {w}")
     for rep in design.mesh.repairs:
         progress.message(f"  repair: {rep['what']}: {rep['count']} ({rep['detail']})")
-    with output.atomic_folder(out, force) as tmp:
+    with atomic_folder(out, force) as tmp:
         progress("write", "start", None)
         with design.timed("write"):
-            output.write_design_files(design, tmp, memory.peak_memory_mb())
+            write_design_files(design, tmp, memory.peak_memory_mb())
         progress("write", "done", design.timings["write"])
         report_error = _write_report(tmp, progress, debug)
     out = Path(out)
@@ -955,10 +956,12 @@ def _check_parts(out) -> int:
 
 
 def cmd_compare(args) -> int:
-    from vdbmold.io import output
+    from vdbmold.io.atomic import atomic_folder, check_target
+    from vdbmold.io.design_json import write_json
     from vdbmold.reference import compare
+    from vdbmold.report.folder import write_design_files
 
-    output.check_target(args.out, args.force)
+    check_target(args.out, args.force)
     if args.samples < 1000:
         raise InputError(f"--samples must be at least 1000, not {args.samples}")
     tet_edge = args.tet_edge
@@ -975,11 +978,11 @@ def cmd_compare(args) -> int:
     design, res, doc = compare.run(
         args.mesh, params, size=size, units=units, tet_edge=tet_edge, samples=args.samples, progress=progress
     )
-    with output.atomic_folder(args.out, args.force) as tmp:
+    with atomic_folder(args.out, args.force) as tmp:
         (tmp / "voxel").mkdir()
-        output.write_design_files(design, tmp / "voxel", memory.peak_memory_mb())
+        write_design_files(design, tmp / "voxel", memory.peak_memory_mb())
         compare.write_outputs(tmp, design, res, doc)
-        output.write_json(tmp / "compare.json", doc)
+        write_json(tmp / "compare.json", doc)
     v = doc["voxel"]
     progress.message(
         f"  voxel: {v['matched_s']:.1f} s (escape to smoothing), pieces "

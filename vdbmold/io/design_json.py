@@ -1,0 +1,159 @@
+"""design.json: the machine-readable summary of a design, and JSON written from numpy values.
+
+Its keys are described in docs/method.md, section "The design folder". Numbers that JSON cannot
+hold (NaN, infinity) are written as null.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vdbmold import __version__
+from vdbmold.io import vdb
+from vdbmold.state import Design
+
+FORMAT_VERSION = 1
+
+#: the distributions whose versions shape a design (design.json "versions"): the pipeline's
+#: numerics, the mesh libraries, the compiler of the kernels, the pictures' renderer
+VERSIONED = (
+    "numpy",
+    "scipy",
+    "scikit-image",
+    "trimesh",
+    "manifold3d",
+    "gudhi",
+    "numba",
+    "llvmlite",
+    "matplotlib",
+    "networkx",
+)
+
+
+def library_versions() -> dict:
+    """Versions of the libraries that shaped a result, from the installed metadata (nothing is
+    imported for it), OpenVDB's from the library itself, and Python's."""
+    out = {}
+    for name in VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    out["openvdb"] = vdb.library_version()
+    out["python"] = platform.python_version()
+    return out
+
+
+def _jsonable(x: Any) -> Any:
+    """`x` with numpy arrays, integers, booleans and floats as the JSON types (NaN and infinity
+    as None), dict keys as strings."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None  # JSON has no NaN or infinity
+    return x
+
+
+def _input_section(design: Design) -> dict:
+    """design.json `input`: the input mesh as read (its diagnosis, the repairs, the scale to mm)."""
+    m = design.mesh
+    r = m.report
+    return {
+        "path": str(Path(m.path).resolve()),
+        "triangles": r.triangles,
+        "closed": r.closed,
+        "components": r.components,
+        "genus": r.genus,
+        "boundary_loops": r.boundary_loops,
+        "nonmanifold_edges": r.nonmanifold_edges,
+        "winding_consistent": r.winding_consistent,
+        "bounds": r.bounds,
+        "scale_to_mm": m.scale,
+        "repairs": m.repairs,
+        "warnings": m.warnings,
+        # the share of the solid's surface that no input triangle lies near (solid.make_solid)
+        "invented_share": design.solid_report.get("invented_share") if design.has("solid_report") else None,
+        "invented_area": design.solid_report.get("invented_area_mm2") if design.has("solid_report") else None,
+    }
+
+
+def _metrics_section(design: Design) -> dict | None:
+    """design.json `metrics`: areas (mm^2) of the cut mesh, and the silicone pieces' volumes and
+    Betti numbers; None before the membranes."""
+    if not design.has("membrane_report"):
+        return None
+    return {
+        "parting_area": design.membrane_report["parting_area_mm2"],
+        "membrane_area": design.membrane_report["membrane_area_mm2"],
+        "membrane_count": design.membrane_report["membrane_count"],
+        "cut_mesh_faces": design.membrane_report["faces"],
+        "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts))
+        if design.has("membrane_cuts")
+        else 0,
+        "pieces": [{k: p[k] for k in ("side", "volume", "betti", "tunnels_at") if k in p} for p in design.pieces]
+        if design.has("pieces")
+        else None,
+    }
+
+
+def design_json(design: Design, peak_mb: float) -> dict:
+    """The machine-readable summary of a design: design.json's document (its keys: docs/method.md,
+    section "The design folder"); `peak_mb` is the peak memory of the run, MB."""
+    doc = {
+        "version": FORMAT_VERSION,
+        "vdbmold": __version__,
+        "openvdb": vdb.library_version(),
+        "versions": library_versions(),
+        "input": _input_section(design),
+        "parameters": dict(design.params, size=design.size, units=design.units),
+        "grid": design.grid.to_dict(),
+        "solid": design.solid_report,
+        "directions": dict(
+            design.parting.to_dict(),
+            **{k: design.pouring[k] for k in ("silicone", "resin", "resin_unconstrained") if k in design.pouring},
+        )
+        if design.has("pouring")
+        else (design.parting.to_dict() if design.has("parting") else None),
+        "vents": design.pouring["vents"] if design.has("pouring") else None,
+        # trapped area (mm^2) per candidate up direction: the report's direction maps
+        "pouring_maps": dict(design.pouring["score_map"], tilt_deg=design.params["tilt_deg"])
+        if design.has("pouring")
+        else None,
+        "hull": dict(design.hull_report, split=design.params["hull_split"]) if design.has("hull_report") else None,
+        "escape": design.escape_report if design.has("escape_report") else None,
+        "metrics": _metrics_section(design),
+        "membrane_test": design.cuts_report if design.has("cuts_report") else None,
+        "release": design.release_report if design.has("release_report") else None,
+        "parts": design.parts_json if design.has("parts_json") else None,
+        "fabrication": design.fabrication_json if design.has("fabrication_json") else None,
+        "timings": dict(design.timings),
+        "parts_timings": dict(design.parts_report["timings"]) if design.has("parts_report") else None,
+        "peak_memory_mb": round(peak_mb, 1),
+        # the estimate made before any grid was allocated (memory.py), the limit it was checked against
+        "memory_estimate_mb": design.memory_estimate["peak_mb"] if design.has("memory_estimate") else None,
+        "memory_estimate": design.memory_estimate if design.has("memory_estimate") else None,
+        "notes": list(design.notes),
+    }
+    return _jsonable(doc)
+
+
+def write_json(path: str | os.PathLike, doc: Any) -> None:
+    """`doc` as indented JSON (numpy values converted, NaN and infinity as null) into `path`."""
+    with open(path, "w") as f:
+        json.dump(_jsonable(doc), f, indent=1)
+        f.write("\n")
