@@ -1,0 +1,220 @@
+"""The numbers the report shows: a number with its unit, the release proof per silicone piece
+(Betti numbers of the voxel piece, the Euler characteristic of its cast mesh) and the rows of the
+metrics table, each with where it comes from.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import trimesh
+
+from vdbmold.io.folder import DesignFolder
+from vdbmold.report import instructions
+from vdbmold.report.instructions import Instructions
+
+#: metric rows that measure the run, not the design (marked as such: the determinism test skips them)
+RUN_METRICS = ("peak memory",)
+
+
+def with_unit(x: object, fmt: str = "{:.1f}", unit: str = "") -> str:
+    """`x` formatted with `fmt`, then its unit; "n/a" when it is not a finite number."""
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return "n/a"
+    if not np.isfinite(x):
+        return "n/a"
+    return fmt.format(x) + (f" {unit}" if unit else "")
+
+
+def divided(x: object, d: float) -> float | None:
+    """x / d, or None when x is not a number."""
+    try:
+        return float(x) / d
+    except (TypeError, ValueError):
+        return None
+
+
+def euler_of(path: str | os.PathLike) -> tuple[int, int, bool]:
+    """(Euler characteristic V - E + F, bodies, closed) of a mesh file, vertices merged."""
+    m = trimesh.load(path, force="mesh")
+    return int(m.euler_number), int(len(m.split(only_watertight=False))), bool(m.is_watertight)
+
+
+def release_rows(folder: DesignFolder) -> list[dict]:
+    """Per silicone piece: Betti numbers of the voxel piece with its cuts, and the cast mesh's
+    Euler characteristic where silicone_k.stl exists (a closed ball's surface has 2). Read once
+    per folder (the summary and the release section both show them)."""
+    cached = getattr(folder, "_release_rows", None)
+    if cached is not None:
+        return cached
+    rows = []
+    for p in folder.pieces():
+        k = p.get("side")
+        b = p.get("betti") or []
+        row = {
+            "piece": k,
+            "betti": b,
+            "ball": list(b) == [1, 0, 0],
+            "euler_voxels": (b[0] - b[1] + b[2]) if len(b) == 3 else None,
+            "volume_ml": _ml(p.get("volume")),
+        }
+        part = folder.parts.get(f"silicone_{k}", {})
+        checks = part.get("checks") if isinstance(part.get("checks"), dict) else {}
+        if folder.has(f"silicone_{k}.stl"):
+            e, bodies, closed = euler_of(folder.path / f"silicone_{k}.stl")
+            row["mesh"] = {
+                "euler": e,
+                "bodies": bodies,
+                "closed": closed,
+                "file": f"silicone_{k}.stl",
+                "recorded_euler": checks.get("euler"),
+                "bores": part.get("bores"),
+                "euler_plugged": part.get("euler_channels_plugged"),
+            }
+        rows.append(row)
+    folder._release_rows = rows
+    return rows
+
+
+def _ml(v: object) -> float | None:
+    """mm^3 as ml."""
+    try:
+        return float(v) / 1000.0
+    except (TypeError, ValueError):
+        return None
+
+
+def metric_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str, str, str]]:
+    """(quantity, value with unit, where it comes from) for the metrics table."""
+    return (
+        _surface_rows(folder)
+        + _volume_rows(ins)
+        + _pouring_rows(folder)
+        + _fabrication_rows(folder, ins)
+        + _grid_rows(folder)
+    )
+
+
+def _surface_rows(folder: DesignFolder) -> list[tuple[str, str, str]]:
+    """The surface hidden from the parting directions, the parting surface and the membranes."""
+    g = folder.get
+    rows = []
+    obj = folder.object_mesh
+    area = None
+    if obj is not None:
+        tri = obj[0][obj[1]]
+        area = float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() / 2)
+    hid = g("directions", "hidden_area_fraction")
+    rows.append(
+        (
+            "surface hidden from both parting directions",
+            with_unit(hid * 100 if hid is not None else None, "{:.1f}", "%")
+            + (f" (about {hid * area / 100:.1f} cm^2 of {area / 100:.0f} cm^2)" if hid is not None and area else ""),
+            "parting stage",
+        )
+    )
+    bs = g("directions", "best_single", "hidden_area_fraction")
+    if bs is not None:
+        rows.append(("hidden from the best single direction", with_unit(bs * 100, "{:.1f}", "%"), "parting stage"))
+    rows.append(
+        ("parting surface area", with_unit(divided(g("metrics", "parting_area"), 100), "{:.1f}", "cm^2"), "cut mesh C")
+    )
+    rows.append(
+        ("membrane area", with_unit(divided(g("metrics", "membrane_area"), 100), "{:.1f}", "cm^2"), "cut mesh C")
+    )
+    rows.append(("membranes", f"{g('metrics', 'membrane_count', default='n/a')} patch(es)", "cut mesh C"))
+    return rows
+
+
+def _volume_rows(ins: Instructions) -> list[tuple[str, str, str]]:
+    """The silicone of each piece (ml and g), the silicone's density and the resin."""
+    fx = ins.facts
+    rows = []
+    for k in (1, 2):
+        s = fx["silicone"][k]
+        rows.append(
+            (
+                f"silicone piece {k}",
+                with_unit(s["ml"], "{:.0f}", "ml")
+                + f" = {with_unit(s['g'], '{:.0f}', 'g')} at {fx['density_g_ml']:.2f} g/ml",
+                s["source"] or "n/a",
+            )
+        )
+    rows.append(("density of the silicone", f"{fx['density_g_ml']:.2f} g/ml", fx["density_source"]))
+    rows.append(("resin (the cast)", with_unit(fx["resin_ml"], "{:.0f}", "ml"), fx["resin_source"] or "n/a"))
+    return rows
+
+
+def _pouring_rows(folder: DesignFolder) -> list[tuple[str, str, str]]:
+    """The area trapped pouring each piece and the resin, and the number of vents."""
+    g = folder.get
+    rows = [
+        (
+            f"trapped area pouring silicone {k}",
+            with_unit(g("directions", "silicone", k - 1, "score"), "{:.0f}", "mm^2"),
+            "pouring stage",
+        )
+        for k in (1, 2)
+    ]
+    rows.append(
+        (
+            "trapped area pouring the resin (before vents)",
+            with_unit(g("directions", "resin", "score"), "{:.0f}", "mm^2"),
+            "pouring stage",
+        )
+    )
+    nvents = len([v for v in g("vents", default=[]) or [] if isinstance(v, dict) and v.get("kind") == "vent"])
+    rows.append(("vents", f"{nvents}", "pouring stage"))
+    return rows
+
+
+def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str, str, str]]:
+    """The print volume of each printed part, the thinnest walls and the fidelity of the cavity."""
+    rows = [
+        (f"print volume of {r['part']}", with_unit(r["print_volume_cm3"], "{:.0f}", "cm^3"), "parts")
+        for r in ins.prints
+    ]
+    if not ins.prints:
+        rows.append(("print volume per part", "parts not built", "fabrication stage"))
+    th = folder.fabrication.get("thinnest") if isinstance(folder.fabrication.get("thinnest"), dict) else None
+    if th:
+        for key, what in (("silicone", "thinnest silicone"), ("printed", "thinnest printed wall")):
+            at = th.get(f"{key}_at")
+            rows.append(
+                (
+                    what,
+                    with_unit(th.get(f"{key}_mm"), "{:.1f}", "mm")
+                    + (f" at {instructions.pos(at)}" if at is not None else ""),
+                    "fabrication",
+                )
+            )
+    else:
+        rows.append(("thinnest walls", "parts not built", "fabrication stage"))
+    fi = folder.fabrication.get("fidelity") if isinstance(folder.fabrication.get("fidelity"), dict) else None
+    rows.append(
+        (
+            "fidelity of the cavity (distance to the object)",
+            f"max {with_unit(fi.get('max_mm'), '{:.2f}', 'mm')}, mean {with_unit(fi.get('mean_mm'), '{:.2f}', 'mm')}"
+            if fi
+            else "parts not built",
+            "fabrication" if fi else "fabrication stage",
+        )
+    )
+    return rows
+
+
+def _grid_rows(folder: DesignFolder) -> list[tuple[str, str, str]]:
+    """The voxel size and grid, the silicone voxels, and the run's peak memory."""
+    g = folder.get
+    return [
+        (
+            "voxel size",
+            with_unit(g("grid", "voxel_size"), "{:.3g}", "mm"),
+            "grid " + "x".join(str(n) for n in g("grid", "shape", default=[])),
+        ),
+        ("silicone voxels", f"{g('hull', 'omega_voxels', default='n/a')}", "hull stage"),
+        ("peak memory", with_unit(g("peak_memory_mb"), "{:.0f}", "MB"), "design run"),
+    ]
