@@ -3,7 +3,7 @@
 Built from a design folder alone (`folder.DesignFolder`), as text a maker can follow: every
 number carries its unit (mm, ml, g, cm^3), every direction is given in the model's own axes (the
 x, y, z of the input file) both as a vector and in words. `markdown` writes INSTRUCTIONS.md; the
-report shows the same steps (report.py), so the two never disagree.
+report shows the same steps (report.sections), so the two never disagree.
 
 Before the printable parts exist (the fabrication stage), the steps are the same but what only
 the parts can say (the files to print, the pull directions of the printed parts, the closure) is
@@ -15,8 +15,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from vdbmold import config
+from vdbmold.io.folder import DesignFolder
 
 #: What a printed part is for, by name prefix; the suggested material and settings.
 PRINT_ADVICE = {
@@ -26,6 +28,8 @@ PRINT_ADVICE = {
 FALLBACK_ADVICE = "PLA or PETG"
 #: The order of the printed parts in the list (then any others, alphabetically).
 PRINT_ORDER = ("shell_1", "metamold_1", "metamold_1_plate", "shell_2", "metamold_2", "metamold_2_plate")
+#: What stands where a fact only the parts can give is missing.
+LATER = "(comes with the parts: not built in this design yet)"
 
 
 @dataclass
@@ -49,17 +53,17 @@ class Instructions:
 # --- numbers and directions in words ---------------------------------------------------------------
 
 
-def vec(v, digits=2) -> str:
+def vec(v: ArrayLike, digits: int = 2) -> str:
     """(+0.12, -0.99, +0.00)"""
     return "(" + ", ".join(f"{x:+.{digits}f}" for x in np.asarray(v, dtype=np.float64)) + ")"
 
 
-def pos(p) -> str:
+def pos(p: ArrayLike) -> str:
     """(12.3, -4.5, 67.0) mm"""
     return "(" + ", ".join(f"{x:.1f}" for x in np.asarray(p, dtype=np.float64)) + ") mm"
 
 
-def direction_words(v, up: bool = True) -> str:
+def direction_words(v: ArrayLike, up: bool = True) -> str:
     """A unit vector in the model's axes, in words: '+y up, tilted 35 deg towards +z' (or, with
     `up` false, '+y, tilted 35 deg towards +z')."""
     v = np.asarray(v, dtype=np.float64)
@@ -78,16 +82,17 @@ def direction_words(v, up: bool = True) -> str:
     return f"{main}{' up' if up else ''}, tilted {tilt:.0f} deg towards {'+' if rest[b] > 0 else '-'}{'xyz'[b]}"
 
 
-def along(v) -> str:
+def along(v: ArrayLike) -> str:
     """'along (+0.00, +0.00, -1.00) (-z)'"""
     return f"along {vec(v)} ({direction_words(v, up=False)})"
 
 
-def up_phrase(v) -> str:
+def up_phrase(v: ArrayLike) -> str:
+    """'up = (+0.00, +1.00, +0.00) in the model's axes (+y straight up)'"""
     return f"up = {vec(v)} in the model's axes ({direction_words(v)})"
 
 
-def _num(x):
+def _num(x: object) -> float | None:
     try:
         x = float(x)
     except (TypeError, ValueError):
@@ -98,7 +103,7 @@ def _num(x):
 # --- what the folder says ---------------------------------------------------------------------------
 
 
-def facts(folder) -> dict:
+def facts(folder: DesignFolder) -> dict:
     """Volumes, masses and densities the instructions state, each with where it came from."""
     fab = folder.fabrication
     density = _num(fab.get("silicone_density_g_ml")) or config.SILICONE_DENSITY_G_ML
@@ -132,7 +137,7 @@ def facts(folder) -> dict:
     return out
 
 
-def openings(folder, part: str):
+def openings(folder: DesignFolder, part: str) -> tuple[list[dict], list[dict]]:
     """Pour holes and vents of `part` ('silicone_1', 'silicone_2', 'resin'): two lists of
     {position, direction?, diameter_mm?}. From the fabrication (the real holes) where it has
     them, else from the pouring stage's design.json `vents` (the points where they belong)."""
@@ -145,14 +150,14 @@ def openings(folder, part: str):
     return ([v for v in vs if v.get("kind") == "pour hole"], [v for v in vs if v.get("kind") == "vent"])
 
 
-def _opening(h) -> str:
+def _opening(h: dict) -> str:
     s = f"at {pos(h['position'])}" if h.get("position") is not None else ""
     if _num(h.get("diameter_mm")):
         s += f", {h['diameter_mm']:.0f} mm across"
     return s
 
 
-def printed_parts(folder) -> list:
+def printed_parts(folder: DesignFolder) -> list[dict]:
     """Rows of the print list: every printed part in the folder (design.json parts, or files)."""
     parts = folder.parts
     names = [n for n, p in parts.items() if p.get("material") == "printed" or n.startswith(("shell", "metamold"))]
@@ -186,16 +191,16 @@ def printed_parts(folder) -> list:
     return rows
 
 
-def _pull(folder, name):
+def _pull(folder: DesignFolder, name: str) -> np.ndarray | None:
     p = folder.parts.get(name, {}).get("pull_direction")
     return np.asarray(p, dtype=np.float64) if p is not None else None
 
 
-def _ml(x) -> str:
+def _ml(x: float | None) -> str:
     return f"{x:.0f} ml" if x is not None else "(unknown volume)"
 
 
-def build(folder, figures: dict | None = None) -> Instructions:
+def build(folder: DesignFolder, figures: dict | None = None) -> Instructions:
     """The instructions of a design folder. `figures` maps picture keys to paths relative to the
     folder ('silicone_1', 'silicone_2', 'resin', 'object_parting', 'parts'); a step shows its
     picture only when it is there."""
@@ -203,92 +208,111 @@ def build(folder, figures: dict | None = None) -> Instructions:
     if folder.has("parts.png"):
         figures.setdefault("parts", "parts.png")
     fx = facts(folder)
-    built = folder.parts_built
-    later = "(comes with the parts: not built in this design yet)"
     notes = []
-    if not built:
+    if not folder.parts_built:
         notes.append(
             "The printable parts (shells, metamolds) are not built in this design folder yet: the steps "
             "below say what to do with them, and the volumes come from the voxel design."
         )
     rows = printed_parts(folder)
-    steps = []
+    steps = [_print_step(rows, figures)]
+    for k in (1, 2):
+        steps += [_assemble_step(k), _pour_silicone_step(folder, k, fx, figures)]
+    steps += [
+        _cure_step(),
+        _demould_silicone_step(folder),
+        _seat_step(),
+        Step(
+            "Close the mold",
+            fx_closure(folder),
+            figures.get("object_parting"),
+            "the object with its parting line: where the two silicone pieces meet",
+        ),
+        _pour_resin_step(folder, fx, figures),
+        _demould_cast_step(folder),
+    ]
+    return Instructions(rows, steps, fx, notes)
 
+
+def _print_step(rows: list, figures: dict) -> Step:
+    """Print the parts: one line per printed part (file, role, material, orientation, volume)."""
     items = [
         f"{r['file']}: {r['role']}; {r['material']}; {r['orientation']}"
         + (f"; about {r['print_volume_cm3']:.0f} cm^3 of filament" if r["print_volume_cm3"] else "")
         for r in rows
     ]
-    steps.append(
-        Step(
-            "Print the parts",
-            items or [f"shell_1, metamold_1, shell_2, metamold_2 {later}"],
-            figures.get("parts"),
-            "every part, exploded",
-        )
+    return Step(
+        "Print the parts",
+        items or [f"shell_1, metamold_1, shell_2, metamold_2 {LATER}"],
+        figures.get("parts"),
+        "every part, exploded",
     )
 
+
+def _assemble_step(k: int) -> Step:
+    """Assemble shell half k with metamold k: the container silicone piece k is cast in."""
+    shell, meta = f"shell_{k}", f"metamold_{k}"
+    return Step(
+        f"Assemble shell half {k} with metamold {k}",
+        [
+            f"Fit {meta} into {shell}: together they close the space where silicone piece {k} is cast "
+            f"(the metamold's thin walls make the slits of the membranes).",
+            "Seal the joint from outside with clay or hot glue, so that silicone cannot leak.",
+            "Silicone does not stick to PLA or PETG; a thin coat of mold release makes demoulding easier.",
+        ],
+    )
+
+
+def _pour_silicone_step(folder: DesignFolder, k: int, fx: dict, figures: dict) -> Step:
+    """Mix and pour silicone piece k: how much (ml, g), which way up, the pour hole and vents."""
+    up = folder.get("directions", "silicone", k - 1, "up")
+    s = fx["silicone"][k]
     ext = fx["density_g_ml"]
-    for k in (1, 2):
-        shell, meta = f"shell_{k}", f"metamold_{k}"
-        up = folder.get("directions", "silicone", k - 1, "up")
-        s = fx["silicone"][k]
-        holes, vents = openings(folder, f"silicone_{k}")
-        steps.append(
-            Step(
-                f"Assemble shell half {k} with metamold {k}",
-                [
-                    f"Fit {meta} into {shell}: together they close the space where silicone piece {k} is cast "
-                    f"(the metamold's thin walls make the slits of the membranes).",
-                    "Seal the joint from outside with clay or hot glue, so that silicone cannot leak.",
-                    "Silicone does not stick to PLA or PETG; a thin coat of mold release makes demoulding easier.",
-                ],
-            )
+    holes, vents = openings(folder, f"silicone_{k}")
+    mix = s["ml"] * (1 + config.MIX_ALLOWANCE) if s["ml"] is not None else None
+    lines = [
+        f"Silicone piece {k}: {_ml(s['ml'])}"
+        + (f" = {s['g']:.0f} g at {ext:.2f} g/ml" if s["g"] is not None else "")
+        + (f" (from {s['source']})" if s["source"] else "")
+        + (f"; mix about {mix:.0f} ml ({mix * ext:.0f} g) for what stays in the cup" if mix else "")
+        + ".",
+        "Mix parts A and B by weight as the silicone's datasheet says, stir slowly and degas if you can.",
+    ]
+    if up is not None:
+        lines.append(
+            f"Hold the assembly with {up_phrase(up)}: every air pocket of the cavity then has a way up "
+            "(the picture shows the piece this way up)."
         )
-        mix = s["ml"] * (1 + config.MIX_ALLOWANCE) if s["ml"] is not None else None
-        lines = [
-            f"Silicone piece {k}: {_ml(s['ml'])}"
-            + (f" = {s['g']:.0f} g at {ext:.2f} g/ml" if s["g"] is not None else "")
-            + (f" (from {s['source']})" if s["source"] else "")
-            + (f"; mix about {mix:.0f} ml ({mix * ext:.0f} g) for what stays in the cup" if mix else "")
-            + ".",
-            "Mix parts A and B by weight as the silicone's datasheet says, stir slowly and degas if you can.",
-        ]
-        if up is not None:
-            lines.append(
-                f"Hold the assembly with {up_phrase(up)}: every air pocket of the cavity then has a way up "
-                "(the picture shows the piece this way up)."
-            )
-        for h in holes:
-            lines.append(
-                f"Pour slowly into the pour hole {_opening(h)}, in a thin stream, until the silicone "
-                "rises in every vent."
-            )
-        if not holes:
-            lines.append("Pour slowly into the pour hole at the top, in a thin stream.")
-        for v in vents:
-            lines.append(f"Vent {_opening(v)}: leave it open; air escapes there.")
-        if not vents:
-            lines.append("No other vent is needed with this side up: no air is trapped.")
-        steps.append(
-            Step(
-                f"Mix and pour silicone piece {k}",
-                lines,
-                figures.get(f"silicone_{k}"),
-                f"silicone piece {k}: its outside, its parting face with the slits (red), and as poured",
-            )
+    for h in holes:
+        lines.append(
+            f"Pour slowly into the pour hole {_opening(h)}, in a thin stream, until the silicone rises in every vent."
         )
-
-    steps.append(
-        Step(
-            "Let the silicone cure",
-            [
-                "Leave both assemblies still, at room temperature, for the cure time on the silicone's datasheet "
-                "(often 4 to 24 h); do not demould early.",
-            ],
-        )
+    if not holes:
+        lines.append("Pour slowly into the pour hole at the top, in a thin stream.")
+    for v in vents:
+        lines.append(f"Vent {_opening(v)}: leave it open; air escapes there.")
+    if not vents:
+        lines.append("No other vent is needed with this side up: no air is trapped.")
+    return Step(
+        f"Mix and pour silicone piece {k}",
+        lines,
+        figures.get(f"silicone_{k}"),
+        f"silicone piece {k}: its outside, its parting face with the slits (red), and as poured",
     )
 
+
+def _cure_step() -> Step:
+    return Step(
+        "Let the silicone cure",
+        [
+            "Leave both assemblies still, at room temperature, for the cure time on the silicone's datasheet "
+            "(often 4 to 24 h); do not demould early.",
+        ],
+    )
+
+
+def _demould_silicone_step(folder: DesignFolder) -> Step:
+    """Take each metamold and shell half off its silicone piece, along its pull direction."""
     lines = []
     for k in (1, 2):
         for name, what in ((f"metamold_{k}", f"metamold {k}"), (f"shell_{k}", f"shell half {k}")):
@@ -302,28 +326,21 @@ def build(folder, figures: dict | None = None) -> Instructions:
         "Flex the silicone to open its slits where a metamold wall formed them; check that no part of "
         "the silicone tore."
     )
-    steps.append(Step("Demould the silicone pieces", lines))
+    return Step("Demould the silicone pieces", lines)
 
-    steps.append(
-        Step(
-            "Put both silicone pieces in their shells",
-            [
-                "Silicone piece 1 goes back into shell half 1, piece 2 into shell half 2, each seated the way it was cast.",
-                "Close every slit: press its faces together so that resin cannot enter.",
-            ],
-        )
+
+def _seat_step() -> Step:
+    return Step(
+        "Put both silicone pieces in their shells",
+        [
+            "Silicone piece 1 goes back into shell half 1, piece 2 into shell half 2, each seated the way it was cast.",
+            "Close every slit: press its faces together so that resin cannot enter.",
+        ],
     )
 
-    clo = fx_closure(folder)
-    steps.append(
-        Step(
-            "Close the mold",
-            clo,
-            figures.get("object_parting"),
-            "the object with its parting line: where the two silicone pieces meet",
-        )
-    )
 
+def _pour_resin_step(folder: DesignFolder, fx: dict, figures: dict) -> Step:
+    """Mix and pour the resin: how much (ml), which way up, the pour hole and the vents."""
     up = folder.get("directions", "resin", "up")
     holes, vents = openings(folder, "resin")
     r = fx["resin_ml"]
@@ -347,10 +364,11 @@ def build(folder, figures: dict | None = None) -> Instructions:
             )
             + "."
         )
-    steps.append(
-        Step("Mix and pour the resin", lines, figures.get("resin"), "the cast as poured: pour hole black, vents red")
-    )
+    return Step("Mix and pour the resin", lines, figures.get("resin"), "the cast as poured: pour hole black, vents red")
 
+
+def _demould_cast_step(folder: DesignFolder) -> Step:
+    """Open the shells along their pull directions, peel each silicone piece off the cast."""
     lines = ["Let the resin cure as its datasheet says."]
     for k in (1, 2):
         p = _pull(folder, f"shell_{k}")
@@ -363,11 +381,10 @@ def build(folder, figures: dict | None = None) -> Instructions:
             + ", opening its slits to free the parts of the cast they wrap."
         )
     lines.append("Cut off the sprue and the vent stubs.")
-    steps.append(Step("Demould the cast", lines))
-    return Instructions(rows, steps, fx, notes)
+    return Step("Demould the cast", lines)
 
 
-def fx_closure(folder) -> list:
+def fx_closure(folder: DesignFolder) -> list[str]:
     """The lines of 'close the mold': pins, bolts or a clamp, from the fabrication's closure."""
     c = folder.fabrication.get("closure")
     lines = [
@@ -399,7 +416,7 @@ def fx_closure(folder) -> list:
 # --- INSTRUCTIONS.md ----------------------------------------------------------------------------------
 
 
-def markdown(folder, ins: Instructions) -> str:
+def markdown(folder: DesignFolder, ins: Instructions) -> str:
     """INSTRUCTIONS.md: the print list, then the numbered steps (pictures as relative links)."""
     out = [
         f"# Casting instructions: {folder.name}",
