@@ -59,7 +59,7 @@ def _pool_round(
     had not), both empty when it did not break."""
     started, done = set(), set()
 
-    def drain():
+    def drain() -> None:
         while not queue.empty():
             model, pid = queue.get()
             if model not in started and model not in done:

@@ -1,4 +1,5 @@
-"""A design folder read back from its files (DESIGN.md, "The design folder").
+"""A design folder read back from its files (what each holds: docs/method.md, section "The
+design folder").
 
 `vdbmold report` works from the files alone, so everything here reads what `vdbmold design`
 wrote — design.json, the grids, the meshes — and nothing else (not the input mesh, which may have
@@ -13,14 +14,22 @@ labels, which shows its shape but not its slits (those come from the membranes, 
 from __future__ import annotations
 
 import json
+import os
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import trimesh
+from numpy.typing import ArrayLike
+from skimage import measure
 
+from vdbmold.analysis.cut_mesh import CLASS_OBJECT, TAG_MEMBRANE, TAG_PARTING, CutMesh, read_ply
+from vdbmold.analysis.pouring import piece_surface
 from vdbmold.errors import InputError
+from vdbmold.grid import Grid
+from vdbmold.io import vdb
 
-#: The parts of a built design, in the order a maker meets them (DESIGN.md, stage 9).
+#: The parts of a built design (the fabrication stage), in the order a maker meets them.
 PART_NAMES = ("silicone_1", "silicone_2", "shell_1", "shell_2", "metamold_1", "metamold_2")
 
 
@@ -36,7 +45,7 @@ class DesignFolder:
     InputError — when the folder does not exist or holds no readable design.json
     """
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
         if not self.path.is_dir():
             raise InputError(f"{self.path} is not a folder: give a folder written by 'vdbmold design'")
@@ -55,7 +64,7 @@ class DesignFolder:
 
     # --- design.json, defensively ------------------------------------------------------------
 
-    def get(self, *keys, default=None):
+    def get(self, *keys: str | int, default: object = None) -> object:
         """doc[k0][k1]..., or `default` where a key is missing or a level is not a dict."""
         x = self.doc
         for k in keys:
@@ -75,6 +84,7 @@ class DesignFolder:
 
     @property
     def fabrication(self) -> dict:
+        """design.json `fabrication` (empty before the fabrication stage)."""
         f = self.get("fabrication", default={})
         return f if isinstance(f, dict) else {}
 
@@ -84,6 +94,7 @@ class DesignFolder:
         return any(self.has(f"{n}.stl") for n in PART_NAMES) or any(n in self.parts for n in PART_NAMES)
 
     def has(self, name: str) -> bool:
+        """The folder holds the file `name`."""
         return (self.path / name).is_file()
 
     @property
@@ -97,14 +108,15 @@ class DesignFolder:
         p = self.get("metrics", "pieces", default=[])
         return [x for x in p if isinstance(x, dict)] if isinstance(p, list) else []
 
-    def parting_direction(self, k: int):
+    def parting_direction(self, k: int) -> np.ndarray | None:
+        """Parting direction k (1 or 2), a unit vector, or None."""
         d = self.get("directions", "parting", k - 1)
         return np.asarray(d, dtype=np.float64) if d is not None else None
 
     # --- grids and meshes ----------------------------------------------------------------------
 
     @cached_property
-    def object_mesh(self):
+    def object_mesh(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The object's surface (vertices (n, 3) mm, faces (m, 3)), or None: the `object` node of
         assembly.glb where there is one, else the zero level of object_sdf.vdb."""
         if self.has("assembly.glb"):
@@ -113,57 +125,45 @@ class DesignFolder:
                 return m
         if not self.has("object_sdf.vdb"):
             return None
-        from vdbmold.io import vdb
-
         sdf, g = vdb.read_grid(self.path / "object_sdf.vdb", "object_sdf")
         return level_surface(sdf, g, 0.0)
 
     @cached_property
-    def sides(self):
+    def sides(self) -> tuple[np.ndarray, Grid] | None:
         """(side labels (int8 array), Grid) from sides.vdb, or None."""
         if not self.has("sides.vdb"):
             return None
-        from vdbmold.io import vdb
-
         s, g = vdb.read_grid(self.path / "sides.vdb", "sides")
         return np.rint(s).astype(np.int8), g
 
     @cached_property
-    def cut_mesh(self):
+    def cut_mesh(self) -> CutMesh | None:
         """The cut mesh C (cut_mesh.CutMesh) from membranes.ply, or None."""
         if not self.has("membranes.ply"):
             return None
-        from vdbmold.analysis import cut_mesh
+        return read_ply(self.path / "membranes.ply")
 
-        return cut_mesh.read_ply(self.path / "membranes.ply")
-
-    def piece_mesh(self, k: int):
+    def piece_mesh(self, k: int) -> tuple[np.ndarray, np.ndarray, str] | None:
         """Silicone piece k as (vertices, faces, source): silicone_k.stl where it exists (source
         'silicone_k.stl'), else the voxel stand-in (source 'voxels'); None if neither can be made."""
         f = f"silicone_{k}.stl"
         if self.has(f):
-            import trimesh
-
             m = trimesh.load(self.path / f, force="mesh", process=False)
             return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64), f
         if self.sides is None:
             return None
-        from vdbmold.analysis.pouring import piece_surface
-
         s, g = self.sides
         if not np.any(s == k):
             return None
         v, faces = piece_surface(s, k, g)
         return v, faces[:, ::-1].copy(), "voxels"  # outward normals (marching cubes winds them inwards here)
 
-    def slits(self, k: int):
+    def slits(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """The rims of the membranes inside silicone piece k, as segments (a (n, 3), b (n, 3)) mm:
         where a slit meets the object's cavity, the parting face or the outer boundary."""
         c = self.cut_mesh
         if c is None or self.sides is None:
             return np.zeros((0, 3)), np.zeros((0, 3))
-        from vdbmold.analysis.cut_mesh import TAG_MEMBRANE
-
         mem = np.flatnonzero(c.tags == TAG_MEMBRANE)
         if len(mem) == 0:
             return np.zeros((0, 3)), np.zeros((0, 3))
@@ -172,23 +172,21 @@ class DesignFolder:
         a, b = boundary_edges(f)
         return c.vertices[a], c.vertices[b]
 
-    def parting_line(self):
+    def parting_line(self) -> tuple[np.ndarray, np.ndarray]:
         """Where the parting surface meets the object, as segments (a, b) mm."""
         c = self.cut_mesh
         if c is None:
             return np.zeros((0, 3)), np.zeros((0, 3))
-        from vdbmold.analysis.cut_mesh import CLASS_OBJECT, TAG_PARTING
-
         a, b = boundary_edges(c.faces[c.tags == TAG_PARTING])
         on = (c.vertex_class[a] == CLASS_OBJECT) & (c.vertex_class[b] == CLASS_OBJECT)
         return c.vertices[a[on]], c.vertices[b[on]]
 
 
-def level_surface(field, grid, level: float, gradient_direction: str = "descent"):
+def level_surface(
+    field: np.ndarray, grid: Grid, level: float, gradient_direction: str = "descent"
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Marching cubes of a dense field on `grid` at `level`: (vertices mm, faces), or None.
     With the default `gradient_direction` a signed distance (negative inside) gets outward faces."""
-    from skimage import measure
-
     if not (np.nanmin(field) < level < np.nanmax(field)):
         return None
     v, f, _, _ = measure.marching_cubes(
@@ -197,7 +195,7 @@ def level_surface(field, grid, level: float, gradient_direction: str = "descent"
     return v + np.asarray(grid.origin), f.astype(np.int64)
 
 
-def boundary_edges(faces):
+def boundary_edges(faces: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Edges used by exactly one face of `faces` (m, 3): (a, b) vertex indices."""
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0:
@@ -208,7 +206,7 @@ def boundary_edges(faces):
     return once[:, 0], once[:, 1]
 
 
-def face_sides(points, side, grid):
+def face_sides(points: np.ndarray, side: np.ndarray, grid: Grid) -> np.ndarray:
     """The side label (1 or 2) of the silicone at `points` (n, 3) mm: the label of the nearest
     voxel, or of the first labelled voxel of the cell around the point (0 if none)."""
     ijk = grid.world_to_index(points)
@@ -228,11 +226,9 @@ def face_sides(points, side, grid):
     return best
 
 
-def glb_meshes(path) -> dict:
+def glb_meshes(path: str | os.PathLike) -> dict:
     """{node name: (vertices (n, 3), faces (m, 3))} of a glTF binary, each in place (its node
     transform applied)."""
-    import trimesh
-
     scene = trimesh.load(path, force="scene")
     out = {}
     for node in scene.graph.nodes_geometry:

@@ -6,13 +6,35 @@ slices and the figure layout use matplotlib (Agg backend, no display needed).
 
 from __future__ import annotations
 
-import numpy as np
+import os
 
+import matplotlib
+import numpy as np
+import trimesh
+from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
+
+matplotlib.use("Agg")  # before pyplot: no display needed
+import matplotlib.pyplot as plt
+
+from vdbmold.analysis.cut_mesh import CutMesh
+from vdbmold.analysis.pouring import pocket_vertices
 from vdbmold.geometry import view_basis
+from vdbmold.grid import Grid
 from vdbmold.kernels.raster import zbuffer
 
+PathLike = str | os.PathLike
 
-def shade(vertices, faces, direction=(-1.0, -1.5, -0.8), size=480, colors=None, bounds=None, up=(0.0, 0.0, 1.0)):
+
+def shade(
+    vertices: ArrayLike,
+    faces: ArrayLike,
+    direction: ArrayLike = (-1.0, -1.5, -0.8),
+    size: int = 480,
+    colors: ArrayLike | None = None,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    up: ArrayLike = (0.0, 0.0, 1.0),
+) -> np.ndarray:
     """An RGB image (size, size, 3) float of a mesh seen along `direction` (orthographic).
 
     colors : (m, 3) per-face RGB in [0, 1], optional (default light grey).
@@ -44,48 +66,20 @@ def shade(vertices, faces, direction=(-1.0, -1.5, -0.8), size=480, colors=None, 
     return img
 
 
-def slice_figure(path, sdf, grid, mesh=None, title="", axis=2, label="phi_M (mm)"):
-    """A PNG with a mid slice of a signed field (diverging colours, zero contour) and a render."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    k = sdf.shape[axis] // 2
-    sl = np.take(sdf, k, axis=axis)
-    axes = [a for a in range(3) if a != axis]
-    ext = [grid.axis(axes[0])[0], grid.axis(axes[0])[-1], grid.axis(axes[1])[0], grid.axis(axes[1])[-1]]
-    ncol = 2 if mesh is not None else 1
-    fig, ax = plt.subplots(1, ncol, figsize=(5.2 * ncol, 4.9), squeeze=False)
-    lim = float(np.abs(sl).max())
-    im = ax[0, 0].imshow(sl.T, origin="lower", extent=ext, cmap="RdBu", vmin=-lim, vmax=lim)
-    ax[0, 0].contour(grid.axis(axes[0]), grid.axis(axes[1]), sl.T, levels=[0.0], colors="k", linewidths=1.2)
-    ax[0, 0].set_xlabel("xyz"[axes[0]] + " (mm)")
-    ax[0, 0].set_ylabel("xyz"[axes[1]] + " (mm)")
-    ax[0, 0].set_title(f"{label}, slice {'xyz'[axis]} = {grid.axis(axis)[k]:.1f} mm", fontsize=10)
-    fig.colorbar(im, ax=ax[0, 0], shrink=0.85)
-    if mesh is not None:
-        ax[0, 1].imshow(shade(*mesh))
-        ax[0, 1].set_axis_off()
-        ax[0, 1].set_title("solid (zero level set of phi_M)", fontsize=10)
-    if title:
-        fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
 SIDE_COLORS = np.array([[1.0, 1.0, 1.0], [0.95, 0.55, 0.2], [0.25, 0.5, 0.9], [0.55, 0.55, 0.55]])
 
 
-def side_slices(path, side, object_sdf, grid, directions=None, title="", positions=None):
+def side_slices(
+    path: PathLike,
+    side: np.ndarray,
+    object_sdf: np.ndarray,
+    grid: Grid,
+    directions: list | None = None,
+    title: str = "",
+    positions: ArrayLike | None = None,
+) -> None:
     """A PNG with three orthogonal slices of the side labels: side 1 orange, side 2 blue,
     the object grey, outside the mold white; arrows show the parting directions (projected)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, axs = plt.subplots(1, 3, figsize=(15, 5.2))
     for a, ax in enumerate(axs):
         k = grid.shape[a] // 2 if positions is None else int(positions[a])
@@ -119,7 +113,7 @@ def side_slices(path, side, object_sdf, grid, directions=None, title="", positio
 INVENTED_COLOR = (0.85, 0.2, 0.6)
 
 
-def _image_layout(fig, suptitle: bool = True):
+def _image_layout(fig: Figure, suptitle: bool = True) -> None:
     """A fixed layout for rows of images with one-line titles under a one-line suptitle
     (tight_layout measures every text of the figure: a tenth of a second a figure)."""
     height = fig.get_figheight()
@@ -134,14 +128,11 @@ def _image_layout(fig, suptitle: bool = True):
     )
 
 
-def invented_figure(path, vertices, faces, invented, share, size=420):
+def invented_figure(
+    path: PathLike, vertices: np.ndarray, faces: np.ndarray, invented: np.ndarray, share: float, size: int = 420
+) -> None:
     """A PNG: the solid's surface from above and from below, the faces that no input triangle
     lies near (invented when the openings were closed) in magenta."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     col = np.where(np.asarray(invented, dtype=bool)[:, None], INVENTED_COLOR, (0.76, 0.76, 0.79))
     views = [((-1.0, -1.5, -0.8), "from above (+z)"), ((1.0, 1.5, 0.9), "from below (-z)")]
     fig, axs = plt.subplots(1, 2, figsize=(10, 5))
@@ -158,14 +149,16 @@ def invented_figure(path, vertices, faces, invented, share, size=420):
 TAG_COLORS = {1: (0.95, 0.6, 0.25), 2: (0.85, 0.15, 0.2)}
 
 
-def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=420):
+def cut_mesh_figure(
+    path: PathLike,
+    cut_mesh: CutMesh,
+    obj_vertices: np.ndarray,
+    obj_faces: np.ndarray,
+    directions: list,
+    size: int = 420,
+) -> None:
     """A PNG: the cut mesh C (parting orange, membranes red) with the object (grey), from two
     sides, looking across the first parting direction."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     v = np.concatenate([obj_vertices, cut_mesh.vertices])
     f = np.concatenate([obj_faces, cut_mesh.faces + len(obj_vertices)])
     col = np.concatenate(
@@ -194,16 +187,9 @@ def cut_mesh_figure(path, cut_mesh, obj_vertices, obj_faces, directions, size=42
     plt.close(fig)
 
 
-def pouring_figure(path, plan, tilt_deg):
+def pouring_figure(path: PathLike, plan: dict, tilt_deg: float) -> None:
     """A PNG: the object coloured by the pockets that trap air with the chosen resin direction
     up (pour hole black dot, vents red dots), and the resin score over the sphere of directions."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vdbmold.analysis.pouring import pocket_vertices
-
     surf = plan["resin_surface"]
     up = np.asarray(plan["resin"]["up"])
     vcol = np.full((len(surf.points), 3), 0.75)
@@ -243,14 +229,17 @@ def pouring_figure(path, plan, tilt_deg):
     plt.close(fig)
 
 
-def compare_figure(path, obj_vertices, obj_faces, surfaces, titles, direction, size=420):
+def compare_figure(
+    path: PathLike,
+    obj_vertices: np.ndarray,
+    obj_faces: np.ndarray,
+    surfaces: list[tuple[np.ndarray, np.ndarray]],
+    titles: list[str],
+    direction: ArrayLike,
+    size: int = 420,
+) -> None:
     """A PNG: two surfaces (e.g. the voxel and the tetrahedral parting surface) over the object,
     each from the same two views, in the same frame, one row per surface."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     d = np.asarray(direction, dtype=np.float64)
     side = np.cross(d, [0.3, 0.5, 0.8])
     side /= np.linalg.norm(side)
@@ -274,14 +263,14 @@ def compare_figure(path, obj_vertices, obj_faces, surfaces, titles, direction, s
     plt.close(fig)
 
 
-# --- pictures of the design report (vdbmold/report.py) -----------------------------------------
+# --- pictures of the design report (report.figures) ---------------------------------------------
 
 OBJECT_RGB = (0.72, 0.72, 0.75)
 LINE_RGB = (0.8, 0.05, 0.1)
 PIECE_RGB = {1: (0.95, 0.6, 0.3), 2: (0.4, 0.6, 0.92)}
 
 
-def tubes(a, b, radius):
+def tubes(a: ArrayLike, b: ArrayLike, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Thin triangular prisms along segments a[i] -> b[i] ((n, 3) mm each): a line drawing that
     the z-buffer hides correctly behind surfaces. Returns (vertices (6n, 3), faces (6n, 3))."""
     a = np.asarray(a, dtype=np.float64).reshape(-1, 3)
@@ -300,10 +289,8 @@ def tubes(a, b, radius):
     return v.reshape(-1, 3), f
 
 
-def balls(centres, radius):
+def balls(centres: ArrayLike, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Small spheres (markers for pour holes and vents). Returns (vertices, faces)."""
-    import trimesh
-
     s = trimesh.creation.icosphere(2, radius=radius)
     c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
     v = (np.asarray(s.vertices)[None] + c[:, None]).reshape(-1, 3)
@@ -311,8 +298,9 @@ def balls(centres, radius):
     return v, f
 
 
-def combine(*parts):
-    """One mesh from (vertices, faces, rgb) parts: (vertices, faces, per-face colours)."""
+def combine(*parts: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One mesh from (vertices, faces, rgb) parts: (vertices, faces, per-face colours). A part
+    without faces is left out."""
     vs, fs, cs, n = [], [], [], 0
     for v, f, rgb in parts:
         if len(f) == 0:
@@ -326,7 +314,7 @@ def combine(*parts):
     return np.concatenate(vs), np.concatenate(fs), np.concatenate(cs)
 
 
-def side_view(up, tilt=0.35, turn_deg=0.0):
+def side_view(up: ArrayLike, tilt: float = 0.35, turn_deg: float = 0.0) -> np.ndarray:
     """A view direction that looks across `up` (a little from above), so that `up` is drawn
     upwards; `turn_deg` walks the viewer round `up`."""
     up = np.asarray(up, dtype=np.float64)
@@ -338,7 +326,9 @@ def side_view(up, tilt=0.35, turn_deg=0.0):
     return -(s + tilt * up)
 
 
-def frame_bounds(points, direction, up, margin):
+def frame_bounds(
+    points: ArrayLike, direction: ArrayLike, up: ArrayLike, margin: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The square frame (lo (2,), hi (2,)) of `shade` that holds `points` seen along `direction`
     with `margin` mm around them (a close-up)."""
     r, u, _ = view_basis(direction, up)
@@ -348,7 +338,7 @@ def frame_bounds(points, direction, up, margin):
     return c - half, c + half
 
 
-def principal_normal(vertices, faces):
+def principal_normal(vertices: ArrayLike, faces: ArrayLike) -> np.ndarray:
     """The unit normal most of the faces of a (thin, unoriented) surface share: the main axis of
     their area-weighted normals."""
     tri = np.asarray(vertices)[np.asarray(faces)]
@@ -357,18 +347,13 @@ def principal_normal(vertices, faces):
     return vec[:, -1]
 
 
-def panels_figure(path, panels, suptitle="", size=420):
+def panels_figure(path: PathLike, panels: list[dict], suptitle: str = "", size: int = 420) -> None:
     """A PNG of several renders side by side.
 
     panels : list of dicts with `mesh` (vertices, faces, face colours), `direction` (view),
     optional `up` (drawn upwards, and marked with an arrow when `arrow` is a label), `bounds`
     (the frame, from `frame_bounds`) and `title`.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     fig, axs = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.9), squeeze=False)
     for ax, p in zip(axs[0], panels):
         v, f, c = p["mesh"]
@@ -391,17 +376,12 @@ def panels_figure(path, panels, suptitle="", size=420):
     plt.close(fig)
 
 
-def direction_maps_figure(path, directions, maps, tilt_deg):
+def direction_maps_figure(path: PathLike, directions: ArrayLike, maps: list[tuple], tilt_deg: float) -> None:
     """A PNG: the trapped area (mm^2) for every up direction on the sphere (longitude, latitude),
     one panel per pour; the chosen direction starred.
 
     directions : (k, 3) unit vectors; maps : list of (title, (k,) scores, chosen up (3,)).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     d = np.asarray(directions, dtype=np.float64)
     lon = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
     lat = np.degrees(np.arcsin(np.clip(d[:, 2], -1, 1)))
@@ -427,82 +407,14 @@ def direction_maps_figure(path, directions, maps, tilt_deg):
     plt.close(fig)
 
 
-def _scene(items):
-    """Concatenate (vertices, faces, rgb) items into one mesh with per-face colours."""
-    vs, fs, cs, off = [], [], [], 0
-    for v, f, rgb in items:
-        vs.append(np.asarray(v, dtype=np.float64))
-        fs.append(np.asarray(f, dtype=np.int64) + off)
-        cs.append(np.tile(np.asarray(rgb[:3], dtype=np.float64), (len(f), 1)))
-        off += len(v)
-    return np.concatenate(vs), np.concatenate(fs), np.concatenate(cs)
-
-
-def parts_figure(path, meshes, colours, directions, size=460):
+def parts_figure(path: PathLike, meshes: dict, colours: dict, directions: dict, size: int = 460) -> None:
     """A PNG of the parts: the mold exploded (the object, the silicone pieces moved off it along
     their parting directions, the shell halves further along their pull directions); each silicone
     piece alone, seen on its parting face; each casting container (shell k + metamold k) opened.
 
-    meshes : name -> (vertices, faces); directions : {"silicone_k": d, "shell_k": d} unit vectors."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    allv = np.concatenate([np.asarray(v) for v, _ in meshes.values()])
-    span = float(np.linalg.norm(np.ptp(allv, axis=0)))
-    E = 0.22 * span
-    d1 = np.asarray(directions["silicone_1"], dtype=np.float64)
-    sep = np.asarray(directions["silicone_2"], dtype=np.float64) - d1
-    sep = sep / max(np.linalg.norm(sep), 1e-12)
-    side = np.cross(sep, [0.3, 0.5, 0.8])
-    side /= np.linalg.norm(side)
-    view = -(side + 0.35 * np.cross(sep, side))  # from the side of the separation axis
-
-    def moved(name, t):
-        v, f = meshes[name]
-        return np.asarray(v) + t, f, colours.get(name, colours.get(name.replace("_plate", ""), (0.6, 0.6, 0.6)))
-
-    panels = []
-    items = [moved("object", 0)] if "object" in meshes else []
-    for k in (1, 2):
-        if f"silicone_{k}" in meshes:
-            items.append(moved(f"silicone_{k}", E * np.asarray(directions[f"silicone_{k}"])))
-        if f"shell_{k}" in meshes:
-            items.append(moved(f"shell_{k}", 1.9 * E * np.asarray(directions[f"shell_{k}"])))
-    if items:
-        panels.append((_scene(items), view, "the mold, exploded: object, silicone pieces, shell halves"))
-    for k in (1, 2):
-        n = f"silicone_{k}"
-        if n in meshes:
-            d = np.asarray(directions[n], dtype=np.float64)
-            panels.append(
-                (
-                    _scene([moved(n, 0)]),
-                    d + 0.25 * side,
-                    f"silicone piece {k} alone, on its parting face (slits and channels)",
-                )
-            )
-    for k in (1, 2):
-        sh, mm = f"shell_{k}", f"metamold_{k}"
-        if sh in meshes and mm in meshes:
-            D = np.asarray(directions[sh], dtype=np.float64)
-            panels.append(
-                (
-                    _scene([moved(mm, 0), moved(sh, 1.2 * E * D)]),
-                    view,
-                    f"casting silicone {k}: metamold {k}, shell half {k} lifted off",
-                )
-            )
-    plates = [n for n in ("metamold_1_plate", "metamold_2_plate") if n in meshes]
-    if plates:
-        panels.append(
-            (
-                _scene([moved(n, (i * 2 - 1) * 0.6 * E * sep) for i, n in enumerate(plates)]),
-                view,
-                "the material-saving metamolds (plates)",
-            )
-        )
+    meshes : name -> (vertices, faces) mm; colours : name -> RGB(A); directions : {"silicone_k": d,
+    "shell_k": d} unit vectors."""
+    panels = _parts_panels(meshes, colours, directions)
     cols = 3
     rows = (len(panels) + cols - 1) // cols
     fig, axs = plt.subplots(rows, cols, figsize=(5.2 * cols, 5.0 * rows), squeeze=False)
@@ -517,3 +429,63 @@ def parts_figure(path, meshes, colours, directions, size=460):
     _image_layout(fig)
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def _parts_panels(meshes: dict, colours: dict, directions: dict) -> list[tuple]:
+    """The panels of parts_figure, each ((vertices, faces, face colours), view direction, title)."""
+    allv = np.concatenate([np.asarray(v) for v, _ in meshes.values()])
+    span = float(np.linalg.norm(np.ptp(allv, axis=0)))
+    E = 0.22 * span
+    d1 = np.asarray(directions["silicone_1"], dtype=np.float64)
+    sep = np.asarray(directions["silicone_2"], dtype=np.float64) - d1
+    sep = sep / max(np.linalg.norm(sep), 1e-12)
+    side = np.cross(sep, [0.3, 0.5, 0.8])
+    side /= np.linalg.norm(side)
+    view = -(side + 0.35 * np.cross(sep, side))  # from the side of the separation axis
+
+    def moved(name: str, t: ArrayLike) -> tuple:
+        v, f = meshes[name]
+        rgb = colours.get(name, colours.get(name.replace("_plate", ""), (0.6, 0.6, 0.6)))
+        return np.asarray(v) + t, f, rgb[:3]
+
+    panels = []
+    items = [moved("object", 0)] if "object" in meshes else []
+    for k in (1, 2):
+        if f"silicone_{k}" in meshes:
+            items.append(moved(f"silicone_{k}", E * np.asarray(directions[f"silicone_{k}"])))
+        if f"shell_{k}" in meshes:
+            items.append(moved(f"shell_{k}", 1.9 * E * np.asarray(directions[f"shell_{k}"])))
+    if items:
+        panels.append((combine(*items), view, "the mold, exploded: object, silicone pieces, shell halves"))
+    for k in (1, 2):
+        n = f"silicone_{k}"
+        if n in meshes:
+            d = np.asarray(directions[n], dtype=np.float64)
+            panels.append(
+                (
+                    combine(moved(n, 0)),
+                    d + 0.25 * side,
+                    f"silicone piece {k} alone, on its parting face (slits and channels)",
+                )
+            )
+    for k in (1, 2):
+        sh, mm = f"shell_{k}", f"metamold_{k}"
+        if sh in meshes and mm in meshes:
+            D = np.asarray(directions[sh], dtype=np.float64)
+            panels.append(
+                (
+                    combine(moved(mm, 0), moved(sh, 1.2 * E * D)),
+                    view,
+                    f"casting silicone {k}: metamold {k}, shell half {k} lifted off",
+                )
+            )
+    plates = [n for n in ("metamold_1_plate", "metamold_2_plate") if n in meshes]
+    if plates:
+        panels.append(
+            (
+                combine(*[moved(n, (i * 2 - 1) * 0.6 * E * sep) for i, n in enumerate(plates)]),
+                view,
+                "the material-saving metamolds (plates)",
+            )
+        )
+    return panels

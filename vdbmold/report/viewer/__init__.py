@@ -18,6 +18,12 @@ from __future__ import annotations
 from importlib import resources
 
 import numpy as np
+import trimesh
+from numpy.typing import ArrayLike
+from trimesh.exchange.gltf import export_glb
+
+from vdbmold.analysis.cut_mesh import TAG_MEMBRANE, TAG_PARTING
+from vdbmold.io.folder import DesignFolder, glb_meshes
 
 THREE_VERSION = "0.187.0"
 THREE_SOURCE = "npm package three@0.187.0, bundled with esbuild 0.28.2 (tools/build_viewer.sh)"
@@ -30,7 +36,7 @@ def asset(name: str) -> str:
     return resources.files(__name__).joinpath(name).read_text(encoding="utf-8")
 
 
-def decimate(vertices, faces, max_faces: int):
+def decimate(vertices: ArrayLike, faces: ArrayLike, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """At most about `max_faces` faces by vertex clustering (for display only: it may change the
     topology). Returns (vertices (n, 3) float64, faces (m, 3) int64)."""
     v = np.asarray(vertices, dtype=np.float64)
@@ -65,9 +71,6 @@ def decimate(vertices, faces, max_faces: int):
 def scene_glb(meshes: dict, max_faces: int = MAX_SCENE_FACES) -> bytes:
     """A glTF binary of named meshes ({name: (vertices, faces)}, mm, in place), each decimated to
     its share of `max_faces`; one node per mesh, named as the mesh."""
-    import trimesh
-    from trimesh.exchange.gltf import export_glb
-
     meshes = {k: m for k, m in meshes.items() if m is not None and len(m[1])}
     total = sum(len(m[1]) for m in meshes.values())
     scene = trimesh.Scene()
@@ -78,16 +81,13 @@ def scene_glb(meshes: dict, max_faces: int = MAX_SCENE_FACES) -> bytes:
     return export_glb(scene, include_normals=False)
 
 
-def design_scene(folder):
+def design_scene(folder: DesignFolder) -> tuple[bytes, str]:
     """The scene of a design folder for the 3D view: (glb bytes, what it shows).
 
     assembly.glb where the parts are built (decimated); otherwise a preview made from the
     analysis: the object, the two silicone pieces (voxel surfaces), the parting surface and the
     membranes.
     """
-    from vdbmold.analysis.cut_mesh import TAG_MEMBRANE, TAG_PARTING
-    from vdbmold.io.folder import glb_meshes
-
     if folder.has("assembly.glb"):
         meshes = glb_meshes(folder.path / "assembly.glb")
         if meshes:
