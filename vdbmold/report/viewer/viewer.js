@@ -15,9 +15,10 @@
   const status = root.querySelector('.status');
   window.vdbmoldViewer = { ready: false, parts: [] };
 
-  // colour, opacity, explode layer and shown at first, by part name (DESIGN.md, "The design
-  // folder"). The metamolds start hidden: they cast the silicone and are not part of the closed
-  // mold, whose place they share; their boxes show them.
+  // colour, opacity, explode layer and shown at first, by part name (the design folder's part
+  // names: docs/method.md, section "The design folder"). The metamolds start hidden: they cast
+  // the silicone and are not part of the closed mold, whose place they share; their boxes show
+  // them.
   const STYLE = [
     [/^object/, 0xa8a8b2, 1.0, 0, true],
     [/^silicone_1/, 0xf0903a, 0.6, 1, true],
