@@ -12,9 +12,9 @@ import pytest
 import trimesh
 from conftest import run_cli
 
-from vdbmold.io.folder import DesignFolder
 from vdbmold.report import instructions, viewer
 from vdbmold.report import page as report
+from vdbmold.report.design_folder import DesignFolder
 
 CHROMIUM = Path("/usr/bin/chromium")
 #: CI must run the browser test: .ci/run installs Chromium (tools/setup_chromium.sh) and sets CI.

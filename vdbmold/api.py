@@ -26,12 +26,13 @@ from vdbmold import params as params_mod
 from vdbmold.analysis import release, solid
 from vdbmold.batch import runner as batch_runner
 from vdbmold.errors import InputError, StageError
-from vdbmold.io import load, output, vdb
-from vdbmold.io.folder import DesignFolder
+from vdbmold.io import atomic, load, vdb
+from vdbmold.io.design_json import write_json
 from vdbmold.parts import checks
 from vdbmold.parts.export import read_stl
 from vdbmold.reference import compare as compare_mod
 from vdbmold.report import page
+from vdbmold.report.design_folder import DesignFolder, write_design_files
 from vdbmold.state import Design
 
 #: `vdbmold design MESH -o OUT`: pipeline.design_to_folder (the batch designs each model with it too)
@@ -234,7 +235,7 @@ def compare(
     (`vdbmold compare`): OUT/voxel/ (the design folder without its report), compare.json and the
     tet surfaces. `tet_edge`: mm, "paper" (0.0065 of the bounding-box diagonal) or None (the
     voxel size)."""
-    output.check_target(out, force)
+    atomic.check_target(out, force)
     if samples < 1000:
         raise InputError(f"--samples must be at least 1000, not {samples}")
     if tet_edge is not None and tet_edge != "paper":
@@ -245,11 +246,11 @@ def compare(
         if not tet_edge > 0:
             raise InputError(f"--tet-edge must be a positive length in mm or 'paper', not {tet_edge}")
     voxel, tet, doc = compare_mod.run(mesh, params, tet_edge=tet_edge, samples=samples, progress=progress)
-    with output.atomic_folder(out, force) as tmp:
+    with atomic.atomic_folder(out, force) as tmp:
         (tmp / "voxel").mkdir()
-        output.write_design_files(voxel, tmp / "voxel", memory.peak_memory_mb())
+        write_design_files(voxel, tmp / "voxel", memory.peak_memory_mb())
         compare_mod.write_outputs(tmp, voxel, tet, doc)
-        output.write_json(tmp / "compare.json", doc)
+        write_json(tmp / "compare.json", doc)
     return CompareResult(voxel, tet, doc)
 
 

@@ -20,7 +20,7 @@ from rich.text import Text
 
 from vdbmold import __version__, api, params
 from vdbmold.errors import VdbmoldError, one_line
-from vdbmold.io import configfile, output
+from vdbmold.io import atomic, configfile
 from vdbmold.pipeline import DESIGN_STEPS
 from vdbmold.report import summary
 
@@ -373,7 +373,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    output.check_target(args.out, args.force)  # refuse early, before any work
+    atomic.check_target(args.out, args.force)  # refuse early, before any work
     p = design_params(args)
     with Progress(args.quiet, total=len(DESIGN_STEPS)) as progress:
         progress.message(
@@ -432,7 +432,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    output.check_target(args.out, args.force)
+    atomic.check_target(args.out, args.force)
     p = design_params(args)
     with Progress(args.quiet) as progress:
         progress.message(f"vdbmold {__version__}: the voxel design and the tetrahedral reference for {args.mesh}")

@@ -20,10 +20,11 @@ from vdbmold import params as params_mod
 from vdbmold.analysis import cut_mesh, escape, hull, loop_test, parting, pouring, refine, release, smoothing, solid
 from vdbmold.errors import InputError, StageError, one_line
 from vdbmold.grid import grid_extent, grid_for_bounds
+from vdbmold.io import atomic
 from vdbmold.io import load as load_mod
-from vdbmold.io import output
 from vdbmold.parts import build as parts
 from vdbmold.report import page
+from vdbmold.report.design_folder import write_design_files
 from vdbmold.state import Design
 
 #: progress(step, event, seconds): event "start" (seconds None) or "done"
@@ -467,7 +468,7 @@ def design_to_folder(
     notes and repairs as the design makes them. Raises what pipeline.run raises, and then
     nothing is written.
     """
-    output.check_target(out, force)
+    atomic.check_target(out, force)
     step = progress or _quiet
     design = run(mesh, params, size=size, units=units, progress=step)
     if log:
@@ -475,10 +476,10 @@ def design_to_folder(
             log(f"  note: {w}")
         for rep in design.mesh.repairs:
             log(f"  repair: {rep['what']}: {rep['count']} ({rep['detail']})")
-    with output.atomic_folder(out, force) as tmp:
+    with atomic.atomic_folder(out, force) as tmp:
         step("write", "start", None)
         with design.timed("write"):
-            output.write_design_files(design, tmp, memory.peak_memory_mb())
+            write_design_files(design, tmp, memory.peak_memory_mb())
         step("write", "done", design.timings["write"])
         report_error = _write_report(tmp, step)
     out = Path(out)
