@@ -40,7 +40,6 @@ class Escape:
 
 
 SOLVERS = {"fmm": fast_marching, "dijkstra": dijkstra26}
-BIASES = ("none", "offset")
 
 
 def escape_distances(

@@ -89,11 +89,6 @@ def upsample(coarse, n: int, shape) -> np.ndarray:
     return np.ascontiguousarray(a[: shape[0], : shape[1], : shape[2]])
 
 
-def upsample_cuts(coarse_cuts, n: int, shape) -> tuple:
-    """Coarse edge flags (three arrays like escape.parting_cut's) on the fine grid of `shape`."""
-    return tuple(upsample_edges(c, a, n, shape) for a, c in enumerate(coarse_cuts))
-
-
 def upsample_edges(coarse, a: int, n: int, shape) -> np.ndarray:
     """Coarse flags on the edges along axis `a` on the fine grid: the coarse face between coarse
     voxels c and c + e_a is the plane of n x n fine faces between n c + n - 1 and n c + n."""
