@@ -1,4 +1,4 @@
-"""Fast generalized winding numbers (winding.py, kernels/winding.py) against naive code and
+"""Fast generalized winding numbers (analysis/winding.py, kernels/fast_winding.py) against naive code and
 against what they must be on closed, open and overlapping surfaces."""
 
 import numpy as np
@@ -8,7 +8,8 @@ from naive import bbox_voxels, generalized_winding_number, splat
 
 from vdbmold.analysis import winding
 from vdbmold.grid import Grid, grid_for_bounds
-from vdbmold.kernels.fast_winding import mark_near, splat_area_vectors
+from vdbmold.io.repair import outward_flips
+from vdbmold.kernels.fast_winding import WindingTree, mark_near, splat_area_vectors
 
 
 def _soup(seed=0, n=60):
@@ -30,18 +31,18 @@ def test_exact_sum_and_tree_match_the_naive_winding_number():
             for p in pts[:20]
         ]
     )
-    tree = winding.WindingTree(v, f, w)
+    tree = WindingTree(v, f, w)
     assert np.allclose(tree.exact(pts[:20]), naive, atol=1e-9)
     # the Barnes-Hut sum: exact when no cluster is expanded, close with the default expansion
     exact = tree.exact(pts)
-    far = winding.WindingTree(v, f, w, beta=1e6)
+    far = WindingTree(v, f, w, beta=1e6)
     assert np.allclose(far(pts), exact, atol=1e-9)
     assert np.abs(tree(pts) - exact).max() < 0.02
 
 
 def test_tree_is_exact_on_a_closed_mesh_far_and_near():
     m = trimesh.creation.icosphere(4, radius=20.0)
-    tree = winding.WindingTree(m.vertices, m.faces)
+    tree = WindingTree(m.vertices, m.faces)
     rng = np.random.default_rng(0)
     d = rng.normal(size=(400, 3))
     d /= np.linalg.norm(d, axis=1)[:, None]
@@ -49,13 +50,13 @@ def test_tree_is_exact_on_a_closed_mesh_far_and_near():
     r = r[np.abs(r - 20.0) > 0.5]
     err = np.abs(tree(d[: len(r)] * r[:, None]) - (r < 20.0))
     assert err.max() < 0.06 and np.median(err) < 0.005  # the default expansion (Barill et al.: beta 2)
-    err = np.abs(winding.WindingTree(m.vertices, m.faces, beta=4.0)(d[: len(r)] * r[:, None]) - (r < 20.0))
+    err = np.abs(WindingTree(m.vertices, m.faces, beta=4.0)(d[: len(r)] * r[:, None]) - (r < 20.0))
     assert err.max() < 0.015 and np.median(err) < 0.001
 
 
 def test_tree_nodes_hold_their_triangles():
     v, f, w = _soup(2)
-    tree = winding.WindingTree(v, f, w)
+    tree = WindingTree(v, f, w)
     start, end, left, right, centre, normal, moment, radius = tree.nodes
     av = 0.5 * np.cross(tree.tri[:, 1] - tree.tri[:, 0], tree.tri[:, 2] - tree.tri[:, 0]) * tree.weight[:, None]
     for i in range(0, len(start), 7):
@@ -82,7 +83,7 @@ def test_splat_and_near_marks_match_naive_code():
 def test_poisson_field_is_the_winding_number_off_the_surface(h):
     m = trimesh.creation.icosphere(5, radius=25.0)
     keep = m.triangles_center[:, 2] < 15.0  # a cap missing: w is neither 0 nor 1 near it
-    tree = winding.WindingTree(m.vertices, m.faces[keep])
+    tree = WindingTree(m.vertices, m.faces[keep])
     g = grid_for_bounds(m.bounds, 10.0, voxel_size=h)
     w = winding.poisson_winding(tree, g)
     X, Y, Z = (np.broadcast_to(c, g.shape) for c in g.centers())
@@ -118,6 +119,6 @@ def test_a_patch_facing_the_wrong_way_is_found():
     labels = np.where(c[:, 2] > 10, 0, np.where(c[:, 0] > 0, 1, 2))  # three patches
     f = m.faces.copy()
     f[labels == 1] = f[labels == 1][:, ::-1]
-    assert winding.outward_flips(m.vertices, f, labels, np.array([0, 1, 2])).tolist() == [False, True, False]
+    assert outward_flips(m.vertices, f, labels, np.array([0, 1, 2])).tolist() == [False, True, False]
     # all of them inward: the first test turns them all
-    assert winding.outward_flips(m.vertices, m.faces[:, ::-1], labels, np.array([0, 1, 2])).tolist() == [True] * 3
+    assert outward_flips(m.vertices, m.faces[:, ::-1], labels, np.array([0, 1, 2])).tolist() == [True] * 3

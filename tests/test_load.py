@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from vdbmold import config
 from vdbmold.errors import InputError
-from vdbmold.io import load
+from vdbmold.io import load, repair
 
 
 def _save(tmp_path, mesh, name, **kw):
@@ -84,7 +85,7 @@ def test_small_holes_get_a_fan_and_openings_are_left_to_the_winding_number():
     cap = c[:, 2] > 27.0  # a cap cut off: an opening ~ 28 mm across
     dropout = np.zeros(len(c), bool)  # a dropout of two triangles, a few mm across
     dropout[np.argsort(np.linalg.norm(c - (3.0, 29.0, 5.0), axis=1))[:2]] = True
-    v, f, repairs, clean = load.repair(s.vertices, s.faces[~cap & ~dropout], dict(load.config.DEFAULTS))
+    v, f, repairs, clean, _ = repair.repair_mesh(s.vertices, s.faces[~cap & ~dropout], dict(config.DEFAULTS))
     assert not clean
     what = {r["what"]: r for r in repairs}
     assert what["filled small holes"]["count"] == 1
@@ -98,7 +99,7 @@ def test_small_holes_get_a_fan_and_openings_are_left_to_the_winding_number():
 def test_a_scan_stored_facing_inward_is_turned_outward():
     s = trimesh.creation.icosphere(3, radius=30.0)
     dome = s.faces[s.triangles_center[:, 2] > -10.0][:, ::-1]  # an open dome facing inward
-    v, f, repairs, _ = load.repair(s.vertices, dome, dict(load.config.DEFAULTS))
+    v, f, repairs, _, _ = repair.repair_mesh(s.vertices, dome, dict(config.DEFAULTS))
     assert {r["what"] for r in repairs} >= {"turned open parts outward"}
     tri = v[f]
     flux = np.einsum("ij,ij->", tri.mean(axis=1), np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
@@ -116,7 +117,7 @@ def test_debris_inverted_parts_and_duplicates():
     v = np.concatenate([p.vertices for p in parts])
     offs = np.cumsum([0] + [len(p.vertices) for p in parts])
     f = np.concatenate([p.faces + o for p, o in zip(parts, offs)] + [main.faces[:3]])
-    v2, f2, repairs, clean = load.repair(v, f, dict(load.config.DEFAULTS))
+    v2, f2, repairs, clean, _ = repair.repair_mesh(v, f, dict(config.DEFAULTS))
     what = {r["what"]: r["count"] for r in repairs}
     assert what == {"removed duplicate faces": 3, "dropped debris": 1, "turned inside-out parts outward": 1}
     assert len(f2) == len(main.faces) + len(flipped.faces)

@@ -2,8 +2,11 @@
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
+from vdbmold.analysis.parting import sample_surface
 from vdbmold.io import load
+from vdbmold.kernels.fast_winding import WindingTree
 from vdbmold.synthetic import scan_sim, shapes
 
 
@@ -24,11 +27,6 @@ def test_range_scans_are_open_overlapping_patches_seen_from_above():
     assert np.mean(nrm[:, 2] < -0.98) < 0.005  # (nothing looks straight down: the base is never seen)
     assert np.all(scan_sim.scanner_directions(12)[:, 2] < 0)  # looking down, never up
     # the patches lie on the model, a fraction of a millimetre off (noise and misalignment)
-    from scipy.spatial import cKDTree
-
-    from vdbmold.analysis.parting import sample_surface
-    from vdbmold.analysis.winding import WindingTree
-
     d, _ = cKDTree(sample_surface(v, f, 400000)[0]).query(tri.mean(axis=1)[::20])
     assert np.median(d) < 0.5 and np.percentile(d, 99) < 2.0
     # the stray triangles lie inside

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from vdbmold import pipeline
+from vdbmold import config, pipeline
 from vdbmold.analysis import parting, solid
 from vdbmold.cli import main
 from vdbmold.errors import InputError
 from vdbmold.grid import grid_for_bounds
-from vdbmold.io import load
+from vdbmold.io import load, repair
 from vdbmold.synthetic import scan_sim, shapes
 
 
@@ -100,7 +100,7 @@ def test_scans_stored_facing_inward_are_turned(critter):
     sf = sf.copy()
     turn = np.isin(patch, [1, 4, 6])
     sf[turn] = sf[turn][:, ::-1]
-    v, f, repairs, _ = load.repair(sv, sf, dict(load.config.DEFAULTS))
+    v, f, repairs, _, _ = repair.repair_mesh(sv, sf, dict(config.DEFAULTS))
     what = {r["what"]: r["count"] for r in repairs}
     assert what.get("turned open parts outward", 0) >= 3
     g = grid_for_bounds(np.array([sv.min(0), sv.max(0)]), 10.0, voxel_size=2.0)
@@ -111,7 +111,7 @@ def test_scans_stored_facing_inward_are_turned(critter):
 def test_a_vessel_missing_its_base_is_capped():
     v, f = shapes.vessel(wall=6.0, base=8.0, h=1.0)
     bv, bf = scan_sim.remove_base(v, f)
-    m_v, m_f, repairs, _ = load.repair(bv, bf, dict(load.config.DEFAULTS))
+    m_v, m_f, repairs, _, _ = repair.repair_mesh(bv, bf, dict(config.DEFAULTS))
     assert load.diagnose(bv, bf).boundary_loops > 20  # a ragged rim
     g = grid_for_bounds(np.array([v.min(0), v.max(0)]), 10.0, voxel_size=1.5)
     s = solid.make_solid(m_v, m_f, g, clean=False, closed=False)

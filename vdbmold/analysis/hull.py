@@ -28,7 +28,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, cKDTree
 
-from vdbmold.analysis.solid import gradient_at, solidify
+from vdbmold.analysis.solid import solidify, unit_gradient_at
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 from vdbmold.kernels import edt
@@ -88,7 +88,7 @@ def hull_boundary(omega, phi_h, phi_m, grid: Grid) -> Boundary:
     b = omega & touch
     ijk = np.argwhere(b)
     h = grid.voxel_size
-    g = gradient_at(phi_h, ijk, h)
+    g = unit_gradient_at(phi_h, ijk, h)
     x = grid.index_to_world(ijk)
     point = x - phi_h[tuple(ijk.T)][:, None] * g
     return Boundary(ijk=ijk, normal=g, point=point, object_distance=phi_m[tuple(ijk.T)].astype(np.float64))

@@ -33,15 +33,17 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from vdbmold import config
 from vdbmold.analysis import winding
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid
 from vdbmold.io import vdb
+from vdbmold.io.mesh_topology import boundary_loops, edge_table, loop_shape
 from vdbmold.kernels import edt
 from vdbmold.kernels.fabrication import count_components
-from vdbmold.kernels.fast_winding import mark_near
+from vdbmold.kernels.fast_winding import WindingTree, mark_near
 from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 
 
@@ -62,7 +64,7 @@ def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.nda
     return votes >= votes_needed
 
 
-def gradient_at(field: np.ndarray, idx: np.ndarray, h: float) -> np.ndarray:
+def unit_gradient_at(field: np.ndarray, idx: np.ndarray, h: float) -> np.ndarray:
     """Unit gradient of `field` at voxels `idx` (n, 3) by central differences (one-sided at
     the grid border); zero where the difference vanishes. (n, 3) float64."""
     shape = field.shape
@@ -103,7 +105,7 @@ def extend_distance(band: np.ndarray, inside: np.ndarray, grid: Grid) -> np.ndar
     signed = np.where(inside, -mag, mag)
     si = np.nonzero(seeds)
     idx = np.stack(si, axis=1)
-    grad = gradient_at(signed, idx, h)
+    grad = unit_gradient_at(signed, idx, h)
     x = grid.index_to_world(idx)
     cp = x - signed[si][:, None].astype(np.float64) * grad
     # Every voxel: the nearest seed (feature transform), then the distance to its closest point.
@@ -203,7 +205,7 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
     if near_input is None:
         near_input = Proximity(v, f, tol / 2)
     counts = winding.layer_counts(v, f)
-    tree = winding.WindingTree(v, f, 1.0 / counts)
+    tree = WindingTree(v, f, 1.0 / counts)
     shape = np.asarray(grid.shape, dtype=np.int64)
     near = mark_near(tree.tri, np.asarray(grid.origin, dtype=np.float64), float(grid.voxel_size), shape)
     w = winding.poisson_winding(tree, grid)
@@ -214,9 +216,32 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
         "layers": {str(k): int(c) for k, c in enumerate(hist) if k and c},
     }
     trees = [tree]
-    fv, ff = flat_caps(v, f, tree, grid)
+    fv, ff = _add_flat_caps(w, trees, v, f, grid, report)
+    _add_caps(w, trees, v, f, (fv, ff), grid, tol, near_input, report)
+    inside, wrep = winding.winding_field(w, lambda p: sum(t(p) for t in trees), grid, near)
+    del near
+    report["winding"] = dict(wrep, method="Poisson solve of the splatted area vectors (winding.poisson_winding)")
+    _fill_pockets(inside, report)
+    inside = _drop_crumbs(inside, debris, report)
+    if inside is None:
+        raise _no_solid(grid)
+    # the level whose zero is the surface: 1/2 - w, with the sign of `inside`
+    level = np.float32(0.5) - w
+    del w
+    sv, sf = _zero_level_with_sign(level, inside, grid)
+    del level
+    band = vdb.mesh_to_level_set(sv, sf, grid, config.VDB_HALF_WIDTH)
+    sdf = extend_distance(band, inside, grid)
+    report["volume_mm3"] = float(inside.sum() * grid.voxel_size**3)
+    return sdf, (sv, sf), report
+
+
+def _add_flat_caps(w: np.ndarray, trees: list, v: np.ndarray, f: np.ndarray, grid: Grid, report: dict) -> tuple:
+    """Step 3's flat caps (`flat_caps`): their field added to w and their tree to `trees`, in
+    place. Returns the caps (vertices, faces), none when no opening qualifies."""
+    fv, ff = flat_caps(v, f, trees[0], grid)
     if len(ff):
-        flat_tree = winding.WindingTree(fv, ff)
+        flat_tree = WindingTree(fv, ff)
         w += winding.poisson_winding(flat_tree, grid)
         trees.append(flat_tree)
         t = fv[ff]  # (a ragged rim's fan folds over itself: its net area is the cap's)
@@ -224,24 +249,41 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
             "triangles": int(len(ff)),
             "area_mm2": float(np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]).sum(axis=0)) / 2),
         }
+    return fv, ff
+
+
+def _add_caps(
+    w: np.ndarray,
+    trees: list,
+    v: np.ndarray,
+    f: np.ndarray,
+    flat: tuple,
+    grid: Grid,
+    tol: float,
+    near_input,
+    report: dict,
+) -> None:
+    """Step 3's caps: the faces of the zero level of 1/2 - w farther than `tol` from every input
+    triangle (and from the flat caps), their field added to w and their tree to `trees`, in place."""
+    fv, ff = flat
     cv, cf = vdb.level_set_to_mesh(np.float32(0.5) - w, grid)
-    if len(cf):
-        caps = invented_faces(cv, cf, v, f, tol, near_input)
-        if len(ff):
-            caps &= invented_faces(cv, cf, fv, ff, tol)
-        if caps.any():
-            used = np.unique(cf[caps])
-            remap = np.full(len(cv), -1, dtype=np.int64)
-            remap[used] = np.arange(len(used))
-            cap_tree = winding.WindingTree(cv[used], remap[cf[caps]])
-            w += winding.poisson_winding(cap_tree, grid)
-            trees.append(cap_tree)
-            report["caps"] = {"triangles": int(caps.sum()), "area_mm2": _area(cv, cf[caps])}
-    del cv, cf
-    inside, wrep = winding.winding_field(w, lambda p: sum(t(p) for t in trees), grid, near)
-    del near
-    report["winding"] = dict(wrep, method="Poisson solve of the splatted area vectors (winding.poisson_winding)")
-    # outside pockets that do not reach the grid's border are inside
+    if not len(cf):
+        return
+    caps = invented_faces(cv, cf, v, f, tol, near_input)
+    if len(ff):
+        caps &= invented_faces(cv, cf, fv, ff, tol)
+    if caps.any():
+        used = np.unique(cf[caps])
+        remap = np.full(len(cv), -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        cap_tree = WindingTree(cv[used], remap[cf[caps]])
+        w += winding.poisson_winding(cap_tree, grid)
+        trees.append(cap_tree)
+        report["caps"] = {"triangles": int(caps.sum()), "area_mm2": _area(cv, cf[caps])}
+
+
+def _fill_pockets(inside: np.ndarray, report: dict) -> None:
+    """Step 4: pockets of outside that do not reach the grid's border made inside, in place."""
     labels, n = ndimage.label(~inside)
     if n > 1:
         border = np.unique(
@@ -253,24 +295,18 @@ def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["
         if pocket.any():
             report["filled_pockets"] = int(pocket.sum())
             inside |= pocket[labels]
-    del labels
-    inside = _drop_crumbs(inside, debris, report)
-    if inside is None:
-        raise _no_solid(grid)
-    # the level whose zero is the surface: 1/2 - w, with the sign of `inside`
-    level = np.float32(0.5) - w
-    del w
+
+
+def _zero_level_with_sign(level: np.ndarray, inside: np.ndarray, grid: Grid) -> tuple:
+    """Step 5's surface: the zero level of `level` (1/2 - w) forced, in place, to the sign of
+    `inside` where they disagree. Returns (vertices (n, 3), faces (m, 3))."""
     flip = (level < 0) != inside
     level[flip] = np.where(inside[flip], np.float32(-0.05), np.float32(0.05))
     del flip
     sv, sf = vdb.level_set_to_mesh(level, grid)
-    del level
     if len(sf) == 0:
         raise _no_solid(grid)
-    band = vdb.mesh_to_level_set(sv, sf, grid, config.VDB_HALF_WIDTH)
-    sdf = extend_distance(band, inside, grid)
-    report["volume_mm3"] = float(inside.sum() * grid.voxel_size**3)
-    return sdf, (sv, sf), report
+    return sv, sf
 
 
 def _area(v, f):
@@ -291,13 +327,11 @@ def flat_caps(vertices, faces, tree, grid: Grid):
     across the rim of one of several overlapping scans would cut through the solid (w near 1 on
     it) and is never made.
     """
-    from vdbmold.io.load import _edge_table, _loop_shape, boundary_loops
-
-    loops = [lp for lp in boundary_loops(faces, _edge_table(faces)) if len(np.unique(lp)) >= 3]
+    loops = [lp for lp in boundary_loops(faces, edge_table(faces)) if len(np.unique(lp)) >= 3]
     out_v, out_f = [], []
     n = 0
     for lp in loops:
-        width, flatness = _loop_shape(vertices, lp)
+        width, flatness = loop_shape(vertices, lp)
         if width < config.FLAT_CAP_MIN_VOXELS * grid.voxel_size or flatness > config.FLAT_CAP_FLATNESS:
             continue
         p = vertices[lp[:, 0]]  # the rim in order: edge i is (p[i], p[i + 1])
@@ -353,8 +387,6 @@ class Proximity:
     about `spacing` mm from any of its points (`_surface_samples`)."""
 
     def __init__(self, vertices, faces, spacing: float):
-        from scipy.spatial import cKDTree
-
         pts = _surface_samples(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64), spacing)
         self.tree = cKDTree(pts)
 

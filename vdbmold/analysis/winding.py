@@ -14,9 +14,9 @@ rim), so the field itself closes the hole. Three parts:
   lies, 1/2 where two do, and where one scan ends on top of another the count switches at the rim
   itself (the blurred count crosses 1.5 there). The two sides of a thin wall face each other;
   their flux cancels and their count stays 1.
-* `WindingTree`: w at any points by Barnes-Hut (kernels/winding.py, after Barill et al., "Fast
-  winding numbers for soups and clouds", SIGGRAPH 2018): exact near, a second-order expansion of
-  far clusters. Some 10-60 us per point next to a 700 k-triangle soup of ten layers (every point
+* `WindingTree` (kernels/fast_winding.py): w at any points by Barnes-Hut (after Barill et al.,
+  "Fast winding numbers for soups and clouds", SIGGRAPH 2018): exact near, a second-order
+  expansion of far clusters. Some 10-60 us per point next to a 700 k-triangle soup of ten layers (every point
   there sees hundreds of tiny triangles), well under 1 us far from it.
 * `poisson_winding`: w on every voxel centre. w is harmonic off the surface, and its Laplacian is
   the divergence of the surface's oriented area (Delta w = -div(n dA)): the same equation that
@@ -40,66 +40,7 @@ from scipy import fft, ndimage
 from vdbmold import config
 from vdbmold.errors import InputError
 from vdbmold.grid import Grid
-from vdbmold.kernels.fast_winding import BETA, LEAF_SIZE, build_tree, splat_area_vectors, winding_exact, winding_numbers
-
-
-def _morton(points, bits=21):
-    """Morton (z-order) keys of points (n, 3), uint64."""
-    lo = points.min(axis=0)
-    span = max(float(np.ptp(points, axis=0).max()), 1e-300)
-    q = ((points - lo) / span * (2**bits - 1)).astype(np.uint64)
-
-    def spread(x):
-        x = x & np.uint64(0x1FFFFF)
-        x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
-        x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
-        x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
-        x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
-        x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
-        return x
-
-    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
-
-
-class WindingTree:
-    """Winding numbers of a weighted triangle soup at any points.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float64, mm
-    faces : (m, 3) int
-    weights : (m,) float64, optional — per-triangle weight (default 1)
-    beta : float — a cluster is expanded beyond this many radii (kernels/winding.BETA)
-    """
-
-    def __init__(self, vertices, faces, weights=None, beta: float = BETA):
-        v = np.asarray(vertices, dtype=np.float64)
-        f = np.asarray(faces, dtype=np.int64)
-        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-            raise InputError("winding numbers need (n, 3) vertices and (m, 3) faces, at least one")
-        w = np.ones(len(f)) if weights is None else np.asarray(weights, dtype=np.float64)
-        if w.shape != (len(f),):
-            raise InputError(f"need one weight per face ({len(f)}), got {w.shape}")
-        if beta <= 1:
-            raise InputError(f"beta must be > 1 cluster radius, got {beta}")
-        tri = v[f]
-        order = np.argsort(_morton(tri.mean(axis=1)), kind="stable")
-        self.tri = np.ascontiguousarray(tri[order])
-        self.weight = np.ascontiguousarray(w[order])
-        self.beta = float(beta)
-        self.nodes = build_tree(self.tri, self.weight, LEAF_SIZE)
-
-    def __call__(self, points) -> np.ndarray:
-        """(k,) float64 winding numbers of points (k, 3), mm."""
-        p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-        if len(p) == 0:
-            return np.zeros(0)
-        return winding_numbers(p, self.tri, self.weight, *self.nodes, self.beta)
-
-    def exact(self, points) -> np.ndarray:
-        """The same without the expansion (every triangle summed): for checks on small inputs."""
-        p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-        return winding_exact(p, self.tri, self.weight)
+from vdbmold.kernels.fast_winding import WindingTree, splat_area_vectors
 
 
 def layer_counts(vertices, faces, sigma: float = config.LAYER_SIGMA_MM, max_cells: int = config.LAYER_GRID_CELLS):
@@ -288,86 +229,3 @@ def _block_any(mask, s):
     n = [(x - 1) // s for x in mask.shape]
     m = m[: n[0] * s, : n[1] * s, : n[2] * s]
     return m.reshape(n[0], s, n[1], s, n[2], s).any(axis=(1, 3, 5))
-
-
-def outward_flips(vertices, faces, labels, parts, samples: int = 16, offset: float | None = None):
-    """Which open parts face inward and should be turned: (len(parts),) bool.
-
-    vertices (n, 3), faces (m, 3); labels (m,) the part of each face; parts: the part ids to test.
-    First all the parts together: their flux sum (c_t - C) . a_t n_t about the soup's centroid C
-    is negative when they face inward as a whole (a single range scan stored facing away from
-    its scanner). Then each part against the others: at `samples` of its triangles, the winding
-    number of all the other parts is larger just behind the triangle (offset along -n) than just
-    in front of it when the part faces outward, whatever the part's own orientation. Parts that
-    most of their samples find facing the other way are turned one at a time, the worst first,
-    each turn changing what the others see (a wrong neighbour must not turn a right part). A part
-    holding more than half of the area keeps the first test's verdict (too few others to judge).
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    labels = np.asarray(labels)
-    parts = np.asarray(parts)
-    tri = v[f]
-    av = 0.5 * np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    in_parts = np.isin(labels, parts)
-    area = np.linalg.norm(av, axis=1)
-    c = tri.mean(axis=1)
-    centre = (c[in_parts] * area[in_parts, None]).sum(axis=0) / max(area[in_parts].sum(), 1e-300)
-    flips = np.zeros(len(parts), dtype=bool)
-    if np.einsum("ij,ij->", c[in_parts] - centre, av[in_parts]) < 0:
-        flips[:] = True
-    if len(parts) < 2:
-        return flips
-    if offset is None:
-        offset = 0.01 * float(np.linalg.norm(np.ptp(v, axis=0)))
-    order = np.argsort(labels, kind="stable")
-    lo = np.searchsorted(labels[order], parts)
-    hi = np.searchsorted(labels[order], parts, side="right")
-    part_area = np.array([area[order[a:b]].sum() for a, b in zip(lo, hi)])
-    total = part_area.sum()
-    judged = (part_area >= 0.005 * total) & (part_area <= 0.5 * total)
-    if not judged.any():
-        return flips
-    # samples in front of and behind each judged part, outward as the part now stands
-    pts, owner = [], []
-    for k in np.nonzero(judged)[0]:
-        own = order[lo[k] : hi[k]]
-        pick = own[np.linspace(0, len(own) - 1, min(samples, len(own))).astype(np.int64)]
-        n = av[pick] / np.maximum(area[pick], 1e-300)[:, None]
-        pts += [c[pick] - offset * n, c[pick] + offset * n]
-        owner += [np.full(len(pick), k), np.full(len(pick), k)]
-    q = np.concatenate(pts)
-    owner = np.concatenate(owner)
-    behind = np.concatenate([np.ones(len(p)) if i % 2 == 0 else -np.ones(len(p)) for i, p in enumerate(pts)])
-    # W[k]: each part's winding number at every sample, as the part stands in the input
-    # (the parts not judged, and faces of no part, as they stand after the first test)
-    W = np.zeros((len(parts), len(q)))
-    rest = np.ones(len(f), dtype=bool)
-    for k in np.nonzero(judged)[0]:
-        own = order[lo[k] : hi[k]]
-        rest[own] = False
-        W[k] = WindingTree(v, f[own])(q)
-    W_rest = np.zeros(len(q))
-    if rest.any():
-        fr = f.copy()
-        if flips.any():  # the first test turned every part
-            turned = in_parts & rest
-            fr[turned] = fr[turned][:, ::-1]
-        W_rest = WindingTree(v, fr[rest])(q)
-    s = np.where(flips, -1.0, 1.0)
-    for _ in range(int(judged.sum())):
-        field = s @ W + W_rest
-        others = field[None, :] - s[:, None] * W  # (parts, samples): the field without part k
-        votes = np.zeros(len(parts))
-        for k in np.nonzero(judged)[0]:
-            mine = owner == k
-            # behind minus front, with the part's own current orientation defining "behind"
-            diff = others[k, mine] * behind[mine]
-            half = mine.sum() // 2
-            votes[k] = s[k] * np.sum(np.sign(diff[:half] + diff[half:])) / half
-        worst = int(np.argmin(np.where(judged, votes, np.inf)))
-        if votes[worst] > -0.5:
-            break
-        s[worst] = -s[worst]
-        flips[worst] = ~flips[worst]
-    return flips

@@ -1,15 +1,13 @@
 """Stage 1a: read a triangle mesh, bring it to millimetres, diagnose it and repair it.
 
 Reads OBJ, STL (ascii and binary), PLY, OFF, GLB/GLTF through trimesh. Diagnostics are computed
-with plain numpy on the face array (fast on million-triangle scans): closedness, boundary loops,
-non-manifold edges, orientation consistency, components, genus. Repairs, each counted and
-reported: merging duplicate vertices, dropping degenerate and duplicate faces, dropping debris
-(components far smaller than the main one), making the winding consistent, turning inside-out
-closed parts and inward-facing open parts outward, and a fan across each small hole of a larger
-part (the dropouts of a scan). Other openings are left as they are: no fan is laid across a
-scan's rim (across the rims of overlapping scans a fan is a wall through the object). The solid stage
-closes them with the generalized winding number of all parts together, and measures what that
-invented; it refuses a scan of one side only (solid.py, pipeline.stage_solid).
+with plain numpy on the face array (io/mesh_topology.py; fast on million-triangle scans):
+closedness, boundary loops, non-manifold edges, orientation consistency, components, genus.
+Vertices at identical positions are merged here; the other repairs, each counted and reported,
+are io/repair.py's (degenerate and duplicate faces, debris, small holes, winding, parts facing
+inward). Openings other than small holes are left as they are: the solid stage closes them with
+the generalized winding number of all parts together, and measures what that invented; it
+refuses a scan of one side only (analysis/solid.py, pipeline.stage_solid).
 """
 
 from __future__ import annotations
@@ -19,11 +17,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+import trimesh
 
 from vdbmold import config
 from vdbmold.errors import InputError
+from vdbmold.io.mesh_topology import (
+    boundary_loops,
+    components,
+    consistent_winding,
+    duplicate_faces,
+    edge_table,
+    loop_shape,
+)
+from vdbmold.io.repair import repair_mesh
 
 SUPPORTED = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 
@@ -77,8 +83,6 @@ def read_mesh(path):
         raise InputError(f"{path}: unsupported format '{path.suffix}'; use one of {', '.join(SUPPORTED)}")
     if path.stat().st_size == 0:
         raise InputError(f"{path} is empty")
-    import trimesh
-
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -110,90 +114,6 @@ def read_mesh(path):
     return vertices, faces
 
 
-def _duplicate_faces(faces):
-    """Index of the first copy of each distinct face (vertex order ignored), sorted."""
-    srt = np.sort(faces, axis=1)
-    n = int(faces.max()) + 1
-    if n < 2**20:  # one int64 key per face: much faster than a row-wise unique
-        keys = (srt[:, 0] * n + srt[:, 1]) * n + srt[:, 2]
-        _, first = np.unique(keys, return_index=True)
-    else:
-        _, first = np.unique(srt, axis=0, return_index=True)
-    return np.sort(first)
-
-
-def _consistent(directed, inverse, counts):
-    """True when every edge shared by two faces is walked once each way."""
-    fwd = np.where(directed[:, 0] < directed[:, 1], 1.0, -1.0)
-    balance = np.bincount(inverse, weights=fwd, minlength=len(counts))
-    return bool(np.all(balance[counts == 2] == 0))
-
-
-def _edge_table(faces):
-    """Directed edges, their undirected keys, and per-key counts."""
-    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    lo = directed.min(axis=1)
-    hi = directed.max(axis=1)
-    n = int(faces.max()) + 1
-    keys = lo * n + hi
-    uniq, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    return directed, keys, uniq, inverse, counts
-
-
-def _components(n_vertices, faces):
-    """Component label per vertex and per face (vertex-connected)."""
-    e = faces[:, [0, 1, 1, 2]].reshape(-1, 2)
-    g = coo_matrix((np.ones(len(e), dtype=np.int8), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
-    n, labels = connected_components(g, directed=False)
-    return n, labels, labels[faces[:, 0]]
-
-
-def boundary_loops(faces, table=None):
-    """Ordered boundary loops, as lists of directed edges (a, b) that belong to a face.
-
-    A vertex where several loops touch is walked greedily; every boundary edge ends up in
-    exactly one loop. `table` is `_edge_table(faces)` when the caller has it.
-    """
-    directed, keys, uniq, inverse, counts = table if table is not None else _edge_table(faces)
-    bnd = directed[counts[inverse] == 1]
-    if len(bnd) == 0:
-        return []
-    order = np.argsort(bnd[:, 0], kind="stable")
-    bnd = bnd[order]
-    starts = {}
-    for idx, a in enumerate(bnd[:, 0].tolist()):
-        starts.setdefault(a, []).append(idx)
-    used = np.zeros(len(bnd), dtype=bool)
-    loops = []
-    for first in range(len(bnd)):
-        if used[first]:
-            continue
-        loop = []
-        e = first
-        while e is not None and not used[e]:
-            used[e] = True
-            a, b = int(bnd[e, 0]), int(bnd[e, 1])
-            loop.append((a, b))
-            nxt = None
-            for cand in starts.get(b, ()):
-                if not used[cand]:
-                    nxt = cand
-                    break
-            e = nxt
-        loops.append(np.array(loop, dtype=np.int64))
-    return loops
-
-
-def _loop_shape(vertices, loop):
-    """(diameter mm, flatness = rms distance to best plane / diameter) of a boundary loop."""
-    p = vertices[loop[:, 0]]
-    diameter = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
-    if len(p) < 4 or diameter == 0:
-        return diameter, 0.0
-    s = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
-    return diameter, float(s[-1] / np.sqrt(len(p)) / diameter)
-
-
 def diagnose(vertices, faces) -> MeshReport:
     """Diagnostics of a triangle mesh (no repair)."""
     return _diagnose(vertices, faces)[0]
@@ -201,7 +121,7 @@ def diagnose(vertices, faces) -> MeshReport:
 
 def _diagnose(vertices, faces):
     """(MeshReport, topology) where topology = (edge table, components, boundary loops) for
-    `repair`."""
+    `repair.repair_mesh`."""
     vertices = np.asarray(vertices, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     tri = vertices[faces]
@@ -213,18 +133,18 @@ def _diagnose(vertices, faces):
         | (faces[:, 1] == faces[:, 2])
         | (faces[:, 2] == faces[:, 0])
     )
-    duplicate = len(faces) - len(_duplicate_faces(faces))
-    table = _edge_table(faces)
+    duplicate = len(faces) - len(duplicate_faces(faces))
+    table = edge_table(faces)
     directed, keys, uniq, inverse, counts = table
     n_boundary_edges = int((counts == 1).sum())
     nonmanifold = int((counts > 2).sum())
-    consistent = _consistent(directed, inverse, counts)
-    n_comp, vlab, flab = _components(len(vertices), faces)
+    consistent = consistent_winding(directed, inverse, counts)
+    n_comp, vlab, flab = components(len(vertices), faces)
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
     n_comp_used = len(np.unique(flab))
     loops = boundary_loops(faces, table) if n_boundary_edges else []
-    largest = max((_loop_shape(vertices, lp)[0] for lp in loops), default=0.0)
+    largest = max((loop_shape(vertices, lp)[0] for lp in loops), default=0.0)
     closed = n_boundary_edges == 0 and nonmanifold == 0
     genus = None
     if closed:
@@ -289,191 +209,6 @@ def _weld(vertices, faces):
     return uniq, inverse.reshape(-1)[faces], merged
 
 
-def _fill_loops(vertices, faces, loops):
-    """Fan-fill each loop from its centroid; the fan follows the surrounding orientation."""
-    new_v = [vertices]
-    new_f = [faces]
-    n = len(vertices)
-    for loop in loops:
-        new_v.append(vertices[loop[:, 0]].mean(axis=0)[None])
-        # loop edges (a, b) are edges of existing faces; the patch walks them as (b, a)
-        new_f.append(np.column_stack([loop[:, 1], loop[:, 0], np.full(len(loop), n)]))
-        n += 1
-    return np.concatenate(new_v), np.concatenate(new_f)
-
-
-def repair(vertices, faces, params: dict, topology=None):
-    """Repair a mesh so that it can bound a solid: `_repair` without its last value."""
-    return _repair(vertices, faces, params, topology)[:4]
-
-
-def _repair(vertices, faces, params: dict, topology=None):
-    """Repair a mesh so that it can bound a solid.
-
-    Returns (vertices, faces, repairs, clean, closed): `repairs` lists {"what", "count", "detail"};
-    `clean` is True when the surface needed nothing but vertex welding and is closed and
-    consistently oriented; `closed` when no opening is left (slits, edges used twice the same
-    way, do not count: the ray-stab vote of `solid.solidify` survives them). Openings other than
-    small holes stay open (see the module's docstring). `topology` is what
-    `_diagnose` computed for these faces, reused while the faces are unchanged.
-    """
-    n_faces_in = len(faces)
-    repairs = []
-    clean = True
-
-    def note(what, count, detail):
-        repairs.append({"what": what, "count": int(count), "detail": detail})
-
-    tri = vertices[faces]
-    area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    diag = float(np.linalg.norm(np.ptp(vertices, axis=0)))
-    if diag == 0:
-        raise InputError("the mesh has zero extent (all vertices coincide)")
-    bad = (
-        (area2 <= (1e-12 * diag) ** 2)
-        | (faces[:, 0] == faces[:, 1])
-        | (faces[:, 1] == faces[:, 2])
-        | (faces[:, 2] == faces[:, 0])
-    )
-    if bad.any():
-        note("removed degenerate faces", bad.sum(), "zero-area triangles")
-        faces = faces[~bad]
-        area2 = area2[~bad]
-    first = _duplicate_faces(faces)
-    if len(first) < len(faces):
-        note("removed duplicate faces", len(faces) - len(first), "triangles listed twice")
-        keep = first
-        faces = faces[keep]
-        area2 = area2[keep]
-        clean = False
-    if len(faces) == 0:
-        raise InputError("the mesh has no triangle with a non-zero area")
-
-    # debris: components whose area is a small fraction of the largest one
-    if topology is not None and len(faces) == n_faces_in:
-        n_comp, vlab, flab = topology[1]
-    else:
-        n_comp, vlab, flab = _components(len(vertices), faces)
-    comp_area = np.bincount(flab, weights=area2 / 2, minlength=n_comp)
-    has_faces = np.bincount(flab, minlength=n_comp) > 0
-    small = has_faces & (comp_area < params["debris"] * comp_area.max())
-    if small.any():
-        drop = small[flab]
-        note(
-            "dropped debris",
-            int(small.sum()),
-            f"{int(drop.sum())} triangles in parts below {params['debris']:.0%} of the largest "
-            f"part's area ({comp_area[small].sum():.1f} mm^2 in all)",
-        )
-        faces = faces[~drop]
-        clean = False
-
-    # openings (loops of fewer than 3 vertices are slits, an edge used twice the same way, not
-    # openings). Small holes in a large part (dropouts of a scan) get a fan; every other opening
-    # (a scan's rim, a base never seen) is left to the winding number in the solid stage.
-    if topology is not None and len(faces) == n_faces_in:
-        table, loops = topology[0], topology[2]
-    else:
-        table = _edge_table(faces)
-        loops = boundary_loops(faces, table)
-    loops = [lp for lp in loops if len(np.unique(lp)) >= 3]
-    closed = True
-    if loops:
-        clean = False
-        if len(flab) != len(faces):
-            n_comp, vlab, flab = _components(len(vertices), faces)
-        tri = vertices[faces]
-        part_area = np.bincount(
-            flab,
-            weights=np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2,
-            minlength=n_comp,
-        )
-        width = np.array([_loop_shape(vertices, lp)[0] for lp in loops])
-        part = np.array([vlab[lp[0, 0]] for lp in loops])
-        small = (width <= config.SMALL_HOLE_MM) & (part_area[part] >= config.SMALL_HOLE_PART_RATIO * width**2)
-        if small.any():
-            vertices, faces = _fill_loops(vertices, faces, [lp for lp, s in zip(loops, small) if s])
-            table = _edge_table(faces)
-            n_comp = None
-            note(
-                "filled small holes",
-                int(small.sum()),
-                f"holes up to {config.SMALL_HOLE_MM:g} mm across in larger parts, each closed by a fan from its centre",
-            )
-        if (~small).any():
-            closed = False
-            note(
-                "left openings to the winding number",
-                int((~small).sum()),
-                f"boundary loops, the widest {width[~small].max():.1f} mm across; no triangle is added: the "
-                "solid's sign comes from the generalized winding number of all parts together, which spans them",
-            )
-    # orientation
-    if not _consistent(table[0], table[3], table[4]):
-        import trimesh
-
-        m = trimesh.Trimesh(vertices, faces, process=False)
-        trimesh.repair.fix_winding(m)
-        faces = np.asarray(m.faces, dtype=np.int64)
-        note("made the winding consistent", 1, "faces reoriented to agree with their neighbours")
-        clean = False
-        table = _edge_table(faces)
-        n_comp = None
-
-    # closed parts that are inside out (negative volume): an inverted part overlapping another
-    # would cancel it in the winding number
-    _, _, _, inv_e, counts = table
-    if n_comp is None or len(flab) != len(faces):
-        n_comp, _, flab = _components(len(vertices), faces)
-    open_edges_per_face = (counts[inv_e] != 2).reshape(-1, 3).sum(axis=1)
-    edge_open = np.bincount(flab, weights=open_edges_per_face, minlength=n_comp) > 0
-    tri = vertices[faces]
-    vol6 = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
-    comp_vol = np.bincount(flab, weights=vol6, minlength=n_comp)
-    inverted = ~edge_open & (comp_vol < 0)
-    if inverted.any():
-        flip = inverted[flab]
-        faces = faces.copy()
-        faces[flip] = faces[flip][:, ::-1]
-        note(
-            "turned inside-out parts outward",
-            int(inverted.sum()),
-            f"{int(flip.sum())} triangles of closed parts with negative volume reversed",
-        )
-        clean = False
-
-    # open parts facing inward (a range scan stored facing away from its scanner): the winding
-    # number needs every part facing outward
-    if edge_open.any():
-        from vdbmold.analysis.winding import outward_flips
-
-        open_parts = np.nonzero(edge_open & (np.bincount(flab, minlength=n_comp) > 0))[0]
-        turn = open_parts[outward_flips(vertices, faces, flab, open_parts)]
-        if len(turn):
-            flip = np.isin(flab, turn)
-            faces = faces.copy()
-            faces[flip] = faces[flip][:, ::-1]
-            note(
-                "turned open parts outward",
-                len(turn),
-                f"{int(flip.sum())} triangles of open parts that faced inward reversed",
-            )
-            clean = False
-
-    if (counts > 2).any():
-        clean = False
-        note(
-            "found non-manifold edges",
-            int((counts > 2).sum()),
-            "kept; the solid's sign comes from winding numbers, which tolerate them",
-        )
-
-    used = np.zeros(len(vertices), dtype=bool)
-    used[faces.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return vertices[used], remap[faces], repairs, clean, closed
-
-
 def load(path, size=None, units=None, params=None, strict: bool = True) -> LoadedMesh:
     """Read, scale to mm, diagnose and repair a mesh file.
 
@@ -518,7 +253,7 @@ def load(path, size=None, units=None, params=None, strict: bool = True) -> Loade
                 f"{path} is flat (zero thickness along one axis): a sheet has no volume "
                 "to cast; give a closed surface that bounds a solid"
             )
-        v, f, repairs, clean, closed = _repair(vertices, faces, p, topology)
+        v, f, repairs, clean, closed = repair_mesh(vertices, faces, p, topology)
     except InputError as exc:
         if strict:
             raise

@@ -16,14 +16,19 @@ replaced by its Taylor expansion to second order,
     4 pi w ~ N . r / d^3 + tr(M) / d^3 - 3 r^T M r / d^5,    r = p - q, d = |r|,
 
 (exact to second order, since the first moment of a triangle is at its centroid); nearer nodes
-are opened, and leaves are summed exactly. Kernels take plain arrays; `vdbmold/winding.py`
-validates and builds.
+are opened, and leaves are summed exactly. The kernels take plain arrays; `WindingTree` (at the
+end) checks its input, sorts the triangles along the Morton curve, builds the tree and evaluates
+it. It lives here, beside its kernels, so that the loader's repairs (io/repair.py) and the
+analysis (analysis/winding.py, analysis/solid.py) share it without io importing the analysis.
 """
+
+from __future__ import annotations
 
 import numpy as np
 from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.errors import InputError
 
 LEAF_SIZE = 8
 #: A node is expanded when the query point is farther than BETA times its radius (Barill: 2).
@@ -314,3 +319,62 @@ def mark_near(tri, origin, h, shape):
                 for k in range(lo[2], hi[2] + 1):
                     out[i, j, k] = True
     return out
+
+
+def _morton(points, bits=21):
+    """Morton (z-order) keys of points (n, 3), uint64."""
+    lo = points.min(axis=0)
+    span = max(float(np.ptp(points, axis=0).max()), 1e-300)
+    q = ((points - lo) / span * (2**bits - 1)).astype(np.uint64)
+
+    def spread(x):
+        x = x & np.uint64(0x1FFFFF)
+        x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+        x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+        x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+        x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+        x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
+        return x
+
+    return spread(q[:, 0]) | (spread(q[:, 1]) << np.uint64(1)) | (spread(q[:, 2]) << np.uint64(2))
+
+
+class WindingTree:
+    """Winding numbers of a weighted triangle soup at any points.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64, mm
+    faces : (m, 3) int
+    weights : (m,) float64, optional — per-triangle weight (default 1)
+    beta : float — a cluster is expanded beyond this many radii (BETA)
+    """
+
+    def __init__(self, vertices, faces, weights=None, beta: float = BETA):
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces, dtype=np.int64)
+        if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+            raise InputError("winding numbers need (n, 3) vertices and (m, 3) faces, at least one")
+        w = np.ones(len(f)) if weights is None else np.asarray(weights, dtype=np.float64)
+        if w.shape != (len(f),):
+            raise InputError(f"need one weight per face ({len(f)}), got {w.shape}")
+        if beta <= 1:
+            raise InputError(f"beta must be > 1 cluster radius, got {beta}")
+        tri = v[f]
+        order = np.argsort(_morton(tri.mean(axis=1)), kind="stable")
+        self.tri = np.ascontiguousarray(tri[order])
+        self.weight = np.ascontiguousarray(w[order])
+        self.beta = float(beta)
+        self.nodes = build_tree(self.tri, self.weight, LEAF_SIZE)
+
+    def __call__(self, points) -> np.ndarray:
+        """(k,) float64 winding numbers of points (k, 3), mm."""
+        p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        if len(p) == 0:
+            return np.zeros(0)
+        return winding_numbers(p, self.tri, self.weight, *self.nodes, self.beta)
+
+    def exact(self, points) -> np.ndarray:
+        """The same without the expansion (every triangle summed): for checks on small inputs."""
+        p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        return winding_exact(p, self.tri, self.weight)

@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from vdbmold.analysis.parting import sample_surface
 from vdbmold.errors import InputError
 from vdbmold.geometry import view_basis
+from vdbmold.kernels.fast_winding import WindingTree
 from vdbmold.kernels.raster import zbuffer
 
 
@@ -110,9 +112,6 @@ def _rotation(axis, angle):
 def stray_triangles(vertices, faces, n: int, rng, size: float = 2.0, depth=(2.0, 6.0)):
     """`n` small random sheets (a few triangles each, about `size` mm) inside a closed model,
     `depth` mm below its surface: the inner layers and spikes a raw scan carries."""
-    from vdbmold.analysis.parting import sample_surface
-    from vdbmold.analysis.winding import WindingTree
-
     if n <= 0:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
     pts, nrm, _ = sample_surface(vertices, faces, 4 * n, seed=int(rng.integers(2**31)))
