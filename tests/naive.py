@@ -1,6 +1,11 @@
 """Slow, obviously-correct reference implementations for testing the kernels."""
 
+import heapq
+
 import numpy as np
+from scipy import ndimage
+
+from vdbmold.analysis.release import _complex
 
 
 def generalized_winding_number(points, triangles):
@@ -201,7 +206,6 @@ def fast_marching(domain, phi, eps, h, src, src_dist):
     stale entries skipped, each trial voxel solved from its accepted 6-neighbours (the smaller of
     the two along each axis), its label and parent those of the accepted neighbour with the
     smallest time. Returns (T, label, parent) flat, as the kernel does."""
-    import heapq
 
     shape = domain.shape
     n = domain.size
@@ -402,9 +406,6 @@ def betti_numbers(piece, cuts):
     """release.betti_numbers as it was: the links, squares and cubes as whole-grid numpy arrays
     (release._complex), b0 by union-find over the linked voxels, b2 from the complement of the
     complex drawn on the doubled grid of the piece's box, labelled by scipy (26-connected)."""
-    from scipy import ndimage
-
-    from vdbmold.analysis.release import _complex
 
     piece = np.asarray(piece, dtype=bool)
     if not piece.any():

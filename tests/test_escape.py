@@ -1,13 +1,21 @@
 """Outer boundary, hull split, escape distances and the parting cut."""
 
+import tempfile
+from pathlib import Path
+
+import naive
 import numpy as np
 import pytest
 import trimesh
+from naive import membrane_candidates as naive_candidates
+from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from vdbmold import pipeline
-from vdbmold.analysis import escape, hull
+from vdbmold.analysis import escape, hull, loop_test
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid, grid_for_bounds
+from vdbmold.kernels.shortest_paths import fast_marching, node_components26
 from vdbmold.synthetic import shapes
 
 
@@ -114,8 +122,6 @@ def test_offset_bias():
 @pytest.fixture(scope="module")
 def torus_design():
     v, f = shapes.torus(40.0, 12.0, 64, 32, axis=1)
-    import tempfile
-    from pathlib import Path
 
     p = Path(tempfile.mkdtemp()) / "torus.stl"
     shapes.write_stl(p, v, f)
@@ -159,7 +165,6 @@ def test_seam_zone_excludes_targets_near_the_seam(torus_design):
 def test_seam_distance_is_the_nearest_other_side_voxel_within_the_bound(upper):
     """hull.seam_distance (voxels surely beyond the bound told on coarse cells first) against a
     k-d tree query of every voxel, on a sphere's shell of voxels split by a wavy seam."""
-    from scipy.spatial import cKDTree
 
     g = Grid(0.5, (-12.0, -12.0, -12.0), (49, 47, 45))
     X, Y, Z = (g.origin[a] + g.voxel_size * np.arange(g.shape[a]) for a in range(3))
@@ -181,10 +186,6 @@ def test_seam_distance_is_the_nearest_other_side_voxel_within_the_bound(upper):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_node_components_are_ndimage_labels(seed):
-    from scipy import ndimage
-
-    from vdbmold.kernels.shortest_paths import node_components26
-
     rng = np.random.default_rng(seed)
     vol = rng.random((14, 12, 10)) < 0.12
     vol[0, :, 0] = vol[-1, -1, :] = True  # nodes on the grid's border
@@ -212,10 +213,6 @@ def test_silicone_too_thin_for_the_voxels_names_a_voxel_size(tmp_path):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_membrane_candidates_match_the_numpy_slices(seed):
-    from naive import membrane_candidates as naive_candidates
-
-    from vdbmold.analysis import loop_test
-
     rng = np.random.default_rng(seed)
     shape = (7, 8, 9)
     g = Grid(0.5, (0.0, 0.0, 0.0), shape)
@@ -238,9 +235,6 @@ def test_fast_marching_is_the_plain_python_version(seed):
     """The kernel against tests/naive.py on a tiny ragged domain (with a pocket no source reaches),
     random costs and random starting times: the same times (to rounding: the two solve the
     quadratic in different but equivalent forms), labels and parents."""
-    import naive
-
-    from vdbmold.kernels.shortest_paths import fast_marching
 
     rng = np.random.default_rng(seed)
     shape = (11, 13, 12)

@@ -7,6 +7,7 @@ import trimesh
 from vdbmold import config
 from vdbmold.errors import InputError
 from vdbmold.io import load, repair
+from vdbmold.synthetic import shapes
 
 
 def _save(tmp_path, mesh, name, **kw):
@@ -46,8 +47,6 @@ def test_units_and_size(tmp_path):
 
 
 def test_genus_and_components_of_generated_shapes():
-    from vdbmold.synthetic import shapes
-
     r = load.diagnose(*shapes.linked_rings())
     assert (r.closed, r.components, r.genus) == (True, 2, 2)
 

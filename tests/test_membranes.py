@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import trimesh
 
 from vdbmold.analysis import cut_mesh
 from vdbmold.analysis.escape import parting_cut
@@ -291,7 +292,6 @@ def test_ply_keeps_the_face_tags(tmp_path):
     faces = np.frombuffer(body[nv * 13 :], dtype=[("n", "u1"), ("i", "<i4", 3), ("t", "u1")])
     assert np.array_equal(faces["i"], m.faces) and np.array_equal(faces["t"], m.tags)
     assert set(np.unique(m.tags)) == {cut_mesh.TAG_PARTING, cut_mesh.TAG_MEMBRANE}
-    import trimesh
 
     t = trimesh.load(tmp_path / "c.ply", process=False)
     assert len(t.faces) == len(m.faces) and np.allclose(t.vertices, m.vertices, atol=1e-5)

@@ -3,10 +3,14 @@
 import numpy as np
 import pytest
 import trimesh
+from scipy import ndimage
+from skimage import measure
 
 from vdbmold import geometry
 from vdbmold.analysis import pouring
 from vdbmold.errors import InputError
+from vdbmold.grid import Grid
+from vdbmold.kernels.persistence import sweep_pairs
 from vdbmold.synthetic import shapes
 
 
@@ -57,8 +61,6 @@ def test_union_find_pairs_equal_gudhi_pairs():
     v = m.vertices * (1 + 0.05 * rng.standard_normal((len(m.vertices), 1)))  # many maxima
     s = pouring.surface(v, m.faces)
     for g in geometry.candidate_directions(8):
-        from vdbmold.kernels.persistence import sweep_pairs
-
         ours, _, _ = sweep_pairs(s.points @ g, s.area, s.indptr, s.indices)
         theirs = pouring.gudhi_pairs(s, g)
         assert len(ours) >= 5
@@ -115,11 +117,6 @@ def test_gudhi_pockets_equal_the_sweep_pockets(k):
 
 
 def test_piece_surface_over_its_box_is_the_whole_grids_surface():
-    from scipy import ndimage
-    from skimage import measure
-
-    from vdbmold.grid import Grid
-
     f = ndimage.gaussian_filter(np.random.default_rng(1).normal(size=(40, 36, 44)), 3)
     side = np.where(f > 0.02, 1, np.where(f < -0.02, 2, 0)).astype(np.int8)
     side[:, :, :3] = 0

@@ -12,6 +12,7 @@ from vdbmold import config, params, pipeline
 from vdbmold.analysis import escape, refine, release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
+from vdbmold.kernels.simple_points import fins, flip_simple, simple
 from vdbmold.synthetic import shapes
 
 STAGES = ["load", "grid", "solid", "parting", "hull", "escape", "cuts", "release"]
@@ -116,8 +117,6 @@ def _naive_simple(side, cuts, v, s):
 
 
 def test_simple_voxels_keep_the_betti_numbers():
-    from vdbmold.kernels.simple_points import simple
-
     rng = np.random.default_rng(3)
     L = np.zeros((3, 3, 3, 3), dtype=bool)
     n_simple = n_not = 0
@@ -137,8 +136,6 @@ def test_simple_voxels_keep_the_betti_numbers():
 
 
 def test_simple_on_known_cases():
-    from vdbmold.kernels.simple_points import simple
-
     L = np.zeros((3, 3, 3, 3), dtype=bool)
     z = [np.zeros((4, 5, 5), bool), np.zeros((5, 4, 5), bool), np.zeros((5, 5, 4), bool)]
     side = np.zeros((5, 5, 5), dtype=np.int8)
@@ -159,8 +156,6 @@ def test_simple_on_known_cases():
 
 
 def test_flip_simple_moves_only_what_keeps_the_topology():
-    from vdbmold.kernels.simple_points import flip_simple
-
     rng = np.random.default_rng(4)
     side = np.zeros((12, 12, 12), dtype=np.int8)
     side[1:11, 1:11, 1:11] = 1
@@ -183,7 +178,6 @@ def test_flip_simple_moves_only_what_keeps_the_topology():
 
 def _fin_targets(side, within):
     """kernels/refine.fins as an array, and the same from numpy slices."""
-    from vdbmold.kernels.simple_points import fins
 
     ijk, to = fins(side, within)
     out = np.zeros(side.shape, np.int8)

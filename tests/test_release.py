@@ -1,16 +1,35 @@
 """Betti numbers of pieces with cuts, the membrane test, and `vdbmold check`."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
+from naive import betti_numbers as naive_betti
+from naive import edge_cells
+from scipy import ndimage
 
 from vdbmold import pipeline
 from vdbmold.analysis import release
-from vdbmold.analysis.release import betti_numbers, pack_cuts, unpack_cuts
+from vdbmold.analysis.release import (
+    betti_numbers,
+    cut_to_ball,
+    flip_label_islands,
+    make_release,
+    pack_cuts,
+    parting_of,
+    patch_summary,
+    remove_membrane_islands,
+    restore_crumbs,
+    trim_cuts,
+    unpack_cuts,
+)
 from vdbmold.errors import InputError
+from vdbmold.grid import mask_box
+from vdbmold.kernels.topology import count_components26
 from vdbmold.synthetic import shapes
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -78,8 +97,6 @@ def test_betti_numbers_are_the_numpy_version(seed):
     """release.betti_numbers (the complex drawn on the doubled box by one kernel, b0 and b2 from
     runs) against the whole-grid numpy arrays, union-find over the voxels and scipy's labels
     (tests/naive.betti_numbers), on ragged random pieces with random cuts."""
-    from naive import betti_numbers as naive_betti
-    from scipy import ndimage
 
     rng = np.random.default_rng(seed)
     seen = set()
@@ -97,10 +114,6 @@ def test_betti_numbers_are_the_numpy_version(seed):
 
 
 def test_count_components26_against_scipy_labels():
-    from scipy import ndimage
-
-    from vdbmold.kernels.topology import count_components26
-
     rng = np.random.default_rng(8)
     for p in (0.2, 0.5, 0.8):
         for _ in range(10):
@@ -155,8 +168,6 @@ def test_knot_needs_membranes_and_then_releases():
 
 @pytest.mark.parametrize("shape", ["sphere", "torus along its axis"])
 def test_shapes_that_release_without_membranes_get_none(tmp_path, shape):
-    import trimesh
-
     p = tmp_path / "m.stl"
     if shape == "sphere":
         trimesh.creation.icosphere(3, radius=40.0).export(p)
@@ -216,7 +227,6 @@ def test_check_command(tmp_path, rings_file):
     assert r.returncode == 1 and "NOT a ball" in r.stdout
     # each ring of silicone is located: where a cut would open it, inside the mold's box
     assert r.stdout.count("a tunnel or cavity closes at") >= 1, r.stdout
-    import json
 
     doc = json.loads((out2 / "design.json").read_text())
     lo = np.array(doc["grid"]["origin"])
@@ -240,8 +250,6 @@ def _two_sides(n=14):
 
 
 def test_label_islands_are_flipped():
-    from vdbmold.analysis.release import flip_label_islands
-
     side = _two_sides()
     side[5, 5, 3] = 2  # a one-voxel island of side 2 inside side 1
     side[2:4, 2:4, 10:12] = 1  # a small island of side 1 inside side 2
@@ -251,8 +259,6 @@ def test_label_islands_are_flipped():
 
 
 def test_crumbs_are_reconnected_with_the_fewest_edges():
-    from vdbmold.analysis.release import parting_of, restore_crumbs
-
     side = _two_sides()
     parting = parting_of(side)
     mem = no_cuts(side.shape)
@@ -267,8 +273,6 @@ def test_crumbs_are_reconnected_with_the_fewest_edges():
 
 
 def test_membrane_islands_touching_nothing_are_removed():
-    from vdbmold.analysis.release import parting_of, remove_membrane_islands
-
     side = _two_sides(18)
     parting = parting_of(side)
     mem = no_cuts(side.shape)
@@ -283,8 +287,6 @@ def test_membrane_islands_touching_nothing_are_removed():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_edge_cells_are_the_cut_edges_shifted(seed):
-    from naive import edge_cells
-
     rng = np.random.default_rng(seed)
     shape = (6, 7, 8)
     cuts = tuple(rng.random(c.shape) < 0.2 for c in no_cuts(shape))
@@ -297,8 +299,6 @@ def test_edge_cells_are_the_cut_edges_shifted(seed):
 
 
 def test_mask_box_is_the_box_of_the_true_voxels():
-    from vdbmold.grid import mask_box
-
     rng = np.random.default_rng(3)
     m = np.zeros((9, 10, 11), bool)
     m[2:7, 1:4, 5:11] = rng.random((5, 3, 6)) < 0.3
@@ -313,8 +313,6 @@ def test_mask_box_is_the_box_of_the_true_voxels():
 
 
 def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
-    from vdbmold.analysis.release import make_release
-
     X, Y, Z = _xyz()
     torus = (np.sqrt(X**2 + Y**2) - 6) ** 2 + Z**2 < 6
     side = np.where(torus, 1, 0).astype(np.int8)
@@ -335,10 +333,6 @@ def test_make_release_cuts_a_ring_at_its_thinnest_section_and_says_where():
 
 @pytest.mark.parametrize("name", ["ball", "torus", "shell", "noise", "two_blobs"])
 def test_cut_to_ball_leaves_balls_and_cuts_nothing_in_a_ball(name):
-    from scipy import ndimage
-
-    from vdbmold.analysis.release import cut_to_ball
-
     n = 24
     x = np.arange(n) - n / 2 + 0.5
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
@@ -366,8 +360,6 @@ def test_cut_to_ball_leaves_balls_and_cuts_nothing_in_a_ball(name):
 
 
 def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
-    from vdbmold.analysis.release import cut_to_ball, patch_summary
-
     n = 48
     x = np.arange(n) - n / 2 + 0.5
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")
@@ -382,8 +374,6 @@ def test_cut_to_ball_finds_the_thinnest_section_of_a_ring():
 
 
 def test_trim_cuts_takes_back_the_cuts_a_ball_does_not_need():
-    from vdbmold.analysis.release import trim_cuts
-
     n = 40
     x = np.arange(n) - n / 2 + 0.5
     X, Y, Z = np.meshgrid(x, x, x, indexing="ij")

@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 import trimesh
+from scipy import ndimage
 
 from vdbmold.analysis.solid import extend_distance, solidify
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid, grid_for_bounds
+from vdbmold.kernels.ray_winding import seeds_near_sign_change
 from vdbmold.synthetic import shapes
 
 
@@ -72,9 +74,6 @@ def test_extension_seeds_are_the_filters_of_the_sign(seed):
     """kernels.solid.seeds_near_sign_change against scipy's 5^3 maximum and minimum filters of
     the sign (reflected at the grid's border) and the band threshold, on ragged random solids
     that touch the grid's border."""
-    from scipy import ndimage
-
-    from vdbmold.kernels.ray_winding import seeds_near_sign_change
 
     rng = np.random.default_rng(seed)
     inside = ndimage.gaussian_filter(rng.random((13, 11, 9)), 1.5) > 0.5

@@ -7,12 +7,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
+from naive import loop_test as naive_loop_test
 
 from vdbmold import pipeline
 from vdbmold.analysis import loop_test as cuts
 from vdbmold.errors import InputError, StageError
 from vdbmold.kernels.loop_test import loop_test, loop_test_graph
-from vdbmold.reference import tet
+from vdbmold.reference import compare, tet
 from vdbmold.synthetic import shapes
 
 
@@ -151,7 +153,6 @@ def test_loop_test_is_the_plain_python_version(trefoil_candidates):
     """kernels.cuts.loop_test (candidates in order of their exit pair, one projected segment per
     run of a pair, every ray's first sample shared) against one candidate at a time in plain
     Python, with the grid's own max_loop and with one so short that some loops do not fit."""
-    from naive import loop_test as naive_loop_test
 
     d, args = trefoil_candidates
     u, eu, ev = args[0], args[2], args[3]
@@ -189,7 +190,6 @@ def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):
     r = res.report
     assert r["unreached_nodes"] == 0 and r["tets"] > 1000
     assert 2.0 < r["median_edge_length_mm"] < 4.5
-    from vdbmold.reference import compare
 
     agree = compare.side_agreement(d, res, 20000, np.random.default_rng(0))
     assert agree["fraction"] > 0.9 and agree["samples"] >= 20000
@@ -216,7 +216,6 @@ def test_reference_refuses_bad_arguments(torus_design):
 def test_tetgen_failure_is_a_stage_error_not_a_crash(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     # two overlapping spheres in one surface: TetGen aborts its process on them
-    import trimesh
 
     a = trimesh.creation.icosphere(3, radius=20.0)
     v = np.vstack([a.vertices, a.vertices + [15.0, 0, 0]])
@@ -282,8 +281,6 @@ def test_compare_cli_writes_both_results(torus_design, tmp_path):
 
 
 def test_compare_at_the_papers_resolution(torus_design, monkeypatch):
-    from vdbmold.reference import compare
-
     path, _ = torus_design
     seen = {}
 

@@ -1,6 +1,9 @@
 """OpenVDB works in this environment: both calls that crash next to numpy 2 are exercised."""
 
+import uuid
+
 import numpy as np
+import trimesh
 
 from vdbmold.grid import Grid
 from vdbmold.io import vdb
@@ -13,8 +16,6 @@ def test_openvdb_imports_with_numpy_1():
 
 
 def test_level_set_round_trip_copy_to_array_and_convert_to_polygons():
-    import trimesh
-
     m = trimesh.creation.icosphere(4, radius=10.0)
     g = Grid(0.5, (-14.0, -14.0, -14.0), (57, 57, 57))
     band = vdb.mesh_to_level_set(m.vertices, m.faces, g, 3.0)  # copyToArray
@@ -45,7 +46,6 @@ def test_vdb_file_round_trip(tmp_path):
 def test_vdb_files_of_the_same_grids_are_the_same_bytes(tmp_path):
     """OpenVDB stamps every file with a random UUID; vdbmold replaces it with one derived from
     the content, so the same grids give the same file, and other grids another UUID."""
-    import uuid
 
     g = Grid(0.75, (1.0, -2.0, 3.5), (7, 9, 11))
     a = np.random.default_rng(1).normal(size=g.shape).astype(np.float32)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from vdbmold.errors import InputError
 from vdbmold.grid import Grid
@@ -193,9 +195,6 @@ def patch_count(mesh: CutMesh) -> int:
     """Connected patches (faces sharing an edge) of a cut mesh."""
     if len(mesh.faces) == 0:
         return 0
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     f = mesh.faces
     e = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     n = len(mesh.vertices)

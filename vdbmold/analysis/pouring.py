@@ -22,8 +22,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import gudhi
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
+from skimage import measure
 
 from vdbmold.errors import InputError
 from vdbmold.geometry import candidate_directions
@@ -153,8 +155,6 @@ def cone(axis, half_angle_deg: float, n: int = 64):
 def gudhi_pairs(surf: Surface, g):
     """(max vertex, saddle vertex) pairs of GUDHI's lower-star persistence of -<p, g> in
     dimension 0, for checking the sweep and for the final report."""
-    import gudhi
-
     f = -(surf.points @ np.asarray(g, dtype=np.float64))
     st = gudhi.SimplexTree()
     st.insert_batch(np.arange(len(f))[None, :], f)
@@ -208,9 +208,6 @@ def best_directions(resin_surf: Surface, piece_surfs, tilt_deg: float, k: int):
 
 def piece_surface(side, s, grid):
     """A closed surface of silicone piece `s` (marching cubes of its slightly smoothed mask)."""
-    from scipy import ndimage
-    from skimage import measure
-
     # over the piece's box, four voxels wider (the filter's reach, 4 sigma, is 3): the same
     # surface as over the whole grid, whose border the filter reflects at as the box's does
     own = side == s

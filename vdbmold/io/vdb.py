@@ -13,6 +13,9 @@ the distance beyond the band) is array arithmetic elsewhere in vdbmold.
 
 from __future__ import annotations
 
+import hashlib
+import uuid
+
 import numpy as np
 
 from vdbmold.errors import EnvironmentProblem, InputError
@@ -28,7 +31,11 @@ _FIX = (
 
 
 def openvdb():
-    """The OpenVDB Python module, imported once; raises EnvironmentProblem with a fix."""
+    """The OpenVDB Python module, imported once; raises EnvironmentProblem with a fix.
+
+    Loaded late, on first use: OpenVDB comes from the OS, not from the package's dependencies,
+    under one of two module names, and a missing or mismatched one must be told with its fix
+    when a grid is first needed, not as an ImportError when vdbmold is imported."""
     global _MODULE
     if _MODULE is not None:
         return _MODULE
@@ -159,9 +166,6 @@ def _stamp_content_uuid(path) -> None:
     file's content, so that the same grids make the same bytes (OpenVDB uses the UUID to tell
     whether two files are the same: equal content, equal UUID, is what it means). A header
     that is not the expected one is left alone."""
-    import hashlib
-    import uuid
-
     with open(path, "r+b") as f:
         data = bytearray(f.read())
         head = bytes(data[_UUID_AT : _UUID_AT + _UUID_LEN])

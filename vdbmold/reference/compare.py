@@ -22,6 +22,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import trimesh
 from scipy.spatial import cKDTree
 
 from vdbmold import pipeline
@@ -177,8 +178,6 @@ def run(
 
 def write_outputs(folder, design, res, doc):
     """compare.json's companions: the tet surfaces as PLY and the side-by-side picture."""
-    import trimesh
-
     if res is None:
         return
     pv, pf = res.parting_surface

@@ -42,13 +42,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tetgen
 from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from vdbmold.analysis.loop_test import PREFILTER_VOXELS
-from vdbmold.errors import EnvironmentProblem, InputError, StageError
+from vdbmold.errors import InputError, StageError
 from vdbmold.io import vdb
 from vdbmold.kernels.loop_test import loop_test_graph
 
@@ -90,16 +91,6 @@ class TetResult:
     timings: dict = field(default_factory=dict)
     memory_mb: dict = field(default_factory=dict)
     report: dict = field(default_factory=dict)
-
-
-def _tetgen():
-    try:
-        import tetgen
-    except ImportError as exc:  # pragma: no cover - a dependency
-        raise EnvironmentProblem(
-            "the tetrahedral reference needs the 'tetgen' package: pip install tetgen (tools/setup.sh installs it)"
-        ) from exc
-    return tetgen
 
 
 def _sample(field_, grid, points):
@@ -191,7 +182,6 @@ def mesh_omega(obj_v, obj_f, hull_v, hull_f, holes, edge_length: float, timeout_
 
 def _worker(src, dst) -> int:
     """The child process of `mesh_omega`."""
-    tetgen = _tetgen()
     with np.load(src) as z:
         tg = tetgen.TetGen(z["vertices"], z["faces"])
         for p in z["holes"]:
@@ -496,7 +486,6 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
     for name in ("mesh", "object_sdf", "hull_sdf", "hull_boundary", "hull_side", "escape_targets"):
         if not design.has(name):
             raise InputError(f"the tetrahedral reference needs the voxel design up to the hull stage ({name} missing)")
-    _tetgen()  # a missing package is an environment problem, said before any work
     g = design.grid
     L = float(edge_length if edge_length is not None else g.voxel_size)
     if not np.isfinite(L) or L <= 0:

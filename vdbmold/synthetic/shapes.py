@@ -6,6 +6,7 @@ All return (vertices (n, 3) float64 mm, faces (m, 3) int64), closed, outward-ori
 from __future__ import annotations
 
 import numpy as np
+from skimage import measure
 
 from vdbmold.errors import InputError
 
@@ -126,8 +127,6 @@ def write_stl(path, vertices, faces):
 def implicit_mesh(sdf, lo, hi, h=1.0):
     """Closed mesh of {sdf < 0}: sdf(X, Y, Z) on a grid of spacing h over [lo, hi] (padded),
     by marching cubes (scikit-image), oriented outward."""
-    from skimage import measure
-
     lo = np.asarray(lo, dtype=np.float64) - 2 * h
     hi = np.asarray(hi, dtype=np.float64) + 2 * h
     axes = [np.arange(lo[a], hi[a] + h / 2, h) for a in range(3)]
