@@ -114,30 +114,7 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
     shape = tuple(grid.shape)
     _check_cuts(cuts, shape)
     cell_shape = tuple(s - 1 for s in shape)
-    ijks, axes, ftags, fdir = [], [], [], []
-    for a in range(3):
-        ijk = np.argwhere(cuts[a])
-        if len(ijk) == 0:
-            continue
-        u, v = (a + 1) % 3, (a + 2) % 3
-        if (
-            np.any(ijk[:, u] == 0)
-            or np.any(ijk[:, v] == 0)
-            or np.any(ijk[:, u] == shape[u] - 1)
-            or np.any(ijk[:, v] == shape[v] - 1)
-        ):
-            raise InputError("a cut edge lies on the border of the grid, where it has no four cells")
-        ijks.append(ijk)
-        axes.append(np.full(len(ijk), a, dtype=np.int64))
-        ftags.append(
-            np.full(len(ijk), TAG_PARTING, np.int8)
-            if tags is None
-            else np.asarray(tags[a])[tuple(ijk.T)].astype(np.int8)
-        )
-        if side is not None:
-            fdir.append(np.where(side[tuple(ijk.T)] == 2, -1, 1).astype(np.int8))  # normal from side 1 to 2
-        else:
-            fdir.append(np.ones(len(ijk), np.int8))
+    ijks, axes, ftags, fdir = _cut_edges(cuts, shape, tags, side)
     if not ijks:
         empty = np.zeros((0, 3))
         return CutMesh(
@@ -181,6 +158,38 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
     used[faces.ravel()] = True
     remap = np.cumsum(used) - 1
     return CutMesh(verts[used], remap[faces].astype(np.int64), tags_f[keep], vclass[used], cell_ijk[used], edge_f[keep])
+
+
+def _cut_edges(cuts, shape: tuple, tags, side) -> tuple:
+    """Per axis with a cut edge: the edges' voxel indices (k, 3), their axis, their tag
+    (TAG_PARTING where `tags` is None) and the direction of their face (+1, or -1 where the edge
+    starts on side 2, so that faces point from side 1 to side 2). Refuses an edge on the grid's
+    border, where it has no four cells. Returns four lists of arrays, empty when nothing is cut."""
+    ijks, axes, ftags, fdir = [], [], [], []
+    for a in range(3):
+        ijk = np.argwhere(cuts[a])
+        if len(ijk) == 0:
+            continue
+        u, v = (a + 1) % 3, (a + 2) % 3
+        if (
+            np.any(ijk[:, u] == 0)
+            or np.any(ijk[:, v] == 0)
+            or np.any(ijk[:, u] == shape[u] - 1)
+            or np.any(ijk[:, v] == shape[v] - 1)
+        ):
+            raise InputError("a cut edge lies on the border of the grid, where it has no four cells")
+        ijks.append(ijk)
+        axes.append(np.full(len(ijk), a, dtype=np.int64))
+        ftags.append(
+            np.full(len(ijk), TAG_PARTING, np.int8)
+            if tags is None
+            else np.asarray(tags[a])[tuple(ijk.T)].astype(np.int8)
+        )
+        if side is not None:
+            fdir.append(np.where(side[tuple(ijk.T)] == 2, -1, 1).astype(np.int8))  # normal from side 1 to 2
+        else:
+            fdir.append(np.ones(len(ijk), np.int8))
+    return ijks, axes, ftags, fdir
 
 
 def _cell_touch(mask, cell_ijk):

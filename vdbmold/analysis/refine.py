@@ -230,11 +230,10 @@ def _interp_masked(values, mask, ijk_c) -> np.ndarray:
 def refine_escape(design, coarse: Coarse):
     """Steps 3-4: the fine sides (and escape distances) from the coarse solution, solved again in
     the band, and the coarse membranes on the fine grid. A band voxel moves to the side the fine
-    distances give it only where that keeps both pieces' topology (kernels/refine.py): the coarse
-    pieces, membranes included, are balls, and so stay the fine ones. Returns (Escape on the fine
-    grid, fine membrane cut flags, report). Escape.exit and .parent are None: the loop test ran on
-    the coarse grid."""
-    p = design.params
+    distances give it only where that keeps both pieces' topology (kernels/simple_points.py): the
+    coarse pieces, membranes included, are balls, and so stay the fine ones. Returns (Escape on
+    the fine grid, fine membrane cut flags, report). Escape.exit and .parent are None: the loop
+    test ran on the coarse grid."""
     g = design.grid
     n = coarse.n
     t0 = time.perf_counter()
@@ -244,52 +243,18 @@ def refine_escape(design, coarse: Coarse):
     # every fine voxel of Omega lies in a coarse voxel of Omega (pool "any"), so each has a side
     side = upsample(side_c, n, g.shape)
     side[~omega] = 0
-    membrane_c = (
-        coarse.membrane
-        if coarse.membrane is not None
-        else tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
-    )
-    membrane = transfer_membranes(membrane_c, n, side)
+    membrane = transfer_membranes(_coarse_membranes(coarse, side_c), n, side)
     b = band(side_c, n, omega, config.REFINE_BAND)
-    rim = ndimage.binary_dilation(b, ndimage.generate_binary_structure(3, 1)) & omega & ~b
-    rim_ijk = np.argwhere(rim)
-    # fine centre i lies at coarse fractional index (i - (n - 1) / 2) / n
-    rim_t = _interp_masked(ce.distance, coarse.omega & (ce.side > 0), (rim_ijk - (n - 1) / 2) / n)
-    bd = design.hull_boundary
-    t = design.escape_targets
-    tij = bd.ijk[t]
-    in_band = b[tuple(tij.T)]
-    src_ijk = np.concatenate([rim_ijk, tij[in_band]])
-    src_side = np.concatenate([side[rim], np.asarray(design.hull_side)[t][in_band]]).astype(np.int8)
-    src_bias = np.concatenate([rim_t, np.asarray(design.escape_bias)[t][in_band]])
+    rim, sources = _band_sources(design, coarse, b, side)
+    src_ijk = sources[0]
     t1 = time.perf_counter()
     band_voxels = int(b.sum())
     distance = upsample(ce.distance, n, g.shape).astype(np.float32)
-    want = 0
-    moved = 0
     if band_voxels and len(src_ijk):
-        fe = escape.escape_distances(
-            b | rim, design.object_sdf, src_ijk, src_side, src_bias, g, p["epsilon"], p["escape_solver"]
-        )
-        got = b & (fe.side > 0)
-        distance[got] = fe.distance[got]
-        cand = np.argwhere(got & (fe.side != side))
-        want = len(cand)
-        t2 = time.perf_counter()
-        moved = int(
-            flip_simple(
-                side,
-                *[np.ascontiguousarray(m) for m in membrane],
-                cand.astype(np.int64),
-                fe.side[tuple(cand.T)].astype(np.int8),
-                config.REFINE_FLIP_PASSES,
-            )
-        )
-        del fe
-        fin_moves = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
+        want, moved, fin_moves, t2 = _move_band_voxels(design, b | rim, b, sources, side, membrane, distance)
     else:
+        want = moved = fin_moves = 0
         t2 = time.perf_counter()
-        fin_moves = 0
     t3 = time.perf_counter()
     distance[~omega] = 0
     membrane = tuple(m & (f0 == f1) for m, (f0, f1) in zip(membrane, (_pair(side, a) for a in range(3))))
@@ -316,6 +281,65 @@ def refine_escape(design, coarse: Coarse):
         },
     }
     return esc, membrane, report
+
+
+def _coarse_membranes(coarse: Coarse, side_c: np.ndarray) -> tuple:
+    """The coarse membrane cut flags after the release repairs, none where they did not run."""
+    if coarse.membrane is not None:
+        return coarse.membrane
+    return tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
+
+
+def _band_sources(design, coarse: Coarse, b: np.ndarray, side: np.ndarray) -> tuple:
+    """Step 3's sources: each fine voxel of Omega just outside the band `b`, starting at the
+    coarse escape distance interpolated there with its coarse side, and the fine escape targets
+    inside the band. Returns (the voxels just outside the band, (ijk (s, 3), side (s,) int8,
+    starting distance (s,)))."""
+    n = coarse.n
+    ce = coarse.escape
+    rim = ndimage.binary_dilation(b, ndimage.generate_binary_structure(3, 1)) & design.omega & ~b
+    rim_ijk = np.argwhere(rim)
+    # fine centre i lies at coarse fractional index (i - (n - 1) / 2) / n
+    rim_t = _interp_masked(ce.distance, coarse.omega & (ce.side > 0), (rim_ijk - (n - 1) / 2) / n)
+    bd = design.hull_boundary
+    t = design.escape_targets
+    tij = bd.ijk[t]
+    in_band = b[tuple(tij.T)]
+    src_ijk = np.concatenate([rim_ijk, tij[in_band]])
+    src_side = np.concatenate([side[rim], np.asarray(design.hull_side)[t][in_band]]).astype(np.int8)
+    src_bias = np.concatenate([rim_t, np.asarray(design.escape_bias)[t][in_band]])
+    return rim, (src_ijk, src_side, src_bias)
+
+
+def _move_band_voxels(
+    design, domain: np.ndarray, b: np.ndarray, sources: tuple, side: np.ndarray, membrane: tuple, distance: np.ndarray
+) -> tuple:
+    """Step 3's moves: the fine escape distances over `domain` (the band and its rim) from the
+    `sources`, written into `distance` in the band `b`; then each band voxel moved to the side of
+    the front that reached it first where that keeps both pieces' topology, and the fins cleared
+    (`side` in place). Returns (voxels that would move, voxels moved, fin voxels moved, the time
+    the fine escape distances were done)."""
+    p = design.params
+    src_ijk, src_side, src_bias = sources
+    fe = escape.escape_distances(
+        domain, design.object_sdf, src_ijk, src_side, src_bias, design.grid, p["epsilon"], p["escape_solver"]
+    )
+    got = b & (fe.side > 0)
+    distance[got] = fe.distance[got]
+    cand = np.argwhere(got & (fe.side != side))
+    t2 = time.perf_counter()
+    moved = int(
+        flip_simple(
+            side,
+            *[np.ascontiguousarray(m) for m in membrane],
+            cand.astype(np.int64),
+            fe.side[tuple(cand.T)].astype(np.int8),
+            config.REFINE_FLIP_PASSES,
+        )
+    )
+    del fe
+    fin_moves = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
+    return len(cand), moved, fin_moves, t2
 
 
 def clear_fins(side, membrane, within, rounds: int) -> int:

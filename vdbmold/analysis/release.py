@@ -485,16 +485,7 @@ def make_release(
             membrane = trimmed
             pieces = record("membrane islands removed", known=trial, patches=removed)
     if cut_tunnels and not _is_ball(pieces):
-        added = [np.zeros_like(m) for m in membrane]
-        dropped = 0
-        for p in pieces:
-            if p["betti"][1] or p["betti"][2]:
-                piece = side == p["side"]
-                base = tuple(q | m for q, m in zip(parting, membrane))
-                new, n_dropped = trim_cuts(piece, base, cut_to_ball(piece, base), p["betti"][0])
-                dropped += n_dropped
-                for a in range(3):
-                    added[a] |= new[a]
+        added, dropped = _cut_tunnels(side, parting, membrane, pieces)
         membrane = tuple(m | n for m, n in zip(membrane, added))
         pieces = record(
             "tunnels cut at their thinnest section",
@@ -506,3 +497,20 @@ def make_release(
     if not _is_ball(pieces):
         report["unresolved"] = [{"side": p["side"], "betti": p["betti"]} for p in pieces if p["betti"] != [1, 0, 0]]
     return side, parting, membrane, pieces, report
+
+
+def _cut_tunnels(side: np.ndarray, parting: tuple, membrane: tuple, pieces: list) -> tuple:
+    """The last step: each piece that is not a ball cut across the thinnest sections of its
+    rings (`cut_to_ball`), the cuts it does not need taken back (`trim_cuts`). Returns (the new
+    cuts, three arrays; patches taken back)."""
+    added = [np.zeros_like(m) for m in membrane]
+    dropped = 0
+    for p in pieces:
+        if p["betti"][1] or p["betti"][2]:
+            piece = side == p["side"]
+            base = tuple(q | m for q, m in zip(parting, membrane))
+            new, n_dropped = trim_cuts(piece, base, cut_to_ball(piece, base), p["betti"][0])
+            dropped += n_dropped
+            for a in range(3):
+                added[a] |= new[a]
+    return added, dropped

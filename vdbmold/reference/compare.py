@@ -116,22 +116,7 @@ def run(
             progress(stage, event, seconds)
 
     design = pipeline.run(input_path, params, size=size, units=units, progress=watch)
-    g = design.grid
-    voxel = {
-        "timings_s": dict(design.timings),
-        "peak_memory_mb": memory,
-        "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
-        "voxel_size_mm": g.voxel_size,
-        "grid": list(g.shape),
-        "omega_voxels": design.hull_report["omega_voxels"],
-        "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
-        # the paper's method alone: before the release stage's repairs
-        "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
-        "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
-        "membrane_patches": design.membrane_report["membrane_count"],
-        "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
-        "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area(),
-    }
+    voxel = _voxel_summary(design, memory)
     doc = {"input": str(input_path), "voxel": voxel, "tet": None}
     try:
         t0 = time.perf_counter()
@@ -151,6 +136,34 @@ def run(
         total_s=round(total, 3),
         pieces=res.pieces,
     )
+    doc["agreement"] = _agreement(design, res, voxel, doc["tet"], samples, seed)
+    return design, res, doc
+
+
+def _voxel_summary(design, memory: dict) -> dict:
+    """compare.json's `voxel`: the voxel design's grid, pieces, membranes, times and memory."""
+    g = design.grid
+    return {
+        "timings_s": dict(design.timings),
+        "peak_memory_mb": memory,
+        "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
+        "voxel_size_mm": g.voxel_size,
+        "grid": list(g.shape),
+        "omega_voxels": design.hull_report["omega_voxels"],
+        "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
+        # the paper's method alone: before the release stage's repairs
+        "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
+        "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
+        "membrane_patches": design.membrane_report["membrane_count"],
+        "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
+        "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area(),
+    }
+
+
+def _agreement(design, res: tet.TetResult, voxel: dict, tet_doc: dict, samples: int, seed: int) -> dict:
+    """compare.json's `agreement`: sides, parting surfaces (whole and away from the seam zone),
+    the time ratio over the matched stages, and whether each method's pieces release."""
+    g = design.grid
     rng = np.random.default_rng(seed)
     vp = design.cut_mesh.part(cut_mesh.TAG_PARTING)
     a = sample_surface(vp.vertices, vp.faces, samples, seed)
@@ -158,22 +171,21 @@ def run(
     band = 0.5 * design.params["silicone_thickness"]
     a_keep = tet._sample(design.hull_sdf, g, a) < -band if len(a) else None
     b_keep = tet._sample(design.hull_sdf, g, b) < -band if len(b) else None
-    doc["agreement"] = {
+    return {
         "sides": side_agreement(design, res, samples, rng),
         "parting_surfaces": surface_distances(a, b),
         "parting_surfaces_away_from_seam": dict(surface_distances(a, b, a_keep, b_keep), band_mm=band),
         "voxel_over_tet_time": (
-            round(voxel["matched_s"] / doc["tet"]["matched_s"], 4) if doc["tet"]["matched_s"] > 0 else None
+            round(voxel["matched_s"] / tet_doc["matched_s"], 4) if tet_doc["matched_s"] > 0 else None
         ),
         "tet_over_voxel_time": (
-            round(doc["tet"]["matched_s"] / voxel["matched_s"], 2) if voxel["matched_s"] > 0 else None
+            round(tet_doc["matched_s"] / voxel["matched_s"], 2) if voxel["matched_s"] > 0 else None
         ),
         "releases": {
             "voxel": all(p["betti"] == [1, 0, 0] for p in voxel["pieces"]),
             "tet": all(p["betti"] == [1, 0, 0] for p in res.pieces),
         },
     }
-    return design, res, doc
 
 
 def write_outputs(folder, design, res, doc):

@@ -479,31 +479,47 @@ def reset_peak():
         pass
 
 
+class _Stages:
+    """Runs the reference's stages one by one, each timed and its peak memory measured, with
+    the `progress` callback told of its start and end (as the pipeline's stages are)."""
+
+    def __init__(self, progress) -> None:
+        self.progress = progress
+        self.timings = {}
+        self.memory = {}
+
+    def run(self, name: str, fn):
+        if self.progress:
+            self.progress(f"tet {name}", "start", None)
+        reset_peak()
+        t = time.perf_counter()
+        out = fn()
+        self.timings[name] = round(time.perf_counter() - t, 4)
+        self.memory[name] = round(_peak_mb(), 1)
+        if self.progress:
+            self.progress(f"tet {name}", "done", self.timings[name])
+        return out
+
+
+def _edge_length(design, edge_length: float | None) -> float:
+    """The target tet edge (mm): `edge_length`, or the voxel size; refuses a design that has not
+    reached the hull stage and an edge that is not a positive number."""
+    for name in ("mesh", "object_sdf", "hull_sdf", "hull_boundary", "hull_side", "escape_targets"):
+        if not design.has(name):
+            raise InputError(f"the tetrahedral reference needs the voxel design up to the hull stage ({name} missing)")
+    L = float(edge_length if edge_length is not None else design.grid.voxel_size)
+    if not np.isfinite(L) or L <= 0:
+        raise InputError(f"tet edge length must be a positive number of mm, not {edge_length!r}")
+    return L
+
+
 def reference(design, edge_length: float | None = None, progress=None, timeout_s: float = 3600.0) -> TetResult:
     """The paper's method on a tet mesh of the design's Omega (needs the voxel stages up to
     'hull' for the object, phi_M, phi_H and the hull split). edge_length defaults to the voxel
     size; the tets' median edge length is reported."""
-    for name in ("mesh", "object_sdf", "hull_sdf", "hull_boundary", "hull_side", "escape_targets"):
-        if not design.has(name):
-            raise InputError(f"the tetrahedral reference needs the voxel design up to the hull stage ({name} missing)")
+    L = _edge_length(design, edge_length)
     g = design.grid
-    L = float(edge_length if edge_length is not None else g.voxel_size)
-    if not np.isfinite(L) or L <= 0:
-        raise InputError(f"tet edge length must be a positive number of mm, not {edge_length!r}")
-    timings, memory = {}, {}
-
-    def stage(name, fn):
-        if progress:
-            progress(f"tet {name}", "start", None)
-        reset_peak()
-        t = time.perf_counter()
-        out = fn()
-        timings[name] = round(time.perf_counter() - t, 4)
-        memory[name] = round(_peak_mb(), 1)
-        if progress:
-            progress(f"tet {name}", "done", timings[name])
-        return out
-
+    stages = _Stages(progress)
     m = design.mesh
     # a clean closed input is meshed as it is; any other (open scans, repaired parts) as the
     # solid's surface, the zero level of phi_M that the voxel stages saw
@@ -514,9 +530,9 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
         holes = hole_points(ov, of, design.object_sdf, g)
         return mesh_omega(ov, of, hv, hf, holes, L, timeout_s)
 
-    mesh = stage("tetrahedralise", build)
+    mesh = stages.run("tetrahedralise", build)
     b = design.hull_boundary
-    side, exit_, parent, dist, unreached, n_src = stage(
+    side, exit_, parent, dist, unreached, n_src = stages.run(
         "escape",
         lambda: escape(
             mesh,
@@ -532,7 +548,7 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
     parting = side[mesh.edges[:, 0]] != side[mesh.edges[:, 1]]
     parting &= (side[mesh.edges[:, 0]] > 0) & (side[mesh.edges[:, 1]] > 0)
     spacing = mesh.edge_length
-    membrane, n_cand = stage(
+    membrane, n_cand = stages.run(
         "membranes",
         lambda: membranes_loop_test(mesh, side, exit_, parent, parting, design.object_sdf, design.hull_sdf, g, spacing),
     )
@@ -544,11 +560,9 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
             for s in (1, 2)
         ]
 
-    pieces = stage("release", check)
-    # the same without the membranes, to tell tunnels the membranes closed from label artefacts
-    bare = [list(betti_numbers(mesh, side, parting, s)) for s in (1, 2)]
-    psurf = stage("parting surface", lambda: parting_surface(mesh, side))
-    mv, mf = cut_surface(mesh, membrane)
+    pieces = stages.run("release", check)
+    psurf = stages.run("parting surface", lambda: parting_surface(mesh, side))
+    msurf = cut_surface(mesh, membrane)
     report = {
         "mesher": "TetGen",
         "nodes": int(len(mesh.nodes)),
@@ -560,14 +574,17 @@ def reference(design, edge_length: float | None = None, progress=None, timeout_s
         "escape_targets": n_src,
         "unreached_nodes": unreached,
         "parting_cut_edges": int(parting.sum()),
-        "pieces_without_membranes": bare,
+        # the same without the membranes, to tell tunnels the membranes closed from label artefacts
+        "pieces_without_membranes": [list(betti_numbers(mesh, side, parting, s)) for s in (1, 2)],
         "membrane_candidates": n_cand,
         "membrane_edges": int(membrane.sum()),
-        "membrane_area_mm2": area(mv, mf),
+        "membrane_area_mm2": area(*msurf),
         "membrane_patches": patches(mesh, membrane),
         "parting_surface_area_mm2": area(*psurf),
     }
-    return TetResult(mesh, side, exit_, parent, parting, membrane, pieces, psurf, (mv, mf), timings, memory, report)
+    return TetResult(
+        mesh, side, exit_, parent, parting, membrane, pieces, psurf, msurf, stages.timings, stages.memory, report
+    )
 
 
 if __name__ == "__main__":  # the TetGen child process of mesh_omega
