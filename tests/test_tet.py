@@ -1,4 +1,4 @@
-"""The tetrahedral reference (vdbmold.tet) and `vdbmold compare`."""
+"""The tetrahedral reference (reference/tet.py, reference/tet_mesh.py) and `vdbmold compare`."""
 
 import json
 import subprocess
@@ -14,7 +14,7 @@ from vdbmold import pipeline
 from vdbmold.analysis import loop_test as cuts
 from vdbmold.errors import InputError, StageError
 from vdbmold.kernels.loop_test import loop_test, loop_test_graph
-from vdbmold.reference import compare, tet
+from vdbmold.reference import compare, tet, tet_mesh
 from vdbmold.synthetic import shapes
 
 
@@ -35,7 +35,7 @@ def kuhn_mesh(n):
             c[a] = 1
             path.append(corners[tuple(c)])
         tets.append(np.stack(path, 1))
-    return tet._topology(nodes, np.concatenate(tets))
+    return tet_mesh.topology(nodes, np.concatenate(tets))
 
 
 def node_side(mesh, inside):
@@ -62,7 +62,7 @@ def test_tet_betti_numbers_of_primitives(name, expected):
         return (np.hypot(q[:, 0], q[:, 1]) - 4.5) ** 2 + q[:, 2] ** 2 < 2.2**2
 
     side = node_side(m, inside)
-    assert tet.betti_numbers(m, side, np.zeros(len(m.edges), bool), 1) == expected
+    assert tet_mesh.betti_numbers(m, side, np.zeros(len(m.edges), bool), 1) == expected
 
 
 def test_tet_betti_of_the_complement_and_cut_edges():
@@ -72,34 +72,34 @@ def test_tet_betti_of_the_complement_and_cut_edges():
     # side 2 (outside a ball, out to the box) is a shell around a cavity... but the cavity is
     # side 1, not empty space: as a piece on its own it is (1, 0, 1)
     side = node_side(m, lambda p: np.linalg.norm(p - c, axis=1) < 3)
-    assert tet.betti_numbers(m, side, np.zeros(len(m.edges), bool), 2) == (1, 0, 1)
+    assert tet_mesh.betti_numbers(m, side, np.zeros(len(m.edges), bool), 2) == (1, 0, 1)
     # one cut edge inside the ball opens a cavity in piece 1 (its open star is gone)
     cut = np.zeros(len(m.edges), bool)
     mid = 0.5 * (m.nodes[m.edges[:, 0]] + m.nodes[m.edges[:, 1]])
     cut[np.argmin(np.linalg.norm(mid - c, axis=1))] = True
-    assert tet.betti_numbers(m, side, cut, 1) == (1, 0, 1)
+    assert tet_mesh.betti_numbers(m, side, cut, 1) == (1, 0, 1)
     # a slab of cut edges across the ball splits it in two
     slab = (m.nodes[m.edges[:, 0], 0] <= 6) != (m.nodes[m.edges[:, 1], 0] <= 6)
-    assert tet.betti_numbers(m, side, slab, 1) == (2, 0, 0)
+    assert tet_mesh.betti_numbers(m, side, slab, 1) == (2, 0, 0)
 
 
 def test_marching_tets_and_dual_faces_on_a_plane():
     m = kuhn_mesh(8)
     side = np.where(m.nodes[:, 2] < 3.5, 1, 2).astype(np.int8)
-    v, f = tet.parting_surface(m, side)
+    v, f = tet_mesh.parting_surface(m, side)
     assert np.allclose(v[:, 2], 3.5) or np.ptp(v[:, 2]) < 1.01
-    assert abs(tet.area(v, f) - 64.0) < 1e-6  # the plane z = 3.5 across the 8 x 8 box, exactly
+    assert abs(tet_mesh.area(v, f) - 64.0) < 1e-6  # the plane z = 3.5 across the 8 x 8 box, exactly
     cut = side[m.edges[:, 0]] != side[m.edges[:, 1]]
-    cv, cf = tet.cut_surface(m, cut)  # the same surface from the cut edges alone
-    assert abs(tet.area(cv, cf) - 64.0) < 1e-6
-    dv, df, _ = tet.dual_faces(m, cut)  # the barycentric dual zig-zags: larger, never smaller
-    assert tet.area(dv, df) > 64.0
-    assert tet.patches(m, cut) == 1
+    cv, cf = tet_mesh.cut_surface(m, cut)  # the same surface from the cut edges alone
+    assert abs(tet_mesh.area(cv, cf) - 64.0) < 1e-6
+    dv, df, _ = tet_mesh.dual_faces(m, cut)  # the barycentric dual zig-zags: larger, never smaller
+    assert tet_mesh.area(dv, df) > 64.0
+    assert tet_mesh.patches(m, cut) == 1
     # a membrane: the same cut inside one piece, only over half the box (x < 4): its surface
     # covers that half, less the rim tets its cut edges do not split
     half = cut & (m.nodes[m.edges[:, 0], 0] < 4) & (m.nodes[m.edges[:, 1], 0] < 4)
-    hv, hf = tet.cut_surface(m, half)
-    assert tet.area(hv, hf) == pytest.approx(24.0)  # x in [0, 3]: the cubes from 3 to 4 are its rim
+    hv, hf = tet_mesh.cut_surface(m, half)
+    assert tet_mesh.area(hv, hf) == pytest.approx(24.0)  # x in [0, 3]: the cubes from 3 to 4 are its rim
 
 
 @pytest.fixture(scope="module")
@@ -196,7 +196,7 @@ def test_reference_on_a_torus_agrees_with_the_voxel_pipeline(torus_design):
     # the torus parts along its axis: the parting surface is its mid-plane, through the hole too
     v, f = res.parting_surface
     axis = np.asarray(d.parting.d1)
-    assert tet.area(v, f) > 0
+    assert tet_mesh.area(v, f) > 0
     assert np.median(np.abs(v @ axis - d.mesh.vertices.mean(axis=0) @ axis)) < 3.0
     assert r["membrane_area_mm2"] < 50.0
     for p in res.pieces:

@@ -15,6 +15,7 @@ their edge (TAG_PARTING, TAG_MEMBRANE) and parting faces are oriented from side 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
@@ -42,7 +43,7 @@ class CutMesh:
     cells: np.ndarray  # (n, 3) int, the cell whose dual vertex it is
     face_edge: np.ndarray = None  # (m,) the cut edge each face comes from (x-, then y-, then z-edges)
 
-    def part(self, tag):
+    def part(self, tag: int) -> CutMesh:
         """The sub-mesh of faces with `tag` (vertices compacted)."""
         keep = self.tags == tag
         f = self.faces[keep]
@@ -69,7 +70,7 @@ def _check_cuts(cuts, shape):
             )
 
 
-def trilinear(field, grid: Grid, pts):
+def trilinear(field: np.ndarray, grid: Grid, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Field value and gradient (central differences of the interpolant) at points (n, 3)."""
     q = grid.world_to_index(pts).T
     val = ndimage.map_coordinates(field, q, order=1, mode="nearest")
@@ -87,7 +88,7 @@ def trilinear(field, grid: Grid, pts):
     return val, grad
 
 
-def project(points, field, grid: Grid, iterations: int = 4):
+def project(points: np.ndarray, field: np.ndarray, grid: Grid, iterations: int = 4) -> np.ndarray:
     """Move points onto the zero level of a signed distance field (Newton steps)."""
     p = np.array(points, dtype=np.float64)
     if len(p) == 0:
@@ -99,7 +100,14 @@ def project(points, field, grid: Grid, iterations: int = 4):
     return p
 
 
-def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=None) -> CutMesh:
+def extract(
+    cuts: tuple,
+    grid: Grid,
+    object_sdf: np.ndarray | None = None,
+    hull_sdf: np.ndarray | None = None,
+    tags: tuple | None = None,
+    side: np.ndarray | None = None,
+) -> CutMesh:
     """The mesh C of a set of cut grid edges.
 
     Parameters
@@ -217,7 +225,7 @@ def patch_count(mesh: CutMesh) -> int:
     return int(connected_components(g, directed=False)[0])
 
 
-def write_ply(path, mesh: CutMesh) -> None:
+def write_ply(path: str | Path, mesh: CutMesh) -> None:
     """Binary PLY with a per-face `tag` (1 parting, 2 membrane) and per-vertex `class`."""
     v = np.asarray(mesh.vertices, dtype="<f4")
     f = np.asarray(mesh.faces)
@@ -242,7 +250,7 @@ def write_ply(path, mesh: CutMesh) -> None:
         fh.write(frec.tobytes())
 
 
-def read_ply(path) -> CutMesh:
+def read_ply(path: str | Path) -> CutMesh:
     """Read back a PLY written by `write_ply` (the cut mesh C with its tags and classes)."""
     with open(path, "rb") as fh:
         data = fh.read()

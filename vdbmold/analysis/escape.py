@@ -43,7 +43,14 @@ SOLVERS = {"fmm": fast_marching, "dijkstra": dijkstra26}
 
 
 def escape_distances(
-    omega, phi_m, source_ijk, source_side, source_bias, grid: Grid, eps: float, solver: str = "fmm"
+    omega: np.ndarray,
+    phi_m: np.ndarray,
+    source_ijk: np.ndarray,
+    source_side: np.ndarray,
+    source_bias: np.ndarray,
+    grid: Grid,
+    eps: float,
+    solver: str = "fmm",
 ) -> Escape:
     """Escape distances, exits, sides and parents on Omega.
 
@@ -95,7 +102,7 @@ def escape_distances(
     )
 
 
-def parting_cut(side: np.ndarray):
+def parting_cut(side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cut flags on grid edges: (cut_x (nx-1, ny, nz), cut_y, cut_z) bool, an edge cut when its
     two voxels are both in Omega (side > 0) and on different sides."""
     cuts = []
@@ -110,7 +117,7 @@ def parting_cut(side: np.ndarray):
     return tuple(cuts)
 
 
-def path_to_exit(parent: np.ndarray, ijk) -> np.ndarray:
+def path_to_exit(parent: np.ndarray, ijk: tuple | np.ndarray) -> np.ndarray:
     """The voxels (m, 3) from `ijk` along parent pointers to its exit (inclusive)."""
     shape = parent.shape
     cur = int(np.ravel_multi_index(tuple(int(c) for c in ijk), shape))

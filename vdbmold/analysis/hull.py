@@ -35,7 +35,7 @@ from vdbmold.kernels import edt
 from vdbmold.kernels.shortest_paths import grow_regions, node_components26
 
 
-def convex_hull_mesh(vertices):
+def convex_hull_mesh(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, faces) of the convex hull, outward-oriented."""
     hull = ConvexHull(np.asarray(vertices, dtype=np.float64))
     v = hull.points[hull.vertices]
@@ -60,14 +60,14 @@ class Boundary:
     object_distance: np.ndarray  # (b,) phi_M at the voxel, mm
 
 
-def hull_field(vertices, grid: Grid, r: float):
+def hull_field(vertices: np.ndarray, grid: Grid, r: float) -> np.ndarray:
     """phi_H on the grid (mm, negative inside H)."""
     hv, hf = convex_hull_mesh(vertices)
     conv, _ = solidify(hv, hf, grid, clean=True)
     return (conv - np.float32(r)).astype(np.float32)
 
 
-def silicone_domain(phi_m, phi_h, grid: Grid, r: float, min_voxels: int):
+def silicone_domain(phi_m: np.ndarray, phi_h: np.ndarray, grid: Grid, r: float, min_voxels: int) -> np.ndarray:
     """Omega = {phi_H < 0, phi_M > 0} as a bool array; refuses a domain too small to design."""
     omega = (phi_h < 0) & (phi_m > 0)
     n = int(omega.sum())
@@ -79,7 +79,7 @@ def silicone_domain(phi_m, phi_h, grid: Grid, r: float, min_voxels: int):
     return omega
 
 
-def hull_boundary(omega, phi_h, phi_m, grid: Grid) -> Boundary:
+def hull_boundary(omega: np.ndarray, phi_h: np.ndarray, phi_m: np.ndarray, grid: Grid) -> Boundary:
     outside = phi_h >= 0
     touch = np.zeros(omega.shape, dtype=bool)
     for a in range(3):
@@ -110,7 +110,7 @@ def _seeds_best_aligned(boundary, dirs):
     return np.array(seeds, dtype=np.int64), np.array(sides, dtype=np.int8)
 
 
-def split_greedy(boundary: Boundary, dirs, grid: Grid, context) -> np.ndarray:
+def split_greedy(boundary: Boundary, dirs: list, grid: Grid, context: dict) -> np.ndarray:
     score = np.stack([boundary.normal @ d for d in dirs], axis=1)
     seeds, sides = _seeds_best_aligned(boundary, dirs)
     return grow_regions(_boundary_graph(boundary, grid.shape), boundary.ijk, score, seeds, sides, 2, False)
@@ -153,7 +153,7 @@ def _ray_seeds(boundary: Boundary, dirs, context):
     return seeds[keep], sides[keep]
 
 
-def split_region_grow(boundary: Boundary, dirs, grid: Grid, context) -> np.ndarray:
+def split_region_grow(boundary: Boundary, dirs: list, grid: Grid, context: dict) -> np.ndarray:
     seeds, sides = _ray_seeds(boundary, dirs, context)
     if not (np.any(sides == 1) and np.any(sides == 2)):
         return split_greedy(boundary, dirs, grid, context)
@@ -162,7 +162,7 @@ def split_region_grow(boundary: Boundary, dirs, grid: Grid, context) -> np.ndarr
     return grow_regions(_boundary_graph(boundary, grid.shape), boundary.ijk, score, seeds, sides, 2, True)
 
 
-def split_normal_distance(boundary: Boundary, dirs, grid: Grid, context) -> np.ndarray:
+def split_normal_distance(boundary: Boundary, dirs: list, grid: Grid, context: dict) -> np.ndarray:
     pts, nrm, _ = context["samples"]
     tree = cKDTree(pts)
     # the object point nearest to each hull point, and whether it releases along d1 / d2
@@ -182,7 +182,7 @@ SPLITS = {
 }
 
 
-def keep_largest_regions(side, boundary: Boundary, shape):
+def keep_largest_regions(side: np.ndarray, boundary: Boundary, shape: tuple) -> np.ndarray:
     """Each side keeps its largest 26-connected region; other islands go to the other side."""
     side = side.copy()
     gid = _boundary_graph(boundary, shape)
@@ -196,7 +196,7 @@ def keep_largest_regions(side, boundary: Boundary, shape):
     return side
 
 
-def split_hull(boundary: Boundary, dirs, grid: Grid, strategy: str, context) -> np.ndarray:
+def split_hull(boundary: Boundary, dirs: list, grid: Grid, strategy: str, context: dict) -> np.ndarray:
     """Side (1 or 2) of every boundary voxel, by the named strategy."""
     if strategy not in SPLITS:
         raise InputError(f"--hull-split must be one of {', '.join(SPLITS)}, got '{strategy}'")
@@ -217,7 +217,7 @@ def split_hull(boundary: Boundary, dirs, grid: Grid, strategy: str, context) -> 
 SEAM_CELL = 4
 
 
-def seam_distance(boundary: Boundary, side, grid: Grid, upper: float = np.inf) -> np.ndarray:
+def seam_distance(boundary: Boundary, side: np.ndarray, grid: Grid, upper: float = np.inf) -> np.ndarray:
     """Distance (mm) from each boundary voxel to the nearest voxel of the other side; inf where
     it is `upper` or more (a bounded search is much faster when only the seam zone matters).
 
@@ -250,7 +250,7 @@ def _surely_beyond(others, ijk, shape, bound):
     return c * cells - np.sqrt(3.0) * (c - 1) > bound + 1.0
 
 
-def offset_bias(object_distance, R: float, eps: float) -> np.ndarray:
+def offset_bias(object_distance: np.ndarray, R: float, eps: float) -> np.ndarray:
     """lambda_w: the weighted length of the straight climb from a hull point w (at distance d
     from M) to the offset dF at distance R, along the distance gradient:
     integral_d^R ds / (s^2 + eps) = (atan(R / sqrt(eps)) - atan(d / sqrt(eps))) / sqrt(eps).

@@ -20,7 +20,14 @@ from vdbmold.kernels.loop_test import candidate_edges, loop_test
 PREFILTER_VOXELS = 3.0
 
 
-def membrane_candidates(side, exit_, exit_points, parting_cuts, grid: Grid, prefilter=PREFILTER_VOXELS):
+def membrane_candidates(
+    side: np.ndarray,
+    exit_: np.ndarray,
+    exit_points: np.ndarray,
+    parting_cuts: tuple,
+    grid: Grid,
+    prefilter: float = PREFILTER_VOXELS,
+) -> list:
     """Per axis, (ijk, u, v, exit of u, exit of v) of the uncut same-side edges whose exits lie
     more than `prefilter` voxels apart: u, v the flat indices of the edge's two voxels, ijk u's
     index arrays (one pass over the grid per axis, kernels.cuts.candidate_edges)."""
@@ -41,8 +48,16 @@ def membrane_candidates(side, exit_, exit_points, parting_cuts, grid: Grid, pref
 
 
 def additional_membranes(
-    side, exit_, parent, exit_points, object_sdf, hull_sdf, parting_cuts, grid: Grid, prefilter=PREFILTER_VOXELS
-):
+    side: np.ndarray,
+    exit_: np.ndarray,
+    parent: np.ndarray,
+    exit_points: np.ndarray,
+    object_sdf: np.ndarray,
+    hull_sdf: np.ndarray,
+    parting_cuts: tuple,
+    grid: Grid,
+    prefilter: float = PREFILTER_VOXELS,
+) -> tuple[tuple, dict]:
     """Cut flags of the additional membranes (three arrays like the parting cut) and a report."""
     shape = grid.shape
     phi_m = np.ascontiguousarray(object_sdf, dtype=np.float32).ravel()

@@ -23,7 +23,9 @@ from vdbmold.kernels.pair_search import hidden_counts
 from vdbmold.kernels.raster import visibility
 
 
-def sample_surface(vertices, faces, n: int, seed: int = 0):
+def sample_surface(
+    vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Area-uniform samples: (points (n, 3), normals (n, 3), area per sample mm^2)."""
     v = np.asarray(vertices, dtype=np.float64)
     tri = v[np.asarray(faces)]
@@ -49,7 +51,14 @@ def sample_surface(vertices, faces, n: int, seed: int = 0):
     return pts, nrm, total / max(len(fid), 1)
 
 
-def visible_many(vertices, faces, points, normals, directions, pixel: float) -> np.ndarray:
+def visible_many(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    directions: np.ndarray,
+    pixel: float,
+) -> np.ndarray:
     """Which samples escape along each direction: (k, n) bool, all views in parallel.
 
     pixel : z-buffer pixel size, mm. A sample is offset by two pixels along its normal, so that
@@ -85,7 +94,7 @@ class PartingDirections:
     samples: tuple  # (points, normals, area per sample)
     pair: tuple  # indices into candidates
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         return {
             "parting": [self.d1.tolist(), self.d2.tolist()],
             "hidden_area_fraction": self.hidden_fraction,
@@ -97,7 +106,7 @@ class PartingDirections:
         }
 
 
-def best_pair(visible: np.ndarray, candidates: np.ndarray):
+def best_pair(visible: np.ndarray, candidates: np.ndarray) -> tuple[tuple[int, int], np.ndarray]:
     """Indices (i, j) of the pair hiding the fewest samples, with the tie rules above."""
     k, n = visible.shape
     words = (n + 63) // 64
@@ -115,7 +124,12 @@ def best_pair(visible: np.ndarray, candidates: np.ndarray):
 
 
 def parting_directions(
-    vertices, faces, k: int = 256, samples: int = 20000, pixel: float | None = None, seed: int = 0
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    k: int = 256,
+    samples: int = 20000,
+    pixel: float | None = None,
+    seed: int = 0,
 ) -> PartingDirections:
     """The pair of draw directions that leaves the least surface hidden (DESIGN.md stage 2)."""
     v = np.asarray(vertices, dtype=np.float64)

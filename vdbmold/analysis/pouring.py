@@ -29,6 +29,7 @@ from skimage import measure
 
 from vdbmold.errors import InputError
 from vdbmold.geometry import candidate_directions
+from vdbmold.grid import Grid
 from vdbmold.kernels.persistence import sweep_pairs, trapped_areas
 
 MIN_POCKET_AREA = 0.5  # mm^2, the paper's relevance threshold
@@ -48,7 +49,7 @@ class Surface:
     indices: np.ndarray
 
 
-def surface(vertices, faces) -> Surface:
+def surface(vertices: np.ndarray, faces: np.ndarray) -> Surface:
     v = np.ascontiguousarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
@@ -64,7 +65,9 @@ def surface(vertices, faces) -> Surface:
     return Surface(v, f, area, adj.indptr.astype(np.int64), adj.indices.astype(np.int64))
 
 
-def decimate(vertices, faces, target_vertices=SCORING_VERTICES):
+def decimate(
+    vertices: np.ndarray, faces: np.ndarray, target_vertices: int = SCORING_VERTICES
+) -> tuple[np.ndarray, np.ndarray]:
     """Vertex clustering on a grid sized for about `target_vertices` vertices (mean position per
     cell); degenerate and repeated faces are dropped. Meshes already small enough are kept."""
     v = np.asarray(vertices, dtype=np.float64)
@@ -97,7 +100,7 @@ def _unique_rows(rows, **kw):
     return np.unique((rows[:, 0] * span[1] + rows[:, 1]) * span[2] + rows[:, 2], **kw)
 
 
-def pockets(surf: Surface, g, tilt_deg: float):
+def pockets(surf: Surface, g: np.ndarray, tilt_deg: float) -> tuple[list, list]:
     """The pockets that trap air with direction g up: list of dicts (max vertex, saddle vertex,
     position of the maximum, area, depth), and the pour point (the global maximum)."""
     g = np.asarray(g, dtype=np.float64)
@@ -125,7 +128,7 @@ def pockets(surf: Surface, g, tilt_deg: float):
     return out, surf.points[top].tolist()
 
 
-def scores(surf: Surface, directions, tilt_deg: float):
+def scores(surf: Surface, directions: np.ndarray, tilt_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """Trapped area (mm^2) and pocket count for each direction (k, 3)."""
     d = np.ascontiguousarray(directions, dtype=np.float64)
     return trapped_areas(
@@ -133,7 +136,7 @@ def scores(surf: Surface, directions, tilt_deg: float):
     )
 
 
-def cone(axis, half_angle_deg: float, n: int = 64):
+def cone(axis: np.ndarray, half_angle_deg: float, n: int = 64) -> np.ndarray:
     """Directions within half_angle_deg of axis: the axis and rings around it."""
     axis = np.asarray(axis, dtype=np.float64)
     axis = axis / np.linalg.norm(axis)
@@ -152,7 +155,7 @@ def cone(axis, half_angle_deg: float, n: int = 64):
     return np.array(out)
 
 
-def gudhi_pairs(surf: Surface, g):
+def gudhi_pairs(surf: Surface, g: np.ndarray) -> np.ndarray:
     """(max vertex, saddle vertex) pairs of GUDHI's lower-star persistence of -<p, g> in
     dimension 0, for checking the sweep and for the final report."""
     f = -(surf.points @ np.asarray(g, dtype=np.float64))
@@ -172,7 +175,7 @@ def _pick(score, dirs):
     return int(np.lexsort((np.arange(len(score)), -dirs[:, 2], score))[0])
 
 
-def best_directions(resin_surf: Surface, piece_surfs, tilt_deg: float, k: int):
+def best_directions(resin_surf: Surface, piece_surfs: list, tilt_deg: float, k: int) -> dict:
     """The silicone pair, the constrained and the unconstrained resin directions, with scores."""
     dirs = candidate_directions(k)
     resin_scores, _ = scores(resin_surf, dirs, tilt_deg)
@@ -206,7 +209,7 @@ def best_directions(resin_surf: Surface, piece_surfs, tilt_deg: float, k: int):
     return result
 
 
-def piece_surface(side, s, grid):
+def piece_surface(side: np.ndarray, s: int, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     """A closed surface of silicone piece `s` (marching cubes of its slightly smoothed mask)."""
     # over the piece's box, four voxels wider (the filter's reach, 4 sigma, is 3): the same
     # surface as over the whole grid, whose border the filter reflects at as the box's does
@@ -223,7 +226,7 @@ def piece_surface(side, s, grid):
     return v + lo * grid.voxel_size + np.asarray(grid.origin), f.astype(np.int64)
 
 
-def gudhi_pockets(surf: Surface, g, tilt_deg: float):
+def gudhi_pockets(surf: Surface, g: np.ndarray, tilt_deg: float) -> tuple[list, list]:
     """`pockets` with the pairs from GUDHI (lower-star persistence of -height) and each pocket's
     area from the vertices above its saddle; used for the reported vents."""
     g = np.asarray(g, dtype=np.float64)
@@ -244,7 +247,7 @@ def gudhi_pockets(surf: Surface, g, tilt_deg: float):
     return out, surf.points[int(np.argmax(h))].tolist()
 
 
-def pocket_vertices(surf: Surface, g, pocket):
+def pocket_vertices(surf: Surface, g: np.ndarray, pocket: dict) -> np.ndarray:
     """Vertices of one pocket: connected to its maximum through vertices above its saddle."""
     h = surf.points @ np.asarray(g, dtype=np.float64)
     level = h[pocket["saddle_vertex"]]
@@ -260,7 +263,9 @@ def pocket_vertices(surf: Surface, g, pocket):
     return seen
 
 
-def pouring_plan(object_vertices, object_faces, side, grid, tilt_deg: float, k: int):
+def pouring_plan(
+    object_vertices: np.ndarray, object_faces: np.ndarray, side: np.ndarray | None, grid: Grid, tilt_deg: float, k: int
+) -> dict:
     """Directions, scores, vents and the pockets of the chosen resin direction."""
     resin = surface(*decimate(object_vertices, object_faces))
     pieces = [surface(*decimate(*piece_surface(side, s, grid))) for s in (1, 2)] if side is not None else []

@@ -48,6 +48,7 @@ from vdbmold.analysis import escape, hull, loop_test, release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 from vdbmold.kernels.simple_points import fins, flip_simple
+from vdbmold.state import Design
 
 
 def coarse_grid(grid: Grid, n: int) -> Grid:
@@ -60,7 +61,7 @@ def coarse_grid(grid: Grid, n: int) -> Grid:
     return Grid(grid.voxel_size * n, origin, shape)
 
 
-def pool(field, n: int, how: str) -> np.ndarray:
+def pool(field: np.ndarray, n: int, how: str) -> np.ndarray:
     """`field` (fine) over the coarse voxels of coarse_grid(., n): the largest ("max") or smallest
     ("min") fine value in each n^3 block, or whether any is true ("any", bool fields). The fine
     grid is extended by its edge values where the last coarse block sticks out."""
@@ -81,7 +82,7 @@ def pool(field, n: int, how: str) -> np.ndarray:
     return np.ascontiguousarray(out, dtype=np.float32)
 
 
-def upsample(coarse, n: int, shape) -> np.ndarray:
+def upsample(coarse: np.ndarray, n: int, shape: tuple) -> np.ndarray:
     """Each coarse voxel's value over its n^3 fine voxels, cropped to the fine `shape`."""
     a = np.asarray(coarse)
     for ax in range(3):
@@ -89,7 +90,7 @@ def upsample(coarse, n: int, shape) -> np.ndarray:
     return np.ascontiguousarray(a[: shape[0], : shape[1], : shape[2]])
 
 
-def upsample_edges(coarse, a: int, n: int, shape) -> np.ndarray:
+def upsample_edges(coarse: np.ndarray, a: int, n: int, shape: tuple) -> np.ndarray:
     """Coarse flags on the edges along axis `a` on the fine grid: the coarse face between coarse
     voxels c and c + e_a is the plane of n x n fine faces between n c + n - 1 and n c + n."""
     fshape = list(shape)
@@ -135,7 +136,7 @@ class Coarse:
     fine_membrane: tuple = None  # the membranes carried to the fine grid (refine_escape)
 
 
-def coarse_escape(design, n: int) -> Coarse:
+def coarse_escape(design: Design, n: int) -> Coarse:
     """Steps 1-2 up to the escape distances: the coarse fields, Omega, hull boundary and its split
     (from the fine split), the coarse escape distances."""
     p = design.params
@@ -195,7 +196,7 @@ def coarse_escape(design, n: int) -> Coarse:
     )
 
 
-def band(side_c, n: int, omega, width: int) -> np.ndarray:
+def band(side_c: np.ndarray, n: int, omega: np.ndarray, width: int) -> np.ndarray:
     """The fine voxels of Omega within `width` coarse voxels of the coarse parting surface."""
     near = np.zeros(side_c.shape, dtype=bool)
     for a in range(3):
@@ -227,7 +228,7 @@ def _interp_masked(values, mask, ijk_c) -> np.ndarray:
     return out
 
 
-def refine_escape(design, coarse: Coarse):
+def refine_escape(design: Design, coarse: Coarse) -> tuple[escape.Escape, tuple, dict]:
     """Steps 3-4: the fine sides (and escape distances) from the coarse solution, solved again in
     the band, and the coarse membranes on the fine grid. A band voxel moves to the side the fine
     distances give it only where that keeps both pieces' topology (kernels/simple_points.py): the
@@ -290,7 +291,7 @@ def _coarse_membranes(coarse: Coarse, side_c: np.ndarray) -> tuple:
     return tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
 
 
-def _band_sources(design, coarse: Coarse, b: np.ndarray, side: np.ndarray) -> tuple:
+def _band_sources(design: Design, coarse: Coarse, b: np.ndarray, side: np.ndarray) -> tuple:
     """Step 3's sources: each fine voxel of Omega just outside the band `b`, starting at the
     coarse escape distance interpolated there with its coarse side, and the fine escape targets
     inside the band. Returns (the voxels just outside the band, (ijk (s, 3), side (s,) int8,
@@ -312,7 +313,13 @@ def _band_sources(design, coarse: Coarse, b: np.ndarray, side: np.ndarray) -> tu
 
 
 def _move_band_voxels(
-    design, domain: np.ndarray, b: np.ndarray, sources: tuple, side: np.ndarray, membrane: tuple, distance: np.ndarray
+    design: Design,
+    domain: np.ndarray,
+    b: np.ndarray,
+    sources: tuple,
+    side: np.ndarray,
+    membrane: tuple,
+    distance: np.ndarray,
 ) -> tuple:
     """Step 3's moves: the fine escape distances over `domain` (the band and its rim) from the
     `sources`, written into `distance` in the band `b`; then each band voxel moved to the side of
@@ -342,7 +349,7 @@ def _move_band_voxels(
     return len(cand), moved, fin_moves, t2
 
 
-def clear_fins(side, membrane, within, rounds: int) -> int:
+def clear_fins(side: np.ndarray, membrane: tuple, within: np.ndarray, rounds: int) -> int:
     """Fins of one piece into the other (kernels/refine.fins) within `within` moved to the other
     piece where that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move
     can leave a new fin behind; two fins can trade places for ever: `rounds` caps it). In place;
@@ -361,7 +368,7 @@ def clear_fins(side, membrane, within, rounds: int) -> int:
     return total
 
 
-def coarse_release(design, coarse: Coarse) -> None:
+def coarse_release(design: Design, coarse: Coarse) -> None:
     """Step 2's loop test and release repairs on the coarse grid: fills coarse.side, .membrane and
     .cuts_report."""
     p = design.params
@@ -397,7 +404,7 @@ def coarse_release(design, coarse: Coarse) -> None:
     coarse.escape = dataclasses.replace(ce, exit=None, parent=None)  # the paths are done with
 
 
-def coarse_cuts(design, coarse: Coarse):
+def coarse_cuts(design: Design, coarse: Coarse) -> tuple[tuple, dict]:
     """The cuts stage's share: the coarse loop test's and release's report, with the fine membrane
     edge count (the membranes were carried to the fine grid with the sides, refine_escape)."""
     report = dict(coarse.cuts_report)
@@ -406,7 +413,7 @@ def coarse_cuts(design, coarse: Coarse):
     return coarse.fine_membrane, report
 
 
-def transfer_membranes(membrane_c, n: int, side) -> tuple:
+def transfer_membranes(membrane_c: tuple, n: int, side: np.ndarray) -> tuple:
     """The coarse membrane faces on the fine grid (step 4): each becomes its n x n fine faces
     (upsample_edges), kept between two fine voxels of one side."""
     out = []
@@ -416,7 +423,7 @@ def transfer_membranes(membrane_c, n: int, side) -> tuple:
     return tuple(out)
 
 
-def agreement(side_uniform, side_refined, voxel_size: float) -> dict:
+def agreement(side_uniform: np.ndarray, side_refined: np.ndarray, voxel_size: float) -> dict:
     """How a refined run's sides agree with a uniform run's on the same (fine) grid: the share of
     Omega (voxels either run labels) with the same side, and the distances (in fine voxels) from
     each run's parting faces to the other's nearest: median, 95th percentile, largest, and the

@@ -34,12 +34,12 @@ def _sl(a, lo):
     return tuple(s)
 
 
-def links(piece, cuts):
+def links(piece: np.ndarray, cuts: tuple) -> tuple:
     """Per axis, the edges between two piece voxels that are not cut: (nx-1, ny, nz) etc."""
     return tuple(piece[_sl(a, True)] & piece[_sl(a, False)] & ~np.asarray(cuts[a], bool) for a in range(3))
 
 
-def betti_numbers(piece, cuts):
+def betti_numbers(piece: np.ndarray, cuts: tuple) -> tuple[int, int, int]:
     """(b0, b1, b2) of a piece (bool voxel array) with cut edges as gaps."""
     piece = np.asarray(piece, dtype=bool)
     if piece.ndim != 3:
@@ -106,7 +106,7 @@ def _chi_in_box(piece, cuts, lo, hi):
     return _complex(piece[box], sub)[3]
 
 
-def check_pieces(side, cuts):
+def check_pieces(side: np.ndarray, cuts: tuple) -> list[dict]:
     """Betti numbers and voxel counts of piece 1 and piece 2."""
     out = []
     for s in (1, 2):
@@ -115,7 +115,7 @@ def check_pieces(side, cuts):
     return out
 
 
-def pack_cuts(cuts, tags=None):
+def pack_cuts(cuts: tuple, tags: tuple | None = None) -> np.ndarray:
     """Cut flags as one uint8 per voxel: bit a set when the edge from the voxel to its +a
     neighbour is cut; bit 3 + a when that cut is a membrane (tag 2)."""
     shape = (cuts[0].shape[0] + 1, cuts[0].shape[1], cuts[0].shape[2])
@@ -127,7 +127,7 @@ def pack_cuts(cuts, tags=None):
     return out
 
 
-def unpack_cuts(packed):
+def unpack_cuts(packed: np.ndarray) -> tuple[tuple, tuple]:
     """(cuts, membrane flags) from `pack_cuts`."""
     packed = np.asarray(packed).astype(np.uint8)
     cuts = tuple(((packed[_sl(a, True)] >> a) & 1).astype(bool) for a in range(3))
@@ -138,12 +138,12 @@ def unpack_cuts(packed):
 # --- closing what the loop criterion misses ------------------------------------------------
 
 
-def parting_of(side):
+def parting_of(side: np.ndarray) -> tuple:
     """The parting cut of a side labelling (escape.parting_cut: edges between different sides)."""
     return parting_cut(side)
 
 
-def flip_label_islands(side):
+def flip_label_islands(side: np.ndarray) -> tuple[np.ndarray, int, int]:
     """Voxels of a side that are not in that side's largest 6-connected region go to the other
     side. Returns (new side, islands flipped, voxels flipped)."""
     side = side.copy()
@@ -161,7 +161,7 @@ def flip_label_islands(side):
     return side, islands, voxels
 
 
-def restore_crumbs(side, parting, membrane):
+def restore_crumbs(side: np.ndarray, parting: tuple, membrane: tuple) -> tuple[tuple, int]:
     """Where membranes cut a piece into several components, un-cut the fewest membrane edges
     that join every component to the largest one. Returns (new membrane cuts, edges restored)."""
     membrane = tuple(np.array(m, dtype=bool) for m in membrane)
@@ -219,7 +219,7 @@ def _components(piece, L):
     return out, int(n)
 
 
-def edge_patches(edges, shape):
+def edge_patches(edges: tuple, shape: tuple) -> tuple[np.ndarray, int, list]:
     """Patches of a set of cut edges: two edges are in one patch when they share a grid cell
     (their dual faces meet). Returns (cell labels, number of patches, per axis (edge indices,
     patch label of each edge))."""
@@ -243,7 +243,9 @@ def edge_patches(edges, shape):
     return lab, n, per_axis
 
 
-def remove_membrane_islands(side, parting, membrane, near_object, max_edges):
+def remove_membrane_islands(
+    side: np.ndarray, parting: tuple, membrane: tuple, near_object: np.ndarray, max_edges: int
+) -> tuple[tuple, int]:
     """Drop membrane patches of at most `max_edges` cut edges that touch neither the object
     (no edge with an end in `near_object`) nor the parting cut.
     Returns (new membrane cuts, patches removed)."""
@@ -292,7 +294,7 @@ def _edge_cells(cut, a, du, dv, shape):
 THIN_POWER = 1.0
 
 
-def cut_to_ball(piece, cuts):
+def cut_to_ball(piece: np.ndarray, cuts: tuple) -> tuple:
     """New cut edges that make each component of a piece (bool voxels, with `cuts` as gaps) a
     topological ball, placed across the thinnest sections of its rings (kernels.release).
     Returns the three new-cut arrays (empty where the piece already is a ball)."""
@@ -339,7 +341,9 @@ TRIM_TRIES = 12
 TRIM_MIN_EDGES = 8
 
 
-def trim_cuts(piece, cuts, new, b0, tries=TRIM_TRIES, min_edges=TRIM_MIN_EDGES):
+def trim_cuts(
+    piece: np.ndarray, cuts: tuple, new: tuple, b0: int, tries: int = TRIM_TRIES, min_edges: int = TRIM_MIN_EDGES
+) -> tuple[tuple, int]:
     """Take back the cuts (patches of `new`) the piece is a ball without, largest first.
 
     The region growing can cut a ring that a thin sheet of the piece fills (a filled loop is no
@@ -377,7 +381,9 @@ def trim_cuts(piece, cuts, new, b0, tries=TRIM_TRIES, min_edges=TRIM_MIN_EDGES):
     return new, 0
 
 
-def locate_tunnels(piece, cuts, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
+def locate_tunnels(
+    piece: np.ndarray, cuts: tuple, voxel_size: float = 1.0, origin: tuple = (0.0, 0.0, 0.0)
+) -> list[dict]:
     """Where the tunnels and cavities of a piece close: the cuts the release stage's last step
     would make (`cut_to_ball`, then `trim_cuts`), as `patch_summary` rows (largest first; empty
     for a ball)."""
@@ -387,7 +393,7 @@ def locate_tunnels(piece, cuts, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
     return patch_summary(new, np.shape(piece), voxel_size, origin)
 
 
-def patch_summary(edges, shape, voxel_size=1.0, origin=(0.0, 0.0, 0.0)):
+def patch_summary(edges: tuple, shape: tuple, voxel_size: float = 1.0, origin: tuple = (0.0, 0.0, 0.0)) -> list[dict]:
     """Per patch of cut edges: edge count, area (voxel_size^2 per edge) and the centre of its
     edge midpoints in world coordinates, largest patch first."""
     lab, n, per_axis = edge_patches(edges, shape)
@@ -422,15 +428,15 @@ def _is_ball(pieces):
 
 
 def make_release(
-    side,
-    membrane,
-    near_object,
-    cut_tunnels=True,
-    max_island_edges=4,
-    voxel_size=1.0,
-    origin=(0.0, 0.0, 0.0),
-    first_step="loop test",
-):
+    side: np.ndarray,
+    membrane: tuple,
+    near_object: np.ndarray,
+    cut_tunnels: bool = True,
+    max_island_edges: int = 4,
+    voxel_size: float = 1.0,
+    origin: tuple = (0.0, 0.0, 0.0),
+    first_step: str = "loop test",
+) -> tuple:
     """Check the pieces and repair what the loop criterion missed, step by step.
 
     side : (nx, ny, nz) int8 side labels (1, 2; 0 outside Omega); membrane : three cut arrays;

@@ -50,7 +50,9 @@ def _normals(v, f):
     )
 
 
-def feature_vertices(mesh: CutMesh, edges=None, count=None):
+def feature_vertices(
+    mesh: CutMesh, edges: np.ndarray | None = None, count: np.ndarray | None = None
+) -> tuple[np.ndarray, sparse.csr_matrix, np.ndarray]:
     """(is_feature (n,) bool, feature adjacency csr, feature degree (n,))."""
     n = len(mesh.vertices)
     if edges is None:
@@ -62,7 +64,12 @@ def feature_vertices(mesh: CutMesh, edges=None, count=None):
 
 
 def smooth(
-    mesh: CutMesh, grid: Grid, object_sdf=None, hull_sdf=None, iterations: int = 10, damping: float = 0.5
+    mesh: CutMesh,
+    grid: Grid,
+    object_sdf: np.ndarray | None = None,
+    hull_sdf: np.ndarray | None = None,
+    iterations: int = 10,
+    damping: float = 0.5,
 ) -> CutMesh:
     """A smoothed copy of C (faces, tags and classes unchanged)."""
     if not 0 < damping <= 1:

@@ -47,7 +47,7 @@ from vdbmold.kernels.fast_winding import WindingTree, mark_near
 from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 
 
-def winding_inside(vertices, faces, grid: Grid, votes_needed: int = 2) -> np.ndarray:
+def winding_inside(vertices: np.ndarray, faces: np.ndarray, grid: Grid, votes_needed: int = 2) -> np.ndarray:
     """Voxel centres inside the mesh by ray-stab winding numbers, voted over x, y, z.
 
     Returns an (nx, ny, nz) bool array: inside where at least `votes_needed` of the three
@@ -151,7 +151,9 @@ def _drop_crumbs(inside, debris, report):
     return inside
 
 
-def solidify(vertices, faces, grid: Grid, clean: bool, debris: float = config.DEFAULTS["debris"]):
+def solidify(
+    vertices: np.ndarray, faces: np.ndarray, grid: Grid, clean: bool, debris: float = config.DEFAULTS["debris"]
+) -> tuple[np.ndarray, dict]:
     """phi_M on `grid` for a closed mesh, and a report of how its sign was found.
 
     Returns (sdf (nx, ny, nz) float32 mm, report dict).
@@ -176,7 +178,13 @@ def solidify(vertices, faces, grid: Grid, clean: bool, debris: float = config.DE
     return sdf, report
 
 
-def solidify_open(vertices, faces, grid: Grid, debris: float = config.DEFAULTS["debris"], near_input=None):
+def solidify_open(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    grid: Grid,
+    debris: float = config.DEFAULTS["debris"],
+    near_input: Proximity | None = None,
+) -> tuple[np.ndarray, tuple, dict]:
     """phi_M of an open soup of triangles, its surface, and a report.
 
     1. Weights: 1 / the number of layers where each triangle lies (winding.layer_counts), so
@@ -260,7 +268,7 @@ def _add_caps(
     flat: tuple,
     grid: Grid,
     tol: float,
-    near_input,
+    near_input: Proximity,
     report: dict,
 ) -> None:
     """Step 3's caps: the faces of the zero level of 1/2 - w farther than `tol` from every input
@@ -314,7 +322,7 @@ def _area(v, f):
     return float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() / 2)
 
 
-def flat_caps(vertices, faces, tree, grid: Grid):
+def flat_caps(vertices: np.ndarray, faces: np.ndarray, tree: WindingTree, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     """Flat caps across the nearly planar openings that the winding number would close there too
     (the base of an object scanned standing on a table): (vertices (n, 3), faces (m, 3)).
 
@@ -386,17 +394,24 @@ class Proximity:
     """Which points lie near a triangle soup: a KD-tree of points on the soup no farther than
     about `spacing` mm from any of its points (`_surface_samples`)."""
 
-    def __init__(self, vertices, faces, spacing: float):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, spacing: float) -> None:
         pts = _surface_samples(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64), spacing)
         self.tree = cKDTree(pts)
 
-    def far(self, points, tolerance: float) -> np.ndarray:
+    def far(self, points: np.ndarray, tolerance: float) -> np.ndarray:
         """(k,) bool: True where a point is farther than `tolerance` mm from every sample."""
         d, _ = self.tree.query(np.asarray(points), distance_upper_bound=tolerance, workers=-1)
         return ~np.isfinite(d)
 
 
-def invented_faces(surface_vertices, surface_faces, vertices, faces, tolerance: float, near=None) -> np.ndarray:
+def invented_faces(
+    surface_vertices: np.ndarray,
+    surface_faces: np.ndarray,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    tolerance: float,
+    near: Proximity | None = None,
+) -> np.ndarray:
     """Faces of the solid's surface that no input triangle lies near: (m,) bool, True where the
     face's centroid is farther than `tolerance` mm from every sample of the input triangles
     (`near`: a Proximity of the input, built here when not given)."""
@@ -417,7 +432,12 @@ class Solid:
 
 
 def make_solid(
-    vertices, faces, grid: Grid, clean: bool, closed: bool, debris: float = config.DEFAULTS["debris"]
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    grid: Grid,
+    clean: bool,
+    closed: bool,
+    debris: float = config.DEFAULTS["debris"],
 ) -> Solid:
     """The solid of a repaired input mesh: `solidify` when it is closed, `solidify_open` when not,
     and its surface: the zero level of phi_M (OpenVDB, adaptivity config.SURFACE_ADAPTIVITY).

@@ -34,6 +34,8 @@ rim), so the field itself closes the hole. Three parts:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy import fft, ndimage
 
@@ -43,7 +45,12 @@ from vdbmold.grid import Grid
 from vdbmold.kernels.fast_winding import WindingTree, splat_area_vectors
 
 
-def layer_counts(vertices, faces, sigma: float = config.LAYER_SIGMA_MM, max_cells: int = config.LAYER_GRID_CELLS):
+def layer_counts(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    sigma: float = config.LAYER_SIGMA_MM,
+    max_cells: int = config.LAYER_GRID_CELLS,
+) -> np.ndarray:
     """How many layers of the soup lie where each triangle lies: (m,) int64, >= 1.
 
     The area vectors are splatted on a grid of spacing sigma / 1.5 (coarser if the model needs
@@ -127,7 +134,13 @@ def poisson_winding(tree: WindingTree, grid: Grid) -> np.ndarray:
     return w
 
 
-def winding_field(w: np.ndarray, exact, grid: Grid, near: np.ndarray, ambiguity: float = config.NEAR_AMBIGUITY):
+def winding_field(
+    w: np.ndarray,
+    exact: Callable[[np.ndarray], np.ndarray],
+    grid: Grid,
+    near: np.ndarray,
+    ambiguity: float = config.NEAR_AMBIGUITY,
+) -> tuple[np.ndarray, dict]:
     """The sign of w - 1/2 on every voxel centre, from w smoothed (`poisson_winding`, summed
     over the soups that make the surface) and `exact(points) -> (k,) w` (their trees).
 
@@ -164,7 +177,9 @@ def _pad_shape(shape, step):
     return tuple(int(-(-n // step)) + 1 for n in shape)
 
 
-def inside_on_grid(tree: WindingTree, grid: Grid, near: np.ndarray, coarse_step: int = 8, ambiguity: float = 0.1):
+def inside_on_grid(
+    tree: WindingTree, grid: Grid, near: np.ndarray, coarse_step: int = 8, ambiguity: float = 0.1
+) -> tuple[np.ndarray, np.ndarray, dict]:
     """The reference: w > 1/2 on every voxel centre with the tree alone, as few evaluated as the
     harmonic argument allows. w is exact on a lattice every `coarse_step` voxels; a cell whose
     corners lie clearly on one side (|w - 1/2| > ambiguity) and that holds no `near` voxel (so no

@@ -72,7 +72,7 @@ class LoadedMesh:
     refusal: str | None = None  # load(strict=False): why `design` would refuse it, else None
 
 
-def read_mesh(path):
+def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a mesh file; returns (vertices (n, 3) float64, faces (m, 3) int64) in file units."""
     path = Path(path)
     if not path.exists():
@@ -114,7 +114,7 @@ def read_mesh(path):
     return vertices, faces
 
 
-def diagnose(vertices, faces) -> MeshReport:
+def diagnose(vertices: np.ndarray, faces: np.ndarray) -> MeshReport:
     """Diagnostics of a triangle mesh (no repair)."""
     return _diagnose(vertices, faces)[0]
 
@@ -209,7 +209,13 @@ def _weld(vertices, faces):
     return uniq, inverse.reshape(-1)[faces], merged
 
 
-def load(path, size=None, units=None, params=None, strict: bool = True) -> LoadedMesh:
+def load(
+    path: str | Path,
+    size: float | None = None,
+    units: str | None = None,
+    params: dict | None = None,
+    strict: bool = True,
+) -> LoadedMesh:
     """Read, scale to mm, diagnose and repair a mesh file.
 
     Parameters

@@ -15,6 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import uuid
+from collections.abc import Iterable
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -30,7 +33,7 @@ _FIX = (
 )
 
 
-def openvdb():
+def openvdb() -> ModuleType:
     """The OpenVDB Python module, imported once; raises EnvironmentProblem with a fix.
 
     Loaded late, on first use: OpenVDB comes from the OS, not from the package's dependencies,
@@ -70,7 +73,7 @@ def _transform(grid: Grid):
     return vdb.createLinearTransform(m.tolist())
 
 
-def mesh_to_level_set(vertices, faces, grid: Grid, half_width: float) -> np.ndarray:
+def mesh_to_level_set(vertices: np.ndarray, faces: np.ndarray, grid: Grid, half_width: float) -> np.ndarray:
     """Narrow-band signed distance of a triangle mesh, as a dense array on `grid`.
 
     Parameters
@@ -108,7 +111,9 @@ def mesh_to_level_set(vertices, faces, grid: Grid, half_width: float) -> np.ndar
     return out
 
 
-def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adaptivity: float = 0.0):
+def level_set_to_mesh(
+    sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adaptivity: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh of the `isovalue` level of a dense signed distance array (mm).
 
     Returns (vertices (n, 3) float64 mm, faces (m, 3) int64); quads are split in two.
@@ -128,7 +133,7 @@ def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adapti
     return np.asarray(points, dtype=np.float64), tris[:, ::-1].copy()
 
 
-def write_grids(path, grids) -> None:
+def write_grids(path: str | Path, grids: Iterable[tuple]) -> None:
     """Write dense arrays as one ``.vdb`` file.
 
     grids : iterable of (name, array, kind) with kind "level_set" (float, background = the
@@ -182,7 +187,7 @@ def _stamp_content_uuid(path) -> None:
         f.write(stamp)
 
 
-def read_grid(path, name: str):
+def read_grid(path: str | Path, name: str) -> tuple[np.ndarray, Grid]:
     """Read one grid back as (dense float32 array, Grid)."""
     vdb = openvdb()
     g = vdb.read(str(path), name)

@@ -10,7 +10,9 @@ RING = np.array([(0, 0), (1, 0), (1, 1), (0, 1)], dtype=np.int64)
 
 
 @njit(**NUMBA)
-def dual_quads(edges_ijk, edges_axis, shape, origin, h, cell_id):
+def dual_quads(
+    edges_ijk: np.ndarray, edges_axis: np.ndarray, shape: np.ndarray, origin: np.ndarray, h: float, cell_id: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Dual vertices (mean of cut-edge midpoints per cell) and one quad per cut edge.
 
     edges_ijk : (e, 3) int64 voxel of each cut edge; edges_axis : (e,) int64 its axis
@@ -89,7 +91,7 @@ def _a2(v, i, j, k):
 
 
 @njit(**NUMBA)
-def split_quads(verts, quads, tiny):
+def split_quads(verts: np.ndarray, quads: np.ndarray, tiny: float) -> tuple[np.ndarray, np.ndarray]:
     """Two triangles per quad, along the shorter diagonal unless that one makes a degenerate
     triangle and the other does not. Returns (faces (2e, 3) int64 — the first triangles of all
     quads, then the second ones — and keep (2e,) bool, False for what is still degenerate)."""

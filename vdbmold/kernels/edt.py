@@ -142,7 +142,7 @@ def _as_seeds(mask):
     return m
 
 
-def distance(mask, sampling: float = 1.0) -> np.ndarray:
+def distance(mask: np.ndarray, sampling: float = 1.0) -> np.ndarray:
     """scipy.ndimage.distance_transform_edt(mask) as float32: at each True voxel, the distance
     (voxels x `sampling`) to the nearest False voxel; 0 at the False voxels; inf everywhere when
     there is none."""
@@ -151,7 +151,7 @@ def distance(mask, sampling: float = 1.0) -> np.ndarray:
     return _sqrt_inplace(d, np.float32(sampling))
 
 
-def nearest(seeds, sampling: float = 1.0, distances: bool = True):
+def nearest(seeds: np.ndarray, sampling: float = 1.0, distances: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
     """The nearest True voxel of `seeds` to every voxel: (distance float32 (voxels x `sampling`)
     or None, flat index int32 into the grid). Where two seeds are equally near, either may be
     the one. Raises ValueError when there is no seed."""

@@ -37,7 +37,9 @@ _STACK = 128
 
 
 @njit(**NUMBA)
-def solid_angle(ax, ay, az, bx, by, bz, cx, cy, cz):
+def solid_angle(
+    ax: float, ay: float, az: float, bx: float, by: float, bz: float, cx: float, cy: float, cz: float
+) -> float:
     """Signed solid angle of the triangle (a, b, c) seen from the origin (Van Oosterom-Strackee):
     positive when the triangle's normal (b - a) x (c - a) points away from the origin."""
     la = np.sqrt(ax * ax + ay * ay + az * az)
@@ -54,7 +56,7 @@ def solid_angle(ax, ay, az, bx, by, bz, cx, cy, cz):
 
 
 @njit(**NUMBA)
-def build_tree(tri, weight, leaf_size):
+def build_tree(tri: np.ndarray, weight: np.ndarray, leaf_size: int) -> tuple:
     """Binary tree over triangles already sorted along a space-filling curve.
 
     tri : (m, 3, 3) float64, weight : (m,) float64. Returns (start, end, left, right, centre,
@@ -213,7 +215,20 @@ def _winding_one(qx, qy, qz, tri, weight, start, end, left, right, centre, norma
 
 
 @njit(**NUMBA_PARALLEL)
-def winding_numbers(points, tri, weight, start, end, left, right, centre, normal, moment, radius, beta):
+def winding_numbers(
+    points: np.ndarray,
+    tri: np.ndarray,
+    weight: np.ndarray,
+    start: np.ndarray,
+    end: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+    centre: np.ndarray,
+    normal: np.ndarray,
+    moment: np.ndarray,
+    radius: np.ndarray,
+    beta: float,
+) -> np.ndarray:
     """Winding numbers (n,) float64 of points (n, 3) for the tree `build_tree` made."""
     n = points.shape[0]
     out = np.empty(n)
@@ -244,7 +259,7 @@ def winding_numbers(points, tri, weight, start, end, left, right, centre, normal
 
 
 @njit(**NUMBA_PARALLEL)
-def winding_exact(points, tri, weight):
+def winding_exact(points: np.ndarray, tri: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """The same sum without a tree: O(points x triangles), for tests and tiny inputs."""
     n = points.shape[0]
     out = np.empty(n)
@@ -270,7 +285,9 @@ def winding_exact(points, tri, weight):
 
 
 @njit(**NUMBA)
-def splat_area_vectors(tri, weight, origin, h, shape):
+def splat_area_vectors(
+    tri: np.ndarray, weight: np.ndarray, origin: np.ndarray, h: float, shape: np.ndarray
+) -> np.ndarray:
     """Weighted area vectors of triangles spread trilinearly from their centroids onto the voxel
     centres of a grid: (3, nx, ny, nz) float32, in voxel units (mm^2 / h^2). Centroids outside
     the grid are clamped to its border. (float32: a few hundred contributions per voxel.)"""
@@ -302,7 +319,7 @@ def splat_area_vectors(tri, weight, origin, h, shape):
 
 
 @njit(**NUMBA)
-def mark_near(tri, origin, h, shape):
+def mark_near(tri: np.ndarray, origin: np.ndarray, h: float, shape: np.ndarray) -> np.ndarray:
     """Voxels whose centre lies in the bounding box of a triangle grown to whole voxels (every
     voxel within ~0.9 voxel of a triangle, and some farther): (nx, ny, nz) bool."""
     out = np.zeros((shape[0], shape[1], shape[2]), dtype=np.bool_)
@@ -321,7 +338,7 @@ def mark_near(tri, origin, h, shape):
     return out
 
 
-def _morton(points, bits=21):
+def _morton(points: np.ndarray, bits: int = 21) -> np.ndarray:
     """Morton (z-order) keys of points (n, 3), uint64."""
     lo = points.min(axis=0)
     span = max(float(np.ptp(points, axis=0).max()), 1e-300)
@@ -350,7 +367,9 @@ class WindingTree:
     beta : float — a cluster is expanded beyond this many radii (BETA)
     """
 
-    def __init__(self, vertices, faces, weights=None, beta: float = BETA):
+    def __init__(
+        self, vertices: np.ndarray, faces: np.ndarray, weights: np.ndarray | None = None, beta: float = BETA
+    ) -> None:
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
         if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
@@ -367,14 +386,14 @@ class WindingTree:
         self.beta = float(beta)
         self.nodes = build_tree(self.tri, self.weight, LEAF_SIZE)
 
-    def __call__(self, points) -> np.ndarray:
+    def __call__(self, points: np.ndarray) -> np.ndarray:
         """(k,) float64 winding numbers of points (k, 3), mm."""
         p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
         if len(p) == 0:
             return np.zeros(0)
         return winding_numbers(p, self.tri, self.weight, *self.nodes, self.beta)
 
-    def exact(self, points) -> np.ndarray:
+    def exact(self, points: np.ndarray) -> np.ndarray:
         """The same without the expansion (every triangle summed): for checks on small inputs."""
         p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
         return winding_exact(p, self.tri, self.weight)

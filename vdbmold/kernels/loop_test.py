@@ -184,8 +184,20 @@ def _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, end_margin):
 
 @njit(**NUMBA_PARALLEL)
 def loop_test_graph(
-    cand_u, cand_v, parent, coords, exit_u, exit_v, phi_m, phi_h, shape, origin, h, max_loop, end_margin
-):
+    cand_u: np.ndarray,
+    cand_v: np.ndarray,
+    parent: np.ndarray,
+    coords: np.ndarray,
+    exit_u: np.ndarray,
+    exit_v: np.ndarray,
+    phi_m: np.ndarray,
+    phi_h: np.ndarray,
+    shape: np.ndarray,
+    origin: np.ndarray,
+    h: float,
+    max_loop: int,
+    end_margin: float,
+) -> np.ndarray:
     """The loop test on any graph (the tetrahedral reference): paths follow `parent` through
     node positions `coords`; exit_u/exit_v (c, 3) are the exit points; phi_M and phi_H are
     sampled on the voxel grid (flat fields, shape, origin, h); rays stop end_margin (mm) short
@@ -213,7 +225,20 @@ LOOP_CHUNK = 256
 
 
 @njit(**NUMBA_PARALLEL)
-def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h, shape, origin, h, max_loop):
+def loop_test(
+    cand_u: np.ndarray,
+    cand_v: np.ndarray,
+    exit_u: np.ndarray,
+    exit_v: np.ndarray,
+    parent: np.ndarray,
+    exit_points: np.ndarray,
+    phi_m: np.ndarray,
+    phi_h: np.ndarray,
+    shape: np.ndarray,
+    origin: np.ndarray,
+    h: float,
+    max_loop: int,
+) -> np.ndarray:
     """The loop test for every candidate edge (in parallel): 1 when the fan spanning the loop
     u -> w_u (u's path), w_u -> w_v (on dH), w_v -> v (v's path), v -> u meets the object, 0
     when not, -1 when the loop does not fit in max_loop points (then the edge is not cut).
@@ -255,7 +280,9 @@ def loop_test(cand_u, cand_v, exit_u, exit_v, parent, exit_points, phi_m, phi_h,
 
 
 @njit(**NUMBA_PARALLEL)
-def candidate_edges(side, exit_, exit_points, cut, axis, threshold):
+def candidate_edges(
+    side: np.ndarray, exit_: np.ndarray, exit_points: np.ndarray, cut: np.ndarray, axis: int, threshold: float
+) -> np.ndarray:
     """The candidate edges along `axis` (membrane_candidates): the flat index of each edge's
     lower voxel u, in C order, for edges between two voxels of one side (side > 0) with exits,
     not cut, whose exit points are more than `threshold` mm apart.

@@ -1,13 +1,14 @@
 """Kernels of the marching-cubes surfaces (parts/meshes.field_surface) and of the silicone pieces'
 doubled fields they mesh (parts/fields.enforce_complex)."""
 
+import numpy as np
 from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
-def lift_near_zero(f, tiny):
+def lift_near_zero(f: np.ndarray, tiny: float) -> int:
     """Every value of `f` strictly between -tiny and tiny set to tiny, in place (a surface through
     a sample makes degenerate faces). Returns how many were set."""
     nx, ny, nz = f.shape
@@ -25,7 +26,7 @@ def lift_near_zero(f, tiny):
 
 
 @njit(**NUMBA_PARALLEL)
-def mixed_cubes(f, mask):
+def mixed_cubes(f: np.ndarray, mask: np.ndarray) -> int:
     """The cubes of `f` (samples (i..i+1, j..j+1, k..k+1)) with a corner above 0 and one at or
     below it, the cubes marching cubes puts faces in, marked at their upper corner, as
     scikit-image's marching cubes reads its `mask`: mask[i + 1, j + 1, k + 1] (the first row of
@@ -91,7 +92,7 @@ def _complex_row(D, inside, zone, eps, i):
 
 
 @njit(**NUMBA_PARALLEL)
-def complex_signs(D, inside, zone, eps):
+def complex_signs(D: np.ndarray, inside: np.ndarray, zone: np.ndarray, eps: float) -> int:
     """The doubled field D (2 n - 1 points per axis of the voxel masks, n per axis) given the
     signs of the voxel complex of `inside` at the points whose cell touches `zone` (in place):
     the point 2 i + p (p 0 or 1 per axis) stands for the cell of the voxels i .. i + p - a voxel,

@@ -56,7 +56,7 @@ def _noise_at(x, y, z, perm, grad):
 
 
 @njit(**NUMBA_PARALLEL)
-def perlin_points(points, perm, grad):
+def perlin_points(points: np.ndarray, perm: np.ndarray, grad: np.ndarray) -> np.ndarray:
     """Noise at points (n, 3) float64 (in lattice units); perm: (512,) int64 (a permutation of
     0..255, twice); grad: (12, 3) float64. Returns (n,) float64."""
     n = points.shape[0]
@@ -84,7 +84,22 @@ def _grad_component(g, i, j, k, a, h):
 
 
 @njit(**NUMBA_PARALLEL)
-def displace(g, w, zone, origin, h, perm, grad, feature, sep, amplitude, safety, slope, eps, out):
+def displace(
+    g: np.ndarray,
+    w: np.ndarray,
+    zone: np.ndarray,
+    origin: np.ndarray,
+    h: float,
+    perm: np.ndarray,
+    grad: np.ndarray,
+    feature: float,
+    sep: np.ndarray,
+    amplitude: float,
+    safety: float,
+    slope: float,
+    eps: float,
+    out: np.ndarray,
+) -> tuple[float, int, int]:
     """The registration noise added to the side field g at the zone's voxels (flat indices), into
     `out` (fields.registration, which says what each step is for): the noise at the voxel's
     centre, an amplitude cut to what the surface's draft margin along `sep` allows (`safety`
@@ -133,7 +148,7 @@ def permutation(seed: int) -> np.ndarray:
     return np.concatenate([p, p])
 
 
-def perlin(points, seed: int, feature: float) -> np.ndarray:
+def perlin(points: np.ndarray, seed: int, feature: float) -> np.ndarray:
     """Noise of feature size `feature` (mm: the lattice spacing) at points (n, 3) mm."""
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64) / float(feature))
     return perlin_points(pts, permutation(seed), _GRAD)

@@ -15,7 +15,7 @@ def _popcount64(x):
 
 
 @njit(**NUMBA_PARALLEL)
-def hidden_counts(masks):
+def hidden_counts(masks: np.ndarray) -> np.ndarray:
     """For packed visibility masks (k, words) uint64, the number of samples hidden from both
     directions of every pair: (k, k) int64 (diagonal: hidden from that direction alone)."""
     k, words = masks.shape

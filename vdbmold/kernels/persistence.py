@@ -10,7 +10,9 @@ from vdbmold.kernels.unionfind import find as _find
 
 
 @njit(**NUMBA)
-def sweep_pairs(height, area, indptr, indices):
+def sweep_pairs(
+    height: np.ndarray, area: np.ndarray, indptr: np.ndarray, indices: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Pairs (max vertex, saddle vertex, pocket area) of the superlevel-set components.
 
     height : (n,) float64; area : (n,) float64 per-vertex area; indptr, indices : CSR vertex
@@ -59,7 +61,15 @@ def sweep_pairs(height, area, indptr, indices):
 
 
 @njit(**NUMBA_PARALLEL)
-def trapped_areas(points, area, indptr, indices, directions, tan_tilt, min_area):
+def trapped_areas(
+    points: np.ndarray,
+    area: np.ndarray,
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    directions: np.ndarray,
+    tan_tilt: float,
+    min_area: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """For each direction g, the area of the pockets that trap air: max -> saddle pairs of the
     height <p, g> whose pocket is at least min_area and deeper than what tilting by the angle
     with tangent tan_tilt drains (depth > horizontal max-to-saddle distance x tan_tilt).

@@ -52,7 +52,7 @@ def _zbuffer_into(px, faces, depth, ids, with_ids):
 
 
 @njit(**NUMBA)
-def zbuffer(px, faces, width, height):
+def zbuffer(px: np.ndarray, faces: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Depth (height, width) float64 (+inf where empty) and the nearest triangle's index
     (int32, -1 where empty), for vertices px (n, 3) in pixel coordinates and faces (m, 3)."""
     depth = np.full((height, width), np.inf)
@@ -62,7 +62,9 @@ def zbuffer(px, faces, width, height):
 
 
 @njit(**NUMBA_PARALLEL)
-def visibility(vertices, faces, points, bases, pixel, slack):
+def visibility(
+    vertices: np.ndarray, faces: np.ndarray, points: np.ndarray, bases: np.ndarray, pixel: float, slack: float
+) -> np.ndarray:
     """Which points escape toward the viewer, for many orthographic views at once.
 
     vertices : (n, 3) float64; faces : (m, 3) int64; points : (s, 3) float64 (already offset

@@ -22,7 +22,9 @@ RAY_JITTER = (1.234567e-5, 2.345678e-5)
 
 
 @njit(**NUMBA)
-def winding_along_axis(tri_idx, axis, shape, jitter_u, jitter_v):
+def winding_along_axis(
+    tri_idx: np.ndarray, axis: int, shape: np.ndarray, jitter_u: float, jitter_v: float
+) -> np.ndarray:
     """Winding numbers along `axis` for triangles given in voxel index space.
 
     tri_idx : (m, 3, 3) float64 — triangle vertices in fractional voxel indices
@@ -105,7 +107,7 @@ def winding_along_axis(tri_idx, axis, shape, jitter_u, jitter_v):
 
 
 @njit(**NUMBA_PARALLEL)
-def refine_nearest(nid, cp, origin, h):
+def refine_nearest(nid: np.ndarray, cp: np.ndarray, origin: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """One pass of closest-point propagation.
 
     nid : (nx, ny, nz) int32 — per voxel, the seed whose surface point is its current guess
@@ -150,7 +152,7 @@ def refine_nearest(nid, cp, origin, h):
 
 
 @njit(**NUMBA_PARALLEL)
-def seeds_near_sign_change(inside, mag, below, reach):
+def seeds_near_sign_change(inside: np.ndarray, mag: np.ndarray, below: float, reach: int) -> np.ndarray:
     """The extension's seeds (solid.extend_distance): voxels with mag < below whose window of
     (2 reach + 1)^3 voxels, clipped to the grid, holds both an inside and an outside voxel (the
     maximum and minimum filters of `inside` differ there; scipy's reflected border gives the

@@ -17,7 +17,7 @@ LEAF = 4
 
 
 @njit(**NUMBA)
-def build_bvh(tri):
+def build_bvh(tri: np.ndarray) -> tuple:
     """A BVH of triangles tri (F, 3, 3) float64.
 
     Returns (lo (n, 3), hi (n, 3): node boxes; child (n,) int64: the first of a node's two
@@ -141,7 +141,19 @@ def _triangle_t(tri, f, o, d):
 
 
 @njit(**NUMBA_PARALLEL)
-def first_hits(tri, lo, hi, child, start, count, order, depth, origins, vectors, tmin):
+def first_hits(
+    tri: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    child: np.ndarray,
+    start: np.ndarray,
+    count: np.ndarray,
+    order: np.ndarray,
+    depth: int,
+    origins: np.ndarray,
+    vectors: np.ndarray,
+    tmin: float,
+) -> np.ndarray:
     """For each segment origins[r] + t vectors[r], 0 <= t <= 1: the smallest t > tmin where it
     meets a triangle, or inf. (r,) float64."""
     R = origins.shape[0]

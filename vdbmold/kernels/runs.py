@@ -7,7 +7,7 @@ from vdbmold.config import NUMBA
 
 
 @njit(**NUMBA)
-def z_runs(mask, value):
+def z_runs(mask: np.ndarray, value: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The runs of voxels where mask == value along z, row by row (CSR): ptr (nx * ny + 1,), and
     each run's [lo, hi) along z. Row r is (r // ny, r % ny)."""
     nx, ny, nz = mask.shape

@@ -99,7 +99,16 @@ def _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label):
 
 
 @njit(**NUMBA)
-def dijkstra26(domain, shape, phi, eps, h, src, src_dist, src_label):
+def dijkstra26(
+    domain: np.ndarray,
+    shape: np.ndarray,
+    phi: np.ndarray,
+    eps: float,
+    h: float,
+    src: np.ndarray,
+    src_dist: np.ndarray,
+    src_label: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Multi-source Dijkstra on the 26-neighbour graph of the domain voxels.
 
     Works on the flat (C-order) grid directly: domain (N,) bool — no domain voxel may lie on the
@@ -176,7 +185,16 @@ def _upwind(T, v, s):
 
 
 @njit(**NUMBA)
-def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
+def fast_marching(
+    domain: np.ndarray,
+    shape: np.ndarray,
+    phi: np.ndarray,
+    eps: float,
+    h: float,
+    src: np.ndarray,
+    src_dist: np.ndarray,
+    src_label: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted fast marching, |grad T| = 1 / (phi^2 + eps), first-order upwind, 6 neighbours.
 
     Same grid conventions as `dijkstra26`. The label and parent of a voxel are those of its
@@ -263,7 +281,15 @@ def _neighbour26(grid_id, nodes_ijk, u, o):
 
 
 @njit(**NUMBA)
-def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_distance):
+def grow_regions(
+    grid_id: np.ndarray,
+    nodes_ijk: np.ndarray,
+    score: np.ndarray,
+    seed_node: np.ndarray,
+    seed_side: np.ndarray,
+    n_sides: int,
+    by_distance: bool,
+) -> np.ndarray:
     """Competitive region growing on a voxel set (26-neighbours).
 
     score : (n, n_sides) float64 — how much a node wants each side (higher first). Seeds start
@@ -310,7 +336,7 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
 
 
 @njit(**NUMBA)
-def node_components26(grid_id, nodes_ijk, member):
+def node_components26(grid_id: np.ndarray, nodes_ijk: np.ndarray, member: np.ndarray) -> tuple[np.ndarray, int]:
     """26-connected components of the nodes with `member` set, nodes at nodes_ijk with their ids
     in grid_id (-1 elsewhere): per node its component's label, 1, 2, ... in the order of each
     component's first node (0 for the others), and the count. With nodes in C order, the labels

@@ -65,7 +65,9 @@ def _root(parent, u):
 
 
 @njit(**NUMBA)
-def simple(side, cx, cy, cz, i, j, k, s, L):
+def simple(
+    side: np.ndarray, cx: np.ndarray, cy: np.ndarray, cz: np.ndarray, i: int, j: int, k: int, s: int, L: np.ndarray
+) -> bool:
     """Whether voxel (i, j, k) is simple in piece s (counted in it): its vertex figure in the
     piece's complex is contractible. L: a (3, 3, 3, 3) bool scratch array."""
     _local_links(side, cx, cy, cz, i, j, k, s, L)
@@ -119,7 +121,15 @@ def simple(side, cx, cy, cz, i, j, k, s, L):
 
 
 @njit(**NUMBA)
-def flip_simple(side, cx, cy, cz, cand, target, max_passes):
+def flip_simple(
+    side: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    cz: np.ndarray,
+    cand: np.ndarray,
+    target: np.ndarray,
+    max_passes: int,
+) -> int:
     """Move each candidate voxel cand[c] (m, 3) to the piece target[c] where it is simple in both
     its piece and the target piece, in passes over the candidates until none moves (or
     max_passes). side is changed in place; returns how many voxels moved. Voxels on the grid
@@ -154,7 +164,7 @@ def flip_simple(side, cx, cy, cz, cand, target, max_passes):
 
 
 @njit(**NUMBA)
-def fins(side, within):
+def fins(side: np.ndarray, within: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The voxels of `within` whose two neighbours along some axis are both of the other piece
     (a fin one voxel thick), one pass: (m, 3) int64 indices and (m,) int8 the other piece."""
     nx, ny, nz = side.shape

@@ -78,7 +78,9 @@ def _contractible(mask, sq, cube):
 
 
 @njit(**NUMBA)
-def grow_ball(piece, cut, cost, shape, seeds):
+def grow_ball(
+    piece: np.ndarray, cut: np.ndarray, cost: np.ndarray, shape: np.ndarray, seeds: np.ndarray
+) -> tuple[np.ndarray, int]:
     """Grow a ball through the piece from each seed in turn (a seed already reached is skipped).
 
     piece : uint8 flat, 1 inside (never on the box border); cut : uint8 flat cut bits, updated
@@ -172,7 +174,7 @@ def grow_ball(piece, cut, cost, shape, seeds):
 
 
 @njit(**NUMBA)
-def count_components26(mask, value):
+def count_components26(mask: np.ndarray, value: bool) -> int:
     """The number of 26-connected components of the voxels where mask == value, from their runs
     along z: each run is joined (union-find) to the runs it touches, diagonally included, in the
     rows (i - 1, j - 1..j + 1) and (i, j - 1). Memory goes with the runs, not the voxels."""
@@ -212,7 +214,9 @@ def count_components26(mask, value):
 
 
 @njit(**NUMBA_PARALLEL)
-def doubled_complex(piece, cx, cy, cz, lo, hi, D):
+def doubled_complex(
+    piece: np.ndarray, cx: np.ndarray, cy: np.ndarray, cz: np.ndarray, lo: np.ndarray, hi: np.ndarray, D: np.ndarray
+) -> tuple[int, int, int, int]:
     """A piece's cubical complex (release: voxels, uncut links, squares, cubes) over the voxel
     box [lo, hi) drawn into D, the box's doubled grid with one empty cell of margin (shape
     2 (hi - lo) + 1): voxel (i, j, k) at 2 ((i, j, k) - lo) + 1, its link, square or cube towards

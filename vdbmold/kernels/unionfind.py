@@ -1,13 +1,14 @@
 """Union-find on an int array of parents (path halving; the smaller root wins, so the result
 does not depend on the order of the unions), shared by the pouring and fabrication kernels."""
 
+import numpy as np
 from numba import njit
 
 from vdbmold.config import NUMBA
 
 
 @njit(**NUMBA)
-def find(parent, x):
+def find(parent: np.ndarray, x: int) -> int:
     while parent[x] != x:
         parent[x] = parent[parent[x]]
         x = parent[x]
@@ -15,7 +16,7 @@ def find(parent, x):
 
 
 @njit(**NUMBA)
-def union(parent, a, b):
+def union(parent: np.ndarray, a: int, b: int) -> None:
     ra = find(parent, a)
     rb = find(parent, b)
     if ra != rb:

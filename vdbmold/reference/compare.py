@@ -1,7 +1,7 @@
 """`vdbmold compare`: the voxel pipeline and the tetrahedral reference side by side.
 
 Both run on one input at matched resolution (the tets' target edge is the voxel size unless
-given), from the same parting directions, hull split and seam zone (`vdbmold.tet`). The voxel
+given), from the same parting directions, hull split and seam zone (reference/tet.py). The voxel
 design is written whole into OUT/voxel whatever happens to the reference; the reference's
 failure (TetGen refuses self-intersecting scans) is reported as such in compare.json and by the
 exit status, never hidden behind the voxel result.
@@ -20,6 +20,8 @@ Measures (compare.json):
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import trimesh
@@ -30,6 +32,7 @@ from vdbmold.analysis import cut_mesh, parting
 from vdbmold.errors import StageError
 from vdbmold.reference import tet
 from vdbmold.report import pictures
+from vdbmold.state import Design
 
 #: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
 PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
@@ -37,7 +40,7 @@ VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
 TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
 
 
-def sample_surface(vertices, faces, n, seed):
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -> np.ndarray:
     """n area-uniform points on a triangle mesh (none for an empty or zero-area mesh)."""
     f = np.asarray(faces, np.int64)
     if len(f) == 0:
@@ -48,7 +51,9 @@ def sample_surface(vertices, faces, n, seed):
     return parting.sample_surface(vertices, f, n, seed)[0]
 
 
-def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
+def surface_distances(
+    a_pts: np.ndarray, b_pts: np.ndarray, a_keep: np.ndarray | None = None, b_keep: np.ndarray | None = None
+) -> dict:
     """Symmetric Chamfer (mean of the two means) and Hausdorff distance between two point
     samples, over the points marked keep (distances still go to all points of the other)."""
     if len(a_pts) == 0 or len(b_pts) == 0:
@@ -70,7 +75,7 @@ def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
     }
 
 
-def side_agreement(design, res: tet.TetResult, n, rng):
+def side_agreement(design: Design, res: tet.TetResult, n: int, rng: np.random.Generator) -> dict:
     """Fraction of Omega's volume where the two side labels agree (uniform samples)."""
     g = design.grid
     lo = np.asarray(g.origin)
@@ -93,16 +98,16 @@ def side_agreement(design, res: tet.TetResult, n, rng):
 
 
 def run(
-    input_path,
-    params,
-    size=None,
-    units=None,
-    tet_edge=None,
-    samples=100000,
-    progress=None,
-    seed=0,
-    tet_timeout_s=3600.0,
-):
+    input_path: str | Path,
+    params: dict,
+    size: float | None = None,
+    units: str | None = None,
+    tet_edge: float | str | None = None,
+    samples: int = 100000,
+    progress: Callable | None = None,
+    seed: int = 0,
+    tet_timeout_s: float = 3600.0,
+) -> tuple[Design, tet.TetResult | None, dict]:
     """Both methods on one input; tet_edge: mm, None for the voxel size, or "paper".
     Returns (voxel design, tet result or None, compare dict)."""
     memory = {}
@@ -140,7 +145,7 @@ def run(
     return design, res, doc
 
 
-def _voxel_summary(design, memory: dict) -> dict:
+def _voxel_summary(design: Design, memory: dict) -> dict:
     """compare.json's `voxel`: the voxel design's grid, pieces, membranes, times and memory."""
     g = design.grid
     return {
@@ -160,7 +165,7 @@ def _voxel_summary(design, memory: dict) -> dict:
     }
 
 
-def _agreement(design, res: tet.TetResult, voxel: dict, tet_doc: dict, samples: int, seed: int) -> dict:
+def _agreement(design: Design, res: tet.TetResult, voxel: dict, tet_doc: dict, samples: int, seed: int) -> dict:
     """compare.json's `agreement`: sides, parting surfaces (whole and away from the seam zone),
     the time ratio over the matched stages, and whether each method's pieces release."""
     g = design.grid
@@ -188,7 +193,7 @@ def _agreement(design, res: tet.TetResult, voxel: dict, tet_doc: dict, samples: 
     }
 
 
-def write_outputs(folder, design, res, doc):
+def write_outputs(folder: Path, design: Design, res: tet.TetResult | None, doc: dict) -> None:
     """compare.json's companions: the tet surfaces as PLY and the side-by-side picture."""
     if res is None:
         return

@@ -26,7 +26,7 @@ from vdbmold.kernels.fast_winding import WindingTree
 from vdbmold.kernels.raster import zbuffer
 
 
-def scanner_directions(n: int, seed: int = 0, elevations=(12.0, 35.0, 60.0)):
+def scanner_directions(n: int, seed: int = 0, elevations: tuple = (12.0, 35.0, 60.0)) -> np.ndarray:
     """(n, 3) unit view directions (from the scanner towards the object), evenly round the object
     with jitter, at elevations cycling through `elevations` degrees above the table (never below)."""
     if n < 1:
@@ -40,15 +40,15 @@ def scanner_directions(n: int, seed: int = 0, elevations=(12.0, 35.0, 60.0)):
 
 
 def range_image(
-    vertices,
-    faces,
-    direction,
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    direction: np.ndarray,
     pixel: float,
     noise: float = 0.0,
-    rng=None,
+    rng: np.random.Generator | None = None,
     max_angle_deg: float = 80.0,
     return_source: bool = False,
-):
+) -> tuple:
     """One range scan: (vertices (n, 3), faces (m, 3)) of the surface seen along `direction`,
     sampled every `pixel` mm, triangles facing the scanner; with `return_source`, also the model
     face each scan vertex lies on (n,)."""
@@ -109,7 +109,14 @@ def _rotation(axis, angle):
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
 
 
-def stray_triangles(vertices, faces, n: int, rng, size: float = 2.0, depth=(2.0, 6.0)):
+def stray_triangles(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    size: float = 2.0,
+    depth: tuple = (2.0, 6.0),
+) -> tuple[np.ndarray, np.ndarray]:
     """`n` small random sheets (a few triangles each, about `size` mm) inside a closed model,
     `depth` mm below its surface: the inner layers and spikes a raw scan carries."""
     if n <= 0:
@@ -131,8 +138,8 @@ def stray_triangles(vertices, faces, n: int, rng, size: float = 2.0, depth=(2.0,
 
 
 def range_scans(
-    vertices,
-    faces,
+    vertices: np.ndarray,
+    faces: np.ndarray,
     scans: int = 10,
     triangles: int = 60000,
     noise: float = 0.15,
@@ -140,7 +147,7 @@ def range_scans(
     misalign_deg: float = 0.1,
     stray: int = 20,
     seed: int = 0,
-):
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Overlapping raw range scans of a closed model, aligned but not merged.
 
     Parameters
@@ -183,8 +190,14 @@ def range_scans(
 
 
 def remove_base(
-    vertices, faces, height: float = 0.3, rim: float = 2.0, rim_drop: float = 0.2, noise: float = 0.1, seed: int = 0
-):
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    height: float = 0.3,
+    rim: float = 2.0,
+    rim_drop: float = 0.2,
+    noise: float = 0.1,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
     """A scan of an object that stood on a table: faces below `height` mm above its lowest point
     that look down are gone; faces within `rim` mm above that which do not look up (the outer
     wall near the table, not a floor seen from above) are dropped at random with probability

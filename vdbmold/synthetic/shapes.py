@@ -5,6 +5,9 @@ All return (vertices (n, 3) float64 mm, faces (m, 3) int64), closed, outward-ori
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+
 import numpy as np
 from skimage import measure
 
@@ -47,7 +50,7 @@ def _frames(points):
     return tang, normals, binormals
 
 
-def tube(points, radius, sides=24):
+def tube(points: np.ndarray, radius: float | np.ndarray, sides: int = 24) -> tuple[np.ndarray, np.ndarray]:
     """A closed tube of `radius` around a closed polyline `points` (n, 3)."""
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3 or len(points) < 3:
@@ -74,7 +77,9 @@ def tube(points, radius, sides=24):
     return verts, faces.astype(np.int64)
 
 
-def torus_knot_tube(p=2, q=3, size=150.0, tube_ratio=0.18, samples=240, sides=20):
+def torus_knot_tube(
+    p: int = 2, q: int = 3, size: float = 150.0, tube_ratio: float = 0.18, samples: int = 240, sides: int = 20
+) -> tuple[np.ndarray, np.ndarray]:
     """A (p, q) torus knot as a tube, scaled so its longest side is `size` mm.
 
     The trefoil (2, 3) is vdbmold's default model: it has no parting that releases two plain
@@ -91,7 +96,9 @@ def torus_knot_tube(p=2, q=3, size=150.0, tube_ratio=0.18, samples=240, sides=20
     return v * (size / ext), f
 
 
-def torus(major=40.0, minor=12.0, major_sections=96, minor_sections=48, axis=2):
+def torus(
+    major: float = 40.0, minor: float = 12.0, major_sections: int = 96, minor_sections: int = 48, axis: int = 2
+) -> tuple[np.ndarray, np.ndarray]:
     """A torus around `axis` (0, 1 or 2) through the origin."""
     t = 2 * np.pi * np.arange(major_sections) / major_sections
     circle = np.column_stack([major * np.cos(t), major * np.sin(t), np.zeros_like(t)])
@@ -101,7 +108,7 @@ def torus(major=40.0, minor=12.0, major_sections=96, minor_sections=48, axis=2):
     return v, f
 
 
-def linked_rings(major=30.0, minor=8.0, sections=64):
+def linked_rings(major: float = 30.0, minor: float = 8.0, sections: int = 64) -> tuple[np.ndarray, np.ndarray]:
     """Two tori linked like chain links (one in the xy plane, one in the xz plane)."""
     v1, f1 = torus(major, minor, sections, sections // 2, axis=2)
     v2, f2 = torus(major, minor, sections, sections // 2, axis=1)
@@ -109,7 +116,7 @@ def linked_rings(major=30.0, minor=8.0, sections=64):
     return np.concatenate([v1, v2]), np.concatenate([f1, f2 + len(v1)])
 
 
-def write_stl(path, vertices, faces):
+def write_stl(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     """Binary STL, written with numpy only (deterministic bytes)."""
     tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -124,7 +131,9 @@ def write_stl(path, vertices, faces):
         fh.write(rec.tobytes())
 
 
-def implicit_mesh(sdf, lo, hi, h=1.0):
+def implicit_mesh(
+    sdf: Callable[..., np.ndarray], lo: tuple, hi: tuple, h: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Closed mesh of {sdf < 0}: sdf(X, Y, Z) on a grid of spacing h over [lo, hi] (padded),
     by marching cubes (scikit-image), oriented outward."""
     lo = np.asarray(lo, dtype=np.float64) - 2 * h
@@ -146,7 +155,15 @@ def _box(X, Y, Z, c, half):
     return np.linalg.norm(np.maximum(q, 0), axis=0) + np.minimum(q.max(axis=0), 0)
 
 
-def crown(prongs=5, radius=30.0, wall=6.0, height=20.0, prong_height=15.0, prong_radius=4.0, h=1.0):
+def crown(
+    prongs: int = 5,
+    radius: float = 30.0,
+    wall: float = 6.0,
+    height: float = 20.0,
+    prong_height: float = 15.0,
+    prong_radius: float = 4.0,
+    h: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
     """A ring (a tube wall) with `prongs` round prongs standing on its top rim, base at z = 0."""
     if prongs < 1:
         raise InputError(f"a crown needs at least one prong, got {prongs}")
@@ -168,7 +185,9 @@ def crown(prongs=5, radius=30.0, wall=6.0, height=20.0, prong_height=15.0, prong
     return implicit_mesh(sdf, (-ext, -ext, 0.0), (ext, ext, height + prong_height), h)
 
 
-def u_shape(width=60.0, height=50.0, thickness=12.0, depth=20.0, h=1.0):
+def u_shape(
+    width: float = 60.0, height: float = 50.0, thickness: float = 12.0, depth: float = 20.0, h: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """A U standing upright (arms along +z), base at z = 0."""
 
     def sdf(X, Y, Z):
@@ -180,7 +199,9 @@ def u_shape(width=60.0, height=50.0, thickness=12.0, depth=20.0, h=1.0):
     return implicit_mesh(sdf, (-width / 2, -depth / 2, 0.0), (width / 2, depth / 2, height), h)
 
 
-def vessel(height=90.0, radius=32.0, wall=4.0, base=6.0, h=1.0):
+def vessel(
+    height: float = 90.0, radius: float = 32.0, wall: float = 4.0, base: float = 6.0, h: float = 1.0
+) -> tuple[np.ndarray, np.ndarray]:
     """A vase standing on a flat base at z = 0: a belly, a narrower neck and a flared lip, open at
     the top, a wall `wall` mm thick and a solid bottom `base` mm thick (a solid of revolution)."""
     if not (0 < wall < radius and 0 < base < height):
@@ -211,7 +232,7 @@ def _smooth_union(a, b, k):
     return b * (1 - hh) + a * hh - k * hh * (1 - hh)
 
 
-def critter(h=1.0):
+def critter(h: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """A small animal sitting on a flat base at z = 0 (about 100 x 50 x 85 mm): a body, a head
     that overhangs it, two ears and a tail, blended smoothly; undercuts under the head and the
     tail, and nothing hidden from a scanner above the table but the base."""
