@@ -202,11 +202,10 @@ def complex_signs(D, inside, zone, eps):
 
 
 def fast_marching(domain, phi, eps, h, src, src_dist):
-    """kernels.escape.fast_marching in plain Python on a 3D grid: a heap of (time, voxel) with
+    """kernels.shortest_paths.fast_marching in plain Python on a 3D grid: a heap of (time, voxel) with
     stale entries skipped, each trial voxel solved from its accepted 6-neighbours (the smaller of
     the two along each axis), its label and parent those of the accepted neighbour with the
     smallest time. Returns (T, label, parent) flat, as the kernel does."""
-
     shape = domain.shape
     n = domain.size
     T = np.full(n, np.inf)
@@ -311,7 +310,7 @@ def displace(g, w, zone, origin, h, seed, feature, sep, amplitude, safety, slope
 
 
 def _trilinear(f, shape, origin, h, p):
-    """kernels.cuts._trilinear in plain Python: the trilinear value of the flat field f at p."""
+    """kernels.loop_test._trilinear in plain Python: the trilinear value of the flat field f at p."""
     g = [min(max((p[a] - origin[a]) / h, 0.0), shape[a] - 1.000001) for a in range(3)]
     i, j, k = (int(x) for x in g)
     fx, fy, fz = g[0] - i, g[1] - j, g[2] - k
@@ -326,7 +325,7 @@ def _trilinear(f, shape, origin, h, p):
 
 
 def loop_test(u, v, eu, ev, parent, exit_points, phi_m, phi_h, shape, origin, h, max_loop):
-    """kernels.cuts.loop_test one candidate at a time in plain Python: u's path to its exit, the
+    """kernels.loop_test.loop_test one candidate at a time in plain Python: u's path to its exit, the
     exit-to-exit segment every half voxel with two Newton steps onto phi_H = 0, v's path back,
     and every ray of the fan from the loop's centroid marched from the centroid itself
     (1 hits, 0 misses, -1 more than max_loop points)."""
@@ -388,7 +387,7 @@ def loop_test(u, v, eu, ev, parent, exit_points, phi_m, phi_h, shape, origin, h,
 
 
 def edge_cells(cut, a, du, dv, shape):
-    """release._edge_cells from the indices of the cut edges (as it was): each edge (i, j, k)
+    """release._edge_cells from the indices of the cut edges: each edge (i, j, k)
     of axis a marks the cell at (i, j, k) minus du along the next axis and dv along the one
     after, where that cell exists."""
     u, v = (a + 1) % 3, (a + 2) % 3
@@ -403,10 +402,9 @@ def edge_cells(cut, a, du, dv, shape):
 
 
 def betti_numbers(piece, cuts):
-    """release.betti_numbers as it was: the links, squares and cubes as whole-grid numpy arrays
+    """release.betti_numbers with whole-grid numpy arrays: the links, squares and cubes
     (release._complex), b0 by union-find over the linked voxels, b2 from the complement of the
     complex drawn on the doubled grid of the piece's box, labelled by scipy (26-connected)."""
-
     piece = np.asarray(piece, dtype=bool)
     if not piece.any():
         return (0, 0, 0)

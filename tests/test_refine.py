@@ -1,4 +1,4 @@
-"""--refine N (refine.py): the coarse grid's mapping to the fine one, pooling and upsampling against
+"""--refine N (analysis/refine.py): the coarse grid's mapping to the fine one, pooling and upsampling against
 naive loops, the membranes' transfer keeping the pieces' topology, the agreement measure, and the
 refined analysis against a uniform run on primitives."""
 
@@ -177,7 +177,7 @@ def test_flip_simple_moves_only_what_keeps_the_topology():
 
 
 def _fin_targets(side, within):
-    """kernels/refine.fins as an array, and the same from numpy slices."""
+    """kernels/simple_points.fins as an array, and the same from numpy slices."""
 
     ijk, to = fins(side, within)
     out = np.zeros(side.shape, np.int8)

@@ -1,4 +1,4 @@
-"""The synthetic scanner (scan_sim.py) delivers what a scanner would, deterministically."""
+"""The synthetic scanner (synthetic/scan_sim.py) delivers what a scanner would, deterministically."""
 
 import numpy as np
 import trimesh

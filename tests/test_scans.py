@@ -1,4 +1,4 @@
-"""Real scans as they come (issue 12): overlapping range scans and a scan missing its base
+"""Real scans as they come: overlapping range scans and a scan missing its base
 become one solid, what was invented is measured, a one-sided scan is refused, and the
 analysis runs on the solid's surface. The scans are made by vdbmold's own scanner."""
 

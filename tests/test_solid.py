@@ -71,7 +71,7 @@ def test_too_coarse_a_grid_is_refused_with_a_voxel_size():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_extension_seeds_are_the_filters_of_the_sign(seed):
-    """kernels.solid.seeds_near_sign_change against scipy's 5^3 maximum and minimum filters of
+    """kernels.ray_winding.seeds_near_sign_change against scipy's 5^3 maximum and minimum filters of
     the sign (reflected at the grid's border) and the band threshold, on ragged random solids
     that touch the grid's border."""
 

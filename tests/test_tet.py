@@ -150,7 +150,7 @@ def test_graph_loop_test_equals_the_voxel_loop_test(trefoil_candidates):
 
 
 def test_loop_test_is_the_plain_python_version(trefoil_candidates):
-    """kernels.cuts.loop_test (candidates in order of their exit pair, one projected segment per
+    """kernels.loop_test.loop_test (candidates in order of their exit pair, one projected segment per
     run of a pair, every ray's first sample shared) against one candidate at a time in plain
     Python, with the grid's own max_loop and with one so short that some loops do not fit."""
 

@@ -156,7 +156,7 @@ def extract(
         verts[touch_m] = project(verts[touch_m], object_sdf, grid)
     # orientation: reverse the ring where the face must point the other way
     qv = np.where(fdir[:, None] > 0, qv, qv[:, ::-1])
-    # two triangles per quad (kernels/membranes.py: shorter diagonal, avoiding degenerate ones)
+    # two triangles per quad (kernels/dual_contouring.split_quads: shorter diagonal, avoiding degenerate ones)
     tiny = (1e-9 * grid.voxel_size) ** 2
     faces, keep = split_quads(verts, np.ascontiguousarray(qv), tiny)
     tags_f = np.concatenate([ftags, ftags])

@@ -12,7 +12,7 @@ Solvers (`--escape-solver`), chosen through SOLVERS:
   the first-order error; the design's choice);
 - dijkstra: 26-neighbour Dijkstra, edge cost = length / (phi_mid^2 + eps) at the edge midpoint
   (the paper's discrete method on a voxel graph).
-Both carry exit labels with the front (kernels/escape.py).
+Both carry exit labels with the front (kernels/shortest_paths.py).
 
 The parting cut: a grid edge between two 6-neighbour voxels of Omega is cut when their sides
 differ. Cut flags are three boolean arrays (x-, y- and z-edges), the extractor's input.

@@ -5,7 +5,7 @@ u -> w_u (u's escape path), w_u -> w_v (the exit-to-exit segment projected onto 
 w_v -> v (v's path), v -> u. When a fan spanning the loop (from its centroid) meets the object,
 the silicone would wrap the object there: the edge is cut (a membrane). Only edges whose exits
 are more than `prefilter` voxels apart can pass, which prunes almost every edge first; the
-candidates are tested in parallel (kernels/cuts.py: rays from the centroid to the loop, marched
+candidates are tested in parallel (kernels/loop_test.py: rays from the centroid to the loop, marched
 by sphere tracing on phi_M, so nothing thinner than the loop spacing is skipped).
 """
 
@@ -30,7 +30,7 @@ def membrane_candidates(
 ) -> list:
     """Per axis, (ijk, u, v, exit of u, exit of v) of the uncut same-side edges whose exits lie
     more than `prefilter` voxels apart: u, v the flat indices of the edge's two voxels, ijk u's
-    index arrays (one pass over the grid per axis, kernels.cuts.candidate_edges)."""
+    index arrays (one pass over the grid per axis, kernels/loop_test.candidate_edges)."""
     out = []
     shape = grid.shape
     side = np.ascontiguousarray(side, dtype=np.int8)

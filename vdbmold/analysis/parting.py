@@ -6,7 +6,7 @@ d when the ray p + t d (t > 0), started a hair off the surface along the normal,
 test uses vdbmold's z-buffer seen from d (kernels/raster.py); faces parallel to d (zero draft)
 release, and so do faces up to DRAFT_TOLERANCE_DEG past parallel (silicone bends that much).
 Surface samples are area-uniform, so counts are areas. The pair (d1, d2) that minimises the area hidden from both is found by an
-exhaustive search over packed bit masks (kernels/parting.py); ties go to the more nearly
+exhaustive search over packed bit masks (kernels/pair_search.py); ties go to the more nearly
 opposite pair, then to the earlier candidate (axes first), so a box parts along an axis.
 """
 
@@ -131,7 +131,7 @@ def parting_directions(
     pixel: float | None = None,
     seed: int = 0,
 ) -> PartingDirections:
-    """The pair of draw directions that leaves the least surface hidden (DESIGN.md stage 2)."""
+    """The pair of draw directions that leaves the least surface hidden (docs/method.md, stage 2)."""
     v = np.asarray(vertices, dtype=np.float64)
     if samples < 100:
         raise InputError(f"need at least 100 surface samples, got {samples}")

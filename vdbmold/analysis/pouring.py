@@ -9,7 +9,7 @@ pocket counts when it is at least MIN_POCKET_AREA and tilting the mold by alpha 
 (its depth exceeds its max-to-saddle horizontal distance x tan alpha). The score of g is the
 area of the pockets that count; the global maximum is the pour hole; every counted maximum
 gets a vent. The reported pockets and vents come from GUDHI; the search over hundreds of
-directions uses an equivalent union-find sweep (kernels/pouring.py, tested pair for pair
+directions uses an equivalent union-find sweep (kernels/persistence.py, tested pair for pair
 against GUDHI, and it also yields each pocket's area) on a decimated copy of the surface.
 
 Resin fills the object's shape (its cavity boundary is the object's surface). Silicone fills

@@ -1,9 +1,10 @@
 """Multiresolution (`--refine N`): the topology decided on a grid N times coarser, the parting
 surface refined on the design's own grid in a band round it.
 
-The paper names this its open problem; DESIGN.md's experiment found the topological decisions
-(which side each region escapes to, where membranes go) fast and stable at 1.5-2 mm, and the
-costly stages (escape distances on every voxel, the loop test) growing faster than the grid. So:
+The paper names this its open problem. The topological decisions (which side each region
+escapes to, where the membranes go) are cheap and stable on grids of 1.5-2 mm, while the costly
+stages (escape distances on every voxel, the loop test) grow faster than the grid; docs/refine.md
+has the times and how far the refined parting surface lies from a uniform run's. So:
 
 1. *Coarse grid.* Coarse voxel c covers the fine voxels [N c, N c + N) along each axis, so a
    coarse face is exactly a plane of N x N fine faces and a coarse label an N^3 block of fine
@@ -21,7 +22,7 @@ costly stages (escape distances on every voxel, the loop test) growing faster th
    distance is the coarse escape distance interpolated there and whose side is its coarse side
    (the boundary values from the coarse solution), together with the fine escape targets inside
    the band. Each band voxel then moves to the side of the front that reached it first, but only
-   where the move keeps both pieces' topology (a simple voxel, kernels/refine.py), in passes until
+   where the move keeps both pieces' topology (a simple voxel, kernels/simple_points.py), in passes until
    nothing moves: the fine pieces keep the coarse pieces' Betti numbers, so the balls stay balls
    and no tunnel needs cutting on the fine grid.
 4. *Membranes.* The coarse membranes (loop test plus the coarse repairs) become their fine faces,
@@ -120,7 +121,7 @@ def _pair(arr, a):
 
 @dataclass
 class Coarse:
-    """The coarse grid's analysis (refine.py, steps 1-2)."""
+    """The coarse grid's analysis (steps 1-2 of the module's docstring)."""
 
     grid: Grid
     n: int
@@ -350,8 +351,8 @@ def _move_band_voxels(
 
 
 def clear_fins(side: np.ndarray, membrane: tuple, within: np.ndarray, rounds: int) -> int:
-    """Fins of one piece into the other (kernels/refine.fins) within `within` moved to the other
-    piece where that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move
+    """Fins of one piece into the other (kernels/simple_points.fins) within `within` moved to the other
+    piece where that keeps both pieces' topology (kernels/simple_points.flip_simple), in rounds (a move
     can leave a new fin behind; two fins can trade places for ever: `rounds` caps it). In place;
     returns the moves."""
     total = 0

@@ -4,7 +4,7 @@ A piece is the set of its voxels, linked along every grid edge that is not cut, 
 wherever four linked voxels close a 2 x 2 and a cube wherever eight close a 2 x 2 x 2 (the
 cubical complex of the voxel centres, 6-connectivity), drawn on a grid of twice the resolution
 over the piece's box (voxels at odd coordinates, links, squares and cubes between them;
-kernels.release.doubled_complex, which counts the cells as it draws them). Its Betti numbers:
+kernels/topology.doubled_complex, which counts the cells as it draws them). Its Betti numbers:
 - b0 (components): the drawing's 6-connected components (a link joins its two voxels);
 - the Euler characteristic chi = V - E + F - C from the counts;
 - b2 (cavities): the complement's 26-connected components but the outer one;
@@ -288,15 +288,16 @@ def _edge_cells(cut, a, du, dv, shape):
     return np.asarray(cut, dtype=bool)[tuple(sl)]
 
 
-# Measured at 1.5 mm (membrane edges the last release step added, goblet / dragon): power 0:
-# 18698 / 3925, 1: 3 / 1571, 2: 619 / 2223, 3: 1615 / 2618. Higher powers find the neck of a
-# synthetic ring more surely but cut real pieces more.
+# The membrane edges the last release step adds at 1.5 mm, goblet / dragon, for each power
+# (tools/bench_release.py --voxel-sizes 1.5, with THIN_POWER set): power 0: 18698 / 3925,
+# 1: 3 / 1571, 2: 619 / 2223, 3: 1615 / 2618. Higher powers find the neck of a synthetic ring
+# more surely but cut real pieces more.
 THIN_POWER = 1.0
 
 
 def cut_to_ball(piece: np.ndarray, cuts: tuple) -> tuple:
     """New cut edges that make each component of a piece (bool voxels, with `cuts` as gaps) a
-    topological ball, placed across the thinnest sections of its rings (kernels.release).
+    topological ball, placed across the thinnest sections of its rings (kernels/topology.grow_ball).
     Returns the three new-cut arrays (empty where the piece already is a ball)."""
     piece = np.asarray(piece, dtype=bool)
     out = tuple(np.zeros(np.shape(c), dtype=bool) for c in cuts)
@@ -445,13 +446,12 @@ def make_release(
     restore the fewest membrane edges that reconnect crumbs; drop membrane islands that touch
     nothing (kept where dropping them opens a tunnel); then cut every remaining tunnel across
     its thinnest section (`cut_to_ball`), take back the cuts not needed (`trim_cuts`) and report
-    where the others lie. (A second loop test with a looser
-    prefilter before the last step closed 125 of the 240 tunnels it met on the shared models at
-    2, 1.5 and 1 mm, 124 of them on the birdbath scan; but the last step alone made less membrane
-    there (10.3 instead of 13.3 cm^2 at 1 mm) and the stage took 77 instead of 129 s over all
-    those runs (tools/bench_release.py): dropped.) `first_step` names where `membrane` came from
-    in the report's steps. Returns (side, parting, membrane,
-    pieces, report).
+    where the others lie. There is no second loop test with a looser prefilter before the last
+    step: one closed 125 of the 240 tunnels it met on the shared models at 2, 1.5 and 1 mm (124
+    of them on the birdbath scan), but the last step alone makes less membrane there (10.3
+    instead of 13.3 cm^2 at 1 mm) and the stage takes 77 instead of 129 s over all those runs
+    (tools/bench_release.py). `first_step` names where `membrane` came from in the report's
+    steps. Returns (side, parting, membrane, pieces, report).
     """
     steps = []
     parting = parting_of(side)

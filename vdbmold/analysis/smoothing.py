@@ -6,7 +6,7 @@
     polyline ends and corners stay), then vertices classed on M or dH are projected back there.
 (b) The other vertices are smoothed towards the mean of their mesh neighbours, polylines fixed;
     those classed on M or dH are projected back.
-Damping 0.5 (DESIGN.md). A vertex move that would flip a face against its original normal is
+Damping 0.5, the paper's value. A vertex move that would flip a face against its original normal is
 undone, so no face flips.
 """
 

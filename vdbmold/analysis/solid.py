@@ -4,7 +4,7 @@ its surface (the zero level), which the later stages analyse instead of the inpu
 A closed input (every edge shared; overlapping closed shells and non-manifold edges allowed)
 takes the exact path below. An open one (holes, several overlapping scans, a base never seen)
 takes `solidify_open`: the sign from the generalized winding number of all its parts together
-(winding.py), its surface from that field, phi_M from that surface. Either way `make_solid`
+(analysis/winding.py), its surface from that field, phi_M from that surface. Either way `make_solid`
 measures what was invented: the share of the solid's surface that no input triangle lies near.
 
 Closed input
@@ -12,7 +12,7 @@ Closed input
 1. Distances near the surface: OpenVDB's mesh-to-level-set gives the exact distance to the
    closest triangle in a narrow band (VDB_HALF_WIDTH voxels).
 2. Inside or outside: ray-stab winding numbers along x, y and z with a majority vote
-   (kernels/solid.py). They are exact at voxel centres for a closed mesh, and survive the
+   (kernels/ray_winding.py). They are exact at voxel centres for a closed mesh, and survive the
    cracks, overlapping shells and non-manifold pieces of a repaired scan. OpenVDB's own sign
    is not used: on closed meshes it is wrong in walls thinner than its band (measured: 30-310
    voxels on fertility, armadillo and the goblet at 128 voxels across, every one confirmed
@@ -21,7 +21,7 @@ Closed input
    EXTENSION_SEED_BAND voxels, within two voxels of a sign change) is p = x - phi * grad(phi);
    every voxel then takes the closest point of its nearest seed (Euclidean feature transform,
    scipy), and EXTENSION_PASSES passes over the 6 face neighbours let it take a neighbour's
-   closest point when that one is nearer (kernels/solid.py, `refine_nearest`). This is the
+   closest point when that one is nearer (kernels/ray_winding.py, `refine_nearest`). This is the
    closest-point extension of a level set: exact next to the surface, within a third of a voxel
    far from it (tests/test_solid.py measures it against analytic distances on a sphere, a
    torus and a box).

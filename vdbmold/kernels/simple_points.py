@@ -1,6 +1,6 @@
-"""Kernels of --refine (refine.py): topology-preserving relabelling of voxels between the pieces.
+"""Kernels of --refine (analysis/refine.py): topology-preserving relabelling of voxels between the pieces.
 
-A piece's complex (release.py) has its voxels as vertices, the uncut faces between two of its
+A piece's complex (analysis/release.py) has its voxels as vertices, the uncut faces between two of its
 voxels as edges, four such edges round a grid line as a square, six squares round a grid point
 as a cube. Taking a voxel v out of a piece keeps the piece's homotopy type (so its Betti numbers)
 when v's vertex figure in the complex is contractible: its vertices are v's edges (at most six

@@ -34,8 +34,9 @@ from vdbmold.reference import tet
 from vdbmold.report import pictures
 from vdbmold.state import Design
 
-#: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
 PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
+#: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull), and
+#: its own stages that do their work
 VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
 TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
 
