@@ -68,15 +68,24 @@ def surface(vertices: np.ndarray, faces: np.ndarray) -> Surface:
 def decimate(
     vertices: np.ndarray, faces: np.ndarray, target_vertices: int = SCORING_VERTICES
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Vertex clustering on a grid sized for about `target_vertices` vertices (mean position per
-    cell); degenerate and repeated faces are dropped. Meshes already small enough are kept."""
+    """Vertex clustering (`cluster_vertices`) on a grid sized for about `target_vertices`
+    vertices. Meshes already small enough are kept."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if len(v) <= target_vertices:
         return v, f
     tri = v[f]
     total = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() / 2
-    cell = np.sqrt(total / target_vertices)
+    return cluster_vertices(v, f, np.sqrt(total / target_vertices))
+
+
+def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering on a grid of `cell` mm from the vertices' lowest corner: one vertex per
+    occupied cell at the mean position of its vertices (cells numbered in the order of their
+    indices), faces that collapse or repeat another dropped (the first kept, in order). Every
+    cell keeps its vertex, used or not. Returns (vertices (n, 3) float64, faces (m, 3) int64)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
     key = np.floor((v - v.min(axis=0)) / cell).astype(np.int64)
     # cells and faces numbered by one int64 each, in the order of their rows (np.unique over
     # rows, axis=0, sorts them as records: three times as long)

@@ -36,7 +36,7 @@ from vdbmold.state import Design
 
 PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
 #: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull), and
-#: its own stages that do their work
+#: the tet stages that do that work
 VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
 TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
 
