@@ -65,7 +65,7 @@ def _sift_down(hk, hv, pos, i, size, k, node):
 
 
 @njit(**NUMBA)
-def _push_or_decrease(hk, hv, pos, node, k, size):
+def heap_push_or_decrease(hk: np.ndarray, hv: np.ndarray, pos: np.ndarray, node: int, k: float, size: int) -> int:
     """Insert `node` with key k, or lower its key to k. Returns the new heap size."""
     p = pos[node]
     if p < 0:
@@ -76,7 +76,7 @@ def _push_or_decrease(hk, hv, pos, node, k, size):
 
 
 @njit(**NUMBA)
-def _pop(hk, hv, pos, size):
+def heap_pop(hk: np.ndarray, hv: np.ndarray, pos: np.ndarray, size: int) -> tuple[int, int]:
     """Remove the smallest entry; returns (node, new size)."""
     top = hv[0]
     pos[top] = -2
@@ -94,7 +94,7 @@ def _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label):
         if src_dist[s] < dist[u]:
             dist[u] = src_dist[s]
             label[u] = src_label[s]
-            size = _push_or_decrease(hk, hv, pos, u, dist[u], size)
+            size = heap_push_or_decrease(hk, hv, pos, u, dist[u], size)
     return size
 
 
@@ -134,7 +134,7 @@ def dijkstra26(
     hv = np.empty(cap, dtype=np.int32)
     size = _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label)
     while size > 0:
-        u, size = _pop(hk, hv, pos, size)
+        u, size = heap_pop(hk, hv, pos, size)
         du = dist[u]
         pu = phi[u]
         lu = label[u]
@@ -148,7 +148,7 @@ def dijkstra26(
                 dist[v] = nd
                 label[v] = lu
                 parent[v] = u
-                size = _push_or_decrease(hk, hv, pos, v, nd, size)
+                size = heap_push_or_decrease(hk, hv, pos, v, nd, size)
     return dist, label, parent
 
 
@@ -229,11 +229,11 @@ def fast_marching(
         p = pos[u]
         if src_dist[s] < (hk[p] if p >= 0 else INF):
             label[u] = src_label[s]
-            size = _push_or_decrease(hk, hv, pos, u, src_dist[s], size)
+            size = heap_push_or_decrease(hk, hv, pos, u, src_dist[s], size)
     while size > 0:
         u = hv[0]
         T[u] = hk[0]
-        u, size = _pop(hk, hv, pos, size)
+        u, size = heap_pop(hk, hv, pos, size)
         for q in range(6):
             ax = q >> 1
             st = sx if ax == 0 else (sy if ax == 1 else 1)
@@ -263,7 +263,7 @@ def fast_marching(
             if nt < (hk[pv] if pv >= 0 else INF):
                 label[v] = label[best_nb]
                 parent[v] = best_nb
-                size = _push_or_decrease(hk, hv, pos, v, nt, size)
+                size = heap_push_or_decrease(hk, hv, pos, v, nt, size)
     return T, label, parent
 
 
@@ -310,7 +310,7 @@ def grow_regions(
         u = seed_node[s]
         sd = seed_side[s] - 1
         key[sd, u] = 0.0 if by_distance else -1e30
-        size[sd] = _push_or_decrease(hk[sd], hv[sd], pos[sd], u, key[sd, u], size[sd])
+        size[sd] = heap_push_or_decrease(hk[sd], hv[sd], pos[sd], u, key[sd, u], size[sd])
     while True:
         best = -1
         bk = INF
@@ -320,7 +320,7 @@ def grow_regions(
                 best = sd
         if best < 0:
             break
-        u, size[best] = _pop(hk[best], hv[best], pos[best], size[best])
+        u, size[best] = heap_pop(hk[best], hv[best], pos[best], size[best])
         if side[u] != 0:
             continue
         side[u] = best + 1
@@ -331,7 +331,7 @@ def grow_regions(
             kv = key[best, u] + LENGTHS26[o] if by_distance else -score[v, best]
             if kv < key[best, v]:
                 key[best, v] = kv
-                size[best] = _push_or_decrease(hk[best], hv[best], pos[best], v, kv, size[best])
+                size[best] = heap_push_or_decrease(hk[best], hv[best], pos[best], v, kv, size[best])
     return side
 
 

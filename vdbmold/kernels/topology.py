@@ -21,7 +21,7 @@ from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
 from vdbmold.kernels.runs import z_runs
-from vdbmold.kernels.shortest_paths import _pop, _push_or_decrease
+from vdbmold.kernels.shortest_paths import heap_pop, heap_push_or_decrease
 from vdbmold.kernels.unionfind import union as _union
 
 # directions 0..5: +x, -x, +y, -y, +z, -z
@@ -110,9 +110,9 @@ def grow_ball(
         if pos[v0] != -1 or piece[v0] == 0:
             continue
         dist[v0] = 0.0
-        n = _push_or_decrease(hk, hv, pos, v0, 0.0, 0)
+        n = heap_push_or_decrease(hk, hv, pos, v0, 0.0, 0)
         while n > 0:
-            v, n = _pop(hk, hv, pos, n)
+            v, n = heap_pop(hk, hv, pos, n)
             # links to voxels already in R
             avail = 0
             for d in range(6):
@@ -169,7 +169,7 @@ def grow_ball(
                     nd = dist[v] + 0.5 * (cost[v] + cost[w])
                     if nd < dist[w]:
                         dist[w] = nd
-                        n = _push_or_decrease(hk, hv, pos, w, nd, n)
+                        n = heap_push_or_decrease(hk, hv, pos, w, nd, n)
     return new, reached
 
 

@@ -86,7 +86,7 @@ def side_agreement(design: Design, res: tet.TetResult, n: int, rng: np.random.Ge
     while got < n and tried < 50 * n:
         p = lo + (hi - lo) * rng.random((n, 3))
         tried += n
-        inside = (tet._sample(design.object_sdf, g, p) > 0) & (tet._sample(design.hull_sdf, g, p) < 0)
+        inside = (tet.sample_field(design.object_sdf, g, p) > 0) & (tet.sample_field(design.hull_sdf, g, p) < 0)
         p = p[inside]
         ijk = np.clip(np.rint((p - lo) / g.voxel_size).astype(np.int64), 0, np.asarray(g.shape) - 1)
         sv = design.sides[tuple(ijk.T)]
@@ -117,7 +117,7 @@ def run(
         if event == "start":
             tet.reset_peak()
         else:
-            memory[stage] = round(tet._peak_mb(), 1)
+            memory[stage] = round(tet.peak_memory_mb(), 1)
         if progress:
             progress(stage, event, seconds)
 
@@ -175,8 +175,8 @@ def _agreement(design: Design, res: tet.TetResult, voxel: dict, tet_doc: dict, s
     a = sample_surface(vp.vertices, vp.faces, samples, seed)
     b = sample_surface(*res.parting_surface, samples, seed + 1)
     band = 0.5 * design.params["silicone_thickness"]
-    a_keep = tet._sample(design.hull_sdf, g, a) < -band if len(a) else None
-    b_keep = tet._sample(design.hull_sdf, g, b) < -band if len(b) else None
+    a_keep = tet.sample_field(design.hull_sdf, g, a) < -band if len(a) else None
+    b_keep = tet.sample_field(design.hull_sdf, g, b) < -band if len(b) else None
     return {
         "sides": side_agreement(design, res, samples, rng),
         "parting_surfaces": surface_distances(a, b),

@@ -79,7 +79,7 @@ class TetResult:
     report: dict = field(default_factory=dict)
 
 
-def _sample(field_, grid, points):
+def sample_field(field_: np.ndarray, grid: Grid, points: np.ndarray) -> np.ndarray:
     """Trilinear values of a voxel field at points (mm)."""
     g = (np.asarray(points, float) - np.asarray(grid.origin)) / grid.voxel_size
     return ndimage.map_coordinates(np.asarray(field_, np.float32), g.T, order=1, mode="nearest")
@@ -106,7 +106,7 @@ def hole_points(vertices: np.ndarray, faces: np.ndarray, object_sdf: np.ndarray,
         best, best_val = None, 0.0
         for t in (0.25, 0.5, 1.0, 2.0):
             p = cen[sel] - t * grid.voxel_size * nrm[sel]
-            val = _sample(object_sdf, grid, p)
+            val = sample_field(object_sdf, grid, p)
             i = int(np.argmin(val))
             if val[i] < best_val:
                 best, best_val = p[i], float(val[i])
@@ -183,7 +183,7 @@ def _worker(src, dst) -> int:
         nodes, tets = tg.tetrahedralize(
             quality=True, minratio=1.5, fixedvolume=True, maxvolume=float(z["maxvolume"]), verbose=0
         )[:2]
-    np.savez(dst, nodes=np.asarray(nodes, float), tets=np.asarray(tets, np.int32), peak_mb=_peak_mb())
+    np.savez(dst, nodes=np.asarray(nodes, float), tets=np.asarray(tets, np.int32), peak_mb=peak_memory_mb())
     return 0
 
 
@@ -203,7 +203,7 @@ def escape(
     nb = np.nonzero(on_boundary)[0]
     p = mesh.nodes[nb]
     # boundary nodes on dH, not on M
-    on_hull = np.abs(_sample(hull_sdf, grid, p)) < np.abs(_sample(object_sdf, grid, p))
+    on_hull = np.abs(sample_field(hull_sdf, grid, p)) < np.abs(sample_field(object_sdf, grid, p))
     hn = nb[on_hull]
     _, near = cKDTree(hull_point).query(mesh.nodes[hn])
     src = hn[hull_target[near]]
@@ -212,7 +212,7 @@ def escape(
         raise StageError("the tetrahedral mesh has no escape targets on one side of the hull")
     a, b = mesh.edges[:, 0], mesh.edges[:, 1]
     length = np.linalg.norm(mesh.nodes[a] - mesh.nodes[b], axis=1)
-    d = np.maximum(_sample(object_sdf, grid, 0.5 * (mesh.nodes[a] + mesh.nodes[b])), 0.0)
+    d = np.maximum(sample_field(object_sdf, grid, 0.5 * (mesh.nodes[a] + mesh.nodes[b])), 0.0)
     w = length / (d * d + eps)
     n = len(mesh.nodes)
     G = coo_matrix((w, (a, b)), shape=(n, n)).tocsr()
@@ -273,7 +273,8 @@ def membranes_loop_test(
     return cut, len(cand)
 
 
-def _peak_mb():
+def peak_memory_mb() -> float:
+    """The process's peak resident memory (MB, Linux VmHWM) since the last `reset_peak`; NaN elsewhere."""
     try:
         with open("/proc/self/status") as f:
             for line in f:
@@ -309,7 +310,7 @@ class _Stages:
         t = time.perf_counter()
         out = fn()
         self.timings[name] = round(time.perf_counter() - t, 4)
-        self.memory[name] = round(_peak_mb(), 1)
+        self.memory[name] = round(peak_memory_mb(), 1)
         if self.progress:
             self.progress(f"tet {name}", "done", self.timings[name])
         return out
