@@ -1,2 +1,4 @@
-"""numba kernels. Each takes plain contiguous arrays and scalars, never raises, and is wrapped
-by a validating public function in the stage module of the same name."""
+"""numba kernels, each module named for what it computes. A kernel takes plain contiguous arrays
+and scalars and never raises: the analysis and parts modules that call it check their input
+(kernels/fast_winding.py also holds `WindingTree`, which checks, sorts and builds for its
+kernels)."""
