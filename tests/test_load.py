@@ -6,7 +6,8 @@ import trimesh
 
 from vdbmold import params
 from vdbmold.errors import InputError
-from vdbmold.io import load
+from vdbmold.io import load, repair
+from vdbmold.synthetic import shapes
 
 
 def _save(tmp_path, mesh, name, **kw):
@@ -46,8 +47,6 @@ def test_units_and_size(tmp_path):
 
 
 def test_genus_and_components_of_generated_shapes():
-    from vdbmold.synthetic import shapes
-
     r = load.diagnose(*shapes.linked_rings())
     assert (r.closed, r.components, r.genus) == (True, 2, 2)
 
@@ -85,7 +84,7 @@ def test_small_holes_get_a_fan_and_openings_are_left_to_the_winding_number():
     cap = c[:, 2] > 27.0  # a cap cut off: an opening ~ 28 mm across
     dropout = np.zeros(len(c), bool)  # a dropout of two triangles, a few mm across
     dropout[np.argsort(np.linalg.norm(c - (3.0, 29.0, 5.0), axis=1))[:2]] = True
-    v, f, repairs, clean = load.repair(s.vertices, s.faces[~cap & ~dropout], params.defaults())
+    v, f, repairs, clean, _ = repair.repair_mesh(s.vertices, s.faces[~cap & ~dropout], params.defaults())
     assert not clean
     what = {r["what"]: r for r in repairs}
     assert what["filled small holes"]["count"] == 1
@@ -99,7 +98,7 @@ def test_small_holes_get_a_fan_and_openings_are_left_to_the_winding_number():
 def test_a_scan_stored_facing_inward_is_turned_outward():
     s = trimesh.creation.icosphere(3, radius=30.0)
     dome = s.faces[s.triangles_center[:, 2] > -10.0][:, ::-1]  # an open dome facing inward
-    v, f, repairs, _ = load.repair(s.vertices, dome, params.defaults())
+    v, f, repairs, _, _ = repair.repair_mesh(s.vertices, dome, params.defaults())
     assert {r["what"] for r in repairs} >= {"turned open parts outward"}
     tri = v[f]
     flux = np.einsum("ij,ij->", tri.mean(axis=1), np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
@@ -117,7 +116,7 @@ def test_debris_inverted_parts_and_duplicates():
     v = np.concatenate([p.vertices for p in parts])
     offs = np.cumsum([0] + [len(p.vertices) for p in parts])
     f = np.concatenate([p.faces + o for p, o in zip(parts, offs)] + [main.faces[:3]])
-    v2, f2, repairs, clean = load.repair(v, f, params.defaults())
+    v2, f2, repairs, clean, _ = repair.repair_mesh(v, f, params.defaults())
     what = {r["what"]: r["count"] for r in repairs}
     assert what == {"removed duplicate faces": 3, "dropped debris": 1, "turned inside-out parts outward": 1}
     assert len(f2) == len(main.faces) + len(flipped.faces)

@@ -15,9 +15,12 @@ their edge (TAG_PARTING, TAG_MEMBRANE) and parting faces are oriented from side 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from vdbmold.errors import InputError
 from vdbmold.grid import Grid
@@ -40,7 +43,7 @@ class CutMesh:
     cells: np.ndarray  # (n, 3) int, the cell whose dual vertex it is
     face_edge: np.ndarray = None  # (m,) the cut edge each face comes from (x-, then y-, then z-edges)
 
-    def part(self, tag):
+    def part(self, tag: int) -> CutMesh:
         """The sub-mesh of faces with `tag` (vertices compacted)."""
         keep = self.tags == tag
         f = self.faces[keep]
@@ -67,7 +70,7 @@ def _check_cuts(cuts, shape):
             )
 
 
-def trilinear(field, grid: Grid, pts):
+def trilinear(field: np.ndarray, grid: Grid, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Field value and gradient (central differences of the interpolant) at points (n, 3)."""
     q = grid.world_to_index(pts).T
     val = ndimage.map_coordinates(field, q, order=1, mode="nearest")
@@ -85,7 +88,7 @@ def trilinear(field, grid: Grid, pts):
     return val, grad
 
 
-def project(points, field, grid: Grid, iterations: int = 4):
+def project(points: np.ndarray, field: np.ndarray, grid: Grid, iterations: int = 4) -> np.ndarray:
     """Move points onto the zero level of a signed distance field (Newton steps)."""
     p = np.array(points, dtype=np.float64)
     if len(p) == 0:
@@ -97,7 +100,14 @@ def project(points, field, grid: Grid, iterations: int = 4):
     return p
 
 
-def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=None) -> CutMesh:
+def extract(
+    cuts: tuple,
+    grid: Grid,
+    object_sdf: np.ndarray | None = None,
+    hull_sdf: np.ndarray | None = None,
+    tags: tuple | None = None,
+    side: np.ndarray | None = None,
+) -> CutMesh:
     """The mesh C of a set of cut grid edges.
 
     Parameters
@@ -112,30 +122,7 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
     shape = tuple(grid.shape)
     _check_cuts(cuts, shape)
     cell_shape = tuple(s - 1 for s in shape)
-    ijks, axes, ftags, fdir = [], [], [], []
-    for a in range(3):
-        ijk = np.argwhere(cuts[a])
-        if len(ijk) == 0:
-            continue
-        u, v = (a + 1) % 3, (a + 2) % 3
-        if (
-            np.any(ijk[:, u] == 0)
-            or np.any(ijk[:, v] == 0)
-            or np.any(ijk[:, u] == shape[u] - 1)
-            or np.any(ijk[:, v] == shape[v] - 1)
-        ):
-            raise InputError("a cut edge lies on the border of the grid, where it has no four cells")
-        ijks.append(ijk)
-        axes.append(np.full(len(ijk), a, dtype=np.int64))
-        ftags.append(
-            np.full(len(ijk), TAG_PARTING, np.int8)
-            if tags is None
-            else np.asarray(tags[a])[tuple(ijk.T)].astype(np.int8)
-        )
-        if side is not None:
-            fdir.append(np.where(side[tuple(ijk.T)] == 2, -1, 1).astype(np.int8))  # normal from side 1 to 2
-        else:
-            fdir.append(np.ones(len(ijk), np.int8))
+    ijks, axes, ftags, fdir = _cut_edges(cuts, shape, tags, side)
     if not ijks:
         empty = np.zeros((0, 3))
         return CutMesh(
@@ -169,7 +156,7 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
         verts[touch_m] = project(verts[touch_m], object_sdf, grid)
     # orientation: reverse the ring where the face must point the other way
     qv = np.where(fdir[:, None] > 0, qv, qv[:, ::-1])
-    # two triangles per quad (kernels/membranes.py: shorter diagonal, avoiding degenerate ones)
+    # two triangles per quad (kernels/dual_contouring.split_quads: shorter diagonal, avoiding degenerate ones)
     tiny = (1e-9 * grid.voxel_size) ** 2
     faces, keep = split_quads(verts, np.ascontiguousarray(qv), tiny)
     tags_f = np.concatenate([ftags, ftags])
@@ -179,6 +166,38 @@ def extract(cuts, grid: Grid, object_sdf=None, hull_sdf=None, tags=None, side=No
     used[faces.ravel()] = True
     remap = np.cumsum(used) - 1
     return CutMesh(verts[used], remap[faces].astype(np.int64), tags_f[keep], vclass[used], cell_ijk[used], edge_f[keep])
+
+
+def _cut_edges(cuts, shape: tuple, tags, side) -> tuple:
+    """Per axis with a cut edge: the edges' voxel indices (k, 3), their axis, their tag
+    (TAG_PARTING where `tags` is None) and the direction of their face (+1, or -1 where the edge
+    starts on side 2, so that faces point from side 1 to side 2). Refuses an edge on the grid's
+    border, where it has no four cells. Returns four lists of arrays, empty when nothing is cut."""
+    ijks, axes, ftags, fdir = [], [], [], []
+    for a in range(3):
+        ijk = np.argwhere(cuts[a])
+        if len(ijk) == 0:
+            continue
+        u, v = (a + 1) % 3, (a + 2) % 3
+        if (
+            np.any(ijk[:, u] == 0)
+            or np.any(ijk[:, v] == 0)
+            or np.any(ijk[:, u] == shape[u] - 1)
+            or np.any(ijk[:, v] == shape[v] - 1)
+        ):
+            raise InputError("a cut edge lies on the border of the grid, where it has no four cells")
+        ijks.append(ijk)
+        axes.append(np.full(len(ijk), a, dtype=np.int64))
+        ftags.append(
+            np.full(len(ijk), TAG_PARTING, np.int8)
+            if tags is None
+            else np.asarray(tags[a])[tuple(ijk.T)].astype(np.int8)
+        )
+        if side is not None:
+            fdir.append(np.where(side[tuple(ijk.T)] == 2, -1, 1).astype(np.int8))  # normal from side 1 to 2
+        else:
+            fdir.append(np.ones(len(ijk), np.int8))
+    return ijks, axes, ftags, fdir
 
 
 def _cell_touch(mask, cell_ijk):
@@ -193,9 +212,6 @@ def patch_count(mesh: CutMesh) -> int:
     """Connected patches (faces sharing an edge) of a cut mesh."""
     if len(mesh.faces) == 0:
         return 0
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     f = mesh.faces
     e = np.sort(f[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
     n = len(mesh.vertices)
@@ -209,7 +225,7 @@ def patch_count(mesh: CutMesh) -> int:
     return int(connected_components(g, directed=False)[0])
 
 
-def write_ply(path, mesh: CutMesh) -> None:
+def write_ply(path: str | Path, mesh: CutMesh) -> None:
     """Binary PLY with a per-face `tag` (1 parting, 2 membrane) and per-vertex `class`."""
     v = np.asarray(mesh.vertices, dtype="<f4")
     f = np.asarray(mesh.faces)
@@ -234,7 +250,7 @@ def write_ply(path, mesh: CutMesh) -> None:
         fh.write(frec.tobytes())
 
 
-def read_ply(path) -> CutMesh:
+def read_ply(path: str | Path) -> CutMesh:
     """Read back a PLY written by `write_ply` (the cut mesh C with its tags and classes)."""
     with open(path, "rb") as fh:
         data = fh.read()

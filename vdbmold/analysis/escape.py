@@ -12,7 +12,7 @@ Solvers (`--escape-solver`), chosen through SOLVERS:
   the first-order error; the design's choice);
 - dijkstra: 26-neighbour Dijkstra, edge cost = length / (phi_mid^2 + eps) at the edge midpoint
   (the paper's discrete method on a voxel graph).
-Both carry exit labels with the front (kernels/escape.py).
+Both carry exit labels with the front (kernels/shortest_paths.py).
 
 The parting cut: a grid edge between two 6-neighbour voxels of Omega is cut when their sides
 differ. Cut flags are three boolean arrays (x-, y- and z-edges), the extractor's input.
@@ -40,11 +40,17 @@ class Escape:
 
 
 SOLVERS = {"fmm": fast_marching, "dijkstra": dijkstra26}
-BIASES = ("none", "offset")
 
 
 def escape_distances(
-    omega, phi_m, source_ijk, source_side, source_bias, grid: Grid, eps: float, solver: str = "fmm"
+    omega: np.ndarray,
+    phi_m: np.ndarray,
+    source_ijk: np.ndarray,
+    source_side: np.ndarray,
+    source_bias: np.ndarray,
+    grid: Grid,
+    eps: float,
+    solver: str = "fmm",
 ) -> Escape:
     """Escape distances, exits, sides and parents on Omega.
 
@@ -96,7 +102,7 @@ def escape_distances(
     )
 
 
-def parting_cut(side: np.ndarray):
+def parting_cut(side: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cut flags on grid edges: (cut_x (nx-1, ny, nz), cut_y, cut_z) bool, an edge cut when its
     two voxels are both in Omega (side > 0) and on different sides."""
     cuts = []
@@ -111,7 +117,7 @@ def parting_cut(side: np.ndarray):
     return tuple(cuts)
 
 
-def path_to_exit(parent: np.ndarray, ijk) -> np.ndarray:
+def path_to_exit(parent: np.ndarray, ijk: tuple | np.ndarray) -> np.ndarray:
     """The voxels (m, 3) from `ijk` along parent pointers to its exit (inclusive)."""
     shape = parent.shape
     cur = int(np.ravel_multi_index(tuple(int(c) for c in ijk), shape))

@@ -1,9 +1,10 @@
 """Multiresolution (`--refine N`): the topology decided on a grid N times coarser, the parting
 surface refined on the design's own grid in a band round it.
 
-The paper names this its open problem; DESIGN.md's experiment found the topological decisions
-(which side each region escapes to, where membranes go) fast and stable at 1.5-2 mm, and the
-costly stages (escape distances on every voxel, the loop test) growing faster than the grid. So:
+The paper names this its open problem. The topological decisions (which side each region
+escapes to, where the membranes go) are cheap and stable on grids of 1.5-2 mm, while the costly
+stages (escape distances on every voxel, the loop test) grow faster than the grid; docs/refine.md
+has the times and how far the refined parting surface lies from a uniform run's. So:
 
 1. *Coarse grid.* Coarse voxel c covers the fine voxels [N c, N c + N) along each axis, so a
    coarse face is exactly a plane of N x N fine faces and a coarse label an N^3 block of fine
@@ -21,7 +22,7 @@ costly stages (escape distances on every voxel, the loop test) growing faster th
    distance is the coarse escape distance interpolated there and whose side is its coarse side
    (the boundary values from the coarse solution), together with the fine escape targets inside
    the band. Each band voxel then moves to the side of the front that reached it first, but only
-   where the move keeps both pieces' topology (a simple voxel, kernels/refine.py), in passes until
+   where the move keeps both pieces' topology (a simple voxel, kernels/simple_points.py), in passes until
    nothing moves: the fine pieces keep the coarse pieces' Betti numbers, so the balls stay balls
    and no tunnel needs cutting on the fine grid.
 4. *Membranes.* The coarse membranes (loop test plus the coarse repairs) become their fine faces,
@@ -48,6 +49,7 @@ from vdbmold.analysis import escape, hull, loop_test, release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
 from vdbmold.kernels.simple_points import fins, flip_simple
+from vdbmold.state import Design
 
 
 def coarse_grid(grid: Grid, n: int) -> Grid:
@@ -60,7 +62,7 @@ def coarse_grid(grid: Grid, n: int) -> Grid:
     return Grid(grid.voxel_size * n, origin, shape)
 
 
-def pool(field, n: int, how: str) -> np.ndarray:
+def pool(field: np.ndarray, n: int, how: str) -> np.ndarray:
     """`field` (fine) over the coarse voxels of coarse_grid(., n): the largest ("max") or smallest
     ("min") fine value in each n^3 block, or whether any is true ("any", bool fields). The fine
     grid is extended by its edge values where the last coarse block sticks out."""
@@ -81,7 +83,7 @@ def pool(field, n: int, how: str) -> np.ndarray:
     return np.ascontiguousarray(out, dtype=np.float32)
 
 
-def upsample(coarse, n: int, shape) -> np.ndarray:
+def upsample(coarse: np.ndarray, n: int, shape: tuple) -> np.ndarray:
     """Each coarse voxel's value over its n^3 fine voxels, cropped to the fine `shape`."""
     a = np.asarray(coarse)
     for ax in range(3):
@@ -89,12 +91,7 @@ def upsample(coarse, n: int, shape) -> np.ndarray:
     return np.ascontiguousarray(a[: shape[0], : shape[1], : shape[2]])
 
 
-def upsample_cuts(coarse_cuts, n: int, shape) -> tuple:
-    """Coarse edge flags (three arrays like escape.parting_cut's) on the fine grid of `shape`."""
-    return tuple(upsample_edges(c, a, n, shape) for a, c in enumerate(coarse_cuts))
-
-
-def upsample_edges(coarse, a: int, n: int, shape) -> np.ndarray:
+def upsample_edges(coarse: np.ndarray, a: int, n: int, shape: tuple) -> np.ndarray:
     """Coarse flags on the edges along axis `a` on the fine grid: the coarse face between coarse
     voxels c and c + e_a is the plane of n x n fine faces between n c + n - 1 and n c + n."""
     fshape = list(shape)
@@ -124,7 +121,7 @@ def _pair(arr, a):
 
 @dataclass
 class Coarse:
-    """The coarse grid's analysis (refine.py, steps 1-2)."""
+    """The coarse grid's analysis (steps 1-2 of the module's docstring)."""
 
     grid: Grid
     n: int
@@ -140,7 +137,7 @@ class Coarse:
     fine_membrane: tuple = None  # the membranes carried to the fine grid (refine_escape)
 
 
-def coarse_escape(design, n: int) -> Coarse:
+def coarse_escape(design: Design, n: int) -> Coarse:
     """Steps 1-2 up to the escape distances: the coarse fields, Omega, hull boundary and its split
     (from the fine split), the coarse escape distances."""
     p = design.params
@@ -200,7 +197,7 @@ def coarse_escape(design, n: int) -> Coarse:
     )
 
 
-def band(side_c, n: int, omega, width: int) -> np.ndarray:
+def band(side_c: np.ndarray, n: int, omega: np.ndarray, width: int) -> np.ndarray:
     """The fine voxels of Omega within `width` coarse voxels of the coarse parting surface."""
     near = np.zeros(side_c.shape, dtype=bool)
     for a in range(3):
@@ -232,14 +229,13 @@ def _interp_masked(values, mask, ijk_c) -> np.ndarray:
     return out
 
 
-def refine_escape(design, coarse: Coarse):
+def refine_escape(design: Design, coarse: Coarse) -> tuple[escape.Escape, tuple, dict]:
     """Steps 3-4: the fine sides (and escape distances) from the coarse solution, solved again in
     the band, and the coarse membranes on the fine grid. A band voxel moves to the side the fine
-    distances give it only where that keeps both pieces' topology (kernels/refine.py): the coarse
-    pieces, membranes included, are balls, and so stay the fine ones. Returns (Escape on the fine
-    grid, fine membrane cut flags, report). Escape.exit and .parent are None: the loop test ran on
-    the coarse grid."""
-    p = design.params
+    distances give it only where that keeps both pieces' topology (kernels/simple_points.py): the
+    coarse pieces, membranes included, are balls, and so stay the fine ones. Returns (Escape on
+    the fine grid, fine membrane cut flags, report). Escape.exit and .parent are None: the loop
+    test ran on the coarse grid."""
     g = design.grid
     n = coarse.n
     t0 = time.perf_counter()
@@ -249,52 +245,18 @@ def refine_escape(design, coarse: Coarse):
     # every fine voxel of Omega lies in a coarse voxel of Omega (pool "any"), so each has a side
     side = upsample(side_c, n, g.shape)
     side[~omega] = 0
-    membrane_c = (
-        coarse.membrane
-        if coarse.membrane is not None
-        else tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
-    )
-    membrane = transfer_membranes(membrane_c, n, side)
+    membrane = transfer_membranes(_coarse_membranes(coarse, side_c), n, side)
     b = band(side_c, n, omega, config.REFINE_BAND)
-    rim = ndimage.binary_dilation(b, ndimage.generate_binary_structure(3, 1)) & omega & ~b
-    rim_ijk = np.argwhere(rim)
-    # fine centre i lies at coarse fractional index (i - (n - 1) / 2) / n
-    rim_t = _interp_masked(ce.distance, coarse.omega & (ce.side > 0), (rim_ijk - (n - 1) / 2) / n)
-    bd = design.hull_boundary
-    t = design.escape_targets
-    tij = bd.ijk[t]
-    in_band = b[tuple(tij.T)]
-    src_ijk = np.concatenate([rim_ijk, tij[in_band]])
-    src_side = np.concatenate([side[rim], np.asarray(design.hull_side)[t][in_band]]).astype(np.int8)
-    src_bias = np.concatenate([rim_t, np.asarray(design.escape_bias)[t][in_band]])
+    rim, sources = _band_sources(design, coarse, b, side)
+    src_ijk = sources[0]
     t1 = time.perf_counter()
     band_voxels = int(b.sum())
     distance = upsample(ce.distance, n, g.shape).astype(np.float32)
-    want = 0
-    moved = 0
     if band_voxels and len(src_ijk):
-        fe = escape.escape_distances(
-            b | rim, design.object_sdf, src_ijk, src_side, src_bias, g, p["epsilon"], p["escape_solver"]
-        )
-        got = b & (fe.side > 0)
-        distance[got] = fe.distance[got]
-        cand = np.argwhere(got & (fe.side != side))
-        want = len(cand)
-        t2 = time.perf_counter()
-        moved = int(
-            flip_simple(
-                side,
-                *[np.ascontiguousarray(m) for m in membrane],
-                cand.astype(np.int64),
-                fe.side[tuple(cand.T)].astype(np.int8),
-                config.REFINE_FLIP_PASSES,
-            )
-        )
-        del fe
-        fin_moves = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
+        want, moved, fin_moves, t2 = _move_band_voxels(design, b | rim, b, sources, side, membrane, distance)
     else:
+        want = moved = fin_moves = 0
         t2 = time.perf_counter()
-        fin_moves = 0
     t3 = time.perf_counter()
     distance[~omega] = 0
     membrane = tuple(m & (f0 == f1) for m, (f0, f1) in zip(membrane, (_pair(side, a) for a in range(3))))
@@ -323,9 +285,74 @@ def refine_escape(design, coarse: Coarse):
     return esc, membrane, report
 
 
-def clear_fins(side, membrane, within, rounds: int) -> int:
-    """Fins of one piece into the other (kernels/refine.fins) within `within` moved to the other
-    piece where that keeps both pieces' topology (kernels/refine.flip_simple), in rounds (a move
+def _coarse_membranes(coarse: Coarse, side_c: np.ndarray) -> tuple:
+    """The coarse membrane cut flags after the release repairs, none where they did not run."""
+    if coarse.membrane is not None:
+        return coarse.membrane
+    return tuple(np.zeros(tuple(s - (a == ax) for ax, s in enumerate(side_c.shape)), bool) for a in range(3))
+
+
+def _band_sources(design: Design, coarse: Coarse, b: np.ndarray, side: np.ndarray) -> tuple:
+    """Step 3's sources: each fine voxel of Omega just outside the band `b`, starting at the
+    coarse escape distance interpolated there with its coarse side, and the fine escape targets
+    inside the band. Returns (the voxels just outside the band, (ijk (s, 3), side (s,) int8,
+    starting distance (s,)))."""
+    n = coarse.n
+    ce = coarse.escape
+    rim = ndimage.binary_dilation(b, ndimage.generate_binary_structure(3, 1)) & design.omega & ~b
+    rim_ijk = np.argwhere(rim)
+    # fine centre i lies at coarse fractional index (i - (n - 1) / 2) / n
+    rim_t = _interp_masked(ce.distance, coarse.omega & (ce.side > 0), (rim_ijk - (n - 1) / 2) / n)
+    bd = design.hull_boundary
+    t = design.escape_targets
+    tij = bd.ijk[t]
+    in_band = b[tuple(tij.T)]
+    src_ijk = np.concatenate([rim_ijk, tij[in_band]])
+    src_side = np.concatenate([side[rim], np.asarray(design.hull_side)[t][in_band]]).astype(np.int8)
+    src_bias = np.concatenate([rim_t, np.asarray(design.escape_bias)[t][in_band]])
+    return rim, (src_ijk, src_side, src_bias)
+
+
+def _move_band_voxels(
+    design: Design,
+    domain: np.ndarray,
+    b: np.ndarray,
+    sources: tuple,
+    side: np.ndarray,
+    membrane: tuple,
+    distance: np.ndarray,
+) -> tuple:
+    """Step 3's moves: the fine escape distances over `domain` (the band and its rim) from the
+    `sources`, written into `distance` in the band `b`; then each band voxel moved to the side of
+    the front that reached it first where that keeps both pieces' topology, and the fins cleared
+    (`side` in place). Returns (voxels that would move, voxels moved, fin voxels moved, the time
+    the fine escape distances were done)."""
+    p = design.params
+    src_ijk, src_side, src_bias = sources
+    fe = escape.escape_distances(
+        domain, design.object_sdf, src_ijk, src_side, src_bias, design.grid, p["epsilon"], p["escape_solver"]
+    )
+    got = b & (fe.side > 0)
+    distance[got] = fe.distance[got]
+    cand = np.argwhere(got & (fe.side != side))
+    t2 = time.perf_counter()
+    moved = int(
+        flip_simple(
+            side,
+            *[np.ascontiguousarray(m) for m in membrane],
+            cand.astype(np.int64),
+            fe.side[tuple(cand.T)].astype(np.int8),
+            config.REFINE_FLIP_PASSES,
+        )
+    )
+    del fe
+    fin_moves = clear_fins(side, membrane, b, config.REFINE_FIN_ROUNDS)
+    return len(cand), moved, fin_moves, t2
+
+
+def clear_fins(side: np.ndarray, membrane: tuple, within: np.ndarray, rounds: int) -> int:
+    """Fins of one piece into the other (kernels/simple_points.fins) within `within` moved to the other
+    piece where that keeps both pieces' topology (kernels/simple_points.flip_simple), in rounds (a move
     can leave a new fin behind; two fins can trade places for ever: `rounds` caps it). In place;
     returns the moves."""
     total = 0
@@ -342,7 +369,7 @@ def clear_fins(side, membrane, within, rounds: int) -> int:
     return total
 
 
-def coarse_release(design, coarse: Coarse) -> None:
+def coarse_release(design: Design, coarse: Coarse) -> None:
     """Step 2's loop test and release repairs on the coarse grid: fills coarse.side, .membrane and
     .cuts_report."""
     p = design.params
@@ -378,7 +405,7 @@ def coarse_release(design, coarse: Coarse) -> None:
     coarse.escape = dataclasses.replace(ce, exit=None, parent=None)  # the paths are done with
 
 
-def coarse_cuts(design, coarse: Coarse):
+def coarse_cuts(design: Design, coarse: Coarse) -> tuple[tuple, dict]:
     """The cuts stage's share: the coarse loop test's and release's report, with the fine membrane
     edge count (the membranes were carried to the fine grid with the sides, refine_escape)."""
     report = dict(coarse.cuts_report)
@@ -387,7 +414,7 @@ def coarse_cuts(design, coarse: Coarse):
     return coarse.fine_membrane, report
 
 
-def transfer_membranes(membrane_c, n: int, side) -> tuple:
+def transfer_membranes(membrane_c: tuple, n: int, side: np.ndarray) -> tuple:
     """The coarse membrane faces on the fine grid (step 4): each becomes its n x n fine faces
     (upsample_edges), kept between two fine voxels of one side."""
     out = []
@@ -397,7 +424,7 @@ def transfer_membranes(membrane_c, n: int, side) -> tuple:
     return tuple(out)
 
 
-def agreement(side_uniform, side_refined, voxel_size: float) -> dict:
+def agreement(side_uniform: np.ndarray, side_refined: np.ndarray, voxel_size: float) -> dict:
     """How a refined run's sides agree with a uniform run's on the same (fine) grid: the share of
     Omega (voxels either run labels) with the same side, and the distances (in fine voxels) from
     each run's parting faces to the other's nearest: median, 95th percentile, largest, and the

@@ -13,6 +13,12 @@ the distance beyond the band) is array arithmetic elsewhere in vdbmold.
 
 from __future__ import annotations
 
+import hashlib
+import uuid
+from collections.abc import Iterable
+from pathlib import Path
+from types import ModuleType
+
 import numpy as np
 
 from vdbmold.errors import EnvironmentProblem, InputError
@@ -27,8 +33,12 @@ _FIX = (
 )
 
 
-def openvdb():
-    """The OpenVDB Python module, imported once; raises EnvironmentProblem with a fix."""
+def openvdb() -> ModuleType:
+    """The OpenVDB Python module, imported once; raises EnvironmentProblem with a fix.
+
+    Loaded late, on first use: OpenVDB comes from the OS, not from the package's dependencies,
+    under one of two module names, and a missing or mismatched one must be told with its fix
+    when a grid is first needed, not as an ImportError when vdbmold is imported."""
     global _MODULE
     if _MODULE is not None:
         return _MODULE
@@ -63,7 +73,7 @@ def _transform(grid: Grid):
     return vdb.createLinearTransform(m.tolist())
 
 
-def mesh_to_level_set(vertices, faces, grid: Grid, half_width: float) -> np.ndarray:
+def mesh_to_level_set(vertices: np.ndarray, faces: np.ndarray, grid: Grid, half_width: float) -> np.ndarray:
     """Narrow-band signed distance of a triangle mesh, as a dense array on `grid`.
 
     Parameters
@@ -101,7 +111,9 @@ def mesh_to_level_set(vertices, faces, grid: Grid, half_width: float) -> np.ndar
     return out
 
 
-def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adaptivity: float = 0.0):
+def level_set_to_mesh(
+    sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adaptivity: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh of the `isovalue` level of a dense signed distance array (mm).
 
     Returns (vertices (n, 3) float64 mm, faces (m, 3) int64); quads are split in two.
@@ -121,7 +133,7 @@ def level_set_to_mesh(sdf: np.ndarray, grid: Grid, isovalue: float = 0.0, adapti
     return np.asarray(points, dtype=np.float64), tris[:, ::-1].copy()
 
 
-def write_grids(path, grids) -> None:
+def write_grids(path: str | Path, grids: Iterable[tuple]) -> None:
     """Write dense arrays as one ``.vdb`` file.
 
     grids : iterable of (name, array, kind) with kind "level_set" (float, background = the
@@ -159,9 +171,6 @@ def _stamp_content_uuid(path) -> None:
     file's content, so that the same grids make the same bytes (OpenVDB uses the UUID to tell
     whether two files are the same: equal content, equal UUID, is what it means). A header
     that is not the expected one is left alone."""
-    import hashlib
-    import uuid
-
     with open(path, "r+b") as f:
         data = bytearray(f.read())
         head = bytes(data[_UUID_AT : _UUID_AT + _UUID_LEN])
@@ -178,7 +187,7 @@ def _stamp_content_uuid(path) -> None:
         f.write(stamp)
 
 
-def read_grid(path, name: str):
+def read_grid(path: str | Path, name: str) -> tuple[np.ndarray, Grid]:
     """Read one grid back as (dense float32 array, Grid)."""
     vdb = openvdb()
     g = vdb.read(str(path), name)

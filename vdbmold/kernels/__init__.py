@@ -1,3 +1,4 @@
 """numba kernels, each module named for what it computes. A kernel takes plain contiguous arrays
-and scalars, never raises, and is called by a validating public function of the stage or part
-module that uses it (docs/method.md, "Layout of the code")."""
+and scalars and never raises; the analysis and parts modules that call it check their input
+(docs/method.md, "Layout of the code"). kernels/fast_winding.py also holds `WindingTree`, which
+checks, sorts and builds for its kernels."""

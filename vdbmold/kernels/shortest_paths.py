@@ -65,7 +65,7 @@ def _sift_down(hk, hv, pos, i, size, k, node):
 
 
 @njit(**NUMBA)
-def _push_or_decrease(hk, hv, pos, node, k, size):
+def heap_push_or_decrease(hk: np.ndarray, hv: np.ndarray, pos: np.ndarray, node: int, k: float, size: int) -> int:
     """Insert `node` with key k, or lower its key to k. Returns the new heap size."""
     p = pos[node]
     if p < 0:
@@ -76,7 +76,7 @@ def _push_or_decrease(hk, hv, pos, node, k, size):
 
 
 @njit(**NUMBA)
-def _pop(hk, hv, pos, size):
+def heap_pop(hk: np.ndarray, hv: np.ndarray, pos: np.ndarray, size: int) -> tuple[int, int]:
     """Remove the smallest entry; returns (node, new size)."""
     top = hv[0]
     pos[top] = -2
@@ -94,12 +94,21 @@ def _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label):
         if src_dist[s] < dist[u]:
             dist[u] = src_dist[s]
             label[u] = src_label[s]
-            size = _push_or_decrease(hk, hv, pos, u, dist[u], size)
+            size = heap_push_or_decrease(hk, hv, pos, u, dist[u], size)
     return size
 
 
 @njit(**NUMBA)
-def dijkstra26(domain, shape, phi, eps, h, src, src_dist, src_label):
+def dijkstra26(
+    domain: np.ndarray,
+    shape: np.ndarray,
+    phi: np.ndarray,
+    eps: float,
+    h: float,
+    src: np.ndarray,
+    src_dist: np.ndarray,
+    src_label: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Multi-source Dijkstra on the 26-neighbour graph of the domain voxels.
 
     Works on the flat (C-order) grid directly: domain (N,) bool — no domain voxel may lie on the
@@ -125,7 +134,7 @@ def dijkstra26(domain, shape, phi, eps, h, src, src_dist, src_label):
     hv = np.empty(cap, dtype=np.int32)
     size = _init_sources(dist, label, hk, hv, pos, src, src_dist, src_label)
     while size > 0:
-        u, size = _pop(hk, hv, pos, size)
+        u, size = heap_pop(hk, hv, pos, size)
         du = dist[u]
         pu = phi[u]
         lu = label[u]
@@ -139,7 +148,7 @@ def dijkstra26(domain, shape, phi, eps, h, src, src_dist, src_label):
                 dist[v] = nd
                 label[v] = lu
                 parent[v] = u
-                size = _push_or_decrease(hk, hv, pos, v, nd, size)
+                size = heap_push_or_decrease(hk, hv, pos, v, nd, size)
     return dist, label, parent
 
 
@@ -176,7 +185,16 @@ def _upwind(T, v, s):
 
 
 @njit(**NUMBA)
-def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
+def fast_marching(
+    domain: np.ndarray,
+    shape: np.ndarray,
+    phi: np.ndarray,
+    eps: float,
+    h: float,
+    src: np.ndarray,
+    src_dist: np.ndarray,
+    src_label: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted fast marching, |grad T| = 1 / (phi^2 + eps), first-order upwind, 6 neighbours.
 
     Same grid conventions as `dijkstra26`. The label and parent of a voxel are those of its
@@ -211,11 +229,11 @@ def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
         p = pos[u]
         if src_dist[s] < (hk[p] if p >= 0 else INF):
             label[u] = src_label[s]
-            size = _push_or_decrease(hk, hv, pos, u, src_dist[s], size)
+            size = heap_push_or_decrease(hk, hv, pos, u, src_dist[s], size)
     while size > 0:
         u = hv[0]
         T[u] = hk[0]
-        u, size = _pop(hk, hv, pos, size)
+        u, size = heap_pop(hk, hv, pos, size)
         for q in range(6):
             ax = q >> 1
             st = sx if ax == 0 else (sy if ax == 1 else 1)
@@ -245,7 +263,7 @@ def fast_marching(domain, shape, phi, eps, h, src, src_dist, src_label):
             if nt < (hk[pv] if pv >= 0 else INF):
                 label[v] = label[best_nb]
                 parent[v] = best_nb
-                size = _push_or_decrease(hk, hv, pos, v, nt, size)
+                size = heap_push_or_decrease(hk, hv, pos, v, nt, size)
     return T, label, parent
 
 
@@ -263,7 +281,15 @@ def _neighbour26(grid_id, nodes_ijk, u, o):
 
 
 @njit(**NUMBA)
-def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_distance):
+def grow_regions(
+    grid_id: np.ndarray,
+    nodes_ijk: np.ndarray,
+    score: np.ndarray,
+    seed_node: np.ndarray,
+    seed_side: np.ndarray,
+    n_sides: int,
+    by_distance: bool,
+) -> np.ndarray:
     """Competitive region growing on a voxel set (26-neighbours).
 
     score : (n, n_sides) float64 — how much a node wants each side (higher first). Seeds start
@@ -284,7 +310,7 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
         u = seed_node[s]
         sd = seed_side[s] - 1
         key[sd, u] = 0.0 if by_distance else -1e30
-        size[sd] = _push_or_decrease(hk[sd], hv[sd], pos[sd], u, key[sd, u], size[sd])
+        size[sd] = heap_push_or_decrease(hk[sd], hv[sd], pos[sd], u, key[sd, u], size[sd])
     while True:
         best = -1
         bk = INF
@@ -294,7 +320,7 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
                 best = sd
         if best < 0:
             break
-        u, size[best] = _pop(hk[best], hv[best], pos[best], size[best])
+        u, size[best] = heap_pop(hk[best], hv[best], pos[best], size[best])
         if side[u] != 0:
             continue
         side[u] = best + 1
@@ -305,12 +331,12 @@ def grow_regions(grid_id, nodes_ijk, score, seed_node, seed_side, n_sides, by_di
             kv = key[best, u] + LENGTHS26[o] if by_distance else -score[v, best]
             if kv < key[best, v]:
                 key[best, v] = kv
-                size[best] = _push_or_decrease(hk[best], hv[best], pos[best], v, kv, size[best])
+                size[best] = heap_push_or_decrease(hk[best], hv[best], pos[best], v, kv, size[best])
     return side
 
 
 @njit(**NUMBA)
-def node_components26(grid_id, nodes_ijk, member):
+def node_components26(grid_id: np.ndarray, nodes_ijk: np.ndarray, member: np.ndarray) -> tuple[np.ndarray, int]:
     """26-connected components of the nodes with `member` set, nodes at nodes_ijk with their ids
     in grid_id (-1 elsewhere): per node its component's label, 1, 2, ... in the order of each
     component's first node (0 for the others), and the count. With nodes in C order, the labels

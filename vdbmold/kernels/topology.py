@@ -21,7 +21,7 @@ from numba import njit, prange
 
 from vdbmold.config import NUMBA, NUMBA_PARALLEL
 from vdbmold.kernels.runs import z_runs
-from vdbmold.kernels.shortest_paths import _pop, _push_or_decrease
+from vdbmold.kernels.shortest_paths import heap_pop, heap_push_or_decrease
 from vdbmold.kernels.unionfind import union as _union
 
 # directions 0..5: +x, -x, +y, -y, +z, -z
@@ -78,7 +78,9 @@ def _contractible(mask, sq, cube):
 
 
 @njit(**NUMBA)
-def grow_ball(piece, cut, cost, shape, seeds):
+def grow_ball(
+    piece: np.ndarray, cut: np.ndarray, cost: np.ndarray, shape: np.ndarray, seeds: np.ndarray
+) -> tuple[np.ndarray, int]:
     """Grow a ball through the piece from each seed in turn (a seed already reached is skipped).
 
     piece : uint8 flat, 1 inside (never on the box border); cut : uint8 flat cut bits, updated
@@ -108,9 +110,9 @@ def grow_ball(piece, cut, cost, shape, seeds):
         if pos[v0] != -1 or piece[v0] == 0:
             continue
         dist[v0] = 0.0
-        n = _push_or_decrease(hk, hv, pos, v0, 0.0, 0)
+        n = heap_push_or_decrease(hk, hv, pos, v0, 0.0, 0)
         while n > 0:
-            v, n = _pop(hk, hv, pos, n)
+            v, n = heap_pop(hk, hv, pos, n)
             # links to voxels already in R
             avail = 0
             for d in range(6):
@@ -167,12 +169,12 @@ def grow_ball(piece, cut, cost, shape, seeds):
                     nd = dist[v] + 0.5 * (cost[v] + cost[w])
                     if nd < dist[w]:
                         dist[w] = nd
-                        n = _push_or_decrease(hk, hv, pos, w, nd, n)
+                        n = heap_push_or_decrease(hk, hv, pos, w, nd, n)
     return new, reached
 
 
 @njit(**NUMBA)
-def count_components26(mask, value):
+def count_components26(mask: np.ndarray, value: bool) -> int:
     """The number of 26-connected components of the voxels where mask == value, from their runs
     along z: each run is joined (union-find) to the runs it touches, diagonally included, in the
     rows (i - 1, j - 1..j + 1) and (i, j - 1). Memory goes with the runs, not the voxels."""
@@ -212,7 +214,9 @@ def count_components26(mask, value):
 
 
 @njit(**NUMBA_PARALLEL)
-def doubled_complex(piece, cx, cy, cz, lo, hi, D):
+def doubled_complex(
+    piece: np.ndarray, cx: np.ndarray, cy: np.ndarray, cz: np.ndarray, lo: np.ndarray, hi: np.ndarray, D: np.ndarray
+) -> tuple[int, int, int, int]:
     """A piece's cubical complex (release: voxels, uncut links, squares, cubes) over the voxel
     box [lo, hi) drawn into D, the box's doubled grid with one empty cell of margin (shape
     2 (hi - lo) + 1): voxel (i, j, k) at 2 ((i, j, k) - lo) + 1, its link, square or cube towards

@@ -1,7 +1,7 @@
 """`vdbmold compare`: the voxel pipeline and the tetrahedral reference side by side.
 
 Both run on one input at matched resolution (the tets' target edge is the voxel size unless
-given), from the same parting directions, hull split and seam zone (`vdbmold.tet`). The voxel
+given), from the same parting directions, hull split and seam zone (reference/tet.py). The voxel
 design is written whole into OUT/voxel whatever happens to the reference; the reference's
 failure (TetGen refuses self-intersecting scans) is reported as such in compare.json and by the
 exit status, never hidden behind the voxel result.
@@ -20,8 +20,11 @@ Measures (compare.json):
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
+import trimesh
 from scipy.spatial import cKDTree
 
 from vdbmold import pipeline
@@ -29,14 +32,16 @@ from vdbmold.analysis import cut_mesh, parting
 from vdbmold.errors import StageError
 from vdbmold.reference import tet
 from vdbmold.report import pictures
+from vdbmold.state import Design
 
-#: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull)
 PAPER_EDGE = 0.0065  # Alderighi et al.: tet edge length as a fraction of the bounding-box diagonal
+#: voxel stages the tetrahedral reference replaces (it reuses load, solid, parting and hull), and
+#: the tet stages that do that work
 VOXEL_MATCHED = ("escape", "cuts", "release", "membranes", "smoothing")
 TET_MATCHED = ("tetrahedralise", "escape", "membranes", "release", "parting surface")
 
 
-def sample_surface(vertices, faces, n, seed):
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -> np.ndarray:
     """n area-uniform points on a triangle mesh (none for an empty or zero-area mesh)."""
     f = np.asarray(faces, np.int64)
     if len(f) == 0:
@@ -47,7 +52,9 @@ def sample_surface(vertices, faces, n, seed):
     return parting.sample_surface(vertices, f, n, seed)[0]
 
 
-def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
+def surface_distances(
+    a_pts: np.ndarray, b_pts: np.ndarray, a_keep: np.ndarray | None = None, b_keep: np.ndarray | None = None
+) -> dict:
     """Symmetric Chamfer (mean of the two means) and Hausdorff distance between two point
     samples, over the points marked keep (distances still go to all points of the other)."""
     if len(a_pts) == 0 or len(b_pts) == 0:
@@ -69,7 +76,7 @@ def surface_distances(a_pts, b_pts, a_keep=None, b_keep=None):
     }
 
 
-def side_agreement(design, res: tet.TetResult, n, rng):
+def side_agreement(design: Design, res: tet.TetResult, n: int, rng: np.random.Generator) -> dict:
     """Fraction of Omega's volume where the two side labels agree (uniform samples)."""
     g = design.grid
     lo = np.asarray(g.origin)
@@ -79,7 +86,7 @@ def side_agreement(design, res: tet.TetResult, n, rng):
     while got < n and tried < 50 * n:
         p = lo + (hi - lo) * rng.random((n, 3))
         tried += n
-        inside = (tet._sample(design.object_sdf, g, p) > 0) & (tet._sample(design.hull_sdf, g, p) < 0)
+        inside = (tet.sample_field(design.object_sdf, g, p) > 0) & (tet.sample_field(design.hull_sdf, g, p) < 0)
         p = p[inside]
         ijk = np.clip(np.rint((p - lo) / g.voxel_size).astype(np.int64), 0, np.asarray(g.shape) - 1)
         sv = design.sides[tuple(ijk.T)]
@@ -92,16 +99,16 @@ def side_agreement(design, res: tet.TetResult, n, rng):
 
 
 def run(
-    input_path,
-    params,
-    size=None,
-    units=None,
-    tet_edge=None,
-    samples=100000,
-    progress=None,
-    seed=0,
-    tet_timeout_s=3600.0,
-):
+    input_path: str | Path,
+    params: dict,
+    size: float | None = None,
+    units: str | None = None,
+    tet_edge: float | str | None = None,
+    samples: int = 100000,
+    progress: Callable | None = None,
+    seed: int = 0,
+    tet_timeout_s: float = 3600.0,
+) -> tuple[Design, tet.TetResult | None, dict]:
     """Both methods on one input; tet_edge: mm, None for the voxel size, or "paper".
     Returns (voxel design, tet result or None, compare dict)."""
     memory = {}
@@ -110,27 +117,12 @@ def run(
         if event == "start":
             tet.reset_peak()
         else:
-            memory[stage] = round(tet._peak_mb(), 1)
+            memory[stage] = round(tet.peak_memory_mb(), 1)
         if progress:
             progress(stage, event, seconds)
 
     design = pipeline.run(input_path, params, size=size, units=units, progress=watch)
-    g = design.grid
-    voxel = {
-        "timings_s": dict(design.timings),
-        "peak_memory_mb": memory,
-        "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
-        "voxel_size_mm": g.voxel_size,
-        "grid": list(g.shape),
-        "omega_voxels": design.hull_report["omega_voxels"],
-        "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
-        # the paper's method alone: before the release stage's repairs
-        "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
-        "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
-        "membrane_patches": design.membrane_report["membrane_count"],
-        "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
-        "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area(),
-    }
+    voxel = _voxel_summary(design, memory)
     doc = {"input": str(input_path), "voxel": voxel, "tet": None}
     try:
         t0 = time.perf_counter()
@@ -150,35 +142,60 @@ def run(
         total_s=round(total, 3),
         pieces=res.pieces,
     )
+    doc["agreement"] = _agreement(design, res, voxel, doc["tet"], samples, seed)
+    return design, res, doc
+
+
+def _voxel_summary(design: Design, memory: dict) -> dict:
+    """compare.json's `voxel`: the voxel design's grid, pieces, membranes, times and memory."""
+    g = design.grid
+    return {
+        "timings_s": dict(design.timings),
+        "peak_memory_mb": memory,
+        "matched_s": round(sum(design.timings[s] for s in VOXEL_MATCHED), 3),
+        "voxel_size_mm": g.voxel_size,
+        "grid": list(g.shape),
+        "omega_voxels": design.hull_report["omega_voxels"],
+        "pieces": [{"side": p["side"], "betti": p["betti"]} for p in design.pieces],
+        # the paper's method alone: before the release stage's repairs
+        "pieces_after_loop_test": design.release_report["steps"][0]["betti"],
+        "membrane_area_mm2": design.membrane_report["membrane_area_mm2"],
+        "membrane_patches": design.membrane_report["membrane_count"],
+        "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts)),
+        "parting_surface_area_mm2": design.cut_mesh.part(cut_mesh.TAG_PARTING).area(),
+    }
+
+
+def _agreement(design: Design, res: tet.TetResult, voxel: dict, tet_doc: dict, samples: int, seed: int) -> dict:
+    """compare.json's `agreement`: sides, parting surfaces (whole and away from the seam zone),
+    the time ratio over the matched stages, and whether each method's pieces release."""
+    g = design.grid
     rng = np.random.default_rng(seed)
     vp = design.cut_mesh.part(cut_mesh.TAG_PARTING)
     a = sample_surface(vp.vertices, vp.faces, samples, seed)
     b = sample_surface(*res.parting_surface, samples, seed + 1)
     band = 0.5 * design.params["silicone_thickness"]
-    a_keep = tet._sample(design.hull_sdf, g, a) < -band if len(a) else None
-    b_keep = tet._sample(design.hull_sdf, g, b) < -band if len(b) else None
-    doc["agreement"] = {
+    a_keep = tet.sample_field(design.hull_sdf, g, a) < -band if len(a) else None
+    b_keep = tet.sample_field(design.hull_sdf, g, b) < -band if len(b) else None
+    return {
         "sides": side_agreement(design, res, samples, rng),
         "parting_surfaces": surface_distances(a, b),
         "parting_surfaces_away_from_seam": dict(surface_distances(a, b, a_keep, b_keep), band_mm=band),
         "voxel_over_tet_time": (
-            round(voxel["matched_s"] / doc["tet"]["matched_s"], 4) if doc["tet"]["matched_s"] > 0 else None
+            round(voxel["matched_s"] / tet_doc["matched_s"], 4) if tet_doc["matched_s"] > 0 else None
         ),
         "tet_over_voxel_time": (
-            round(doc["tet"]["matched_s"] / voxel["matched_s"], 2) if voxel["matched_s"] > 0 else None
+            round(tet_doc["matched_s"] / voxel["matched_s"], 2) if voxel["matched_s"] > 0 else None
         ),
         "releases": {
             "voxel": all(p["betti"] == [1, 0, 0] for p in voxel["pieces"]),
             "tet": all(p["betti"] == [1, 0, 0] for p in res.pieces),
         },
     }
-    return design, res, doc
 
 
-def write_outputs(folder, design, res, doc):
+def write_outputs(folder: Path, design: Design, res: tet.TetResult | None, doc: dict) -> None:
     """compare.json's companions: the tet surfaces as PLY and the side-by-side picture."""
-    import trimesh
-
     if res is None:
         return
     pv, pf = res.parting_surface
