@@ -83,7 +83,7 @@ def test_unique_rows_is_numpys_unique_over_rows(high):
     rows = rng.integers(0, high, size=(3000, 3))
     rows[1000:2000] = rows[:1000]  # repeated rows
     for kw in ({"return_inverse": True, "return_counts": True}, {"return_index": True}):
-        got = pouring._unique_rows(rows, **kw)
+        got = geometry.unique_rows(rows, **kw)
         want = np.unique(rows, axis=0, **kw)[1:]
         assert all(np.array_equal(np.ravel(a), np.ravel(b)) for a, b in zip(got[1:], want))
         # the first output is np.unique's own (keys here): one per unique row, in their order

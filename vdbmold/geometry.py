@@ -1,4 +1,5 @@
-"""Small geometry helpers that several stages share: frames and directions on the sphere.
+"""Small geometry helpers that several stages share: frames and directions on the sphere, and
+the vertex clustering that coarsens a surface (the pouring stage's, the report's 3D view).
 
 Directions are unit vectors in the input's frame; nothing here depends on a grid.
 """
@@ -48,3 +49,33 @@ def orthonormal_basis(u: np.ndarray) -> np.ndarray:
     e1 = np.cross(helper, u)
     e1 /= np.linalg.norm(e1)
     return np.stack([e1, np.cross(u, e1), u])
+
+
+def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering on a grid of `cell` mm from the vertices' lowest corner: one vertex per
+    occupied cell at the mean position of its vertices (cells numbered in the order of their
+    indices), faces that collapse or repeat another dropped (the first kept, in order). Every
+    cell keeps its vertex, used or not. Returns (vertices (n, 3) float64, faces (m, 3) int64)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    key = np.floor((v - v.min(axis=0)) / cell).astype(np.int64)
+    # cells and faces numbered by one int64 each, in the order of their rows (np.unique over
+    # rows, axis=0, sorts them as records: three times as long)
+    _, cid, counts = unique_rows(key, return_inverse=True, return_counts=True)
+    cid = cid.reshape(-1)
+    nv = np.stack([np.bincount(cid, weights=v[:, c]) for c in range(3)], axis=1) / counts[:, None]
+    nf = cid[f]
+    ok = (nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 2] != nf[:, 0])
+    nf = nf[ok]
+    _, first = unique_rows(np.sort(nf, axis=1), return_index=True)
+    return nv, nf[np.sort(first)]
+
+
+def unique_rows(rows, **kw):
+    """np.unique(rows, axis=0, **kw) of a (n, 3) array of non-negative ints (its extra outputs;
+    the unique rows themselves are not returned in their place), from one int64 key per row
+    ordered as the rows are."""
+    span = rows.max(axis=0).astype(np.int64) + 1 if len(rows) else np.ones(3, np.int64)
+    if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0**62:
+        return np.unique(rows, axis=0, **kw)
+    return np.unique((rows[:, 0] * span[1] + rows[:, 1]) * span[2] + rows[:, 2], **kw)

@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike
 from trimesh.exchange.gltf import export_glb
 
 from vdbmold.analysis.cut_mesh import TAG_MEMBRANE, TAG_PARTING
+from vdbmold.geometry import cluster_vertices
 from vdbmold.report.design_folder import DesignFolder, glb_meshes
 
 THREE_VERSION = "0.187.0"
@@ -37,8 +38,9 @@ def asset(name: str) -> str:
 
 
 def decimate(vertices: ArrayLike, faces: ArrayLike, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
-    """At most about `max_faces` faces by vertex clustering (for display only: it may change the
-    topology). Returns (vertices (n, 3) float64, faces (m, 3) int64)."""
+    """At most about `max_faces` faces by vertex clustering (geometry.cluster_vertices, the cell
+    grown until the faces fit; for display only: it may change the topology), without unused
+    vertices. Returns (vertices (n, 3) float64, faces (m, 3) int64)."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if len(f) <= max_faces or len(f) == 0:
@@ -46,22 +48,11 @@ def decimate(vertices: ArrayLike, faces: ArrayLike, max_faces: int) -> tuple[np.
     tri = v[f]
     area = float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() / 2)
     cell = max(np.sqrt(2.0 * area / max_faces), 1e-9)
-    lo = v.min(axis=0)
     for _ in range(12):
-        key = np.floor((v - lo) / cell).astype(np.int64)
-        _, inv = np.unique(key, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        n = int(inv.max()) + 1
-        cnt = np.bincount(inv, minlength=n).astype(np.float64)
-        nv = np.stack([np.bincount(inv, weights=v[:, a], minlength=n) for a in range(3)], axis=1) / cnt[:, None]
-        nf = inv[f]
-        keep = (nf[:, 0] != nf[:, 1]) & (nf[:, 1] != nf[:, 2]) & (nf[:, 2] != nf[:, 0])
-        nf = nf[keep]
-        _, first = np.unique(np.sort(nf, axis=1), axis=0, return_index=True)
-        nf = nf[np.sort(first)]
+        nv, nf = cluster_vertices(v, f, cell)
         if len(nf) <= max_faces:
             used = np.unique(nf)
-            remap = np.full(n, -1, np.int64)
+            remap = np.full(len(nv), -1, np.int64)
             remap[used] = np.arange(len(used))
             return nv[used], remap[nf]
         cell *= 1.2
