@@ -35,40 +35,31 @@ SHARED = DATA
 CHILD = r"""
 import json, sys, time
 from vdbmold import pipeline
-from vdbmold.memory import peak_memory_mb
+from vdbmold import memory
 from vdbmold.errors import VdbmoldError
 path, size, res = sys.argv[1], float(sys.argv[2]), sys.argv[3]
 stages = sys.argv[4].split(",") if len(sys.argv) > 4 and sys.argv[4] else None
 params = json.loads(sys.argv[5]) if len(sys.argv) > 5 else {}
-memory = len(sys.argv) > 6 and sys.argv[6] == "memory"
+per_stage = len(sys.argv) > 6 and sys.argv[6] == "memory"
 params.update({"voxel_size": float(res[:-2])} if res.endswith("mm") else {"resolution": int(res)})
 
 
-def _status_kb(key):
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(key + ":"):
-                return int(line.split()[1])
-    return 0
-
-
 class StageMemory:
-    # per stage: RSS at its start and end and its peak RSS (VmHWM, reset at the stage's start by
-    # writing 5 to /proc/self/clear_refs), MB
+    # per stage: RSS at its start and end and its peak RSS (memory.window_peak_mb, reset at the
+    # stage's start), MB
     def __init__(self):
-        self.base = _status_kb("VmRSS") / 1024
+        self.base = memory.resident_mb()
         self.stages = {}
 
     def __call__(self, stage, event, seconds):
         if event == "start":
-            with open("/proc/self/clear_refs", "w") as f:
-                f.write("5")
-            self.stages[stage] = {"rss_start_mb": _status_kb("VmRSS") / 1024}
+            memory.reset_peak()
+            self.stages[stage] = {"rss_start_mb": memory.resident_mb()}
         else:
-            self.stages[stage].update(rss_end_mb=_status_kb("VmRSS") / 1024, peak_mb=_status_kb("VmHWM") / 1024)
+            self.stages[stage].update(rss_end_mb=memory.resident_mb(), peak_mb=memory.window_peak_mb())
 
 
-probe = StageMemory() if memory else None
+probe = StageMemory() if per_stage else None
 t0 = time.perf_counter()
 try:
     d = pipeline.run(path, params, size=size, stages=stages, progress=probe)
@@ -90,7 +81,7 @@ try:
 except VdbmoldError as exc:
     rec = {"ok": False, "error": str(exc)}
 rec["total_s"] = time.perf_counter() - t0
-rec["peak_memory_mb"] = peak_memory_mb()
+rec["peak_memory_mb"] = memory.peak_memory_mb()
 if probe is not None and probe.stages:  # resetting VmHWM resets ru_maxrss too: the run's peak is its stages'
     rec["peak_memory_mb"] = max(st.get("peak_mb", 0.0) for st in probe.stages.values())
 print("BENCH" + json.dumps(rec))

@@ -221,8 +221,38 @@ def _fmt_mb(mb: float) -> str:
 
 def peak_memory_mb() -> float:
     """Peak resident memory of this process so far, MB (the one measure design.json, the batch
-    table and the benchmark report)."""
+    table and the benchmark report). Linux counts it from the last `reset_peak`."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _status_mb(key: str) -> float:
+    """A memory figure of /proc/self/status (VmRSS, VmHWM), MB; NaN where there is none."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
+def resident_mb() -> float:
+    """This process's resident memory now, MB (Linux VmRSS; NaN elsewhere)."""
+    return _status_mb("VmRSS")
+
+
+def window_peak_mb() -> float:
+    """This process's peak resident memory since the last `reset_peak`, MB (Linux VmHWM; NaN
+    elsewhere): a stage's own peak, when its start reset it."""
+    return _status_mb("VmHWM")
+
+
+def reset_peak() -> None:
+    """Start a new peak-memory window (Linux: writing 5 to /proc/self/clear_refs resets VmHWM,
+    and the peak getrusage reports with it)."""
+    with contextlib.suppress(OSError), open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
 
 
 def return_freed() -> None:

@@ -27,7 +27,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from vdbmold import pipeline
+from vdbmold import memory, pipeline
 from vdbmold.analysis import cut_mesh, parting
 from vdbmold.errors import StageError
 from vdbmold.reference import tet
@@ -111,18 +111,18 @@ def run(
 ) -> tuple[Design, tet.TetResult | None, dict]:
     """Both methods on one input; tet_edge: mm, None for the voxel size, or "paper".
     Returns (voxel design, tet result or None, compare dict)."""
-    memory = {}
+    peaks = {}
 
     def watch(stage, event, seconds):
         if event == "start":
-            tet.reset_peak()
+            memory.reset_peak()
         else:
-            memory[stage] = round(tet.peak_memory_mb(), 1)
+            peaks[stage] = round(memory.window_peak_mb(), 1)
         if progress:
             progress(stage, event, seconds)
 
     design = pipeline.run(input_path, params, size=size, units=units, progress=watch)
-    voxel = _voxel_summary(design, memory)
+    voxel = _voxel_summary(design, peaks)
     doc = {"input": str(input_path), "voxel": voxel, "tet": None}
     try:
         t0 = time.perf_counter()

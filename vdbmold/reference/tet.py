@@ -50,6 +50,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
+from vdbmold import memory
 from vdbmold.analysis.loop_test import PREFILTER_VOXELS
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
@@ -183,7 +184,7 @@ def _worker(src, dst) -> int:
         nodes, tets = tg.tetrahedralize(
             quality=True, minratio=1.5, fixedvolume=True, maxvolume=float(z["maxvolume"]), verbose=0
         )[:2]
-    np.savez(dst, nodes=np.asarray(nodes, float), tets=np.asarray(tets, np.int32), peak_mb=peak_memory_mb())
+    np.savez(dst, nodes=np.asarray(nodes, float), tets=np.asarray(tets, np.int32), peak_mb=memory.window_peak_mb())
     return 0
 
 
@@ -273,27 +274,6 @@ def membranes_loop_test(
     return cut, len(cand)
 
 
-def peak_memory_mb() -> float:
-    """The process's peak resident memory (MB, Linux VmHWM) since the last `reset_peak`; NaN elsewhere."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:  # pragma: no cover - not Linux
-        pass
-    return float("nan")
-
-
-def reset_peak() -> None:
-    """Start a new peak-memory window (Linux: clear_refs 5 resets VmHWM)."""
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-    except OSError:  # pragma: no cover
-        pass
-
-
 class _Stages:
     """Runs the reference's stages one by one, each timed and its peak memory measured, with
     the `progress` callback told of its start and end (as the pipeline's stages are)."""
@@ -306,11 +286,11 @@ class _Stages:
     def run(self, name: str, fn: Callable[[], object]) -> object:
         if self.progress:
             self.progress(f"tet {name}", "start", None)
-        reset_peak()
+        memory.reset_peak()
         t = time.perf_counter()
         out = fn()
         self.timings[name] = round(time.perf_counter() - t, 4)
-        self.memory[name] = round(peak_memory_mb(), 1)
+        self.memory[name] = round(memory.window_peak_mb(), 1)
         if self.progress:
             self.progress(f"tet {name}", "done", self.timings[name])
         return out
