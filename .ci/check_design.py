@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-#: the files of the design folder (README, DESIGN.md "The design folder"); add new ones here
+#: the files of the design folder (README, docs/method.md "The design folder"); add new ones here
 EXPECTED = [
     "design.json",
     "object_sdf.vdb",

@@ -178,7 +178,7 @@ MC_SIMPLIFY_SAFE = 0.02
 PIECE_MESHER = "mc"
 #: A second marching-cubes surface on the same lattice is moved by this many voxels (parts/__init__.py).
 LATTICE_NUDGE = 1e-3
-#: Every part is simplified within this many mm before it is written (parts/__init__.py, _finish).
+#: Every part is simplified within this many mm before it is written (parts/build.py, _finish).
 PART_TOLERANCE = 1e-3
 #: Part checks: overlap (share of the smaller volume), fill of H, container cavity mismatch.
 OVERLAP_TOLERANCE = 1e-3
@@ -238,7 +238,7 @@ INVENTED_WARN = 0.05
 #: tolerance (0.5 was tried: caps overlapping their rim's triangles closed a vessel worse).
 CAP_TOLERANCE_VOXELS = 1.5
 #: A hole at most this wide (mm) in a part of at least SMALL_HOLE_PART_RATIO x its width^2 of
-#: area is a dropout of the scan and gets a fan (load.repair; it is no scan's rim): the winding
+#: area is a dropout of the scan and gets a fan (io/repair.py; it is no scan's rim): the winding
 #: number would close it too, but a rim ragged with hundreds of them lowers the field near it by
 #: a few hundredths, which moves the closing of a base nearby up (a vessel's, by about 1 mm).
 SMALL_HOLE_MM = 5.0
@@ -259,7 +259,7 @@ SURFACE_ADAPTIVITY = 0.0
 #: near the outermost points (the table under a ragged base), not at a single outlier.
 FLAT_CAP_PERCENTILE = 90.0
 
-# --- batches (vdbmold/batch.py) ------------------------------------------------------------
+# --- batches (vdbmold/batch/) --------------------------------------------------------------
 #: Seconds `vdbmold batch --scheduler ADDR` waits for the Dask scheduler before it gives up.
 BATCH_SCHEDULER_TIMEOUT_S = 5.0
 #: A batch model past --timeout is asked to stop (SIGTERM: its temporary folder is removed as it

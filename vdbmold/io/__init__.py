@@ -1,3 +1,3 @@
-"""Input and output formats: meshes in (loading, diagnosis, repair), OpenVDB grids, the design
-folder read back, the parameter file. A subpackage's ``__init__`` imports nothing, so that the
+"""Input and output formats: meshes in (loading, diagnosis, repair, their topology), OpenVDB
+grids, the parameter file, design.json and the atomic writes of the design folder. A subpackage's ``__init__`` imports nothing, so that the
 import graph is its modules' own."""
