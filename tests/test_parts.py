@@ -241,7 +241,7 @@ def test_gradient_at_is_np_gradient_at_those_voxels():
 
 
 def test_gradient_norm_and_flange_kernels_match_numpy():
-    from vdbmold.kernels.fabrication import flange_field, gradient_norm
+    from vdbmold.kernels.part_fields import flange_field, gradient_norm
 
     rng = np.random.default_rng(4)
     G = rng.normal(size=(9, 7, 8)).astype(np.float32)
@@ -259,7 +259,7 @@ def test_gradient_norm_and_flange_kernels_match_numpy():
 def test_blend_upsampled_matches_numpy():
     # the split field's blend beyond H against the same formula in numpy (scipy's trilinear
     # interpolation of the coarse field at i / factor)
-    from vdbmold.kernels.fabrication import blend_upsampled
+    from vdbmold.kernels.resampling import blend_upsampled
 
     rng = np.random.default_rng(2)
     G = rng.normal(size=(13, 10, 10)).astype(np.float32)  # the coarse grid is every third voxel
@@ -528,14 +528,14 @@ def test_complex_counts_agree_with_the_release_proofs_betti_numbers(seed):
 
 
 def _complex_members(D, N):
-    from vdbmold.kernels.fabrication import _member
+    from vdbmold.kernels.cubical import _member
 
     return np.array([_member(N, *p) for p in np.ndindex(D.shape)]).reshape(D.shape)
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_euler_excess_is_the_smooth_fields_euler_characteristic_over_the_complexs(seed):
-    from vdbmold.kernels.fabrication import euler_excess
+    from vdbmold.kernels.cubical import euler_excess
 
     rng = np.random.default_rng(seed)
     F = (ndimage.gaussian_filter(rng.normal(size=(10, 9, 11)), 0.8) * 3 + 0.1).astype(np.float32)
@@ -589,7 +589,7 @@ def test_topology_places_find_a_handle_the_smooth_field_makes():
 
 
 def test_count_components_matches_scipy_labels():
-    from vdbmold.kernels.fabrication import count_components
+    from vdbmold.kernels.components import count_components
 
     rng = np.random.default_rng(8)
     for p in (0.2, 0.35, 0.5, 0.7):
@@ -681,7 +681,9 @@ def test_ambiguous_corners_are_only_where_the_voxels_are_ambiguous():
 def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
     import naive
 
-    from vdbmold.kernels.fabrication import ambiguity_marks, cubical_counts, doubled_field, separate_field
+    from vdbmold.kernels.ambiguity import ambiguity_marks, separate_field
+    from vdbmold.kernels.cubical import cubical_counts
+    from vdbmold.kernels.resampling import doubled_field
 
     rng = np.random.default_rng(seed)
     shape = (7, 6, 8) if seed else (1, 5, 4)  # a grid one voxel thin too
@@ -706,7 +708,7 @@ def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
 def test_the_piece_region_field_is_the_numpy_maxima(seed):
     import naive
 
-    from vdbmold.kernels.fabrication import piece_region_field
+    from vdbmold.kernels.part_fields import piece_region_field
 
     rng = np.random.default_rng(seed)
     shape = (9, 7, 8) if seed else (1, 5, 4)
@@ -725,7 +727,7 @@ def test_the_piece_region_field_is_the_numpy_maxima(seed):
 def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
     import naive
 
-    from vdbmold.kernels.fabrication import outside_zone
+    from vdbmold.kernels.part_fields import outside_zone
 
     rng = np.random.default_rng(seed)
     shape = (6, 7, 5) if seed else (1, 4, 3)

@@ -24,7 +24,7 @@ from scipy.sparse.csgraph import connected_components
 from vdbmold.analysis.escape import parting_cut
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import mask_box
-from vdbmold.kernels.fabrication import count_components
+from vdbmold.kernels.components import count_components
 from vdbmold.kernels.topology import count_components26, doubled_complex, grow_ball
 
 

@@ -40,7 +40,7 @@ from vdbmold.errors import StageError
 from vdbmold.grid import Grid
 from vdbmold.io import vdb
 from vdbmold.kernels import edt
-from vdbmold.kernels.fabrication import count_components
+from vdbmold.kernels.components import count_components
 from vdbmold.kernels.fast_winding import mark_near
 from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 

@@ -179,9 +179,9 @@ def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int =
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
     all of them, or (`seeds`, a bool array over the box of the grid whose voxel 0 is the grid's
     voxel `at`, the whole grid by default) those of the regions that hold a seed, of at least
-    `min_size` voxels (kernels.fabrication.seeded_mask). Returns (bool array, the voxels of each
+    `min_size` voxels (kernels.components.seeded_mask). Returns (bool array, the voxels of each
     enclosed (seeded) region, whatever its size (n,))."""
-    from vdbmold.kernels.fabrication import seeded_mask
+    from vdbmold.kernels.components import seeded_mask
 
     s = np.ascontiguousarray(solid, dtype=bool)
     seeds = ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool)

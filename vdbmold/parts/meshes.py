@@ -290,8 +290,8 @@ class MeshCounts:
 def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     """Closedness, manifoldness, orientation, bodies and Euler characteristic of a mesh, as a
     slicer sees it: vertices at the same (float32) position are one vertex (`welded`: they are
-    already). Counted once per mesh (cached on it), in one pass (kernels.fabrication)."""
-    from vdbmold.kernels.fabrication import mesh_topology
+    already). Counted once per mesh (cached on it), in one pass (kernels.mesh_topology)."""
+    from vdbmold.kernels.mesh_topology import mesh_topology
 
     cached = getattr(mesh, "_counts", None)
     if cached is not None:
@@ -334,7 +334,7 @@ def concat(meshes) -> TriMesh:
 def face_components(faces):
     """(number, label per face) of the face-connected components (faces sharing an edge by
     vertex index)."""
-    from vdbmold.kernels.fabrication import face_labels
+    from vdbmold.kernels.mesh_topology import face_labels
 
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if len(f) == 0:
@@ -421,7 +421,7 @@ def split_pinches(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     """A vertex whose faces form more than one fan (two parts of the surface touching at a point)
     split into one vertex per fan, each moved `step` mm inward along its fan's normal, so that a
     slicer, which joins vertices by position, sees a manifold surface."""
-    from vdbmold.kernels.fabrication import mesh_topology
+    from vdbmold.kernels.mesh_topology import mesh_topology
 
     f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(f) == 0:

@@ -67,7 +67,7 @@ class Prism:
 
     def sdf_grid(self, grid) -> np.ndarray:
         """The plane-max distance on every voxel centre of `grid`, float32."""
-        from vdbmold.kernels.fabrication import planes_max
+        from vdbmold.kernels.part_fields import planes_max
 
         return planes_max(
             np.asarray(grid.origin, dtype=np.float64),

@@ -49,15 +49,15 @@ class Fastener:
 
 
 def gradient_norm(G, h: float) -> np.ndarray:
-    """|grad G| (np.gradient's differences), float32, in one pass (kernels.fabrication)."""
-    from vdbmold.kernels.fabrication import gradient_norm as kernel
+    """|grad G| (np.gradient's differences), float32, in one pass (kernels.part_fields)."""
+    from vdbmold.kernels.part_fields import gradient_norm as kernel
 
     return kernel(np.ascontiguousarray(G, dtype=np.float32), float(h))
 
 
 def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
-    from vdbmold.kernels.fabrication import flange_field as kernel
+    from vdbmold.kernels.part_fields import flange_field as kernel
 
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)

@@ -95,7 +95,7 @@ class PieceFields:
         moves between the voxel centres, never a voxel into the piece (voxels of the object's
         layer would join the piece round the ends of its membrane cuts, which the release check
         never saw: the knot had 18 such handles)."""
-        from vdbmold.kernels.fabrication import piece_region_field
+        from vdbmold.kernels.part_fields import piece_region_field
 
         layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
         return piece_region_field(
@@ -243,7 +243,7 @@ def region(pf: PieceFields, held: list, zones: Split | None = None):
     before the manifold is built (it is the largest array of the parts). With `zones` (split),
     the doubled region is meshed where it is fine only, and joined with the coarse region
     (moved off the doubled lattice by LATTICE_NUDGE voxels)."""
-    from vdbmold.kernels.fabrication import outside_zone
+    from vdbmold.kernels.part_fields import outside_zone
 
     D = held.pop()
     D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
