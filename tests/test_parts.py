@@ -21,7 +21,7 @@ from vdbmold import config, pipeline
 from vdbmold.analysis import release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-from vdbmold.parts import channels, checks, export, fields, prism, silicone
+from vdbmold.parts import channels, checks, export, fields, metamold, prism, silicone, verify
 from vdbmold.parts.meshes import (
     NotManifold,
     TriMesh,
@@ -196,14 +196,14 @@ def test_closest_distance_matches_brute_force():
     pts = np.concatenate(
         [rng.normal(size=(120, 3)) * 9, [20.0, 0.0, 0.0] + rng.normal(size=(80, 3)) * [6.0, 6.0, 30.0]]
     )
-    got = checks.closest_distance(pts, m)
+    got = verify.closest_distance(pts, m)
     want = [min(_naive_point_triangle(p, *m.vertices[f]) for f in m.faces) for p in pts]
     np.testing.assert_allclose(got, want, atol=1e-9)
-    capped = checks.closest_distance(pts, m, cap=3.0)  # exact below the cap, at least the cap above it
+    capped = verify.closest_distance(pts, m, cap=3.0)  # exact below the cap, at least the cap above it
     np.testing.assert_allclose(np.minimum(capped, 3.0), np.minimum(want, 3.0), atol=1e-9)
     assert (
-        np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0)
-        and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
+        np.all(verify.closest_distance(np.zeros((0, 3)), m) == 0)
+        and len(verify.closest_distance(np.zeros((0, 3)), m)) == 0
     )
 
 
@@ -413,8 +413,6 @@ def test_jobs_in_threads_come_back_in_their_order_and_raise_their_errors():
 def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     import manifold3d as mf
 
-    import vdbmold.parts.build as parts_mod
-
     g = Grid(1.0, (-20.0, -20.0, -20.0), (41, 41, 41))
     x, y, z = g.centers()
     phi_h = (np.sqrt(x**2 + y**2 + z**2) - 15.0).astype(np.float32)  # H: a ball of 15 mm
@@ -423,18 +421,18 @@ def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     sliver = mf.Manifold.cube([4, 4, 0.01], True).translate([0, 12, 0])  # far thinner than a tenth of a voxel
     crumb = mf.Manifold.cube([0.8, 0.8, 0.8], True).translate([0, -9, 0])  # 0.51 mm^3, inside H, away from dH
     parts = mf.Manifold.compose([block, wall, sliver, crumb])
-    out, walls, slivers, crumbs = parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=1.0)
+    out, walls, slivers, crumbs = metamold.walls_at_the_hull(parts, phi_h, g, 1.0, crumb=1.0)
     assert out.volume() == pytest.approx(1000.0) and slivers == 1 and len(crumbs) == 1
     assert np.allclose(crumbs[0][0], [0, -9, 0]) and crumbs[0][1] == pytest.approx(0.512)
     # the wall, grown along H's normal (+x here) by PIECE_OVERLAP + 0.3 voxels into the shell
     assert walls.volume() == pytest.approx(16.0 * (1.0 + config.PIECE_OVERLAP + 0.3), rel=1e-6)
     # a crumb at least `crumb` mm^3 is kept (and so is any without the argument)
     for kept in (
-        parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
-        parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0),
+        metamold.walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
+        metamold.walls_at_the_hull(parts, phi_h, g, 1.0),
     ):
         assert kept[0].volume() == pytest.approx(1000.0 + 0.512) and kept[2:] == (1, [])
-    assert parts_mod._walls_at_the_hull(block, phi_h, g, 1.0, crumb=1.0) == (block, None, 0, [])
+    assert metamold.walls_at_the_hull(block, phi_h, g, 1.0, crumb=1.0) == (block, None, 0, [])
 
 
 # --- the fields on the voxel lattice --------------------------------------------------------
@@ -1045,10 +1043,8 @@ def test_a_split_piece_is_the_whole_regions_piece(tmp_path_factory, monkeypatch)
 def test_a_split_piece_that_fails_its_checks_is_made_whole(sphere_file, monkeypatch):
     """Where a split piece fails its checks, its region is meshed whole on the doubled lattice and
     the piece is made again on the exact path; the report says why (split_failed)."""
-    import vdbmold.parts.build as parts_module
-
     pending = []
-    split, problems = silicone.split, parts_module._piece_problems
+    split, problems = silicone.split, verify.piece_problems
 
     def split_and_note(pf):
         zones = split(pf)
@@ -1062,7 +1058,7 @@ def test_a_split_piece_that_fails_its_checks_is_made_whole(sphere_file, monkeypa
         return out, mesh, plugged
 
     monkeypatch.setattr(silicone, "split", split_and_note)
-    monkeypatch.setattr(parts_module, "_piece_problems", failing_once_split)
+    monkeypatch.setattr(verify, "piece_problems", failing_once_split)
     d = pipeline.run(sphere_file, FAST)
     assert d.parts_report["split_failed"] == {1: "forced", 2: "forced"}
     assert _failed(d) == []
@@ -1124,7 +1120,7 @@ def test_wall_thickness_of_a_box_is_its_sides_up_to_the_probe():
     for _ in range(3):
         b = b.subdivide()
     box = _tm(b)
-    th, pts = checks.thickness(box, 500)
+    th, pts = verify.thickness(box, 500)
     assert len(th) == 500
     side = np.where(np.isclose(np.abs(pts[:, 0]), 3.0), 6.0, np.where(np.isclose(np.abs(pts[:, 1]), 7.0), 14.0, 40.0))
     want = np.where(side > config.WALL_PROBE, config.WALL_PROBE, side - 1e-4)
@@ -1140,7 +1136,7 @@ def test_wall_thickness_of_a_hollow_ball_is_its_shell():
     inner = trimesh.creation.icosphere(4, 7.0)
     inner.invert()
     m = _tm(trimesh.util.concatenate([outer, inner]))
-    th, pts = checks.thickness(m, 2000)
+    th, pts = verify.thickness(m, 2000)
     r = np.linalg.norm(pts, axis=1)
     assert np.all(np.abs(th - 3.0) < 0.06), (th.min(), th.max())
     assert (r > 8.5).any() and (r < 8.5).any()

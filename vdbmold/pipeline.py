@@ -297,11 +297,11 @@ def stage_parts(design) -> None:
     """The printable and castable parts, and the checks on them (stage 9, vdbmold/parts)."""
     if not design.params["parts"]:
         return
-    from vdbmold.parts import build as parts
+    from vdbmold.parts import build, describe, verify
 
-    built, report = parts.build(design)
+    built, report = build.build(design)
     t0 = time.perf_counter()
-    chk, det = parts.verify(design, built, report)
+    chk, det = verify.verify(design, built, report)
     report["timings"]["checks"] = round(time.perf_counter() - t0, 3)
     # the plates are an offer: where one fails its checks (a plate thinner than the grid resolves
     # can have holes), it is left out, and said so
@@ -317,7 +317,7 @@ def stage_parts(design) -> None:
         chk = [c for c in chk if not any(n in c["name"] for n in bad_plates)]
         report["plates_left_out"] = bad_plates
     t0 = time.perf_counter()
-    pj, fj = parts.describe(design, built, report, chk, det)
+    pj, fj = describe.describe(design, built, report, chk, det)
     report["timings"]["describe"] = round(time.perf_counter() - t0, 3)
     design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj)
     for c in chk:

@@ -238,7 +238,7 @@ def write_design_files(design, folder, peak_mb: float) -> None:
         pictures.pouring_figure(tmp / "pouring.png", design.pouring, design.params["tilt_deg"])
     if design.has("parts"):
         from vdbmold.parts import export
-        from vdbmold.parts.build import COLOURS, object_mesh
+        from vdbmold.parts.part import COLOURS, object_mesh
 
         obj = object_mesh(design)
         export.write_parts(tmp, design.parts, obj, COLOURS)

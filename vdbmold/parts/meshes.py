@@ -15,7 +15,7 @@ import numpy as np
 
 from vdbmold import config
 from vdbmold.errors import StageError
-from vdbmold.grid import Grid
+from vdbmold.grid import Grid, mask_box
 
 
 @dataclass
@@ -231,6 +231,53 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     margins leave such necks round single voxels) or drops a tiny body, the tolerance is cut to
     MC_SIMPLIFY_SAFE, and to nothing if that changes it too. `overwrite`: field_surface's."""
     return surface_manifold(field_surface(field, grid, level, method, overwrite=overwrite), grid.voxel_size, method)
+
+
+def cropped_manifold(field: np.ndarray, grid: Grid, method: str, overwrite: bool = False):
+    """field_manifold over the box of the field's negative voxels (plus two), not the whole grid
+    (`overwrite`: the field may be changed, field_surface's)."""
+    box = mask_box(field < 0)
+    if box is None:
+        return _manifold3d().Manifold()
+    lo = np.maximum(box[0] - 2, 0)
+    hi = np.minimum(box[1] + 2, np.asarray(grid.shape))
+    sub = Grid(
+        grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo)
+    )
+    box = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)
+
+
+def union(ms: list):
+    """The union of manifolds (None and empty ones left out) in one batch boolean; an empty
+    Manifold for none."""
+    mf = _manifold3d()
+    ms = [m for m in ms if m is not None and not m.is_empty()]
+    return mf.Manifold.batch_boolean(ms, mf.OpType.Add) if ms else mf.Manifold()
+
+
+#: Directions of the nudges that move each field surface off the analysis lattice (and off each
+#: other): 1 the pieces' regions, 2 the flange, 3 the plates (silicone.SPLIT_NUDGE: the coarse
+#: part of a split region).
+NUDGE = np.array(
+    [[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0], [2.828, 1.0, -1.618]]
+)
+
+
+def nudged(m, h: float, which: int):
+    """A field surface moved by LATTICE_NUDGE voxels (of `h` mm) along NUDGE[which], off the
+    lattice: two surfaces extracted on one lattice meet in degenerate ways (vertices on the same
+    grid edges, edges in the same grid faces), which leaves touching slivers in a boolean; a
+    thousandth of a voxel is enough."""
+    return m.translate((config.LATTICE_NUDGE * h * NUDGE[which]).tolist())
+
+
+def bounding_cube(grid: Grid):
+    """A cube strictly containing the grid (two voxels beyond it)."""
+    mf = _manifold3d()
+    lo = np.asarray(grid.origin) - 2 * grid.voxel_size
+    size = grid.voxel_size * (np.asarray(grid.shape) + 3)
+    return mf.Manifold.cube(size.tolist()).translate(lo.tolist())
 
 
 def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bool = False, specks: float = 0.0):

@@ -22,8 +22,11 @@ piece-k half, the membrane walls and the flange, instead of a solid half-prism.
 from __future__ import annotations
 
 import numpy as np
+from scipy import ndimage
 
-from vdbmold.parts.meshes import field_manifold
+from vdbmold import config
+from vdbmold.analysis.cut_mesh import trilinear
+from vdbmold.parts.meshes import TriMesh, _manifold3d, face_components, field_manifold, from_manifold, to_manifold
 
 
 def metamold(P_fl, outer_k, piece_big, holes, pins):
@@ -43,3 +46,68 @@ def plate(block, G, k: int, sdf_p, clip: float, grid, thickness: float, nudge=(0
     np.maximum(field, cut, out=field)
     del cut
     return block ^ field_manifold(field, grid, overwrite=True).translate(list(nudge))
+
+
+def walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
+    """A membrane that reaches dH (a slit through to the piece's outer face) has its wall standing
+    on the shell's inner face, not on the metamold: such walls come out of the block as bodies of
+    their own. So do slivers of the cut where the piece's face and the shell's place meet along
+    the seam (thinner than a tenth of a voxel: dropped), and crumbs away from dH smaller than
+    `crumb` mm^3: where a channel hole crosses a membrane wall near its end, it cuts the wall's
+    tip off the block (the bunny scan at 0.5 mm: 0.1 mm^3 beside the resin pour hole), a body no
+    printer makes; it is dropped, and the silicone fills its place, a bridge across the slit that
+    thin (the maker cuts it). Returns (the block without them, the walls grown a little into the
+    shell's place to join it, or None, the slivers dropped, the crumbs dropped: (centre, mm^3)).
+
+    The bodies are told apart on the block's mesh (manifold3d's decompose took 4 s for the
+    knot's 450 slivers)."""
+    mesh = from_manifold(block)
+    n, lab = face_components(mesh.faces)
+    if n < 2:
+        return block, None, 0, []
+    t = mesh.vertices[mesh.faces]
+    vol = np.bincount(lab, weights=np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0, minlength=n)
+    area = np.bincount(lab, weights=mesh.face_areas(), minlength=n)
+    main = int(np.argmax(vol))
+    kind = np.zeros(n, np.int8)  # 0 keep, 1 sliver, 2 wall
+    kind[vol < 0.1 * h * area / 2] = 1  # mean thickness below a tenth of a voxel (or a void's skin)
+    kind[main] = 0
+    ph = ndimage.map_coordinates(phi_h, grid.world_to_index(mesh.vertices).T, order=1, mode="nearest")
+    near = np.zeros(n, bool)
+    np.maximum.at(near, lab, ph[mesh.faces].max(axis=1) > -2 * h)
+    kind[(kind == 0) & near & (np.arange(n) != main)] = 2
+    kind[(kind == 0) & ~near & (vol < crumb) & (np.arange(n) != main)] = 3
+
+    # the faces of each body, grouped once: a body's mesh is cut from its own faces (a design
+    # with a thousand small walls took minutes when each one was cut from the whole block)
+    order = np.argsort(lab, kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(lab, minlength=n))])
+
+    def sub_faces(f):
+        used, f = np.unique(f, return_inverse=True)
+        return TriMesh(mesh.vertices[used], f.reshape(-1, 3))
+
+    slivers = int((kind == 1).sum())
+    crumbs = [
+        (mesh.vertices[np.unique(mesh.faces[order[start[b] : start[b + 1]]])].mean(axis=0), float(vol[b]))
+        for b in np.flatnonzero(kind == 3)
+    ]
+    if not (kind == 2).any():
+        kept = to_manifold(sub_faces(mesh.faces[kind[lab] == 0])) if slivers or crumbs else block
+        return kept, None, slivers, crumbs
+    walls = []
+    for b in np.flatnonzero(kind == 2):
+        w = sub_faces(mesh.faces[order[start[b] : start[b + 1]]])
+        _, grad = trilinear(phi_h, grid, w.vertices)
+        g = grad.mean(axis=0)
+        g = g / max(np.linalg.norm(g), 1e-12)
+        shift = (config.PIECE_OVERLAP + 0.3) * h  # into the shell, past the band the piece reaches beyond H
+        w = to_manifold(w)
+        walls.append(w + w.translate((shift * g).tolist()))
+    mf = _manifold3d()
+    return (
+        to_manifold(sub_faces(mesh.faces[kind[lab] == 0])),
+        mf.Manifold.batch_boolean(walls, mf.OpType.Add),
+        slivers,
+        crumbs,
+    )

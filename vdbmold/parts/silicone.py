@@ -270,6 +270,6 @@ def region(pf: PieceFields, held: list, zones: Split | None = None):
     return out, n_amb
 
 
-#: The direction the coarse region is moved off the doubled lattice along (parts/__init__._NUDGE's
-#: are the other surfaces').
+#: The direction the coarse region is moved off the doubled lattice along (meshes.NUDGE's are the
+#: other surfaces').
 SPLIT_NUDGE = np.array([-1.732, -2.236, 1.414])
