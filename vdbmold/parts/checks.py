@@ -1,22 +1,20 @@
-"""Checks on the parts themselves (not only on the voxels): what a slicer and a mold maker need.
+"""Checks on the parts' meshes (not only on the voxels): what a slicer and a mold maker need.
+`vdbmold design` runs them on the parts it builds (verify.py, with the checks only the build
+can make) and `vdbmold check OUT` on a design folder's STL files.
 
 - Every part: closed, manifold, oriented outward, positive volume, one body (meshes.counts).
-- Each silicone piece as it is cast: one body with Euler characteristic 2, i.e. a ball's
-  surface, slits and registration noise included, with its channels plugged (with them open,
-  each channel through the piece is one straight bore and adds one handle, which is counted:
-  the resin in it is a sprue that is cut before demoulding).
-- No overlaps: the intersection volume of the pieces with each other, with the object and
-  with the shells (exact booleans) below OVERLAP_TOLERANCE of the piece's volume; the pieces,
-  the object and the slits and channels fill H (volume within FILL_TOLERANCE).
+- Each silicone piece: one body with Euler characteristic 2, i.e. a ball's surface, slits and
+  registration noise included, once its channel bores are counted (each channel through the
+  piece is one straight bore and adds one handle: the resin in it is a sprue that is cut before
+  demoulding).
+- No overlaps: the voxel centres of the check grid inside two parts (the pieces with each
+  other, with the object, the shells and the metamolds) below OVERLAP_TOLERANCE of the smaller
+  part's voxels.
 - Containers: shell k + metamold k, voxelised (ray-stab winding numbers) with their pins in
   and their silicone holes plugged, enclose one cavity that matches piece k voxel for voxel
   (up to CONTAINER_TOLERANCE of its volume); with the silicone pour hole open it reaches the
   outside. The final mold (both shells, both pieces) with the resin channels plugged encloses
   the object's cavity, and with them open the cavity reaches the outside.
-- Walls: the local thickness of each part from rays cast inward from its surface (a BVH of its
-  triangles, kernels/rays.py), against the minimums in config.
-- Fidelity of the cavity: the distance from the input surface to the pieces' inner faces
-  (samples of the input's triangles, away from slits and channels), point to triangle.
 """
 
 from __future__ import annotations
@@ -28,7 +26,7 @@ from scipy import ndimage
 
 from vdbmold import config
 from vdbmold.grid import Grid
-from vdbmold.parts.meshes import TriMesh, counts
+from vdbmold.parts.meshes import NotManifold, TriMesh, counts, to_manifold
 
 
 def part_problems(mesh: TriMesh, silicone: bool = False):
@@ -299,7 +297,7 @@ def fabrication_checks(
     voxel: float,
     paths: dict | None = None,
     bores_of: dict | None = None,
-) -> tuple:
+) -> tuple[list, dict]:
     """The checks that need only the parts' meshes (and the channels of design.json), so that
     `vdbmold design` and `vdbmold check OUT` run the same ones.
 
@@ -311,18 +309,38 @@ def fabrication_checks(
         (the Euler characteristics with the channels plugged and open); else counted here, by the
         rings of the piece in a sleeve round each channel.
     Returns (checks: list of {name, ok, detail}, details: dict)."""
-    from vdbmold.parts.meshes import NotManifold, to_manifold
+    details = {}
+    out = _sound(meshes) + _balls(meshes, channels, bores_of, details)
+    # everything on one grid, each part voxelised once
+    everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
+    vox = Voxels(
+        check_grid(everything, voxel), {**meshes, **({"object": object_mesh} if object_mesh is not None else {})}
+    )
+    out += _overlaps(vox, meshes, object_mesh, paths or {}, details)
+    out += _containers_and_final_mold(vox, meshes, channels, object_mesh, details)
+    return out, details
 
-    paths = paths or {}
-    out, details = [], {}
 
-    def add(name, ok, detail):
-        out.append({"name": name, "ok": bool(ok), "detail": detail})
+def _check(name: str, ok: bool, detail: str) -> dict:
+    return {"name": name, "ok": bool(ok), "detail": detail}
 
+
+def _sound(meshes: dict) -> list:
+    """Every part closed, manifold, oriented outward, one body."""
+    out = []
     for name, m in meshes.items():
         c, bad = part_problems(m)
-        add(f"{name} is closed, manifold, oriented outward, one body", not bad, "ok" if not bad else "; ".join(bad))
-    # release: each piece a ball, each channel through it one bore
+        out.append(
+            _check(
+                f"{name} is closed, manifold, oriented outward, one body", not bad, "ok" if not bad else "; ".join(bad)
+            )
+        )
+    return out
+
+
+def _balls(meshes: dict, channels: list, bores_of: dict | None, details: dict) -> list:
+    """The release on the meshes: each piece a ball, each channel through it one bore."""
+    out = []
     for k in (1, 2):
         n = f"silicone_{k}"
         if n not in meshes:
@@ -338,39 +356,46 @@ def fabrication_checks(
                 nb = 0
         ok = c.bodies == 1 and c.euler + 2 * nb == 2
         details[n] = {"euler": c.euler, "bores": nb, "genus_with_channels_plugged": (2 - c.euler - 2 * nb) // 2}
-        add(
-            f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)",
-            ok,
-            f"one body, Euler characteristic {c.euler}, {nb} bore(s)"
-            if ok
-            else f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
-            f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels",
+        out.append(
+            _check(
+                f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)",
+                ok,
+                f"one body, Euler characteristic {c.euler}, {nb} bore(s)"
+                if ok
+                else f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
+                f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels",
+            )
         )
-    # everything on one grid, each part voxelised once
-    everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
-    grid = check_grid(everything, voxel)
-    vox = Voxels(grid, {**meshes, **({"object": object_mesh} if object_mesh is not None else {})})
+    return out
 
+
+#: The pairs of parts that must not overlap (and each piece and the object, where it is known).
+OVERLAP_PAIRS = (
+    ("silicone_1", "silicone_2"),
+    ("silicone_1", "shell_1"),
+    ("silicone_1", "shell_2"),
+    ("silicone_2", "shell_1"),
+    ("silicone_2", "shell_2"),
+    ("shell_1", "shell_2"),
+    ("silicone_1", "metamold_1"),
+    ("silicone_2", "metamold_2"),
+    ("shell_1", "metamold_1"),
+    ("shell_2", "metamold_2"),
+)
+
+
+def _overlaps(vox: Voxels, meshes: dict, object_mesh: TriMesh | None, paths: dict, details: dict) -> list:
+    """No two parts overlap: the voxel centres inside both, within OVERLAP_TOLERANCE of the
+    smaller part (a voxel-path piece and the object: within half a voxel of the object's area)."""
+    voxel = vox.grid.voxel_size
     h3 = voxel**3
-    # overlaps: voxel centres inside two parts
-    pairs = [
-        ("silicone_1", "silicone_2"),
-        ("silicone_1", "shell_1"),
-        ("silicone_1", "shell_2"),
-        ("silicone_2", "shell_1"),
-        ("silicone_2", "shell_2"),
-        ("shell_1", "shell_2"),
-        ("silicone_1", "metamold_1"),
-        ("silicone_2", "metamold_2"),
-        ("shell_1", "metamold_1"),
-        ("shell_2", "metamold_2"),
-    ]
+    pairs = list(OVERLAP_PAIRS)
     if object_mesh is not None:
         pairs += [("silicone_1", "object"), ("silicone_2", "object")]
     pairs = [(a, b) for a, b in pairs if a in meshes and (b in meshes or b == "object")]
     vox.prepare(dict.fromkeys(n for pair in pairs for n in pair))
     inside_both = in_threads([lambda a=a, b=b: vox.both(a, b) for a, b in pairs])
-    ov = {}
+    out, ov = [], {}
     for (a, b), n_both in zip(pairs, inside_both):
         v = float(n_both * h3)
         small = min(vox.count(a), vox.count(b)) * h3
@@ -378,70 +403,96 @@ def fabrication_checks(
         if b == "object":
             tol = max(tol, (0.5 * voxel * object_mesh.area()) if paths.get(a) == "voxel" else 0.0)
         ov[f"{a} & {b}"] = round(v, 3)
-        add(
-            f"{a} and {b} do not overlap",
-            v <= tol,
-            f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)",
+        out.append(
+            _check(
+                f"{a} and {b} do not overlap",
+                v <= tol,
+                f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)",
+            )
         )
     details["overlaps_mm3"] = ov
-    # containers: shell k + metamold k (block and plate) hold exactly piece k
-    resin_plugs = []
-    for i, ch in enumerate(ch for ch in channels if ch["part"] == "resin"):
-        vox.meshes[f"plug {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
-        resin_plugs.append(f"plug {i}")
+    return out
+
+
+def _containers_and_final_mold(
+    vox: Voxels, meshes: dict, channels: list, object_mesh: TriMesh | None, details: dict
+) -> list:
+    """Shell k + metamold k (block and plate) hold exactly piece k and let its silicone in; the
+    final mold holds the object's cavity and lets the resin in. Each container and the final
+    mold checked on its own, two at a time (each makes its own whole grids)."""
+    resin_plugs = _plugs(vox, channels, "resin", "plug")
     details["containers"] = {}
-    jobs = []  # (k, form, walls, plugs, pour hole, piece), each container checked on its own
+    jobs = []  # (k, form, walls, plugs, pour hole, piece)
     for k in (1, 2):
-        plugs, pour = list(resin_plugs), []
-        for i, ch in enumerate(ch for ch in channels if ch["part"] == f"silicone_{k}"):
-            vox.meshes[f"plug {k} {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
-            plugs.append(f"plug {k} {i}")
-            if ch["kind"] == "pour hole":
-                pour.append(f"plug {k} {i}")
+        plugs = _plugs(vox, channels, f"silicone_{k}", f"plug {k}")
+        pour = [key for key, ch in plugs.items() if ch["kind"] == "pour hole"]
         for form in ("", "_plate"):
             names = [f"shell_{k}", f"metamold_{k}{form}", f"silicone_{k}"]
             if all(n in meshes for n in names):
-                jobs.append((k, form, names[:2], plugs, pour, names[2]))
+                jobs.append((k, form, names[:2], list(resin_plugs) + list(plugs), pour, names[2]))
     names = ("shell_1", "shell_2", "silicone_1", "silicone_2")
     final = object_mesh is not None and all(n in meshes for n in names)
     vox.prepare(
         dict.fromkeys(
-            [n for j in jobs for n in (*j[2], *j[3], j[5])] + (list(names) + resin_plugs + ["object"] if final else [])
+            [n for j in jobs for n in (*j[2], *j[3], j[5])]
+            + (list(names) + list(resin_plugs) + ["object"] if final else [])
         )
     )
-    # the containers and the final mold on two threads (each makes its own whole grids)
     done = in_threads(
         [lambda j=j: container(vox, *j[2:]) for j in jobs]
-        + ([lambda: assembly(vox, names, resin_plugs, "object", object_mesh)] if final else [])
+        + ([lambda: assembly(vox, names, list(resin_plugs), "object", object_mesh)] if final else [])
     )
+    out = []
     for (k, form, *_), r in zip(jobs, done):
         details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
-        add(
+        out += _container_checks(k, form, r, vox.grid.voxel_size)
+    if final:
+        details["assembly"] = done[-1]
+        out += _final_mold_checks(done[-1])
+    return out
+
+
+def _plugs(vox: Voxels, channels: list, part: str, prefix: str) -> dict:
+    """The channels of `part` as plugs (closed cylinders) among the voxelised meshes, keyed
+    `prefix i` in their order: key -> channel."""
+    out = {}
+    for i, ch in enumerate(ch for ch in channels if ch["part"] == part):
+        vox.meshes[f"{prefix} {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
+        out[f"{prefix} {i}"] = ch
+    return out
+
+
+def _container_checks(k: int, form: str, r: dict, voxel: float) -> list:
+    """The checks of container shell_k + metamold_k{form}, from `container`'s result."""
+    return [
+        _check(
             f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
             r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
             f"{r['cavities']} cavity(ies), {r['cavity_cm3']} cm^3 for a {r['piece_cm3']} cm^3 piece, "
             f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)",
-        )
-        add(
+        ),
+        _check(
             f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
             r["open_through_pour_hole"],
             "yes" if r["open_through_pour_hole"] else "the cavity stays closed with the pour hole open",
-        )
-    # the final mold
-    if final:
-        r = done[-1]
-        details["assembly"] = r
-        add(
+        ),
+    ]
+
+
+def _final_mold_checks(r: dict) -> list:
+    """The checks of the final mold, from `assembly`'s result."""
+    return [
+        _check(
             "the closed mold encloses the object's cavity (resin channels plugged)",
             r["enclosed_when_plugged"],
             f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object",
-        )
-        add(
+        ),
+        _check(
             "the object's cavity reaches the outside through the resin pour hole",
             r["open_through_pour_hole"],
             "yes" if r["open_through_pour_hole"] else "no: the resin cannot get in",
-        )
-    return out, details
+        ),
+    ]
 
 
 def channel_hole_mesh(ch: dict, radius: float) -> TriMesh:
