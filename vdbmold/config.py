@@ -184,8 +184,6 @@ SPLIT_REACH = 2.0
 SPLIT_MARGIN = 2.0
 #: ... and not at all where the complex's zone round the membranes is wider than this (voxels).
 SPLIT_MAX_REACH = 16
-#: A membrane's rim is carried this many voxels over the surface it ends on (parts/silicone.py).
-SLIT_EXTENSION_VOXELS = 2.0
 #: A membrane slit's width comes from the doubled lattice's values; at most this ratio to the
 #: depth of the voxels beside it (a slit about a voxel wide).
 SLIT_RATIO_MAX = 20.0
@@ -197,8 +195,6 @@ COMPLEX_REACH = (2, 4, 8, 16, 1000)
 #: signs (parts/silicone.find_reach): a place found once can move along a long fin by a few
 #: voxels a round.
 TOPOLOGY_PLACE_ROUNDS = 8
-#: Slit vertices this many voxels from the piece's boundary take the sheet between them with them.
-SLIT_BOUNDARY_REACH = 1.0
 #: Vents and pour holes tilt at most this far from straight up to miss the object.
 VENT_MAX_TILT_DEG = 45.0
 VENT_ROUTE_CANDIDATES = 2000

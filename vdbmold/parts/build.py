@@ -564,18 +564,9 @@ def _report(s: Stage) -> dict:
         "M": s.M,
         "plugged": s.plugged,
         "resin": s.resin,
-        "sil": s.sil,
         "cut_mesh": s.design.cut_mesh,
-        "resin_holes": s.resin_holes,
-        "sil_holes": s.sil_holes,
         "P_fl": s.P_fl,
         "resin_cut": s.resin_cut,
-        "bigs": s.bigs,
-        "F": s.F,
-        "P": P,
-        "B": s.B,
-        "pins": s.pins,
-        "sockets": s.sockets,
     }
     report["timings"] = s.clock.t
     return report

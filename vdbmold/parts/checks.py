@@ -285,11 +285,6 @@ def bores(manifold, channel) -> int:
     return sum(1 for r in rings if r.volume() > 1e-6)
 
 
-def overlap(a, b) -> float:
-    """Volume (mm^3) of the intersection of two manifolds."""
-    return float(max((a ^ b).volume(), 0.0))
-
-
 def fabrication_checks(
     meshes: dict,
     channels: list,

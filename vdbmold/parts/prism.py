@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull
 from vdbmold.analysis.hull import convex_hull_mesh
 from vdbmold.errors import StageError
 from vdbmold.geometry import orthonormal_basis
-from vdbmold.parts.meshes import TriMesh, _manifold3d, from_manifold
+from vdbmold.parts.meshes import _manifold3d
 
 
 def sphere_segments(radius: float, tolerance: float) -> int:
@@ -76,9 +76,6 @@ class Prism:
             np.ascontiguousarray(self.normals),
             np.ascontiguousarray(self.offsets),
         )
-
-    def mesh(self) -> TriMesh:
-        return from_manifold(self.manifold)
 
     def corners(self) -> np.ndarray:
         """The prism's vertices (2b, 3), mm."""
