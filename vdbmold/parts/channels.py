@@ -22,9 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
+from vdbmold.parts.meshes import _manifold3d
 
 
 @dataclass
@@ -111,7 +113,6 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step,
     top = v[int(np.argmax(v @ u))]
     d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond, outer, reach)
     out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
-    from scipy.spatial import cKDTree
 
     tree = cKDTree(v)
     seen = [top]
@@ -141,8 +142,6 @@ def silicone_channels(
     d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, piece_inside, step, beyond, outer, reach)
     out = [Channel("pour hole", name, top, d, L, params["pour_diameter"], ok, tilt)]
     if len(pocket_positions):
-        from scipy.spatial import cKDTree
-
         tree = cKDTree(v)
         for pos in pocket_positions:
             _, i = tree.query(np.asarray(pos, dtype=np.float64))
@@ -156,7 +155,6 @@ def silicone_channels(
 
 def cylinder(start, end, radius, segments: int = 32):
     """A manifold3d cylinder from `start` to `end` (mm)."""
-    from vdbmold.parts.meshes import _manifold3d
 
     mf = _manifold3d()
     a = np.asarray(start, dtype=np.float64)

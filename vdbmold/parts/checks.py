@@ -26,7 +26,10 @@ from scipy import ndimage
 
 from vdbmold import config
 from vdbmold.grid import Grid
-from vdbmold.parts.meshes import NotManifold, TriMesh, counts, to_manifold
+from vdbmold.kernels.components import seeded_mask
+from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
+from vdbmold.parts.channels import cylinder
+from vdbmold.parts.meshes import NotManifold, TriMesh, counts, from_manifold, to_manifold
 
 
 def part_problems(mesh: TriMesh, silicone: bool = False):
@@ -64,7 +67,6 @@ def voxelize_box(mesh: TriMesh, grid: Grid):
 def _winding_box(mesh: TriMesh, grid: Grid):
     """(lo (3,) int, the winding numbers (int16) over the mesh's box of the grid, a voxel of
     margin round it where the grid has one)."""
-    from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
 
     empty = (np.zeros(3, np.int64), np.zeros((0, 0, 0), dtype=np.int16))
     if len(mesh.faces) == 0:
@@ -179,7 +181,6 @@ def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int =
     voxel `at`, the whole grid by default) those of the regions that hold a seed, of at least
     `min_size` voxels (kernels.components.seeded_mask). Returns (bool array, the voxels of each
     enclosed (seeded) region, whatever its size (n,))."""
-    from vdbmold.kernels.components import seeded_mask
 
     s = np.ascontiguousarray(solid, dtype=bool)
     seeds = ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool)
@@ -272,7 +273,6 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
 def bores(manifold, channel) -> int:
     """How many times a channel passes through a solid: the pieces of the solid within a sleeve
     a little wider than the channel (each pass leaves one ring of the solid in the sleeve)."""
-    from vdbmold.parts.channels import cylinder
 
     a = np.asarray(channel["position"], dtype=np.float64)
     d = np.asarray(channel["direction"], dtype=np.float64)
@@ -492,8 +492,6 @@ def _final_mold_checks(r: dict) -> list:
 
 def channel_hole_mesh(ch: dict, radius: float) -> TriMesh:
     """A channel (design.json form) as a closed cylinder mesh, from its socket to its end."""
-    from vdbmold.parts.channels import cylinder
-    from vdbmold.parts.meshes import from_manifold
 
     a = np.asarray(ch["position"], dtype=np.float64)
     d = np.asarray(ch["direction"], dtype=np.float64)

@@ -14,9 +14,12 @@ import io
 import json
 import struct
 import zipfile
+from pathlib import Path
 
 import numpy as np
+import trimesh
 
+from vdbmold.errors import InputError
 from vdbmold.parts.meshes import TriMesh
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -36,9 +39,6 @@ def stl_bytes(mesh: TriMesh, name: str = "vdbmold") -> bytes:
 def read_stl(path) -> TriMesh:
     """An STL file (binary or ASCII) as a triangle soup (three vertices per face; counts() joins
     them by position, as a slicer does)."""
-    import trimesh
-
-    from vdbmold.errors import InputError
 
     try:
         m = trimesh.load(str(path), file_type="stl", process=False, force="mesh")
@@ -254,7 +254,6 @@ def print_pose(mesh: TriMesh):
 def write_parts(folder, parts, object_mesh, colours, pin_gap: float = 5.0) -> list:
     """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base (the
     pins together on one plate), `object.stl`, and `assembly.glb`. Returns the files written."""
-    from pathlib import Path
 
     folder = Path(folder)
     written = []

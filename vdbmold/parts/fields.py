@@ -33,8 +33,12 @@ from scipy import ndimage
 from vdbmold import config
 from vdbmold.grid import Grid
 from vdbmold.kernels import edt
+from vdbmold.kernels.ambiguity import ambiguity_marks, separate_field
+from vdbmold.kernels.components import count_components
+from vdbmold.kernels.cubical import cubical_counts, euler_excess
 from vdbmold.kernels.meshing import complex_signs
 from vdbmold.kernels.noise import _GRAD, displace, perlin, permutation
+from vdbmold.kernels.resampling import blend_upsampled, doubled_field, resample_trilinear
 
 
 def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
@@ -212,7 +216,6 @@ def resample(field: np.ndarray, src: Grid, dst: Grid, fill: float) -> np.ndarray
                 s_lo[0] : s_lo[0] + n[0], s_lo[1] : s_lo[1] + n[1], s_lo[2] : s_lo[2] + n[2]
             ]
         return out
-    from vdbmold.kernels.resampling import resample_trilinear
 
     # dst's voxel (i, j, k) in src's index space: start + (i, j, k) * step
     start = src.world_to_index(np.asarray(dst.origin, dtype=np.float64)[None])[0]
@@ -231,7 +234,6 @@ def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: f
     that the voxel steps of the seam do not become ridges of the extruded split, and by three
     times that from `wall` mm out (the flange), blended in between. The extension is computed
     on every SHELL_SPLIT_COARSENING-th voxel and interpolated: it is smooth there anyway."""
-    from vdbmold.kernels.resampling import blend_upsampled
 
     G = resample(g, grid, fab, fill=0.0)
     inside = resample((phi_h < 0).astype(np.float32), grid, fab, fill=0.0) > 0.5
@@ -262,7 +264,6 @@ def ambiguous_corners(negative: np.ndarray) -> np.ndarray:
     2x2x2 cells where exactly two opposite corners differ from the other six. There the surface
     of a field can join the diagonal voxels or not; everywhere else its topology is the voxels'.
     (kernels.ambiguity.ambiguity_marks: one pass, a byte per voxel.)"""
-    from vdbmold.kernels.ambiguity import ambiguity_marks
 
     return ambiguity_marks(np.ascontiguousarray(negative, dtype=bool))
 
@@ -274,7 +275,6 @@ def separate(F: np.ndarray, h: float, inplace: bool = False):
     6-connected voxel complex the release check proved a ball). Where the two sides' fields are
     both so separated, they leave a void between them rather than a handle in one of them.
     Returns (field (F itself with `inplace`), number of voxels changed)."""
-    from vdbmold.kernels.ambiguity import separate_field
 
     own = inplace and F.dtype == np.float32 and F.flags.c_contiguous
     out = F if own else np.array(F, dtype=np.float32, order="C")
@@ -289,7 +289,6 @@ def doubled(F: np.ndarray) -> np.ndarray:
     """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
     points, their trilinear interpolation at the others (kernels.resampling.doubled_field: one
     pass, the output the only array it makes)."""
-    from vdbmold.kernels.resampling import doubled_field
 
     return doubled_field(np.ascontiguousarray(F, dtype=np.float32))
 
@@ -364,7 +363,6 @@ def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
     whose Euler characteristic differs from the complex's, each grown by 1 + `grow` voxels beyond
     `gap`. Returns (mask or None, the number of such places, their Euler characteristic in
     excess)."""
-    from vdbmold.kernels.cubical import euler_excess
 
     ex = euler_excess(D, F < 0)
     nz = np.argwhere(ex)
@@ -391,8 +389,6 @@ def complex_counts(inside: np.ndarray):
     """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
     between 6-neighbours, the squares of four and the cubes of eight), by counting
     (kernels.cubical.cubical_counts, and kernels.components.count_components from the runs: no label array)."""
-    from vdbmold.kernels.components import count_components
-    from vdbmold.kernels.cubical import cubical_counts
 
     s = np.ascontiguousarray(inside, dtype=bool)
     V, E, F, C = cubical_counts(s)

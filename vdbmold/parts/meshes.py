@@ -12,10 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from skimage import measure
 
 from vdbmold import config
-from vdbmold.errors import StageError
+from vdbmold.errors import EnvironmentProblem, StageError
 from vdbmold.grid import Grid, mask_box
+from vdbmold.io import vdb
+from vdbmold.kernels.mesh_topology import face_labels, mesh_topology
+from vdbmold.kernels.meshing import lift_near_zero, mixed_cubes
 
 
 @dataclass
@@ -50,11 +54,12 @@ class TriMesh:
 
 
 def _manifold3d():
+    """The manifold3d module. Only the parts need it (a design with --no-parts runs without it),
+    so it is imported here, late, on purpose: where it is missing, the parts stop with an
+    EnvironmentProblem that says how to get it back."""
     try:
-        import manifold3d
-    except ImportError as exc:  # a declared dependency; say how to get it back
-        from vdbmold.errors import EnvironmentProblem
-
+        import manifold3d  # loaded late on purpose (the docstring)
+    except ImportError as exc:
         raise EnvironmentProblem(f"manifold3d is not importable ({exc}); run: pip install manifold3d") from None
     return manifold3d
 
@@ -135,15 +140,11 @@ def field_surface(
         pad = 1
         mgrid = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
     if method == "mc":
-        from vdbmold.kernels.meshing import lift_near_zero
-
         lift_near_zero(f, np.float32(1e-4 * h))  # a surface through a voxel centre makes degenerate faces
         v, faces = marching_cubes(f)
         v *= h
         v += np.asarray(grid.origin) - pad * h
     else:
-        from vdbmold.io import vdb
-
         ad = 0.0 if method == "dual0" else (config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
         v, faces = vdb.level_set_to_mesh(f, mgrid, 0.0, ad)
     faces = np.asarray(faces, dtype=np.int64)
@@ -168,9 +169,6 @@ def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
     next slab's first are computed from the same two samples on the same edge, so they are equal
     to the bit and welded by position. Returns (vertices (n, 3) float64 in index units, faces
     (m, 3) int64)."""
-    from skimage import measure
-
-    from vdbmold.kernels.meshing import mixed_cubes
 
     n0 = f.shape[0]
     vs, fs, count = [], [], 0
@@ -338,7 +336,6 @@ def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     """Closedness, manifoldness, orientation, bodies and Euler characteristic of a mesh, as a
     slicer sees it: vertices at the same (float32) position are one vertex (`welded`: they are
     already). Counted once per mesh (cached on it), in one pass (kernels.mesh_topology)."""
-    from vdbmold.kernels.mesh_topology import mesh_topology
 
     cached = getattr(mesh, "_counts", None)
     if cached is not None:
@@ -381,7 +378,6 @@ def concat(meshes) -> TriMesh:
 def face_components(faces):
     """(number, label per face) of the face-connected components (faces sharing an edge by
     vertex index)."""
-    from vdbmold.kernels.mesh_topology import face_labels
 
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if len(f) == 0:
@@ -468,7 +464,6 @@ def split_pinches(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     """A vertex whose faces form more than one fan (two parts of the surface touching at a point)
     split into one vertex per fan, each moved `step` mm inward along its fan's normal, so that a
     slicer, which joins vertices by position, sees a manifold surface."""
-    from vdbmold.kernels.mesh_topology import mesh_topology
 
     f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(f) == 0:

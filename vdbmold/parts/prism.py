@@ -23,6 +23,7 @@ from scipy.spatial import ConvexHull
 from vdbmold.analysis.hull import convex_hull_mesh
 from vdbmold.errors import StageError
 from vdbmold.geometry import orthonormal_basis
+from vdbmold.kernels.part_fields import planes_max
 from vdbmold.parts.meshes import _manifold3d
 
 
@@ -67,7 +68,6 @@ class Prism:
 
     def sdf_grid(self, grid) -> np.ndarray:
         """The plane-max distance on every voxel centre of `grid`, float32."""
-        from vdbmold.kernels.part_fields import planes_max
 
         return planes_max(
             np.asarray(grid.origin, dtype=np.float64),

@@ -25,6 +25,7 @@ import numpy as np
 
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
+from vdbmold.kernels import part_fields
 from vdbmold.parts.channels import cylinder
 from vdbmold.parts.fields import gradient_at
 from vdbmold.parts.meshes import _manifold3d
@@ -50,19 +51,17 @@ class Fastener:
 
 def gradient_norm(G, h: float) -> np.ndarray:
     """|grad G| (np.gradient's differences), float32, in one pass (kernels.part_fields)."""
-    from vdbmold.kernels.part_fields import gradient_norm as kernel
 
-    return kernel(np.ascontiguousarray(G, dtype=np.float32), float(h))
+    return part_fields.gradient_norm(np.ascontiguousarray(G, dtype=np.float32), float(h))
 
 
 def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
-    from vdbmold.kernels.part_fields import flange_field as kernel
 
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)
     # it reaches two voxels into P, so that P u F has no coincident faces
-    return kernel(
+    return part_fields.flange_field(
         np.ascontiguousarray(sdf_p, dtype=np.float32),
         np.ascontiguousarray(G, dtype=np.float32),
         np.ascontiguousarray(gnorm, dtype=np.float32),

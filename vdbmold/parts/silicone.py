@@ -34,6 +34,8 @@ import numpy as np
 from vdbmold import config
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid, mask_box
+from vdbmold.kernels import edt
+from vdbmold.kernels.part_fields import outside_zone, piece_region_field
 from vdbmold.parts import fields
 from vdbmold.parts.meshes import TriMesh, drop_small_bodies, field_surface, surface_manifold
 
@@ -95,7 +97,6 @@ class PieceFields:
         moves between the voxel centres, never a voxel into the piece (voxels of the object's
         layer would join the piece round the ends of its membrane cuts, which the release check
         never saw: the knot had 18 such handles)."""
-        from vdbmold.kernels.part_fields import piece_region_field
 
         layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
         return piece_region_field(
@@ -199,7 +200,6 @@ def split(pf: PieceFields) -> Split | None:
     and a coarse surface elsewhere (H's overlap and the object's layer were 83 % of the doubled
     surface on the knot at 0.5 mm). None where the zones are wider than SPLIT_MAX_REACH or leave
     no coarse region."""
-    from vdbmold.kernels import edt
 
     if pf.reach > config.SPLIT_MAX_REACH:
         return None
@@ -243,7 +243,6 @@ def region(pf: PieceFields, held: list, zones: Split | None = None):
     before the manifold is built (it is the largest array of the parts). With `zones` (split),
     the doubled region is meshed where it is fine only, and joined with the coarse region
     (moved off the doubled lattice by LATTICE_NUDGE voxels)."""
-    from vdbmold.kernels.part_fields import outside_zone
 
     D = held.pop()
     D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
