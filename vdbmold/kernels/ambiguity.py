@@ -136,7 +136,7 @@ def _marked_row(flags, i, j, row):
 
 
 @njit(**NUMBA_PARALLEL)
-def ambiguity_marks(s):
+def ambiguity_marks(s: np.ndarray) -> np.ndarray:
     """The voxels at the corners of the ambiguous faces and cells of a sign pattern (True:
     negative), as fields.ambiguous_corners defines them: (nx, ny, nz) bool. Two passes (the bits
     of each voxel's faces and cell, then each voxel gathers those it is a corner of): two bytes a
@@ -151,7 +151,7 @@ def ambiguity_marks(s):
 
 
 @njit(**NUMBA_PARALLEL)
-def separate_field(F, inside, outside):
+def separate_field(F: np.ndarray, inside: float, outside: float) -> int:
     """fields.separate in place: at the corners of F's ambiguous faces and cells (F < 0 the
     negative voxels), F becomes `inside` where negative and `outside` where not. Returns the
     number of voxels set."""

@@ -12,7 +12,7 @@ from vdbmold.kernels.unionfind import union as _union
 
 
 @njit(**NUMBA)
-def joined_runs(mask, value):
+def joined_runs(mask: np.ndarray, value: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The runs along z of the voxels where mask == value (runs.z_runs: ptr, lo, hi), each joined
     (union-find) to the runs it overlaps in the rows before it along x and along y: `parent`, whose
     roots are the 6-connected components."""
@@ -45,7 +45,7 @@ def joined_runs(mask, value):
 
 
 @njit(**NUMBA)
-def count_components(mask):
+def count_components(mask: np.ndarray) -> int:
     """The number of 6-connected components of the True voxels of `mask` (nx, ny, nz), from its
     runs along z: each run is joined (union-find) to the runs it overlaps in the rows before it
     along x and along y. Memory goes with the runs, not the voxels (scipy's int32 labels of a
@@ -60,7 +60,7 @@ def count_components(mask):
 
 
 @njit(**NUMBA)
-def seeded_mask(solid, seeds, at, min_size):
+def seeded_mask(solid: np.ndarray, seeds: np.ndarray, at: np.ndarray, min_size: int) -> tuple[np.ndarray, np.ndarray]:
     """The regions of the voxels not in `solid` (6-connected) that hold a voxel of `seeds` (a
     bool mask over a box of the grid, its voxel 0 at the grid's voxel `at` (3,) int64: a piece's
     box, not a whole grid of it), do not reach the grid's border and have at least `min_size`

@@ -9,7 +9,7 @@ from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
-def cubical_counts(s):
+def cubical_counts(s: np.ndarray) -> tuple[int, int, int, int]:
     """(V, E, F, C) of a voxel set's cubical complex: its voxels, the links between 6-neighbours
     in it, the squares of four and the cubes of eight, in one pass over the grid (the numpy
     version took a boolean temporary per term, on the pieces' doubled lattices)."""
@@ -50,7 +50,7 @@ def _member(N, x, y, z):
 
 
 @njit(**NUMBA)
-def euler_excess(D, N):
+def euler_excess(D: np.ndarray, N: np.ndarray) -> np.ndarray:
     """Where the doubled field's negative set adds Euler characteristic to the voxel complex of N
     (the voxels F < 0 that D doubles). A doubled point is `extra` where D < 0 but its cell is not
     all in N; the complex's own doubled set is D < 0 without the extra points (where every corner

@@ -11,7 +11,7 @@ from vdbmold.kernels.unionfind import union as _union
 
 
 @njit(**NUMBA)
-def mesh_topology(faces, n_vertices):
+def mesh_topology(faces: np.ndarray, n_vertices: int) -> tuple[int, int, int, int, np.ndarray]:
     """The counts a slicer checks, in one pass over an indexed triangle mesh (no sorting).
 
     faces : (m, 3) int64. Returns (edge_problems, unpaired, bodies, euler, fan_root):
@@ -88,7 +88,7 @@ def mesh_topology(faces, n_vertices):
 
 
 @njit(**NUMBA)
-def face_labels(faces, n_vertices):
+def face_labels(faces: np.ndarray, n_vertices: int) -> np.ndarray:
     """A component label (a representative face) per face: faces joined across shared edges."""
     m = faces.shape[0]
     cap = 1

@@ -9,7 +9,7 @@ from vdbmold.config import NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
-def planes_max(origin, h, shape, normals, offsets):
+def planes_max(origin: np.ndarray, h: float, shape: np.ndarray, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """max_j (n_j . x - o_j) at every voxel centre x = origin + h * (i, j, k): the signed
     distance of a convex polytope given by its face planes (exact inside and over its faces).
     Returns (nx, ny, nz) float32."""
@@ -31,7 +31,7 @@ def planes_max(origin, h, shape, normals, offsets):
 
 
 @njit(**NUMBA_PARALLEL)
-def gradient_norm(G, h):
+def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
     """|grad G| at every voxel, float32, by np.gradient's differences (central inside, one-sided
     at the border), in one pass without the three component grids."""
     nx, ny, nz = G.shape
@@ -62,7 +62,9 @@ def gradient_norm(G, h):
 
 
 @njit(**NUMBA_PARALLEL)
-def flange_field(sdf_p, G, gnorm, width, wall, inner):
+def flange_field(
+    sdf_p: np.ndarray, G: np.ndarray, gnorm: np.ndarray, width: float, wall: float, inner: float
+) -> np.ndarray:
     """max(-sdf_p - inner, sdf_p - width, |G| / max(|grad G|, 1e-3) - wall) at every voxel,
     float32, in one pass: the flange's signed field (parts/shell.py)."""
     nx, ny, nz = G.shape
@@ -78,7 +80,16 @@ def flange_field(sdf_p, G, gnorm, width, wall, inner):
 
 
 @njit(**NUMBA_PARALLEL)
-def piece_region_field(g, phi_m, phi_h, unreached, half, layer, overlap, margin):
+def piece_region_field(
+    g: np.ndarray,
+    phi_m: np.ndarray,
+    phi_h: np.ndarray,
+    unreached: np.ndarray,
+    half: float,
+    layer: float,
+    overlap: float,
+    margin: float,
+) -> np.ndarray:
     """silicone.PieceFields.field in one pass (float32 throughout, the same maxima):
     E = max(g, -phi_m - layer, phi_h - overlap), raised to `margin` where
     F = max(g, -phi_m, phi_h) (at least `half` on the unreached voxels) is not negative."""
@@ -101,7 +112,7 @@ def piece_region_field(g, phi_m, phi_h, unreached, half, layer, overlap, margin)
 
 
 @njit(**NUMBA_PARALLEL)
-def outside_zone(D, zone, value):
+def outside_zone(D: np.ndarray, zone: np.ndarray, value: float) -> int:
     """On the doubled lattice D (2n - 1 points per axis of the voxel mask `zone`, n per axis),
     every point whose voxels (the one or two nearest along each axis: a point between two voxels
     belongs to both) are all outside the zone raised to at least `value` (in place); returns how

@@ -8,7 +8,7 @@ from vdbmold.config import NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
-def resample_trilinear(field, start, step, shape):
+def resample_trilinear(field: np.ndarray, start: np.ndarray, step: float, shape: np.ndarray) -> np.ndarray:
     """`field` at the points start + step * (i, j, k) of its own index space (a grid of `shape`
     points), by trilinear interpolation, the field extended by its border values beyond it
     (scipy.ndimage.map_coordinates, order 1, mode "nearest"). Returns float32."""
@@ -40,7 +40,7 @@ def resample_trilinear(field, start, step, shape):
 
 
 @njit(**NUMBA_PARALLEL)
-def doubled_field(F):
+def doubled_field(F: np.ndarray) -> np.ndarray:
     """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
     points, at the others the mean of the two values either side along x, then along y, then
     along z, in float32 (fields.doubled's order, so the values are the same to the bit)."""
@@ -77,7 +77,9 @@ def doubled_field(F):
 
 
 @njit(**NUMBA_PARALLEL)
-def blend_upsampled(G, coarse, factor, inside, ph, keep):
+def blend_upsampled(
+    G: np.ndarray, coarse: np.ndarray, factor: float, inside: np.ndarray, ph: np.ndarray, keep: float
+) -> np.ndarray:
     """Outside `inside`, G blended towards the trilinear interpolation s of `coarse` at
     (i, j, k) / factor: G <- (1 - a) G + a s, a = smoothstep((ph - keep) / keep) (ph the hull's
     distance, so that G stays itself within `keep` of H and becomes s beyond 2 keep). In place;

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
@@ -48,6 +49,9 @@ from vdbmold.parts.meshes import (
 )
 from vdbmold.parts.part import Part, object_mesh
 from vdbmold.state import Design
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
 class _Clock:
@@ -90,12 +94,12 @@ class Stage:
     report: dict
     parts: dict = field(default_factory=dict)  # name -> Part, in the order of design.json
     # the object as an exact mesh
-    M: object = None  # manifold3d.Manifold of the input, None where the object is its voxels
+    M: Manifold | None = None  # manifold3d.Manifold of the input, None where the object is its voxels
     m_why: str = ""  # why it is None
     # the side field
     gk: np.ndarray | None = None  # the side field with the registration noise (analysis grid)
     # hull, prism and fabrication grid
-    H: object = None  # the outer boundary as an exact convex manifold
+    H: Manifold | None = None  # the outer boundary as an exact convex manifold
     Hmesh: TriMesh | None = None
     P: prism.Prism | None = None
     sg: Grid | None = None  # the fabrication grid, over P and the flange
@@ -104,24 +108,24 @@ class Stage:
     sdf_p: np.ndarray | None = None  # P's signed distance on it
     far: float = 0.0  # the largest |phi_M|: the object's distance outside the analysis grid
     clip: float = 0.0  # mm: the fields are cut at sdf_p - clip (a float32)
-    F: object = None  # the flange
-    P_fl: object = None  # P with the flange
+    F: Manifold | None = None  # the flange
+    P_fl: Manifold | None = None  # P with the flange
     pulls: dict = field(default_factory=dict)  # k -> shell half k's (direction, negative draft mm^2, worst draft)
     shell_sep: np.ndarray | None = None  # the direction shell 2 leaves shell 1 along
     fast: list = field(default_factory=list)  # the flange's bolts and alignment pins (shell.Fastener)
     # resin channels
-    outer: object = None  # P with the flange as one evaluated manifold, for the channels' rays
+    outer: Manifold | None = None  # P with the flange as one evaluated manifold, for the channels' rays
     resin: list = field(default_factory=list)  # the resin pour hole and vents (channels.Channel)
     r_pin: list = field(default_factory=list)  # the radius of each one's pin
-    resin_cut: object = None  # the resin channels bored through the pieces
+    resin_cut: Manifold | None = None  # the resin channels bored through the pieces
     # silicone pieces
     plugged: dict = field(default_factory=dict)  # k -> piece k's MeshCounts with its channels plugged
     bigs: dict = field(default_factory=dict)  # k -> piece k's region beyond H less the resin channels
     # fastener holes
-    B: object = None  # the bolt holes
-    pins: object = None  # the alignment pins (shell 1)
-    sockets: object = None  # their sockets (shell 2)
-    resin_holes: object = None  # the resin channels' holes through the shells
+    B: Manifold | None = None  # the bolt holes
+    pins: Manifold | None = None  # the alignment pins (shell 1)
+    sockets: Manifold | None = None  # their sockets (shell 2)
+    resin_holes: Manifold | None = None  # the resin channels' holes through the shells
     # silicone channels
     sil: dict = field(default_factory=dict)  # k -> piece k's pour hole and vents
     sil_holes: dict = field(default_factory=dict)  # k -> their holes through shell k and metamold k
@@ -282,9 +286,9 @@ class _Piece:
 
     path: str  # "exact" | "voxel"
     why: str
-    region: object  # the piece's region, reaching beyond H (the metamold is cut with it)
-    base: object  # the region within H: the piece with its resin channels plugged
-    piece: object  # the base less the resin channels
+    region: Manifold  # the piece's region, reaching beyond H (the metamold is cut with it)
+    base: Manifold | None  # the region within H: the piece with its resin channels plugged
+    piece: Manifold  # the base less the resin channels
     mesh: TriMesh | None = None  # the piece's mesh as a slicer reads it, where its checks made it
     plugged: MeshCounts | None = None  # the base's counts (verify.plugged_counts)
 
@@ -369,7 +373,7 @@ def _piece_on(s: Stage, pf: silicone.PieceFields, path: str, split: bool = False
     return _Piece(path, "", region, base, base - s.resin_cut)
 
 
-def _piece_region(s: Stage, pf: silicone.PieceFields, path: str, split: bool) -> object:
+def _piece_region(s: Stage, pf: silicone.PieceFields, path: str, split: bool) -> Manifold:
     """Piece k reaching PIECE_OVERLAP beyond H (its voxels' signs kept): the metamold is cut with
     it, and the piece is it within H's own mesh (the exact offset hull, within a tenth of a fab
     voxel of phi_H's zero), whose faces it shares with the shells. The zone round the membranes
@@ -438,7 +442,7 @@ def _silicone_channels(s: Stage) -> None:
         s.sil_holes = {k: union([channels.channel_hole(c, c.diameter / 2) for c in s.sil[k]]) for k in (1, 2)}
 
 
-def _piece_inside(s: Stage, k: int):
+def _piece_inside(s: Stage, k: int) -> channels.Inside:
     """The `inside` test of piece k's channels: the points in piece k's voxels (side labels)."""
 
     def inside(pts, radius):
@@ -486,7 +490,7 @@ def _metamolds_and_plates(s: Stage) -> None:
             _plate(s, k, block)
 
 
-def _shell_half(s: Stage, k: int, walls: object) -> None:
+def _shell_half(s: Stage, k: int, walls: Manifold | None) -> None:
     """Shell half k as a part, with the membrane walls that stand on dH (None: none)."""
     if walls is not None:
         s.shells[k] = s.shells[k] + walls
@@ -496,7 +500,7 @@ def _shell_half(s: Stage, k: int, walls: object) -> None:
         part.info["membrane_walls"] = len(walls.decompose())
 
 
-def _block_metamold(s: Stage, k: int, block: object, slivers: int, crumbs: list) -> None:
+def _block_metamold(s: Stage, k: int, block: Manifold, slivers: int, crumbs: list) -> None:
     """Metamold k (the block) as a part; the crumbs left out of it are named in a note."""
     part = _printed(s, f"metamold_{k}", f"metamold {k}", "the prism less shell half and silicone piece", block)
     if slivers:
@@ -512,7 +516,7 @@ def _block_metamold(s: Stage, k: int, block: object, slivers: int, crumbs: list)
             )
 
 
-def _plate(s: Stage, k: int, block: object) -> None:
+def _plate(s: Stage, k: int, block: Manifold) -> None:
     """Metamold k's material-saving plate (metamold.plate) as a part."""
     nudge = (config.LATTICE_NUDGE * s.hf * NUDGE[3]).tolist()
     pl = metamold.plate(block, s.G, k, s.sdf_p, s.clip, s.sg, s.params["plate_thickness"], nudge)
@@ -531,7 +535,7 @@ def _channel_pins(s: Stage) -> None:
             _printed(s, f"pin_{i}", f"channel pin {i} (resin {c.kind})", "a cylinder", pin)
 
 
-def _printed(s: Stage, name: str, role: str, why: str, m: object) -> Part:
+def _printed(s: Stage, name: str, role: str, why: str, m: Manifold) -> Part:
     """A printed part made of closed meshes (the exact path), finished (Part.finish) and added."""
     s.parts[name] = Part(name, role, "printed", None, None, "exact", why).finish(m, s.sliver)
     return s.parts[name]
@@ -572,7 +576,7 @@ def _report(s: Stage) -> dict:
     return report
 
 
-def _unit(v):
+def _unit(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     n = np.linalg.norm(v)
     return v / n if n > 0 else v

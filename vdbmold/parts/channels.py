@@ -19,7 +19,9 @@ cross (the object for resin channels, the piece itself for silicone ones).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -27,6 +29,15 @@ from scipy.spatial import cKDTree
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
 from vdbmold.parts.meshes import _manifold3d
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
+
+    from vdbmold.parts.prism import Prism
+
+#: The test a channel is routed with: inside(points (n, 3) mm, radius mm) -> bool (n,), whether a
+#: channel of that radius whose axis passes through each point cuts what it must not cross.
+Inside = Callable[[np.ndarray, float], np.ndarray]
 
 
 @dataclass
@@ -59,7 +70,14 @@ class Channel:
         }
 
 
-def exit_length(start, direction, prism, beyond: float, outer=None, reach: float = 0.0) -> float:
+def exit_length(
+    start: np.ndarray,
+    direction: np.ndarray,
+    prism: Prism,
+    beyond: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> float:
     """Length from `start` along `direction` to `beyond` mm past the prism's wall, or past the
     last wall of `outer` (a manifold: the prism with its flange) within `reach` mm beyond the
     prism."""
@@ -85,7 +103,17 @@ def _blocked(start, direction, length, radius, inside, step):
     return bool(np.any(inside(start[None, :] + t[:, None] * direction[None, :], radius)))
 
 
-def route(start, up, prism, radius, inside, step, beyond, outer=None, reach=0.0):
+def route(
+    start: np.ndarray,
+    up: np.ndarray,
+    prism: Prism,
+    radius: float,
+    inside: Inside,
+    step: float,
+    beyond: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> tuple[np.ndarray, float, bool, float]:
     """The straightest clear direction from `start`: `up` itself, else the candidate within
     VENT_MAX_TILT_DEG of it with the smallest tilt. Returns (direction, length, clear, tilt)."""
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
@@ -103,7 +131,16 @@ def route(start, up, prism, radius, inside, step, beyond, outer=None, reach=0.0)
     return up, exit_length(start, up, prism, beyond, outer, reach), False, 0.0
 
 
-def resin_channels(object_vertices, pouring, prism, object_inside, params, step, outer=None, reach=0.0):
+def resin_channels(
+    object_vertices: np.ndarray,
+    pouring: dict,
+    prism: Prism,
+    object_inside: Inside,
+    params: dict,
+    step: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> list[Channel]:
     """The resin pour hole and vents (list of Channel)."""
     v = np.asarray(object_vertices, dtype=np.float64)
     u = np.asarray(pouring["resin"]["up"], dtype=np.float64)
@@ -130,8 +167,17 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step,
 
 
 def silicone_channels(
-    k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step, outer=None, reach=0.0
-):
+    k: int,
+    piece_vertices: np.ndarray,
+    up: np.ndarray,
+    pocket_positions: list,
+    prism: Prism,
+    piece_inside: Inside,
+    params: dict,
+    step: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> list[Channel]:
     """Pour hole and vents for casting silicone piece k (list of Channel)."""
     v = np.asarray(piece_vertices, dtype=np.float64)
     u = np.asarray(up, dtype=np.float64)
@@ -153,7 +199,7 @@ def silicone_channels(
     return out
 
 
-def cylinder(start, end, radius, segments: int = 32):
+def cylinder(start: np.ndarray, end: np.ndarray, radius: float, segments: int = 32) -> Manifold:
     """A manifold3d cylinder from `start` to `end` (mm)."""
 
     mf = _manifold3d()
@@ -167,6 +213,6 @@ def cylinder(start, end, radius, segments: int = 32):
     return c.transform(m.tolist())
 
 
-def channel_hole(ch: Channel, radius: float, below: float = 0.0):
+def channel_hole(ch: Channel, radius: float, below: float = 0.0) -> Manifold:
     """The channel's cylinder of `radius`, from `below` mm under its start to its end."""
     return cylinder(ch.start - below * ch.direction, ch.end, radius)

@@ -19,7 +19,9 @@ can make) and `vdbmold check OUT` on a design folder's STL files.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
@@ -29,10 +31,13 @@ from vdbmold.grid import Grid
 from vdbmold.kernels.components import seeded_mask
 from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
 from vdbmold.parts.channels import cylinder
-from vdbmold.parts.meshes import NotManifold, TriMesh, counts, from_manifold, to_manifold
+from vdbmold.parts.meshes import MeshCounts, NotManifold, TriMesh, counts, from_manifold, to_manifold
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
-def part_problems(mesh: TriMesh, silicone: bool = False):
+def part_problems(mesh: TriMesh, silicone: bool = False) -> tuple[MeshCounts, list]:
     """(MeshCounts, list of problems) of one part."""
     c = counts(mesh)
     bad = []
@@ -58,7 +63,7 @@ def voxelize(mesh: TriMesh, grid: Grid) -> np.ndarray:
     return out
 
 
-def voxelize_box(mesh: TriMesh, grid: Grid):
+def voxelize_box(mesh: TriMesh, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     """`voxelize` over the mesh's box of the grid only: (lo (3,) int, bool box)."""
     lo, w = _winding_box(mesh, grid)
     return lo, w != 0
@@ -101,7 +106,7 @@ class Voxels:
         self.meshes = dict(meshes)  # key -> TriMesh, voxelised when first used
         self._store = {}
 
-    def prepare(self, keys) -> None:
+    def prepare(self, keys: Iterable[str]) -> None:
         """Voxelise the parts `keys` now, on two threads (the winding kernel lets go of the GIL),
         so that the checks after read the store only."""
         in_threads([lambda key=key: self._entry(key) for key in keys if key not in self._store])
@@ -112,32 +117,32 @@ class Voxels:
             self._store[key] = (lo, w.shape, *_packed_nonzero(w))
         return self._store[key]
 
-    def box(self, key):
+    def box(self, key: str) -> tuple[tuple, np.ndarray]:
         """(slices of the grid, bool box) of a part."""
         lo, shape, bits, _ = self._entry(key)
         sl = tuple(slice(int(a), int(a) + n) for a, n in zip(lo, shape))
         return sl, np.unpackbits(bits, count=int(np.prod(shape))).view(bool).reshape(shape)
 
-    def count(self, key) -> int:
+    def count(self, key: str) -> int:
         return self._entry(key)[3]
 
-    def full(self, key) -> np.ndarray:
+    def full(self, key: str) -> np.ndarray:
         out = np.zeros(self.grid.shape, dtype=bool)
         self.add_to(out, key)
         return out
 
-    def add_to(self, target: np.ndarray, key) -> None:
+    def add_to(self, target: np.ndarray, key: str) -> None:
         """target |= the part's voxels."""
         sl, b = self.box(key)
         target[sl] |= b
 
-    def remove_from(self, target: np.ndarray, key) -> None:
+    def remove_from(self, target: np.ndarray, key: str) -> None:
         """target &= not the part's voxels (a > b is a & ~b for bools: no negated copy)."""
         sl, b = self.box(key)
         t = target[sl]
         np.greater(t, b, out=t)
 
-    def both(self, a, b) -> int:
+    def both(self, a: str, b: str) -> int:
         """Voxels in parts a and b."""
         (sa, ba), (sb, bb) = self.box(a), self.box(b)
         lo = [max(x.start, y.start) for x, y in zip(sa, sb)]
@@ -149,7 +154,7 @@ class Voxels:
         return count_and(ca, cb)
 
 
-def in_threads(jobs, threads: int = 2) -> list:
+def in_threads(jobs: Iterable[Callable[[], object]], threads: int = 2) -> list:
     """The results of independent jobs (callables without arguments), in their order, run on
     `threads` threads: the checks' kernels (numba, nogil) and numpy's whole-array operations let
     go of the GIL, so on two cores two checks take about the time of one. The jobs here launch
@@ -167,7 +172,7 @@ def check_voxel(h: float, pour_diameter: float) -> float:
     return float(min(h, pour_diameter / 3.0))
 
 
-def check_grid(meshes, voxel: float) -> Grid:
+def check_grid(meshes: list[TriMesh], voxel: float) -> Grid:
     """A grid over the meshes' common bounding box, two voxels of margin."""
     lo = np.min([m.vertices.min(axis=0) for m in meshes if len(m.vertices)], axis=0) - 2 * voxel
     hi = np.max([m.vertices.max(axis=0) for m in meshes if len(m.vertices)], axis=0) + 2 * voxel
@@ -175,7 +180,9 @@ def check_grid(meshes, voxel: float) -> Grid:
     return Grid(float(voxel), tuple(float(x) for x in lo), tuple(int(x) for x in shape))
 
 
-def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0, at=(0, 0, 0)):
+def enclosed(
+    solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0, at: tuple = (0, 0, 0)
+) -> tuple[np.ndarray, np.ndarray]:
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
     all of them, or (`seeds`, a bool array over the box of the grid whose voxel 0 is the grid's
     voxel `at`, the whole grid by default) those of the regions that hold a seed, of at least
@@ -202,7 +209,7 @@ def count_and(a: np.ndarray, b: np.ndarray, b_not: bool = False, slab: int = 16)
     return n
 
 
-def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
+def container(vox: Voxels, walls: list, plugs: list, open_holes: list, piece: str) -> dict:
     """Do the walls and the plugs (keys of `vox`) enclose exactly the piece's voxels; and does
     the cavity reach the outside once `open_holes` (the pour hole) are opened?
     The cavities are the enclosed regions that hold voxels of the piece (any other enclosed void
@@ -238,7 +245,7 @@ def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     }
 
 
-def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
+def assembly(vox: Voxels, walls: Iterable[str], plugs: list, obj: str, object_mesh: TriMesh) -> dict:
     """The final mold (walls, plugs and the object `obj`: keys of `vox`): the object's cavity
     (the enclosed regions that hold the object's voxels) is enclosed with the resin channels
     plugged, and reaches the outside with them open. The walls' grid is opened first, then
@@ -270,7 +277,7 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
     }
 
 
-def bores(manifold, channel) -> int:
+def bores(manifold: Manifold, channel: dict) -> int:
     """How many times a channel passes through a solid: the pieces of the solid within a sleeve
     a little wider than the channel (each pass leaves one ring of the solid in the sleeve)."""
 

@@ -36,7 +36,7 @@ def stl_bytes(mesh: TriMesh, name: str = "vdbmold") -> bytes:
     return header + struct.pack("<I", len(f)) + rec.tobytes()
 
 
-def read_stl(path) -> TriMesh:
+def read_stl(path: str | Path) -> TriMesh:
     """An STL file (binary or ASCII) as a triangle soup (three vertices per face; counts() joins
     them by position, as a slicer does)."""
 
@@ -49,7 +49,7 @@ def read_stl(path) -> TriMesh:
     return TriMesh(np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64))
 
 
-def write_stl(path, mesh: TriMesh, name: str = "vdbmold") -> None:
+def write_stl(path: str | Path, mesh: TriMesh, name: str = "vdbmold") -> None:
     with open(path, "wb") as fh:
         fh.write(stl_bytes(mesh, name))
 
@@ -69,7 +69,7 @@ _RELS = (
 )
 
 
-def threemf_bytes(objects) -> bytes:
+def threemf_bytes(objects: list) -> bytes:
     """objects : list of (name, TriMesh) placed as they are (mm)."""
     out = io.StringIO()
     out.write(
@@ -106,7 +106,7 @@ def threemf_bytes(objects) -> bytes:
     return buf.getvalue()
 
 
-def write_3mf(path, objects) -> None:
+def write_3mf(path: str | Path, objects: list) -> None:
     with open(path, "wb") as fh:
         fh.write(threemf_bytes(objects))
 
@@ -121,7 +121,7 @@ def _vertex_normals(v, f):
     return np.where(ln > 0, vn / np.maximum(ln, 1e-300), 0.0)
 
 
-def glb_bytes(objects) -> bytes:
+def glb_bytes(objects: list) -> bytes:
     """objects : list of (name, TriMesh, rgba (4,) floats in [0, 1])."""
     bin_parts, views, accessors, meshes, nodes, materials = [], [], [], [], [], []
     offset = 0
@@ -198,12 +198,12 @@ def glb_bytes(objects) -> bytes:
     )
 
 
-def write_glb(path, objects) -> None:
+def write_glb(path: str | Path, objects: list) -> None:
     with open(path, "wb") as fh:
         fh.write(glb_bytes(objects))
 
 
-def print_pose(mesh: TriMesh):
+def print_pose(mesh: TriMesh) -> tuple[TriMesh, np.ndarray, np.ndarray]:
     """A rigid placement of a printed part on its flat base: the largest planar face that the
     part can rest on (a face of its convex hull) goes down onto z = 0, centred at x = y = 0.
     Returns (placed TriMesh, 3x4 transform, the base's outward normal in the design's frame);
@@ -251,7 +251,7 @@ def print_pose(mesh: TriMesh):
     return out
 
 
-def write_parts(folder, parts, object_mesh, colours, pin_gap: float = 5.0) -> list:
+def write_parts(folder: str | Path, parts: dict, object_mesh: TriMesh, colours: dict, pin_gap: float = 5.0) -> list:
     """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base (the
     pins together on one plate), `object.stl`, and `assembly.glb`. Returns the files written."""
 

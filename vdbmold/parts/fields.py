@@ -100,11 +100,11 @@ def registration(
     phi_m: np.ndarray,
     phi_h: np.ndarray,
     grid: Grid,
-    separation,
+    separation: np.ndarray,
     amplitude: float,
     feature: float,
     seed: int,
-):
+) -> tuple[np.ndarray, dict]:
     """The side field with the registration noise added (step 3), and a report.
 
     The noise (feature size `feature`, at most `amplitude` mm) is added where the weight w (a
@@ -173,7 +173,7 @@ def registration(
     return out, report
 
 
-def extend_grid(grid: Grid, lo, hi, voxel_size: float | None = None) -> Grid:
+def extend_grid(grid: Grid, lo: np.ndarray, hi: np.ndarray, voxel_size: float | None = None) -> Grid:
     """A grid covering the box [lo, hi] (mm) plus two voxels; on the same lattice as `grid`
     (shared voxel centres) when the voxel size is the same."""
     h = grid.voxel_size if voxel_size is None else float(voxel_size)
@@ -191,7 +191,7 @@ def extend_grid(grid: Grid, lo, hi, voxel_size: float | None = None) -> Grid:
     return Grid(h, tuple(float(v) for v in origin), tuple(int(v) for v in shape))
 
 
-def offset_in(small: Grid, big: Grid):
+def offset_in(small: Grid, big: Grid) -> tuple[int, int, int] | None:
     """Integer index of `small`'s voxel (0, 0, 0) in `big`, when they share a lattice; else None."""
     if abs(small.voxel_size - big.voxel_size) > 1e-12 * big.voxel_size:
         return None
@@ -268,7 +268,7 @@ def ambiguous_corners(negative: np.ndarray) -> np.ndarray:
     return ambiguity_marks(np.ascontiguousarray(negative, dtype=bool))
 
 
-def separate(F: np.ndarray, h: float, inplace: bool = False):
+def separate(F: np.ndarray, h: float, inplace: bool = False) -> tuple[np.ndarray, int]:
     """The field F (negative inside a region) with its region kept apart across every ambiguous
     face or cell: at their corners the region's own voxels get a small value and the others a
     large one, so that marching cubes joins the region's voxels only along grid edges (the
@@ -293,7 +293,7 @@ def doubled(F: np.ndarray) -> np.ndarray:
     return doubled_field(np.ascontiguousarray(F, dtype=np.float32))
 
 
-def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: float) -> int:
+def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges: list, h: float, wall: float) -> int:
     """Realise membrane cuts in a piece's field on the doubled lattice (in place): every cell of
     the voxel complex that holds a cut edge - the edge, the four squares and the four cubes
     around it - gets a positive value, so that marching cubes makes a slit there: the piece
@@ -329,7 +329,9 @@ def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: 
     return count
 
 
-def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reach: int = 2, places=None) -> int:
+def enforce_complex(
+    D: np.ndarray, F: np.ndarray, membrane_edges: list, h: float, reach: int = 2, places: np.ndarray | None = None
+) -> int:
     """Near the membranes (within `reach` voxels of a cut edge), the doubled field's signs made
     those of the piece's voxel complex exactly (in place): a doubled point is inside when the cell
     it stands for - voxel, edge, square or cube - has all its voxels in the piece (F < 0) and no
@@ -356,7 +358,7 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
     return int(complex_signs(D, np.ascontiguousarray(F < 0), zone, np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)))
 
 
-def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
+def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0) -> tuple[np.ndarray | None, int, int]:
     """The voxels where the doubled field's negative set D < 0 has another topology than the
     voxel complex of F < 0 (a handle the smooth field makes across a thin fin of the other side,
     say): the clusters (voxels within `gap` of each other) of kernels.cubical.euler_excess
@@ -385,7 +387,7 @@ def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
     return out, int(len(bad)), int(sums[bad - 1].sum())
 
 
-def complex_counts(inside: np.ndarray):
+def complex_counts(inside: np.ndarray) -> tuple[int, int]:
     """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
     between 6-neighbours, the squares of four and the cubes of eight), by counting
     (kernels.cubical.cubical_counts, and kernels.components.count_components from the runs: no label array)."""

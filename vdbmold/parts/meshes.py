@@ -9,7 +9,9 @@ how the exact path decides it cannot be used.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from skimage import measure
@@ -20,6 +22,9 @@ from vdbmold.grid import Grid, mask_box
 from vdbmold.io import vdb
 from vdbmold.kernels.mesh_topology import face_labels, mesh_topology
 from vdbmold.kernels.meshing import lift_near_zero, mixed_cubes
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
 @dataclass
@@ -64,7 +69,7 @@ def _manifold3d():
     return manifold3d
 
 
-def to_manifold(mesh: TriMesh):
+def to_manifold(mesh: TriMesh) -> Manifold:
     """A manifold3d.Manifold of a mesh; raises `NotManifold` (with the library's reason) when the
     mesh is not an oriented closed 2-manifold."""
     mf = _manifold3d()
@@ -81,7 +86,7 @@ def to_manifold(mesh: TriMesh):
     return m
 
 
-def from_manifold(m) -> TriMesh:
+def from_manifold(m: Manifold) -> TriMesh:
     mesh = m.to_mesh64()
     v = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     f = np.asarray(mesh.tri_verts, dtype=np.int64).reshape(-1, 3)
@@ -158,7 +163,7 @@ def field_surface(
 MC_SLAB = 32
 
 
-def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
+def marching_cubes(f: np.ndarray, slab: int = MC_SLAB) -> tuple[np.ndarray, np.ndarray]:
     """scikit-image's marching cubes (Lewiner et al.) of {f = 0} (f float32, C-contiguous, no
     sample exactly 0 nor a surface through the grid's border), with the same faces (up to their
     order) and the same vertices within float32 rounding (a slab's first coordinates are smaller
@@ -222,7 +227,9 @@ def _inverted(method: str) -> bool:
     return _INVERTED[method]
 
 
-def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual", overwrite: bool = False):
+def field_manifold(
+    field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual", overwrite: bool = False
+) -> Manifold:
     """`field_surface` as a manifold3d.Manifold (empty Manifold for an empty field); marching-cubes
     surfaces are simplified within MC_SIMPLIFY voxels (they have two faces per voxel crossed),
     keeping their Euler characteristic: where simplifying closes a neck a hair thick (the sign
@@ -231,7 +238,7 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     return surface_manifold(field_surface(field, grid, level, method, overwrite=overwrite), grid.voxel_size, method)
 
 
-def cropped_manifold(field: np.ndarray, grid: Grid, method: str, overwrite: bool = False):
+def cropped_manifold(field: np.ndarray, grid: Grid, method: str, overwrite: bool = False) -> Manifold:
     """field_manifold over the box of the field's negative voxels (plus two), not the whole grid
     (`overwrite`: the field may be changed, field_surface's)."""
     box = mask_box(field < 0)
@@ -246,7 +253,7 @@ def cropped_manifold(field: np.ndarray, grid: Grid, method: str, overwrite: bool
     return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)
 
 
-def union(ms: list):
+def union(ms: list) -> Manifold:
     """The union of manifolds (None and empty ones left out) in one batch boolean; an empty
     Manifold for none."""
     mf = _manifold3d()
@@ -262,7 +269,7 @@ NUDGE = np.array(
 )
 
 
-def nudged(m, h: float, which: int):
+def nudged(m: Manifold, h: float, which: int) -> Manifold:
     """A field surface moved by LATTICE_NUDGE voxels (of `h` mm) along NUDGE[which], off the
     lattice: two surfaces extracted on one lattice meet in degenerate ways (vertices on the same
     grid edges, edges in the same grid faces), which leaves touching slivers in a boolean; a
@@ -270,7 +277,7 @@ def nudged(m, h: float, which: int):
     return m.translate((config.LATTICE_NUDGE * h * NUDGE[which]).tolist())
 
 
-def bounding_cube(grid: Grid):
+def bounding_cube(grid: Grid) -> Manifold:
     """A cube strictly containing the grid (two voxels beyond it)."""
     mf = _manifold3d()
     lo = np.asarray(grid.origin) - 2 * grid.voxel_size
@@ -278,7 +285,9 @@ def bounding_cube(grid: Grid):
     return mf.Manifold.cube(size.tolist()).translate(lo.tolist())
 
 
-def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bool = False, specks: float = 0.0):
+def surface_manifold(
+    s: TriMesh, voxel: float, method: str = "dual", consume: bool = False, specks: float = 0.0
+) -> Manifold:
     """field_manifold's second half: a field surface (field_surface) as a Manifold, a
     marching-cubes one simplified as field_manifold says. `consume`: the surface's arrays are let
     go once the manifold is built (`s` is left empty), before simplifying, which doubles the
@@ -364,7 +373,7 @@ def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     return out
 
 
-def concat(meshes) -> TriMesh:
+def concat(meshes: Iterable[TriMesh]) -> TriMesh:
     vs, fs, off = [], [], 0
     for m in meshes:
         vs.append(m.vertices)
@@ -375,7 +384,7 @@ def concat(meshes) -> TriMesh:
     return TriMesh(np.concatenate(vs), np.concatenate(fs))
 
 
-def face_components(faces):
+def face_components(faces: np.ndarray) -> tuple[int, np.ndarray]:
     """(number, label per face) of the face-connected components (faces sharing an edge by
     vertex index)."""
 
@@ -390,7 +399,7 @@ def face_components(faces):
     return int(rank[-1] + 1), rank[root]
 
 
-def drop_small_bodies(mesh: TriMesh, min_volume: float):
+def drop_small_bodies(mesh: TriMesh, min_volume: float) -> tuple[TriMesh, int, float]:
     """The mesh without its bodies (face-connected components) smaller than `min_volume` mm^3:
     slivers a boolean leaves where two surfaces meet exactly, crumbs a slit cuts off next to the
     object. Returns (mesh, bodies dropped, their volume mm^3)."""
@@ -450,7 +459,7 @@ def unpinch(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     return TriMesh(v, mesh.faces)
 
 
-def slicer_mesh(m) -> TriMesh:
+def slicer_mesh(m: Manifold) -> TriMesh:
     """A manifold as the mesh a slicer would read from its STL (vertices joined where their
     float32 positions are equal), made sound for it: vertices that float32 would merge moved
     apart first (unpinch), then, where joining makes two parts of the surface touch at a vertex,

@@ -21,22 +21,37 @@ piece-k half, the membrane walls and the flange, instead of a solid half-prism.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy import ndimage
 
 from vdbmold import config
 from vdbmold.analysis.cut_mesh import trilinear
+from vdbmold.grid import Grid
 from vdbmold.parts.meshes import TriMesh, _manifold3d, face_components, field_manifold, from_manifold, to_manifold
 
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
-def metamold(P_fl, outer_k, piece_big, holes, pins):
+
+def metamold(P_fl: Manifold, outer_k: Manifold, piece_big: Manifold, holes: Manifold, pins: Manifold) -> Manifold:
     """The block metamold: P_fl less shell k's place beyond H (`outer_k`) and piece k, the piece
     reaching a little beyond H into that place (`piece_big`): no surface of the one coincides
     with one of the other, so the difference is clean; plus the pins, less the holes."""
     return ((P_fl - outer_k - piece_big) + pins) - holes
 
 
-def plate(block, G, k: int, sdf_p, clip: float, grid, thickness: float, nudge=(0.0, 0.0, 0.0)):
+def plate(
+    block: Manifold,
+    G: np.ndarray,
+    k: int,
+    sdf_p: np.ndarray,
+    clip: float,
+    grid: Grid,
+    thickness: float,
+    nudge: tuple | list = (0.0, 0.0, 0.0),
+) -> Manifold:
     """The material-saving form of block metamold k: its part within `thickness` of side k,
     {G_k < thickness} (G_1 = G, G_2 = -G) cut at sdf_p = clip like the other fields (`nudge`: a
     translation of that surface off the grid's lattice, mm). The field is made in one array."""
@@ -48,7 +63,9 @@ def plate(block, G, k: int, sdf_p, clip: float, grid, thickness: float, nudge=(0
     return block ^ field_manifold(field, grid, overwrite=True).translate(list(nudge))
 
 
-def walls_at_the_hull(block, phi_h, grid, h, crumb=0.0):
+def walls_at_the_hull(
+    block: Manifold, phi_h: np.ndarray, grid: Grid, h: float, crumb: float = 0.0
+) -> tuple[Manifold, Manifold | None, int, list]:
     """A membrane that reaches dH (a slit through to the piece's outer face) has its wall standing
     on the shell's inner face, not on the metamold: such walls come out of the block as bodies of
     their own. So do slivers of the cut where the piece's face and the shell's place meet along

@@ -4,12 +4,16 @@ each part has in the pictures and the assembly, and the object as the parts see 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vdbmold import config
 from vdbmold.parts.meshes import TriMesh, drop_small_bodies, slicer_mesh
 from vdbmold.state import Design
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 COLOURS = {
     "object": (0.85, 0.85, 0.82, 1.0),
@@ -31,12 +35,12 @@ class Part:
     role: str
     material: str  # "silicone" | "printed"
     mesh: TriMesh
-    manifold: object = None
+    manifold: Manifold | None = None
     path: str = "exact"  # which boolean path made it
     why: str = ""
     info: dict = field(default_factory=dict)
 
-    def finish(self, m: object, min_volume: float, mesh: TriMesh | None = None) -> Part:
+    def finish(self, m: Manifold, min_volume: float, mesh: TriMesh | None = None) -> Part:
         """Set the part's manifold `m` and its mesh (as a slicer reads it, meshes.slicer_mesh),
         the mesh without bodies below `min_volume` mm^3 (reported in `info`); `mesh` when it was
         made already. Returns the part."""

@@ -16,6 +16,7 @@ a lower bound outside, near its edges), which is what the shell and flange field
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import ConvexHull
@@ -23,8 +24,12 @@ from scipy.spatial import ConvexHull
 from vdbmold.analysis.hull import convex_hull_mesh
 from vdbmold.errors import StageError
 from vdbmold.geometry import orthonormal_basis
+from vdbmold.grid import Grid
 from vdbmold.kernels.part_fields import planes_max
 from vdbmold.parts.meshes import _manifold3d
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
 def sphere_segments(radius: float, tolerance: float) -> int:
@@ -35,7 +40,7 @@ def sphere_segments(radius: float, tolerance: float) -> int:
     return int(np.clip(np.ceil(np.pi / max(np.arccos(c), 1e-6)), 16, 96))
 
 
-def hull_manifold(vertices, radius: float, tolerance: float):
+def hull_manifold(vertices: np.ndarray, radius: float, tolerance: float) -> Manifold:
     """H as a manifold3d.Manifold: conv(vertices) grown by a polyhedral sphere."""
     mf = _manifold3d()
     hv, _ = convex_hull_mesh(vertices)
@@ -61,12 +66,12 @@ class Prism:
     base: np.ndarray  # (b, 2) the base polygon in (e1, e2) coordinates, counter-clockwise
     manifold: object
 
-    def sdf(self, points) -> np.ndarray:
+    def sdf(self, points: np.ndarray) -> np.ndarray:
         """max over faces of n . x - offset (mm): negative inside."""
         p = np.asarray(points, dtype=np.float64)
         return (p @ self.normals.T - self.offsets).max(axis=-1)
 
-    def sdf_grid(self, grid) -> np.ndarray:
+    def sdf_grid(self, grid: Grid) -> np.ndarray:
         """The plane-max distance on every voxel centre of `grid`, float32."""
 
         return planes_max(
@@ -85,7 +90,7 @@ class Prism:
         return np.concatenate([lo, hi])
 
 
-def fewer_edges(poly, tolerance: float):
+def fewer_edges(poly: np.ndarray, tolerance: float) -> np.ndarray:
     """A convex polygon (b, 2, counter-clockwise) with fewer edges that contains it: an edge is
     dropped by extending its two neighbours until they meet, as long as that corner stands at
     most `tolerance` off the dropped edge."""
@@ -117,7 +122,7 @@ def fewer_edges(poly, tolerance: float):
     return np.array(P)
 
 
-def prism(H_vertices, up, wall: float, segments: int = 24) -> Prism:
+def prism(H_vertices: np.ndarray, up: np.ndarray, wall: float, segments: int = 24) -> Prism:
     """The prism around H (vertices (n, 3) of its mesh) along `up`, grown by `wall` mm."""
     mf = _manifold3d()
     u = np.asarray(up, dtype=np.float64)

@@ -20,15 +20,20 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
+from vdbmold.grid import Grid
 from vdbmold.kernels import part_fields
 from vdbmold.parts.channels import cylinder
 from vdbmold.parts.fields import gradient_at
 from vdbmold.parts.meshes import _manifold3d
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
 @dataclass
@@ -39,7 +44,7 @@ class Fastener:
     diameter: float
     length: float
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         return {
             "kind": self.kind,
             "position": self.position.tolist(),
@@ -49,13 +54,15 @@ class Fastener:
         }
 
 
-def gradient_norm(G, h: float) -> np.ndarray:
+def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
     """|grad G| (np.gradient's differences), float32, in one pass (kernels.part_fields)."""
 
     return part_fields.gradient_norm(np.ascontiguousarray(G, dtype=np.float32), float(h))
 
 
-def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
+def flange_field(
+    sdf_p: np.ndarray, G: np.ndarray, grid: Grid, width: float, wall: float, gnorm: np.ndarray | None = None
+) -> np.ndarray:
     """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
 
     if gnorm is None:
@@ -71,7 +78,16 @@ def flange_field(sdf_p, G, grid, width: float, wall: float, gnorm=None):
     )
 
 
-def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gnorm=None):
+def fasteners(
+    sdf_p: np.ndarray,
+    G: np.ndarray,
+    grid: Grid,
+    width: float,
+    wall: float,
+    separation: np.ndarray,
+    params: dict,
+    gnorm: np.ndarray | None = None,
+) -> list[Fastener]:
     """Bolt and pin positions on the split, in the middle of the flange, spread evenly along
     the split line (ordered by angle around the direction the halves separate along)."""
     h = grid.voxel_size
@@ -115,7 +131,7 @@ def fasteners(sdf_p, G, grid, width: float, wall: float, separation, params, gno
     return out
 
 
-def bolt_holes(fast, clearance: float):
+def bolt_holes(fast: list[Fastener], clearance: float) -> Manifold:
     mf = _manifold3d()
     holes = [
         cylinder(f.position - 0.5 * f.length * f.axis, f.position + 0.5 * f.length * f.axis, f.diameter / 2 + clearance)
@@ -125,7 +141,7 @@ def bolt_holes(fast, clearance: float):
     return mf.Manifold.batch_boolean(holes, mf.OpType.Add) if holes else mf.Manifold()
 
 
-def pins_and_sockets(fast, clearance: float):
+def pins_and_sockets(fast: list[Fastener], clearance: float) -> tuple[Manifold, Manifold]:
     """(pins, sockets) as manifolds: a pin stands `length` into side 2 from the split, rooted one
     millimetre into side 1; its socket is one clearance wider and half a millimetre deeper, and
     starts a millimetre into side 1 too (the split's mesh lies within its simplification
@@ -144,7 +160,9 @@ def pins_and_sockets(fast, clearance: float):
     return mf.Manifold.batch_boolean(pins, mf.OpType.Add), mf.Manifold.batch_boolean(sockets, mf.OpType.Add)
 
 
-def pull_direction(normals, areas, tol_deg: float = config.DRAFT_TOLERANCE_DEG, k: int = 2000):
+def pull_direction(
+    normals: np.ndarray, areas: np.ndarray, tol_deg: float = config.DRAFT_TOLERANCE_DEG, k: int = 2000
+) -> tuple[np.ndarray, float, float]:
     """The direction a part leaves a surface along (its faces' outward normals (m, 3) and
     areas (m,)), with the area that has negative draft: (direction, area mm^2, worst draft deg)."""
     dirs = candidate_directions(k)

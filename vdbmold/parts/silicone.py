@@ -28,6 +28,7 @@ its checks, the piece takes the voxel path. Then the resin channels are bored.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -39,8 +40,11 @@ from vdbmold.kernels.part_fields import outside_zone, piece_region_field
 from vdbmold.parts import fields
 from vdbmold.parts.meshes import TriMesh, drop_small_bodies, field_surface, surface_manifold
 
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
-def membrane_edges(membrane_cuts, side, k):
+
+def membrane_edges(membrane_cuts: tuple, side: np.ndarray, k: int) -> list[np.ndarray]:
     """The membrane cut edges of piece k: per axis, the voxel at each edge's lower end (e, 3)."""
     out = []
     for a in range(3):
@@ -52,7 +56,7 @@ def membrane_edges(membrane_cuts, side, k):
     return out
 
 
-def box_around(mask, shape, pad: int = 2):
+def box_around(mask: np.ndarray, shape: tuple, pad: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Index box (lo, hi) of a mask's True voxels, `pad` voxels wider, within the grid."""
     box = mask_box(mask)
     if box is None:
@@ -62,7 +66,7 @@ def box_around(mask, shape, pad: int = 2):
     return lo, hi
 
 
-def doubled_grid(grid: Grid, lo, hi) -> Grid:
+def doubled_grid(grid: Grid, lo: np.ndarray, hi: np.ndarray) -> Grid:
     """The lattice twice as fine over the voxel box [lo, hi) of `grid`."""
     return Grid(
         grid.voxel_size / 2,
@@ -110,14 +114,23 @@ class PieceFields:
             np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h),
         )
 
-    def doubled(self, F: np.ndarray, reach: int, places=None) -> np.ndarray:
+    def doubled(self, F: np.ndarray, reach: int, places: np.ndarray | None = None) -> np.ndarray:
         D = fields.doubled(F)
         fields.enforce_complex(D, F, self.edges, self.h, reach, places)
         fields.cut_membranes(D, F, self.edges, self.h, self.wall)
         return D
 
 
-def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: float) -> PieceFields:
+def piece_fields(
+    k: int,
+    g: np.ndarray,
+    phi_m: np.ndarray,
+    phi_h: np.ndarray,
+    side: np.ndarray,
+    membrane_cuts: tuple,
+    grid: Grid,
+    wall: float,
+) -> PieceFields:
     """Piece k's fields on the box of its voxels (three voxels more)."""
     lo, hi = box_around(side == k, grid.shape, pad=3)
     box = tuple(slice(a, b) for a, b in zip(lo, hi))
@@ -137,7 +150,7 @@ def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: floa
     )
 
 
-def find_reach(pf: PieceFields, exact: bool = False):
+def find_reach(pf: PieceFields, exact: bool = False) -> tuple[np.ndarray, int]:
     """The zone where the doubled field (of the exact or the voxel path) takes the complex's
     signs: round the membranes (config.COMPLEX_REACH voxels), and at the places away from them
     where the smooth field changes the topology (fields.topology_places: a handle across a thin
@@ -236,7 +249,7 @@ def split(pf: PieceFields) -> Split | None:
     return Split(fine=fine, coarse=surface)
 
 
-def region(pf: PieceFields, held: list, zones: Split | None = None):
+def region(pf: PieceFields, held: list, zones: Split | None = None) -> tuple[Manifold, int]:
     """The piece's region as a manifold (the doubled field's negative part, ambiguities kept
     apart, marching cubes); returns (manifold, ambiguous points changed). The doubled field is
     taken out of `held` (a one-item list) and used up: changed in place and freed once meshed,

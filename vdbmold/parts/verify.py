@@ -15,7 +15,9 @@ knows besides the meshes:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -25,12 +27,26 @@ from vdbmold.analysis.cut_mesh import TAG_MEMBRANE
 from vdbmold.grid import Grid
 from vdbmold.kernels.rays import build_bvh, first_hits
 from vdbmold.parts import checks
-from vdbmold.parts.meshes import TriMesh, concat, counts, cropped_manifold, drop_small_bodies, slicer_mesh, union
+from vdbmold.parts.meshes import (
+    MeshCounts,
+    TriMesh,
+    concat,
+    counts,
+    cropped_manifold,
+    drop_small_bodies,
+    slicer_mesh,
+    union,
+)
 from vdbmold.parts.part import object_mesh
 from vdbmold.state import Design
 
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
-def piece_problems(base, piece, crumb, h):
+
+def piece_problems(
+    base: Manifold, piece: Manifold, crumb: float, h: float
+) -> tuple[list, TriMesh | None, MeshCounts | None]:
     """Why a piece is not acceptable: not one closed manifold body, or (channels plugged) not a
     ball. Returns (problems, the piece's mesh as a slicer reads it, the counts of its base for
     verify (plugged_counts); None for both when it is empty)."""
@@ -50,7 +66,7 @@ def piece_problems(base, piece, crumb, h):
     return out, pm, plugged_counts(base_mesh, h)
 
 
-def plugged_counts(base_mesh, h):
+def plugged_counts(base_mesh: TriMesh, h: float) -> MeshCounts:
     """The counts of a piece with its channels plugged (its base, as a slicer reads it) for the
     release proof's check (verify): without the bodies below CRUMB_VOXELS analysis voxels."""
     return counts(drop_small_bodies(base_mesh, config.CRUMB_VOXELS * h**3)[0])
@@ -176,7 +192,7 @@ def _exclusion(report, wall, h):
     return exclude
 
 
-def thickness(mesh: TriMesh, samples: int, seed: int = 0):
+def thickness(mesh: TriMesh, samples: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Local thickness at sample points of the surface: the distance along the inward normal to
     the opposite side (segments cast into a BVH of the mesh, kernels/rays.py), at most WALL_PROBE.
     Returns (thickness (s,), points (s, 3)), mm."""
@@ -196,7 +212,7 @@ def thickness(mesh: TriMesh, samples: int, seed: int = 0):
     return np.where(np.isfinite(t), t * span, span), c
 
 
-def wall_report(th, pts, minimum: float) -> dict:
+def wall_report(th: np.ndarray, pts: np.ndarray, minimum: float) -> dict:
     if len(th) == 0:
         return {"thinnest_mm": None}
     i = int(np.argmin(th))
@@ -210,7 +226,7 @@ def wall_report(th, pts, minimum: float) -> dict:
     }
 
 
-def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
+def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
     """Distance (mm) from each point to a triangle mesh, exact. Every point of a triangle lies
     within its cover (at most 2 s) of one of its samples (s: the median longest edge; a triangle
     no longer than s is sampled at its centroid, a longer one on a lattice of steps below s along
@@ -324,7 +340,14 @@ def _closest_on_triangles(p, a, b, c):
     return out
 
 
-def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 20000, seed: int = 0) -> dict:
+def fidelity(
+    object_mesh: TriMesh,
+    pieces: list[TriMesh],
+    grid: Grid,
+    exclude: Callable[[np.ndarray], np.ndarray],
+    samples: int = 20000,
+    seed: int = 0,
+) -> dict:
     """Distance (mm) from samples of the input surface to the nearest piece surface (exact
     point-to-triangle distances, closest_distance), capped at three voxels (`beyond_band` counts
     the samples farther: where no piece is).
