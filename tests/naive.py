@@ -279,8 +279,8 @@ def first_hits(tri, origins, vectors, tmin):
 
 
 def displace(g, w, zone, origin, h, seed, feature, sep, amplitude, safety, slope, eps):
-    """kernels.noise.displace in numpy, all zone voxels at once (fields.registration's loop as it
-    was): returns (out, biggest, clamped, steep)."""
+    """kernels.noise.displace in numpy, all zone voxels at once (fields.registration's loop over
+    the zone, as whole arrays): returns (out, biggest, clamped, steep)."""
     from vdbmold.kernels.noise import perlin
     from vdbmold.parts.fields import gradient_at
 
@@ -450,7 +450,7 @@ def betti_numbers(piece, cuts):
 
 
 def piece_region_field(g, phi_m, phi_h, unreached, half, layer, overlap, margin):
-    """silicone.PieceFields.field as whole-array numpy maxima (its first version)."""
+    """silicone.PieceFields.field (kernels.part_fields.piece_region_field) as whole-array numpy maxima."""
     F = np.maximum(np.maximum(g, -phi_m), phi_h)
     F[unreached] = np.maximum(F[unreached], half)
     E = np.maximum(np.maximum(g, -phi_m - layer), phi_h - overlap)

@@ -49,7 +49,7 @@ def count_components(mask: np.ndarray) -> int:
     """The number of 6-connected components of the True voxels of `mask` (nx, ny, nz), from its
     runs along z: each run is joined (union-find) to the runs it overlaps in the rows before it
     along x and along y. Memory goes with the runs, not the voxels (scipy's int32 labels of a
-    piece's doubled lattice at 0.5 mm took a gigabyte), and the voxels are read once, in order."""
+    piece's doubled lattice at 0.5 mm are a gigabyte), and the voxels are read once, in order."""
     ptr, lo, hi, parent = joined_runs(mask, True)
     nruns = len(parent)
     n = 0
@@ -68,8 +68,8 @@ def seeded_mask(solid: np.ndarray, seeds: np.ndarray, at: np.ndarray, min_size: 
     runs of the free voxels along z: each run joined (union-find) to those it overlaps in the
     rows before it along x and y, a region open where one of its runs lies on the grid's border,
     seeded where one holds a seed. The voxels are read twice, in order (a breadth-first walk from
-    every seed took 12 of the 49 s of the parts' checks on the knot at 0.5 mm); memory goes with
-    the runs and the output, a byte a voxel (int32 labels took four).
+    every seed: 12 s of the parts' checks' 49 on the knot at 0.5 mm); memory goes with
+    the runs and the output, a byte a voxel (int32 labels: four).
     Returns (mask (nx, ny, nz) bool; sizes (n + 1,) int64, sizes[c] the voxels of the c-th
     enclosed seeded region, whatever its size; sizes[0] = 0)."""
     nx, ny, nz = solid.shape

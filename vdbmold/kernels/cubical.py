@@ -12,7 +12,7 @@ from vdbmold.config import NUMBA, NUMBA_PARALLEL
 def cubical_counts(s: np.ndarray) -> tuple[int, int, int, int]:
     """(V, E, F, C) of a voxel set's cubical complex: its voxels, the links between 6-neighbours
     in it, the squares of four and the cubes of eight, in one pass over the grid (the numpy
-    version took a boolean temporary per term, on the pieces' doubled lattices)."""
+    version makes a boolean temporary per term, on the pieces' doubled lattices)."""
     nx, ny, nz = s.shape
     V = 0
     E = 0

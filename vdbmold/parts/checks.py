@@ -98,7 +98,7 @@ def _packed_nonzero(w: np.ndarray, slab: int = 16):
 
 class Voxels:
     """The parts' voxels on one check grid, each voxelised when first used and kept over its own
-    box as bits: a bool grid per part and plug took 1.8 GB on the knot at 0.5 mm. Whole grids are made
+    box as bits: a bool grid per part and plug is 1.8 GB on the knot at 0.5 mm. Whole grids are made
     only where a check needs one (the containers' walls and cavities)."""
 
     def __init__(self, grid: Grid, meshes: dict):

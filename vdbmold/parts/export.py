@@ -101,7 +101,7 @@ def threemf_bytes(objects: list) -> bytes:
             info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
-            # level 1: a slicer reads either; level 6 took 1.1 s of the knot's parts at 1 mm
+            # level 1: a slicer reads either; level 6 costs 1.1 s on the knot's parts at 1 mm
             z.writestr(info, text.encode("utf-8"), compress_type=zipfile.ZIP_DEFLATED, compresslevel=1)
     return buf.getvalue()
 

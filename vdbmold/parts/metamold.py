@@ -76,7 +76,7 @@ def walls_at_the_hull(
     thin (the maker cuts it). Returns (the block without them, the walls grown a little into the
     shell's place to join it, or None, the slivers dropped, the crumbs dropped: (centre, mm^3)).
 
-    The bodies are told apart on the block's mesh (manifold3d's decompose took 4 s for the
+    The bodies are told apart on the block's mesh (manifold3d's decompose: 4 s for the
     knot's 450 slivers)."""
     mesh = from_manifold(block)
     n, lab = face_components(mesh.faces)
@@ -96,7 +96,7 @@ def walls_at_the_hull(
     kind[(kind == 0) & ~near & (vol < crumb) & (np.arange(n) != main)] = 3
 
     # the faces of each body, grouped once: a body's mesh is cut from its own faces (a design
-    # with a thousand small walls took minutes when each one was cut from the whole block)
+    # with a thousand small walls: minutes, where each one is cut from the whole block)
     order = np.argsort(lab, kind="stable")
     start = np.concatenate([[0], np.cumsum(np.bincount(lab, minlength=n))])
 

@@ -100,7 +100,7 @@ class PieceFields:
         Every voxel keeps the sign of max(g_k, -phi_M, phi_H), the piece's own voxels: the surface
         moves between the voxel centres, never a voxel into the piece (voxels of the object's
         layer would join the piece round the ends of its membrane cuts, which the release check
-        never saw: the knot had 18 such handles)."""
+        never saw: 18 such handles on the knot)."""
 
         layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
         return piece_region_field(
@@ -210,7 +210,7 @@ def split(pf: PieceFields) -> Split | None:
     voxels into it (g_k above -(SPLIT_BAND + SPLIT_MARGIN) h, or d below R + SPLIT_MARGIN): its
     cut there lies inside the coarse region. Within H less the object the union is the region,
     point for point; its surface is the parting surface and the slits on the doubled lattice,
-    and a coarse surface elsewhere (H's overlap and the object's layer were 83 % of the doubled
+    and a coarse surface elsewhere (H's overlap and the object's layer make 83 % of the doubled
     surface on the knot at 0.5 mm). None where the zones are wider than SPLIT_MAX_REACH or leave
     no coarse region."""
 
