@@ -433,26 +433,13 @@ def _silicone_channels(s: Stage) -> None:
                 pouring["silicone"][k - 1]["up"],
                 pockets,
                 s.P,
-                _piece_inside(s, k),
+                channels.piece_inside(s.design.sides, k, s.grid),
                 s.params,
                 0.5 * s.h,
                 s.outer,
                 s.flange + 2 * s.hf,
             )
         s.sil_holes = {k: union([channels.channel_hole(c, c.diameter / 2) for c in s.sil[k]]) for k in (1, 2)}
-
-
-def _piece_inside(s: Stage, k: int) -> channels.Inside:
-    """The `inside` test of piece k's channels: the points in piece k's voxels (side labels)."""
-
-    def inside(pts, radius):
-        q = np.rint(s.grid.world_to_index(pts)).astype(np.int64)
-        ok = np.all((q >= 0) & (q < np.asarray(s.grid.shape)), axis=1)
-        out = np.zeros(len(pts), dtype=bool)
-        out[ok] = s.design.sides[tuple(q[ok].T)] == k
-        return out
-
-    return inside
 
 
 def _shells(s: Stage) -> None:

@@ -28,6 +28,7 @@ from scipy.spatial import cKDTree
 
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
+from vdbmold.grid import Grid
 from vdbmold.parts.meshes import _manifold3d
 
 if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
@@ -197,6 +198,20 @@ def silicone_channels(
             d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, piece_inside, step, beyond, outer, reach)
             out.append(Channel("vent", name, p, d, L, params["vent_diameter"], ok, tilt))
     return out
+
+
+def piece_inside(sides: np.ndarray, k: int, grid: Grid) -> Inside:
+    """The Inside test of silicone piece k's channels: the points whose nearest voxel of `grid`
+    is one of piece k's (`sides`, the side labels)."""
+
+    def inside(pts, radius):
+        q = np.rint(grid.world_to_index(pts)).astype(np.int64)
+        ok = np.all((q >= 0) & (q < np.asarray(grid.shape)), axis=1)
+        out = np.zeros(len(pts), dtype=bool)
+        out[ok] = sides[tuple(q[ok].T)] == k
+        return out
+
+    return inside
 
 
 def cylinder(start: np.ndarray, end: np.ndarray, radius: float, segments: int = 32) -> Manifold:
