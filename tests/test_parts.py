@@ -826,6 +826,31 @@ def test_a_cylinder_is_closed_and_has_its_volume():
     assert c.volume == pytest.approx(np.pi * 2.5**2 * 30.0, rel=2e-3)
 
 
+def test_a_silicone_channel_whose_cylinder_cuts_its_piece_is_blocked():
+    """A silicone channel's axis that misses its piece by less than the channel's radius still
+    cuts the piece (its hole would groove the container's wall beside the cavity): the piece's
+    inside test counts it, as the object's test does for the resin channels, and the channel is
+    routed clear of the piece by its radius."""
+    g = Grid(1.0, (0.0, 0.0, 0.0), (40, 40, 40))
+    sides = np.zeros(g.shape, np.int8)
+    sides[5:35, 5:35, 5:15] = 1  # piece 1: a slab, its top voxels at z = 14
+    sides[5:35, 22:27, 15:31] = 1  # and a ridge on it, 2 mm beside the channel's axis
+    start, up, radius = np.array([20.0, 20.0, 14.5]), np.array([0.0, 0.0, 1.0]), 2.5
+    axis = start + np.arange(3.5, 20.0, 0.5)[:, None] * up
+    assert not np.any(sides[tuple(np.rint(g.world_to_index(axis)).astype(np.int64).T)])  # the axis misses it
+    inside = channels.piece_inside(sides, 1, g)
+    assert inside(axis, radius).any()  # the cylinder does not
+    assert not inside(axis, 1.5).any()  # a channel thinner than the gap does not cut it either
+    P = prism.prism(np.array([[x, y, z] for x in (0, 39) for y in (0, 39) for z in (0, 39)], float), up, 2.0)
+    d, L, clear, tilt = channels.route(start, up, P, radius, inside, 0.5, config.CHANNEL_BEYOND_WALL)
+    assert clear and tilt > 0 and d[1] < 0  # tilted away from the ridge
+    piece = g.index_to_world(np.argwhere(sides == 1))
+    t = np.arange(radius + 1.0, L, 0.5)
+    along = start + t[:, None] * d
+    gap = np.min(np.linalg.norm(along[:, None, :] - piece[None, :, :], axis=2))
+    assert gap > radius - 0.5 * np.sqrt(3)  # (within the half diagonal of the voxel a point rounds to)
+
+
 def test_the_prism_contains_the_hull_and_stands_on_its_axis():
     H = _tm(trimesh.creation.icosphere(2, 30.0))
     P = prism.prism(H.vertices, np.array([0.0, 0.0, 1.0]), 5.0)

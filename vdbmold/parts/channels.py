@@ -13,8 +13,9 @@ pour hole starts at the piece's highest point, its vents at its pocket maxima, a
 hole through the container's wall (shell k or metamold k) only: the silicone that cures in it
 is trimmed.
 
-A channel is a straight cylinder; `clear` says whether its axis misses the cavity it must not
-cross (the object for resin channels, the piece itself for silicone ones).
+A channel is a straight cylinder; `clear` says whether it misses the cavity it must not cross
+(the object for resin channels, the piece itself for silicone ones): whether no point of its axis
+lies within its radius of that cavity.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from scipy.spatial import cKDTree
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
 from vdbmold.grid import Grid
+from vdbmold.kernels import edt
 from vdbmold.parts.meshes import _manifold3d
 
 if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
@@ -96,8 +98,8 @@ def exit_length(
 
 
 def _blocked(start, direction, length, radius, inside, step):
-    """Whether the cylinder's axis from `start` passes where `inside(points)` (the cavity it must
-    not cross), after leaving its own start by one radius plus a step."""
+    """Whether the cylinder from `start` cuts what `inside(points, radius)` says it must not cross
+    (its axis sampled every `step` mm), after leaving its own start by one radius plus a step."""
     t = np.arange(radius + 2 * step, length, step)
     if len(t) == 0:
         return False
@@ -202,13 +204,17 @@ def silicone_channels(
 
 def piece_inside(sides: np.ndarray, k: int, grid: Grid) -> Inside:
     """The Inside test of silicone piece k's channels: the points whose nearest voxel of `grid`
-    is one of piece k's (`sides`, the side labels)."""
+    lies within `radius` of a voxel of piece k (`sides`, the side labels; the distance between
+    voxel centres, exact: kernels.edt), as the object's test takes the points within `radius` of
+    the object. A channel whose axis passes the piece by less than its radius cuts the piece (its
+    hole would groove the container's wall beside the cavity): it is blocked."""
+    dist = edt.distance(sides != k, grid.voxel_size)  # mm to the nearest voxel of piece k (0 on them)
 
     def inside(pts, radius):
         q = np.rint(grid.world_to_index(pts)).astype(np.int64)
         ok = np.all((q >= 0) & (q < np.asarray(grid.shape)), axis=1)
         out = np.zeros(len(pts), dtype=bool)
-        out[ok] = sides[tuple(q[ok].T)] == k
+        out[ok] = dist[tuple(q[ok].T)] <= radius
         return out
 
     return inside
