@@ -21,7 +21,7 @@ from vdbmold import config, pipeline
 from vdbmold.analysis import release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-from vdbmold.parts import channels, checks, export, fields, prism, silicone
+from vdbmold.parts import channels, checks, export, fields, metamold, prism, silicone, verify
 from vdbmold.parts.meshes import (
     NotManifold,
     TriMesh,
@@ -196,14 +196,14 @@ def test_closest_distance_matches_brute_force():
     pts = np.concatenate(
         [rng.normal(size=(120, 3)) * 9, [20.0, 0.0, 0.0] + rng.normal(size=(80, 3)) * [6.0, 6.0, 30.0]]
     )
-    got = checks.closest_distance(pts, m)
+    got = verify.closest_distance(pts, m)
     want = [min(_naive_point_triangle(p, *m.vertices[f]) for f in m.faces) for p in pts]
     np.testing.assert_allclose(got, want, atol=1e-9)
-    capped = checks.closest_distance(pts, m, cap=3.0)  # exact below the cap, at least the cap above it
+    capped = verify.closest_distance(pts, m, cap=3.0)  # exact below the cap, at least the cap above it
     np.testing.assert_allclose(np.minimum(capped, 3.0), np.minimum(want, 3.0), atol=1e-9)
     assert (
-        np.all(checks.closest_distance(np.zeros((0, 3)), m) == 0)
-        and len(checks.closest_distance(np.zeros((0, 3)), m)) == 0
+        np.all(verify.closest_distance(np.zeros((0, 3)), m) == 0)
+        and len(verify.closest_distance(np.zeros((0, 3)), m)) == 0
     )
 
 
@@ -241,7 +241,7 @@ def test_gradient_at_is_np_gradient_at_those_voxels():
 
 
 def test_gradient_norm_and_flange_kernels_match_numpy():
-    from vdbmold.kernels.fabrication import flange_field, gradient_norm
+    from vdbmold.kernels.part_fields import flange_field, gradient_norm
 
     rng = np.random.default_rng(4)
     G = rng.normal(size=(9, 7, 8)).astype(np.float32)
@@ -259,7 +259,7 @@ def test_gradient_norm_and_flange_kernels_match_numpy():
 def test_blend_upsampled_matches_numpy():
     # the split field's blend beyond H against the same formula in numpy (scipy's trilinear
     # interpolation of the coarse field at i / factor)
-    from vdbmold.kernels.fabrication import blend_upsampled
+    from vdbmold.kernels.resampling import blend_upsampled
 
     rng = np.random.default_rng(2)
     G = rng.normal(size=(13, 10, 10)).astype(np.float32)  # the coarse grid is every third voxel
@@ -413,8 +413,6 @@ def test_jobs_in_threads_come_back_in_their_order_and_raise_their_errors():
 def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     import manifold3d as mf
 
-    import vdbmold.parts.build as parts_mod
-
     g = Grid(1.0, (-20.0, -20.0, -20.0), (41, 41, 41))
     x, y, z = g.centers()
     phi_h = (np.sqrt(x**2 + y**2 + z**2) - 15.0).astype(np.float32)  # H: a ball of 15 mm
@@ -423,18 +421,18 @@ def test_walls_at_the_hull_go_to_the_shell_and_slivers_and_crumbs_are_dropped():
     sliver = mf.Manifold.cube([4, 4, 0.01], True).translate([0, 12, 0])  # far thinner than a tenth of a voxel
     crumb = mf.Manifold.cube([0.8, 0.8, 0.8], True).translate([0, -9, 0])  # 0.51 mm^3, inside H, away from dH
     parts = mf.Manifold.compose([block, wall, sliver, crumb])
-    out, walls, slivers, crumbs = parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=1.0)
+    out, walls, slivers, crumbs = metamold.walls_at_the_hull(parts, phi_h, g, 1.0, crumb=1.0)
     assert out.volume() == pytest.approx(1000.0) and slivers == 1 and len(crumbs) == 1
     assert np.allclose(crumbs[0][0], [0, -9, 0]) and crumbs[0][1] == pytest.approx(0.512)
     # the wall, grown along H's normal (+x here) by PIECE_OVERLAP + 0.3 voxels into the shell
     assert walls.volume() == pytest.approx(16.0 * (1.0 + config.PIECE_OVERLAP + 0.3), rel=1e-6)
     # a crumb at least `crumb` mm^3 is kept (and so is any without the argument)
     for kept in (
-        parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
-        parts_mod._walls_at_the_hull(parts, phi_h, g, 1.0),
+        metamold.walls_at_the_hull(parts, phi_h, g, 1.0, crumb=0.5),
+        metamold.walls_at_the_hull(parts, phi_h, g, 1.0),
     ):
         assert kept[0].volume() == pytest.approx(1000.0 + 0.512) and kept[2:] == (1, [])
-    assert parts_mod._walls_at_the_hull(block, phi_h, g, 1.0, crumb=1.0) == (block, None, 0, [])
+    assert metamold.walls_at_the_hull(block, phi_h, g, 1.0, crumb=1.0) == (block, None, 0, [])
 
 
 # --- the fields on the voxel lattice --------------------------------------------------------
@@ -528,14 +526,14 @@ def test_complex_counts_agree_with_the_release_proofs_betti_numbers(seed):
 
 
 def _complex_members(D, N):
-    from vdbmold.kernels.fabrication import _member
+    from vdbmold.kernels.cubical import _member
 
     return np.array([_member(N, *p) for p in np.ndindex(D.shape)]).reshape(D.shape)
 
 
 @pytest.mark.parametrize("seed", range(3))
 def test_euler_excess_is_the_smooth_fields_euler_characteristic_over_the_complexs(seed):
-    from vdbmold.kernels.fabrication import euler_excess
+    from vdbmold.kernels.cubical import euler_excess
 
     rng = np.random.default_rng(seed)
     F = (ndimage.gaussian_filter(rng.normal(size=(10, 9, 11)), 0.8) * 3 + 0.1).astype(np.float32)
@@ -589,7 +587,7 @@ def test_topology_places_find_a_handle_the_smooth_field_makes():
 
 
 def test_count_components_matches_scipy_labels():
-    from vdbmold.kernels.fabrication import count_components
+    from vdbmold.kernels.components import count_components
 
     rng = np.random.default_rng(8)
     for p in (0.2, 0.35, 0.5, 0.7):
@@ -681,7 +679,9 @@ def test_ambiguous_corners_are_only_where_the_voxels_are_ambiguous():
 def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
     import naive
 
-    from vdbmold.kernels.fabrication import ambiguity_marks, cubical_counts, doubled_field, separate_field
+    from vdbmold.kernels.ambiguity import ambiguity_marks, separate_field
+    from vdbmold.kernels.cubical import cubical_counts
+    from vdbmold.kernels.resampling import doubled_field
 
     rng = np.random.default_rng(seed)
     shape = (7, 6, 8) if seed else (1, 5, 4)  # a grid one voxel thin too
@@ -706,7 +706,7 @@ def test_fabrication_kernels_match_naive_versions_cell_by_cell(seed):
 def test_the_piece_region_field_is_the_numpy_maxima(seed):
     import naive
 
-    from vdbmold.kernels.fabrication import piece_region_field
+    from vdbmold.kernels.part_fields import piece_region_field
 
     rng = np.random.default_rng(seed)
     shape = (9, 7, 8) if seed else (1, 5, 4)
@@ -725,7 +725,7 @@ def test_the_piece_region_field_is_the_numpy_maxima(seed):
 def test_outside_zone_raises_the_doubled_points_of_no_zone_voxel(seed):
     import naive
 
-    from vdbmold.kernels.fabrication import outside_zone
+    from vdbmold.kernels.part_fields import outside_zone
 
     rng = np.random.default_rng(seed)
     shape = (6, 7, 5) if seed else (1, 4, 3)
@@ -824,6 +824,31 @@ def test_a_cylinder_is_closed_and_has_its_volume():
     c = counts(from_manifold(m))
     assert (c.closed, c.manifold, c.oriented, c.bodies, c.euler) == (True, True, True, 1, 2)
     assert c.volume == pytest.approx(np.pi * 2.5**2 * 30.0, rel=2e-3)
+
+
+def test_a_silicone_channel_whose_cylinder_cuts_its_piece_is_blocked():
+    """A silicone channel's axis that misses its piece by less than the channel's radius still
+    cuts the piece (its hole would groove the container's wall beside the cavity): the piece's
+    inside test counts it, as the object's test does for the resin channels, and the channel is
+    routed clear of the piece by its radius."""
+    g = Grid(1.0, (0.0, 0.0, 0.0), (40, 40, 40))
+    sides = np.zeros(g.shape, np.int8)
+    sides[5:35, 5:35, 5:15] = 1  # piece 1: a slab, its top voxels at z = 14
+    sides[5:35, 22:27, 15:31] = 1  # and a ridge on it, 2 mm beside the channel's axis
+    start, up, radius = np.array([20.0, 20.0, 14.5]), np.array([0.0, 0.0, 1.0]), 2.5
+    axis = start + np.arange(3.5, 20.0, 0.5)[:, None] * up
+    assert not np.any(sides[tuple(np.rint(g.world_to_index(axis)).astype(np.int64).T)])  # the axis misses it
+    inside = channels.piece_inside(sides, 1, g)
+    assert inside(axis, radius).any()  # the cylinder does not
+    assert not inside(axis, 1.5).any()  # a channel thinner than the gap does not cut it either
+    P = prism.prism(np.array([[x, y, z] for x in (0, 39) for y in (0, 39) for z in (0, 39)], float), up, 2.0)
+    d, L, clear, tilt = channels.route(start, up, P, radius, inside, 0.5, config.CHANNEL_BEYOND_WALL)
+    assert clear and tilt > 0 and d[1] < 0  # tilted away from the ridge
+    piece = g.index_to_world(np.argwhere(sides == 1))
+    t = np.arange(radius + 1.0, L, 0.5)
+    along = start + t[:, None] * d
+    gap = np.min(np.linalg.norm(along[:, None, :] - piece[None, :, :], axis=2))
+    assert gap > radius - 0.5 * np.sqrt(3)  # (within the half diagonal of the voxel a point rounds to)
 
 
 def test_the_prism_contains_the_hull_and_stands_on_its_axis():
@@ -1043,10 +1068,8 @@ def test_a_split_piece_is_the_whole_regions_piece(tmp_path_factory, monkeypatch)
 def test_a_split_piece_that_fails_its_checks_is_made_whole(sphere_file, monkeypatch):
     """Where a split piece fails its checks, its region is meshed whole on the doubled lattice and
     the piece is made again on the exact path; the report says why (split_failed)."""
-    import vdbmold.parts.build as parts_module
-
     pending = []
-    split, problems = silicone.split, parts_module._piece_problems
+    split, problems = silicone.split, verify.piece_problems
 
     def split_and_note(pf):
         zones = split(pf)
@@ -1060,7 +1083,7 @@ def test_a_split_piece_that_fails_its_checks_is_made_whole(sphere_file, monkeypa
         return out, mesh, plugged
 
     monkeypatch.setattr(silicone, "split", split_and_note)
-    monkeypatch.setattr(parts_module, "_piece_problems", failing_once_split)
+    monkeypatch.setattr(verify, "piece_problems", failing_once_split)
     d = pipeline.run(sphere_file, FAST)
     assert d.parts_report["split_failed"] == {1: "forced", 2: "forced"}
     assert _failed(d) == []
@@ -1122,7 +1145,7 @@ def test_wall_thickness_of_a_box_is_its_sides_up_to_the_probe():
     for _ in range(3):
         b = b.subdivide()
     box = _tm(b)
-    th, pts = checks.thickness(box, 500)
+    th, pts = verify.thickness(box, 500)
     assert len(th) == 500
     side = np.where(np.isclose(np.abs(pts[:, 0]), 3.0), 6.0, np.where(np.isclose(np.abs(pts[:, 1]), 7.0), 14.0, 40.0))
     want = np.where(side > config.WALL_PROBE, config.WALL_PROBE, side - 1e-4)
@@ -1138,7 +1161,7 @@ def test_wall_thickness_of_a_hollow_ball_is_its_shell():
     inner = trimesh.creation.icosphere(4, 7.0)
     inner.invert()
     m = _tm(trimesh.util.concatenate([outer, inner]))
-    th, pts = checks.thickness(m, 2000)
+    th, pts = verify.thickness(m, 2000)
     r = np.linalg.norm(pts, axis=1)
     assert np.all(np.abs(th - 3.0) < 0.06), (th.min(), th.max())
     assert (r > 8.5).any() and (r < 8.5).any()

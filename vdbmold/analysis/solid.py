@@ -42,7 +42,7 @@ from vdbmold.grid import Grid
 from vdbmold.io import vdb
 from vdbmold.io.mesh_topology import boundary_loops, edge_table, loop_shape
 from vdbmold.kernels import edt
-from vdbmold.kernels.fabrication import count_components
+from vdbmold.kernels.components import count_components
 from vdbmold.kernels.fast_winding import WindingTree, mark_near
 from vdbmold.kernels.ray_winding import RAY_JITTER, refine_nearest, seeds_near_sign_change, winding_along_axis
 from vdbmold.params import defaults

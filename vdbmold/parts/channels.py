@@ -13,18 +13,34 @@ pour hole starts at the piece's highest point, its vents at its pocket maxima, a
 hole through the container's wall (shell k or metamold k) only: the silicone that cures in it
 is trimmed.
 
-A channel is a straight cylinder; `clear` says whether its axis misses the cavity it must not
-cross (the object for resin channels, the piece itself for silicone ones).
+A channel is a straight cylinder; `clear` says whether it misses the cavity it must not cross
+(the object for resin channels, the piece itself for silicone ones): whether no point of its axis
+lies within its radius of that cavity.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
+from vdbmold.grid import Grid
+from vdbmold.kernels import edt
+from vdbmold.parts.meshes import _manifold3d
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
+
+    from vdbmold.parts.prism import Prism
+
+#: The test a channel is routed with: inside(points (n, 3) mm, radius mm) -> bool (n,), whether a
+#: channel of that radius whose axis passes through each point cuts what it must not cross.
+Inside = Callable[[np.ndarray, float], np.ndarray]
 
 
 @dataclass
@@ -57,7 +73,14 @@ class Channel:
         }
 
 
-def exit_length(start, direction, prism, beyond: float, outer=None, reach: float = 0.0) -> float:
+def exit_length(
+    start: np.ndarray,
+    direction: np.ndarray,
+    prism: Prism,
+    beyond: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> float:
     """Length from `start` along `direction` to `beyond` mm past the prism's wall, or past the
     last wall of `outer` (a manifold: the prism with its flange) within `reach` mm beyond the
     prism."""
@@ -75,15 +98,25 @@ def exit_length(start, direction, prism, beyond: float, outer=None, reach: float
 
 
 def _blocked(start, direction, length, radius, inside, step):
-    """Whether the cylinder's axis from `start` passes where `inside(points)` (the cavity it must
-    not cross), after leaving its own start by one radius plus a step."""
+    """Whether the cylinder from `start` cuts what `inside(points, radius)` says it must not cross
+    (its axis sampled every `step` mm), after leaving its own start by one radius plus a step."""
     t = np.arange(radius + 2 * step, length, step)
     if len(t) == 0:
         return False
     return bool(np.any(inside(start[None, :] + t[:, None] * direction[None, :], radius)))
 
 
-def route(start, up, prism, radius, inside, step, beyond, outer=None, reach=0.0):
+def route(
+    start: np.ndarray,
+    up: np.ndarray,
+    prism: Prism,
+    radius: float,
+    inside: Inside,
+    step: float,
+    beyond: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> tuple[np.ndarray, float, bool, float]:
     """The straightest clear direction from `start`: `up` itself, else the candidate within
     VENT_MAX_TILT_DEG of it with the smallest tilt. Returns (direction, length, clear, tilt)."""
     up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
@@ -101,7 +134,16 @@ def route(start, up, prism, radius, inside, step, beyond, outer=None, reach=0.0)
     return up, exit_length(start, up, prism, beyond, outer, reach), False, 0.0
 
 
-def resin_channels(object_vertices, pouring, prism, object_inside, params, step, outer=None, reach=0.0):
+def resin_channels(
+    object_vertices: np.ndarray,
+    pouring: dict,
+    prism: Prism,
+    object_inside: Inside,
+    params: dict,
+    step: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> list[Channel]:
     """The resin pour hole and vents (list of Channel)."""
     v = np.asarray(object_vertices, dtype=np.float64)
     u = np.asarray(pouring["resin"]["up"], dtype=np.float64)
@@ -111,7 +153,6 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step,
     top = v[int(np.argmax(v @ u))]
     d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond, outer, reach)
     out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
-    from scipy.spatial import cKDTree
 
     tree = cKDTree(v)
     seen = [top]
@@ -129,8 +170,17 @@ def resin_channels(object_vertices, pouring, prism, object_inside, params, step,
 
 
 def silicone_channels(
-    k, piece_vertices, up, pocket_positions, prism, piece_inside, params, step, outer=None, reach=0.0
-):
+    k: int,
+    piece_vertices: np.ndarray,
+    up: np.ndarray,
+    pocket_positions: list,
+    prism: Prism,
+    piece_inside: Inside,
+    params: dict,
+    step: float,
+    outer: Manifold | None = None,
+    reach: float = 0.0,
+) -> list[Channel]:
     """Pour hole and vents for casting silicone piece k (list of Channel)."""
     v = np.asarray(piece_vertices, dtype=np.float64)
     u = np.asarray(up, dtype=np.float64)
@@ -141,8 +191,6 @@ def silicone_channels(
     d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, piece_inside, step, beyond, outer, reach)
     out = [Channel("pour hole", name, top, d, L, params["pour_diameter"], ok, tilt)]
     if len(pocket_positions):
-        from scipy.spatial import cKDTree
-
         tree = cKDTree(v)
         for pos in pocket_positions:
             _, i = tree.query(np.asarray(pos, dtype=np.float64))
@@ -154,9 +202,26 @@ def silicone_channels(
     return out
 
 
-def cylinder(start, end, radius, segments: int = 32):
+def piece_inside(sides: np.ndarray, k: int, grid: Grid) -> Inside:
+    """The Inside test of silicone piece k's channels: the points whose nearest voxel of `grid`
+    lies within `radius` of a voxel of piece k (`sides`, the side labels; the distance between
+    voxel centres, exact: kernels.edt), as the object's test takes the points within `radius` of
+    the object. A channel whose axis passes the piece by less than its radius cuts the piece (its
+    hole would groove the container's wall beside the cavity): it is blocked."""
+    dist = edt.distance(sides != k, grid.voxel_size)  # mm to the nearest voxel of piece k (0 on them)
+
+    def inside(pts, radius):
+        q = np.rint(grid.world_to_index(pts)).astype(np.int64)
+        ok = np.all((q >= 0) & (q < np.asarray(grid.shape)), axis=1)
+        out = np.zeros(len(pts), dtype=bool)
+        out[ok] = dist[tuple(q[ok].T)] <= radius
+        return out
+
+    return inside
+
+
+def cylinder(start: np.ndarray, end: np.ndarray, radius: float, segments: int = 32) -> Manifold:
     """A manifold3d cylinder from `start` to `end` (mm)."""
-    from vdbmold.parts.meshes import _manifold3d
 
     mf = _manifold3d()
     a = np.asarray(start, dtype=np.float64)
@@ -169,6 +234,6 @@ def cylinder(start, end, radius, segments: int = 32):
     return c.transform(m.tolist())
 
 
-def channel_hole(ch: Channel, radius: float, below: float = 0.0):
+def channel_hole(ch: Channel, radius: float, below: float = 0.0) -> Manifold:
     """The channel's cylinder of `radius`, from `below` mm under its start to its end."""
     return cylinder(ch.start - below * ch.direction, ch.end, radius)

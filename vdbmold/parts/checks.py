@@ -1,37 +1,43 @@
-"""Checks on the parts themselves (not only on the voxels): what a slicer and a mold maker need.
+"""Checks on the parts' meshes (not only on the voxels): what a slicer and a mold maker need.
+`vdbmold design` runs them on the parts it builds (verify.py, with the checks only the build
+can make) and `vdbmold check OUT` on a design folder's STL files.
 
 - Every part: closed, manifold, oriented outward, positive volume, one body (meshes.counts).
-- Each silicone piece as it is cast: one body with Euler characteristic 2, i.e. a ball's
-  surface, slits and registration noise included, with its channels plugged (with them open,
-  each channel through the piece is one straight bore and adds one handle, which is counted:
-  the resin in it is a sprue that is cut before demoulding).
-- No overlaps: the intersection volume of the pieces with each other, with the object and
-  with the shells (exact booleans) below OVERLAP_TOLERANCE of the piece's volume; the pieces,
-  the object and the slits and channels fill H (volume within FILL_TOLERANCE).
+- Each silicone piece: one body with Euler characteristic 2, i.e. a ball's surface, slits and
+  registration noise included, once its channel bores are counted (each channel through the
+  piece is one straight bore and adds one handle: the resin in it is a sprue that is cut before
+  demoulding).
+- No overlaps: the voxel centres of the check grid inside two parts (the pieces with each
+  other, with the object, the shells and the metamolds) below OVERLAP_TOLERANCE of the smaller
+  part's voxels.
 - Containers: shell k + metamold k, voxelised (ray-stab winding numbers) with their pins in
   and their silicone holes plugged, enclose one cavity that matches piece k voxel for voxel
   (up to CONTAINER_TOLERANCE of its volume); with the silicone pour hole open it reaches the
   outside. The final mold (both shells, both pieces) with the resin channels plugged encloses
   the object's cavity, and with them open the cavity reaches the outside.
-- Walls: the local thickness of each part from rays cast inward from its surface (a BVH of its
-  triangles, kernels/rays.py), against the minimums in config.
-- Fidelity of the cavity: the distance from the input surface to the pieces' inner faces
-  (samples of the input's triangles, away from slits and channels), point to triangle.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
 
 from vdbmold import config
 from vdbmold.grid import Grid
-from vdbmold.parts.meshes import TriMesh, concat, counts
+from vdbmold.kernels.components import seeded_mask
+from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
+from vdbmold.parts.channels import cylinder
+from vdbmold.parts.meshes import MeshCounts, NotManifold, TriMesh, counts, from_manifold, to_manifold
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
-def part_problems(mesh: TriMesh, silicone: bool = False):
+def part_problems(mesh: TriMesh, silicone: bool = False) -> tuple[MeshCounts, list]:
     """(MeshCounts, list of problems) of one part."""
     c = counts(mesh)
     bad = []
@@ -57,7 +63,7 @@ def voxelize(mesh: TriMesh, grid: Grid) -> np.ndarray:
     return out
 
 
-def voxelize_box(mesh: TriMesh, grid: Grid):
+def voxelize_box(mesh: TriMesh, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
     """`voxelize` over the mesh's box of the grid only: (lo (3,) int, bool box)."""
     lo, w = _winding_box(mesh, grid)
     return lo, w != 0
@@ -66,7 +72,6 @@ def voxelize_box(mesh: TriMesh, grid: Grid):
 def _winding_box(mesh: TriMesh, grid: Grid):
     """(lo (3,) int, the winding numbers (int16) over the mesh's box of the grid, a voxel of
     margin round it where the grid has one)."""
-    from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
 
     empty = (np.zeros(3, np.int64), np.zeros((0, 0, 0), dtype=np.int16))
     if len(mesh.faces) == 0:
@@ -93,7 +98,7 @@ def _packed_nonzero(w: np.ndarray, slab: int = 16):
 
 class Voxels:
     """The parts' voxels on one check grid, each voxelised when first used and kept over its own
-    box as bits: a bool grid per part and plug took 1.8 GB on the knot at 0.5 mm. Whole grids are made
+    box as bits: a bool grid per part and plug is 1.8 GB on the knot at 0.5 mm. Whole grids are made
     only where a check needs one (the containers' walls and cavities)."""
 
     def __init__(self, grid: Grid, meshes: dict):
@@ -101,7 +106,7 @@ class Voxels:
         self.meshes = dict(meshes)  # key -> TriMesh, voxelised when first used
         self._store = {}
 
-    def prepare(self, keys) -> None:
+    def prepare(self, keys: Iterable[str]) -> None:
         """Voxelise the parts `keys` now, on two threads (the winding kernel lets go of the GIL),
         so that the checks after read the store only."""
         in_threads([lambda key=key: self._entry(key) for key in keys if key not in self._store])
@@ -112,32 +117,32 @@ class Voxels:
             self._store[key] = (lo, w.shape, *_packed_nonzero(w))
         return self._store[key]
 
-    def box(self, key):
+    def box(self, key: str) -> tuple[tuple, np.ndarray]:
         """(slices of the grid, bool box) of a part."""
         lo, shape, bits, _ = self._entry(key)
         sl = tuple(slice(int(a), int(a) + n) for a, n in zip(lo, shape))
         return sl, np.unpackbits(bits, count=int(np.prod(shape))).view(bool).reshape(shape)
 
-    def count(self, key) -> int:
+    def count(self, key: str) -> int:
         return self._entry(key)[3]
 
-    def full(self, key) -> np.ndarray:
+    def full(self, key: str) -> np.ndarray:
         out = np.zeros(self.grid.shape, dtype=bool)
         self.add_to(out, key)
         return out
 
-    def add_to(self, target: np.ndarray, key) -> None:
+    def add_to(self, target: np.ndarray, key: str) -> None:
         """target |= the part's voxels."""
         sl, b = self.box(key)
         target[sl] |= b
 
-    def remove_from(self, target: np.ndarray, key) -> None:
+    def remove_from(self, target: np.ndarray, key: str) -> None:
         """target &= not the part's voxels (a > b is a & ~b for bools: no negated copy)."""
         sl, b = self.box(key)
         t = target[sl]
         np.greater(t, b, out=t)
 
-    def both(self, a, b) -> int:
+    def both(self, a: str, b: str) -> int:
         """Voxels in parts a and b."""
         (sa, ba), (sb, bb) = self.box(a), self.box(b)
         lo = [max(x.start, y.start) for x, y in zip(sa, sb)]
@@ -149,7 +154,7 @@ class Voxels:
         return count_and(ca, cb)
 
 
-def in_threads(jobs, threads: int = 2) -> list:
+def in_threads(jobs: Iterable[Callable[[], object]], threads: int = 2) -> list:
     """The results of independent jobs (callables without arguments), in their order, run on
     `threads` threads: the checks' kernels (numba, nogil) and numpy's whole-array operations let
     go of the GIL, so on two cores two checks take about the time of one. The jobs here launch
@@ -167,7 +172,7 @@ def check_voxel(h: float, pour_diameter: float) -> float:
     return float(min(h, pour_diameter / 3.0))
 
 
-def check_grid(meshes, voxel: float) -> Grid:
+def check_grid(meshes: list[TriMesh], voxel: float) -> Grid:
     """A grid over the meshes' common bounding box, two voxels of margin."""
     lo = np.min([m.vertices.min(axis=0) for m in meshes if len(m.vertices)], axis=0) - 2 * voxel
     hi = np.max([m.vertices.max(axis=0) for m in meshes if len(m.vertices)], axis=0) + 2 * voxel
@@ -175,13 +180,14 @@ def check_grid(meshes, voxel: float) -> Grid:
     return Grid(float(voxel), tuple(float(x) for x in lo), tuple(int(x) for x in shape))
 
 
-def enclosed(solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0, at=(0, 0, 0)):
+def enclosed(
+    solid: np.ndarray, seeds: np.ndarray | None = None, min_size: int = 0, at: tuple = (0, 0, 0)
+) -> tuple[np.ndarray, np.ndarray]:
     """Voxels not in `solid` that the outside (the grid's border) cannot reach (6-connected):
     all of them, or (`seeds`, a bool array over the box of the grid whose voxel 0 is the grid's
     voxel `at`, the whole grid by default) those of the regions that hold a seed, of at least
-    `min_size` voxels (kernels.fabrication.seeded_mask). Returns (bool array, the voxels of each
+    `min_size` voxels (kernels.components.seeded_mask). Returns (bool array, the voxels of each
     enclosed (seeded) region, whatever its size (n,))."""
-    from vdbmold.kernels.fabrication import seeded_mask
 
     s = np.ascontiguousarray(solid, dtype=bool)
     seeds = ~s if seeds is None else np.ascontiguousarray(seeds, dtype=bool)
@@ -203,7 +209,7 @@ def count_and(a: np.ndarray, b: np.ndarray, b_not: bool = False, slab: int = 16)
     return n
 
 
-def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
+def container(vox: Voxels, walls: list, plugs: list, open_holes: list, piece: str) -> dict:
     """Do the walls and the plugs (keys of `vox`) enclose exactly the piece's voxels; and does
     the cavity reach the outside once `open_holes` (the pour hole) are opened?
     The cavities are the enclosed regions that hold voxels of the piece (any other enclosed void
@@ -239,7 +245,7 @@ def container(vox: Voxels, walls, plugs, open_holes, piece) -> dict:
     }
 
 
-def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
+def assembly(vox: Voxels, walls: Iterable[str], plugs: list, obj: str, object_mesh: TriMesh) -> dict:
     """The final mold (walls, plugs and the object `obj`: keys of `vox`): the object's cavity
     (the enclosed regions that hold the object's voxels) is enclosed with the resin channels
     plugged, and reaches the outside with them open. The walls' grid is opened first, then
@@ -271,192 +277,9 @@ def assembly(vox: Voxels, walls, plugs, obj, object_mesh: TriMesh) -> dict:
     }
 
 
-def thickness(mesh: TriMesh, samples: int, seed: int = 0):
-    """Local thickness at sample points of the surface: the distance along the inward normal to
-    the opposite side (segments cast into a BVH of the mesh, kernels/rays.py), at most WALL_PROBE.
-    Returns (thickness (s,), points (s, 3)), mm."""
-    from vdbmold.kernels.rays import build_bvh, first_hits
-
-    a = mesh.face_areas()
-    if len(a) == 0 or a.sum() <= 0:
-        return np.zeros(0), np.zeros((0, 3))
-    rng = np.random.default_rng(seed)
-    pick = rng.choice(len(a), size=min(samples, len(a)), replace=False, p=a / a.sum())
-    pick.sort()
-    n = mesh.face_normals()[pick]
-    c = mesh.vertices[mesh.faces[pick]].mean(axis=1)
-    span = config.WALL_PROBE  # walls thicker than this are thick enough, and long rays are slow
-    tri = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64)
-    t = first_hits(
-        tri, *build_bvh(tri), np.ascontiguousarray(c - 1e-4 * n), np.ascontiguousarray(-span * n), 1e-6 / span
-    )
-    return np.where(np.isfinite(t), t * span, span), c
-
-
-def wall_report(th, pts, minimum: float) -> dict:
-    if len(th) == 0:
-        return {"thinnest_mm": None}
-    i = int(np.argmin(th))
-    return {
-        "thinnest_mm": round(float(th[i]), 3),
-        "thinnest_at": [round(float(x), 2) for x in pts[i]],
-        "p1_mm": round(float(np.percentile(th, 1)), 3),
-        "median_mm": round(float(np.median(th)), 3),
-        "minimum_mm": minimum,
-        "share_below_minimum": round(float(np.mean(th < minimum)), 4),
-    }
-
-
-def closest_distance(points, mesh: TriMesh, cap: float = np.inf) -> np.ndarray:
-    """Distance (mm) from each point to a triangle mesh, exact. Every point of a triangle lies
-    within its cover (at most 2 s) of one of its samples (s: the median longest edge; a triangle
-    no longer than s is sampled at its centroid, a longer one on a lattice of steps below s along
-    its two edges at the vertex facing its longest edge). With d_up the distance to the triangle
-    of a point's nearest sample (at least the true distance), the nearest triangle has a sample
-    within d_up + its cover: the exact point-triangle distance to every such triangle, the least.
-    (An exact object's mesh mixes triangles 10 mm long with the voxel surfaces' half-millimetre
-    ones: nearest centroids alone miss the long ones.) Distances of `cap` or more come out as
-    some value of at least `cap` (a cheaper search)."""
-    from scipy.spatial import cKDTree
-
-    p = np.asarray(points, dtype=np.float64)
-    t = mesh.vertices[mesh.faces]
-    if len(p) == 0:
-        return np.zeros(0)
-    if len(t) == 0:
-        return np.full(len(p), np.inf)
-    lengths = np.linalg.norm(t[:, [2, 0, 1]] - t[:, [1, 2, 0]], axis=2)  # edge facing vertex 0, 1, 2
-    edge = lengths.max(axis=1)
-    s = max(float(np.median(edge)), 1e-9)
-    small = edge <= s
-    samples, owner = [t[small].mean(axis=1)], [np.flatnonzero(small)]
-    big = np.flatnonzero(~small)
-    a_i = lengths[big].argmax(axis=1)  # the vertex facing the longest edge
-    a = t[big, a_i]
-    u = t[big, (a_i + 1) % 3] - a
-    v = t[big, (a_i + 2) % 3] - a
-    steps = np.unique(np.ceil(1.25 ** np.arange(64)).astype(np.int64))  # few lattices, each for many triangles
-    mu = steps[np.searchsorted(steps, np.linalg.norm(u, axis=1) / s)]
-    mv = steps[np.searchsorted(steps, np.linalg.norm(v, axis=1) / s)]
-    for m1, m2 in set(zip(mu.tolist(), mv.tolist())):
-        sel = np.flatnonzero((mu == m1) & (mv == m2))
-        i, j = np.meshgrid(np.arange(m1 + 1), np.arange(m2 + 1), indexing="ij")
-        keep = i * m2 + j * m1 <= m1 * m2
-        bu, bv = i[keep] / m1, j[keep] / m2
-        x = a[sel, None] + bu[None, :, None] * u[sel, None] + bv[None, :, None] * v[sel, None]
-        samples.append(x.reshape(-1, 3))
-        owner.append(np.repeat(big[sel], len(bu)))
-    samples, owner = np.concatenate(samples), np.concatenate(owner)
-    cover = edge.copy()  # every point of a triangle lies this near one of its samples
-    cover[big] = 2 * np.maximum(np.linalg.norm(u, axis=1) / mu, np.linalg.norm(v, axis=1) / mv)
-    tree = cKDTree(samples)
-    best = np.full(len(p), np.inf)
-    nt = len(t)
-
-    def settle(pi, ti):  # the exact distance for each distinct (point, triangle) pair
-        key = np.unique(pi.astype(np.int64) * nt + ti)
-        for lo in range(0, len(key), 1 << 20):
-            kk = key[lo : lo + (1 << 20)]
-            pp, tri = kk // nt, t[kk % nt]
-            d = np.linalg.norm(p[pp] - _closest_on_triangles(p[pp], tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
-            np.minimum.at(best, pp, d)
-
-    todo, reach = np.arange(len(p)), None
-    for k in (32, 256, None):  # the k nearest samples, until they hold every one in reach
-        if k is None or k >= len(samples):  # the few left: every sample in the ball
-            hits = tree.query_ball_point(p[todo], reach, workers=-1)
-            settle(
-                np.repeat(todo, [len(x) for x in hits]),
-                owner[np.concatenate([np.asarray(x, dtype=np.int64) for x in hits])],
-            )
-            break
-        dk, ik = tree.query(p[todo], k=k, workers=-1)
-        if reach is None:  # d_up: the distance to the nearest sample's triangle, at least the true one
-            tri = t[owner[ik[:, 0]]]
-            d_up = np.linalg.norm(p - _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
-            best = d_up.copy()
-            reach = np.minimum(d_up, cap) + 2 * s
-        # a triangle can be nearest only if one of its samples is within d_up + its cover
-        near = dk <= (reach - 2 * s)[:, None] + cover[owner[ik]]
-        settle(np.broadcast_to(todo[:, None], near.shape)[near], owner[ik[near]])
-        more = dk[:, -1] <= reach
-        if not more.any():
-            break
-        todo, reach = todo[more], reach[more]
-    return best
-
-
-def _closest_on_triangles(p, a, b, c):
-    """The closest point of each triangle (a, b, c) to each p, row by row (Ericson, Real-Time
-    Collision Detection, 5.1.5: by the Voronoi region of the triangle that p projects into)."""
-
-    def dot(u, v):
-        return np.einsum("ij,ij->i", u, v)
-
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = dot(ab, ap), dot(ac, ap)
-    bp = p - b
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    cp = p - c
-    d5, d6 = dot(ab, cp), dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + v[:, None] * ab + w[:, None] * ac  # inside the face
-        # edges (checked before vertices, which override them)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-        out = np.where(on_bc[:, None], b + np.nan_to_num(t_bc)[:, None] * (c - b), out)
-        t_ac = d2 / (d2 - d6)
-        on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        out = np.where(on_ac[:, None], a + np.nan_to_num(t_ac)[:, None] * ac, out)
-        t_ab = d1 / (d1 - d3)
-        on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out = np.where(on_ab[:, None], a + np.nan_to_num(t_ab)[:, None] * ab, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
-    return out
-
-
-def fidelity(object_mesh: TriMesh, pieces, grid: Grid, exclude, samples: int = 20000, seed: int = 0) -> dict:
-    """Distance (mm) from samples of the input surface to the nearest piece surface (exact
-    point-to-triangle distances, closest_distance), capped at three voxels (`beyond_band` counts
-    the samples farther: where no piece is).
-
-    exclude : callable(points (s, 3)) -> bool (s,), the samples to leave out (slits, channels)."""
-    a = object_mesh.face_areas()
-    rng = np.random.default_rng(seed)
-    f = rng.choice(len(a), size=samples, p=a / a.sum())
-    r = rng.random((samples, 2))
-    flip = r.sum(axis=1) > 1
-    r[flip] = 1 - r[flip]
-    t = object_mesh.vertices[object_mesh.faces[f]]
-    pts = t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
-    keep = ~exclude(pts)
-    pts = pts[keep]
-    band = 2.9 * grid.voxel_size
-    best = closest_distance(pts, concat([m for m in pieces if len(m.faces)]), cap=band)
-    far = best >= band
-    return {
-        "samples": int(len(pts)),
-        "excluded": int((~keep).sum()),
-        "mean_mm": round(float(np.mean(np.minimum(best, band))), 4),
-        "p99_mm": round(float(np.percentile(np.minimum(best, band), 99)), 4),
-        "max_mm": round(float(np.max(np.minimum(best, band))), 4),
-        "beyond_band": int(far.sum()),
-        "band_mm": round(band, 3),
-    }
-
-
-def bores(manifold, channel) -> int:
+def bores(manifold: Manifold, channel: dict) -> int:
     """How many times a channel passes through a solid: the pieces of the solid within a sleeve
     a little wider than the channel (each pass leaves one ring of the solid in the sleeve)."""
-    from vdbmold.parts.channels import cylinder
 
     a = np.asarray(channel["position"], dtype=np.float64)
     d = np.asarray(channel["direction"], dtype=np.float64)
@@ -469,11 +292,6 @@ def bores(manifold, channel) -> int:
     return sum(1 for r in rings if r.volume() > 1e-6)
 
 
-def overlap(a, b) -> float:
-    """Volume (mm^3) of the intersection of two manifolds."""
-    return float(max((a ^ b).volume(), 0.0))
-
-
 def fabrication_checks(
     meshes: dict,
     channels: list,
@@ -481,7 +299,7 @@ def fabrication_checks(
     voxel: float,
     paths: dict | None = None,
     bores_of: dict | None = None,
-) -> tuple:
+) -> tuple[list, dict]:
     """The checks that need only the parts' meshes (and the channels of design.json), so that
     `vdbmold design` and `vdbmold check OUT` run the same ones.
 
@@ -493,18 +311,38 @@ def fabrication_checks(
         (the Euler characteristics with the channels plugged and open); else counted here, by the
         rings of the piece in a sleeve round each channel.
     Returns (checks: list of {name, ok, detail}, details: dict)."""
-    from vdbmold.parts.meshes import NotManifold, to_manifold
+    details = {}
+    out = _sound(meshes) + _balls(meshes, channels, bores_of, details)
+    # everything on one grid, each part voxelised once
+    everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
+    vox = Voxels(
+        check_grid(everything, voxel), {**meshes, **({"object": object_mesh} if object_mesh is not None else {})}
+    )
+    out += _overlaps(vox, meshes, object_mesh, paths or {}, details)
+    out += _containers_and_final_mold(vox, meshes, channels, object_mesh, details)
+    return out, details
 
-    paths = paths or {}
-    out, details = [], {}
 
-    def add(name, ok, detail):
-        out.append({"name": name, "ok": bool(ok), "detail": detail})
+def _check(name: str, ok: bool, detail: str) -> dict:
+    return {"name": name, "ok": bool(ok), "detail": detail}
 
+
+def _sound(meshes: dict) -> list:
+    """Every part closed, manifold, oriented outward, one body."""
+    out = []
     for name, m in meshes.items():
         c, bad = part_problems(m)
-        add(f"{name} is closed, manifold, oriented outward, one body", not bad, "ok" if not bad else "; ".join(bad))
-    # release: each piece a ball, each channel through it one bore
+        out.append(
+            _check(
+                f"{name} is closed, manifold, oriented outward, one body", not bad, "ok" if not bad else "; ".join(bad)
+            )
+        )
+    return out
+
+
+def _balls(meshes: dict, channels: list, bores_of: dict | None, details: dict) -> list:
+    """The release on the meshes: each piece a ball, each channel through it one bore."""
+    out = []
     for k in (1, 2):
         n = f"silicone_{k}"
         if n not in meshes:
@@ -520,39 +358,46 @@ def fabrication_checks(
                 nb = 0
         ok = c.bodies == 1 and c.euler + 2 * nb == 2
         details[n] = {"euler": c.euler, "bores": nb, "genus_with_channels_plugged": (2 - c.euler - 2 * nb) // 2}
-        add(
-            f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)",
-            ok,
-            f"one body, Euler characteristic {c.euler}, {nb} bore(s)"
-            if ok
-            else f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
-            f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels",
+        out.append(
+            _check(
+                f"{n} is a ball (one body, Euler characteristic 2 with its {nb} channel bore(s) plugged)",
+                ok,
+                f"one body, Euler characteristic {c.euler}, {nb} bore(s)"
+                if ok
+                else f"{c.bodies} body(ies), Euler characteristic {c.euler} with {nb} bore(s): "
+                f"{(2 - c.euler - 2 * nb) // 2} handle(s) besides the channels",
+            )
         )
-    # everything on one grid, each part voxelised once
-    everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
-    grid = check_grid(everything, voxel)
-    vox = Voxels(grid, {**meshes, **({"object": object_mesh} if object_mesh is not None else {})})
+    return out
 
+
+#: The pairs of parts that must not overlap (and each piece and the object, where it is known).
+OVERLAP_PAIRS = (
+    ("silicone_1", "silicone_2"),
+    ("silicone_1", "shell_1"),
+    ("silicone_1", "shell_2"),
+    ("silicone_2", "shell_1"),
+    ("silicone_2", "shell_2"),
+    ("shell_1", "shell_2"),
+    ("silicone_1", "metamold_1"),
+    ("silicone_2", "metamold_2"),
+    ("shell_1", "metamold_1"),
+    ("shell_2", "metamold_2"),
+)
+
+
+def _overlaps(vox: Voxels, meshes: dict, object_mesh: TriMesh | None, paths: dict, details: dict) -> list:
+    """No two parts overlap: the voxel centres inside both, within OVERLAP_TOLERANCE of the
+    smaller part (a voxel-path piece and the object: within half a voxel of the object's area)."""
+    voxel = vox.grid.voxel_size
     h3 = voxel**3
-    # overlaps: voxel centres inside two parts
-    pairs = [
-        ("silicone_1", "silicone_2"),
-        ("silicone_1", "shell_1"),
-        ("silicone_1", "shell_2"),
-        ("silicone_2", "shell_1"),
-        ("silicone_2", "shell_2"),
-        ("shell_1", "shell_2"),
-        ("silicone_1", "metamold_1"),
-        ("silicone_2", "metamold_2"),
-        ("shell_1", "metamold_1"),
-        ("shell_2", "metamold_2"),
-    ]
+    pairs = list(OVERLAP_PAIRS)
     if object_mesh is not None:
         pairs += [("silicone_1", "object"), ("silicone_2", "object")]
     pairs = [(a, b) for a, b in pairs if a in meshes and (b in meshes or b == "object")]
     vox.prepare(dict.fromkeys(n for pair in pairs for n in pair))
     inside_both = in_threads([lambda a=a, b=b: vox.both(a, b) for a, b in pairs])
-    ov = {}
+    out, ov = [], {}
     for (a, b), n_both in zip(pairs, inside_both):
         v = float(n_both * h3)
         small = min(vox.count(a), vox.count(b)) * h3
@@ -560,76 +405,100 @@ def fabrication_checks(
         if b == "object":
             tol = max(tol, (0.5 * voxel * object_mesh.area()) if paths.get(a) == "voxel" else 0.0)
         ov[f"{a} & {b}"] = round(v, 3)
-        add(
-            f"{a} and {b} do not overlap",
-            v <= tol,
-            f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)",
+        out.append(
+            _check(
+                f"{a} and {b} do not overlap",
+                v <= tol,
+                f"{v:.1f} mm^3 of voxel centres inside both (tolerance {tol:.3g} mm^3, at {voxel:.2g} mm)",
+            )
         )
     details["overlaps_mm3"] = ov
-    # containers: shell k + metamold k (block and plate) hold exactly piece k
-    resin_plugs = []
-    for i, ch in enumerate(ch for ch in channels if ch["part"] == "resin"):
-        vox.meshes[f"plug {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
-        resin_plugs.append(f"plug {i}")
+    return out
+
+
+def _containers_and_final_mold(
+    vox: Voxels, meshes: dict, channels: list, object_mesh: TriMesh | None, details: dict
+) -> list:
+    """Shell k + metamold k (block and plate) hold exactly piece k and let its silicone in; the
+    final mold holds the object's cavity and lets the resin in. Each container and the final
+    mold checked on its own, two at a time (each makes its own whole grids)."""
+    resin_plugs = _plugs(vox, channels, "resin", "plug")
     details["containers"] = {}
-    jobs = []  # (k, form, walls, plugs, pour hole, piece), each container checked on its own
+    jobs = []  # (k, form, walls, plugs, pour hole, piece)
     for k in (1, 2):
-        plugs, pour = list(resin_plugs), []
-        for i, ch in enumerate(ch for ch in channels if ch["part"] == f"silicone_{k}"):
-            vox.meshes[f"plug {k} {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
-            plugs.append(f"plug {k} {i}")
-            if ch["kind"] == "pour hole":
-                pour.append(f"plug {k} {i}")
+        plugs = _plugs(vox, channels, f"silicone_{k}", f"plug {k}")
+        pour = [key for key, ch in plugs.items() if ch["kind"] == "pour hole"]
         for form in ("", "_plate"):
             names = [f"shell_{k}", f"metamold_{k}{form}", f"silicone_{k}"]
             if all(n in meshes for n in names):
-                jobs.append((k, form, names[:2], plugs, pour, names[2]))
+                jobs.append((k, form, names[:2], list(resin_plugs) + list(plugs), pour, names[2]))
     names = ("shell_1", "shell_2", "silicone_1", "silicone_2")
     final = object_mesh is not None and all(n in meshes for n in names)
     vox.prepare(
         dict.fromkeys(
-            [n for j in jobs for n in (*j[2], *j[3], j[5])] + (list(names) + resin_plugs + ["object"] if final else [])
+            [n for j in jobs for n in (*j[2], *j[3], j[5])]
+            + (list(names) + list(resin_plugs) + ["object"] if final else [])
         )
     )
-    # the containers and the final mold on two threads (each makes its own whole grids)
     done = in_threads(
         [lambda j=j: container(vox, *j[2:]) for j in jobs]
-        + ([lambda: assembly(vox, names, resin_plugs, "object", object_mesh)] if final else [])
+        + ([lambda: assembly(vox, names, list(resin_plugs), "object", object_mesh)] if final else [])
     )
+    out = []
     for (k, form, *_), r in zip(jobs, done):
         details["containers"][f"shell_{k} + metamold_{k}{form}"] = r
-        add(
+        out += _container_checks(k, form, r, vox.grid.voxel_size)
+    if final:
+        details["assembly"] = done[-1]
+        out += _final_mold_checks(done[-1])
+    return out
+
+
+def _plugs(vox: Voxels, channels: list, part: str, prefix: str) -> dict:
+    """The channels of `part` as plugs (closed cylinders) among the voxelised meshes, keyed
+    `prefix i` in their order: key -> channel."""
+    out = {}
+    for i, ch in enumerate(ch for ch in channels if ch["part"] == part):
+        vox.meshes[f"{prefix} {i}"] = channel_hole_mesh(ch, ch["diameter_mm"] / 2)
+        out[f"{prefix} {i}"] = ch
+    return out
+
+
+def _container_checks(k: int, form: str, r: dict, voxel: float) -> list:
+    """The checks of container shell_k + metamold_k{form}, from `container`'s result."""
+    return [
+        _check(
             f"shell_{k} + metamold_{k}{form} enclose a cavity equal to silicone_{k}",
             r["cavities"] == 1 and r["mismatch_share"] <= config.CONTAINER_TOLERANCE,
             f"{r['cavities']} cavity(ies), {r['cavity_cm3']} cm^3 for a {r['piece_cm3']} cm^3 piece, "
             f"{r['mismatch_share']:.1%} of its voxels differ (at {voxel:.2g} mm)",
-        )
-        add(
+        ),
+        _check(
             f"silicone {k} poured into shell_{k} + metamold_{k}{form} reaches the cavity through its pour hole",
             r["open_through_pour_hole"],
             "yes" if r["open_through_pour_hole"] else "the cavity stays closed with the pour hole open",
-        )
-    # the final mold
-    if final:
-        r = done[-1]
-        details["assembly"] = r
-        add(
+        ),
+    ]
+
+
+def _final_mold_checks(r: dict) -> list:
+    """The checks of the final mold, from `assembly`'s result."""
+    return [
+        _check(
             "the closed mold encloses the object's cavity (resin channels plugged)",
             r["enclosed_when_plugged"],
             f"cavity {r['cavity_cm3']} cm^3 for a {r['object_cm3']} cm^3 object",
-        )
-        add(
+        ),
+        _check(
             "the object's cavity reaches the outside through the resin pour hole",
             r["open_through_pour_hole"],
             "yes" if r["open_through_pour_hole"] else "no: the resin cannot get in",
-        )
-    return out, details
+        ),
+    ]
 
 
 def channel_hole_mesh(ch: dict, radius: float) -> TriMesh:
     """A channel (design.json form) as a closed cylinder mesh, from its socket to its end."""
-    from vdbmold.parts.channels import cylinder
-    from vdbmold.parts.meshes import from_manifold
 
     a = np.asarray(ch["position"], dtype=np.float64)
     d = np.asarray(ch["direction"], dtype=np.float64)

@@ -33,8 +33,12 @@ from scipy import ndimage
 from vdbmold import config
 from vdbmold.grid import Grid
 from vdbmold.kernels import edt
+from vdbmold.kernels.ambiguity import ambiguity_marks, separate_field
+from vdbmold.kernels.components import count_components
+from vdbmold.kernels.cubical import cubical_counts, euler_excess
 from vdbmold.kernels.meshing import complex_signs
 from vdbmold.kernels.noise import _GRAD, displace, perlin, permutation
+from vdbmold.kernels.resampling import blend_upsampled, doubled_field, resample_trilinear
 
 
 def side_distance(side: np.ndarray, grid: Grid) -> np.ndarray:
@@ -96,11 +100,11 @@ def registration(
     phi_m: np.ndarray,
     phi_h: np.ndarray,
     grid: Grid,
-    separation,
+    separation: np.ndarray,
     amplitude: float,
     feature: float,
     seed: int,
-):
+) -> tuple[np.ndarray, dict]:
     """The side field with the registration noise added (step 3), and a report.
 
     The noise (feature size `feature`, at most `amplitude` mm) is added where the weight w (a
@@ -169,7 +173,7 @@ def registration(
     return out, report
 
 
-def extend_grid(grid: Grid, lo, hi, voxel_size: float | None = None) -> Grid:
+def extend_grid(grid: Grid, lo: np.ndarray, hi: np.ndarray, voxel_size: float | None = None) -> Grid:
     """A grid covering the box [lo, hi] (mm) plus two voxels; on the same lattice as `grid`
     (shared voxel centres) when the voxel size is the same."""
     h = grid.voxel_size if voxel_size is None else float(voxel_size)
@@ -187,7 +191,7 @@ def extend_grid(grid: Grid, lo, hi, voxel_size: float | None = None) -> Grid:
     return Grid(h, tuple(float(v) for v in origin), tuple(int(v) for v in shape))
 
 
-def offset_in(small: Grid, big: Grid):
+def offset_in(small: Grid, big: Grid) -> tuple[int, int, int] | None:
     """Integer index of `small`'s voxel (0, 0, 0) in `big`, when they share a lattice; else None."""
     if abs(small.voxel_size - big.voxel_size) > 1e-12 * big.voxel_size:
         return None
@@ -212,7 +216,6 @@ def resample(field: np.ndarray, src: Grid, dst: Grid, fill: float) -> np.ndarray
                 s_lo[0] : s_lo[0] + n[0], s_lo[1] : s_lo[1] + n[1], s_lo[2] : s_lo[2] + n[2]
             ]
         return out
-    from vdbmold.kernels.fabrication import resample_trilinear
 
     # dst's voxel (i, j, k) in src's index space: start + (i, j, k) * step
     start = src.world_to_index(np.asarray(dst.origin, dtype=np.float64)[None])[0]
@@ -231,7 +234,6 @@ def split_field(g: np.ndarray, phi_h: np.ndarray, grid: Grid, fab: Grid, wall: f
     that the voxel steps of the seam do not become ridges of the extruded split, and by three
     times that from `wall` mm out (the flange), blended in between. The extension is computed
     on every SHELL_SPLIT_COARSENING-th voxel and interpolated: it is smooth there anyway."""
-    from vdbmold.kernels.fabrication import blend_upsampled
 
     G = resample(g, grid, fab, fill=0.0)
     inside = resample((phi_h < 0).astype(np.float32), grid, fab, fill=0.0) > 0.5
@@ -261,20 +263,18 @@ def ambiguous_corners(negative: np.ndarray) -> np.ndarray:
     faces whose diagonals have the same sign and differ from each other (checkerboards), and
     2x2x2 cells where exactly two opposite corners differ from the other six. There the surface
     of a field can join the diagonal voxels or not; everywhere else its topology is the voxels'.
-    (kernels.fabrication.ambiguity_marks: one pass, a byte per voxel.)"""
-    from vdbmold.kernels.fabrication import ambiguity_marks
+    (kernels.ambiguity.ambiguity_marks: one pass, a byte per voxel.)"""
 
     return ambiguity_marks(np.ascontiguousarray(negative, dtype=bool))
 
 
-def separate(F: np.ndarray, h: float, inplace: bool = False):
+def separate(F: np.ndarray, h: float, inplace: bool = False) -> tuple[np.ndarray, int]:
     """The field F (negative inside a region) with its region kept apart across every ambiguous
     face or cell: at their corners the region's own voxels get a small value and the others a
     large one, so that marching cubes joins the region's voxels only along grid edges (the
     6-connected voxel complex the release check proved a ball). Where the two sides' fields are
     both so separated, they leave a void between them rather than a handle in one of them.
     Returns (field (F itself with `inplace`), number of voxels changed)."""
-    from vdbmold.kernels.fabrication import separate_field
 
     own = inplace and F.dtype == np.float32 and F.flags.c_contiguous
     out = F if own else np.array(F, dtype=np.float32, order="C")
@@ -287,14 +287,13 @@ def separate(F: np.ndarray, h: float, inplace: bool = False):
 
 def doubled(F: np.ndarray) -> np.ndarray:
     """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
-    points, their trilinear interpolation at the others (kernels.fabrication.doubled_field: one
+    points, their trilinear interpolation at the others (kernels.resampling.doubled_field: one
     pass, the output the only array it makes)."""
-    from vdbmold.kernels.fabrication import doubled_field
 
     return doubled_field(np.ascontiguousarray(F, dtype=np.float32))
 
 
-def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: float) -> int:
+def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges: list, h: float, wall: float) -> int:
     """Realise membrane cuts in a piece's field on the doubled lattice (in place): every cell of
     the voxel complex that holds a cut edge - the edge, the four squares and the four cubes
     around it - gets a positive value, so that marching cubes makes a slit there: the piece
@@ -330,7 +329,9 @@ def cut_membranes(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, wall: 
     return count
 
 
-def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reach: int = 2, places=None) -> int:
+def enforce_complex(
+    D: np.ndarray, F: np.ndarray, membrane_edges: list, h: float, reach: int = 2, places: np.ndarray | None = None
+) -> int:
     """Near the membranes (within `reach` voxels of a cut edge), the doubled field's signs made
     those of the piece's voxel complex exactly (in place): a doubled point is inside when the cell
     it stands for - voxel, edge, square or cube - has all its voxels in the piece (F < 0) and no
@@ -357,14 +358,13 @@ def enforce_complex(D: np.ndarray, F: np.ndarray, membrane_edges, h: float, reac
     return int(complex_signs(D, np.ascontiguousarray(F < 0), zone, np.float32(config.SIDE_FIELD_SIGN_MARGIN * h)))
 
 
-def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
+def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0) -> tuple[np.ndarray | None, int, int]:
     """The voxels where the doubled field's negative set D < 0 has another topology than the
     voxel complex of F < 0 (a handle the smooth field makes across a thin fin of the other side,
-    say): the clusters (voxels within `gap` of each other) of kernels.fabrication.euler_excess
+    say): the clusters (voxels within `gap` of each other) of kernels.cubical.euler_excess
     whose Euler characteristic differs from the complex's, each grown by 1 + `grow` voxels beyond
     `gap`. Returns (mask or None, the number of such places, their Euler characteristic in
     excess)."""
-    from vdbmold.kernels.fabrication import euler_excess
 
     ex = euler_excess(D, F < 0)
     nz = np.argwhere(ex)
@@ -387,11 +387,10 @@ def topology_places(D: np.ndarray, F: np.ndarray, gap: int = 2, grow: int = 0):
     return out, int(len(bad)), int(sums[bad - 1].sum())
 
 
-def complex_counts(inside: np.ndarray):
+def complex_counts(inside: np.ndarray) -> tuple[int, int]:
     """(components, Euler characteristic) of a voxel set's cubical complex (voxels, the links
     between 6-neighbours, the squares of four and the cubes of eight), by counting
-    (kernels.fabrication.cubical_counts, and count_components from the runs: no label array)."""
-    from vdbmold.kernels.fabrication import count_components, cubical_counts
+    (kernels.cubical.cubical_counts, and kernels.components.count_components from the runs: no label array)."""
 
     s = np.ascontiguousarray(inside, dtype=bool)
     V, E, F, C = cubical_counts(s)

@@ -9,13 +9,22 @@ how the exact path decides it cannot be used.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from skimage import measure
 
 from vdbmold import config
-from vdbmold.errors import StageError
-from vdbmold.grid import Grid
+from vdbmold.errors import EnvironmentProblem, StageError
+from vdbmold.grid import Grid, mask_box
+from vdbmold.io import vdb
+from vdbmold.kernels.mesh_topology import face_labels, mesh_topology
+from vdbmold.kernels.meshing import lift_near_zero, mixed_cubes
+
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
 
 @dataclass
@@ -50,16 +59,17 @@ class TriMesh:
 
 
 def _manifold3d():
+    """The manifold3d module. Only the parts need it (a design with --no-parts runs without it),
+    so it is imported here, late, on purpose: where it is missing, the parts stop with an
+    EnvironmentProblem that says how to get it back."""
     try:
-        import manifold3d
-    except ImportError as exc:  # a declared dependency; say how to get it back
-        from vdbmold.errors import EnvironmentProblem
-
+        import manifold3d  # loaded late on purpose (the docstring)
+    except ImportError as exc:
         raise EnvironmentProblem(f"manifold3d is not importable ({exc}); run: pip install manifold3d") from None
     return manifold3d
 
 
-def to_manifold(mesh: TriMesh):
+def to_manifold(mesh: TriMesh) -> Manifold:
     """A manifold3d.Manifold of a mesh; raises `NotManifold` (with the library's reason) when the
     mesh is not an oriented closed 2-manifold."""
     mf = _manifold3d()
@@ -76,7 +86,7 @@ def to_manifold(mesh: TriMesh):
     return m
 
 
-def from_manifold(m) -> TriMesh:
+def from_manifold(m: Manifold) -> TriMesh:
     mesh = m.to_mesh64()
     v = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     f = np.asarray(mesh.tri_verts, dtype=np.int64).reshape(-1, 3)
@@ -135,15 +145,11 @@ def field_surface(
         pad = 1
         mgrid = Grid(h, tuple(float(o) - h for o in grid.origin), tuple(int(n) + 2 for n in grid.shape))
     if method == "mc":
-        from vdbmold.kernels.meshing import lift_near_zero
-
         lift_near_zero(f, np.float32(1e-4 * h))  # a surface through a voxel centre makes degenerate faces
         v, faces = marching_cubes(f)
         v *= h
         v += np.asarray(grid.origin) - pad * h
     else:
-        from vdbmold.io import vdb
-
         ad = 0.0 if method == "dual0" else (config.MESH_ADAPTIVITY if adaptivity is None else adaptivity)
         v, faces = vdb.level_set_to_mesh(f, mgrid, 0.0, ad)
     faces = np.asarray(faces, dtype=np.int64)
@@ -157,7 +163,7 @@ def field_surface(
 MC_SLAB = 32
 
 
-def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
+def marching_cubes(f: np.ndarray, slab: int = MC_SLAB) -> tuple[np.ndarray, np.ndarray]:
     """scikit-image's marching cubes (Lewiner et al.) of {f = 0} (f float32, C-contiguous, no
     sample exactly 0 nor a surface through the grid's border), with the same faces (up to their
     order) and the same vertices within float32 rounding (a slab's first coordinates are smaller
@@ -168,9 +174,6 @@ def marching_cubes(f: np.ndarray, slab: int = MC_SLAB):
     next slab's first are computed from the same two samples on the same edge, so they are equal
     to the bit and welded by position. Returns (vertices (n, 3) float64 in index units, faces
     (m, 3) int64)."""
-    from skimage import measure
-
-    from vdbmold.kernels.meshing import mixed_cubes
 
     n0 = f.shape[0]
     vs, fs, count = [], [], 0
@@ -224,7 +227,9 @@ def _inverted(method: str) -> bool:
     return _INVERTED[method]
 
 
-def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual", overwrite: bool = False):
+def field_manifold(
+    field: np.ndarray, grid: Grid, level: float = 0.0, method: str = "dual", overwrite: bool = False
+) -> Manifold:
     """`field_surface` as a manifold3d.Manifold (empty Manifold for an empty field); marching-cubes
     surfaces are simplified within MC_SIMPLIFY voxels (they have two faces per voxel crossed),
     keeping their Euler characteristic: where simplifying closes a neck a hair thick (the sign
@@ -233,7 +238,56 @@ def field_manifold(field: np.ndarray, grid: Grid, level: float = 0.0, method: st
     return surface_manifold(field_surface(field, grid, level, method, overwrite=overwrite), grid.voxel_size, method)
 
 
-def surface_manifold(s: TriMesh, voxel: float, method: str = "dual", consume: bool = False, specks: float = 0.0):
+def cropped_manifold(field: np.ndarray, grid: Grid, method: str, overwrite: bool = False) -> Manifold:
+    """field_manifold over the box of the field's negative voxels (plus two), not the whole grid
+    (`overwrite`: the field may be changed, field_surface's)."""
+    box = mask_box(field < 0)
+    if box is None:
+        return _manifold3d().Manifold()
+    lo = np.maximum(box[0] - 2, 0)
+    hi = np.minimum(box[1] + 2, np.asarray(grid.shape))
+    sub = Grid(
+        grid.voxel_size, tuple(float(x) for x in grid.index_to_world(lo[None])[0]), tuple(int(x) for x in hi - lo)
+    )
+    box = field[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    return field_manifold(np.ascontiguousarray(box) if overwrite else box, sub, method=method, overwrite=overwrite)
+
+
+def union(ms: list) -> Manifold:
+    """The union of manifolds (None and empty ones left out) in one batch boolean; an empty
+    Manifold for none."""
+    mf = _manifold3d()
+    ms = [m for m in ms if m is not None and not m.is_empty()]
+    return mf.Manifold.batch_boolean(ms, mf.OpType.Add) if ms else mf.Manifold()
+
+
+#: Directions of the nudges that move each field surface off the analysis lattice (and off each
+#: other): 1 the pieces' regions, 2 the flange, 3 the plates (silicone.SPLIT_NUDGE: the coarse
+#: part of a split region).
+NUDGE = np.array(
+    [[0.0, 0.0, 0.0], [1.0, 1.618, 2.414], [-2.236, 1.0, 1.732], [1.414, -2.646, 1.0], [2.828, 1.0, -1.618]]
+)
+
+
+def nudged(m: Manifold, h: float, which: int) -> Manifold:
+    """A field surface moved by LATTICE_NUDGE voxels (of `h` mm) along NUDGE[which], off the
+    lattice: two surfaces extracted on one lattice meet in degenerate ways (vertices on the same
+    grid edges, edges in the same grid faces), which leaves touching slivers in a boolean; a
+    thousandth of a voxel is enough."""
+    return m.translate((config.LATTICE_NUDGE * h * NUDGE[which]).tolist())
+
+
+def bounding_cube(grid: Grid) -> Manifold:
+    """A cube strictly containing the grid (two voxels beyond it)."""
+    mf = _manifold3d()
+    lo = np.asarray(grid.origin) - 2 * grid.voxel_size
+    size = grid.voxel_size * (np.asarray(grid.shape) + 3)
+    return mf.Manifold.cube(size.tolist()).translate(lo.tolist())
+
+
+def surface_manifold(
+    s: TriMesh, voxel: float, method: str = "dual", consume: bool = False, specks: float = 0.0
+) -> Manifold:
     """field_manifold's second half: a field surface (field_surface) as a Manifold, a
     marching-cubes one simplified as field_manifold says. `consume`: the surface's arrays are let
     go once the manifold is built (`s` is left empty), before simplifying, which doubles the
@@ -290,8 +344,7 @@ class MeshCounts:
 def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     """Closedness, manifoldness, orientation, bodies and Euler characteristic of a mesh, as a
     slicer sees it: vertices at the same (float32) position are one vertex (`welded`: they are
-    already). Counted once per mesh (cached on it), in one pass (kernels.fabrication)."""
-    from vdbmold.kernels.fabrication import mesh_topology
+    already). Counted once per mesh (cached on it), in one pass (kernels.mesh_topology)."""
 
     cached = getattr(mesh, "_counts", None)
     if cached is not None:
@@ -320,7 +373,7 @@ def counts(mesh: TriMesh, welded: bool = False) -> MeshCounts:
     return out
 
 
-def concat(meshes) -> TriMesh:
+def concat(meshes: Iterable[TriMesh]) -> TriMesh:
     vs, fs, off = [], [], 0
     for m in meshes:
         vs.append(m.vertices)
@@ -331,10 +384,9 @@ def concat(meshes) -> TriMesh:
     return TriMesh(np.concatenate(vs), np.concatenate(fs))
 
 
-def face_components(faces):
+def face_components(faces: np.ndarray) -> tuple[int, np.ndarray]:
     """(number, label per face) of the face-connected components (faces sharing an edge by
     vertex index)."""
-    from vdbmold.kernels.fabrication import face_labels
 
     f = np.ascontiguousarray(faces, dtype=np.int64)
     if len(f) == 0:
@@ -347,7 +399,7 @@ def face_components(faces):
     return int(rank[-1] + 1), rank[root]
 
 
-def drop_small_bodies(mesh: TriMesh, min_volume: float):
+def drop_small_bodies(mesh: TriMesh, min_volume: float) -> tuple[TriMesh, int, float]:
     """The mesh without its bodies (face-connected components) smaller than `min_volume` mm^3:
     slivers a boolean leaves where two surfaces meet exactly, crumbs a slit cuts off next to the
     object. Returns (mesh, bodies dropped, their volume mm^3)."""
@@ -407,7 +459,7 @@ def unpinch(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     return TriMesh(v, mesh.faces)
 
 
-def slicer_mesh(m) -> TriMesh:
+def slicer_mesh(m: Manifold) -> TriMesh:
     """A manifold as the mesh a slicer would read from its STL (vertices joined where their
     float32 positions are equal), made sound for it: vertices that float32 would merge moved
     apart first (unpinch), then, where joining makes two parts of the surface touch at a vertex,
@@ -421,7 +473,6 @@ def split_pinches(mesh: TriMesh, step: float = 1e-4) -> TriMesh:
     """A vertex whose faces form more than one fan (two parts of the surface touching at a point)
     split into one vertex per fan, each moved `step` mm inward along its fan's normal, so that a
     slicer, which joins vertices by position, sees a manifold surface."""
-    from vdbmold.kernels.fabrication import mesh_topology
 
     f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(f) == 0:

@@ -28,17 +28,23 @@ its checks, the piece takes the voxel path. Then the resin channels are bored.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vdbmold import config
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid, mask_box
+from vdbmold.kernels import edt
+from vdbmold.kernels.part_fields import outside_zone, piece_region_field
 from vdbmold.parts import fields
 from vdbmold.parts.meshes import TriMesh, drop_small_bodies, field_surface, surface_manifold
 
+if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
+    from manifold3d import Manifold
 
-def membrane_edges(membrane_cuts, side, k):
+
+def membrane_edges(membrane_cuts: tuple, side: np.ndarray, k: int) -> list[np.ndarray]:
     """The membrane cut edges of piece k: per axis, the voxel at each edge's lower end (e, 3)."""
     out = []
     for a in range(3):
@@ -50,7 +56,7 @@ def membrane_edges(membrane_cuts, side, k):
     return out
 
 
-def box_around(mask, shape, pad: int = 2):
+def box_around(mask: np.ndarray, shape: tuple, pad: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """Index box (lo, hi) of a mask's True voxels, `pad` voxels wider, within the grid."""
     box = mask_box(mask)
     if box is None:
@@ -60,7 +66,7 @@ def box_around(mask, shape, pad: int = 2):
     return lo, hi
 
 
-def doubled_grid(grid: Grid, lo, hi) -> Grid:
+def doubled_grid(grid: Grid, lo: np.ndarray, hi: np.ndarray) -> Grid:
     """The lattice twice as fine over the voxel box [lo, hi) of `grid`."""
     return Grid(
         grid.voxel_size / 2,
@@ -94,8 +100,7 @@ class PieceFields:
         Every voxel keeps the sign of max(g_k, -phi_M, phi_H), the piece's own voxels: the surface
         moves between the voxel centres, never a voxel into the piece (voxels of the object's
         layer would join the piece round the ends of its membrane cuts, which the release check
-        never saw: the knot had 18 such handles)."""
-        from vdbmold.kernels.fabrication import piece_region_field
+        never saw: 18 such handles on the knot)."""
 
         layer = np.float32(config.REGION_OBJECT_LAYER * self.h if exact else 0.0)
         return piece_region_field(
@@ -109,14 +114,23 @@ class PieceFields:
             np.float32(config.SIDE_FIELD_SIGN_MARGIN * self.h),
         )
 
-    def doubled(self, F: np.ndarray, reach: int, places=None) -> np.ndarray:
+    def doubled(self, F: np.ndarray, reach: int, places: np.ndarray | None = None) -> np.ndarray:
         D = fields.doubled(F)
         fields.enforce_complex(D, F, self.edges, self.h, reach, places)
         fields.cut_membranes(D, F, self.edges, self.h, self.wall)
         return D
 
 
-def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: float) -> PieceFields:
+def piece_fields(
+    k: int,
+    g: np.ndarray,
+    phi_m: np.ndarray,
+    phi_h: np.ndarray,
+    side: np.ndarray,
+    membrane_cuts: tuple,
+    grid: Grid,
+    wall: float,
+) -> PieceFields:
     """Piece k's fields on the box of its voxels (three voxels more)."""
     lo, hi = box_around(side == k, grid.shape, pad=3)
     box = tuple(slice(a, b) for a, b in zip(lo, hi))
@@ -136,7 +150,7 @@ def piece_fields(k, g, phi_m, phi_h, side, membrane_cuts, grid: Grid, wall: floa
     )
 
 
-def find_reach(pf: PieceFields, exact: bool = False):
+def find_reach(pf: PieceFields, exact: bool = False) -> tuple[np.ndarray, int]:
     """The zone where the doubled field (of the exact or the voxel path) takes the complex's
     signs: round the membranes (config.COMPLEX_REACH voxels), and at the places away from them
     where the smooth field changes the topology (fields.topology_places: a handle across a thin
@@ -196,10 +210,9 @@ def split(pf: PieceFields) -> Split | None:
     voxels into it (g_k above -(SPLIT_BAND + SPLIT_MARGIN) h, or d below R + SPLIT_MARGIN): its
     cut there lies inside the coarse region. Within H less the object the union is the region,
     point for point; its surface is the parting surface and the slits on the doubled lattice,
-    and a coarse surface elsewhere (H's overlap and the object's layer were 83 % of the doubled
+    and a coarse surface elsewhere (H's overlap and the object's layer make 83 % of the doubled
     surface on the knot at 0.5 mm). None where the zones are wider than SPLIT_MAX_REACH or leave
     no coarse region."""
-    from vdbmold.kernels import edt
 
     if pf.reach > config.SPLIT_MAX_REACH:
         return None
@@ -236,14 +249,13 @@ def split(pf: PieceFields) -> Split | None:
     return Split(fine=fine, coarse=surface)
 
 
-def region(pf: PieceFields, held: list, zones: Split | None = None):
+def region(pf: PieceFields, held: list, zones: Split | None = None) -> tuple[Manifold, int]:
     """The piece's region as a manifold (the doubled field's negative part, ambiguities kept
     apart, marching cubes); returns (manifold, ambiguous points changed). The doubled field is
     taken out of `held` (a one-item list) and used up: changed in place and freed once meshed,
     before the manifold is built (it is the largest array of the parts). With `zones` (split),
     the doubled region is meshed where it is fine only, and joined with the coarse region
     (moved off the doubled lattice by LATTICE_NUDGE voxels)."""
-    from vdbmold.kernels.fabrication import outside_zone
 
     D = held.pop()
     D, n_amb = fields.separate(D, pf.h / 2, inplace=True)
@@ -270,6 +282,6 @@ def region(pf: PieceFields, held: list, zones: Split | None = None):
     return out, n_amb
 
 
-#: The direction the coarse region is moved off the doubled lattice along (parts/build._NUDGE's
-#: are the other surfaces').
+#: The direction the coarse region is moved off the doubled lattice along (meshes.NUDGE's are the
+#: other surfaces').
 SPLIT_NUDGE = np.array([-1.732, -2.236, 1.414])

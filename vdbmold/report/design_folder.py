@@ -35,7 +35,7 @@ from vdbmold.grid import Grid
 from vdbmold.io import vdb
 from vdbmold.io.design_json import design_json, write_json
 from vdbmold.parts import export
-from vdbmold.parts.build import COLOURS, object_mesh
+from vdbmold.parts.part import COLOURS, object_mesh
 from vdbmold.report import pictures
 from vdbmold.state import Design
 
