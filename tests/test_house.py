@@ -14,7 +14,11 @@ PKG = ROOT / "vdbmold"
 
 #: Imports a function may make where it runs, with the reason (late loading of an optional or
 #: process-specific dependency). Everything else is imported at the top of its module.
-LATE_IMPORTS: dict[str, str] = {}
+LATE_IMPORTS: dict[str, str] = {
+    "vdbmold.io.vdb:openvdb": "OpenVDB comes from the OS under one of two names; a missing one is told with its fix",
+    "vdbmold.io.vdb:pyopenvdb": "the name OpenVDB 10 and 11 give it (Debian 12's python3-openvdb)",
+    "vdbmold.parts.meshes:manifold3d": "only the parts need it; where it is missing they stop with how to get it",
+}
 
 
 def _modules() -> dict[str, Path]:

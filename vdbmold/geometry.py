@@ -71,7 +71,7 @@ def cluster_vertices(vertices: np.ndarray, faces: np.ndarray, cell: float) -> tu
     return nv, nf[np.sort(first)]
 
 
-def unique_rows(rows, **kw):
+def unique_rows(rows: np.ndarray, **kw: bool) -> tuple:
     """np.unique(rows, axis=0, **kw) of a (n, 3) array of non-negative ints (its extra outputs;
     the unique rows themselves are not returned in their place), from one int64 key per row
     ordered as the rows are."""
