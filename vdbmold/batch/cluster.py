@@ -12,14 +12,29 @@ import os
 import re
 import socket
 import uuid
-
-from distributed import Client, as_completed, get_worker
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 from vdbmold import config
 from vdbmold.batch.child import run_isolated
 from vdbmold.batch.events import Events
 from vdbmold.batch.task import failed_result
-from vdbmold.errors import InputError, VdbmoldError, one_line
+from vdbmold.errors import EnvironmentProblem, InputError, VdbmoldError, one_line
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+
+def _distributed() -> ModuleType:
+    """Dask distributed, imported when a batch goes to a cluster (--scheduler) and not before:
+    it takes a third of a second to import, which every other command would pay."""
+    try:
+        import distributed  # loaded late on purpose (the docstring)
+    except ImportError as exc:
+        raise EnvironmentProblem(
+            f"--scheduler needs Dask distributed, which is not importable ({exc}); run: pip install distributed"
+        ) from None
+    return distributed
 
 
 class SchedulerError(VdbmoldError):
@@ -45,7 +60,7 @@ def connect(address: str) -> Client:
     answer within config.BATCH_SCHEDULER_TIMEOUT_S."""
     timeout = config.BATCH_SCHEDULER_TIMEOUT_S
     try:
-        return Client(address, timeout=timeout, set_as_default=False)
+        return _distributed().Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:  # not there, or not a scheduler
         raise SchedulerError(
             f"cannot reach the Dask scheduler at {address} within {timeout:g} s ({one_line(exc)}); "
@@ -58,7 +73,9 @@ def _dask_task(job: dict, topic: str) -> dict:
     """One model on a Dask worker: a start event for the client's progress, then the model in a
     child process (run_isolated)."""
     with contextlib.suppress(Exception):  # the progress line only: a worker that cannot log still designs
-        get_worker().log_event(topic, {"model": job["model"], "host": socket.gethostname(), "pid": os.getpid()})
+        _distributed().get_worker().log_event(
+            topic, {"model": job["model"], "host": socket.gethostname(), "pid": os.getpid()}
+        )
     return run_isolated(job)
 
 
@@ -75,7 +92,7 @@ def run_dask(jobs: list[dict], client: Client, events: Events) -> None:
             client.submit(_dask_task, job, topic, key=f"vdbmold-{job['model']}-{run_id}", pure=False): job
             for job in jobs
         }
-        for fut in as_completed(futs, loop=client.loop):
+        for fut in _distributed().as_completed(futs, loop=client.loop):
             job = futs[fut]
             try:
                 res = fut.result()

@@ -28,9 +28,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TextIO
-
-from distributed import Client
+from typing import TYPE_CHECKING, TextIO
 
 from vdbmold import __version__
 from vdbmold import params as params_mod
@@ -42,6 +40,9 @@ from vdbmold.batch.summary import COLUMNS, folder_summary, write_csv, write_html
 from vdbmold.batch.task import failed_result, run_model
 from vdbmold.errors import InputError, VdbmoldError
 from vdbmold.io import load
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 
 def run(
