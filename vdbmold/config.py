@@ -128,7 +128,7 @@ SPLIT_MAX_REACH = 16
 #: depth of the voxels beside it (a slit about a voxel wide).
 SLIT_RATIO_MAX = 20.0
 #: Zones (voxels round the membranes) where the pieces' fields take the voxel complex's signs,
-#: tried in turn until the piece's doubled voxels are a ball (parts/__init__.py).
+#: tried in turn until the piece's doubled voxels are a ball (parts/silicone.find_reach).
 COMPLEX_REACH = (2, 4, 8, 16, 1000)
 #: Rounds (over the whole ladder of COMPLEX_REACH) of looking for the places away from the
 #: membranes where a piece's smooth field changes its topology, and giving them the complex's
@@ -172,9 +172,9 @@ MC_SIMPLIFY_SAFE = 0.02
 #: adaptivity 0, then simplified) is four times faster but changed a piece's genus on the
 #: armadillo at 2 mm although the field has no ambiguous cells; its adaptive mode ("dual") too.
 PIECE_MESHER = "mc"
-#: A second marching-cubes surface on the same lattice is moved by this many voxels (parts/__init__.py).
+#: A second marching-cubes surface on the same lattice is moved by this many voxels (parts/meshes.nudged).
 LATTICE_NUDGE = 1e-3
-#: Every part is simplified within this many mm before it is written (parts/build.py, _finish).
+#: Every part is simplified within this many mm before it is written (parts/part.Part.finish).
 PART_TOLERANCE = 1e-3
 #: Part checks: overlap (share of the smaller volume), fill of H, container cavity mismatch.
 OVERLAP_TOLERANCE = 1e-3
