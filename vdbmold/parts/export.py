@@ -20,20 +20,15 @@ import numpy as np
 import trimesh
 
 from vdbmold.errors import InputError
+from vdbmold.io import stl
 from vdbmold.parts.meshes import TriMesh
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def stl_bytes(mesh: TriMesh, name: str = "vdbmold") -> bytes:
-    v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    n = mesh.face_normals().astype("<f4")
-    rec = np.zeros(len(f), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
-    rec["n"] = n
-    rec["v"] = v[f].astype("<f4")
-    header = f"binary STL {name} (mm) written by vdbmold".encode()[:80].ljust(80, b" ")
-    return header + struct.pack("<I", len(f)) + rec.tobytes()
+    """A part's binary STL (io/stl.py), named in its header."""
+    return stl.stl_bytes(mesh.vertices, mesh.faces, f"binary STL {name} (mm) written by vdbmold")
 
 
 def read_stl(path: str | Path) -> TriMesh:

@@ -12,6 +12,7 @@ import numpy as np
 from skimage import measure
 
 from vdbmold.errors import InputError
+from vdbmold.io import stl
 
 
 def _frames(points):
@@ -117,18 +118,8 @@ def linked_rings(major: float = 30.0, minor: float = 8.0, sections: int = 64) ->
 
 
 def write_stl(path: str | Path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """Binary STL, written with numpy only (deterministic bytes)."""
-    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    rec = np.zeros(len(tri), dtype=[("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
-    rec["n"] = n
-    rec["v"] = tri
-    header = b"vdbmold generated shape".ljust(80, b" ")
-    with open(path, "wb") as fh:
-        fh.write(header)
-        fh.write(np.uint32(len(tri)).tobytes())
-        fh.write(rec.tobytes())
+    """A generated shape as binary STL (io/stl.py)."""
+    stl.write_stl(path, vertices, faces, "vdbmold generated shape")
 
 
 def implicit_mesh(
