@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from common import DATA
+from common import DATA, require_meshes
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = DATA
@@ -184,6 +184,7 @@ def main(argv=None):
     )
     ap.add_argument("--out", default="bench.json")
     args = ap.parse_args(argv)
+    require_meshes()
     if args.command and (args.stages or args.params != "{}" or args.memory):
         ap.error("--command times the command as a user runs it: no --stages, --params or --memory")
 

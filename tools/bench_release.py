@@ -10,7 +10,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import DATA, write_table
+from common import DATA, require_meshes, write_table
 
 from vdbmold import pipeline
 from vdbmold.synthetic import shapes
@@ -43,6 +43,7 @@ def main(argv=None):
     ap.add_argument("--models", nargs="*", help="names from the list above (default: all)")
     ap.add_argument("--out", default="release.json")
     args = ap.parse_args(argv)
+    require_meshes()
     rings = Path(tempfile.mkdtemp()) / "linked_rings.stl"
     shapes.write_stl(rings, *shapes.linked_rings(30.0, 8.0, 64))
     rows = []

@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import DATA
+from common import DATA, require_meshes
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = DATA
@@ -288,6 +288,7 @@ def main(argv=None):
     ap.add_argument("--table", action="store_true", help="the synthetic and shared scans of docs/scans.md")
     ap.add_argument("--out", default="bench_scans.json")
     args = ap.parse_args(argv)
+    require_meshes()
     doc = parting_compare(args) if args.parting else table(args) if args.table else benchmark(args)
     Path(args.out).write_text(json.dumps(doc, indent=1) + "\n")
     print(f"wrote {args.out}")

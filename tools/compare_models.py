@@ -10,7 +10,7 @@ import argparse
 import json
 from pathlib import Path
 
-from common import MESHES, write_table
+from common import MESHES, require_meshes, write_table
 
 from vdbmold.reference import compare
 
@@ -70,6 +70,7 @@ def main(argv=None):
     ap.add_argument("--tet-timeout", type=float, default=900.0, metavar="S", help="give TetGen up after S seconds")
     ap.add_argument("--out", default="compare.json")
     args = ap.parse_args(argv)
+    require_meshes()
     out = Path(args.out)
     # rows of models not run this time are kept (same model and voxel size replaced)
     docs = json.loads(out.read_text()) if out.exists() else []

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
-from common import DATA
+from common import DATA, require_meshes
 from scipy.spatial import cKDTree
 
 from vdbmold import config, pipeline
@@ -149,6 +149,7 @@ def main(argv=None):
     )
     ap.add_argument("--out", type=Path)
     a = ap.parse_args(argv)
+    require_meshes()
     catalog = json.loads((SHARED / "catalog.json").read_text())
     sizes = {m["file"]: m.get("suggested_size_mm") for m in catalog}
     records = []

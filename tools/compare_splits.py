@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import DATA, write_table
+from common import DATA, require_meshes, write_table
 from scipy import ndimage
 
 from vdbmold import pipeline
@@ -103,6 +103,7 @@ def main(argv=None):
     ap.add_argument("--resolution", type=int, default=96)
     ap.add_argument("--out", default="parting_strategies.json")
     args = ap.parse_args(argv)
+    require_meshes()
     catalog = {e["file"]: e for e in json.loads((SHARED / "catalog.json").read_text())}
     doc = {"resolution": args.resolution, "models": {}}
     md = [
