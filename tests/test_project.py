@@ -86,3 +86,23 @@ def test_readme_says_how_to_refresh_the_lock():
     text = (ROOT / "README.md").read_text()
     assert "requirements.lock" in text and "bash tools/lock.sh" in text
     assert (ROOT / "tools" / "lock.sh").exists()
+
+
+def test_the_scripts_import_names_that_exist():
+    """The Python that tools/*.sh and .ci/run run inline imports modules and names that exist (a
+    move of a module must move these lines too)."""
+    import importlib
+
+    scripts = [*sorted((ROOT / "tools").glob("*.sh")), ROOT / ".ci" / "run"]
+    found = 0
+    for script in scripts:
+        for mod, names in re.findall(r"from (vdbmold[\w.]*) import ([\w, ]+)", script.read_text()):
+            m = importlib.import_module(mod)
+            for name in names.split(","):
+                assert hasattr(m, name.strip()) or importlib.util.find_spec(f"{mod}.{name.strip()}"), (
+                    script,
+                    mod,
+                    name,
+                )
+            found += 1
+    assert found >= 2

@@ -37,7 +37,7 @@ fi
   echo "# The exact versions the vdbmold test suite passed with; tools/setup.sh installs them."
   echo "# Written by 'bash tools/lock.sh' (do not edit by hand) on $(date -u +%Y-%m-%d), with"
   echo "# $("$venv/bin/python" -c 'import platform; print("Python", platform.python_version(), "on", platform.machine())')"
-  echo "# and OpenVDB $("$venv/bin/python" -c 'from vdbmold import vdb; print(vdb.library_version())') from the OS package python3-openvdb."
+  echo "# and OpenVDB $("$venv/bin/python" -c 'from vdbmold.io import vdb; print(vdb.library_version())') from the OS package python3-openvdb."
   "$venv/bin/python" -m pip --disable-pip-version-check freeze --all --exclude-editable \
     | grep -iv '^vdbmold[=@ ]' | LC_ALL=C sort -f
 } > "$tmp/requirements.lock"

@@ -92,5 +92,5 @@ for so in /usr/lib/python3/dist-packages/pyopenvdb*.so /usr/lib/python3/dist-pac
 done
 
 # 5. Fail here, loudly, if OpenVDB and numpy do not work together.
-"$VENV/bin/python" -c 'from vdbmold import vdb; vdb.openvdb(); print("setup: OpenVDB", vdb.library_version(), "ok")' \
+"$VENV/bin/python" -c 'from vdbmold.io import vdb; vdb.openvdb(); print("setup: OpenVDB", vdb.library_version(), "ok")' \
   | { [ -n "$quiet" ] && cat >/dev/null || cat; }
