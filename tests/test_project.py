@@ -92,6 +92,7 @@ def test_the_scripts_import_names_that_exist():
     """The Python that tools/*.sh and .ci/run run inline imports modules and names that exist (a
     move of a module must move these lines too)."""
     import importlib
+    import importlib.util
 
     scripts = [*sorted((ROOT / "tools").glob("*.sh")), ROOT / ".ci" / "run"]
     found = 0
