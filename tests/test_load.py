@@ -32,12 +32,18 @@ def test_every_format_reads_as_the_same_closed_box(tmp_path, name, kw):
 
 def test_units_and_size(tmp_path):
     p = _save(tmp_path, trimesh.creation.box(extents=(0.04, 0.03, 0.02)), "m.stl")
-    m = load.load(p)
-    assert m.warnings and "metres" in m.warnings[0]
+    with pytest.raises(
+        InputError, match=r"0\.04 mm long \(read as millimetres\), less than 1 mm.*metres would make it 40"
+    ):
+        load.load(p)  # a file in metres, read as mm: refused before any grid, with the fix
+    assert "less than 1 mm" in load.load(p, strict=False).refusal  # `vdbmold info` says so, and goes on
     assert np.isclose(np.ptp(load.load(p, units="m").vertices, axis=0).max(), 40.0)
     assert np.isclose(np.ptp(load.load(p, size=150).vertices, axis=0).max(), 150.0)
     big = _save(tmp_path, trimesh.creation.box(extents=(40000.0, 3.0, 2.0)), "um.stl")
-    assert "micrometres" in load.load(big).warnings[0]
+    with pytest.raises(InputError, match=r"more than 5 m.*micrometres would make it 40 mm"):
+        load.load(big)
+    with pytest.raises(InputError, match=r"read in m\), more than 5 m"):
+        load.load(_save(tmp_path, trimesh.creation.box(extents=(150.0, 3.0, 2.0)), "mm.stl"), units="m")
     with pytest.raises(InputError, match="not both"):
         load.scale_factor(1.0, 10.0, "mm")
     with pytest.raises(InputError, match="--units"):

@@ -43,9 +43,10 @@ def report(folder: str | Path, progress: pipeline.Progress | None = None) -> dic
     """Rebuild a design folder's report.html, INSTRUCTIONS.md and figures/ from its files
     (`vdbmold report OUT`): {"report", "instructions", "figures", "seconds", "bytes"}."""
     DesignFolder(folder)  # one clear error, before any progress, when it is not a design folder
-    if progress:
-        progress("report", "start", None)
-    r = page.write(folder)
+    with atomic.folder_lock(folder):  # it writes into the folder: not while a design replaces it
+        if progress:
+            progress("report", "start", None)
+        r = page.write(folder)
     if progress:
         progress("report", "done", r["seconds"])
     return r
@@ -161,6 +162,7 @@ def check(folder: str | Path) -> CheckResult:
     """Recompute the release check of a design folder from its grids, and the checks on its parts
     from their STL files (`vdbmold check OUT`)."""
     out = Path(folder)
+    atomic.ensure_not_written(out)  # never read a folder while it is being replaced
     for name in ("sides.vdb", "cuts.vdb"):
         if not (out / name).exists():
             raise InputError(f"{out / name} is missing: give a folder written by 'vdbmold design'")
@@ -245,12 +247,13 @@ def compare(
             tet_edge = float("nan")
         if not tet_edge > 0:
             raise InputError(f"--tet-edge must be a positive length in mm or 'paper', not {tet_edge}")
-    voxel, tet, doc = compare_mod.run(mesh, params, tet_edge=tet_edge, samples=samples, progress=progress)
-    with atomic.atomic_folder(out, force) as tmp:
-        (tmp / "voxel").mkdir()
-        write_design_files(voxel, tmp / "voxel", memory.peak_memory_mb())
-        compare_mod.write_outputs(tmp, voxel, tet, doc)
-        write_json(tmp / "compare.json", doc)
+    with atomic.folder_lock(out):
+        voxel, tet, doc = compare_mod.run(mesh, params, tet_edge=tet_edge, samples=samples, progress=progress)
+        with atomic.atomic_folder(out, force) as tmp:
+            (tmp / "voxel").mkdir()
+            write_design_files(voxel, tmp / "voxel", memory.peak_memory_mb())
+            compare_mod.write_outputs(tmp, voxel, tet, doc)
+            write_json(tmp / "compare.json", doc)
     return CompareResult(voxel, tet, doc)
 
 

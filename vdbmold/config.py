@@ -31,9 +31,11 @@ EXTENSION_SEED_BAND = 1.25
 EXTENSION_PASSES = 3
 #: Below this many silicone voxels the design is refused (nothing meaningful can be cut).
 MIN_SILICONE_VOXELS = 64
-#: Unit guesses: a model whose longest side is outside [LOW, HIGH] units gets a warning.
-UNIT_WARN_LOW = 1.0
-UNIT_WARN_HIGH = 5000.0
+#: An object whose longest side (after --units) is outside [SIZE_MIN_MM, SIZE_MAX_MM] is refused
+#: before any grid, unless --size says how long it is: it is a file in other units (a mold for a
+#: grain of sand or a house is not what vdbmold makes).
+SIZE_MIN_MM = 1.0
+SIZE_MAX_MM = 5000.0
 UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 
 # --- memory (memory.py; measured with tools/bench.py --memory, docs/memory.md) ---------------

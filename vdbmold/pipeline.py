@@ -464,13 +464,23 @@ def design_to_folder(
     """Design a mold for `mesh` into the folder `out` (`vdbmold design MESH -o OUT`): the
     pipeline, then the design folder written whole or not at all, then its report.
 
-    `out` must be new or empty unless `force`, checked before any work. `log(text)` gets the
+    `out` must be new or empty unless `force`, checked before any work, and no other process may
+    be writing it (io.atomic.folder_lock: the second is refused at once). `log(text)` gets the
     notes and repairs as the design makes them. Raises what pipeline.run raises, and then
     nothing is written.
     """
-    atomic.check_target(out, force)
-    step = progress or _quiet
-    design = run(mesh, params, size=size, units=units, progress=step)
+    with atomic.folder_lock(out):
+        atomic.check_target(out, force)
+        design = run(mesh, params, size=size, units=units, progress=progress or _quiet)
+        report_error = _write(design, out, force, progress or _quiet, log)
+    return _result(design, Path(out), report_error)
+
+
+def _write(
+    design: Design, out: str | Path, force: bool, step: Progress, log: Callable[[str], None] | None
+) -> BaseException | None:
+    """The design folder of `design`, written whole into OUT, then its report: the exception the
+    report raised, or None."""
     if log:
         for w in design.notes:
             log(f"  note: {w}")
@@ -481,8 +491,12 @@ def design_to_folder(
         with design.timed("write"):
             write_design_files(design, tmp, memory.peak_memory_mb())
         step("write", "done", design.timings["write"])
-        report_error = _write_report(tmp, step)
-    out = Path(out)
+        return _write_report(tmp, step)
+
+
+def _result(design: Design, out: Path, report_error: BaseException | None) -> DesignResult:
+    """What design_to_folder returns: the failed checks and the report's failure, as exit status
+    and error lines."""
     result = DesignResult(design, out, report_error=report_error)
     if design.has("fabrication_json"):
         result.failed_checks = [c for c in design.fabrication_json["checks"] if not c["ok"]]

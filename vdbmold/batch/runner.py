@@ -40,6 +40,7 @@ from vdbmold.batch.summary import COLUMNS, folder_summary, write_csv, write_html
 from vdbmold.batch.task import failed_result, run_model
 from vdbmold.errors import InputError, VdbmoldError
 from vdbmold.io import load
+from vdbmold.io.atomic import folder_lock
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -81,31 +82,32 @@ def run(
         scheduler = scheduler_address(scheduler)
     existed = Path(out).expanduser().exists()
     out = prepare_out(out)
-    record = read_record(out)
-    record["source"] = str(Path(os.path.abspath(source)))
-    jobs = _jobs(models, out, p, size, units, parameters, timeout)
-    skipped = [] if force else [m for m, j in jobs.items() if _done(out, record, j)]
-    todo = [jobs[m] for m in jobs if m not in skipped]
-    client = _connect(scheduler, out, existed) if todo and scheduler is not None else None
-    events = Events(out, record, jobs, quiet, stream)
-    events.total = len(todo)
-    _announce(events, source, out, len(models), skipped, todo, scheduler, workers)
-    if todo:
-        if client is not None:
-            run_dask(todo, client, events)
-        else:
-            run_local(todo, workers, events, task=task)
-    write_record(out, record)
-    rows = [_row(out, model, job, model in skipped, record, events.results) for model, job in jobs.items()]
-    seconds = time.perf_counter() - t0
-    engine = f"the Dask cluster at {scheduler}" if scheduler else f"{workers} local process(es)"
-    write_csv(out / "batch.csv", rows)
-    write_html(out / "batch.html", rows, out, parameters, seconds, engine)
-    n = {s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "skipped")}
-    events.say(
-        f"wrote {out / 'batch.csv'} and {out / 'batch.html'}: {n['ok']} ok, {n['failed']} failed, "
-        f"{n['skipped']} skipped (done earlier), {seconds:.1f} s"
-    )
+    with folder_lock(out):  # one batch writes OUT at a time
+        record = read_record(out)
+        record["source"] = str(Path(os.path.abspath(source)))
+        jobs = _jobs(models, out, p, size, units, parameters, timeout)
+        skipped = [] if force else [m for m, j in jobs.items() if _done(out, record, j)]
+        todo = [jobs[m] for m in jobs if m not in skipped]
+        client = _connect(scheduler, out, existed) if todo and scheduler is not None else None
+        events = Events(out, record, jobs, quiet, stream)
+        events.total = len(todo)
+        _announce(events, source, out, len(models), skipped, todo, scheduler, workers)
+        if todo:
+            if client is not None:
+                run_dask(todo, client, events)
+            else:
+                run_local(todo, workers, events, task=task)
+        write_record(out, record)
+        rows = [_row(out, model, job, model in skipped, record, events.results) for model, job in jobs.items()]
+        seconds = time.perf_counter() - t0
+        engine = f"the Dask cluster at {scheduler}" if scheduler else f"{workers} local process(es)"
+        write_csv(out / "batch.csv", rows)
+        write_html(out / "batch.html", rows, out, parameters, seconds, engine)
+        n = {s: sum(r["status"] == s for r in rows) for s in ("ok", "failed", "skipped")}
+        events.say(
+            f"wrote {out / 'batch.csv'} and {out / 'batch.html'}: {n['ok']} ok, {n['failed']} failed, "
+            f"{n['skipped']} skipped (done earlier), {seconds:.1f} s"
+        )
     return {"rows": rows, "csv": out / "batch.csv", "html": out / "batch.html", "seconds": seconds}
 
 

@@ -5,14 +5,25 @@ written is it renamed to OUT (`atomic_folder`). An existing non-empty OUT is ref
 `force`, and then it is replaced only after the new folder is complete, so a failed run never
 leaves OUT half-written. A single file (the report, a batch's record and summary) is written
 under a temporary name beside it and renamed (`write_atomic`).
+
+One writer per folder: whatever writes OUT (a design, --force or not, compare, a batch, the
+report) holds `folder_lock(OUT)` first, a file `.OUT.lock` beside OUT (OUT itself is replaced by
+a rename, so the lock cannot live inside it) that names the process holding it. A second writer
+is refused at once; a lock whose process is gone (killed, the machine restarted) is taken over,
+and the temporary folders its run left beside OUT are removed. A reader (`vdbmold check`) asks
+`ensure_not_written` first.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
+import socket
+import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -88,3 +99,116 @@ def write_atomic(path: Path, data: str | bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def lock_path(out: str | os.PathLike) -> Path:
+    """The lock file of the folder OUT: `.OUT.lock` beside it."""
+    out = Path(out).resolve()
+    return out.parent / f".{out.name}.lock"
+
+
+def _start_time(pid: int) -> str | None:
+    """When process `pid` started (Linux: clock ticks since boot, /proc/PID/stat), None when
+    unknown: with the pid it tells a process from a later one that got its number."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rpartition(")")[2].split()[19]
+
+
+def _alive(holder: dict) -> bool:
+    """Whether the process a lock names still runs (a lock of another machine counts as held)."""
+    if holder.get("host") != socket.gethostname():
+        return True
+    pid = int(holder.get("pid", -1))
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    started = holder.get("started_ticks")
+    return started is None or _start_time(pid) in (None, started)
+
+
+def _holder(lock: Path) -> dict | None:
+    """What a lock file says of its holder; None when it is gone. A lock that cannot be read
+    (a writer killed between creating and filling it) names no process."""
+    try:
+        return json.loads(lock.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return {"pid": -1}
+
+
+def _refusal(out: Path, holder: dict) -> InputError:
+    where = "" if holder.get("host") == socket.gethostname() else f" on {holder.get('host')}"
+    return InputError(
+        f"{out} is being written by process {holder.get('pid')}{where} ({holder.get('command', 'vdbmold')}, since "
+        f"{holder.get('since', '?')}); wait until it ends, or choose another -o"
+    )
+
+
+def _remove_leftovers(out: Path) -> list[str]:
+    """The temporary folders beside OUT that runs holding its lock made (.OUT.tmp-*, .old-*,
+    .probe-*): left by a run that died, once its lock is taken over."""
+    gone = []
+    for kind in ("tmp", "old", "probe"):
+        for p in out.parent.glob(f".{out.name}.{kind}-*"):
+            shutil.rmtree(p, ignore_errors=True)
+            gone.append(p.name)
+    return gone
+
+
+@contextlib.contextmanager
+def folder_lock(out: str | os.PathLike) -> Iterator[Path]:
+    """Hold the lock of the folder OUT while the block runs: InputError at once when a live
+    process holds it; a stale one is taken over (and its run's temporary folders removed)."""
+    out = Path(out).resolve()
+    lock = lock_path(out)
+    me = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started_ticks": _start_time(os.getpid()),
+        "since": time.strftime("%Y-%m-%d %H:%M:%S"),
+        "command": " ".join(["vdbmold", *sys.argv[1:3]]) if sys.argv else "vdbmold",
+    }
+    if not out.parent.is_dir():
+        raise InputError(f"the folder {out.parent} does not exist; create it or choose another -o")
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            holder = _holder(lock)
+            if holder is not None and _alive(holder):
+                raise _refusal(out, holder) from None
+            with contextlib.suppress(FileNotFoundError):
+                lock.unlink()  # stale: its process is gone
+            continue
+        except OSError as exc:
+            raise InputError(f"cannot write in {out.parent} ({exc.strerror or exc}); choose another -o") from exc
+        with os.fdopen(fd, "w") as fh:
+            json.dump(me, fh)
+        break
+    else:
+        raise InputError(f"{out}: could not take its lock {lock.name}; another process keeps taking it")
+    try:
+        _remove_leftovers(out)
+        yield lock
+    finally:
+        with contextlib.suppress(OSError):
+            if _holder(lock) == me:
+                lock.unlink()
+
+
+def ensure_not_written(folder: str | os.PathLike) -> None:
+    """InputError when a live process holds the lock of `folder` (it is being replaced: what is
+    there now may be gone in a moment)."""
+    folder = Path(folder).resolve()
+    holder = _holder(lock_path(folder))
+    if holder is not None and _alive(holder):
+        raise _refusal(folder, holder)

@@ -12,6 +12,7 @@ refuses a scan of one side only (analysis/solid.py, pipeline.stage_solid).
 
 from __future__ import annotations
 
+import io
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ from vdbmold.io.mesh_topology import (
     loop_shape,
 )
 from vdbmold.io.repair import repair_mesh
+from vdbmold.io.stl import read_stl
 
 SUPPORTED = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
 
@@ -84,10 +86,18 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"{path}: unsupported format '{path.suffix}'; use one of {', '.join(SUPPORTED)}")
     if path.stat().st_size == 0:
         raise InputError(f"{path} is empty")
+    ext = path.suffix.lower()
+    if ext == ".stl":
+        return _checked(path, *read_stl(path))
+    source = str(path)
+    if ext in TEXT_FORMATS:
+        text = _text(path)
+        if text is not None:  # not UTF-8: decoded here, so that the reader needs no guessing
+            source = io.BytesIO(text.encode("utf-8"))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            loaded = trimesh.load(str(path), process=False)
+            loaded = trimesh.load(source, file_type=ext[1:], process=False)
     except Exception as exc:  # trimesh raises many types on garbage; all mean "not a mesh"
         raise InputError(
             f"{path} could not be read as a {path.suffix[1:].upper()} mesh "
@@ -100,8 +110,37 @@ def read_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         loaded = trimesh.util.concatenate(meshes)
     if not isinstance(loaded, trimesh.Trimesh):
         raise InputError(f"{path} holds {type(loaded).__name__} data, not triangles; vdbmold needs a triangle mesh")
-    vertices = np.asarray(loaded.vertices, dtype=np.float64)
-    faces = np.asarray(loaded.faces, dtype=np.int64).reshape(-1, 3)
+    return _checked(path, loaded.vertices, loaded.faces)
+
+
+#: The formats that are text only (OBJ, OFF); PLY and glTF may be binary.
+TEXT_FORMATS = (".obj", ".off")
+
+
+def _text(path: Path) -> str | None:
+    """The text of an OBJ or OFF file that is not UTF-8 (decoded as Latin-1, which any byte is),
+    None when it is UTF-8 (trimesh reads it as it is); InputError when the bytes are binary data,
+    not text."""
+    data = path.read_bytes()
+    try:
+        data.decode("utf-8")
+        return None
+    except UnicodeDecodeError:
+        pass
+    control = sum(data.count(bytes([c])) for c in (*range(0, 9), *range(14, 32)))
+    if b"\0" in data or control > 0.01 * len(data):
+        raise InputError(
+            f"{path} holds binary data, not the text of an {path.suffix[1:].upper()} file; "
+            "check that it is the file you meant, and that it was copied whole"
+        )
+    return data.decode("latin-1")
+
+
+def _checked(path: Path, vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices float64, faces int64) of a file read, refused (InputError) with no triangles,
+    non-finite coordinates or faces that name missing vertices."""
+    vertices = np.asarray(vertices, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(faces) == 0 or len(vertices) == 0:
         raise InputError(f"{path} has no triangles")
     if not np.all(np.isfinite(vertices)):
@@ -170,17 +209,20 @@ def _diagnose(vertices, faces):
     ), (table, (n_comp, vlab, flab), loops)
 
 
-def likely_units(longest: float) -> str | None:
-    """A warning for a model whose size suggests it is not in millimetres, else None."""
-    if longest < config.UNIT_WARN_LOW:
+def size_refusal(longest_mm: float, units: str | None) -> str | None:
+    """Why an object whose longest side is `longest_mm` (after --units) cannot be meant as it is
+    (below config.SIZE_MIN_MM or above config.SIZE_MAX_MM: a file in other units), or None."""
+    read_as = f"read in {units}" if units else "read as millimetres"
+    fix = "give --units (mm, cm, m, in) for the file's units, or --size MM for the length you want"
+    if longest_mm < config.SIZE_MIN_MM:
         return (
-            f"the model is {longest:.4g} units across: that looks like metres "
-            f"({longest * 1000:.0f} mm if so); say --units m or --size MM"
+            f"the object is {longest_mm:.3g} mm long ({read_as}), less than {config.SIZE_MIN_MM:g} mm: the file is "
+            f"probably in other units (metres would make it {longest_mm * 1000:.3g} mm); {fix}"
         )
-    if longest > config.UNIT_WARN_HIGH:
+    if longest_mm > config.SIZE_MAX_MM:
         return (
-            f"the model is {longest:.4g} units across: that looks like micrometres "
-            f"({longest / 1000:.0f} mm if so); say --size MM or --units"
+            f"the object is {longest_mm:.3g} mm long ({read_as}), more than {config.SIZE_MAX_MM / 1000:g} m: the "
+            f"file is probably in other units (micrometres would make it {longest_mm / 1000:.3g} mm); {fix}"
         )
     return None
 
@@ -233,11 +275,8 @@ def load(
     vertices, faces = read_mesh(path)
     longest = float(np.ptp(vertices[np.unique(faces)], axis=0).max())
     warns = []
-    if size is None and units is None:
-        w = likely_units(longest)
-        if w:
-            warns.append(w)
     s = scale_factor(longest, size, units)
+    absurd = size_refusal(longest * s, units) if size is None else None  # --size always wins
     vertices = vertices * s
     # STL has no shared vertices and OBJ splits them at texture and normal seams: weld first,
     # so that the diagnosis is about the surface, not the file format.
@@ -255,6 +294,8 @@ def load(
         else []
     )
     try:
+        if absurd:
+            raise InputError(f"{path}: {absurd}")
         if min(report.extents) <= 1e-9 * max(max(report.extents), 1e-300):
             raise InputError(
                 f"{path} is flat (zero thickness along one axis): a sheet has no volume "
