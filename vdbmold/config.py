@@ -186,8 +186,8 @@ CONTAINER_TOLERANCE = 0.03
 CAVITY_MIN_SHARE = 0.01
 #: Channel bores are counted in a sleeve this much (mm) wider than the channel.
 BORE_SLEEVE = 0.3
-#: Wall minimums (mm): warn below them, with where.
-MIN_SILICONE_WALL = 3.0
+#: The printed parts' wall minimum (mm): warn below it, with where (the silicone's is the
+#: parameter min_silicone).
 MIN_PRINTED_WALL = 0.8
 #: Warn when more than this share of a part's surface is thinner than its minimum.
 WALL_WARN_SHARE = 0.01

@@ -153,6 +153,8 @@ PARAMETERS: list[Param] = [
       metavar="MM"),
     P("plate_thickness", "float", 3.0, "the material-saving metamolds' plate", "parts", "mm", lo=0.5, hi=50,
       metavar="MM"),
+    P("min_silicone", "float", 1.5, "the thinnest silicone that can be cast and demolded: a piece's walls and lips "
+      "thinner than this are reported", "parts", "mm", lo=0, lo_open=True, hi=50, metavar="MM"),
     # --- materials
     P("silicone_density", "float", 1.15, "for the silicone masses (platinum-cure mold silicones: 1.08-1.24)",
       "materials", "g/ml", lo=0.1, hi=10, metavar="G_ML"),

@@ -92,6 +92,7 @@ def verify(design: Design, parts: dict, report: dict) -> tuple[list, dict]:
             [parts[f"silicone_{k}"].mesh for k in (1, 2)],
             design.grid,
             _exclusion(report, p["membrane_wall"], h),
+            p["min_silicone"],
         )
         chk, det = checks.fabrication_checks(
             {n: pt.mesh for n, pt in parts.items()},
@@ -156,15 +157,15 @@ def _fill_check(design: Design, parts: dict, I: dict, det: dict) -> dict:
     }
 
 
-def _measures(parts, obj, pieces, grid, exclude):
-    """(walls, fidelity) of verify: each part's thickness (not the pins') and the distance from
-    the input surface to the pieces."""
+def _measures(parts, obj, pieces, grid, exclude, min_silicone):
+    """(walls, fidelity) of verify: each part's thickness (not the pins') against its minimum
+    (`min_silicone` for the silicone pieces) and the distance from the input surface to the pieces."""
     walls = {}
     for name, pt in parts.items():
         if name.startswith("pin_"):
             continue
         th, pts = thickness(pt.mesh, config.THICKNESS_SAMPLES)
-        minimum = config.MIN_SILICONE_WALL if pt.material == "silicone" else config.MIN_PRINTED_WALL
+        minimum = min_silicone if pt.material == "silicone" else config.MIN_PRINTED_WALL
         walls[name] = wall_report(th, pts, minimum)
     return walls, fidelity(obj, pieces, grid, exclude, config.FIDELITY_SAMPLES)
 
