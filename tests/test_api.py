@@ -5,11 +5,12 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
-from vdbmold import api
+from vdbmold import api, params
 from vdbmold.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,3 +53,25 @@ def test_info_says_what_design_would_do():
     i = api.info(ROOT / "data" / "trefoil_tube.stl", {"resolution": 48})
     assert i.closed and i.verdict == "go ahead" and i.solid["volume_mm3"] > 0
     assert i.memory["peak_mb"] > 0 and i.grid.shape[0] > 8
+
+
+@pytest.mark.slow
+def test_selftest_designs_every_model_and_leaves_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # the selftest's temporary folder goes here
+    seen = []
+    steps = api.selftest(progress=seen.append)
+    assert [st.what for st in steps] == [what for what, _, _ in api.SELFTEST] and seen == steps
+    assert all(st.ok for st in steps), [st.detail for st in steps if not st.ok]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_selftest_covers_what_setup_promises():
+    """The selftest designs (tools/setup.sh compiles the kernels with them): the exact and the voxel
+    path with every part, and --refine; their parameters are valid ones."""
+    kinds = {kind for _, kind, _ in api.SELFTEST}
+    assert kinds == {"knot", "scan"}
+    for _, _, p in api.SELFTEST:
+        params.validate(p)
+    assert any(p.get("refine", 1) > 1 for _, _, p in api.SELFTEST)
+    assert any(p.get("parts", True) for _, kind, p in api.SELFTEST if kind == "scan")
+    assert 'vdbmold" selftest' in (ROOT / "tools" / "setup.sh").read_text()

@@ -94,3 +94,14 @@ done
 # 5. Fail here, loudly, if OpenVDB and numpy do not work together.
 "$VENV/bin/python" -c 'from vdbmold.io import vdb; vdb.openvdb(); print("setup: OpenVDB", vdb.library_version(), "ok")' \
   | { [ -n "$quiet" ] && cat >/dev/null || cat; }
+
+# 6. Compile every numba kernel the default design and the common options use into numba's cache
+#    (`vdbmold selftest`: a few small designs through every stage, each checked), so that the
+#    first real design runs as fast as the second. Again only when the code or the install changed.
+selftest_stamp=$VENV/.vdbmold-selftest
+code=$( { cat "$stamp"; find vdbmold -name '*.py' -print0 | sort -z | xargs -0 cat; } | sha256sum | cut -d' ' -f1)
+if [ ! -f "$selftest_stamp" ] || [ "$(cat "$selftest_stamp")" != "$code" ]; then
+  say "compiling the kernels (vdbmold selftest)"
+  "$VENV/bin/vdbmold" selftest ${quiet:+--quiet} || { echo "setup: vdbmold selftest failed (above)" >&2; exit 1; }
+  echo "$code" > "$selftest_stamp"
+fi

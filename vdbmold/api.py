@@ -16,6 +16,9 @@ prints. Bad input raises InputError, a stage without a solution StageError.
 from __future__ import annotations
 
 import json
+import tempfile
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +28,7 @@ from vdbmold import memory, pipeline
 from vdbmold import params as params_mod
 from vdbmold.analysis import release, solid
 from vdbmold.batch import runner as batch_runner
-from vdbmold.errors import InputError, StageError
+from vdbmold.errors import InputError, StageError, VdbmoldError, one_line
 from vdbmold.io import atomic, load, vdb
 from vdbmold.io.design_json import write_json
 from vdbmold.parts import checks
@@ -34,6 +37,7 @@ from vdbmold.reference import compare as compare_mod
 from vdbmold.report import page
 from vdbmold.report.design_folder import DesignFolder, write_design_files
 from vdbmold.state import Design
+from vdbmold.synthetic import scan_sim, shapes
 
 #: `vdbmold design MESH -o OUT`: pipeline.design_to_folder (the batch designs each model with it too)
 design = pipeline.design_to_folder
@@ -275,3 +279,63 @@ def batch(
     return batch_runner.run(
         source, out, p, size, units, workers=workers, scheduler=scheduler, force=force, quiet=quiet, timeout=timeout
     )
+
+
+# --- selftest ----------------------------------------------------------------------------------
+
+
+#: The designs `selftest` makes: (what it tries, the shape, the parameters). Coarse grids: they
+#: run in seconds once the kernels are compiled, and call every kernel the default design and the
+#: common options call (a closed mesh on the exact path, a scan on the voxel path, --refine).
+SELFTEST = (
+    ("a closed mesh, every part (exact booleans)", "knot", {"resolution": 64}),
+    ("an open scan, every part (voxel booleans)", "scan", {"resolution": 64}),
+    ("--refine 2, the analysis", "knot", {"resolution": 48, "refine": 2, "parts": False}),
+)
+
+
+@dataclass
+class SelftestStep:
+    """One design of `selftest`: what it tries, its seconds, whether it ended well and why not."""
+
+    what: str
+    seconds: float
+    ok: bool
+    detail: str = ""
+
+
+def _selftest_shape(kind: str, folder: Path) -> Path:
+    """The selftest's inputs, made by vdbmold itself: the default model (a trefoil knot tube,
+    150 mm) and a scan of a vase that stood on a table (no base, a ragged rim)."""
+    path = folder / f"{kind}.stl"
+    if kind == "knot":
+        v, f = shapes.torus_knot_tube(2, 3, size=150.0)
+    else:
+        v, f = scan_sim.remove_base(*shapes.vessel(h=2.0))
+    shapes.write_stl(path, v, f)
+    return path
+
+
+def selftest(progress: Callable[[SelftestStep], None] | None = None) -> list[SelftestStep]:
+    """Check an installation (`vdbmold selftest`; tools/setup.sh runs it): design a few small
+    models through every stage into a temporary folder, each checked as `design` checks it (both
+    silicone pieces balls, every check on the parts passed). On the way every numba kernel the
+    default design and the common options use is compiled into the cache, so that the first real
+    design runs as fast as the second. `progress(step)` is told of each design as it ends."""
+    steps = []
+    with tempfile.TemporaryDirectory(prefix="vdbmold-selftest-") as tmp:
+        work = Path(tmp)
+        for i, (what, kind, p) in enumerate(SELFTEST):
+            t0 = time.perf_counter()
+            try:
+                r = design(_selftest_shape(kind, work), work / f"out{i}", p)
+                balls = all(piece["ball"] for piece in r.design.pieces)
+                ok = r.code == 0 and balls
+                detail = "; ".join(r.errors) or ("" if balls else "a silicone piece is not a ball")
+            except VdbmoldError as exc:
+                ok, detail = False, one_line(exc)
+            step = SelftestStep(what, round(time.perf_counter() - t0, 2), ok, detail)
+            steps.append(step)
+            if progress:
+                progress(step)
+    return steps

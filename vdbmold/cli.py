@@ -202,6 +202,15 @@ HELP = {
         "a Dask cluster: 'dask scheduler' on one machine (it prints its address, port 8786), then\n"
         "'dask worker tcp://HOST:8786 --nthreads 1' on each machine that designs (docs/batch.md).",
     ),
+    "selftest": (
+        "check the installation: a few small designs through every stage",
+        "Design a few small models that vdbmold makes itself (the default knot on a coarse grid, a "
+        "scan of a vase missing its base, --refine 2) through every stage into a temporary folder, "
+        "each checked as 'design' checks it. It compiles every kernel the default design and the "
+        "common options use into numba's cache, so that the first real design runs as fast as the "
+        "second (tools/setup.sh runs it). Exit status 1 when one of them fails.",
+        "example:\n  vdbmold selftest",
+    ),
     "compare": (
         "the voxel design beside the tetrahedral reference (the paper's method)",
         "Design the mold on voxels and, beside it, with the paper's method on a tetrahedral mesh (TetGen) "
@@ -257,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     pi.add_argument("mesh", help="the mesh file: OBJ, STL, PLY, OFF, GLB or GLTF")
     _add_design_args(pi, "info", target=False)
     _add_batch_args(add("batch"))
+    add("selftest").add_argument("--quiet", action="store_true", help="print nothing but errors")
     pm = add("compare")
     _add_design_args(pm)
     pm.add_argument(
@@ -444,6 +454,24 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return r.code
 
 
+def cmd_selftest(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+
+    def say(step: api.SelftestStep) -> None:
+        if not args.quiet or not step.ok:
+            verdict = "ok" if step.ok else f"FAILED: {step.detail}"
+            print(f"  {step.what:<45} {step.seconds:6.1f} s  {verdict}", file=sys.stderr)
+
+    steps = api.selftest(progress=say)
+    failed = [st for st in steps if not st.ok]
+    if failed:
+        print(f"vdbmold: error: {len(failed)} of {len(steps)} selftest designs failed", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(f"vdbmold {__version__}: selftest passed ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    return 0
+
+
 def cmd_batch(args: argparse.Namespace) -> int:
     r = api.batch(
         args.inputs,
@@ -473,6 +501,7 @@ COMMANDS = {
     "design": "cmd_design",
     "report": "cmd_report",
     "batch": "cmd_batch",
+    "selftest": "cmd_selftest",
 }
 
 
