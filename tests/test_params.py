@@ -50,7 +50,7 @@ def test_every_parameter_has_a_valid_default_help_and_group():
     for p in params.PARAMETERS:
         assert p.name not in seen and p.name.isidentifier()
         seen.add(p.name)
-        assert p.help and p.group in params.GROUPS and p.kind in ("float", "int", "bool", "choice", "memory")
+        assert p.help and p.group in params.GROUPS and p.kind in ("float", "int", "bool", "choice", "memory", "ratio")
         assert p.default is None or params.validate({p.name: p.default})[p.name] == p.default
         if p.kind == "choice":
             assert p.default is None or p.default in p.choices

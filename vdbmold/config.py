@@ -193,6 +193,9 @@ MIN_PRINTED_WALL = 0.8
 WALL_WARN_SHARE = 0.01
 #: Inward rays per part for the wall thickness; input surface samples for the fidelity.
 THICKNESS_SAMPLES = 4000
+#: Inward rays per silicone piece: its share thinner than min_silicone (the lips at the ends of the
+#: slits) is a requirement of 0.1 %, which 4000 samples cannot resolve.
+SILICONE_THICKNESS_SAMPLES = 20000
 #: Walls are probed this deep (mm); thicker ones count as this thick.
 WALL_PROBE = 25.0
 FIDELITY_SAMPLES = 20000

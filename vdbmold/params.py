@@ -30,7 +30,8 @@ from vdbmold.errors import InputError
 class Param:
     """One design parameter.
 
-    kind : "float", "int", "bool", "choice" or "memory" (a size such as 8GB, kept in MB)
+    kind : "float", "int", "bool", "choice", "memory" (a size such as 8GB, kept in MB) or "ratio"
+        (two positive numbers A:B, such as a mix ratio by weight, kept as [A, B])
     optional : None is a value of its own (not set), not "the default"
     negate : a switch that is on by default; its option is ``--no-NAME``
     exclusive : options with the same tag exclude each other on the command line, and one of
@@ -104,8 +105,9 @@ PARAMETERS: list[Param] = [
       f"{config.MAX_MEMORY_SHARE:.0%} of the machine's memory); the message gives the voxel size that fits",
       "grid", "MB", metavar="SIZE", optional=True, commands=("design", "info")),
     # --- the analysis
-    P("silicone_thickness", "float", 15.0, "minimum silicone thickness r: the outer boundary is the convex hull "
-      "offset by r", "analysis", "mm", lo=0, lo_open=True, metavar="MM"),
+    P("silicone_thickness", "float", 15.0, "minimum silicone thickness r: the silicone's outer boundary, its "
+      "interface with the shell, keeps at least r from the object everywhere", "analysis", "mm", lo=0, lo_open=True,
+      metavar="MM"),
     P("shell_thickness", "float", 5.0, "rigid shell wall", "analysis", "mm", lo=0, lo_open=True, metavar="MM"),
     P("directions", "int", 256, "candidate parting and pouring directions on the sphere", "analysis", "directions",
       lo=2, hi=100000, metavar="K"),
@@ -160,6 +162,18 @@ PARAMETERS: list[Param] = [
       "materials", "g/ml", lo=0.1, hi=10, metavar="G_ML"),
     P("resin_density", "float", 1.10, "for the resin mass (casting polyurethanes: about 1.05-1.15)", "materials",
       "g/ml", lo=0.1, hi=10, metavar="G_ML"),
+    P("mix_ratio", "ratio", [1.0, 1.0], "the silicone's mix ratio of part A to part B by weight, as its datasheet "
+      "gives it (1:1 and 10:1 are common)", "materials", "A:B by weight", metavar="A:B"),
+    P("resin_mix_ratio", "ratio", [1.0, 1.0], "the resin's mix ratio of part A to part B by weight, as its "
+      "datasheet gives it", "materials", "A:B by weight", metavar="A:B"),
+    P("filament_density", "float", 1.24, "of the printed parts' filament (PLA 1.24, PETG 1.27), for their mass",
+      "materials", "g/cm^3", lo=0.5, hi=3, metavar="G_CM3"),
+    P("silicone_price", "float", None, "price of the silicone (parts A and B together), in your currency; with it "
+      "the report gives the mold's cost", "materials", "per kg", lo=0, metavar="PRICE", optional=True),
+    P("resin_price", "float", None, "price of the resin (parts A and B together), in your currency; with it the "
+      "report gives each cast's cost", "materials", "per kg", lo=0, metavar="PRICE", optional=True),
+    P("filament_price", "float", None, "price of the filament, in your currency; with it the report gives the "
+      "printed parts' cost", "materials", "per kg", lo=0, metavar="PRICE", optional=True),
 ]
 del P
 # fmt: on
@@ -220,6 +234,8 @@ def _value(p: Param, v):
         return v
     if p.kind == "memory":
         return parse_memory(v)
+    if p.kind == "ratio":
+        return parse_ratio(v, p.label)
     raise InputError(f"{p.label}: unknown parameter kind {p.kind!r}")
 
 
@@ -255,6 +271,32 @@ def _check_together(p: dict) -> None:
             f"({2 * p['bolt_diameter'] + 2:g} mm for {p['bolt_diameter']:g} mm bolts), "
             f"got {p['flange_width']:g}"
         )
+
+
+def parse_ratio(value: object, label: str = "--mix-ratio") -> list[float]:
+    """A ratio of two positive numbers as [A, B]: "A:B" (also "A/B" or "A B"), or two numbers
+    (a list, as design.json keeps it). Raises InputError naming `label` for anything else."""
+    what = f"{label} must be two positive numbers A:B (by weight, e.g. 1:1 or 10:1)"
+    if isinstance(value, str):
+        items = [x for x in re.split(r"\s*[:/ ]\s*", value.strip()) if x != ""]
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        items = list(value)
+    else:
+        raise InputError(f"{what}, got {value!r}")
+    if len(items) != 2 or any(isinstance(x, (bool, np.bool_)) for x in items):
+        raise InputError(f"{what}, got {value!r}")
+    try:
+        out = [float(x) for x in items]
+    except (TypeError, ValueError):
+        raise InputError(f"{what}, got {value!r}") from None
+    if not all(math.isfinite(x) and x > 0 for x in out):
+        raise InputError(f"{what}, got {value!r}")
+    return out
+
+
+def ratio_text(r: object) -> str:
+    """[A, B] as "A:B" ("1:1", "10:1", "1.5:1")."""
+    return ":".join(f"{float(x):g}" for x in r)
 
 
 MB = 2**20
@@ -317,7 +359,8 @@ def add_options(parser: argparse.ArgumentParser, command: str = "design") -> Non
 
 
 def _argparse_kind(p: Param) -> dict:
-    default = "" if p.default is None else f" (default {p.default})"
+    shown = ratio_text(p.default) if p.kind == "ratio" and p.default is not None else p.default
+    default = "" if p.default is None else f" (default {shown})"
     help_text = (p.help + default).replace("%", "%%")
     if p.kind == "bool":
         return {"action": "store_false" if p.negate else "store_true", "help": help_text}

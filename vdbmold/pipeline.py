@@ -17,7 +17,19 @@ import numpy as np
 
 from vdbmold import config, memory
 from vdbmold import params as params_mod
-from vdbmold.analysis import cut_mesh, escape, hull, loop_test, parting, pouring, refine, release, smoothing, solid
+from vdbmold.analysis import (
+    contacts,
+    cut_mesh,
+    escape,
+    hull,
+    loop_test,
+    parting,
+    pouring,
+    refine,
+    release,
+    smoothing,
+    solid,
+)
 from vdbmold.errors import InputError, StageError, one_line
 from vdbmold.grid import grid_extent, grid_for_bounds
 from vdbmold.io import atomic
@@ -292,6 +304,8 @@ def stage_smoothing(design: Design) -> None:
             "membrane_area_mm2": c.part(cut_mesh.TAG_MEMBRANE).area() if has_mem else 0.0,
             "membrane_count": cut_mesh.patch_count(c.part(cut_mesh.TAG_MEMBRANE)) if has_mem else 0,
         },
+        # how square the cuts meet the object along their contact line (measured, not changed)
+        contact_report=contacts.contact_angles(c, design.object_sdf, design.grid),
     )
 
 

@@ -10,7 +10,8 @@ vdbmold.params.PARAMETERS; dashes or underscores, as on the command line), e.g.
 or a design.json written by `vdbmold design`, whose `parameters` are every effective value of
 that design: reading it back reproduces the design. A TOML file may also put its keys under a
 `[parameters]` table. Values are checked later, with the command line's, by params.validate;
-here only the names are: an unknown name is one clear error, not silently ignored.
+here only the names are: an unknown name is one clear error, not silently ignored. A value is one
+value, except a ratio's (``mix-ratio = "10:1"`` or ``mix-ratio = [10, 1]``, as design.json keeps it).
 """
 
 from __future__ import annotations
@@ -52,12 +53,13 @@ def read(path: str | Path) -> dict:
     out = {}
     unknown = []
     known = set(params.names())
+    spec = params.table()
     for key, value in doc.items():
         name = str(key).strip().replace("-", "_")
         if name not in known:
             unknown.append(str(key))
             continue
-        if isinstance(value, (dict, list)):
+        if isinstance(value, dict) or (isinstance(value, list) and spec[name].kind != "ratio"):
             raise InputError(f"--config {path}: {key} must be a single value, not a {type(value).__name__}")
         out[name] = value
     if unknown:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from vdbmold import __version__
+from vdbmold import __version__, materials
 from vdbmold.io import vdb
 from vdbmold.state import Design
 
@@ -105,10 +105,37 @@ def _metrics_section(design: Design) -> dict | None:
         "membrane_edges": int(sum(np.count_nonzero(m) for m in design.membrane_cuts))
         if design.has("membrane_cuts")
         else 0,
+        # the angle between the cuts and the object along their contact line (analysis/contacts.py)
+        "contact_angles": design.contact_report if design.has("contact_report") else None,
         "pieces": [{k: p[k] for k in ("side", "volume", "betti", "tunnels_at") if k in p} for p in design.pieces]
         if design.has("pieces")
         else None,
     }
+
+
+def materials_section(design: Design) -> dict | None:
+    """design.json `materials` (materials.summary): the silicone of each piece as built (else as
+    voxels), the resin of one cast, the filament of the printed parts; None before the pieces."""
+    parts = design.parts_json if design.has("parts_json") else {}
+    ml = {k: (parts.get(f"silicone_{k}") or {}).get("silicone_ml") for k in (1, 2)}
+    if design.has("pieces"):
+        for pc in design.pieces:
+            if ml.get(pc.get("side"), 0) is None and pc.get("volume") is not None:
+                ml[pc["side"]] = pc["volume"] / 1000.0
+    if all(v is None for v in ml.values()):
+        return None
+    fab = design.fabrication_json if design.has("fabrication_json") else {}
+    resin = fab.get("resin_ml")
+    if resin is None and design.has("solid_report"):
+        resin = design.solid_report["volume_mm3"] / 1000.0
+    p = design.params
+    vols = {n: e.get("print_volume_cm3") for n, e in parts.items()}
+    d = p["filament_density"]
+    return materials.rounded(
+        materials.summary(
+            ml, resin, materials.filament_grams(vols, d), p, filament_plates_g=materials.filament_grams(vols, d, True)
+        )
+    )
 
 
 def design_json(design: Design, peak_mb: float) -> dict:
@@ -141,6 +168,7 @@ def design_json(design: Design, peak_mb: float) -> dict:
         "release": design.release_report if design.has("release_report") else None,
         "parts": design.parts_json if design.has("parts_json") else None,
         "fabrication": design.fabrication_json if design.has("fabrication_json") else None,
+        "materials": materials_section(design),
         "timings": dict(design.timings),
         "parts_timings": dict(design.parts_report["timings"]) if design.has("parts_report") else None,
         "peak_memory_mb": round(peak_mb, 1),

@@ -164,8 +164,9 @@ def _measures(parts, obj, pieces, grid, exclude, min_silicone):
     for name, pt in parts.items():
         if name.startswith("pin_"):
             continue
-        th, pts = thickness(pt.mesh, config.THICKNESS_SAMPLES)
-        minimum = min_silicone if pt.material == "silicone" else config.MIN_PRINTED_WALL
+        sil = pt.material == "silicone"
+        th, pts = thickness(pt.mesh, config.SILICONE_THICKNESS_SAMPLES if sil else config.THICKNESS_SAMPLES)
+        minimum = min_silicone if sil else config.MIN_PRINTED_WALL
         walls[name] = wall_report(th, pts, minimum)
     return walls, fidelity(obj, pieces, grid, exclude, config.FIDELITY_SAMPLES)
 
@@ -223,7 +224,8 @@ def wall_report(th: np.ndarray, pts: np.ndarray, minimum: float) -> dict:
         "p1_mm": round(float(np.percentile(th, 1)), 3),
         "median_mm": round(float(np.median(th)), 3),
         "minimum_mm": minimum,
-        "share_below_minimum": round(float(np.mean(th < minimum)), 4),
+        "share_below_minimum": round(float(np.mean(th < minimum)), 5),
+        "samples": int(len(th)),
     }
 
 

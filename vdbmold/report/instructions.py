@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vdbmold import config
+from vdbmold import config, materials
+from vdbmold.params import defaults, ratio_text
 from vdbmold.report.design_folder import DesignFolder
 
 #: What a printed part is for, by name prefix; the suggested material and settings.
@@ -46,8 +47,9 @@ class Step:
 class Instructions:
     prints: list  # rows {part, file, role, material, orientation, print_volume_cm3}
     steps: list  # [Step]
-    facts: dict  # the numbers the steps use (silicone_ml, silicone_g, resin_ml, density), for the report
+    facts: dict  # the numbers the steps use (silicone_ml, silicone_g, resin_ml, density, materials)
     notes: list  # what is missing or estimated
+    shopping: list = field(default_factory=list)  # what to buy: grams of A and B, filament, costs
 
 
 # --- numbers and directions in words ---------------------------------------------------------------
@@ -134,7 +136,95 @@ def facts(folder: DesignFolder) -> dict:
         resin = folder.get("solid", "volume_mm3") / 1000.0
         src = "the object's volume (the pour channels add a little)"
     out["resin_ml"], out["resin_source"] = resin, src if resin is not None else None
+    out["materials"] = _materials(folder, out)
     return out
+
+
+def _materials(folder: DesignFolder, fx: dict) -> dict:
+    """design.json's `materials` (materials.summary), or the same made from the volumes stated here
+    and the folder's parameters for a folder written before it existed."""
+    doc = folder.get("materials")
+    if isinstance(doc, dict) and isinstance(doc.get("silicone"), dict):
+        return doc
+    pm = dict(folder.get("parameters", default={}) or {})
+    pm["silicone_density"] = fx["density_g_ml"]
+    known = {k: v for k, v in pm.items() if k in ("mix_ratio", "resin_mix_ratio") and isinstance(v, list)}
+    pm = {k: v for k, v in pm.items() if k not in ("mix_ratio", "resin_mix_ratio")} | known
+    vols = {r["part"]: r["print_volume_cm3"] for r in printed_parts(folder)}
+    d = _num(pm.get("filament_density")) or defaults()["filament_density"]
+    ml = {k: fx["silicone"][k]["ml"] for k in (1, 2)}
+    g = materials.filament_grams(vols, d)
+    return materials.rounded(
+        materials.summary(ml, fx["resin_ml"], g, pm, filament_plates_g=materials.filament_grams(vols, d, True))
+    )
+
+
+def weigh_line(what: str, m: dict, ratio: list, option: str) -> str:
+    """'Weigh 412 g of part A and 412 g of part B (mix ratio 1:1 by weight, ...)' for one pour
+    `m` (materials.mix) of `what` (silicone, resin) mixed at `ratio`; `option` sets the ratio."""
+    r = ratio_text(ratio)
+    default = (
+        f"vdbmold's default: use the ratio on your {what}'s datasheet, {option} A:B"
+        if [float(x) for x in ratio] == [1.0, 1.0]
+        else f"as set with {option}"
+    )
+    if m.get("part_a_g") is None:
+        return f"Mix parts A and B of the {what} at {r} by weight ({default})."
+    return (
+        f"Weigh {m['part_a_g']:.0f} g of part A and {m['part_b_g']:.0f} g of part B "
+        f"({m['mix_g']:.0f} g together, the {config.MIX_ALLOWANCE * 100:.0f} % allowance included; mix ratio {r} by "
+        f"weight, {default})."
+    )
+
+
+def money(x: float | None) -> str:
+    """A cost in the prices' currency (no symbol assumed): '12.34'."""
+    return f"{x:.2f}" if x is not None else "n/a"
+
+
+def shopping(fx: dict) -> list[str]:
+    """What to buy for the mold and for each cast, in grams, and what it costs where the prices
+    are given (--silicone-price, --resin-price, --filament-price, per kg)."""
+    m = fx["materials"]
+    sil, res, fil = m["silicone"], m["resin"], m["filament"]
+    c, pr = m["cost"], m["prices_per_kg"]
+    lines = []
+    if sil.get("mix_g") is not None:
+        lines.append(
+            f"Silicone for the mold (both pieces, {m['allowance'] * 100:.0f} % allowance included): {sil['mix_g']:.0f} g, "
+            f"{sil['part_a_g']:.0f} g of part A and {sil['part_b_g']:.0f} g of part B at {ratio_text(sil['mix_ratio'])} "
+            f"by weight"
+            + (f"; cost {money(c['mold_silicone'])} at {pr['silicone']:g} per kg" if pr["silicone"] is not None else "")
+            + "."
+        )
+    if res.get("mix_g") is not None:
+        lines.append(
+            f"Resin per cast ({m['allowance'] * 100:.0f} % allowance included): {res['mix_g']:.0f} g, {res['part_a_g']:.0f} g "
+            f"of part A and {res['part_b_g']:.0f} g of part B at {ratio_text(res['mix_ratio'])} by weight"
+            + (f"; cost {money(c['cast_resin'])} per cast at {pr['resin']:g} per kg" if pr["resin"] is not None else "")
+            + "."
+        )
+    if fil.get("g") is not None:
+        lines.append(
+            f"Filament for the printed parts (shells, block metamolds, pins): at most {fil['g']:.0f} g"
+            + (
+                f", {fil['g_with_plates']:.0f} g with the metamolds' plates instead of the blocks"
+                if fil.get("g_with_plates")
+                else ""
+            )
+            + f" ({fil['source']})"
+            + (
+                f"; cost at most {money(c['mold_filament'])} at {pr['filament']:g} per kg"
+                if pr["filament"] is not None
+                else ""
+            )
+            + "."
+        )
+    if c.get("mold") is not None:
+        lines.append(f"The mold costs {money(c['mold'])} (silicone and filament, in the currency of the prices).")
+    if not any(v is not None for v in pr.values()):
+        lines.append("Give --silicone-price, --resin-price and --filament-price (per kg) for the costs.")
+    return lines
 
 
 def openings(folder: DesignFolder, part: str) -> tuple[list[dict], list[dict]]:
@@ -231,7 +321,7 @@ def build(folder: DesignFolder, figures: dict | None = None) -> Instructions:
         _pour_resin_step(folder, fx, figures),
         _demould_cast_step(folder),
     ]
-    return Instructions(rows, steps, fx, notes)
+    return Instructions(rows, steps, fx, notes, shopping(fx))
 
 
 def _print_step(rows: list, figures: dict) -> Step:
@@ -276,7 +366,13 @@ def _pour_silicone_step(folder: DesignFolder, k: int, fx: dict, figures: dict) -
         + (f" (from {s['source']})" if s["source"] else "")
         + (f"; mix about {mix:.0f} ml ({mix * ext:.0f} g) for what stays in the cup" if mix else "")
         + ".",
-        "Mix parts A and B by weight as the silicone's datasheet says, stir slowly and degas if you can.",
+        weigh_line(
+            "silicone",
+            fx["materials"]["silicone"]["pieces"][k - 1],
+            fx["materials"]["silicone"]["mix_ratio"],
+            "--mix-ratio",
+        ),
+        "Stir parts A and B together slowly and degas if you can.",
     ]
     if up is not None:
         lines.append(
@@ -348,7 +444,8 @@ def _pour_resin_step(folder: DesignFolder, fx: dict, figures: dict) -> Step:
         f"Resin: {_ml(r)}"
         + (f" (from {fx['resin_source']})" if fx["resin_source"] else "")
         + (f"; mix about {r * (1 + config.MIX_ALLOWANCE):.0f} ml" if r is not None else "")
-        + "."
+        + ".",
+        weigh_line("resin", fx["materials"]["resin"], fx["materials"]["resin"]["mix_ratio"], "--resin-mix-ratio"),
     ]
     if up is not None:
         lines.append(f"Hold the closed mold with {up_phrase(up)}.")
@@ -437,6 +534,8 @@ def markdown(folder: DesignFolder, ins: Instructions) -> str:
             out.append(f"| `{r['file']}` | {r['role']} | {r['material']} | {r['orientation']} | {vol} |")
     else:
         out.append("Parts not built: no printable part is in this folder yet.")
+    out += ["", "## What to buy", ""]
+    out += [f"- {line}" for line in ins.shopping]
     out += ["", "## Steps", ""]
     for i, s in enumerate(ins.steps, 1):
         out.append(f"{i}. **{s.title}.**")

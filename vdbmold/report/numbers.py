@@ -10,6 +10,7 @@ import os
 import numpy as np
 import trimesh
 
+from vdbmold.params import ratio_text
 from vdbmold.report import instructions
 from vdbmold.report.design_folder import DesignFolder
 from vdbmold.report.instructions import Instructions
@@ -126,6 +127,36 @@ def _surface_rows(folder: DesignFolder) -> list[tuple[str, str, str]]:
         ("membrane area", with_unit(divided(g("metrics", "membrane_area"), 100), "{:.1f}", "cm^2"), "cut mesh C")
     )
     rows.append(("membranes", f"{g('metrics', 'membrane_count', default='n/a')} patch(es)", "cut mesh C"))
+    return rows + contact_rows(g("metrics", "contact_angles"))
+
+
+def contact_rows(ca: object) -> list[tuple[str, str, str]]:
+    """The angle between the cuts and the object along their contact line (90 deg is square):
+    its distribution per cut, and where it is most acute."""
+    if not isinstance(ca, dict):
+        return []
+    rows = []
+    for key, what in (("parting", "parting surface"), ("membrane", "membranes")):
+        d = ca.get(key) or {}
+        if not d.get("faces"):
+            continue
+        rows.append(
+            (
+                f"angle of the {what} with the object (90 deg: square)",
+                f"median {d['median_deg']:.0f} deg, 5th percentile {d['p5_deg']:.0f} deg, least "
+                f"{d['min_deg']:.0f} deg; {d['share_below_acute']:.1%} of the contact below {d['acute_deg']:.0f} deg",
+                f"{d['faces']} faces of C touching the object",
+            )
+        )
+    worst = ca.get("worst") or []
+    if worst:
+        rows.append(
+            (
+                "most acute contacts of the cuts with the object",
+                "; ".join(f"{w['angle_deg']:.0f} deg at {instructions.pos(w['at'])} ({w['cut']})" for w in worst),
+                "cut mesh C",
+            )
+        )
     return rows
 
 
@@ -145,6 +176,52 @@ def _volume_rows(ins: Instructions) -> list[tuple[str, str, str]]:
         )
     rows.append(("density of the silicone", f"{fx['density_g_ml']:.2f} g/ml", fx["density_source"]))
     rows.append(("resin (the cast)", with_unit(fx["resin_ml"], "{:.0f}", "ml"), fx["resin_source"] or "n/a"))
+    return rows + _material_rows(fx["materials"])
+
+
+def _material_rows(m: dict) -> list[tuple[str, str, str]]:
+    """Grams of part A and B to weigh out (the allowance included), the filament, the costs."""
+    allow = f"{m['allowance'] * 100:.0f} % allowance, by weight"
+    sil, res = m["silicone"], m["resin"]
+    rows = []
+    for p in sil["pieces"]:
+        rows.append(
+            (
+                f"silicone piece {p['piece']}: part A + part B",
+                f"{with_unit(p['part_a_g'], '{:.0f}', 'g')} + {with_unit(p['part_b_g'], '{:.0f}', 'g')}",
+                f"mix ratio {ratio_text(sil['mix_ratio'])}, {allow}",
+            )
+        )
+    rows.append(
+        (
+            "resin per cast: part A + part B",
+            f"{with_unit(res['part_a_g'], '{:.0f}', 'g')} + {with_unit(res['part_b_g'], '{:.0f}', 'g')}",
+            f"mix ratio {ratio_text(res['mix_ratio'])}, {allow}",
+        )
+    )
+    fil = m["filament"]
+    rows.append(
+        (
+            "filament of the printed parts (at most)",
+            with_unit(fil["g"], "{:.0f}", "g"),
+            f"{fil['source']}; {fil['density_g_cm3']:g} g/cm^3" if fil["g"] is not None else fil["source"],
+        )
+    )
+    c, pr = m["cost"], m["prices_per_kg"]
+    for key, what, price in (
+        ("mold_silicone", "cost of the mold's silicone", "silicone"),
+        ("mold_filament", "cost of the filament (at most)", "filament"),
+        ("mold", "cost of the mold", None),
+        ("cast_resin", "cost of the resin per cast", "resin"),
+    ):
+        if c.get(key) is not None:
+            rows.append(
+                (
+                    what,
+                    instructions.money(c[key]),
+                    f"{pr[price]:g} per kg (--{price}-price)" if price else "silicone and filament",
+                )
+            )
     return rows
 
 
@@ -191,6 +268,7 @@ def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str
                     "fabrication",
                 )
             )
+        rows += _thin_silicone_rows(folder)
     else:
         rows.append(("thinnest walls", "parts not built", "fabrication stage"))
     fi = folder.fabrication.get("fidelity") if isinstance(folder.fabrication.get("fidelity"), dict) else None
@@ -203,6 +281,28 @@ def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str
             "fabrication" if fi else "fabrication stage",
         )
     )
+    return rows
+
+
+def _thin_silicone_rows(folder: DesignFolder) -> list[tuple[str, str, str]]:
+    """Per silicone piece: the share of its surface thinner than --min-silicone (lips and walls)."""
+    rows = []
+    for k in (1, 2):
+        w = folder.parts.get(f"silicone_{k}", {}).get("walls")
+        if not isinstance(w, dict) or w.get("share_below_minimum") is None:
+            continue
+        rows.append(
+            (
+                f"silicone piece {k} thinner than {w.get('minimum_mm', 0):g} mm (--min-silicone)",
+                f"{w['share_below_minimum']:.2%} of its surface"
+                + (
+                    f"; thinnest {w['thinnest_mm']:.2f} mm at {instructions.pos(w['thinnest_at'])}"
+                    if w.get("thinnest_at")
+                    else ""
+                ),
+                f"rays inward from {w.get('samples', 'n/a')} surface samples",
+            )
+        )
     return rows
 
 

@@ -233,6 +233,8 @@ def _steps_html(folder, ins):
             '<p class="note">Parts not built: there is nothing to print in this folder yet. The steps below '
             "are the whole process; the files, pull directions and closure fill in with the parts.</p>"
         )
+    if ins.shopping:
+        out.append("<h3>What to buy</h3><ul>" + "".join(f"<li>{E(x)}</li>" for x in ins.shopping) + "</ul>")
     out.append('<ol class="steps">')
     for s in ins.steps:
         out.append(
@@ -314,6 +316,14 @@ def summary(folder: DesignFolder, ins: Instructions) -> str:
         s = fx["silicone"][k]
         cells.append((f"silicone {k}", f"{with_unit(s['ml'], '{:.0f}', 'ml')}, {with_unit(s['g'], '{:.0f}', 'g')}"))
     cells.append(("resin", with_unit(fx["resin_ml"], "{:.0f}", "ml")))
+    cost = fx["materials"]["cost"]
+    if cost.get("mold") is not None or cost.get("cast_resin") is not None:
+        cells.append(
+            (
+                "cost",
+                f"mold {instructions.money(cost.get('mold'))}, cast {instructions.money(cost.get('cast_resin'))}",
+            )
+        )
     cells.append(("parts", "built" if folder.parts_built else '<span class="bad">not built</span>'))
     t = folder.get("timings", default={}) or {}
     cells.append(("design time", _run(f"{sum(float(v) for v in t.values() if isinstance(v, (int, float))):.1f} s")))
@@ -343,6 +353,9 @@ def parameter_rows(parameters: dict) -> list[list[str]]:
     for k, v in parameters.items():
         unit, what = params.describe(k)
         val = "null (not set)" if v is None else (str(v).lower() if isinstance(v, bool) else str(v))
+        spec = params.table().get(k)
+        if spec is not None and spec.kind == "ratio" and isinstance(v, list):
+            val = params.ratio_text(v)
         rows.append([k, val, unit, what])
     return rows
 
