@@ -138,12 +138,25 @@ def test_the_default_design_states_the_grams_and_the_shopping_list(default_desig
     assert "## What to buy" in ins
     for p in m["silicone"]["pieces"]:
         ml = doc["parts"][f"silicone_{p['piece']}"]["silicone_ml"]
-        assert p["mix_g"] == pytest.approx(ml * doc["parameters"]["silicone_density"] * (1 + config.MIX_ALLOWANCE))
-        assert p["part_a_g"] == pytest.approx(p["mix_g"] / 2)
+        # design.json rounds grams to 0.1 g
+        assert p["mix_g"] == pytest.approx(
+            ml * doc["parameters"]["silicone_density"] * (1 + config.MIX_ALLOWANCE), abs=0.051
+        )
+        assert p["part_a_g"] == pytest.approx(p["mix_g"] / 2, abs=0.051)
         assert f"Weigh {p['part_a_g']:.0f} g of part A and {p['part_b_g']:.0f} g of part B" in ins
-    assert m["resin"]["ml"] == doc["fabrication"]["resin_ml"]
+    assert m["resin"]["ml"] == pytest.approx(doc["fabrication"]["resin_ml"], abs=0.051)
     prints = {n: e["print_volume_cm3"] for n, e in doc["parts"].items() if "print_volume_cm3" in e}
-    assert m["filament"]["g"] == pytest.approx(materials.filament_grams(prints, 1.24))
+    assert m["filament"]["g"] == pytest.approx(materials.filament_grams(prints, 1.24), abs=0.051)
     assert m["cost"]["mold"] is None  # no prices given
     assert "Give --silicone-price" in ins
     assert doc["metrics"]["contact_angles"]["all"]["faces"] > 0
+
+
+def test_design_json_rounds_the_masses_and_costs_not_the_densities():
+    p = dict(params.defaults(), silicone_density=1.15, filament_density=1.27, silicone_price=33.3333)
+    r = materials.rounded(materials.summary({1: 100.04, 2: 100.0}, 10.0, 123.456, p))
+    assert r["silicone"]["density_g_ml"] == 1.15 and r["filament"]["density_g_cm3"] == 1.27
+    assert r["silicone"]["pieces"][0]["ml"] == 100.0 and r["filament"]["g"] == 123.5
+    assert r["silicone"]["pieces"][0]["mix_g"] == round(100.04 * 1.15 * 1.1, 1)
+    assert r["cost"]["mold_silicone"] == round((100.04 + 100.0) * 1.15 * 1.1 / 1000 * 33.3333, 3)
+    assert r["prices_per_kg"]["silicone"] == 33.3333

@@ -118,6 +118,10 @@ def summary(
     }
 
 
+#: The keys of `summary` that are masses (g) or volumes (ml), rounded to 0.1 in design.json.
+MASSES = ("ml", "g", "mix_ml", "mix_g", "part_a_g", "part_b_g", "g_with_plates")
+
+
 def rounded(x: object, key: str = "") -> object:
     """A `summary` as design.json keeps it: masses and volumes to 0.1 (g, ml), costs to 0.001."""
     if isinstance(x, dict):
@@ -126,7 +130,7 @@ def rounded(x: object, key: str = "") -> object:
         return [rounded(v, key) for v in x]
     if not isinstance(x, float):
         return x
-    if key == "g" or key.endswith(("_g", "ml")):
+    if key in MASSES:
         return round(x, 1)
     if key.startswith(("mold", "cast", "cost")):
         return round(x, 3)

@@ -2,9 +2,10 @@
 membranes) and the object along their contact line, measured on the smoothed cut mesh C.
 
 A face of C touches the object where one of its vertices lies on M (CLASS_OBJECT: projected onto
-phi_M's zero level, and kept there by the smoothing). Its angle is the dihedral angle between the
-face's plane and the object's tangent plane at those vertices: arccos |n_C . n_M|, with n_M the
-gradient of phi_M there. 90 deg is square; the smaller the angle, the thinner the wedge of
+phi_M's zero level, and kept there by the smoothing) or its centroid lies within a voxel of M.
+Its angle is the dihedral angle between the face's plane and the object's tangent plane at the
+point of M nearest to its centroid: arccos |n_C . n_M|, with n_M the gradient of phi_M at the
+centroid (phi_M is a distance: the normal there). 90 deg is square; the smaller the angle, the thinner the wedge of
 silicone between the cut and the object (a lip that tears at demoulding). Each face counts with
 its area. Measurement only: nothing here changes the cut.
 """
@@ -23,39 +24,39 @@ WORST_SPACING_MM = 5.0
 WORST_COUNT = 5
 
 
-def face_angles(mesh: CutMesh, object_sdf: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The contact faces of C (a vertex on M) and their angle to the object.
+def face_angles(
+    mesh: CutMesh, object_sdf: np.ndarray, grid: Grid, band: float | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The contact faces of C and their angle to the object: the faces with a vertex on M, and
+    those whose centroid lies within `band` (default one voxel) of it.
 
-    Returns (face indices (k,), angles (k,) deg in [0, 90], the faces' points on M (k, 3) mm: the
-    mean of their vertices on M)."""
+    Returns (face indices (k,), angles (k,) deg in [0, 90], the nearest points of M to the faces'
+    centroids (k, 3) mm)."""
     f = mesh.faces
     if len(f) == 0:
         return np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3))
-    on = mesh.vertex_class[f] == CLASS_OBJECT  # (m, 3)
-    idx = np.flatnonzero(on.any(axis=1))
-    v = mesh.vertices
-    tri = v[f[idx]]
+    band = grid.voxel_size if band is None else band
+    tri = mesh.vertices[f]
+    c = tri.mean(axis=1)
+    phi, g = trilinear(object_sdf, grid, c)
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     area2 = np.linalg.norm(n, axis=1)
-    keep = area2 > 0
-    idx, tri, n, area2 = idx[keep], tri[keep], n[keep], area2[keep]
-    w = on[idx].astype(np.float64)
-    at = (tri * w[:, :, None]).sum(axis=1) / w.sum(axis=1)[:, None]
-    # the object's normal: phi_M's gradient at each contact vertex, averaged (unit per vertex)
-    nm = np.zeros_like(at)
-    for j in range(3):
-        _, g = trilinear(object_sdf, grid, tri[:, j])
-        g /= np.maximum(np.linalg.norm(g, axis=1), 1e-12)[:, None]
-        nm += g * w[:, j : j + 1]
-    nm /= np.maximum(np.linalg.norm(nm, axis=1), 1e-12)[:, None]
-    c = np.abs(np.einsum("ij,ij->i", n / area2[:, None], nm))
-    return idx, np.degrees(np.arccos(np.clip(c, 0.0, 1.0))), at
+    gn = np.linalg.norm(g, axis=1)
+    on = (mesh.vertex_class[f] == CLASS_OBJECT).any(axis=1)
+    idx = np.flatnonzero((on | (phi <= band)) & (area2 > 0) & (gn > 0))
+    # phi_M is a distance: its gradient at the centroid is the object's normal at the nearest point
+    nm = g[idx] / gn[idx, None]
+    cos = np.abs(np.einsum("ij,ij->i", n[idx] / area2[idx, None], nm))
+    at = c[idx] - phi[idx, None] * nm
+    return idx, np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))), at
 
 
-def _distribution(angles: np.ndarray, weights: np.ndarray) -> dict:
-    """Area-weighted percentiles and the share below ACUTE_DEG of one set of contact angles."""
+def _distribution(angles: np.ndarray, weights: np.ndarray, along: np.ndarray) -> dict:
+    """Area-weighted percentiles and the share below ACUTE_DEG of one set of contact angles, and
+    the share of faces `along` the object (their three corners on M)."""
     if len(angles) == 0:
         return {"faces": 0}
+    along_share = round(float(weights[along].sum() / weights.sum()), 4)
     order = np.argsort(angles)
     a, w = angles[order], weights[order]
     cdf = np.cumsum(w) / w.sum()
@@ -73,6 +74,7 @@ def _distribution(angles: np.ndarray, weights: np.ndarray) -> dict:
         "mean_deg": round(float(np.average(a, weights=w)), 2),
         "share_below_acute": round(float(w[a < ACUTE_DEG].sum() / w.sum()), 4),
         "acute_deg": ACUTE_DEG,
+        "share_along_object": along_share,
     }
 
 
@@ -102,13 +104,17 @@ def contact_angles(mesh: CutMesh, object_sdf: np.ndarray, grid: Grid) -> dict:
     tri = mesh.vertices[mesh.faces[idx]] if len(idx) else np.zeros((0, 3, 3))
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) / 2
     tags = mesh.tags[idx] if len(idx) else np.zeros(0, np.int8)
-    out = {"all": _distribution(ang, area)}
+    # a face with its three corners on M: the cut runs along the object within a voxel there
+    along = (mesh.vertex_class[mesh.faces[idx]] == CLASS_OBJECT).all(axis=1) if len(idx) else np.zeros(0, bool)
+    out = {"all": _distribution(ang, area, along)}
     for name, tag in (("parting", TAG_PARTING), ("membrane", TAG_MEMBRANE)):
         sel = tags == tag
-        out[name] = _distribution(ang[sel], area[sel])
+        out[name] = _distribution(ang[sel], area[sel], along[sel])
     out["worst"] = _worst(ang, at, tags)
     out["method"] = (
-        "faces of the smoothed cut mesh C with a vertex on the object: the dihedral angle between the face "
-        "and the object's tangent plane there (90 deg square), weighted by area"
+        "faces of the smoothed cut mesh C with a vertex on the object or their centroid within a voxel of it: "
+        "the dihedral angle between the face and the object's tangent plane at the nearest point (90 deg "
+        "square), weighted by area; share_along_object: the faces with their three corners on the object, "
+        "where the cut runs along it within a voxel (a lip thinner than a voxel)"
     )
     return out

@@ -144,8 +144,13 @@ def contact_rows(ca: object) -> list[tuple[str, str, str]]:
             (
                 f"angle of the {what} with the object (90 deg: square)",
                 f"median {d['median_deg']:.0f} deg, 5th percentile {d['p5_deg']:.0f} deg, least "
-                f"{d['min_deg']:.0f} deg; {d['share_below_acute']:.1%} of the contact below {d['acute_deg']:.0f} deg",
-                f"{d['faces']} faces of C touching the object",
+                f"{d['min_deg']:.0f} deg; {d['share_below_acute']:.1%} of the contact below {d['acute_deg']:.0f} deg"
+                + (
+                    f", {d['share_along_object']:.1%} running along the object within a voxel"
+                    if d.get("share_along_object")
+                    else ""
+                ),
+                f"{d['faces']} faces of C within a voxel of the object",
             )
         )
     worst = ca.get("worst") or []
