@@ -1,4 +1,4 @@
-"""What a maker buys (vdbmold/materials.py): grams of part A and B with the allowance, the
+"""What a maker buys (vdbmold/parts/materials.py): grams of part A and B with the allowance, the
 filament, the costs; the mix ratios and prices as parameters, from the command line and a file."""
 
 import json
@@ -6,9 +6,10 @@ import json
 import pytest
 
 from tests.conftest import DEFAULT_MODEL, run_cli
-from vdbmold import config, materials, params
+from vdbmold import config, params
 from vdbmold.errors import InputError
 from vdbmold.io import configfile
+from vdbmold.parts import materials
 
 
 def test_grams_of_part_a_and_b_with_the_allowance():

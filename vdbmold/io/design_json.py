@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from vdbmold import __version__, materials
+from vdbmold import __version__
 from vdbmold.io import vdb
+from vdbmold.parts import materials
 from vdbmold.state import Design
 
 FORMAT_VERSION = 1

@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vdbmold import config, materials
+from vdbmold import config
 from vdbmold.params import defaults, ratio_text
+from vdbmold.parts import materials
 from vdbmold.report.design_folder import DesignFolder
 
 #: What a printed part is for, by name prefix; the suggested material and settings.
