@@ -50,7 +50,11 @@ def test_every_parameter_has_a_valid_default_help_and_group():
     for p in params.PARAMETERS:
         assert p.name not in seen and p.name.isidentifier()
         seen.add(p.name)
-        assert p.help and p.group in params.GROUPS and p.kind in ("float", "int", "bool", "choice", "memory")
+        assert (
+            p.help
+            and p.group in params.GROUPS
+            and p.kind in ("float", "int", "bool", "choice", "memory", "bed", "path")
+        )
         assert p.default is None or params.validate({p.name: p.default})[p.name] == p.default
         if p.kind == "choice":
             assert p.default is None or p.default in p.choices
@@ -79,8 +83,47 @@ def test_exclusive_options_override_both_from_a_file():
         ({"silicone_thickness": 0}, r"--silicone-thickness must be in \(0, inf\]"),
         ({"flange_width": 5, "bolt_diameter": 4}, "flange-width must be at least"),
         ({"no_such": 1}, "unknown parameter"),
+        ({"bed": "0x210x220"}, "--bed: every side of the bed must be a positive length"),
+        ({"bed": "-250x210x220"}, "--bed: every side of the bed must be a positive length"),
+        ({"bed": "250x210"}, "--bed must be the bed's width x depth x height in mm"),
+        ({"bed": "wide"}, "--bed must be the bed's width x depth x height in mm"),
+        ({"nozzle": 0}, r"--nozzle must be in \(0, 5\]"),
+        ({"nozzle": -0.4}, r"--nozzle must be in \(0, 5\]"),
+        ({"nozzle": "fine"}, "--nozzle must be a number"),
+        ({"min_wall": 0.3}, r"--min-wall \(0.3 mm\) is below the nozzle width \(0.4 mm\)"),
+        ({"min_wall": 0.5, "nozzle": 0.6}, r"--min-wall \(0.5 mm\) is below the nozzle width \(0.6 mm\)"),
+        ({"clearance": 0}, r"--clearance must be in \(0, 2\]"),
+        ({"shrinkage": -1}, r"--shrinkage must be in \[0, 20\)"),
+        ({"slicer": ""}, "--slicer must be a file name"),
     ],
 )
 def test_bad_values_name_the_parameter_and_the_constraint(given, match):
     with pytest.raises(InputError, match=match):
         params.validate(given)
+
+
+def test_the_printer_parameters_and_their_defaults():
+    p = params.validate({})
+    assert p["bed"] == (250.0, 210.0, 220.0) and p["nozzle"] == 0.4 and p["clearance"] == 0.2
+    assert p["min_wall"] is None and params.min_wall(p) == pytest.approx(0.8)  # two nozzle widths
+    assert params.min_wall(params.validate({"nozzle": 0.6})) == pytest.approx(1.2)
+    assert params.min_wall(params.validate({"min_wall": 0.5})) == 0.5
+    # the bed as the command line, a TOML file or a design.json (a list) gives it
+    for given in ("300x300x400", "300 X 300 x 400", [300, 300, 400], (300.0, 300.0, 400.0)):
+        assert params.validate({"bed": given})["bed"] == (300.0, 300.0, 400.0)
+    assert params.cavity_scale(params.validate({"shrinkage": 2.0})) == pytest.approx(1 / 0.98)
+    ap = cli.build_parser()
+    args = ap.parse_args(["design", "m.stl", "-o", "out", "--bed", "180x180x180", "--nozzle", "0.6", "--slice"])
+    got = cli.design_params(args)
+    assert got["bed"] == (180.0, 180.0, 180.0) and got["nozzle"] == 0.6 and got["slice"] is True
+    assert "printer" in ap.subcommands["design"].format_help().lower()
+    assert ["bed", "250 x 210 x 220", "mm", params.describe("bed")[1]] in parameter_rows({"bed": [250, 210, 220]})
+
+
+def test_a_bad_printer_is_one_line_and_exit_2_before_any_work(tmp_path, capsys):
+    out = tmp_path / "out"
+    for bad in (["--bed", "0x210x220"], ["--nozzle", "0"], ["--min-wall", "0.2"], ["--bed", "250x210"]):
+        assert cli.main(["design", "data/trefoil_tube.stl", "-o", str(out), *bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("vdbmold: error: --")
+    assert not out.exists()

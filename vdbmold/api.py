@@ -28,7 +28,7 @@ from vdbmold.batch import runner as batch_runner
 from vdbmold.errors import InputError, StageError
 from vdbmold.io import atomic, load, vdb
 from vdbmold.io.design_json import write_json
-from vdbmold.parts import checks
+from vdbmold.parts import checks, slicing
 from vdbmold.parts.export import read_stl
 from vdbmold.reference import compare as compare_mod
 from vdbmold.report import page
@@ -50,6 +50,23 @@ def report(folder: str | Path, progress: pipeline.Progress | None = None) -> dic
     if progress:
         progress("report", "done", r["seconds"])
     return r
+
+
+def slice(folder: str | Path, slicer: str | None = None, log=None) -> dict:
+    """Slice every printed part of a design folder (`vdbmold slice OUT`): design.json's
+    `printing` (print time and filament per print file and in total, parts/slicing.py) from the
+    slicer (`slicer`, else the folder's --slicer, else prusa-slicer on the PATH), an estimate
+    where there is none, and the report rebuilt. Returns `printing`."""
+    df = DesignFolder(folder)
+    if not df.parts_built:
+        raise InputError(f"{folder} has no printed parts to slice (designed with --no-parts?)")
+    p = params_mod.validate({k: v for k, v in df.get("parameters", default={}).items() if k in params_mod.table()})
+    if slicer is not None:
+        p["slicer"] = slicer
+    with atomic.folder_lock(folder):
+        out = slicing.slice_folder(folder, p, log)
+        page.write(folder)
+    return out
 
 
 # --- info --------------------------------------------------------------------------------------
@@ -202,7 +219,9 @@ def _part_checks(out: Path) -> list[dict] | None:
     voxel = checks.check_voxel(float(doc["grid"]["voxel_size"]), pour)
     bores = {n: e["bores"] for n, e in pj.items() if "bores" in e}
     paths = {n: e.get("boolean", {}).get("path") for n, e in pj.items()}
-    results, _ = checks.fabrication_checks(meshes, channels, obj, voxel, paths, bores)
+    bed = (doc.get("parameters") or {}).get("bed")  # none in a folder designed before the bed was a parameter
+    bed = params_mod.parse_bed(bed) if bed is not None else None
+    results, _ = checks.fabrication_checks(meshes, channels, obj, voxel, paths, bores, bed)
     return results
 
 

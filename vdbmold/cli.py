@@ -1,4 +1,4 @@
-"""Command line: `vdbmold design MESH -o OUT`, `report`, `info`, `check`, `compare`, `batch`.
+"""Command line: `vdbmold design MESH -o OUT`, `report`, `info`, `check`, `slice`, `compare`, `batch`.
 
 Each command parses its options, calls one function of the library (api.py) and prints what it
 returns. Errors are one line on stderr (the traceback too with --debug) and an exit code: 2 bad
@@ -202,6 +202,16 @@ HELP = {
         "a Dask cluster: 'dask scheduler' on one machine (it prints its address, port 8786), then\n"
         "'dask worker tcp://HOST:8786 --nthreads 1' on each machine that designs (docs/batch.md).",
     ),
+    "slice": (
+        "slice the printed parts of a design folder: print time and filament",
+        "Slice every printed part of a design folder (its 3MF files) with PrusaSlicer's command line "
+        "(--slicer PATH, else the folder's --slicer, else prusa-slicer on the PATH; "
+        "tools/install_prusaslicer.sh installs it) at the infill and perimeters the instructions recommend, "
+        "the folder's --nozzle and --bed, 0.2 mm layers and PLA; put the print time and the filament (g, m, "
+        "cm^3) per part and in total into design.json (`printing`), the report and INSTRUCTIONS.md. Without a "
+        "working slicer each part gets an estimate, marked as such, and the reason.",
+        "example:\n  vdbmold slice trefoil_mold",
+    ),
     "compare": (
         "the voxel design beside the tetrahedral reference (the paper's method)",
         "Design the mold on voxels and, beside it, with the paper's method on a tetrahedral mesh (TetGen) "
@@ -256,6 +266,10 @@ def build_parser() -> argparse.ArgumentParser:
     pi = add("info")
     pi.add_argument("mesh", help="the mesh file: OBJ, STL, PLY, OFF, GLB or GLTF")
     _add_design_args(pi, "info", target=False)
+    ps = add("slice")
+    ps.add_argument("design", metavar="OUT", help="a folder written by vdbmold design")
+    ps.add_argument("--slicer", metavar="PATH", help="the slicer's program (default: the folder's, else prusa-slicer)")
+    ps.add_argument("--quiet", action="store_true", help="print nothing but errors")
     _add_batch_args(add("batch"))
     pm = add("compare")
     _add_design_args(pm)
@@ -375,13 +389,13 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_design(args: argparse.Namespace) -> int:
     atomic.check_target(args.out, args.force)  # refuse early, before any work
     p = design_params(args)
-    with Progress(args.quiet, total=len(DESIGN_STEPS)) as progress:
+    with Progress(args.quiet, total=len(DESIGN_STEPS) + bool(p["slice"])) as progress:
         progress.message(
             f"vdbmold {__version__}: designing a mold for {args.mesh}"
             + (f" (parameters from {args.config}, overridden by the options given)" if args.config else "")
         )
         r = api.design(args.mesh, args.out, p, force=args.force, progress=progress, log=progress.message)
-        for line in summary.design_lines(r.design):
+        for line in summary.design_lines(r.design) + summary.folder_printing_lines(r.folder):
             progress.message(line)
         if r.report_error is not None and r.code == 1:
             progress.message(f"wrote {r.folder}/ without its report")
@@ -431,6 +445,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     return r.code
 
 
+def cmd_slice(args: argparse.Namespace) -> int:
+    with Progress(args.quiet) as progress:
+        r = api.slice(args.design, args.slicer, log=lambda f, got: progress.message(f"  sliced {f}"))
+        for line in summary.printing_lines(r):
+            progress.message(line)
+    return 0
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     atomic.check_target(args.out, args.force)
     p = design_params(args)
@@ -472,6 +494,7 @@ COMMANDS = {
     "compare": "cmd_compare",
     "design": "cmd_design",
     "report": "cmd_report",
+    "slice": "cmd_slice",
     "batch": "cmd_batch",
 }
 

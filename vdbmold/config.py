@@ -143,14 +143,13 @@ VENT_ROUTE_CANDIDATES = 2000
 #: Channels reach this far (mm) beyond the prism wall; the pins stand this much further out.
 CHANNEL_BEYOND_WALL = 3.0
 PIN_HANDLE = 6.0
-#: Radial clearance (mm) of a channel pin in its holes, and the depth of its socket in the object.
-CHANNEL_PIN_CLEARANCE = 0.1
+#: The depth of a channel pin's socket in the object (the pin's radial clearance in its holes is
+#: the parameter `clearance`, as every rigid-to-rigid fit's).
 SOCKET_DEPTH = 2.0
-#: Flange: bolts about every BOLT_SPACING mm of rim, at least MIN_BOLTS; radial clearance of
-#: bolt holes and alignment sockets (mm).
+#: Flange: bolts about every BOLT_SPACING mm of rim, at least MIN_BOLTS (the radial clearance of
+#: the bolt holes and alignment sockets is the parameter `clearance`).
 BOLT_SPACING = 60.0
 MIN_BOLTS = 4
-FIT_CLEARANCE = 0.15
 #: Alignment pins: diameter (mm), height as a share of the shell wall, largest tilt from normal.
 PIN_DIAMETER = 4.0
 PIN_LENGTH_SHARE = 0.6
@@ -186,11 +185,21 @@ CONTAINER_TOLERANCE = 0.03
 CAVITY_MIN_SHARE = 0.01
 #: Channel bores are counted in a sleeve this much (mm) wider than the channel.
 BORE_SLEEVE = 0.3
-#: The printed parts' wall minimum (mm): warn below it, with where (the silicone's is the
-#: parameter min_silicone).
-MIN_PRINTED_WALL = 0.8
+#: (The printed parts' wall minimum is the parameter `min_wall`, two nozzle widths unless given:
+#: params.min_wall; the silicone's is the parameter min_silicone.)
 #: Warn when more than this share of a part's surface is thinner than its minimum.
 WALL_WARN_SHARE = 0.01
+#: The bed (parts/bed.py): the flat-face groups tried as a printed part's base, the least contact
+#: (mm^2) of a base other than the largest, and the step of the turns about the vertical (deg).
+BED_BASES = 24
+BED_BASE_MIN_MM2 = 100.0
+BED_TURN_STEP_DEG = 0.5
+#: Printing (parts/slicing.py): per kind of print file the perimeters and infill (%) the
+#: instructions recommend and the slicer slices at; the filament flow (mm^3/s) of the estimate
+#: made without a slicer; the seconds the slicer may take per file.
+PRINT_SETTINGS = {"shell": (3, 25), "metamold": (2, 15), "pins": (3, 40)}
+ESTIMATE_FLOW_MM3_S = 4.0
+SLICER_TIMEOUT_S = 600.0
 #: Inward rays per part for the wall thickness; input surface samples for the fidelity.
 THICKNESS_SAMPLES = 4000
 #: Walls are probed this deep (mm); thicker ones count as this thick.

@@ -30,7 +30,9 @@ from vdbmold.errors import InputError
 class Param:
     """One design parameter.
 
-    kind : "float", "int", "bool", "choice" or "memory" (a size such as 8GB, kept in MB)
+    kind : "float", "int", "bool", "choice", "memory" (a size such as 8GB, kept in MB), "bed"
+        (three lengths WxDxH, such as 250x210x220, kept as a tuple of three floats) or "path" (a
+        file name, kept as a string)
     optional : None is a value of its own (not set), not "the default"
     negate : a switch that is on by default; its option is ``--no-NAME``
     exclusive : options with the same tag exclude each other on the command line, and one of
@@ -75,6 +77,7 @@ GROUPS = {
     "analysis": "the analysis (parting, escape, membranes)",
     "parts": "the parts (shells, silicone pieces, metamolds, pins)",
     "materials": "materials",
+    "printer": "the printer (its bed, nozzle and fits) and the slicer",
 }
 
 # One row per parameter: kept as a table (rows of the same shape), not formatted an argument a line.
@@ -160,6 +163,23 @@ PARAMETERS: list[Param] = [
       "materials", "g/ml", lo=0.1, hi=10, metavar="G_ML"),
     P("resin_density", "float", 1.10, "for the resin mass (casting polyurethanes: about 1.05-1.15)", "materials",
       "g/ml", lo=0.1, hi=10, metavar="G_ML"),
+    P("shrinkage", "float", 0.0, "the cast material's linear shrinkage: the object (the cavity) and every part placed "
+      "on it are scaled by 1/(1 - PCT/100), so that the cured cast has the size asked for", "materials", "%", lo=0,
+      hi=20, hi_open=True, metavar="PCT"),
+    # --- the printer
+    P("bed", "bed", (250.0, 210.0, 220.0), "the printer's build volume, width x depth x height: every printed part "
+      "must fit it as its 3MF lies", "printer", "mm", metavar="WxDxH"),
+    P("nozzle", "float", 0.4, "the printer's nozzle diameter", "printer", "mm", lo=0, lo_open=True, hi=5,
+      metavar="MM"),
+    P("min_wall", "float", None, "the thinnest printed wall the printer makes: printed walls thinner than this are "
+      "reported (default: two nozzle widths; not below the nozzle)", "printer", "mm", lo=0, lo_open=True, hi=50,
+      metavar="MM", optional=True),
+    P("clearance", "float", 0.2, "the gap of every rigid-to-rigid fit: bolts in their holes, alignment pins in their "
+      "sockets, channel pins in their holes (a radial gap)", "printer", "mm", lo=0, lo_open=True, hi=2, metavar="MM"),
+    P("slice", "bool", False, "slice every printed part with the slicer for its print time and filament (without a "
+      "working slicer: an estimate, marked as such)", "printer"),
+    P("slicer", "path", None, "the slicer's program (PrusaSlicer's command line; default: prusa-slicer on the PATH, "
+      "tools/install_prusaslicer.sh installs it)", "printer", metavar="PATH", optional=True),
 ]
 del P
 # fmt: on
@@ -220,6 +240,12 @@ def _value(p: Param, v):
         return v
     if p.kind == "memory":
         return parse_memory(v)
+    if p.kind == "bed":
+        return parse_bed(v, p.label)
+    if p.kind == "path":
+        if not isinstance(v, str) or not v.strip():
+            raise InputError(f"{p.label} must be a file name, got {v!r}")
+        return v
     raise InputError(f"{p.label}: unknown parameter kind {p.kind!r}")
 
 
@@ -255,6 +281,42 @@ def _check_together(p: dict) -> None:
             f"({2 * p['bolt_diameter'] + 2:g} mm for {p['bolt_diameter']:g} mm bolts), "
             f"got {p['flange_width']:g}"
         )
+    if p["min_wall"] is not None and p["min_wall"] < p["nozzle"]:
+        raise InputError(
+            f"--min-wall ({p['min_wall']:g} mm) is below the nozzle width ({p['nozzle']:g} mm): no printer makes a "
+            f"wall thinner than its nozzle; give --min-wall {2 * p['nozzle']:g} (two nozzle widths) or a finer --nozzle"
+        )
+
+
+def min_wall(p: dict) -> float:
+    """The thinnest printed wall (mm) of the parameters `p`: min_wall, else two nozzle widths."""
+    return float(p["min_wall"]) if p.get("min_wall") is not None else 2.0 * float(p["nozzle"])
+
+
+def cavity_scale(p: dict) -> float:
+    """The factor the object (the cavity) is scaled by for the cast's shrinkage: 1/(1 - PCT/100)."""
+    return 1.0 / (1.0 - float(p["shrinkage"]) / 100.0)
+
+
+def parse_bed(value: object, label: str = "--bed") -> tuple[float, float, float]:
+    """A build volume (mm): "250x210x220" (x or X or *, spaces allowed) or three numbers (a
+    design.json's list). Raises InputError for anything else, or a side that is not positive."""
+    what = f"{label} must be the bed's width x depth x height in mm, such as 250x210x220"
+    if isinstance(value, str):
+        sides = re.split(r"\s*[xX*]\s*", value.strip())
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        sides = list(value)
+    else:
+        raise InputError(f"{what}, got {value!r}")
+    if len(sides) != 3 or any(isinstance(x, bool) for x in sides):
+        raise InputError(f"{what}, got {value!r}")
+    try:
+        out = tuple(float(x) for x in sides)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}, got {value!r}") from None
+    if not all(math.isfinite(x) and x > 0 for x in out):
+        raise InputError(f"{label}: every side of the bed must be a positive length in mm, got {value!r}")
+    return out
 
 
 MB = 2**20
@@ -324,6 +386,9 @@ def _argparse_kind(p: Param) -> dict:
     kw = {"help": help_text, "metavar": p.metavar}
     if p.kind == "choice":
         return {"choices": p.choices, "help": help_text}
+    if p.kind == "bed":
+        default = "x".join(f"{x:g}" for x in p.default)
+        return {"help": f"{p.help} (default {default})", "metavar": p.metavar}
     if p.kind == "float":
         kw["type"] = float
     elif p.kind == "int":

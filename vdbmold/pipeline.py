@@ -22,7 +22,7 @@ from vdbmold.errors import InputError, StageError, one_line
 from vdbmold.grid import grid_extent, grid_for_bounds
 from vdbmold.io import atomic
 from vdbmold.io import load as load_mod
-from vdbmold.parts import build, describe, verify
+from vdbmold.parts import build, describe, slicing, verify
 from vdbmold.report import page
 from vdbmold.report.design_folder import write_design_files
 from vdbmold.state import Design
@@ -35,6 +35,14 @@ def stage_load(design: Design) -> None:
     """Read, scale, diagnose and repair the input mesh."""
     p = design.params
     mesh = load_mod.load(design.input_path, size=design.size, units=design.units, params=p)
+    if p["shrinkage"] > 0:  # the cast shrinks as it cures: the cavity (and all on it) that much larger
+        f = params_mod.cavity_scale(p)
+        mesh.vertices = mesh.vertices * f
+        mesh.scale *= f
+        mesh.warnings.append(
+            f"--shrinkage {p['shrinkage']:g} %: the object is scaled by {f:.5f} (about the origin) so that the "
+            "cured cast has the size asked for; the cavity and every part are that much larger"
+        )
     design.add(mesh=mesh)
     design.notes.extend(mesh.warnings)
 
@@ -306,7 +314,8 @@ def stage_pouring(design: Design) -> None:
 
 def stage_parts(design: Design) -> None:
     """The printable and castable parts, and the checks on them (stage 9, vdbmold/parts)."""
-    if not design.params["parts"]:
+    p = design.params
+    if not p["parts"]:
         return
     built, report = build.build(design)
     t0 = time.perf_counter()
@@ -328,7 +337,9 @@ def stage_parts(design: Design) -> None:
     t0 = time.perf_counter()
     pj, fj = describe.describe(design, built, report, chk, det)
     report["timings"]["describe"] = round(time.perf_counter() - t0, 3)
-    design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj)
+    why = "--slice given: replaced by the slicer's numbers when the folder is written" if p["slice"] else None
+    printing = slicing.printing(slicing.mesh_files(built), p, why or "not sliced: --slice not given")
+    design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj, printing=printing)
     for c in chk:
         if not c["ok"]:
             design.notes.append(f"check failed: {c['name']}: {c['detail']}")
@@ -491,6 +502,11 @@ def _write(
         with design.timed("write"):
             write_design_files(design, tmp, memory.peak_memory_mb())
         step("write", "done", design.timings["write"])
+        if design.params["slice"] and design.has("parts"):
+            step("slice", "start", None)
+            with design.timed("slice"):
+                slicing.slice_folder(tmp, design.params)
+            step("slice", "done", design.timings["slice"])
         return _write_report(tmp, step)
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from vdbmold import __version__
+from vdbmold import __version__, params
 from vdbmold.io import vdb
 from vdbmold.state import Design
 
@@ -111,6 +111,23 @@ def _metrics_section(design: Design) -> dict | None:
     }
 
 
+def _printer_section(p: dict) -> dict:
+    """design.json `printer`: the printer the parts are made for, the cast's shrinkage."""
+    return {
+        "bed_mm": list(p["bed"]),
+        "nozzle_mm": p["nozzle"],
+        "min_wall_mm": params.min_wall(p),
+        "min_wall_source": "--min-wall" if p["min_wall"] is not None else "two nozzle widths",
+        "clearance_mm": p["clearance"],
+        "shrinkage_pct": p["shrinkage"],
+        "cavity_scale": round(params.cavity_scale(p), 6),
+        "shrinkage_note": "the object (the cavity) and every part placed on it are scaled by cavity_scale about the "
+        "origin, so that the cured cast has the size asked for"
+        if p["shrinkage"]
+        else "no shrinkage: the cavity is the object's size",
+    }
+
+
 def design_json(design: Design, peak_mb: float) -> dict:
     """The machine-readable summary of a design: design.json's document (its keys: docs/method.md,
     section "The design folder"); `peak_mb` is the peak memory of the run, MB."""
@@ -141,6 +158,9 @@ def design_json(design: Design, peak_mb: float) -> dict:
         "release": design.release_report if design.has("release_report") else None,
         "parts": design.parts_json if design.has("parts_json") else None,
         "fabrication": design.fabrication_json if design.has("fabrication_json") else None,
+        "printer": _printer_section(design.params),
+        # print time and filament per print file: estimated here, sliced by `--slice` / `vdbmold slice`
+        "printing": design.printing if design.has("printing") else None,
         "timings": dict(design.timings),
         "parts_timings": dict(design.parts_report["timings"]) if design.has("parts_report") else None,
         "peak_memory_mb": round(peak_mb, 1),

@@ -276,7 +276,7 @@ def _resin_channels(s: Stage) -> None:
             s.outer,
             s.flange + 2 * s.hf,
         )
-        s.r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in s.resin]
+        s.r_pin = [c.diameter / 2 - s.params["clearance"] for c in s.resin]
         s.resin_cut = union([channels.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(s.resin, s.r_pin)])
 
 
@@ -411,8 +411,8 @@ def _fastener_holes(s: Stage) -> None:
     """The bolt holes, the alignment pins and their sockets, and the resin channels' holes
     through the shells."""
     with s.clock("shells"):
-        s.B = shell.bolt_holes(s.fast, config.FIT_CLEARANCE)
-        s.pins, s.sockets = shell.pins_and_sockets(s.fast, config.FIT_CLEARANCE)
+        s.B = shell.bolt_holes(s.fast, s.params["clearance"])
+        s.pins, s.sockets = shell.pins_and_sockets(s.fast, s.params["clearance"])
         s.resin_holes = union([channels.channel_hole(c, c.diameter / 2) for c in s.resin])
 
 

@@ -30,7 +30,9 @@ from vdbmold import config
 from vdbmold.grid import Grid
 from vdbmold.kernels.components import seeded_mask
 from vdbmold.kernels.ray_winding import RAY_JITTER, winding_along_axis
+from vdbmold.parts import bed as bed_mod
 from vdbmold.parts.channels import cylinder
+from vdbmold.parts.export import PIN_GAP, bed_pose
 from vdbmold.parts.meshes import MeshCounts, NotManifold, TriMesh, counts, from_manifold, to_manifold
 
 if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
@@ -299,6 +301,7 @@ def fabrication_checks(
     voxel: float,
     paths: dict | None = None,
     bores_of: dict | None = None,
+    bed: tuple | None = None,
 ) -> tuple[list, dict]:
     """The checks that need only the parts' meshes (and the channels of design.json), so that
     `vdbmold design` and `vdbmold check OUT` run the same ones.
@@ -310,9 +313,12 @@ def fabrication_checks(
     bores_of : name -> the channel bores through each silicone piece, as the design counted them
         (the Euler characteristics with the channels plugged and open); else counted here, by the
         rings of the piece in a sleeve round each channel.
+    bed : the printer's bed (width, depth, height mm): every printed part must fit it (None: not checked)
     Returns (checks: list of {name, ok, detail}, details: dict)."""
     details = {}
     out = _sound(meshes) + _balls(meshes, channels, bores_of, details)
+    if bed is not None:
+        out.append(bed_check(meshes, bed))
     # everything on one grid, each part voxelised once
     everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
     vox = Voxels(
@@ -321,6 +327,37 @@ def fabrication_checks(
     out += _overlaps(vox, meshes, object_mesh, paths or {}, details)
     out += _containers_and_final_mold(vox, meshes, channels, object_mesh, details)
     return out, details
+
+
+def bed_check(meshes: dict, bed: tuple) -> dict:
+    """Every printed part (the shells, the metamolds, the pins' plate) fits the bed as its 3MF
+    lies (parts/bed.py); a part that fits no way is named with its least size lying flat and the
+    smallest bed that would hold it."""
+    printed = {n: m for n, m in meshes.items() if not n.startswith(("silicone", "pin_"))}
+    pins = [m for n, m in sorted(meshes.items()) if n.startswith("pin_")]
+    sizes, bad = [], []
+    for name, m in printed.items():
+        p = bed_pose(m, bed)
+        size = f"{p.footprint[0]:.1f} x {p.footprint[1]:.1f} x {p.height:.1f} mm"
+        if p.fits:
+            sizes.append(f"{name} {size}" + (f" turned {p.turn_deg:g} deg" if p.turn_deg else ""))
+        else:
+            bad.append(
+                f"{name} fits no way: at least {size} lying flat; the smallest bed that holds it is "
+                f"{bed_mod.bed_text(tuple(round(x, 1) for x in p.least_bed))} mm"
+            )
+    if pins:
+        v = np.concatenate([t.vertices for t in bed_mod.side_by_side(pins, PIN_GAP, bed)])
+        w, d, h = np.ptp(v, axis=0)
+        if w <= bed[0] + bed_mod.FIT_EPS and d <= bed[1] + bed_mod.FIT_EPS and h <= bed[2] + bed_mod.FIT_EPS:
+            sizes.append(f"pins.3mf {w:.1f} x {d:.1f} x {h:.1f} mm")
+        else:
+            bad.append(f"the pins' plate (pins.3mf) is {w:.1f} x {d:.1f} x {h:.1f} mm: print the pins in two goes")
+    if bad:
+        detail = "; ".join(bad) + " (a part that fits no way is not split: print it on a larger printer)"
+    else:
+        detail = ", ".join(sizes) or "no printed part"
+    return _check(f"every printed part fits the {bed_mod.bed_text(bed)} mm bed as its 3MF lies", not bad, detail)
 
 
 def _check(name: str, ok: bool, detail: str) -> dict:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vdbmold.parts.export import print_pose
+from vdbmold.parts.export import bed_pose
 from vdbmold.parts.meshes import MeshCounts, counts
 from vdbmold.parts.part import Part, object_mesh
 from vdbmold.state import Design
@@ -38,7 +38,7 @@ def _part_entry(design: Design, name: str, pt: Part, report: dict, det: dict) ->
     if pt.material == "silicone":
         _silicone(e, design, name, c, det)
     else:
-        _printed(e, name, pt, c)
+        _printed(e, name, pt, c, design.params["bed"])
     if name.startswith("shell_"):
         pull = report["pull"][name]
         e["pull_direction"] = pull["direction"]
@@ -70,17 +70,19 @@ def _silicone(e: dict, design: Design, name: str, c: MeshCounts, det: dict) -> N
     e.update(det.get(name, {}))
 
 
-def _printed(e: dict, name: str, pt: Part, c: MeshCounts) -> None:
-    """A printed part's entry: its print file, volume, size and the face it lies on."""
-    placed, _, down = print_pose(pt.mesh)
-    size = np.ptp(placed.vertices, axis=0)
+def _printed(e: dict, name: str, pt: Part, c: MeshCounts, bed: tuple) -> None:
+    """A printed part's entry: its print file, volume, size, the face it lies on and how it fits
+    the bed (the pins: each on its own, their plate is pins.3mf)."""
+    pose = bed_pose(pt.mesh, None if name.startswith("pin_") else bed)
     e["print_file"] = "pins.3mf" if name.startswith("pin_") else f"{name}.3mf"
     e["print_volume_cm3"] = round(c.volume / 1000, 3)
-    e["print_size_mm"] = [round(float(x), 1) for x in size]
+    e["print_size_mm"] = [round(float(x), 1) for x in (*pose.footprint, pose.height)]
     e["print_orientation"] = {
-        "base_normal": [round(float(x), 4) for x in down],
+        "base_normal": [round(float(x), 4) for x in pose.down],
         "note": "the part lies on this face of its own (outward normal, design frame)",
     }
+    if not name.startswith("pin_"):
+        e["bed"] = pose.to_dict()
 
 
 def _fabrication(design: Design, report: dict, chk: list, det: dict) -> dict:

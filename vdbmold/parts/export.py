@@ -21,9 +21,12 @@ import trimesh
 
 from vdbmold.errors import InputError
 from vdbmold.io import stl
+from vdbmold.parts import bed as bed_mod
 from vdbmold.parts.meshes import TriMesh
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+#: The gap (mm) between the channel pins on their plate (pins.3mf).
+PIN_GAP = 5.0
 
 
 def stl_bytes(mesh: TriMesh, name: str = "vdbmold") -> bytes:
@@ -198,57 +201,36 @@ def write_glb(path: str | Path, objects: list) -> None:
         fh.write(glb_bytes(objects))
 
 
-def print_pose(mesh: TriMesh) -> tuple[TriMesh, np.ndarray, np.ndarray]:
-    """A rigid placement of a printed part on its flat base: the largest planar face that the
-    part can rest on (a face of its convex hull) goes down onto z = 0, centred at x = y = 0.
-    Returns (placed TriMesh, 3x4 transform, the base's outward normal in the design's frame);
-    computed once per mesh (design.json and the 3MF files both ask)."""
-    cached = getattr(mesh, "_pose", None)
-    if cached is not None:
-        return cached
-    n = mesh.face_normals()
-    a = mesh.face_areas()
-    v = mesh.vertices
-    # faces grouped by their normal rounded to 1e-3, packed in one integer per face
-    q = np.rint(n * 1000.0).astype(np.int64) + 1000
-    uq, inv = np.unique((q[:, 0] * 2001 + q[:, 1]) * 2001 + q[:, 2], return_inverse=True)
-    uk = np.stack([uq // (2001 * 2001), (uq // 2001) % 2001, uq % 2001], axis=1).astype(np.float64) / 1000.0 - 1.0
-    inv = inv.ravel()
-    # each group's faces in ascending order (a stable sort), so each candidate reads its own faces
-    by_group = np.argsort(inv, kind="stable")
-    start = np.concatenate([[0], np.cumsum(np.bincount(inv, minlength=len(uq)))])
-    best, best_area = None, -1.0
-    for j in np.argsort(-np.bincount(inv, weights=a))[:24]:
-        d = uk[j] / max(np.linalg.norm(uk[j]), 1e-12)
-        support = float((v @ d).max())
-        f = by_group[start[j] : start[j + 1]]
-        on = np.abs(v[mesh.faces[f, 0]] @ d - support) < 1e-3 * max(1.0, abs(support))
-        area = float(a[f[on]].sum())
-        if area > best_area:
-            best, best_area = d, area
-    down = best
-    # rotation taking `down` to -z (Rodrigues)
-    z = np.array([0.0, 0.0, -1.0])
-    c = float(down @ z)
-    axis = np.cross(down, z)
-    s = float(np.linalg.norm(axis))
-    if s < 1e-12:
-        R = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    else:
-        k = axis / s
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        R = np.eye(3) + s * K + (1 - c) * (K @ K)
-    w = v @ R.T
-    lo, hi = w.min(axis=0), w.max(axis=0)
-    t = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-    out = TriMesh(w + t, mesh.faces.copy()), np.column_stack([R, t]), down
-    mesh._pose = out
-    return out
+def print_pose(mesh: TriMesh, bed: tuple | None = None) -> tuple[TriMesh, np.ndarray, np.ndarray]:
+    """A rigid placement of a printed part on its flat base (bed.pose): the largest planar face
+    it can rest on down onto z = 0, centred at x = y = 0; with a `bed` (width, depth, height mm)
+    the base and the turn about the vertical that fit it, centred on the bed. Returns (placed
+    TriMesh, 3x4 transform, the base's outward normal in the design's frame); computed once per
+    mesh and bed (design.json and the 3MF files both ask). `bed_pose` gives the whole pose."""
+    p = bed_pose(mesh, bed)
+    return p.placed(mesh), p.transform(), p.down
 
 
-def write_parts(folder: str | Path, parts: dict, object_mesh: TriMesh, colours: dict, pin_gap: float = 5.0) -> list:
-    """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base (the
-    pins together on one plate), `object.stl`, and `assembly.glb`. Returns the files written."""
+def bed_pose(mesh: TriMesh, bed: tuple | None = None) -> bed_mod.BedPose:
+    """bed.pose, kept on the mesh per bed."""
+    key = None if bed is None else tuple(float(x) for x in bed)
+    cache = mesh.__dict__.setdefault("_poses", {})
+    if key not in cache:
+        cache[key] = bed_mod.pose(mesh, key)
+    return cache[key]
+
+
+def write_parts(
+    folder: str | Path,
+    parts: dict,
+    object_mesh: TriMesh,
+    colours: dict,
+    pin_gap: float = PIN_GAP,
+    bed: tuple | None = None,
+) -> list:
+    """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base, turned
+    to fit `bed` and centred on it (the pins together on one plate), `object.stl`, and
+    `assembly.glb`. Returns the files written."""
 
     folder = Path(folder)
     written = []
@@ -258,18 +240,13 @@ def write_parts(folder: str | Path, parts: dict, object_mesh: TriMesh, colours: 
         write_stl(folder / f"{name}.stl", pt.mesh, name)
         written.append(f"{name}.stl")
         if pt.material == "printed" and not name.startswith("pin_"):
-            placed, _, _ = print_pose(pt.mesh)
+            placed, _, _ = print_pose(pt.mesh, bed)
             write_3mf(folder / f"{name}.3mf", [(name, placed)])
             written.append(f"{name}.3mf")
     pins = [(n, pt.mesh) for n, pt in parts.items() if n.startswith("pin_")]
-    if pins:
-        plate, x = [], 0.0
-        for n, m in pins:  # each pin lying along x, side by side
-            placed, _, _ = print_pose(m)
-            w = float(np.ptp(placed.vertices[:, 0]))
-            plate.append((n, TriMesh(placed.vertices + np.array([x + w / 2, 0.0, 0.0]), placed.faces)))
-            x += w + pin_gap
-        write_3mf(folder / "pins.3mf", plate)
+    if pins:  # each pin lying along x, side by side
+        plate = bed_mod.side_by_side([m for _, m in pins], pin_gap, bed)
+        write_3mf(folder / "pins.3mf", [(n, m) for (n, _), m in zip(pins, plate)])
         written.append("pins.3mf")
     scene = [("object", object_mesh, colours["object"])]
     scene += [

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from vdbmold import config
+from vdbmold import params as params_mod
 from vdbmold.analysis.cut_mesh import TAG_MEMBRANE
 from vdbmold.grid import Grid
 from vdbmold.kernels.rays import build_bvh, first_hits
@@ -93,6 +94,7 @@ def verify(design: Design, parts: dict, report: dict) -> tuple[list, dict]:
             design.grid,
             _exclusion(report, p["membrane_wall"], h),
             p["min_silicone"],
+            params_mod.min_wall(p),
         )
         chk, det = checks.fabrication_checks(
             {n: pt.mesh for n, pt in parts.items()},
@@ -101,6 +103,7 @@ def verify(design: Design, parts: dict, report: dict) -> tuple[list, dict]:
             checks.check_voxel(h, p["pour_diameter"]),
             {n: pt.path for n, pt in parts.items()},
             bores_of,
+            p["bed"],
         )
         det["walls"], det["fidelity"] = later.result()
     chk += _plugged_checks(I["plugged"], det)
@@ -157,15 +160,16 @@ def _fill_check(design: Design, parts: dict, I: dict, det: dict) -> dict:
     }
 
 
-def _measures(parts, obj, pieces, grid, exclude, min_silicone):
+def _measures(parts, obj, pieces, grid, exclude, min_silicone, min_wall):
     """(walls, fidelity) of verify: each part's thickness (not the pins') against its minimum
-    (`min_silicone` for the silicone pieces) and the distance from the input surface to the pieces."""
+    (`min_silicone` for the silicone pieces, `min_wall` for the printed parts) and the distance
+    from the input surface to the pieces."""
     walls = {}
     for name, pt in parts.items():
         if name.startswith("pin_"):
             continue
         th, pts = thickness(pt.mesh, config.THICKNESS_SAMPLES)
-        minimum = min_silicone if pt.material == "silicone" else config.MIN_PRINTED_WALL
+        minimum = min_silicone if pt.material == "silicone" else min_wall
         walls[name] = wall_report(th, pts, minimum)
     return walls, fidelity(obj, pieces, grid, exclude, config.FIDELITY_SAMPLES)
 

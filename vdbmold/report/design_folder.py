@@ -98,7 +98,7 @@ def _write_parts(design: Design, tmp: Path) -> None:
     """The printable parts (STL, 3MF, assembly.glb: parts.export) and parts.png, every part
     exploded along its pull direction."""
     obj = object_mesh(design)
-    export.write_parts(tmp, design.parts, obj, COLOURS)
+    export.write_parts(tmp, design.parts, obj, COLOURS, bed=design.params["bed"])
     dirs = {"silicone_1": design.parting.d1, "silicone_2": design.parting.d2}
     dirs.update({f"shell_{k}": design.parts_report["pull"][f"shell_{k}"]["direction"] for k in (1, 2)})
     meshes = {"object": (obj.vertices, obj.faces)}

@@ -22,8 +22,9 @@ from vdbmold.report.design_folder import DesignFolder
 
 #: What a printed part is for, by name prefix; the suggested material and settings.
 PRINT_ADVICE = {
-    "shell": "PLA or PETG, 3 or more perimeters, 25 % infill or more (the shell must not flex under the resin)",
-    "metamold": "PLA or PETG, 2-3 perimeters; sand the faces the silicone touches if you want them glossy",
+    "shell": "PLA or PETG, {0} or more perimeters, {1} % infill or more (the shell must not flex under the resin)",
+    "metamold": "PLA or PETG, {0} perimeters, {1} % infill; sand the faces the silicone touches if you want them glossy",
+    "pins": "PLA or PETG, {0} perimeters, {1} % infill",
 }
 FALLBACK_ADVICE = "PLA or PETG"
 #: The order of the printed parts in the list (then any others, alphabetically).
@@ -175,6 +176,7 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
             if f.endswith(".3mf") or up is not None
             else "flat base on the bed"
         )
+        kind = n.split("_")[0]
         role = p.get("role") or n.replace("_", " ")
         if n.endswith("_plate"):
             role += f" (uses less material than {n[:-6]}: print one or the other)"
@@ -183,12 +185,60 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
                 "part": n,
                 "file": f,
                 "role": role,
-                "material": p.get("print_material") or PRINT_ADVICE.get(n.split("_")[0], FALLBACK_ADVICE),
-                "orientation": orient,
+                "material": p.get("print_material") or _advice(kind),
+                "orientation": orient + _fit(p.get("bed"), folder.get("printer", "bed_mm")),
                 "print_volume_cm3": _num(p.get("print_volume_cm3")),
+                **_time_and_filament((folder.get("printing", "files") or {}).get(f)),
+            }
+        )
+    if any(n.startswith("pin_") for n in parts) and "pins.3mf" not in {r["file"] for r in rows}:
+        rows.append(
+            {
+                "part": "pins",
+                "file": "pins.3mf",
+                "role": "the channel pins, all on one plate (they plug the pour hole and vents)",
+                "material": _advice("pins"),
+                "orientation": "lying on the bed, as placed in the file",
+                "print_volume_cm3": sum(
+                    _num(p.get("print_volume_cm3")) or 0 for n, p in parts.items() if n.startswith("pin_")
+                ),
+                **_time_and_filament((folder.get("printing", "files") or {}).get("pins.3mf")),
             }
         )
     return rows
+
+
+def _advice(kind: str) -> str:
+    """The material, perimeters and infill advised for a kind of printed part (shell, metamold,
+    pins), the slicer's settings too (config.PRINT_SETTINGS)."""
+    if kind not in PRINT_ADVICE:
+        return FALLBACK_ADVICE
+    return PRINT_ADVICE[kind].format(*config.PRINT_SETTINGS[kind])
+
+
+def _fit(bed: dict | None, bed_mm: list | None) -> str:
+    """'; fits the 250 x 210 x 220 mm bed, turned 38.5 deg' from a part's design.json `bed`."""
+    if not isinstance(bed, dict) or not bed_mm:
+        return ""
+    size = " x ".join(f"{float(x):g}" for x in bed_mm)
+    if not bed.get("fits"):
+        least = " x ".join(f"{float(x):g}" for x in bed.get("smallest_bed_mm") or [])
+        return f"; DOES NOT FIT the {size} mm bed (the smallest bed that holds it: {least} mm)"
+    turn = f", turned {bed['turn_deg']:g} deg about the vertical" if bed.get("turn_deg") else ""
+    return f"; fits the {size} mm bed as it lies in the file{turn} ({bed.get('base', 'its flat face')} down)"
+
+
+def _time_and_filament(r: dict | None) -> dict:
+    """A print file's time and filament as the instructions give them (design.json `printing`)."""
+    if not isinstance(r, dict) or _num(r.get("time_s")) is None:
+        return {"print_time": None, "filament": None, "estimate": None}
+    est = bool(r.get("estimate"))
+    return {
+        "print_time": ("about " if est else "") + f"{r['time']}" + (" (estimate)" if est else " (sliced)"),
+        "filament": f"{r['filament_g']:.0f} g = {r['filament_m']:.1f} m = {r['filament_cm3']:.0f} cm^3"
+        + f" at {r.get('infill_pct', '?')} % infill",
+        "estimate": est,
+    }
 
 
 def _pull(folder: DesignFolder, name: str) -> np.ndarray | None:
@@ -215,7 +265,7 @@ def build(folder: DesignFolder, figures: dict | None = None) -> Instructions:
             "below say what to do with them, and the volumes come from the voxel design."
         )
     rows = printed_parts(folder)
-    steps = [_print_step(rows, figures)]
+    steps = [_print_step(rows, figures, folder)]
     for k in (1, 2):
         steps += [_assemble_step(k), _pour_silicone_step(folder, k, fx, figures)]
     steps += [
@@ -234,19 +284,83 @@ def build(folder: DesignFolder, figures: dict | None = None) -> Instructions:
     return Instructions(rows, steps, fx, notes)
 
 
-def _print_step(rows: list, figures: dict) -> Step:
-    """Print the parts: one line per printed part (file, role, material, orientation, volume)."""
+def _print_step(rows: list, figures: dict, folder: DesignFolder | None = None) -> Step:
+    """Print the parts: one line per printed part (file, role, material, orientation, volume,
+    print time and filament), the total, the faster form of each metamold, and the printer."""
     items = [
         f"{r['file']}: {r['role']}; {r['material']}; {r['orientation']}"
-        + (f"; about {r['print_volume_cm3']:.0f} cm^3 of filament" if r["print_volume_cm3"] else "")
+        + (
+            f"; {r['print_time']}, {r['filament']} of filament"
+            if r.get("print_time")
+            else (f"; {r['print_volume_cm3']:.0f} cm^3 solid" if r["print_volume_cm3"] else "")
+        )
         for r in rows
     ]
+    if folder is not None:
+        items += printing_lines(folder) + printer_lines(folder)
     return Step(
         "Print the parts",
         items or [f"shell_1, metamold_1, shell_2, metamold_2 {LATER}"],
         figures.get("parts"),
         "every part, exploded",
     )
+
+
+def printing_lines(folder: DesignFolder) -> list[str]:
+    """The total print time and filament, the metamold forms that print faster, and the slicer's
+    warnings or why the numbers are estimates (design.json `printing`)."""
+    pr = folder.get("printing")
+    if not isinstance(pr, dict) or not isinstance(pr.get("total"), dict):
+        return []
+    t = pr["total"]
+    how = (
+        f"sliced by {pr.get('slicer')} at {pr['settings']['layer_height_mm']:g} mm layers"
+        if pr.get("sliced")
+        else "estimated, not sliced"
+    )
+    out = [
+        f"In all: {'about ' if t['estimate'] else ''}{t['time']} of printing and {t['filament_g']:.0f} g "
+        f"({t['filament_m']:.1f} m, {t['filament_cm3']:.0f} cm^3) of {pr['settings']['filament']} filament for "
+        f"{', '.join(t['files'])} ({how})."
+    ]
+    files = pr.get("files") or {}
+    for k, f in sorted((pr.get("metamold_form") or {}).items()):
+        other = [g for g in (f"{k}.3mf", f"{k}_plate.3mf") if g in files and g != f]
+        if other:
+            out.append(
+                f"Of {k}'s two forms, {f} prints faster ({files[f]['time']} against {files[other[0]]['time']}): "
+                "print that one."
+            )
+    if pr.get("reason"):
+        out.append(
+            f"The times and filament marked as estimates are {pr['reason']}; `vdbmold slice OUT` slices the parts "
+            "with PrusaSlicer (tools/install_prusaslicer.sh installs it)."
+        )
+    out += [f"The slicer warned: {w}" for w in pr.get("warnings") or []]
+    return out
+
+
+def printer_lines(folder: DesignFolder) -> list[str]:
+    """The printer the parts are made for (design.json `printer`) and what to change for another."""
+    pr = folder.get("printer")
+    if not isinstance(pr, dict) or not pr.get("bed_mm"):
+        return []
+    bed = " x ".join(f"{float(x):g}" for x in pr["bed_mm"])
+    out = [
+        f"The parts are made for a printer with a {bed} mm bed (width x depth x height) and a "
+        f"{pr['nozzle_mm']:g} mm nozzle: no printed wall is meant to be thinner than {pr['min_wall_mm']:g} mm "
+        f"({pr.get('min_wall_source', '--min-wall')}), and every rigid fit (bolts in their holes, alignment pins "
+        f"in their sockets, channel pins in their holes) has a gap of {pr['clearance_mm']:g} mm.",
+        "For another printer, design again with its bed and nozzle (--bed WxDxH --nozzle MM); give --clearance "
+        "from a test print of a pin in a hole on that printer (larger if the fits bind, smaller if they rattle) and "
+        "--min-wall if it prints thinner walls reliably; then `vdbmold slice OUT` for its print times.",
+    ]
+    if _num(pr.get("shrinkage_pct")):
+        out.append(
+            f"The cast's shrinkage ({pr['shrinkage_pct']:g} %, --shrinkage) is built in: the cavity is "
+            f"{pr['cavity_scale']:.4f} times the size asked for, so that the cured cast has that size."
+        )
+    return out
 
 
 def _assemble_step(k: int) -> Step:
@@ -431,10 +545,16 @@ def markdown(folder: DesignFolder, ins: Instructions) -> str:
         out += [f"> {n}", ""]
     out += ["## What to print", ""]
     if ins.prints:
-        out += ["| file | part | material | orientation | print volume |", "|---|---|---|---|---|"]
+        out += [
+            "| file | part | material | orientation | print volume | print time | filament |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for r in ins.prints:
             vol = f"{r['print_volume_cm3']:.0f} cm^3" if r["print_volume_cm3"] else "-"
-            out.append(f"| `{r['file']}` | {r['role']} | {r['material']} | {r['orientation']} | {vol} |")
+            out.append(
+                f"| `{r['file']}` | {r['role']} | {r['material']} | {r['orientation']} | {vol} | "
+                f"{r.get('print_time') or '-'} | {r.get('filament') or '-'} |"
+            )
     else:
         out.append("Parts not built: no printable part is in this folder yet.")
     out += ["", "## Steps", ""]

@@ -179,6 +179,20 @@ def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str
     ]
     if not ins.prints:
         rows.append(("print volume per part", "parts not built", "fabrication stage"))
+    pr = folder.get("printing")
+    if isinstance(pr, dict) and isinstance(pr.get("total"), dict):
+        src = f"sliced ({pr.get('slicer')})" if pr.get("sliced") else f"estimate ({pr.get('reason')})"
+        rows += [
+            (f"print time of {r['file']}", r["print_time"], r["filament"]) for r in ins.prints if r.get("print_time")
+        ]
+        t = pr["total"]
+        rows.append(
+            (
+                "print time and filament in all",
+                f"{t['time']}, {t['filament_g']:.0f} g = {t['filament_m']:.1f} m = {t['filament_cm3']:.0f} cm^3",
+                src + " for " + ", ".join(t["files"]),
+            )
+        )
     th = folder.fabrication.get("thinnest") if isinstance(folder.fabrication.get("thinnest"), dict) else None
     if th:
         for key, what in (("silicone", "thinnest silicone"), ("printed", "thinnest printed wall")):
@@ -186,7 +200,7 @@ def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str
             rows.append(
                 (
                     what,
-                    with_unit(th.get(f"{key}_mm"), "{:.1f}", "mm")
+                    with_unit(th.get(f"{key}_mm"), "{:.2f}", "mm")
                     + (f" at {instructions.pos(at)}" if at is not None else ""),
                     "fabrication",
                 )

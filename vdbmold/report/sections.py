@@ -214,7 +214,7 @@ def _steps_html(folder, ins):
         out.append("<h3>What to print</h3>")
         out.append(
             _table(
-                ["file", "part", "material", "orientation", "print volume"],
+                ["file", "part", "material", "orientation", "print volume", "print time", "filament"],
                 [
                     [
                         f"<code>{E(r['file'])}</code>",
@@ -222,6 +222,8 @@ def _steps_html(folder, ins):
                         E(r["material"]),
                         E(r["orientation"]),
                         with_unit(r["print_volume_cm3"], "{:.0f}", "cm^3") if r["print_volume_cm3"] else "-",
+                        E(r.get("print_time") or "-"),
+                        E(r.get("filament") or "-"),
                     ]
                     for r in ins.prints
                 ],
@@ -343,6 +345,8 @@ def parameter_rows(parameters: dict) -> list[list[str]]:
     for k, v in parameters.items():
         unit, what = params.describe(k)
         val = "null (not set)" if v is None else (str(v).lower() if isinstance(v, bool) else str(v))
+        if isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v):
+            val = " x ".join(f"{x:g}" for x in v)  # the bed: 250 x 210 x 220
         rows.append([k, val, unit, what])
     return rows
 

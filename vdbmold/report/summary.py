@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 
 from vdbmold.memory import peak_memory_mb
@@ -55,6 +58,12 @@ def design_lines(design: Design) -> list[str]:
     return out
 
 
+def folder_printing_lines(folder: str | Path) -> list[str]:
+    """printing_lines of a design folder's design.json (none when it has no `printing`)."""
+    f = Path(folder) / "design.json"
+    return printing_lines(json.loads(f.read_text()).get("printing")) if f.exists() else []
+
+
 def mm(p: np.ndarray) -> str:
     """A point in mm as (x, y, z) with one decimal."""
     return f"({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f})"
@@ -75,6 +84,27 @@ def _parts_lines(design: Design) -> list[str]:
         f"fabrication {design.timings.get('parts', 0.0):.1f} s",
         f"  checks on the parts: {len(fab['checks']) - len(failed)} of {len(fab['checks'])} passed",
     ]
+
+
+def printing_lines(printing: dict | None) -> list[str]:
+    """The print time and filament per print file and in total (design.json's `printing`)."""
+    if not printing:
+        return []
+    src = f"sliced by {printing['slicer']}" if printing.get("sliced") else "estimated"
+    out = []
+    for f, r in printing["files"].items():
+        how = f"estimate ({r['reason']})" if r["estimate"] else "sliced"
+        out.append(
+            f"  print {f}: {r['time']}, {r['filament_g']:.0f} g = {r['filament_m']:.1f} m = {r['filament_cm3']:.0f} cm^3 "
+            f"of filament at {r['infill_pct']} % infill, {r['perimeters']} perimeters; {how}"
+        )
+    t = printing["total"]
+    out.append(
+        f"  printing ({src}{', partly estimated' if t['estimate'] and printing.get('sliced') else ''}): "
+        f"{t['time']}, {t['filament_g']:.0f} g = {t['filament_m']:.1f} m of filament for {', '.join(t['files'])}"
+    )
+    out += [f"  slicer warning: {w}" for w in printing.get("warnings", [])]
+    return out
 
 
 def compare_lines(doc: dict, out: str) -> list[str]:
