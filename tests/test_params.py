@@ -1,11 +1,13 @@
 """The parameter table (vdbmold/params.py): one entry per parameter makes the CLI option, the
 name a --config file may give, the validation and the report's row."""
 
+import numpy as np
 import pytest
 
-from vdbmold import cli, params
+from vdbmold import cli, params, pipeline
 from vdbmold.errors import InputError
 from vdbmold.io import configfile
+from vdbmold.io.design_json import printer_section
 from vdbmold.report.sections import parameter_rows
 
 
@@ -127,3 +129,14 @@ def test_a_bad_printer_is_one_line_and_exit_2_before_any_work(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("vdbmold: error: --")
     assert not out.exists()
+
+
+def test_shrinkage_scales_the_object_so_the_cured_cast_has_the_size_asked():
+    plain = pipeline.run("data/trefoil_tube.stl", {"size": 100.0}, stages=("load",))
+    shrunk = pipeline.run("data/trefoil_tube.stl", {"size": 100.0, "shrinkage": 2.0}, stages=("load",))
+    a, b = (np.ptp(d.mesh.vertices, axis=0) for d in (plain, shrunk))
+    assert a.max() == pytest.approx(100.0) and b == pytest.approx(a / 0.98)  # cured: 2 % smaller, 100 mm
+    assert any("--shrinkage 2 %" in n for n in shrunk.notes)
+    sec = printer_section(shrunk.params)
+    assert sec["shrinkage_pct"] == 2.0 and sec["cavity_scale"] == pytest.approx(1 / 0.98)
+    assert sec["bed_mm"] == [250.0, 210.0, 220.0] and sec["min_wall_mm"] == pytest.approx(0.8)

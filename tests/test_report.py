@@ -64,6 +64,8 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     doc = json.loads((out / "design.json").read_text())
     for k, v in doc["parameters"].items():  # every effective parameter, with its value
         shown = "null (not set)" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
+        if isinstance(v, list):  # the bed: 250 x 210 x 220
+            shown = " x ".join(f"{x:g}" for x in v)
         assert f"<code>{k}</code></td><td>{shown}</td>" in page, k
     for f in ("object_parting.png", "silicone_1.png", "silicone_2.png", "resin.png", "direction_maps.png"):
         assert (out / "figures" / f).stat().st_size > 10000

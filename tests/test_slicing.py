@@ -115,7 +115,7 @@ def test_a_failing_or_hanging_slicer_never_fails_and_says_why(tmp_path, monkeypa
         and r["reason"] == "not sliced: the slicer failed (exit status 134): Objects could not fit on the bed"
     )
     monkeypatch.setattr(config, "SLICER_TIMEOUT_S", 0.5)
-    slow = _fake_slicer(tmp_path, "[ \"$1\" = --help ] && exit 0\nsleep 5\n")
+    slow = _fake_slicer(tmp_path, '[ "$1" = --help ] && exit 0\nsleep 5\n')
     got = slicing.slice_folder(out, params.validate({"slicer": slow}))
     assert got["files"]["pins.3mf"]["reason"] == "not sliced: the slicer took more than 0.5 s"
 

@@ -1,5 +1,5 @@
 """The library functions behind the commands: what `vdbmold design`, `info`, `check`, `report`,
-`compare` and `batch` call, and the Python API.
+`slice` (slice_parts), `compare` and `batch` call, and the Python API.
 
     from vdbmold import api
 
@@ -16,6 +16,7 @@ prints. Bad input raises InputError, a stage without a solution StageError.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,7 +53,9 @@ def report(folder: str | Path, progress: pipeline.Progress | None = None) -> dic
     return r
 
 
-def slice(folder: str | Path, slicer: str | None = None, log=None) -> dict:
+def slice_parts(
+    folder: str | Path, slicer: str | None = None, log: Callable[[str, object], None] | None = None
+) -> dict:
     """Slice every printed part of a design folder (`vdbmold slice OUT`): design.json's
     `printing` (print time and filament per print file and in total, parts/slicing.py) from the
     slicer (`slicer`, else the folder's --slicer, else prusa-slicer on the PATH), an estimate

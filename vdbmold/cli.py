@@ -447,7 +447,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def cmd_slice(args: argparse.Namespace) -> int:
     with Progress(args.quiet) as progress:
-        r = api.slice(args.design, args.slicer, log=lambda f, got: progress.message(f"  sliced {f}"))
+        r = api.slice_parts(args.design, args.slicer, log=lambda f, got: progress.message(f"  sliced {f}"))
         for line in summary.printing_lines(r):
             progress.message(line)
     return 0

@@ -111,7 +111,7 @@ def _metrics_section(design: Design) -> dict | None:
     }
 
 
-def _printer_section(p: dict) -> dict:
+def printer_section(p: dict) -> dict:
     """design.json `printer`: the printer the parts are made for, the cast's shrinkage."""
     return {
         "bed_mm": list(p["bed"]),
@@ -158,7 +158,7 @@ def design_json(design: Design, peak_mb: float) -> dict:
         "release": design.release_report if design.has("release_report") else None,
         "parts": design.parts_json if design.has("parts_json") else None,
         "fabrication": design.fabrication_json if design.has("fabrication_json") else None,
-        "printer": _printer_section(design.params),
+        "printer": printer_section(design.params),
         # print time and filament per print file: estimated here, sliced by `--slice` / `vdbmold slice`
         "printing": design.printing if design.has("printing") else None,
         "timings": dict(design.timings),

@@ -28,6 +28,7 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from vdbmold import config
@@ -256,7 +257,7 @@ def _total(rows: dict) -> tuple[dict, dict]:
     }
 
 
-def slice_folder(folder: str | Path, p: dict, log=None) -> dict:
+def slice_folder(folder: str | Path, p: dict, log: Callable[[str, object], None] | None = None) -> dict:
     """Slice every print file of a design folder (design.json's parts) and write design.json's
     `printing` (in place, atomically); a file the slicer cannot do gets the estimate with why.
     `p`: the parameters (nozzle, bed, slicer). Returns `printing`."""

@@ -161,7 +161,11 @@ def _opening(h: dict) -> str:
 def printed_parts(folder: DesignFolder) -> list[dict]:
     """Rows of the print list: every printed part in the folder (design.json parts, or files)."""
     parts = folder.parts
-    names = [n for n, p in parts.items() if p.get("material") == "printed" or n.startswith(("shell", "metamold"))]
+    names = [
+        n
+        for n, p in parts.items()
+        if (p.get("material") == "printed" or n.startswith(("shell", "metamold"))) and not n.startswith("pin_")
+    ]
     for n in PRINT_ORDER:  # files present without an entry
         if n not in names and (folder.has(f"{n}.stl") or folder.has(f"{n}.3mf")):
             names.append(n)
@@ -191,12 +195,13 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
                 **_time_and_filament((folder.get("printing", "files") or {}).get(f)),
             }
         )
-    if any(n.startswith("pin_") for n in parts) and "pins.3mf" not in {r["file"] for r in rows}:
+    if any(n.startswith("pin_") for n in parts):  # the pins: one plate, one row
         rows.append(
             {
                 "part": "pins",
                 "file": "pins.3mf",
-                "role": "the channel pins, all on one plate (they plug the pour hole and vents)",
+                "role": f"the {sum(n.startswith('pin_') for n in parts)} channel pins, all on one plate "
+                "(they plug the pour hole and vents)",
                 "material": _advice("pins"),
                 "orientation": "lying on the bed, as placed in the file",
                 "print_volume_cm3": sum(
@@ -290,7 +295,7 @@ def _print_step(rows: list, figures: dict, folder: DesignFolder | None = None) -
     items = [
         f"{r['file']}: {r['role']}; {r['material']}; {r['orientation']}"
         + (
-            f"; {r['print_time']}, {r['filament']} of filament"
+            f"; {r['print_time']}; filament {r['filament']}"
             if r.get("print_time")
             else (f"; {r['print_volume_cm3']:.0f} cm^3 solid" if r["print_volume_cm3"] else "")
         )
