@@ -282,7 +282,7 @@ def test_report_and_instructions_use_the_parts_when_they_are_there(parts_design)
     assert "Parts not built" not in page and "not built" not in page.split('id="view"')[0]
     assert "silicone_1.stl: Euler characteristic 2 (a ball&#x27;s surface: 2), 1 body(ies), closed" in page
     assert "voxel: the exact boolean failed" in page and "12 mm^2" in page
-    assert "max 0.40 mm, mean 0.10 mm" in page and "4.5 mm at (1.0, 1.0, 1.0) mm" in page
+    assert "max 0.40 mm, mean 0.10 mm" in page and "4.50 mm at (1.0, 1.0, 1.0) mm" in page  # to 0.01 mm
     assert "assembly.glb (decimated for the page)" in page
 
 
