@@ -57,7 +57,7 @@ def read(path: str | Path) -> dict:
         if name not in known:
             unknown.append(str(key))
             continue
-        if isinstance(value, (dict, list)):
+        if isinstance(value, (dict, list)) and not (isinstance(value, list) and params.table()[name].kind == "bed"):
             raise InputError(f"--config {path}: {key} must be a single value, not a {type(value).__name__}")
         out[name] = value
     if unknown:
