@@ -146,8 +146,11 @@ def test_the_default_design_states_the_grams_and_the_shopping_list(default_desig
         assert p["part_a_g"] == pytest.approx(p["mix_g"] / 2, abs=0.051)
         assert f"Weigh {p['part_a_g']:.0f} g of part A and {p['part_b_g']:.0f} g of part B" in ins
     assert m["resin"]["ml"] == pytest.approx(doc["fabrication"]["resin_ml"], abs=0.051)
+    # the filament: the printing estimate of what is printed (walls and infill), less than solid plastic
     prints = {n: e["print_volume_cm3"] for n, e in doc["parts"].items() if "print_volume_cm3" in e}
-    assert m["filament"]["g"] == pytest.approx(materials.filament_grams(prints, 1.24), abs=0.051)
+    assert m["filament"]["g"] == pytest.approx(doc["printing"]["total"]["filament_g"], abs=0.051)
+    assert m["filament"]["source"] == materials.PRINTING_ESTIMATE and not m["filament"]["upper_bound"]
+    assert 0 < m["filament"]["g"] < materials.filament_grams(prints, 1.24)
     assert m["cost"]["mold"] is None  # no prices given
     assert "Give --silicone-price" in ins
     assert doc["metrics"]["contact_angles"]["all"]["faces"] > 0

@@ -12,6 +12,7 @@ import pytest
 import trimesh
 from conftest import run_cli
 
+from vdbmold import params
 from vdbmold.report import instructions, viewer
 from vdbmold.report import page as report
 from vdbmold.report.design_folder import DesignFolder
@@ -64,8 +65,10 @@ def test_design_writes_the_report_and_the_instructions(default_design):
     doc = json.loads((out / "design.json").read_text())
     for k, v in doc["parameters"].items():  # every effective parameter, with its value
         shown = "null (not set)" if v is None else str(v).lower() if isinstance(v, bool) else str(v)
-        if isinstance(v, list):  # a ratio, [A, B], shown A:B
+        if isinstance(v, list) and params.table()[k].kind == "ratio":  # [A, B], shown A:B
             shown = ":".join(f"{x:g}" for x in v)
+        elif isinstance(v, list):  # the bed: 250 x 210 x 220
+            shown = " x ".join(f"{x:g}" for x in v)
         assert f"<code>{k}</code></td><td>{shown}</td>" in page, k
     for f in ("object_parting.png", "silicone_1.png", "silicone_2.png", "resin.png", "direction_maps.png"):
         assert (out / "figures" / f).stat().st_size > 10000
@@ -282,7 +285,7 @@ def test_report_and_instructions_use_the_parts_when_they_are_there(parts_design)
     assert "Parts not built" not in page and "not built" not in page.split('id="view"')[0]
     assert "silicone_1.stl: Euler characteristic 2 (a ball&#x27;s surface: 2), 1 body(ies), closed" in page
     assert "voxel: the exact boolean failed" in page and "12 mm^2" in page
-    assert "max 0.40 mm, mean 0.10 mm" in page and "4.5 mm at (1.0, 1.0, 1.0) mm" in page
+    assert "max 0.40 mm, mean 0.10 mm" in page and "4.50 mm at (1.0, 1.0, 1.0) mm" in page  # to 0.01 mm
     assert "assembly.glb (decimated for the page)" in page
 
 

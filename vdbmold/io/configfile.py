@@ -59,7 +59,7 @@ def read(path: str | Path) -> dict:
         if name not in known:
             unknown.append(str(key))
             continue
-        if isinstance(value, dict) or (isinstance(value, list) and spec[name].kind != "ratio"):
+        if isinstance(value, dict) or (isinstance(value, list) and spec[name].kind not in ("ratio", "bed")):
             raise InputError(f"--config {path}: {key} must be a single value, not a {type(value).__name__}")
         out[name] = value
     if unknown:

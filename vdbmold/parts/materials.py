@@ -118,6 +118,24 @@ def summary(
     }
 
 
+#: Where the filament grams come from when the parts were sliced or estimated (design.json `printing`).
+PRINTING_SLICED = "the slicer's filament for what is printed (the faster metamold form), design.json printing.total"
+PRINTING_ESTIMATE = "estimated from the parts' perimeters and infill (not sliced), design.json printing.total"
+
+
+def printing_source(total: dict) -> str:
+    """The filament's source of design.json's `printing.total`: sliced, or the estimate."""
+    return PRINTING_ESTIMATE if total["estimate"] else PRINTING_SLICED
+
+
+def with_filament(doc: dict, total: dict, params: dict) -> dict:
+    """design.json's `materials` `doc` again with the filament of `printing.total` (`vdbmold slice`
+    replaces the estimate with the slicer's grams), rounded as design.json keeps it."""
+    ml = {pc["piece"]: pc["ml"] for pc in doc["silicone"]["pieces"]}
+    plates = doc["filament"]["g_with_plates"]
+    return rounded(summary(ml, doc["resin"]["ml"], total["filament_g"], params, printing_source(total), plates))
+
+
 #: The keys of `summary` that are masses (g) or volumes (ml), rounded to 0.1 in design.json.
 MASSES = ("ml", "g", "mix_ml", "mix_g", "part_a_g", "part_b_g", "g_with_plates")
 

@@ -18,14 +18,17 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vdbmold import config
-from vdbmold.params import defaults, ratio_text
+from vdbmold.params import defaults
 from vdbmold.parts import materials
 from vdbmold.report.design_folder import DesignFolder
+from vdbmold.report.printing_notes import printer_lines, printing_lines
+from vdbmold.report.shopping import shopping, weigh_line
 
 #: What a printed part is for, by name prefix; the suggested material and settings.
 PRINT_ADVICE = {
-    "shell": "PLA or PETG, 3 or more perimeters, 25 % infill or more (the shell must not flex under the resin)",
-    "metamold": "PLA or PETG, 2-3 perimeters; sand the faces the silicone touches if you want them glossy",
+    "shell": "PLA or PETG, {0} or more perimeters, {1} % infill or more (the shell must not flex under the resin)",
+    "metamold": "PLA or PETG, {0} perimeters, {1} % infill; sand the faces the silicone touches if you want them glossy",
+    "pins": "PLA or PETG, {0} perimeters, {1} % infill",
 }
 FALLBACK_ADVICE = "PLA or PETG"
 #: The order of the printed parts in the list (then any others, alphabetically).
@@ -160,74 +163,6 @@ def _materials(folder: DesignFolder, fx: dict) -> dict:
     )
 
 
-def weigh_line(what: str, m: dict, ratio: list, option: str) -> str:
-    """'Weigh 412 g of part A and 412 g of part B (mix ratio 1:1 by weight, ...)' for one pour
-    `m` (materials.mix) of `what` (silicone, resin) mixed at `ratio`; `option` sets the ratio."""
-    r = ratio_text(ratio)
-    default = (
-        f"vdbmold's default: use the ratio on your {what}'s datasheet, {option} A:B"
-        if [float(x) for x in ratio] == [1.0, 1.0]
-        else f"as set with {option}"
-    )
-    if m.get("part_a_g") is None:
-        return f"Mix parts A and B of the {what} at {r} by weight ({default})."
-    return (
-        f"Weigh {m['part_a_g']:.0f} g of part A and {m['part_b_g']:.0f} g of part B "
-        f"({m['mix_g']:.0f} g together, the {config.MIX_ALLOWANCE * 100:.0f} % allowance included; mix ratio {r} by "
-        f"weight, {default})."
-    )
-
-
-def money(x: float | None) -> str:
-    """A cost in the prices' currency (no symbol assumed): '12.34'."""
-    return f"{x:.2f}" if x is not None else "n/a"
-
-
-def shopping(fx: dict) -> list[str]:
-    """What to buy for the mold and for each cast, in grams, and what it costs where the prices
-    are given (--silicone-price, --resin-price, --filament-price, per kg)."""
-    m = fx["materials"]
-    sil, res, fil = m["silicone"], m["resin"], m["filament"]
-    c, pr = m["cost"], m["prices_per_kg"]
-    lines = []
-    if sil.get("mix_g") is not None:
-        lines.append(
-            f"Silicone for the mold (both pieces, {m['allowance'] * 100:.0f} % allowance included): {sil['mix_g']:.0f} g, "
-            f"{sil['part_a_g']:.0f} g of part A and {sil['part_b_g']:.0f} g of part B at {ratio_text(sil['mix_ratio'])} "
-            f"by weight"
-            + (f"; cost {money(c['mold_silicone'])} at {pr['silicone']:g} per kg" if pr["silicone"] is not None else "")
-            + "."
-        )
-    if res.get("mix_g") is not None:
-        lines.append(
-            f"Resin per cast ({m['allowance'] * 100:.0f} % allowance included): {res['mix_g']:.0f} g, {res['part_a_g']:.0f} g "
-            f"of part A and {res['part_b_g']:.0f} g of part B at {ratio_text(res['mix_ratio'])} by weight"
-            + (f"; cost {money(c['cast_resin'])} per cast at {pr['resin']:g} per kg" if pr["resin"] is not None else "")
-            + "."
-        )
-    if fil.get("g") is not None:
-        lines.append(
-            f"Filament for the printed parts (shells, block metamolds, pins): at most {fil['g']:.0f} g"
-            + (
-                f", {fil['g_with_plates']:.0f} g with the metamolds' plates instead of the blocks"
-                if fil.get("g_with_plates")
-                else ""
-            )
-            + f" ({fil['source']})"
-            + (
-                f"; cost at most {money(c['mold_filament'])} at {pr['filament']:g} per kg"
-                if pr["filament"] is not None
-                else ""
-            )
-            + "."
-        )
-    if c.get("mold") is not None:
-        lines.append(f"The mold costs {money(c['mold'])} (silicone and filament, in the currency of the prices).")
-    if not any(v is not None for v in pr.values()):
-        lines.append("Give --silicone-price, --resin-price and --filament-price (per kg) for the costs.")
-    return lines
-
-
 def openings(folder: DesignFolder, part: str) -> tuple[list[dict], list[dict]]:
     """Pour holes and vents of `part` ('silicone_1', 'silicone_2', 'resin'): two lists of
     {position, direction?, diameter_mm?}. From the fabrication (the real holes) where it has
@@ -251,7 +186,11 @@ def _opening(h: dict) -> str:
 def printed_parts(folder: DesignFolder) -> list[dict]:
     """Rows of the print list: every printed part in the folder (design.json parts, or files)."""
     parts = folder.parts
-    names = [n for n, p in parts.items() if p.get("material") == "printed" or n.startswith(("shell", "metamold"))]
+    names = [
+        n
+        for n, p in parts.items()
+        if (p.get("material") == "printed" or n.startswith(("shell", "metamold"))) and not n.startswith("pin_")
+    ]
     for n in PRINT_ORDER:  # files present without an entry
         if n not in names and (folder.has(f"{n}.stl") or folder.has(f"{n}.3mf")):
             names.append(n)
@@ -266,6 +205,7 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
             if f.endswith(".3mf") or up is not None
             else "flat base on the bed"
         )
+        kind = n.split("_")[0]
         role = p.get("role") or n.replace("_", " ")
         if n.endswith("_plate"):
             role += f" (uses less material than {n[:-6]}: print one or the other)"
@@ -274,12 +214,61 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
                 "part": n,
                 "file": f,
                 "role": role,
-                "material": p.get("print_material") or PRINT_ADVICE.get(n.split("_")[0], FALLBACK_ADVICE),
-                "orientation": orient,
+                "material": p.get("print_material") or _advice(kind),
+                "orientation": orient + _fit(p.get("bed"), folder.get("printer", "bed_mm")),
                 "print_volume_cm3": _num(p.get("print_volume_cm3")),
+                **_time_and_filament((folder.get("printing", "files") or {}).get(f)),
+            }
+        )
+    if any(n.startswith("pin_") for n in parts):  # the pins: one plate, one row
+        rows.append(
+            {
+                "part": "pins",
+                "file": "pins.3mf",
+                "role": f"the {sum(n.startswith('pin_') for n in parts)} channel pins, all on one plate "
+                "(they plug the pour hole and vents)",
+                "material": _advice("pins"),
+                "orientation": "lying on the bed, as placed in the file",
+                "print_volume_cm3": sum(
+                    _num(p.get("print_volume_cm3")) or 0 for n, p in parts.items() if n.startswith("pin_")
+                ),
+                **_time_and_filament((folder.get("printing", "files") or {}).get("pins.3mf")),
             }
         )
     return rows
+
+
+def _advice(kind: str) -> str:
+    """The material, perimeters and infill advised for a kind of printed part (shell, metamold,
+    pins), the slicer's settings too (config.PRINT_SETTINGS)."""
+    if kind not in PRINT_ADVICE:
+        return FALLBACK_ADVICE
+    return PRINT_ADVICE[kind].format(*config.PRINT_SETTINGS[kind])
+
+
+def _fit(bed: dict | None, bed_mm: list | None) -> str:
+    """'; fits the 250 x 210 x 220 mm bed, turned 38.5 deg' from a part's design.json `bed`."""
+    if not isinstance(bed, dict) or not bed_mm:
+        return ""
+    size = " x ".join(f"{float(x):g}" for x in bed_mm)
+    if not bed.get("fits"):
+        least = " x ".join(f"{float(x):g}" for x in bed.get("smallest_bed_mm") or [])
+        return f"; DOES NOT FIT the {size} mm bed (the smallest bed that holds it: {least} mm)"
+    turn = f", turned {bed['turn_deg']:g} deg about the vertical" if bed.get("turn_deg") else ""
+    return f"; fits the {size} mm bed as it lies in the file{turn} ({bed.get('base', 'its flat face')} down)"
+
+
+def _time_and_filament(r: dict | None) -> dict:
+    """A print file's time and filament as the instructions give them (design.json `printing`)."""
+    if not isinstance(r, dict) or _num(r.get("time_s")) is None:
+        return {"print_time": None, "filament": None, "estimate": None}
+    est = bool(r.get("estimate"))
+    return {
+        "print_time": ("about " if est else "") + f"{r['time']}" + (" (estimate)" if est else " (sliced)"),
+        "filament": f"{r['filament_g']:.0f} g = {r['filament_m']:.1f} m = {r['filament_cm3']:.0f} cm^3"
+        + f" at {r.get('infill_pct', '?')} % infill",
+        "estimate": est,
+    }
 
 
 def _pull(folder: DesignFolder, name: str) -> np.ndarray | None:
@@ -306,7 +295,7 @@ def build(folder: DesignFolder, figures: dict | None = None) -> Instructions:
             "below say what to do with them, and the volumes come from the voxel design."
         )
     rows = printed_parts(folder)
-    steps = [_print_step(rows, figures)]
+    steps = [_print_step(rows, figures, folder)]
     for k in (1, 2):
         steps += [_assemble_step(k), _pour_silicone_step(folder, k, fx, figures)]
     steps += [
@@ -325,13 +314,20 @@ def build(folder: DesignFolder, figures: dict | None = None) -> Instructions:
     return Instructions(rows, steps, fx, notes, shopping(fx))
 
 
-def _print_step(rows: list, figures: dict) -> Step:
-    """Print the parts: one line per printed part (file, role, material, orientation, volume)."""
+def _print_step(rows: list, figures: dict, folder: DesignFolder | None = None) -> Step:
+    """Print the parts: one line per printed part (file, role, material, orientation, volume,
+    print time and filament), the total, the faster form of each metamold, and the printer."""
     items = [
         f"{r['file']}: {r['role']}; {r['material']}; {r['orientation']}"
-        + (f"; about {r['print_volume_cm3']:.0f} cm^3 of filament" if r["print_volume_cm3"] else "")
+        + (
+            f"; {r['print_time']}; filament {r['filament']}"
+            if r.get("print_time")
+            else (f"; {r['print_volume_cm3']:.0f} cm^3 solid" if r["print_volume_cm3"] else "")
+        )
         for r in rows
     ]
+    if folder is not None:
+        items += printing_lines(folder) + printer_lines(folder)
     return Step(
         "Print the parts",
         items or [f"shell_1, metamold_1, shell_2, metamold_2 {LATER}"],
@@ -529,10 +525,16 @@ def markdown(folder: DesignFolder, ins: Instructions) -> str:
         out += [f"> {n}", ""]
     out += ["## What to print", ""]
     if ins.prints:
-        out += ["| file | part | material | orientation | print volume |", "|---|---|---|---|---|"]
+        out += [
+            "| file | part | material | orientation | print volume | print time | filament |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for r in ins.prints:
             vol = f"{r['print_volume_cm3']:.0f} cm^3" if r["print_volume_cm3"] else "-"
-            out.append(f"| `{r['file']}` | {r['role']} | {r['material']} | {r['orientation']} | {vol} |")
+            out.append(
+                f"| `{r['file']}` | {r['role']} | {r['material']} | {r['orientation']} | {vol} | "
+                f"{r.get('print_time') or '-'} | {r.get('filament') or '-'} |"
+            )
     else:
         out.append("Parts not built: no printable part is in this folder yet.")
     out += ["", "## What to buy", ""]

@@ -11,7 +11,7 @@ import numpy as np
 import trimesh
 
 from vdbmold.params import ratio_text
-from vdbmold.report import instructions
+from vdbmold.report import instructions, shopping
 from vdbmold.report.design_folder import DesignFolder
 from vdbmold.report.instructions import Instructions
 
@@ -223,7 +223,7 @@ def _material_rows(m: dict) -> list[tuple[str, str, str]]:
             rows.append(
                 (
                     what,
-                    instructions.money(c[key]),
+                    shopping.money(c[key]),
                     f"{pr[price]:g} per kg (--{price}-price)" if price else "silicone and filament",
                 )
             )
@@ -261,6 +261,20 @@ def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str
     ]
     if not ins.prints:
         rows.append(("print volume per part", "parts not built", "fabrication stage"))
+    pr = folder.get("printing")
+    if isinstance(pr, dict) and isinstance(pr.get("total"), dict):
+        src = f"sliced ({pr.get('slicer')})" if pr.get("sliced") else f"estimate ({pr.get('reason')})"
+        rows += [
+            (f"print time of {r['file']}", r["print_time"], r["filament"]) for r in ins.prints if r.get("print_time")
+        ]
+        t = pr["total"]
+        rows.append(
+            (
+                "print time and filament in all",
+                f"{t['time']}, {t['filament_g']:.0f} g = {t['filament_m']:.1f} m = {t['filament_cm3']:.0f} cm^3",
+                src + " for " + ", ".join(t["files"]),
+            )
+        )
     th = folder.fabrication.get("thinnest") if isinstance(folder.fabrication.get("thinnest"), dict) else None
     if th:
         for key, what in (("silicone", "thinnest silicone"), ("printed", "thinnest printed wall")):
@@ -268,7 +282,7 @@ def _fabrication_rows(folder: DesignFolder, ins: Instructions) -> list[tuple[str
             rows.append(
                 (
                     what,
-                    with_unit(th.get(f"{key}_mm"), "{:.1f}", "mm")
+                    with_unit(th.get(f"{key}_mm"), "{:.2f}", "mm")
                     + (f" at {instructions.pos(at)}" if at is not None else ""),
                     "fabrication",
                 )

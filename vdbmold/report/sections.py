@@ -12,7 +12,7 @@ import base64
 import html
 
 from vdbmold import params
-from vdbmold.report import instructions, viewer
+from vdbmold.report import instructions, shopping, viewer
 from vdbmold.report.design_folder import DesignFolder
 from vdbmold.report.figures import FIGURES
 from vdbmold.report.instructions import Instructions
@@ -214,7 +214,7 @@ def _steps_html(folder, ins):
         out.append("<h3>What to print</h3>")
         out.append(
             _table(
-                ["file", "part", "material", "orientation", "print volume"],
+                ["file", "part", "material", "orientation", "print volume", "print time", "filament"],
                 [
                     [
                         f"<code>{E(r['file'])}</code>",
@@ -222,6 +222,8 @@ def _steps_html(folder, ins):
                         E(r["material"]),
                         E(r["orientation"]),
                         with_unit(r["print_volume_cm3"], "{:.0f}", "cm^3") if r["print_volume_cm3"] else "-",
+                        E(r.get("print_time") or "-"),
+                        E(r.get("filament") or "-"),
                     ]
                     for r in ins.prints
                 ],
@@ -321,7 +323,7 @@ def summary(folder: DesignFolder, ins: Instructions) -> str:
         cells.append(
             (
                 "cost",
-                f"mold {instructions.money(cost.get('mold'))}, cast {instructions.money(cost.get('cast_resin'))}",
+                f"mold {shopping.money(cost.get('mold'))}, cast {shopping.money(cost.get('cast_resin'))}",
             )
         )
     cells.append(("parts", "built" if folder.parts_built else '<span class="bad">not built</span>'))
@@ -356,6 +358,8 @@ def parameter_rows(parameters: dict) -> list[list[str]]:
         spec = params.table().get(k)
         if spec is not None and spec.kind == "ratio" and isinstance(v, list):
             val = params.ratio_text(v)
+        elif isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) for x in v):
+            val = " x ".join(f"{x:g}" for x in v)  # the bed: 250 x 210 x 220
         rows.append([k, val, unit, what])
     return rows
 
