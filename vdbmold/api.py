@@ -23,7 +23,7 @@ import numpy as np
 
 from vdbmold import memory, pipeline
 from vdbmold import params as params_mod
-from vdbmold.analysis import release, solid
+from vdbmold.analysis import gaps, release, solid
 from vdbmold.batch import runner as batch_runner
 from vdbmold.errors import InputError, StageError
 from vdbmold.io import atomic, load, vdb
@@ -64,6 +64,8 @@ class MeshInfo:
         None when the mesh was refused before
     grid : that grid, or None
     solid : the solid's report (analysis.solid.make_solid), or None
+    gaps : the gaps between the bodies and the slots inside one (analysis.gaps.measure: design.json's
+        input.gaps), or None when the mesh was refused before
     verdict : "go ahead", "refuse" or "stop at the solid"
     reason : why it would refuse or stop (one line), or the note it would go ahead with ("" if none)
     """
@@ -73,6 +75,7 @@ class MeshInfo:
     memory: dict | None = None
     grid: object = None
     solid: dict | None = None
+    gaps: dict | None = None
     verdict: str = "go ahead"
     reason: str = ""
 
@@ -100,8 +103,14 @@ def info(
         result.verdict, result.reason = "refuse", m.refusal
         return result
     state = Design(p)
-    state.add(mesh=m)
     try:
+        # measured first (refused after, so that the record is kept), bridged as design would
+        m, result.gaps = gaps.examine(
+            m, dict(p, gaps=p["gaps"] if p["gaps"] == "fuse" else "report"), pipeline.planned_voxel_size(m.vertices, p)
+        )
+        result.mesh = m
+        state.add(mesh=m, gaps=result.gaps)
+        gaps.check_thin(result.gaps, p["gaps"])
         pipeline.stage_grid(state)
     except InputError as exc:
         result.verdict, result.reason = "refuse", str(exc)

@@ -19,6 +19,7 @@ from rich.progress import Progress as RichProgress
 from rich.text import Text
 
 from vdbmold import __version__, api, params
+from vdbmold.analysis import gaps
 from vdbmold.errors import VdbmoldError, one_line
 from vdbmold.io import atomic, configfile
 from vdbmold.pipeline import DESIGN_STEPS
@@ -347,6 +348,8 @@ def cmd_info(args: argparse.Namespace) -> int:
             print(f"    - {rep['what']}: {rep['count']} ({rep['detail']})")
     else:
         print("  repairs          none needed")
+    if i.gaps is not None:
+        _print_gaps(i.gaps)
     if i.memory is not None:
         g, est = i.grid, i.memory
         limit = f"{est['limit_mb'] / 1024:.1f} GB ({est['limit']})" if est["limit_mb"] else est["limit"]
@@ -370,6 +373,32 @@ def cmd_info(args: argparse.Namespace) -> int:
     else:
         print(f"  design           would {i.verdict}: {i.reason}")
     return 0
+
+
+def _print_gaps(g: dict) -> None:
+    """info's lines on the gaps between the bodies and the slots inside one (analysis/gaps.py)."""
+    if not g["measured"]:
+        print(f"  gaps             not measured: {g['why']}")
+        return
+    print(f"  bodies           {g['bodies']} (of {g['parts']} connected parts)")
+    ms = g["min_silicone_mm"]
+    for b in g.get("bridged", []):
+        print(f"  bridged          {gaps.where(b)}: {b['area_mm2'] / 100:.2f} cm^2 filled (--gaps fuse)")
+    between = g["between_bodies"]
+    if g["bodies"] > 1 and not between:
+        print(f"  gaps             none narrower than {g['reach_mm']:.3g} mm between the bodies")
+    for b in between[:5]:
+        print(
+            f"  gap              {gaps.where(b)}"
+            + (f" (thinner than --min-silicone {ms:g} mm)" if b["gap_mm"] < ms else "")
+        )
+    if len(between) > 5:
+        print(f"                   and {len(between) - 5} more pair(s) of bodies closer than {g['reach_mm']:.3g} mm")
+    for s in g["slots"][:3]:
+        x = s["at_mm"]
+        print(
+            f"  slot             {s['width_mm']:.2f} mm wide inside body {s['body']} at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) mm"
+        )
 
 
 def cmd_design(args: argparse.Namespace) -> int:

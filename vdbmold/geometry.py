@@ -1,5 +1,6 @@
-"""Small geometry helpers that several stages share: frames and directions on the sphere, and
-the vertex clustering that coarsens a surface (the pouring stage's, the report's 3D view).
+"""Small geometry helpers that several stages share: frames and directions on the sphere, the
+vertex clustering that coarsens a surface (the pouring stage's, the report's 3D view), and the
+closest point of a triangle (the gaps between the input's bodies, the parts' fidelity check).
 
 Directions are unit vectors in the input's frame; nothing here depends on a grid.
 """
@@ -79,3 +80,40 @@ def unique_rows(rows: np.ndarray, **kw: bool) -> tuple:
     if float(span[0]) * float(span[1]) * float(span[2]) >= 2.0**62:
         return np.unique(rows, axis=0, **kw)
     return np.unique((rows[:, 0] * span[1] + rows[:, 1]) * span[2] + rows[:, 2], **kw)
+
+
+def closest_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The closest point of each triangle (a, b, c) to each p, row by row (Ericson, Real-Time
+    Collision Detection, 5.1.5: by the Voronoi region of the triangle that p projects into)."""
+
+    def dot(u, v):
+        return np.einsum("ij,ij->i", u, v)
+
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = dot(ab, ap), dot(ac, ap)
+    bp = p - b
+    d3, d4 = dot(ab, bp), dot(ac, bp)
+    cp = p - c
+    d5, d6 = dot(ab, cp), dot(ac, cp)
+    va = d3 * d6 - d5 * d4
+    vb = d5 * d2 - d1 * d6
+    vc = d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        v = np.where(denom != 0, vb / denom, 0.0)
+        w = np.where(denom != 0, vc / denom, 0.0)
+        out = a + v[:, None] * ab + w[:, None] * ac  # inside the face
+        # edges (checked before vertices, which override them)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
+        out = np.where(on_bc[:, None], b + np.nan_to_num(t_bc)[:, None] * (c - b), out)
+        t_ac = d2 / (d2 - d6)
+        on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
+        out = np.where(on_ac[:, None], a + np.nan_to_num(t_ac)[:, None] * ac, out)
+        t_ab = d1 / (d1 - d3)
+        on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
+        out = np.where(on_ab[:, None], a + np.nan_to_num(t_ab)[:, None] * ab, out)
+    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
+    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
+    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
+    return out

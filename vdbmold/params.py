@@ -91,6 +91,9 @@ PARAMETERS: list[Param] = [
       commands=("design", "info")),
     P("debris", "float", 0.01, "drop solid parts smaller than this share of the largest", "input",
       "of the largest part", lo=0, hi=1, hi_open=True, metavar="F", commands=("design", "info")),
+    P("gaps", "choice", "refuse", "bodies of the input closer than --min-silicone (silicone too thin to cast and "
+      "demold): refuse them, or fuse them (bridged there, they cast as one piece and will not move)", "input",
+      choices=("refuse", "fuse"), commands=("design", "info")),
     # --- the grid
     P("voxel_size", "float", None, "voxel size h (overrides --resolution)", "grid", "mm", lo=0, lo_open=True,
       metavar="MM", optional=True, exclusive="grid", commands=("design", "info")),
@@ -154,7 +157,8 @@ PARAMETERS: list[Param] = [
     P("plate_thickness", "float", 3.0, "the material-saving metamolds' plate", "parts", "mm", lo=0.5, hi=50,
       metavar="MM"),
     P("min_silicone", "float", 1.5, "the thinnest silicone that can be cast and demolded: a piece's walls and lips "
-      "thinner than this are reported", "parts", "mm", lo=0, lo_open=True, hi=50, metavar="MM"),
+      "thinner than this are reported, gaps between bodies thinner than this refused (--gaps)", "parts", "mm", lo=0,
+      lo_open=True, hi=50, metavar="MM", commands=("design", "info")),
     # --- materials
     P("silicone_density", "float", 1.15, "for the silicone masses (platinum-cure mold silicones: 1.08-1.24)",
       "materials", "g/ml", lo=0.1, hi=10, metavar="G_ML"),

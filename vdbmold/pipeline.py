@@ -17,9 +17,21 @@ import numpy as np
 
 from vdbmold import config, memory
 from vdbmold import params as params_mod
-from vdbmold.analysis import cut_mesh, escape, hull, loop_test, parting, pouring, refine, release, smoothing, solid
+from vdbmold.analysis import (
+    cut_mesh,
+    escape,
+    gaps,
+    hull,
+    loop_test,
+    parting,
+    pouring,
+    refine,
+    release,
+    smoothing,
+    solid,
+)
 from vdbmold.errors import InputError, StageError, one_line
-from vdbmold.grid import grid_extent, grid_for_bounds
+from vdbmold.grid import grid_extent, grid_for_bounds, grid_shape
 from vdbmold.io import atomic
 from vdbmold.io import load as load_mod
 from vdbmold.parts import build, describe, verify
@@ -32,11 +44,38 @@ Progress = Callable[[str, str, float | None], None]
 
 
 def stage_load(design: Design) -> None:
-    """Read, scale, diagnose and repair the input mesh."""
+    """Read, scale, diagnose and repair the input mesh; measure the gaps between its bodies (refused
+    below --min-silicone, or bridged with --gaps fuse: analysis/gaps.py)."""
     p = design.params
     mesh = load_mod.load(design.input_path, size=design.size, units=design.units, params=p)
-    design.add(mesh=mesh)
+    mesh, gap_record = gaps.examine(mesh, p, planned_voxel_size(mesh.vertices, p))
+    design.add(mesh=mesh, gaps=gap_record)
     design.notes.extend(mesh.warnings)
+    for b in gap_record.get("bridged", []):
+        design.notes.append(
+            f"--gaps fuse bridged {gaps.where(b)} ({b['area_mm2'] / 100:.2f} cm^2 filled): they cast as one "
+            "piece, and the cast parts will not move"
+        )
+    for s in gap_record.get("slots", [])[:1]:
+        x = s["at_mm"]
+        design.notes.append(
+            f"a slot inside body {s['body']} is {s['width_mm']:.2f} mm wide at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) mm "
+            f"(narrower than {gap_record['reach_mm'] / 1.5:.2g} mm); the cast copy will have it filled where the "
+            "grid closes it"
+        )
+
+
+def _mold_box(vertices: np.ndarray, p: dict) -> tuple[np.ndarray, float]:
+    """(bounds (2, 3) of the object, the grid's margin round it, mm)."""
+    return np.array([vertices.min(axis=0), vertices.max(axis=0)]), p["silicone_thickness"] + p["shell_thickness"]
+
+
+def planned_voxel_size(vertices: np.ndarray, p: dict) -> float:
+    """The voxel size the grid takes from --voxel-size or --resolution (grid.grid_for_bounds)."""
+    if p["voxel_size"] is not None:
+        return float(p["voxel_size"])
+    lo, hi = grid_extent(*_mold_box(vertices, p))
+    return float((hi - lo).max()) / (int(p["resolution"]) - 4)
 
 
 def stage_grid(design: Design) -> None:
@@ -44,13 +83,28 @@ def stage_grid(design: Design) -> None:
     take on it (memory.py): a run that would exceed --max-memory stops here, before any grid-sized
     array is allocated, with the voxel size that would fit."""
     p = design.params
-    v = design.mesh.vertices
-    bounds = np.array([v.min(axis=0), v.max(axis=0)])
-    margin = p["silicone_thickness"] + p["shell_thickness"]
-    grid = grid_for_bounds(bounds, margin, voxel_size=p["voxel_size"], resolution=p["resolution"])
+    bounds, margin = _mold_box(design.mesh.vertices, p)
     lo, hi = grid_extent(bounds, margin)
     triangles = int(len(design.mesh.faces))
     run = design.stages if design.has("stages") else STAGE_NAMES
+    voxel = p["voxel_size"]
+    if design.has("gaps"):
+        planned = planned_voxel_size(design.mesh.vertices, p)
+        limit = memory.limit_mb(p["max_memory"])[0]
+
+        def fits(h: float) -> bool:
+            return memory.estimate(grid_shape(hi - lo, h), h, triangles, p, run)["peak_mb"] <= limit
+
+        finer = gaps.resolving_voxel(design.gaps, p, planned, fits)
+        if finer is not None:
+            voxel = finer
+            g = next(x for x in design.gaps["between_bodies"] if x["gap_mm"] >= p["min_silicone"])
+            design.notes.append(
+                f"{gaps.where(g)}: a {planned:.3g} mm voxel (--resolution {p['resolution']}) cannot resolve it, so "
+                f"the grid takes {finer:g} mm voxels, three across the gap"
+            )
+            design.add(gap_voxel={"voxel_size_mm": finer, "instead_of_mm": planned, "gap": g})
+    grid = grid_for_bounds(bounds, margin, voxel_size=voxel, resolution=p["resolution"])
     est = memory.estimate(grid.shape, grid.voxel_size, triangles, p, run)
     limit, source = memory.limit_mb(p["max_memory"])
     est.update(limit_mb=round(limit, 1) if np.isfinite(limit) else None, limit=source)

@@ -89,6 +89,11 @@ def _input_section(design: Design) -> dict:
         # the share of the solid's surface that no input triangle lies near (solid.make_solid)
         "invented_share": design.solid_report.get("invented_share") if design.has("solid_report") else None,
         "invented_area": design.solid_report.get("invented_area_mm2") if design.has("solid_report") else None,
+        # the gaps between the bodies and the slots inside one, measured before the grid (analysis/gaps.py),
+        # what --gaps fuse bridged, and the finer voxel a gap the grid could not resolve made it take
+        "gaps": dict(design.gaps, voxel=design.gap_voxel if design.has("gap_voxel") else None)
+        if design.has("gaps")
+        else None,
     }
 
 

@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from vdbmold import config
 from vdbmold.analysis.cut_mesh import TAG_MEMBRANE
+from vdbmold.geometry import closest_on_triangles
 from vdbmold.grid import Grid
 from vdbmold.kernels.rays import build_bvh, first_hits
 from vdbmold.parts import checks
@@ -276,7 +277,7 @@ def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> 
         for lo in range(0, len(key), 1 << 20):
             kk = key[lo : lo + (1 << 20)]
             pp, tri = kk // nt, t[kk % nt]
-            d = np.linalg.norm(p[pp] - _closest_on_triangles(p[pp], tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
+            d = np.linalg.norm(p[pp] - closest_on_triangles(p[pp], tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
             np.minimum.at(best, pp, d)
 
     todo, reach = np.arange(len(p)), None
@@ -291,7 +292,7 @@ def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> 
         dk, ik = tree.query(p[todo], k=k, workers=-1)
         if reach is None:  # d_up: the distance to the nearest sample's triangle, at least the true one
             tri = t[owner[ik[:, 0]]]
-            d_up = np.linalg.norm(p - _closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
+            d_up = np.linalg.norm(p - closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
             best = d_up.copy()
             reach = np.minimum(d_up, cap) + 2 * s
         # a triangle can be nearest only if one of its samples is within d_up + its cover
@@ -302,43 +303,6 @@ def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> 
             break
         todo, reach = todo[more], reach[more]
     return best
-
-
-def _closest_on_triangles(p, a, b, c):
-    """The closest point of each triangle (a, b, c) to each p, row by row (Ericson, Real-Time
-    Collision Detection, 5.1.5: by the Voronoi region of the triangle that p projects into)."""
-
-    def dot(u, v):
-        return np.einsum("ij,ij->i", u, v)
-
-    ab, ac, ap = b - a, c - a, p - a
-    d1, d2 = dot(ab, ap), dot(ac, ap)
-    bp = p - b
-    d3, d4 = dot(ab, bp), dot(ac, bp)
-    cp = p - c
-    d5, d6 = dot(ab, cp), dot(ac, cp)
-    va = d3 * d6 - d5 * d4
-    vb = d5 * d2 - d1 * d6
-    vc = d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        v = np.where(denom != 0, vb / denom, 0.0)
-        w = np.where(denom != 0, vc / denom, 0.0)
-        out = a + v[:, None] * ab + w[:, None] * ac  # inside the face
-        # edges (checked before vertices, which override them)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        on_bc = (va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0)
-        out = np.where(on_bc[:, None], b + np.nan_to_num(t_bc)[:, None] * (c - b), out)
-        t_ac = d2 / (d2 - d6)
-        on_ac = (vb <= 0) & (d2 >= 0) & (d6 <= 0)
-        out = np.where(on_ac[:, None], a + np.nan_to_num(t_ac)[:, None] * ac, out)
-        t_ab = d1 / (d1 - d3)
-        on_ab = (vc <= 0) & (d1 >= 0) & (d3 <= 0)
-        out = np.where(on_ab[:, None], a + np.nan_to_num(t_ab)[:, None] * ab, out)
-    out = np.where(((d6 >= 0) & (d5 <= d6))[:, None], c, out)
-    out = np.where(((d3 >= 0) & (d4 <= d3))[:, None], b, out)
-    out = np.where(((d1 <= 0) & (d2 <= 0))[:, None], a, out)
-    return out
 
 
 def fidelity(
