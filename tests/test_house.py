@@ -18,6 +18,7 @@ LATE_IMPORTS: dict[str, str] = {
     "vdbmold.io.vdb:openvdb": "OpenVDB comes from the OS under one of two names; a missing one is told with its fix",
     "vdbmold.io.vdb:pyopenvdb": "the name OpenVDB 10 and 11 give it (Debian 12's python3-openvdb)",
     "vdbmold.parts.meshes:manifold3d": "only the parts need it; where it is missing they stop with how to get it",
+    "vdbmold.analysis.gaps:manifold3d": "only --gaps fuse needs it (the bodies united with their bridges)",
     "vdbmold.batch.cluster:distributed": "only a batch on a Dask cluster needs it, and it is slow to import",
 }
 

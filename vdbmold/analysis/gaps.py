@@ -36,6 +36,9 @@ from vdbmold.io.mesh_topology import components
 #: About this many surface samples (the sampling step follows from the surface's area).
 SAMPLES = 200_000
 
+#: The sampling step is this many times finer than the widest gap looked for, at most.
+STEPS_IN_REACH = 8
+
 #: Vertices taken as samples as well when the mesh has no more than this many (corners of CAD
 #: meshes; a scan's vertices are dense enough that its samples cover them).
 VERTEX_SAMPLES = 200_000
@@ -47,14 +50,15 @@ NEIGHBOURS = 8
 LISTED = 10
 
 
-def _samples(v: np.ndarray, f: np.ndarray, seed: int = 0) -> tuple:
+def _samples(v: np.ndarray, f: np.ndarray, reach: float, seed: int = 0) -> tuple:
     """(points (n, 3), owning triangle (n,), area each stands for (n,), step mm): random points
     on every triangle, as many as its area over the step squared (one at least), and the vertices
-    of a small mesh."""
+    of a small mesh. The step gives about SAMPLES points, and is STEPS_IN_REACH times finer than
+    `reach` at most (finer ones would only slow the search: the distances are exact to triangles)."""
     t = v[f]
     cross = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
     area = np.linalg.norm(cross, axis=1) / 2
-    step = max(float(np.sqrt(area.sum() / SAMPLES)), 1e-6)
+    step = max(float(np.sqrt(area.sum() / SAMPLES)), reach / STEPS_IN_REACH, 1e-6)
     count = np.maximum(1, np.ceil(area / step**2).astype(np.int64))
     owner = np.repeat(np.arange(len(f)), count)
     rng = np.random.default_rng(seed)
@@ -170,7 +174,7 @@ def measure(vertices: np.ndarray, faces: np.ndarray, closed: bool, reach: float,
         return dict(out, measured=False, why="the surface is open: its parts are not separate bodies"), None
     _, _, part_face = components(len(v), f)
     part = np.unique(part_face, return_inverse=True)[1].reshape(-1)  # parts that have faces, 0..
-    pts, owner, weight, step = _samples(v, f)
+    pts, owner, weight, step = _samples(v, f, reach)
     normals = _normals(v, f)
     body_of_part, n_bodies, near = _bodies(v, f, pts, owner, normals, part, reach)
     # bodies numbered by size (1 the largest)
@@ -228,10 +232,13 @@ def _slots(pts, owner, body, normals, v, f, reach, step) -> list[dict]:
     same body that faces the other way is nearer the probe than the sample is, the slot's width is
     the sample's exact distance to that one's triangle. The narrowest places, LISTED at most, one
     within 5 mm."""
+    if 0.5 * reach <= 2 * step:  # the samples too sparse to tell a slot this narrow
+        return []
     n = normals[owner]
     probe = pts + 0.5 * reach * n
     tree = cKDTree(pts)
-    dk, ik = tree.query(probe, k=1, workers=-1)
+    dk, ik = tree.query(probe, k=1, distance_upper_bound=0.5 * reach - step, workers=-1)
+    ik = np.minimum(ik, len(pts) - 1)  # no sample that near: ik is len(pts), dk inf
     facing = (np.einsum("ij,ij->i", n, n[ik]) < -0.7) & (body[ik] == body) & (dk < 0.5 * reach - step)
     idx = np.flatnonzero(facing)
     if len(idx) == 0:
