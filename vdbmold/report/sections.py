@@ -1,5 +1,5 @@
 """The sections of the report page, each as HTML: the casting steps, the pictures, the
-directions, the release proof, the metrics, the parts, the time per stage, the parameters and the
+directions, the bodies and the gaps between them, the release proof, the metrics, the parts, the time per stage, the parameters and the
 files of the folder, and the 3D view; the summary at the top of the page.
 
 Every number carries its unit; a figure of the run (seconds, memory) rather than of the design is
@@ -424,6 +424,74 @@ def _pictures_section(folder, figures):
     return "".join(pics)
 
 
+def _gaps_section(folder: DesignFolder) -> str:
+    """The bodies of the input and the gaps between them, measured before the grid (design.json's
+    input.gaps): the narrowest, what --gaps fuse bridged, the finer voxel a gap made the grid take,
+    and the slots inside one body."""
+    g = (folder.doc.get("input") or {}).get("gaps")
+    if not g:
+        return "<p>Not measured (a design folder written before the gaps were).</p>"
+    if not g.get("measured"):
+        return f"<p>Not measured: {E(g.get('why', ''))}.</p>"
+    ms = g["min_silicone_mm"]
+    out = [
+        f"<p>{g['bodies']} bod{'y' if g['bodies'] == 1 else 'ies'} ({g['parts']} connected parts), measured on the "
+        f"input's triangles before the grid; silicone thinner than {ms:g} mm (--min-silicone) cannot be cast or "
+        "demolded, and a gap needs about three voxels.</p>"
+    ]
+
+    def at(x):
+        return f"({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f})"
+
+    bridged = g.get("bridged") or []
+    if bridged:
+        filled = g.get("pockets_filled") or {}
+        out.append(
+            f"<p><b>--gaps fuse</b> bridged {len(bridged)} gap(s) thinner than {ms:g} mm, "
+            f"{g['bridged_area_mm2'] / 100:.2f} cm² in all"
+            + (
+                f", and filled {filled['pockets']} pocket(s) they closed off ({filled['volume_mm3'] / 1000:.1f} cm³)"
+                if filled.get("pockets")
+                else ""
+            )
+            + f": those bodies cast as one piece, and the cast parts will not move (before: {g['before']['bodies']} bodies).</p>"
+        )
+        rows = [
+            [
+                E(f"{b['bodies'][0]} and {b['bodies'][1]}"),
+                f"{b['gap_mm']:.2f}",
+                at(b["at_mm"]),
+                f"{b['area_mm2'] / 100:.2f}",
+                str(b["bridges"]),
+            ]
+            for b in bridged
+        ]
+        out.append(_table(["bodies", "gap (mm)", "at (mm)", "bridged (cm²)", "bridges"], rows, num=(1, 3, 4)))
+    between = g.get("between_bodies") or []
+    if between:
+        rows = [
+            [E(f"{b['bodies'][0]} and {b['bodies'][1]}"), f"{b['gap_mm']:.2f}", at(b["at_mm"])] for b in between[:10]
+        ]
+        out.append(f"<p>The narrowest gaps between bodies (closer than {g['reach_mm']:.3g} mm):</p>")
+        out.append(_table(["bodies", "gap (mm)", "at (mm)"], rows, num=(1,)))
+    elif g["bodies"] > 1:
+        out.append(f"<p>No two bodies are closer than {g['reach_mm']:.3g} mm.</p>")
+    v = g.get("voxel")
+    if v:
+        out.append(
+            f"<p>The narrowest gap, {v['gap']['gap_mm']:.2f} mm, needs voxels of {v['voxel_size_mm']:g} mm (three "
+            f"across it): the grid took them instead of {v['instead_of_mm']:.3g} mm.</p>"
+        )
+    slots = g.get("slots") or []
+    if slots:
+        rows = [[str(x["body"]), f"{x['width_mm']:.2f}", at(x["at_mm"])] for x in slots]
+        out.append(
+            "<p>Narrow slots inside one body (reported, not refused: where the grid closes one, the cast has it filled):</p>"
+        )
+        out.append(_table(["body", "width (mm)", "at (mm)"], rows, num=(1,)))
+    return "".join(out)
+
+
 def _metrics_section(folder, ins):
     return _table(
         ["quantity", "value", "from"],
@@ -442,6 +510,7 @@ def page_sections(
         ("instructions", "Casting instructions", _steps_html(folder, ins)),
         ("pictures", "Pictures", _pictures_section(folder, figures)),
         ("directions", "Directions", _directions_section(folder)),
+        ("gaps", "Bodies and gaps", _gaps_section(folder)),
         ("release", "Release proof", _release_section(folder)),
         ("metrics", "Metrics", _metrics_section(folder, ins)),
         ("parts", "Parts", _parts_section(folder)),
