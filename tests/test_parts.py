@@ -1041,6 +1041,11 @@ def test_the_pieces_around_handles_are_balls(tmp_path_factory, name):
     if name == "linked_rings":  # membranes: cut into the pieces as slits
         assert d.membrane_report["membrane_area_mm2"] > 0
         assert d.fabrication_json["fill"]["slits_and_gaps_cm3"] > 0
+        # two bodies, no runner between them: a resin pour hole each, at its top
+        holes = [c for c in d.fabrication_json["pour_holes"] if c["part"] == "resin"]
+        assert len(holes) == 2 and all(c["clear"] for c in holes)
+        assert sum(v["kind"] == "pour hole" and v["part"] == "resin" for v in d.pouring["vents"]) == 2
+        assert d.gaps["bodies"] == 2
 
 
 def test_a_split_piece_is_the_whole_regions_piece(tmp_path_factory, monkeypatch):

@@ -51,10 +51,13 @@ def stage_load(design: Design) -> None:
     mesh, gap_record = gaps.examine(mesh, p, planned_voxel_size(mesh.vertices, p))
     design.add(mesh=mesh, gaps=gap_record)
     design.notes.extend(mesh.warnings)
-    for b in gap_record.get("bridged", []):
+    bridged = gap_record.get("bridged", [])
+    if bridged:
+        narrowest = min(bridged, key=lambda b: b["gap_mm"])
         design.notes.append(
-            f"--gaps fuse bridged {gaps.where(b)} ({b['area_mm2'] / 100:.2f} cm^2 filled): they cast as one "
-            "piece, and the cast parts will not move"
+            f"--gaps fuse bridged {len(bridged)} gap(s) thinner than {p['min_silicone']:g} mm "
+            f"({gap_record['bridged_area_mm2'] / 100:.2f} cm^2 filled; the narrowest: {gaps.where(narrowest)}): "
+            f"{gap_record['before']['bodies']} bodies cast as {gap_record['bodies']}, and the cast parts will not move"
         )
     for s in gap_record.get("slots", [])[:1]:
         x = s["at_mm"]

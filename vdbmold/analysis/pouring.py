@@ -30,12 +30,14 @@ from skimage import measure
 from vdbmold.errors import InputError
 from vdbmold.geometry import candidate_directions, cluster_vertices
 from vdbmold.grid import Grid
+from vdbmold.io.mesh_topology import components
 from vdbmold.kernels.persistence import sweep_pairs, trapped_areas
 
 MIN_POCKET_AREA = 0.5  # mm^2, the paper's relevance threshold
 RESIN_CONE_DEG = 10.0
 SILICONE_ALIGN_DEG = 30.0
 SCORING_VERTICES = 25000  # surfaces are decimated to about this many vertices for the search
+BODY_SHARE = 0.002  # a part of the resin surface this share of its area at least is a body (a pour hole each)
 
 
 @dataclass
@@ -242,6 +244,21 @@ def pocket_vertices(surf: Surface, g: np.ndarray, pocket: dict) -> np.ndarray:
     return seen
 
 
+def body_tops(surf: Surface, g: np.ndarray) -> list[list[float]]:
+    """The highest point (along g) of each connected part of a surface with BODY_SHARE of its area
+    at least (crumbs of the decimation are not bodies), the highest first."""
+    h = surf.points @ np.asarray(g, dtype=np.float64)
+    _, _, label = components(len(surf.points), surf.faces)
+    total = surf.area.sum()
+    tops = []
+    for c in np.unique(label):
+        idx = np.unique(surf.faces[label == c])
+        if surf.area[idx].sum() >= BODY_SHARE * total:
+            tops.append(int(idx[np.argmax(h[idx])]))
+    tops.sort(key=lambda i: -h[i])
+    return [surf.points[i].tolist() for i in tops]
+
+
 def pouring_plan(
     object_vertices: np.ndarray, object_faces: np.ndarray, side: np.ndarray | None, grid: Grid, tilt_deg: float, k: int
 ) -> dict:
@@ -253,6 +270,9 @@ def pouring_plan(
     up = res["resin"]["up"]
     pk, top = gudhi_pockets(resin, up, tilt_deg)
     vents.append({"position": top, "part": "resin", "kind": "pour hole"})
+    # every other body of the object (a part of its surface: the solid's surface never overlaps
+    # itself) has its top unpaired by the persistence, and needs a pour hole of its own
+    vents += [{"position": p, "part": "resin", "kind": "pour hole"} for p in body_tops(resin, up)[1:]]
     vents += [{"position": p["position"], "part": "resin", "kind": "vent", "area": p["area"]} for p in pk]
     for i, surf in enumerate(pieces):
         g = res["silicone"][i]["up"]

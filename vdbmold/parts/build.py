@@ -266,8 +266,9 @@ def _resin_channels(s: Stage) -> None:
             return val < radius
 
         s.outer = to_manifold(from_manifold(s.P_fl))  # evaluated once: rays are cheap on it
+        obj = object_mesh(s.design)
         s.resin = channels.resin_channels(
-            object_mesh(s.design).vertices,
+            obj.vertices,
             s.design.pouring,
             s.P,
             object_inside,
@@ -275,6 +276,7 @@ def _resin_channels(s: Stage) -> None:
             0.5 * s.h,
             s.outer,
             s.flange + 2 * s.hf,
+            object_faces=obj.faces,
         )
         s.r_pin = [c.diameter / 2 - config.CHANNEL_PIN_CLEARANCE for c in s.resin]
         s.resin_cut = union([channels.channel_hole(c, r, below=config.SOCKET_DEPTH) for c, r in zip(s.resin, s.r_pin)])

@@ -1,7 +1,7 @@
 """Pour holes, vents and the pins that form them (paper figure 9's pipes).
 
-Resin: the pour hole starts at the top of the object cavity along the resin direction u, the
-vents at the pocket maxima the pouring stage reports; each runs straight up (along u, or tilted
+Resin: a pour hole starts at the top of each body of the object cavity along the resin direction
+u (no runner joins separate bodies), the vents at the pocket maxima the pouring stage reports; each runs straight up (along u, or tilted
 up to VENT_MAX_TILT_DEG where the object is in the way) to beyond the prism's wall, through the
 silicone and the shell. The silicone channels are formed by pins, printed apart: while silicone
 piece k is cast, each pin goes through its hole in the shell (or metamold), across the empty
@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 from vdbmold import config
 from vdbmold.geometry import candidate_directions, orthonormal_basis
 from vdbmold.grid import Grid
+from vdbmold.io.mesh_topology import components
 from vdbmold.kernels import edt
 from vdbmold.parts.meshes import _manifold3d
 
@@ -143,19 +144,32 @@ def resin_channels(
     step: float,
     outer: Manifold | None = None,
     reach: float = 0.0,
+    object_faces: np.ndarray | None = None,
 ) -> list[Channel]:
-    """The resin pour hole and vents (list of Channel)."""
+    """The resin pour holes and vents (list of Channel): a pour hole at the top of each body of
+    the object (`object_faces`' connected parts, but for one whose top lies inside another: the
+    two are one body), since no runner joins them; without `object_faces`, one at the top."""
     v = np.asarray(object_vertices, dtype=np.float64)
     u = np.asarray(pouring["resin"]["up"], dtype=np.float64)
     u = u / np.linalg.norm(u)
     beyond = config.CHANNEL_BEYOND_WALL
     out = []
-    top = v[int(np.argmax(v @ u))]
-    d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond, outer, reach)
-    out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
+    seen = [v[int(np.argmax(v @ u))]]
+    if object_faces is not None:
+        f = np.asarray(object_faces, dtype=np.int64)
+        _, _, label = components(len(v), f)
+        for c in np.unique(label):
+            idx = np.unique(f[label == c])
+            p = v[idx[int(np.argmax(v[idx] @ u))]]
+            if min(np.linalg.norm(p - s) for s in seen) < params["pour_diameter"]:
+                continue
+            if not object_inside(p[None], -step)[0]:
+                seen.append(p)
+    for top in seen:
+        d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond, outer, reach)
+        out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
 
     tree = cKDTree(v)
-    seen = [top]
     for vent in pouring.get("vents", []):
         if vent.get("part") != "resin" or vent.get("kind") != "vent":
             continue

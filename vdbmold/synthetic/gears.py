@@ -104,7 +104,9 @@ def gear_bodies(gap: float = 3.0, size: float = 120.0, planets: int = 4) -> dict
         phase = _phase(sun_o, planet_o, hole_o, at, a, zp)
         planet_s.append(_section(planet_o, phase, at) - _circle(bore).translate(at))
         posts.append(at)
-    grown = CrossSection.batch_boolean([p.offset(gap * _CHORD, JoinType.Round, 2.0, SEGMENTS) for p in planet_s], OpType.Add)
+    grown = CrossSection.batch_boolean(
+        [p.offset(gap * _CHORD, JoinType.Round, 2.0, SEGMENTS) for p in planet_s], OpType.Add
+    )
     sun_s = _section(sun_o) - grown
     ring_s = _circle(size / 2) - _section(hole_o) - grown
     for s, what in ((sun_s, "sun"), (ring_s, "ring")):
