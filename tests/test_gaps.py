@@ -184,7 +184,7 @@ def test_design_json_and_info_show_the_gaps(tmp_path):
     g = json.loads((out / "design.json").read_text())["input"]["gaps"]
     assert g["bodies"] == 2 and g["between_bodies"][0]["gap_mm"] == pytest.approx(6.0, abs=1e-6)
     page = (out / "report.html").read_text()
-    assert "Bodies and gaps" in page and "<td>1 and 2</td><td class=\"num\">6.00</td>" in page
+    assert "Bodies and gaps" in page and '<td>1 and 2</td><td class="num">6.00</td>' in page
     r = subprocess.run(
         [sys.executable, "-m", "vdbmold", "info", str(p), "--resolution", "40"], capture_output=True, text=True
     )
