@@ -382,8 +382,13 @@ def _print_gaps(g: dict) -> None:
         return
     print(f"  bodies           {g['bodies']} (of {g['parts']} connected parts)")
     ms = g["min_silicone_mm"]
-    for b in g.get("bridged", []):
+    bridged = g.get("bridged", [])
+    for b in bridged[:5]:
         print(f"  bridged          {gaps.where(b)}: {b['area_mm2'] / 100:.2f} cm^2 filled (--gaps fuse)")
+    if len(bridged) > 5:
+        print(
+            f"                   and {len(bridged) - 5} more gap(s) bridged, {g['bridged_area_mm2'] / 100:.2f} cm^2 in all"
+        )
     between = g["between_bodies"]
     if g["bodies"] > 1 and not between:
         print(f"  gaps             none narrower than {g['reach_mm']:.3g} mm between the bodies")
