@@ -31,7 +31,7 @@ from vdbmold.analysis import (
     solid,
 )
 from vdbmold.errors import InputError, StageError, one_line
-from vdbmold.grid import grid_extent, grid_for_bounds, grid_shape
+from vdbmold.grid import grid_extent, grid_for_bounds
 from vdbmold.io import atomic
 from vdbmold.io import load as load_mod
 from vdbmold.parts import build, describe, verify
@@ -51,21 +51,7 @@ def stage_load(design: Design) -> None:
     mesh, gap_record = gaps.examine(mesh, p, planned_voxel_size(mesh.vertices, p))
     design.add(mesh=mesh, gaps=gap_record)
     design.notes.extend(mesh.warnings)
-    bridged = gap_record.get("bridged", [])
-    if bridged:
-        narrowest = min(bridged, key=lambda b: b["gap_mm"])
-        design.notes.append(
-            f"--gaps fuse bridged {len(bridged)} gap(s) thinner than {p['min_silicone']:g} mm "
-            f"({gap_record['bridged_area_mm2'] / 100:.2f} cm^2 filled; the narrowest: {gaps.where(narrowest)}): "
-            f"{gap_record['before']['bodies']} bodies cast as {gap_record['bodies']}, and the cast parts will not move"
-        )
-    for s in gap_record.get("slots", [])[:1]:
-        x = s["at_mm"]
-        design.notes.append(
-            f"a slot inside body {s['body']} is {s['width_mm']:.2f} mm wide at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) mm "
-            f"(narrower than {gap_record['reach_mm'] / 1.5:.2g} mm); the cast copy will have it filled where the "
-            "grid closes it"
-        )
+    design.notes.extend(gaps.notes(gap_record))
 
 
 def _mold_box(vertices: np.ndarray, p: dict) -> tuple[np.ndarray, float]:
@@ -93,20 +79,11 @@ def stage_grid(design: Design) -> None:
     voxel = p["voxel_size"]
     if design.has("gaps"):
         planned = planned_voxel_size(design.mesh.vertices, p)
-        limit = memory.limit_mb(p["max_memory"])[0]
-
-        def fits(h: float) -> bool:
-            return memory.estimate(grid_shape(hi - lo, h), h, triangles, p, run)["peak_mb"] <= limit
-
-        finer = gaps.resolving_voxel(design.gaps, p, planned, fits)
+        finer = gaps.grid_voxel(design.gaps, p, planned, hi - lo, triangles, run)
         if finer is not None:
-            voxel = finer
-            g = next(x for x in design.gaps["between_bodies"] if x["gap_mm"] >= p["min_silicone"])
-            design.notes.append(
-                f"{gaps.where(g)}: a {planned:.3g} mm voxel (--resolution {p['resolution']}) cannot resolve it, so "
-                f"the grid takes {finer:g} mm voxels, three across the gap"
-            )
-            design.add(gap_voxel={"voxel_size_mm": finer, "instead_of_mm": planned, "gap": g})
+            voxel = finer["voxel_size_mm"]
+            design.notes.append(finer["note"])
+            design.add(gap_voxel=finer)
     grid = grid_for_bounds(bounds, margin, voxel_size=voxel, resolution=p["resolution"])
     est = memory.estimate(grid.shape, grid.voxel_size, triangles, p, run)
     limit, source = memory.limit_mb(p["max_memory"])

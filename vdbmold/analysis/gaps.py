@@ -21,15 +21,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from vdbmold import memory
 from vdbmold.errors import EnvironmentProblem, InputError
 from vdbmold.geometry import closest_on_triangles
+from vdbmold.grid import grid_shape
 from vdbmold.io.load import LoadedMesh
 from vdbmold.io.mesh_topology import components
 
@@ -355,6 +357,10 @@ def fuse(vertices: np.ndarray, faces: np.ndarray, close: dict, min_silicone: flo
     return fv, ff, bridged, filled
 
 
+#: Gaps and slots are looked for up to this many times the widest that matters (--min-silicone, or
+#: three voxels), so that the report shows the narrowest that pass too.
+REACH_MARGIN = 1.5
+
 #: A bridge of --gaps fuse spans a cell this many times --min-silicone wide.
 BRIDGE_CELL = 8.0
 
@@ -364,9 +370,9 @@ def examine(mesh: LoadedMesh, params: dict, voxel_size: float) -> tuple[LoadedMe
     refuse those thinner than --min-silicone are refused (InputError), with --gaps fuse bridged
     (`fuse`; the mesh returned is the bridged one, its repairs say so, and the record lists the
     bridges and the bodies measured again). `voxel_size`: the voxel the grid would take, which sets
-    how wide a gap is looked for (three voxels, --min-silicone at least, and half as much again)."""
+    how wide a gap is looked for (three voxels, --min-silicone at least, times REACH_MARGIN)."""
     ms = params["min_silicone"]
-    reach = 1.5 * max(ms, RESOLVED_VOXELS * voxel_size)
+    reach = REACH_MARGIN * max(ms, RESOLVED_VOXELS * voxel_size)
     record, close = measure(mesh.vertices, mesh.faces, mesh.closed, reach, ms)
     thin = check_thin(record, params["gaps"])
     if not thin or params["gaps"] != "fuse":
@@ -430,3 +436,47 @@ def _round_down(v: float) -> float:
     """v rounded down to two significant digits."""
     e = math.floor(math.log10(v)) - 1
     return float(f"{math.floor(v / 10**e + 1e-9) * 10**e:.{max(0, -e)}f}")
+
+
+def grid_voxel(
+    record: dict, params: dict, planned: float, extent: np.ndarray, triangles: int, stages: Sequence[str]
+) -> dict | None:
+    """design.json's input.gaps.voxel where the narrowest castable gap needs a finer voxel than the
+    `planned` one (`resolving_voxel`, the memory estimate of the design's `stages` on a box of
+    `extent` mm checked against --max-memory): {voxel_size_mm, instead_of_mm, gap, note}; None
+    where the planned voxel resolves every gap."""
+    limit = memory.limit_mb(params["max_memory"])[0]
+
+    def fits(h: float) -> bool:
+        return memory.estimate(grid_shape(extent, h), h, triangles, params, stages)["peak_mb"] <= limit
+
+    finer = resolving_voxel(record, params, planned, fits)
+    if finer is None:
+        return None
+    g = next(x for x in record["between_bodies"] if x["gap_mm"] >= record["min_silicone_mm"])
+    note = (
+        f"{where(g)}: a {planned:.3g} mm voxel (--resolution {params['resolution']}) cannot resolve it, so the grid "
+        f"takes {finer:g} mm voxels, three across the gap"
+    )
+    return {"voxel_size_mm": finer, "instead_of_mm": planned, "gap": g, "note": note}
+
+
+def notes(record: dict) -> list[str]:
+    """The design's notes on the gaps: what --gaps fuse bridged, and the narrowest slot inside a body."""
+    out = []
+    bridged = record.get("bridged", [])
+    if bridged:
+        narrowest = min(bridged, key=lambda b: b["gap_mm"])
+        out.append(
+            f"--gaps fuse bridged {len(bridged)} gap(s) thinner than {record['min_silicone_mm']:g} mm "
+            f"({record['bridged_area_mm2'] / 100:.2f} cm^2 filled; the narrowest: {where(narrowest)}): "
+            f"{record['before']['bodies']} bodies cast as {record['bodies']}, and the cast parts will not move"
+        )
+    for s in record.get("slots", [])[:1]:
+        x = s["at_mm"]
+        out.append(
+            f"a slot inside body {s['body']} is {s['width_mm']:.2f} mm wide at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) mm "
+            f"(narrower than {record['reach_mm'] / REACH_MARGIN:.2g} mm); the cast copy will have it filled where the grid "
+            "closes it"
+        )
+    return out
