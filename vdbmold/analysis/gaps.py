@@ -5,10 +5,11 @@ A body is a connected part of the closed input, or several that overlap or touch
 one: the solid stage unites them). Parts inside another's material (the inner wall of a hollow
 object) are parts of it, not bodies apart (a part runs inside another where its samples lie
 behind the other's faces). A distance measured through material is a wall's thickness, not a
-gap, so only gaps through empty space count: the two faces in front of each other. The surfaces are sampled (about `SAMPLES`
-points, and every vertex of a small mesh); each sample's distance to the other bodies is the exact
-distance to the triangles of its nearest samples there (scipy's cKDTree), so a gap between two
-flat faces comes out exact, one between curved ones within a small fraction of the sampling step.
+gap, so only gaps through empty space count: the two faces in front of each other. The surfaces
+are sampled (about `SAMPLES` points, and every vertex of a small mesh); each sample's distance to
+the other bodies is the exact distance to the triangles of its nearest samples there (scipy's
+cKDTree), so a gap between two flat faces comes out exact, one between curved ones within a small
+fraction of the sampling step.
 
 Silicone must fill every gap between two bodies for their cast copies to come apart: a gap
 thinner than --min-silicone cannot be cast or demolded (refused, or bridged with --gaps fuse:
@@ -267,7 +268,8 @@ def _slots(pts, owner, body, normals, v, f, reach, step) -> list[dict]:
 def where(g: dict) -> str:
     """A gap's place in words: 'bodies 2 and 5 come 0.30 mm apart at (12.1, -3.0, 8.5) mm'."""
     x = g["at_mm"]
-    return f"bodies {g['bodies'][0]} and {g['bodies'][1]} come {g['gap_mm']:.2f} mm apart at ({x[0]:.1f}, {x[1]:.1f}, {x[2]:.1f}) mm"
+    at = ", ".join(f"{c:.1f}" for c in x)
+    return f"bodies {g['bodies'][0]} and {g['bodies'][1]} come {g['gap_mm']:.2f} mm apart at ({at}) mm"
 
 
 def check_thin(gaps: dict, mode: str) -> list[dict]:

@@ -1,6 +1,7 @@
 """The sections of the report page, each as HTML: the casting steps, the pictures, the
-directions, the bodies and the gaps between them, the release proof, the metrics, the parts, the time per stage, the parameters and the
-files of the folder, and the 3D view; the summary at the top of the page.
+directions, the bodies and the gaps between them, the release proof, the metrics, the parts, the
+time per stage, the parameters and the files of the folder, and the 3D view; the summary at the
+top of the page.
 
 Every number carries its unit; a figure of the run (seconds, memory) rather than of the design is
 marked (`_run`), so that two runs of the same design compare equal without it.
