@@ -130,6 +130,9 @@ def test_gaps_thinner_than_min_silicone_are_refused_before_any_grid_with_where(t
     assert len(errors) == 1
     assert "0.30 mm apart at (" in errors[0] and "--min-silicone" in errors[0] and "--gaps fuse" in errors[0]
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+    info = subprocess.run([sys.executable, "-m", "vdbmold", "info", str(thin_set_file)], capture_output=True, text=True)
+    assert info.returncode == 0 and "design           would refuse: bodies" in info.stdout, info.stdout
+    assert "(thinner than --min-silicone 1.5 mm)" in info.stdout
     t = time.process_time()  # the processor's time: the machine's other work does not count
     with pytest.raises(InputError, match=r"come 0\.30 mm apart at \(") as e:
         pipeline.run(thin_set_file, {})
