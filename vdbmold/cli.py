@@ -19,6 +19,7 @@ from rich.progress import Progress as RichProgress
 from rich.text import Text
 
 from vdbmold import __version__, api, params
+from vdbmold.analysis import gaps
 from vdbmold.errors import VdbmoldError, one_line
 from vdbmold.io import atomic, configfile
 from vdbmold.pipeline import DESIGN_STEPS
@@ -371,6 +372,9 @@ def cmd_info(args: argparse.Namespace) -> int:
             print(f"    - {rep['what']}: {rep['count']} ({rep['detail']})")
     else:
         print("  repairs          none needed")
+    if i.gaps is not None:
+        for line in gaps.info_lines(i.gaps):
+            print(line)
     if i.memory is not None:
         g, est = i.grid, i.memory
         limit = f"{est['limit_mb'] / 1024:.1f} GB ({est['limit']})" if est["limit_mb"] else est["limit"]

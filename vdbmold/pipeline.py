@@ -21,6 +21,7 @@ from vdbmold.analysis import (
     contacts,
     cut_mesh,
     escape,
+    gaps,
     hull,
     loop_test,
     parting,
@@ -44,7 +45,8 @@ Progress = Callable[[str, str, float | None], None]
 
 
 def stage_load(design: Design) -> None:
-    """Read, scale, diagnose and repair the input mesh."""
+    """Read, scale, diagnose and repair the input mesh; measure the gaps between its bodies (refused
+    below --min-silicone, or bridged with --gaps fuse: analysis/gaps.py)."""
     p = design.params
     mesh = load_mod.load(design.input_path, size=design.size, units=design.units, params=p)
     if p["shrinkage"] > 0:  # the cast shrinks as it cures: the cavity (and all on it) that much larger
@@ -55,8 +57,23 @@ def stage_load(design: Design) -> None:
             f"--shrinkage {p['shrinkage']:g} %: the object is scaled by {f:.5f} (about the origin) so that the "
             "cured cast has the size asked for; the cavity and every part are that much larger"
         )
-    design.add(mesh=mesh)
+    mesh, gap_record = gaps.examine(mesh, p, planned_voxel_size(mesh.vertices, p))
+    design.add(mesh=mesh, gaps=gap_record)
     design.notes.extend(mesh.warnings)
+    design.notes.extend(gaps.notes(gap_record))
+
+
+def _mold_box(vertices: np.ndarray, p: dict) -> tuple[np.ndarray, float]:
+    """(bounds (2, 3) of the object, the grid's margin round it, mm)."""
+    return np.array([vertices.min(axis=0), vertices.max(axis=0)]), p["silicone_thickness"] + p["shell_thickness"]
+
+
+def planned_voxel_size(vertices: np.ndarray, p: dict) -> float:
+    """The voxel size the grid takes from --voxel-size or --resolution (grid.grid_for_bounds)."""
+    if p["voxel_size"] is not None:
+        return float(p["voxel_size"])
+    lo, hi = grid_extent(*_mold_box(vertices, p))
+    return float((hi - lo).max()) / (int(p["resolution"]) - 4)
 
 
 def stage_grid(design: Design) -> None:
@@ -64,13 +81,19 @@ def stage_grid(design: Design) -> None:
     take on it (memory.py): a run that would exceed --max-memory stops here, before any grid-sized
     array is allocated, with the voxel size that would fit."""
     p = design.params
-    v = design.mesh.vertices
-    bounds = np.array([v.min(axis=0), v.max(axis=0)])
-    margin = p["silicone_thickness"] + p["shell_thickness"]
-    grid = grid_for_bounds(bounds, margin, voxel_size=p["voxel_size"], resolution=p["resolution"])
+    bounds, margin = _mold_box(design.mesh.vertices, p)
     lo, hi = grid_extent(bounds, margin)
     triangles = int(len(design.mesh.faces))
     run = design.stages if design.has("stages") else STAGE_NAMES
+    voxel = p["voxel_size"]
+    if design.has("gaps"):
+        planned = planned_voxel_size(design.mesh.vertices, p)
+        finer = gaps.grid_voxel(design.gaps, p, planned, hi - lo, triangles, run)
+        if finer is not None:
+            voxel = finer["voxel_size_mm"]
+            design.notes.append(finer["note"])
+            design.add(gap_voxel=finer)
+    grid = grid_for_bounds(bounds, margin, voxel_size=voxel, resolution=p["resolution"])
     est = memory.estimate(grid.shape, grid.voxel_size, triangles, p, run)
     limit, source = memory.limit_mb(p["max_memory"])
     est.update(limit_mb=round(limit, 1) if np.isfinite(limit) else None, limit=source)
