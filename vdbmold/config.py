@@ -191,8 +191,9 @@ BORE_SLEEVE = 0.3
 MIN_PRINTED_WALL = 0.8
 #: Warn when more than this share of a part's surface is thinner than its minimum.
 WALL_WARN_SHARE = 0.01
-#: Inward rays per part for the wall thickness; input surface samples for the fidelity.
-THICKNESS_SAMPLES = 4000
+#: Inward rays per part for the wall thickness (surface samples, at most one per triangle; 20 000
+#: cost about 0.5 s a part on one core); input surface samples for the fidelity.
+THICKNESS_SAMPLES = 20000
 #: Walls are probed this deep (mm); thicker ones count as this thick.
 WALL_PROBE = 25.0
 FIDELITY_SAMPLES = 20000

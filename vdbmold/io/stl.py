@@ -1,6 +1,7 @@
 """STL with numpy alone: read (binary or ASCII, checked against itself) and written (binary:
-deterministic bytes, little-endian float32 vertices and unit face normals computed from them in
-float64, zero for a degenerate face).
+deterministic bytes, little-endian float32 vertices and unit face normals computed from those
+float32 vertices (in float64 arithmetic), zero for a face degenerate in float32: what a reader
+that recomputes a facet's normal from its stored vertices (admesh, a slicer) finds).
 
 A binary STL is an 80-byte header, a triangle count N and N records of 50 bytes; its size must be
 84 + 50 N. An ASCII STL starts with "solid" and lists three "vertex x y z" lines per facet. A file
@@ -25,8 +26,9 @@ RECORD = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
 def stl_bytes(vertices: np.ndarray, faces: np.ndarray, header: str) -> bytes:
     """The binary STL of a triangle mesh (vertices (n, 3) mm, faces (m, 3)), `header` (ASCII, at
     most 80 characters kept) in its header."""
-    t = np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)]
-    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    t = np.asarray(vertices, dtype=np.float32)[np.asarray(faces, dtype=np.int64)]
+    t64 = t.astype(np.float64)  # the stored vertices, exactly
+    n = np.cross(t64[:, 1] - t64[:, 0], t64[:, 2] - t64[:, 0])
     ln = np.linalg.norm(n, axis=1, keepdims=True)
     rec = np.zeros(len(t), dtype=RECORD)
     rec["n"] = np.where(ln > 0, n / np.maximum(ln, 1e-300), 0.0)

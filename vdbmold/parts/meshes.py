@@ -22,6 +22,7 @@ from vdbmold.grid import Grid, mask_box
 from vdbmold.io import vdb
 from vdbmold.kernels.mesh_topology import face_labels, mesh_topology
 from vdbmold.kernels.meshing import lift_near_zero, mixed_cubes
+from vdbmold.parts.slivers import collapse_slivers
 
 if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
     from manifold3d import Manifold
@@ -463,8 +464,11 @@ def slicer_mesh(m: Manifold) -> TriMesh:
     """A manifold as the mesh a slicer would read from its STL (vertices joined where their
     float32 positions are equal), made sound for it: vertices that float32 would merge moved
     apart first (unpinch), then, where joining makes two parts of the surface touch at a vertex,
-    the vertex split again per fan (split_pinches)."""
-    out = split_pinches(weld(unpinch(from_manifold(m))))
+    the vertex split again per fan (split_pinches); last, the short edges of its sliver triangles
+    collapsed (slivers.py), whose normals float32 cannot hold."""
+    sm = split_pinches(weld(unpinch(from_manifold(m))))
+    v, f, _, _ = collapse_slivers(sm.vertices, sm.faces)
+    out = TriMesh(v, f)
     out._welded = True  # positions are distinct in float32: counts() need not weld again
     return out
 
