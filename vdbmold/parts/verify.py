@@ -194,17 +194,23 @@ def _exclusion(report, wall, h):
 
 
 def thickness(mesh: TriMesh, samples: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Local thickness at sample points of the surface: the distance along the inward normal to
+    """Local thickness at `samples` area-uniform points of the surface: the distance along the inward normal to
     the opposite side (segments cast into a BVH of the mesh, kernels/rays.py), at most WALL_PROBE.
     Returns (thickness (s,), points (s, 3)), mm."""
     a = mesh.face_areas()
     if len(a) == 0 or a.sum() <= 0:
         return np.zeros(0), np.zeros((0, 3))
     rng = np.random.default_rng(seed)
-    pick = rng.choice(len(a), size=min(samples, len(a)), replace=False, p=a / a.sum())
-    pick.sort()
+    # area-uniform points (faces drawn with replacement by area, a uniform point in each): drawn
+    # without replacement, 20 000 of a part's 50 000 faces over-sample its small faces, which
+    # crowd where the surface bends (and its walls are thin)
+    pick = np.sort(rng.choice(len(a), size=samples, p=a / a.sum()))
+    r = rng.random((samples, 2))
+    flip = r.sum(axis=1) > 1
+    r[flip] = 1 - r[flip]
     n = mesh.face_normals()[pick]
-    c = mesh.vertices[mesh.faces[pick]].mean(axis=1)
+    t = mesh.vertices[mesh.faces[pick]]
+    c = t[:, 0] + r[:, :1] * (t[:, 1] - t[:, 0]) + r[:, 1:] * (t[:, 2] - t[:, 0])
     span = config.WALL_PROBE  # walls thicker than this are thick enough, and long rays are slow
     tri = np.ascontiguousarray(mesh.vertices[mesh.faces], dtype=np.float64)
     t = first_hits(
