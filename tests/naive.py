@@ -6,6 +6,8 @@ import numpy as np
 from scipy import ndimage
 
 from vdbmold.analysis.release import _complex
+from vdbmold.parts.slivers import SLIVER_EDGE as _SE
+from vdbmold.parts.slivers import SLIVER_QUALITY as _SQ
 
 
 def generalized_winding_number(points, triangles):
@@ -456,3 +458,126 @@ def piece_region_field(g, phi_m, phi_h, unreached, half, layer, overlap, margin)
     out = F >= 0
     E[out] = np.maximum(E[out], margin)
     return E
+
+
+def _sliver_quality(vertices, faces):
+    t = np.asarray(vertices, dtype=np.float32).astype(np.float64)[faces]
+    e = np.linalg.norm(t[:, [1, 2, 0]] - t, axis=2)
+    a2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    return a2 / np.maximum(e.max(axis=1) ** 2, 1e-300)
+
+
+def collapse_slivers(vertices, faces, passes=4):
+    """parts/slivers.py collapse_slivers as a plain loop, one sliver after another."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.array(faces, dtype=np.int64)
+    made = 0
+    for _ in range(passes):
+        bad = np.flatnonzero(_sliver_quality(v, f) < _SQ)
+        if len(bad) == 0:
+            break
+        n = _sliver_collapse_pass(v, f, bad)
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
+        bad = np.flatnonzero(_sliver_quality(v, f) < _SQ)
+        n += _sliver_flip_pass(v, f, bad)
+        made += n
+        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
+        if n == 0:
+            break
+    left = int(np.count_nonzero(_sliver_quality(v, f) < _SQ))
+    used = np.unique(f)
+    remap = np.full(len(v), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    return v[used], remap[f], made, left
+
+
+def _sliver_collapse_pass(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> int:
+    """One pass over the slivers `bad`: each collapse marks its two triangles dead (all three
+    corners one vertex) in `f`, in place; a triangle next to one collapsed this pass waits for
+    the next pass. Returns the collapses made."""
+    order = np.argsort(f.ravel(), kind="stable")
+    start = np.searchsorted(f.ravel()[order], np.arange(len(v) + 1))
+    touched = np.zeros(len(v), dtype=bool)
+    made = 0
+
+    def around(x):  # the live triangles at vertex x
+        fs = order[start[x] : start[x + 1]] // 3
+        return fs[(f[fs] == x).any(axis=1)]
+
+    for b in bad:
+        if touched[f[b]].any() or f[b, 0] == f[b, 1]:
+            continue
+        t = v[f[b]]
+        e = np.linalg.norm(t[[1, 2, 0]] - t, axis=1)
+        j = int(np.argmin(e))
+        if e[j] >= _SE:
+            continue
+        u, w = int(f[b, j]), int(f[b, (j + 1) % 3])
+        fu, fw = around(u), around(w)
+        shared = np.intersect1d(fu, fw)
+        if len(shared) != 2:
+            continue
+        apexes = set(f[shared].ravel().tolist()) - {u, w}
+        common = (set(f[fu].ravel().tolist()) - {u}) & (set(f[fw].ravel().tolist()) - {w})
+        if len(apexes) != 2 or common != apexes:
+            continue
+        moved = np.setdiff1d(fu, shared)
+        before = _sliver_normals(v, f[moved])
+        after_f = np.where(f[moved] == u, w, f[moved])
+        after = _sliver_normals(v, after_f)
+        if np.any(np.einsum("ij,ij->i", before, after) <= 0.0):
+            continue
+        f[moved] = after_f
+        f[shared] = w
+        touched[np.unique(f[np.concatenate([fu, fw])])] = True
+        touched[[u, w]] = True
+        made += 1
+    return made
+
+
+def _sliver_flip_pass(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> int:
+    """One pass of edge flips over the slivers `bad` (the module's docstring), in `f` in place;
+    a triangle next to one flipped this pass waits for the next pass. Returns the flips made."""
+    order = np.argsort(f.ravel(), kind="stable")
+    start = np.searchsorted(f.ravel()[order], np.arange(len(v) + 1))
+    done = np.zeros(len(f), dtype=bool)
+    made = 0
+    for b in bad:
+        if done[b]:
+            continue
+        t = v[f[b]]
+        j = int(np.argmax(np.linalg.norm(t[[1, 2, 0]] - t, axis=1)))
+        a, c, p = (int(x) for x in f[b, [j, (j + 1) % 3, (j + 2) % 3]])  # longest edge a -> c, apex p
+        fa = order[start[a] : start[a + 1]] // 3
+        other = [int(g) for g in fa if g != b and c in f[g] and not done[g]]
+        if len(other) != 1:
+            continue
+        g = other[0]
+        d = int(next(x for x in f[g] if x != a and x != c))  # the neighbour c -> a, apex d
+        fp = order[start[p] : start[p + 1]] // 3
+        if d == p or (f[fp] == d).any():
+            continue  # the new edge p - d is an edge already
+        new = np.array([[a, d, p], [d, c, p]], dtype=np.int64)
+        q_old = min(_sliver_quality(v, f[[b, g]]))
+        q_new = _sliver_quality(v, new)
+        if q_new.min() <= q_old:
+            continue
+        n_old = _sliver_normals(v, f[[b, g]]).sum(axis=0)
+        if np.any(_sliver_normals(v, new) @ n_old <= 0.0):
+            continue
+        vol = abs(np.dot(v[c] - v[a], np.cross(v[p] - v[a], v[d] - v[a]))) / 6.0
+        area = 0.5 * np.linalg.norm(np.cross(v[new[:, 1]] - v[new[:, 0]], v[new[:, 2]] - v[new[:, 0]]), axis=1)
+        if 3.0 * vol / max(area.min(), 1e-300) >= _SE:
+            continue
+        f[b], f[g] = new
+        done[[b, g]] = True
+        for x in (a, c, p, d):  # their triangles' corners changed: wait for the next pass
+            done[order[start[x] : start[x + 1]] // 3] = True
+        made += 1
+    return made
+
+
+def _sliver_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    t = v[f]
+    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)

@@ -3,6 +3,7 @@ the float32 vertices, and no sliver triangles (parts/slivers.py, io/stl.py)."""
 
 from __future__ import annotations
 
+import naive
 import numpy as np
 
 from vdbmold.io.stl import RECORD, stl_bytes
@@ -73,3 +74,12 @@ def test_collapsing_a_needle_removes_its_short_edge_only():
     c = counts(TriMesh(v2, f2), welded=True)
     assert c.closed and c.manifold and c.oriented and c.euler == 2
     assert abs(c.volume - counts(TriMesh(v, f), welded=True).volume) < 1e-2
+
+
+def test_the_sliver_kernels_give_the_plain_loops_result():
+    raw = split_pinches(weld(unpinch(from_manifold(_a_part_with_slivers()))))
+    assert np.count_nonzero(quality(raw.vertices, raw.faces) < SLIVER_QUALITY) > 10
+    v, f, made, left = collapse_slivers(raw.vertices, raw.faces)
+    v0, f0, made0, left0 = naive.collapse_slivers(raw.vertices, raw.faces)
+    assert made == made0 > 0 and left == left0
+    assert np.array_equal(f, f0) and np.array_equal(v, v0)

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vdbmold.kernels.slivers import collapse_pass, face_quality, flip_pass, vertex_faces
+
 #: Triangles below this quality (2 area / longest edge^2) are slivers: their float32 normal is
 #: unreliable below about 1e-4 (float32's 6e-8 relative rounding over the cancellation).
 SLIVER_QUALITY = 1e-3
@@ -43,117 +45,31 @@ def quality(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def collapse_slivers(
     vertices: np.ndarray, faces: np.ndarray, passes: int = 4
 ) -> tuple[np.ndarray, np.ndarray, int, int]:
-    """(vertices, faces, collapses made, slivers left) of a closed oriented mesh with its
-    slivers' short edges collapsed (the module's docstring); unused vertices dropped."""
-    v = np.asarray(vertices, dtype=np.float64)
+    """(vertices, faces, collapses and flips made, slivers left) of a closed oriented mesh with
+    its slivers' short edges collapsed and longest edges flipped (the module's docstring), by the
+    passes of kernels/slivers.py; unused vertices dropped. No vertex moves."""
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    vr = v.astype(np.float32).astype(np.float64)
     f = np.array(faces, dtype=np.int64)
     made = 0
     for _ in range(passes):
-        bad = np.flatnonzero(quality(v, f) < SLIVER_QUALITY)
+        bad = np.flatnonzero(face_quality(vr, f) < SLIVER_QUALITY)
         if len(bad) == 0:
             break
-        n = _collapse_pass(v, f, bad)
-        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
-        bad = np.flatnonzero(quality(v, f) < SLIVER_QUALITY)
-        n += _flip_pass(v, f, bad)
+        n = collapse_pass(v, f, bad, *vertex_faces(f, len(v)), SLIVER_EDGE)
+        f = _live(f)
+        bad = np.flatnonzero(face_quality(vr, f) < SLIVER_QUALITY)
+        n += flip_pass(v, vr, f, bad, *vertex_faces(f, len(v)), SLIVER_EDGE)
         made += n
-        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
         if n == 0:
             break
-    left = int(np.count_nonzero(quality(v, f) < SLIVER_QUALITY))
-    used = np.unique(f)
-    remap = np.full(len(v), -1, np.int64)
-    remap[used] = np.arange(len(used))
+    left = int(np.count_nonzero(face_quality(vr, f) < SLIVER_QUALITY))
+    used = np.zeros(len(v), dtype=bool)
+    used[f.ravel()] = True
+    remap = np.cumsum(used) - 1
     return v[used], remap[f], made, left
 
 
-def _collapse_pass(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> int:
-    """One pass over the slivers `bad`: each collapse marks its two triangles dead (all three
-    corners one vertex) in `f`, in place; a triangle next to one collapsed this pass waits for
-    the next pass. Returns the collapses made."""
-    order = np.argsort(f.ravel(), kind="stable")
-    start = np.searchsorted(f.ravel()[order], np.arange(len(v) + 1))
-    touched = np.zeros(len(v), dtype=bool)
-    made = 0
-
-    def around(x):  # the live triangles at vertex x
-        fs = order[start[x] : start[x + 1]] // 3
-        return fs[(f[fs] == x).any(axis=1)]
-
-    for b in bad:
-        if touched[f[b]].any() or f[b, 0] == f[b, 1]:
-            continue
-        t = v[f[b]]
-        e = np.linalg.norm(t[[1, 2, 0]] - t, axis=1)
-        j = int(np.argmin(e))
-        if e[j] >= SLIVER_EDGE:
-            continue
-        u, w = int(f[b, j]), int(f[b, (j + 1) % 3])
-        fu, fw = around(u), around(w)
-        shared = np.intersect1d(fu, fw)
-        if len(shared) != 2:
-            continue
-        apexes = set(f[shared].ravel().tolist()) - {u, w}
-        common = (set(f[fu].ravel().tolist()) - {u}) & (set(f[fw].ravel().tolist()) - {w})
-        if len(apexes) != 2 or common != apexes:
-            continue
-        moved = np.setdiff1d(fu, shared)
-        before = _normals(v, f[moved])
-        after_f = np.where(f[moved] == u, w, f[moved])
-        after = _normals(v, after_f)
-        if np.any(np.einsum("ij,ij->i", before, after) <= 0.0):
-            continue
-        f[moved] = after_f
-        f[shared] = w
-        touched[np.unique(f[np.concatenate([fu, fw])])] = True
-        touched[[u, w]] = True
-        made += 1
-    return made
-
-
-def _flip_pass(v: np.ndarray, f: np.ndarray, bad: np.ndarray) -> int:
-    """One pass of edge flips over the slivers `bad` (the module's docstring), in `f` in place;
-    a triangle next to one flipped this pass waits for the next pass. Returns the flips made."""
-    order = np.argsort(f.ravel(), kind="stable")
-    start = np.searchsorted(f.ravel()[order], np.arange(len(v) + 1))
-    done = np.zeros(len(f), dtype=bool)
-    made = 0
-    for b in bad:
-        if done[b]:
-            continue
-        t = v[f[b]]
-        j = int(np.argmax(np.linalg.norm(t[[1, 2, 0]] - t, axis=1)))
-        a, c, p = (int(x) for x in f[b, [j, (j + 1) % 3, (j + 2) % 3]])  # longest edge a -> c, apex p
-        fa = order[start[a] : start[a + 1]] // 3
-        other = [int(g) for g in fa if g != b and c in f[g] and not done[g]]
-        if len(other) != 1:
-            continue
-        g = other[0]
-        d = int(next(x for x in f[g] if x != a and x != c))  # the neighbour c -> a, apex d
-        fp = order[start[p] : start[p + 1]] // 3
-        if d == p or (f[fp] == d).any():
-            continue  # the new edge p - d is an edge already
-        new = np.array([[a, d, p], [d, c, p]], dtype=np.int64)
-        q_old = min(quality(v, f[[b, g]]))
-        q_new = quality(v, new)
-        if q_new.min() <= q_old:
-            continue
-        n_old = _normals(v, f[[b, g]]).sum(axis=0)
-        if np.any(_normals(v, new) @ n_old <= 0.0):
-            continue
-        vol = abs(np.linalg.det(np.stack([v[c] - v[a], v[p] - v[a], v[d] - v[a]]))) / 6.0
-        area = 0.5 * np.linalg.norm(np.cross(v[new[:, 1]] - v[new[:, 0]], v[new[:, 2]] - v[new[:, 0]]), axis=1)
-        if 3.0 * vol / max(area.min(), 1e-300) >= SLIVER_EDGE:
-            continue
-        f[b], f[g] = new
-        done[[b, g]] = True
-        for x in (a, c, p, d):  # their triangles' corners changed: wait for the next pass
-            done[order[start[x] : start[x + 1]] // 3] = True
-        made += 1
-    return made
-
-
-def _normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    t = v[f]
-    n = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+def _live(f: np.ndarray) -> np.ndarray:
+    """The faces with three distinct corners (a collapse leaves its two triangles dead)."""
+    return f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]
