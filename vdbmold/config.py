@@ -146,6 +146,11 @@ PIN_HANDLE = 6.0
 #: Radial clearance (mm) of a channel pin in its holes, and the depth of its socket in the object.
 CHANNEL_PIN_CLEARANCE = 0.1
 SOCKET_DEPTH = 2.0
+#: The flange's rim is square to the split, flared by this slope (mm out per mm off the split) so
+#: that it meets the split at an obtuse angle on both halves, and its edges are rounded by
+#: FLANGE_ROUND mm (at most half a wall): no edge of it makes an acute wedge (a knife edge).
+FLANGE_RIM_FLARE = 0.2
+FLANGE_ROUND = 2.0
 #: Flange: bolts about every BOLT_SPACING mm of rim, at least MIN_BOLTS; radial clearance of
 #: bolt holes and alignment sockets (mm).
 BOLT_SPACING = 60.0

@@ -129,6 +129,7 @@ class Stage:
     # silicone channels
     sil: dict = field(default_factory=dict)  # k -> piece k's pour hole and vents
     sil_holes: dict = field(default_factory=dict)  # k -> their holes through shell k and metamold k
+    sil_shell_holes: dict = field(default_factory=dict)  # k -> the same through shell k, from inside H
     # shells
     beyond: dict = field(default_factory=dict)  # k -> shell half k's place beyond H
     shells: dict = field(default_factory=dict)  # k -> shell half k before its membrane walls
@@ -223,7 +224,9 @@ def _hull_prism_and_fabrication_grid(s: Stage) -> None:
         u = _unit(s.design.pouring["resin"]["up"])
         s.P = prism.prism(s.Hmesh.vertices, u, p["shell_thickness"])
         corners = s.P.corners()
-        s.sg = fields.extend_grid(s.grid, corners.min(axis=0) - W, corners.max(axis=0) + W, s.hf)
+        # the flange's rim is square to the split and flared: up to (1 + flare) walls beyond sdf_P = W
+        reach = W + (1 + config.FLANGE_RIM_FLARE) * p["shell_thickness"]
+        s.sg = fields.extend_grid(s.grid, corners.min(axis=0) - reach, corners.max(axis=0) + reach, s.hf)
         s.report["fab_grid"] = s.sg.to_dict()
 
 
@@ -235,9 +238,12 @@ def _fields_flange_and_fasteners(s: Stage) -> None:
         s.G = fields.split_field(s.gk, s.phi_h, s.grid, sg, p["shell_thickness"])
         s.sdf_p = s.P.sdf_grid(sg)
         s.far = float(np.abs(s.phi_m).max())
-        s.clip = np.float32(W + 2 * hf)  # fields are cut at sdf_p - clip, computed where used (one grid less alive)
+        # fields are cut at sdf_p - clip (computed where used: one grid less alive), beyond the
+        # flange's rim, which is square to the split and flared: up to (1 + flare) walls beyond sdf_p = W
+        s.clip = np.float32(W + (1 + config.FLANGE_RIM_FLARE) * p["shell_thickness"] + 2 * hf)
         gnorm = shell.gradient_norm(s.G, hf)  # the flange's and the fasteners'
-        flange = shell.flange_field(s.sdf_p, s.G, sg, W, p["shell_thickness"], gnorm)
+        planes = (s.P.normals, s.P.offsets)
+        flange = shell.flange_field(s.sdf_p, s.G, sg, W, p["shell_thickness"], planes, gnorm)
         s.F = nudged(cropped_manifold(flange, sg, "dual", overwrite=True), hf, 2)
         del flange
         s.P_fl = s.P.manifold + s.F
@@ -440,6 +446,12 @@ def _silicone_channels(s: Stage) -> None:
                 s.flange + 2 * s.hf,
             )
         s.sil_holes = {k: union([channels.channel_hole(c, c.diameter / 2) for c in s.sil[k]]) for k in (1, 2)}
+        # through the shell each starts a radius below its start, inside H where the shell is not:
+        # started on H, its end disc left a lens of shell under it where H curves away from it
+        # or the channel leans (down to 0.01 mm thick on the default design)
+        s.sil_shell_holes = {
+            k: union([channels.channel_hole(c, c.diameter / 2, below=c.diameter / 2) for c in s.sil[k]]) for k in (1, 2)
+        }
 
 
 def _shells(s: Stage) -> None:
@@ -450,8 +462,8 @@ def _shells(s: Stage) -> None:
         Q1 = field_manifold(np.maximum(s.G, s.sdf_p - s.clip), s.sg, method="mc")
         s.beyond = {1: Q1 - s.H, 2: (bounding_cube(s.sg) - Q1) - s.H}
         s.shells = {
-            1: (((s.P_fl ^ s.beyond[1]) + s.pins) - s.B - s.sil_holes[1]) - s.resin_holes,
-            2: (((s.P_fl ^ s.beyond[2]) - s.sockets) - s.B - s.sil_holes[2]) - s.resin_holes,
+            1: (((s.P_fl ^ s.beyond[1]) + s.pins) - s.B - s.sil_shell_holes[1]) - s.resin_holes,
+            2: (((s.P_fl ^ s.beyond[2]) - s.sockets) - s.B - s.sil_shell_holes[2]) - s.resin_holes,
         }
         for k in (1, 2):
             s.parts[f"shell_{k}"] = None  # (its place in the order of the parts)
