@@ -268,6 +268,9 @@ def test_gradient_norm_and_flange_kernels_match_numpy():
     d = np.abs(G) / np.maximum(got, 1e-3)
     rim = round_max(e[..., -1] - 12.0, e[..., -2] - 12.0, 1.5) - 0.2 * d
     want = np.maximum(-sdf - 1.4, round_max(rim, d - 3.0, 1.5))
+    far = d - 3.0 > 4 * 0.7  # four voxels off the flange's faces, only its distance to them
+    want[far] = np.maximum(-sdf - 1.4, d - 3.0)[far]
+    assert far.any() and (~far).sum() > 100
     np.testing.assert_allclose(fl, want, rtol=1e-5, atol=1e-4)
     assert _round_max(-2.0, -5.0, 1.5) == -2.0 and _round_max(0.0, -5.0, 1.5) == 0.0  # unchanged off the edge
     assert abs(_round_max(-1.5 + 1.5 / np.sqrt(2), -1.5 + 1.5 / np.sqrt(2), 1.5)) < 1e-12  # on the arc

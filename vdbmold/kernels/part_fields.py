@@ -84,7 +84,8 @@ def flange_field(
     are rounded on the rim by `r`, not by `width`): the rim stands square to
     the split, flared by `flare` mm per mm off it, instead of following P's faces at whatever
     angle they meet the split. round(a, b) = max(a, b) with the edge rounded by radius `r`.
-    (Far off the split x' means nothing, but there the last term, positive, decides.)"""
+    More than four voxels off the flange's faces (d - wall > 4 h) x' is not computed (nor
+    meaningful): the field is max(-sdf_p - inner, d - wall) there, positive, far from its zero."""
     nx, ny, nz = G.shape
     out = np.empty((nx, ny, nz), dtype=np.float32)
     m = normals.shape[0]
@@ -93,6 +94,9 @@ def flange_field(
             for k in range(nz):
                 s = sdf_p[i, j, k]
                 d = abs(G[i, j, k]) / max(gnorm[i, j, k], 1e-3)
+                if d - wall > 4.0 * h:  # four voxels off the flange's faces: positive, far from zero
+                    out[i, j, k] = max(-s - inner, d - wall)
+                    continue
                 gx, gy, gz = _gradient(G, i, j, k, h)
                 t = G[i, j, k] / max(gx * gx + gy * gy + gz * gz, 1e-6)
                 x = origin[0] + h * i - t * gx
