@@ -146,6 +146,11 @@ PIN_HANDLE = 6.0
 #: The depth of a channel pin's socket in the object (the pin's radial clearance in its holes is
 #: the parameter `clearance`, as every rigid-to-rigid fit's).
 SOCKET_DEPTH = 2.0
+#: The flange's rim is square to the split, flared by this slope (mm out per mm off the split) so
+#: that it meets the split at an obtuse angle on both halves, and its edges are rounded by
+#: FLANGE_ROUND mm (at most half a wall): no edge of it makes an acute wedge (a knife edge).
+FLANGE_RIM_FLARE = 0.2
+FLANGE_ROUND = 2.0
 #: Flange: bolts about every BOLT_SPACING mm of rim, at least MIN_BOLTS (the radial clearance of
 #: the bolt holes and alignment sockets is the parameter `clearance`).
 BOLT_SPACING = 60.0
@@ -200,11 +205,11 @@ BED_TURN_STEP_DEG = 0.5
 PRINT_SETTINGS = {"shell": (3, 25), "metamold": (2, 15), "pins": (3, 40)}
 ESTIMATE_FLOW_MM3_S = 4.0
 SLICER_TIMEOUT_S = 600.0
-#: Inward rays per part for the wall thickness; input surface samples for the fidelity.
-THICKNESS_SAMPLES = 4000
-#: Inward rays per silicone piece: its share thinner than min_silicone (the lips at the ends of the
-#: slits) is a requirement of 0.1 %, which 4000 samples cannot resolve.
-SILICONE_THICKNESS_SAMPLES = 20000
+#: Inward rays per part (printed parts and silicone pieces) for the wall thickness, from points
+#: uniform over its area: the share of a piece thinner than min_silicone (the lips at the ends of
+#: the slits) is a requirement of 0.1 %, which 4000 samples cannot resolve; 20 000 cost about
+#: 0.5 s a part on one core. Input surface samples for the fidelity.
+THICKNESS_SAMPLES = 20000
 #: Walls are probed this deep (mm); thicker ones count as this thick.
 WALL_PROBE = 25.0
 FIDELITY_SAMPLES = 20000

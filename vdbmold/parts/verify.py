@@ -169,9 +169,8 @@ def _measures(parts, obj, pieces, grid, exclude, min_silicone, min_wall):
     for name, pt in parts.items():
         if name.startswith("pin_"):
             continue
-        sil = pt.material == "silicone"
-        th, pts = thickness(pt.mesh, config.SILICONE_THICKNESS_SAMPLES if sil else config.THICKNESS_SAMPLES)
-        minimum = min_silicone if sil else min_wall
+        th, pts = thickness(pt.mesh, config.THICKNESS_SAMPLES)
+        minimum = min_silicone if pt.material == "silicone" else min_wall
         walls[name] = wall_report(th, pts, minimum)
     return walls, fidelity(obj, pieces, grid, exclude, config.FIDELITY_SAMPLES)
 
