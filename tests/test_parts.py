@@ -241,7 +241,7 @@ def test_gradient_at_is_np_gradient_at_those_voxels():
 
 
 def test_gradient_norm_and_flange_kernels_match_numpy():
-    from vdbmold.kernels.part_fields import _round_max, flange_field, gradient_norm
+    from vdbmold.kernels.part_fields import flange_field, gradient_norm
 
     rng = np.random.default_rng(4)
     G = rng.normal(size=(9, 7, 8)).astype(np.float32)
@@ -251,29 +251,9 @@ def test_gradient_norm_and_flange_kernels_match_numpy():
     got = gradient_norm(G, 0.7)
     assert got.dtype == np.float32
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
-    # the rim: P's plane distance at the voxel taken onto the split by a Newton step on G (its
-    # two largest planes joined round), flared by 0.2 mm per mm off the split, its edges rounded
-    origin = np.array([1.0, -2.0, 0.5])
-    normals = np.array([[0.6, 0.8, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
-    offsets = np.array([3.0, 4.0, 2.0])
-    fl = flange_field(sdf, G, got, origin, 0.7, normals, offsets, 12.0, 3.0, 1.4, 0.2, 1.5)
-    x = origin + 0.7 * np.stack(np.meshgrid(*[np.arange(n) for n in G.shape], indexing="ij"), axis=-1)
-    gv = np.stack(gr, axis=-1)
-    onto = x - (G / np.maximum((gv**2).sum(axis=-1), 1e-6))[..., None] * gv
-    e = np.sort(onto @ normals.T - offsets, axis=-1)
-
-    def round_max(a, b, r):
-        return np.minimum(-r, np.maximum(a, b)) + np.hypot(np.maximum(a + r, 0), np.maximum(b + r, 0))
-
-    d = np.abs(G) / np.maximum(got, 1e-3)
-    rim = round_max(e[..., -1] - 12.0, e[..., -2] - 12.0, 1.5) - 0.2 * d
-    want = np.maximum(-sdf - 1.4, round_max(rim, d - 3.0, 1.5))
-    far = d - 3.0 > 4 * 0.7  # four voxels off the flange's faces, only its distance to them
-    want[far] = np.maximum(-sdf - 1.4, d - 3.0)[far]
-    assert far.any() and (~far).sum() > 100
-    np.testing.assert_allclose(fl, want, rtol=1e-5, atol=1e-4)
-    assert _round_max(-2.0, -5.0, 1.5) == -2.0 and _round_max(0.0, -5.0, 1.5) == 0.0  # unchanged off the edge
-    assert abs(_round_max(-1.5 + 1.5 / np.sqrt(2), -1.5 + 1.5 / np.sqrt(2), 1.5)) < 1e-12  # on the arc
+    fl = flange_field(sdf, G, got, 12.0, 3.0, 1.4)
+    want = np.maximum(np.maximum(-sdf - 1.4, sdf - 12.0), np.abs(G) / np.maximum(got, 1e-3) - 3.0)
+    np.testing.assert_allclose(fl, want, rtol=1e-6, atol=1e-6)
 
 
 def test_blend_upsampled_matches_numpy():

@@ -146,11 +146,6 @@ PIN_HANDLE = 6.0
 #: The depth of a channel pin's socket in the object (the pin's radial clearance in its holes is
 #: the parameter `clearance`, as every rigid-to-rigid fit's).
 SOCKET_DEPTH = 2.0
-#: The flange's rim is square to the split, flared by this slope (mm out per mm off the split) so
-#: that it meets the split at an obtuse angle on both halves, and its edges are rounded by
-#: FLANGE_ROUND mm (at most half a wall): no edge of it makes an acute wedge (a knife edge).
-FLANGE_RIM_FLARE = 0.2
-FLANGE_ROUND = 2.0
 #: Flange: bolts about every BOLT_SPACING mm of rim, at least MIN_BOLTS (the radial clearance of
 #: the bolt holes and alignment sockets is the parameter `clearance`).
 BOLT_SPACING = 60.0

@@ -5,7 +5,7 @@ the raise of its doubled field outside the fine zone of a split region (parts/si
 import numpy as np
 from numba import njit, prange
 
-from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
@@ -63,91 +63,20 @@ def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
 
 @njit(**NUMBA_PARALLEL)
 def flange_field(
-    sdf_p: np.ndarray,
-    G: np.ndarray,
-    gnorm: np.ndarray,
-    origin: np.ndarray,
-    h: float,
-    normals: np.ndarray,
-    offsets: np.ndarray,
-    width: float,
-    wall: float,
-    inner: float,
-    flare: float,
-    r: float,
+    sdf_p: np.ndarray, G: np.ndarray, gnorm: np.ndarray, width: float, wall: float, inner: float
 ) -> np.ndarray:
-    """The flange's signed field (parts/shell.py) at every voxel x, float32, in one pass:
-    max(-sdf_p - inner, round(sdf_P(x') - width - flare d, d - wall)), d = |G| / max(|grad G|,
-    1e-3). x' = x - G grad G / |grad G|^2 is x taken onto the split along the split's normal (one
-    Newton step; np.gradient's differences) and sdf_P(x') the prism's plane distance there
-    (`normals`, `offsets`; its two largest planes less `width` joined by `round`, so that P's edges
-    are rounded on the rim by `r`, not by `width`): the rim stands square to
-    the split, flared by `flare` mm per mm off it, instead of following P's faces at whatever
-    angle they meet the split. round(a, b) = max(a, b) with the edge rounded by radius `r`.
-    More than four voxels off the flange's faces (d - wall > 4 h) x' is not computed (nor
-    meaningful): the field is max(-sdf_p - inner, d - wall) there, positive, far from its zero."""
+    """max(-sdf_p - inner, sdf_p - width, |G| / max(|grad G|, 1e-3) - wall) at every voxel,
+    float32, in one pass: the flange's signed field (parts/shell.py)."""
     nx, ny, nz = G.shape
     out = np.empty((nx, ny, nz), dtype=np.float32)
-    m = normals.shape[0]
     for i in prange(nx):
         for j in range(ny):
             for k in range(nz):
                 s = sdf_p[i, j, k]
-                d = abs(G[i, j, k]) / max(gnorm[i, j, k], 1e-3)
-                if d - wall > 4.0 * h:  # four voxels off the flange's faces: positive, far from zero
-                    out[i, j, k] = max(-s - inner, d - wall)
-                    continue
-                gx, gy, gz = _gradient(G, i, j, k, h)
-                t = G[i, j, k] / max(gx * gx + gy * gy + gz * gz, 1e-6)
-                x = origin[0] + h * i - t * gx
-                y = origin[1] + h * j - t * gy
-                z = origin[2] + h * k - t * gz
-                e1 = -1e30
-                e2 = -1e30
-                for p in range(m):
-                    e = normals[p, 0] * x + normals[p, 1] * y + normals[p, 2] * z - offsets[p]
-                    if e > e1:
-                        e2 = e1
-                        e1 = e
-                    elif e > e2:
-                        e2 = e
-                rim = _round_max(e1 - width, e2 - width, r) - flare * d
-                out[i, j, k] = max(-s - inner, _round_max(rim, d - wall, r))
+                v = max(-s - inner, s - width)
+                d = abs(G[i, j, k]) / max(gnorm[i, j, k], 1e-3) - wall
+                out[i, j, k] = max(v, d)
     return out
-
-
-@njit(**NUMBA)
-def _round_max(a: float, b: float, r: float) -> float:
-    """max(a, b) of two distance-like fields with their edge rounded by radius r (the same
-    where either is below -r)."""
-    u = max(a + r, 0.0)
-    v = max(b + r, 0.0)
-    return min(-r, max(a, b)) + np.sqrt(u * u + v * v)
-
-
-@njit(**NUMBA)
-def _gradient(G: np.ndarray, i: int, j: int, k: int, h: float) -> tuple[float, float, float]:
-    """np.gradient's differences of G at voxel (i, j, k): central inside, one-sided at the border."""
-    nx, ny, nz = G.shape
-    if i == 0:
-        gx = (G[1, j, k] - G[0, j, k]) / h
-    elif i == nx - 1:
-        gx = (G[i, j, k] - G[i - 1, j, k]) / h
-    else:
-        gx = (G[i + 1, j, k] - G[i - 1, j, k]) / (2.0 * h)
-    if j == 0:
-        gy = (G[i, 1, k] - G[i, 0, k]) / h
-    elif j == ny - 1:
-        gy = (G[i, j, k] - G[i, j - 1, k]) / h
-    else:
-        gy = (G[i, j + 1, k] - G[i, j - 1, k]) / (2.0 * h)
-    if k == 0:
-        gz = (G[i, j, 1] - G[i, j, 0]) / h
-    elif k == nz - 1:
-        gz = (G[i, j, k] - G[i, j, k - 1]) / h
-    else:
-        gz = (G[i, j, k + 1] - G[i, j, k - 1]) / (2.0 * h)
-    return gx, gy, gz
 
 
 @njit(**NUMBA_PARALLEL)

@@ -224,9 +224,7 @@ def _hull_prism_and_fabrication_grid(s: Stage) -> None:
         u = _unit(s.design.pouring["resin"]["up"])
         s.P = prism.prism(s.Hmesh.vertices, u, p["shell_thickness"])
         corners = s.P.corners()
-        # the flange's rim is square to the split and flared: up to (1 + flare) walls beyond sdf_P = W
-        reach = W + (1 + config.FLANGE_RIM_FLARE) * p["shell_thickness"]
-        s.sg = fields.extend_grid(s.grid, corners.min(axis=0) - reach, corners.max(axis=0) + reach, s.hf)
+        s.sg = fields.extend_grid(s.grid, corners.min(axis=0) - W, corners.max(axis=0) + W, s.hf)
         s.report["fab_grid"] = s.sg.to_dict()
 
 
@@ -238,12 +236,9 @@ def _fields_flange_and_fasteners(s: Stage) -> None:
         s.G = fields.split_field(s.gk, s.phi_h, s.grid, sg, p["shell_thickness"])
         s.sdf_p = s.P.sdf_grid(sg)
         s.far = float(np.abs(s.phi_m).max())
-        # fields are cut at sdf_p - clip (computed where used: one grid less alive), beyond the
-        # flange's rim, which is square to the split and flared: up to (1 + flare) walls beyond sdf_p = W
-        s.clip = np.float32(W + (1 + config.FLANGE_RIM_FLARE) * p["shell_thickness"] + 2 * hf)
+        s.clip = np.float32(W + 2 * hf)  # fields are cut at sdf_p - clip, computed where used (one grid less alive)
         gnorm = shell.gradient_norm(s.G, hf)  # the flange's and the fasteners'
-        planes = (s.P.normals, s.P.offsets)
-        flange = shell.flange_field(s.sdf_p, s.G, sg, W, p["shell_thickness"], planes, gnorm)
+        flange = shell.flange_field(s.sdf_p, s.G, sg, W, p["shell_thickness"], gnorm)
         s.F = nudged(cropped_manifold(flange, sg, "dual", overwrite=True), hf, 2)
         del flange
         s.P_fl = s.P.manifold + s.F

@@ -5,11 +5,7 @@
   shell_1 = (P u F) n Q_1 - H, shell_2 = (P u F) - Q_1 - H: the halves are exact complements,
   each one body lying against its own silicone piece.
 - The flange F: a rim outside P along the split, `flange` mm wide and one shell wall thick on
-  each side of the split: {0 < sdf_P, sdf_P(x') < flange + FLANGE_RIM_FLARE d, d < wall},
-  d = |G| / |grad G|, x' the point x taken onto the split along its normal, its edges rounded
-  by FLANGE_ROUND mm: the rim is square to the split and flared a little, so that it meets the
-  split at an obtuse angle on both halves (cut at sdf_P = flange, it met the split at the
-  angle P's face does: a knife edge where that is acute, down to 0.01 mm on the default design).
+  each side of the split: {0 < sdf_P < flange, |G| / |grad G| < wall}.
 - Bolts: through-holes across the flange, normal to the split, spread evenly around the prism
   axis (about one per BOLT_SPACING mm of rim, at least four), in the middle of the flange.
 - Alignment pins: between the bolts, on shell 1's half of the flange, pointing into sockets in
@@ -65,17 +61,9 @@ def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
 
 
 def flange_field(
-    sdf_p: np.ndarray,
-    G: np.ndarray,
-    grid: Grid,
-    width: float,
-    wall: float,
-    planes: tuple[np.ndarray, np.ndarray],
-    gnorm: np.ndarray | None = None,
+    sdf_p: np.ndarray, G: np.ndarray, grid: Grid, width: float, wall: float, gnorm: np.ndarray | None = None
 ) -> np.ndarray:
-    """The flange as a signed field (negative inside): its rim `width` mm out from P measured
-    on the split, square to it, flared and rounded (kernels.part_fields.flange_field);
-    `planes`: P's face normals and offsets; `gnorm`: gradient_norm(G) if known."""
+    """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
 
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)
@@ -84,15 +72,9 @@ def flange_field(
         np.ascontiguousarray(sdf_p, dtype=np.float32),
         np.ascontiguousarray(G, dtype=np.float32),
         np.ascontiguousarray(gnorm, dtype=np.float32),
-        np.asarray(grid.origin, dtype=np.float64),
-        float(grid.voxel_size),
-        np.ascontiguousarray(planes[0], dtype=np.float64),
-        np.ascontiguousarray(planes[1], dtype=np.float64),
         float(width),
         float(wall),
         2.0 * grid.voxel_size,
-        config.FLANGE_RIM_FLARE,
-        min(config.FLANGE_ROUND, 0.5 * wall),
     )
 
 
