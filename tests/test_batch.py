@@ -81,7 +81,7 @@ def test_failures_are_kept_apart_and_summarised(local_batch, inputs):
     assert sorted(links) == ["ring/report.html", "ushape/report.html"]
     assert all((out / h).is_file() for h in links)
     assert "default-src 'none'" in page and not re.search(r"(src|href)=\"(https?:)?//", page)
-    assert ">failed<" in page and "holds no triangle mesh" in page
+    assert ">failed<" in page and "is not a readable STL" in page
     rec = json.loads((out / "batch.json").read_text())
     assert rec["models"]["ring"]["input"]["sha256"] == fingerprint(inputs / "ring.stl")["sha256"]
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no temporary file left
@@ -179,7 +179,7 @@ def test_a_crashing_worker_process_fails_only_its_model(tmp_path):
     assert [rows[m]["status"] for m in ("a", "b", "crash")] == ["failed"] * 3
     assert "died" in rows["crash"]["error"] and "alone" in rows["crash"]["error"]
     for m in ("a", "b"):
-        assert "holds no triangle mesh" in rows[m]["error"] and "died" not in rows[m]["error"]
+        assert "is not a readable STL" in rows[m]["error"] and "died" not in rows[m]["error"]
     assert re.search(r"^  again +crash ", stream.getvalue(), re.M), stream.getvalue()
 
 

@@ -140,9 +140,8 @@ def materials_section(design: Design) -> dict | None:
     plates = materials.filament_grams(vols, d, True)
     if design.has("printing") and design.printing:  # the slicer's grams (or its estimate of walls and infill)
         total = design.printing["total"]
-        return materials.rounded(
-            materials.summary(ml, resin, total["filament_g"], p, materials.printing_source(total), plates)
-        )
+        # (the printing total counts each metamold's faster form already: no second figure with the plates)
+        return materials.rounded(materials.summary(ml, resin, total["filament_g"], p, materials.printing_source(total)))
     return materials.rounded(
         materials.summary(ml, resin, materials.filament_grams(vols, d), p, filament_plates_g=plates)
     )

@@ -132,8 +132,7 @@ def with_filament(doc: dict, total: dict, params: dict) -> dict:
     """design.json's `materials` `doc` again with the filament of `printing.total` (`vdbmold slice`
     replaces the estimate with the slicer's grams), rounded as design.json keeps it."""
     ml = {pc["piece"]: pc["ml"] for pc in doc["silicone"]["pieces"]}
-    plates = doc["filament"]["g_with_plates"]
-    return rounded(summary(ml, doc["resin"]["ml"], total["filament_g"], params, printing_source(total), plates))
+    return rounded(summary(ml, doc["resin"]["ml"], total["filament_g"], params, printing_source(total)))
 
 
 #: The keys of `summary` that are masses (g) or volumes (ml), rounded to 0.1 in design.json.
