@@ -105,3 +105,4 @@ if [ ! -f "$selftest_stamp" ] || [ "$(cat "$selftest_stamp")" != "$code" ]; then
   "$VENV/bin/vdbmold" selftest ${quiet:+--quiet} || { echo "setup: vdbmold selftest failed (above)" >&2; exit 1; }
   echo "$code" > "$selftest_stamp"
 fi
+say "ready in ${SECONDS} s"

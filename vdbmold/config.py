@@ -155,10 +155,12 @@ PIN_DIAMETER = 4.0
 PIN_LENGTH_SHARE = 0.6
 PIN_MAX_TILT_DEG = 35.0
 #: Bodies dropped from a part: silicone crumbs below CRUMB_VOXELS fab voxels (a slit cut them
-#: off next to the object), slivers of printed parts below SLIVER_VOXELS (a boolean left them
-#: where two surfaces meet exactly). Both are reported.
+#: off next to the object), crumbs of printed parts below SLIVER_VOXELS (a boolean left them
+#: where two surfaces meet exactly, or a hole with the fits' clearance cut them off an edge: on
+#: an open sphere at 2.5 mm voxels, an 8.8 mm^3 crumb of shell at its rim with 0.2 mm). Neither
+#: the grid nor a printer makes anything smaller than a fab voxel. Both are reported.
 CRUMB_VOXELS = 1.0
-SLIVER_VOXELS = 0.05
+SLIVER_VOXELS = 1.0
 #: OpenVDB volume-to-mesh adaptivity for the fields' surfaces (0: one quad per voxel edge;
 #: 0.1 merges flat regions, about ten times fewer faces, surfaces within a few % of a voxel).
 MESH_ADAPTIVITY = 0.1
