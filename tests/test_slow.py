@@ -9,13 +9,16 @@ from vdbmold import pipeline
 pytestmark = pytest.mark.slow
 
 
+# the chain's links are 4.32 mm apart at 150 mm: three voxels of 1.5 mm would close the gap (refused,
+# analysis/gaps.py), 1.4 mm resolves it
 @pytest.mark.parametrize(
-    "name,size", [("knot_tube.obj", 150), ("fertility_genus4.off", 150), ("torus_chain_3links.ply", 150)]
+    "name,size,h",
+    [("knot_tube.obj", 150, 1.5), ("fertility_genus4.off", 150, 1.5), ("torus_chain_3links.ply", 150, 1.4)],
 )
-def test_membranes_release_at_one_and_a_half_millimetres(name, size, shared_meshes):
-    without = pipeline.run(MESHES / name, {"voxel_size": 1.5, "membranes": False, "parts": False}, size=size)
+def test_membranes_release_at_one_and_a_half_millimetres(name, size, h, shared_meshes):
+    without = pipeline.run(MESHES / name, {"voxel_size": h, "membranes": False, "parts": False}, size=size)
     assert any(p["betti"][1] > 0 for p in without.pieces)
-    d = pipeline.run(MESHES / name, {"voxel_size": 1.5, "parts": False}, size=size)
+    d = pipeline.run(MESHES / name, {"voxel_size": h, "parts": False}, size=size)
     assert all(p["betti"] == [1, 0, 0] for p in d.pieces), [p["betti"] for p in d.pieces]
 
 
