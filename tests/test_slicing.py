@@ -92,7 +92,7 @@ def test_without_a_slicer_every_file_gets_an_estimate_and_the_reason(tmp_path):
         assert r["estimate"] and r["reason"] == got["reason"] and r["time_s"] > 0 and r["filament_g"] > 0
     assert got["files"]["shell_1.3mf"]["infill_pct"] == config.PRINT_SETTINGS["shell"][1]
     # the total counts the faster form of the metamold (the plate), the shell and the pins
-    assert got["metamold_form"] == {"metamold_1": "metamold_1_plate.3mf"}
+    assert got["metamold_form"] == {"metamold_1": "metamold_1_plate"}
     assert got["total"]["files"] == ["shell_1.3mf", "pins.3mf", "metamold_1_plate.3mf"] and got["total"]["estimate"]
     tot = sum(got["files"][f]["filament_g"] for f in got["total"]["files"])
     assert got["total"]["filament_g"] == pytest.approx(tot, abs=0.2)

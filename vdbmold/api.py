@@ -33,6 +33,7 @@ from vdbmold.io import atomic, load, vdb
 from vdbmold.io.design_json import write_json
 from vdbmold.parts import checks, slicing
 from vdbmold.parts.export import read_stl
+from vdbmold.parts.split import PrintPlan
 from vdbmold.reference import compare as compare_mod
 from vdbmold.report import page
 from vdbmold.report.design_folder import DesignFolder, write_design_files
@@ -236,8 +237,21 @@ def _part_checks(out: Path) -> list[dict] | None:
     paths = {n: e.get("boolean", {}).get("path") for n, e in pj.items()}
     bed = (doc.get("parameters") or {}).get("bed")  # none in a folder designed before the bed was a parameter
     bed = params_mod.parse_bed(bed) if bed is not None else None
-    results, _ = checks.fabrication_checks(meshes, channels, obj, voxel, paths, bores, bed)
+    plans = {n: _print_plan(out, n, e) for n, e in pj.items() if e.get("pieces") or e.get("split_why")}
+    results, _ = checks.fabrication_checks(meshes, channels, obj, voxel, paths, bores, bed, plans)
     return results
+
+
+def _print_plan(out: Path, name: str, e: dict) -> PrintPlan:
+    """A part's print plan as its design folder holds it: its pieces' STL files (design.json
+    parts.NAME.pieces), or why it could not be cut for the bed."""
+    pieces = []
+    for piece in e.get("pieces") or []:
+        f = out / piece["file"]
+        if not f.exists():
+            raise InputError(f"{f} is missing: the folder's design.json lists it among the pieces of {name}")
+        pieces.append((piece["name"], read_stl(f)))
+    return PrintPlan(name, pieces, [], not e.get("split_why"), e.get("split_why") or "")
 
 
 # --- compare and batch -------------------------------------------------------------------------

@@ -196,6 +196,12 @@ WALL_WARN_SHARE = 0.01
 BED_BASES = 24
 BED_BASE_MIN_MM2 = 100.0
 BED_TURN_STEP_DEG = 0.5
+#: A printed part that fits no way on the bed is cut into pieces (parts/split.py): at most
+#: BED_MAX_PIECES of them, joined by a tongue JOINT_TONGUE_MM high (mm) in a groove; overhangs
+#: steeper than OVERHANG_DEG from the vertical need supports as a piece lies.
+BED_MAX_PIECES = 12
+JOINT_TONGUE_MM = 3.0
+OVERHANG_DEG = 45.0
 #: Printing (parts/slicing.py): per kind of print file the perimeters and infill (%) the
 #: instructions recommend and the slicer slices at; the filament flow (mm^3/s) of the estimate
 #: made without a slicer; the seconds the slicer may take per file.

@@ -301,6 +301,13 @@ def _check_together(p: dict) -> None:
             f"({2 * p['bolt_diameter'] + 2:g} mm for {p['bolt_diameter']:g} mm bolts), "
             f"got {p['flange_width']:g}"
         )
+    least = 2 * p["shell_thickness"] + config.JOINT_TONGUE_MM + p["clearance"]
+    if min(p["bed"]) < least:
+        raise InputError(
+            f"--bed {' x '.join(f'{x:g}' for x in p['bed'])} mm: no printed part can be cut into pieces that fit it "
+            f"(a piece holds at least the flange, two {p['shell_thickness']:g} mm walls, and a "
+            f"{config.JOINT_TONGUE_MM:g} mm tongue); the smallest bed that would do is {least:g} mm on every side"
+        )
     if p["min_wall"] is not None and p["min_wall"] < p["nozzle"]:
         raise InputError(
             f"--min-wall ({p['min_wall']:g} mm) is below the nozzle width ({p['nozzle']:g} mm): no printer makes a "

@@ -193,6 +193,19 @@ def pose(mesh: TriMesh, bed: tuple | None = None) -> BedPose:
     return out
 
 
+def box_frame(mesh: TriMesh, down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The part lying on the base of outward normal `down`, turned so that its footprint's
+    bounding rectangle is the smallest: (the rotation R, x_lying = R @ x; its extents along the
+    lying x, y, z, mm)."""
+    pts = _hull_points(np.asarray(mesh.vertices, dtype=np.float64))
+    R0 = down_rotation(down)
+    w3 = pts @ R0.T
+    turns = _turns(w3[:, :2])
+    w, d = _extents(w3[:, :2], turns)
+    j = int(np.argmin(w * d))
+    return _turn(turns[j]) @ R0, np.array([w[j], d[j], np.ptp(w3[:, 2])])
+
+
 def _placed(pts, down, R0, base, area, turn, bed, fits) -> BedPose:
     """The pose of base `base` turned by `turn` deg: on z = 0, its footprint centred on the bed."""
     R = _turn(turn) @ R0
@@ -202,6 +215,16 @@ def _placed(pts, down, R0, base, area, turn, bed, fits) -> BedPose:
     t = np.array([centre[0] - (lo[0] + hi[0]) / 2, centre[1] - (lo[1] + hi[1]) / 2, -lo[2]])
     size = hi - lo
     return BedPose(R, t, down, base, area, float(turn), (float(size[0]), float(size[1])), float(size[2]), fits)
+
+
+def overhang_mm2(mesh: TriMesh, p: BedPose) -> float:
+    """The area (mm^2) of a part, as it lies in pose `p`, that faces down more steeply than
+    config.OVERHANG_DEG from the vertical without lying on the bed: what needs supports."""
+    placed = p.placed(mesh)
+    n = placed.face_normals()
+    z = placed.vertices[placed.faces].mean(axis=1)[:, 2]
+    down = (n[:, 2] < -np.sin(np.radians(config.OVERHANG_DEG))) & (z > 0.1)
+    return float(placed.face_areas()[down].sum())
 
 
 def side_by_side(meshes: list, gap: float, bed: tuple | None = None) -> list[TriMesh]:

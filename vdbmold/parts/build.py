@@ -30,8 +30,9 @@ from scipy import ndimage
 from vdbmold import config
 from vdbmold.errors import StageError
 from vdbmold.grid import Grid
-from vdbmold.params import fab_voxel_size
+from vdbmold.params import fab_voxel_size, min_wall
 from vdbmold.parts import channels, fields, metamold, prism, shell, silicone, verify
+from vdbmold.parts import split as print_split
 from vdbmold.parts.meshes import (
     NUDGE,
     MeshCounts,
@@ -150,6 +151,7 @@ def build(design: Design) -> tuple[dict, dict]:
     _shells(s)
     _metamolds_and_plates(s)
     _channel_pins(s)
+    _print_plans(s)
     return s.parts, _report(s)
 
 
@@ -529,6 +531,12 @@ def _channel_pins(s: Stage) -> None:
                 c.start - config.SOCKET_DEPTH * c.direction, c.end + config.PIN_HANDLE * c.direction, r
             )
             _printed(s, f"pin_{i}", f"channel pin {i} (resin {c.kind})", "a cylinder", pin)
+
+
+def _print_plans(s: Stage) -> None:
+    """Each printed part whole on the bed, or cut into pieces that fit it (parts/split.py)."""
+    with s.clock("pieces for the bed"):
+        print_split.plan_parts(s.parts, s.params["bed"], s.params["clearance"], min_wall(s.params))
 
 
 def _printed(s: Stage, name: str, role: str, why: str, m: Manifold) -> Part:

@@ -302,6 +302,7 @@ def fabrication_checks(
     paths: dict | None = None,
     bores_of: dict | None = None,
     bed: tuple | None = None,
+    plans: dict | None = None,
 ) -> tuple[list, dict]:
     """The checks that need only the parts' meshes (and the channels of design.json), so that
     `vdbmold design` and `vdbmold check OUT` run the same ones.
@@ -314,11 +315,13 @@ def fabrication_checks(
         (the Euler characteristics with the channels plugged and open); else counted here, by the
         rings of the piece in a sleeve round each channel.
     bed : the printer's bed (width, depth, height mm): every printed part must fit it (None: not checked)
+    plans : name -> split.PrintPlan of the printed parts cut into pieces for the bed (each piece
+        must fit it and be one sound body); a part without one is checked whole
     Returns (checks: list of {name, ok, detail}, details: dict)."""
     details = {}
     out = _sound(meshes) + _balls(meshes, channels, bores_of, details)
     if bed is not None:
-        out.append(bed_check(meshes, bed))
+        out.append(bed_check(meshes, bed, plans))
     # everything on one grid, each part voxelised once
     everything = list(meshes.values()) + ([object_mesh] if object_mesh is not None else [])
     vox = Voxels(
@@ -329,22 +332,31 @@ def fabrication_checks(
     return out, details
 
 
-def bed_check(meshes: dict, bed: tuple) -> dict:
+def bed_check(meshes: dict, bed: tuple, plans: dict | None = None) -> dict:
     """Every printed part (the shells, the metamolds, the pins' plate) fits the bed as its 3MF
-    lies (parts/bed.py); a part that fits no way is named with its least size lying flat and the
-    smallest bed that would hold it."""
+    lies (parts/bed.py), whole or in the pieces of its print plan (parts/split.py), each piece
+    one sound body; a part that fits no way is named with its least size lying flat and the
+    smallest bed that would hold it, and why it could not be cut."""
+    plans = plans or {}
     printed = {n: m for n, m in meshes.items() if not n.startswith(("silicone", "pin_"))}
     pins = [m for n, m in sorted(meshes.items()) if n.startswith("pin_")]
     sizes, bad = [], []
     for name, m in printed.items():
+        pl = plans.get(name)
+        if pl is not None and pl.pieces:
+            s, b = _pieces_on_bed(pl, bed)
+            sizes += s
+            bad += b
+            continue
         p = bed_pose(m, bed)
         size = f"{p.footprint[0]:.1f} x {p.footprint[1]:.1f} x {p.height:.1f} mm"
         if p.fits:
             sizes.append(f"{name} {size}" + (f" turned {p.turn_deg:g} deg" if p.turn_deg else ""))
         else:
+            why = f" and cannot be cut into pieces that do: {pl.why}" if pl is not None and pl.why else ""
             bad.append(
                 f"{name} fits no way: at least {size} lying flat; the smallest bed that holds it is "
-                f"{bed_mod.bed_text(tuple(round(x, 1) for x in p.least_bed))} mm"
+                f"{bed_mod.bed_text(tuple(round(x, 1) for x in p.least_bed))} mm{why}"
             )
     if pins:
         v = np.concatenate([t.vertices for t in bed_mod.side_by_side(pins, PIN_GAP, bed)])
@@ -353,11 +365,25 @@ def bed_check(meshes: dict, bed: tuple) -> dict:
             sizes.append(f"pins.3mf {w:.1f} x {d:.1f} x {h:.1f} mm")
         else:
             bad.append(f"the pins' plate (pins.3mf) is {w:.1f} x {d:.1f} x {h:.1f} mm: print the pins in two goes")
-    if bad:
-        detail = "; ".join(bad) + " (a part that fits no way is not split: print it on a larger printer)"
-    else:
-        detail = ", ".join(sizes) or "no printed part"
+    detail = "; ".join(bad) if bad else (", ".join(sizes) or "no printed part")
     return _check(f"every printed part fits the {bed_mod.bed_text(bed)} mm bed as its 3MF lies", not bad, detail)
+
+
+def _pieces_on_bed(pl, bed: tuple) -> tuple[list, list]:
+    """(sizes, problems) of the pieces of a print plan on the bed: each must fit it and be one
+    closed, manifold, outward body."""
+    sizes, bad = [], []
+    for name, m in pl.pieces:
+        p = bed_pose(m, bed)
+        size = f"{p.footprint[0]:.1f} x {p.footprint[1]:.1f} x {p.height:.1f} mm"
+        _, problems = part_problems(m)
+        if not p.fits:
+            bad.append(f"{name} (a piece of {pl.part}) does not fit: at least {size} lying flat")
+        if problems:
+            bad.append(f"{name} (a piece of {pl.part}): {'; '.join(problems)}")
+        if p.fits and not problems:
+            sizes.append(f"{name} {size}" + (f" turned {p.turn_deg:g} deg" if p.turn_deg else ""))
+    return sizes, bad
 
 
 def _check(name: str, ok: bool, detail: str) -> dict:

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vdbmold.parts import bed as bed_mod
+from vdbmold.parts import split
 from vdbmold.parts.export import bed_pose
 from vdbmold.parts.meshes import MeshCounts, counts
 from vdbmold.parts.part import Part, object_mesh
@@ -82,7 +84,43 @@ def _printed(e: dict, name: str, pt: Part, c: MeshCounts, bed: tuple) -> None:
         "note": "the part lies on this face of its own (outward normal, design frame)",
     }
     if not name.startswith("pin_"):
-        e["bed"] = pose.to_dict()
+        e["bed"] = _on_bed(pt.mesh, pose)
+        _pieces(e, pt, bed)
+
+
+def _on_bed(mesh, pose) -> dict:
+    """A printed part's (or piece's) `bed` entry: how it lies and fits, and its overhangs."""
+    out = pose.to_dict()
+    out["overhang_cm2"] = round(bed_mod.overhang_mm2(mesh, pose) / 100, 2)
+    return out
+
+
+def _pieces(e: dict, pt: Part, bed: tuple) -> None:
+    """A printed part cut for the bed (its print plan, parts/split.py): its pieces (each with
+    its files, volume, size and pose) and their joints in place of one print file."""
+    pl = pt.plan
+    if pl is None:
+        return
+    if not pl.fits:
+        e["split_why"] = pl.why
+    if not pl.pieces:
+        return
+    e["print_file"] = None
+    e["split"] = split.plan_text(pl)
+    e["pieces"] = []
+    for n, m in pl.pieces:
+        pose = bed_pose(m, bed)
+        e["pieces"].append(
+            {
+                "name": n,
+                "file": f"{n}.stl",
+                "print_file": f"{n}.3mf",
+                "print_volume_cm3": round(counts(m).volume / 1000, 3),
+                "print_size_mm": [round(float(x), 1) for x in (*pose.footprint, pose.height)],
+                "bed": _on_bed(m, pose),
+            }
+        )
+    e["joints"] = [j.to_dict() for j in pl.joints]
 
 
 def _fabrication(design: Design, report: dict, chk: list, det: dict) -> dict:

@@ -23,6 +23,7 @@ from vdbmold.errors import InputError
 from vdbmold.io import stl
 from vdbmold.parts import bed as bed_mod
 from vdbmold.parts.meshes import TriMesh
+from vdbmold.parts.split import PrintPlan
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 #: The gap (mm) between the channel pins on their plate (pins.3mf).
@@ -220,6 +221,12 @@ def bed_pose(mesh: TriMesh, bed: tuple | None = None) -> bed_mod.BedPose:
     return cache[key]
 
 
+def print_pieces(name: str, mesh: TriMesh, plan: PrintPlan | None) -> list:
+    """[(print name, TriMesh)] of a printed part: the pieces of its print `plan` when that cut it
+    for the bed (parts/split.py), else the part itself."""
+    return list(plan.pieces) if plan is not None and plan.pieces else [(name, mesh)]
+
+
 def write_parts(
     folder: str | Path,
     parts: dict,
@@ -229,8 +236,9 @@ def write_parts(
     bed: tuple | None = None,
 ) -> list:
     """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base, turned
-    to fit `bed` and centred on it (the pins together on one plate), `object.stl`, and
-    `assembly.glb`. Returns the files written."""
+    to fit `bed` and centred on it (a part cut into pieces for the bed: each piece as STL in
+    place and as 3MF; the pins together on one plate), `object.stl`, and `assembly.glb`.
+    Returns the files written."""
 
     folder = Path(folder)
     written = []
@@ -240,9 +248,13 @@ def write_parts(
         write_stl(folder / f"{name}.stl", pt.mesh, name)
         written.append(f"{name}.stl")
         if pt.material == "printed" and not name.startswith("pin_"):
-            placed, _, _ = print_pose(pt.mesh, bed)
-            write_3mf(folder / f"{name}.3mf", [(name, placed)])
-            written.append(f"{name}.3mf")
+            for piece, mesh in print_pieces(name, pt.mesh, pt.plan):
+                if piece != name:  # a piece of a part cut for the bed: its STL in place too
+                    write_stl(folder / f"{piece}.stl", mesh, piece)
+                    written.append(f"{piece}.stl")
+                placed, _, _ = print_pose(mesh, bed)
+                write_3mf(folder / f"{piece}.3mf", [(piece, placed)])
+                written.append(f"{piece}.3mf")
     pins = [(n, pt.mesh) for n, pt in parts.items() if n.startswith("pin_")]
     if pins:  # each pin lying along x, side by side
         plate = bed_mod.side_by_side([m for _, m in pins], pin_gap, bed)

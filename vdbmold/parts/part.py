@@ -10,6 +10,7 @@ import numpy as np
 
 from vdbmold import config
 from vdbmold.parts.meshes import TriMesh, drop_small_bodies, slicer_mesh
+from vdbmold.parts.split import PrintPlan
 from vdbmold.state import Design
 
 if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the annotations only
@@ -39,6 +40,7 @@ class Part:
     path: str = "exact"  # which boolean path made it
     why: str = ""
     info: dict = field(default_factory=dict)
+    plan: PrintPlan | None = None  # a printed part's print plan (parts/split.py): whole or in pieces
 
     def finish(self, m: Manifold, min_volume: float, mesh: TriMesh | None = None) -> Part:
         """Set the part's manifold `m` and its mesh (as a slicer reads it, meshes.slicer_mesh),

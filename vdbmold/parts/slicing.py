@@ -34,7 +34,7 @@ from pathlib import Path
 from vdbmold import config
 from vdbmold.io.atomic import write_atomic
 from vdbmold.parts import materials
-from vdbmold.parts.export import read_stl
+from vdbmold.parts.export import print_pieces, read_stl
 
 #: PrusaSlicer's name on the PATH.
 SLICER = "prusa-slicer"
@@ -195,12 +195,23 @@ def slice_file(exe: str, file: Path, perimeters: int, infill_pct: float, p: dict
 
 
 def groups(parts: dict) -> dict:
-    """{print file: [part names]} of design.json's `parts` (the pins share pins.3mf)."""
+    """{print file: [part or piece names]} of design.json's `parts` (the pins share pins.3mf; a
+    part cut for the bed prints as its pieces, each with a file of its own)."""
     out = {}
     for name, e in parts.items():
-        if e.get("material") == "printed" and e.get("print_file"):
+        if e.get("material") != "printed":
+            continue
+        if e.get("pieces"):
+            for piece in e["pieces"]:
+                out[piece["print_file"]] = [piece["name"]]
+        elif e.get("print_file"):
             out.setdefault(e["print_file"], []).append(name)
     return out
+
+
+def part_of(file: str) -> str:
+    """The part a print file prints: 'shell_1_piece_2.3mf' -> 'shell_1', 'pins.3mf' -> 'pins'."""
+    return re.sub(r"_piece_\d+$", "", file.rsplit(".", 1)[0])
 
 
 def printing(files: dict, p: dict, reason: str, sliced: dict | None = None, slicer: str | None = None) -> dict:
@@ -219,7 +230,7 @@ def printing(files: dict, p: dict, reason: str, sliced: dict | None = None, slic
         rows[file] = {"perimeters": per, "infill_pct": infill, **row}
         rows[file]["time"] = duration(rows[file]["time_s"])
         rows[file]["filament_m"] = round(rows[file]["filament_mm"] / 1000, 2)
-    chosen, total = _total(rows)
+    chosen, forms, total = _total(rows)
     return {
         "sliced": any(not r["estimate"] for r in rows.values()),
         "slicer": slicer,
@@ -233,29 +244,43 @@ def printing(files: dict, p: dict, reason: str, sliced: dict | None = None, slic
         },
         "files": rows,
         "metamold_form": chosen,
+        "forms": forms,
         "total": total,
         "warnings": [f"{f}: {w}" for f, r in rows.items() for w in r.get("warnings", [])],
     }
 
 
-def _total(rows: dict) -> tuple[dict, dict]:
-    """({metamold_k: the faster of its two files}, the total of what is printed)."""
+def _total(rows: dict) -> tuple[dict, dict, dict]:
+    """({metamold_k: the faster of its two forms}, {part: its files and their time}, the total of
+    what is printed: every part but the slower form of each metamold)."""
+    files = {}
+    for f in rows:
+        files.setdefault(part_of(f), []).append(f)
+    forms = {}
+    for part, fs in files.items():
+        t = sum(rows[f]["time_s"] for f in fs)
+        forms[part] = {"files": fs, "time_s": round(t, 1), "time": duration(t)}
     chosen = {}
     for k in (1, 2):
-        forms = [f for f in (f"metamold_{k}.3mf", f"metamold_{k}_plate.3mf") if f in rows]
-        if forms:
-            chosen[f"metamold_{k}"] = min(forms, key=lambda f: rows[f]["time_s"])
-    counted = [f for f in rows if not f.startswith("metamold_")] + list(chosen.values())
+        have = [n for n in (f"metamold_{k}", f"metamold_{k}_plate") if n in forms]
+        if have:
+            chosen[f"metamold_{k}"] = min(have, key=lambda n: forms[n]["time_s"])
+    counted = [f for f in rows if not part_of(f).startswith("metamold_")]
+    counted += [f for n in chosen.values() for f in forms[n]["files"]]
     t = sum(rows[f]["time_s"] for f in counted)
-    return chosen, {
-        "files": counted,
-        "time_s": round(t, 1),
-        "time": duration(t),
-        "filament_g": round(sum(rows[f]["filament_g"] for f in counted), 1),
-        "filament_m": round(sum(rows[f]["filament_mm"] for f in counted) / 1000, 2),
-        "filament_cm3": round(sum(rows[f]["filament_cm3"] for f in counted), 2),
-        "estimate": any(rows[f]["estimate"] for f in counted),
-    }
+    return (
+        chosen,
+        forms,
+        {
+            "files": counted,
+            "time_s": round(t, 1),
+            "time": duration(t),
+            "filament_g": round(sum(rows[f]["filament_g"] for f in counted), 1),
+            "filament_m": round(sum(rows[f]["filament_mm"] for f in counted) / 1000, 2),
+            "filament_cm3": round(sum(rows[f]["filament_cm3"] for f in counted), 2),
+            "estimate": any(rows[f]["estimate"] for f in counted),
+        },
+    )
 
 
 def slice_folder(folder: str | Path, p: dict, log: Callable[[str, object], None] | None = None) -> dict:
@@ -290,10 +315,15 @@ def slice_folder(folder: str | Path, p: dict, log: Callable[[str, object], None]
 
 
 def mesh_files(parts: dict) -> dict:
-    """{print file: [TriMesh]} of built parts (name -> Part): what `printing` estimates."""
+    """{print file: [TriMesh]} of built parts (name -> Part): what `printing` estimates (a part
+    cut for the bed: each piece's file)."""
     out = {}
     for name, pt in parts.items():
-        if pt.material == "printed":
-            f = "pins.3mf" if name.startswith("pin_") else f"{name}.3mf"
-            out.setdefault(f, []).append(pt.mesh)
+        if pt.material != "printed":
+            continue
+        if name.startswith("pin_"):
+            out.setdefault("pins.3mf", []).append(pt.mesh)
+            continue
+        for piece, mesh in print_pieces(name, pt.mesh, pt.plan):
+            out.setdefault(f"{piece}.3mf", []).append(mesh)
     return out

@@ -105,6 +105,7 @@ def verify(design: Design, parts: dict, report: dict) -> tuple[list, dict]:
             {n: pt.path for n, pt in parts.items()},
             bores_of,
             p["bed"],
+            {n: pt.plan for n, pt in parts.items() if pt.plan is not None},
         )
         det["walls"], det["fidelity"] = later.result()
     chk += _plugged_checks(I["plugged"], det)

@@ -21,7 +21,15 @@ from vdbmold import config
 from vdbmold.params import defaults
 from vdbmold.parts import materials
 from vdbmold.report.design_folder import DesignFolder
-from vdbmold.report.printing_notes import printer_lines, printing_lines
+from vdbmold.report.printing_notes import (
+    fit_text,
+    joining_lines,
+    piece_rows,
+    printer_lines,
+    printing_lines,
+    supports,
+    time_and_filament,
+)
 from vdbmold.report.shopping import shopping, weigh_line
 
 #: What a printed part is for, by name prefix; the suggested material and settings.
@@ -198,6 +206,9 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
     rows = []
     for n in names:
         p = parts.get(n, {})
+        if p.get("pieces"):
+            rows += piece_rows(n, p, folder, _advice(n.split("_")[0]))
+            continue
         f = p.get("print_file") or (f"{n}.3mf" if folder.has(f"{n}.3mf") else p.get("file") or f"{n}.stl")
         up = (p.get("print_orientation") or {}).get("up") if isinstance(p.get("print_orientation"), dict) else None
         orient = (
@@ -215,9 +226,11 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
                 "file": f,
                 "role": role,
                 "material": p.get("print_material") or _advice(kind),
-                "orientation": orient + _fit(p.get("bed"), folder.get("printer", "bed_mm")),
+                "orientation": orient
+                + fit_text(p.get("bed"), folder.get("printer", "bed_mm"))
+                + supports(p.get("bed")),
                 "print_volume_cm3": _num(p.get("print_volume_cm3")),
-                **_time_and_filament((folder.get("printing", "files") or {}).get(f)),
+                **time_and_filament((folder.get("printing", "files") or {}).get(f)),
             }
         )
     if any(n.startswith("pin_") for n in parts):  # the pins: one plate, one row
@@ -232,7 +245,7 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
                 "print_volume_cm3": sum(
                     _num(p.get("print_volume_cm3")) or 0 for n, p in parts.items() if n.startswith("pin_")
                 ),
-                **_time_and_filament((folder.get("printing", "files") or {}).get("pins.3mf")),
+                **time_and_filament((folder.get("printing", "files") or {}).get("pins.3mf")),
             }
         )
     return rows
@@ -244,31 +257,6 @@ def _advice(kind: str) -> str:
     if kind not in PRINT_ADVICE:
         return FALLBACK_ADVICE
     return PRINT_ADVICE[kind].format(*config.PRINT_SETTINGS[kind])
-
-
-def _fit(bed: dict | None, bed_mm: list | None) -> str:
-    """'; fits the 250 x 210 x 220 mm bed, turned 38.5 deg' from a part's design.json `bed`."""
-    if not isinstance(bed, dict) or not bed_mm:
-        return ""
-    size = " x ".join(f"{float(x):g}" for x in bed_mm)
-    if not bed.get("fits"):
-        least = " x ".join(f"{float(x):g}" for x in bed.get("smallest_bed_mm") or [])
-        return f"; DOES NOT FIT the {size} mm bed (the smallest bed that holds it: {least} mm)"
-    turn = f", turned {bed['turn_deg']:g} deg about the vertical" if bed.get("turn_deg") else ""
-    return f"; fits the {size} mm bed as it lies in the file{turn} ({bed.get('base', 'its flat face')} down)"
-
-
-def _time_and_filament(r: dict | None) -> dict:
-    """A print file's time and filament as the instructions give them (design.json `printing`)."""
-    if not isinstance(r, dict) or _num(r.get("time_s")) is None:
-        return {"print_time": None, "filament": None, "estimate": None}
-    est = bool(r.get("estimate"))
-    return {
-        "print_time": ("about " if est else "") + f"{r['time']}" + (" (estimate)" if est else " (sliced)"),
-        "filament": f"{r['filament_g']:.0f} g = {r['filament_m']:.1f} m = {r['filament_cm3']:.0f} cm^3"
-        + f" at {r.get('infill_pct', '?')} % infill",
-        "estimate": est,
-    }
 
 
 def _pull(folder: DesignFolder, name: str) -> np.ndarray | None:
@@ -327,7 +315,7 @@ def _print_step(rows: list, figures: dict, folder: DesignFolder | None = None) -
         for r in rows
     ]
     if folder is not None:
-        items += printing_lines(folder) + printer_lines(folder)
+        items += joining_lines(folder) + printing_lines(folder) + printer_lines(folder)
     return Step(
         "Print the parts",
         items or [f"shell_1, metamold_1, shell_2, metamold_2 {LATER}"],

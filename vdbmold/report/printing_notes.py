@@ -4,7 +4,97 @@
 
 from __future__ import annotations
 
+from vdbmold import config
 from vdbmold.report.design_folder import DesignFolder
+
+
+def fit_text(bed: dict | None, bed_mm: list | None) -> str:
+    """'; fits the 250 x 210 x 220 mm bed, turned 38.5 deg' from a part's design.json `bed`."""
+    if not isinstance(bed, dict) or not bed_mm:
+        return ""
+    size = " x ".join(f"{float(x):g}" for x in bed_mm)
+    if not bed.get("fits"):
+        least = " x ".join(f"{float(x):g}" for x in bed.get("smallest_bed_mm") or [])
+        return f"; DOES NOT FIT the {size} mm bed (the smallest bed that holds it: {least} mm)"
+    turn = f", turned {bed['turn_deg']:g} deg about the vertical" if bed.get("turn_deg") else ""
+    return f"; fits the {size} mm bed as it lies in the file{turn} ({bed.get('base', 'its flat face')} down)"
+
+
+def time_and_filament(r: dict | None) -> dict:
+    """A print file's time and filament as the instructions give them (design.json `printing`)."""
+    if not isinstance(r, dict) or not isinstance(r.get("time_s"), (int, float)):
+        return {"print_time": None, "filament": None, "estimate": None}
+    est = bool(r.get("estimate"))
+    return {
+        "print_time": ("about " if est else "") + f"{r['time']}" + (" (estimate)" if est else " (sliced)"),
+        "filament": f"{r['filament_g']:.0f} g = {r['filament_m']:.1f} m = {r['filament_cm3']:.0f} cm^3"
+        + f" at {r.get('infill_pct', '?')} % infill",
+        "estimate": est,
+    }
+
+
+def supports(bed: dict | None) -> str:
+    """'; prints without supports' or '; needs supports under about 12 cm^2 of overhang' from a
+    part's (or piece's) design.json `bed` as it lies."""
+    if not isinstance(bed, dict) or not isinstance(bed.get("overhang_cm2"), (int, float)):
+        return ""
+    a = float(bed["overhang_cm2"])
+    if a < 0.5:
+        return "; prints without supports as it lies"
+    return f"; needs supports under about {a:.0f} cm^2 that overhang more than {config.OVERHANG_DEG:g} deg as it lies"
+
+
+def piece_rows(name: str, p: dict, folder: DesignFolder, material: str) -> list[dict]:
+    """Rows of the print list for a part cut into pieces for the bed (design.json parts.NAME.pieces)."""
+    rows = []
+    n = len(p["pieces"])
+    role = p.get("role") or name.replace("_", " ")
+    if name.endswith("_plate"):
+        role += f" (uses less material than {name[:-6]}: print one or the other)"
+    files = folder.get("printing", "files") or {}
+    for i, piece in enumerate(p["pieces"], start=1):
+        rows.append(
+            {
+                "part": piece["name"],
+                "file": piece["print_file"],
+                "role": f"piece {i} of {n} of {role}",
+                "material": p.get("print_material") or material,
+                "orientation": "flat base on the bed, as placed in the file"
+                + fit_text(piece.get("bed"), folder.get("printer", "bed_mm"))
+                + supports(piece.get("bed")),
+                "print_volume_cm3": piece.get("print_volume_cm3"),
+                **time_and_filament(files.get(piece["print_file"])),
+            }
+        )
+    return rows
+
+
+def joining_lines(folder: DesignFolder) -> list[str]:
+    """How to join the pieces of the parts cut for the bed (design.json parts.NAME.joints)."""
+    out = []
+    for name, p in folder.parts.items():
+        if not p.get("pieces"):
+            continue
+        names = ", ".join(x["name"] for x in p["pieces"])
+        out.append(
+            f"{name} does not fit the bed whole: it is printed in {len(p['pieces'])} pieces ({names}). Join them "
+            "before anything else: dry-fit each joint, then glue it with epoxy (or CA glue) spread along the tongue "
+            "and in the groove, press it home and clamp it until the glue has set; wipe off what squeezes out on the "
+            "side that touches silicone."
+        )
+        for j in p.get("joints") or []:
+            if j.get("kind") == "tongue and groove":
+                out.append(
+                    f"Joint of {name}: the {j['tongue_height_mm']:g} mm tongue on {' + '.join(j['tongue_on'])} goes "
+                    f"into the groove of {' + '.join(j['groove_in'])} (the joint's gap runs round the tongue, so the "
+                    "glue in the groove seals it)."
+                )
+            else:
+                out.append(
+                    f"Joint of {name} between {' + '.join(j['tongue_on'])} and {' + '.join(j['groove_in'])}: plain "
+                    "(the wall there is too thin for a tongue): glue it and seal the seam on both faces."
+                )
+    return out
 
 
 def printing_lines(folder: DesignFolder) -> list[str]:
@@ -24,13 +114,14 @@ def printing_lines(folder: DesignFolder) -> list[str]:
         f"({t['filament_m']:.1f} m, {t['filament_cm3']:.0f} cm^3) of {pr['settings']['filament']} filament for "
         f"{', '.join(t['files'])} ({how})."
     ]
-    files = pr.get("files") or {}
+    forms = pr.get("forms") or {}
     for k, f in sorted((pr.get("metamold_form") or {}).items()):
-        other = [g for g in (f"{k}.3mf", f"{k}_plate.3mf") if g in files and g != f]
-        if other:
+        other = [g for g in (k, f"{k}_plate") if g in forms and g != f]
+        if other and f in forms:
+            files = ", ".join(forms[f]["files"])
             out.append(
-                f"Of {k}'s two forms, {f} prints faster ({files[f]['time']} against {files[other[0]]['time']}): "
-                "print that one."
+                f"Of {k}'s two forms, {f} ({files}) prints faster ({forms[f]['time']} against "
+                f"{forms[other[0]]['time']}): print that one."
             )
     if pr.get("reason"):
         out.append(
