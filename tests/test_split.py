@@ -66,6 +66,7 @@ def test_a_tube_too_long_for_the_bed_is_cut_in_two_joined_by_a_tongue_and_groove
     # are the tube less the joint's gap
     groove = _rounded_square_area(40 - 2 * m + 2 * C, W / 2 + C) - _rounded_square_area(30 + 2 * m - 2 * C, m - C)
     gap = groove * (T + C) - tongue * T
+    assert j.gap_mm3 == pytest.approx(gap, abs=3.0)
     total = sum(counts(p).volume for _, p in pl.pieces)
     assert total == pytest.approx(M.volume() - gap, abs=3.0)
 
@@ -112,6 +113,9 @@ def test_the_bed_check_takes_the_pieces_and_names_one_that_does_not_fit():
     big = split.PrintPlan("shell_1", [("shell_1_piece_1", mesh)], [], True, "")
     bad = checks.bed_check({"shell_1": mesh}, BED, {"shell_1": big})
     assert not bad["ok"] and "shell_1_piece_1 (a piece of shell_1) does not fit" in bad["detail"]
+    half = split.PrintPlan("shell_1", pl.pieces[:1], pl.joints, True, "")
+    lost = checks.bed_check({"shell_1": mesh}, BED, {"shell_1": half})
+    assert not lost["ok"] and "the pieces of shell_1 hold" in lost["detail"]
     failed = split.PrintPlan("shell_1", [], [], False, "no plane across it leaves both sides one body")
     why = checks.bed_check({"shell_1": mesh}, BED, {"shell_1": failed})
     assert not why["ok"] and "cannot be cut into pieces that do: no plane across it" in why["detail"]

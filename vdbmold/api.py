@@ -33,7 +33,7 @@ from vdbmold.io import atomic, load, vdb
 from vdbmold.io.design_json import write_json
 from vdbmold.parts import checks, slicing
 from vdbmold.parts.export import read_stl
-from vdbmold.parts.split import PrintPlan
+from vdbmold.parts.split import Joint, PrintPlan
 from vdbmold.reference import compare as compare_mod
 from vdbmold.report import page
 from vdbmold.report.design_folder import DesignFolder, write_design_files
@@ -251,7 +251,19 @@ def _print_plan(out: Path, name: str, e: dict) -> PrintPlan:
         if not f.exists():
             raise InputError(f"{f} is missing: the folder's design.json lists it among the pieces of {name}")
         pieces.append((piece["name"], read_stl(f)))
-    return PrintPlan(name, pieces, [], not e.get("split_why"), e.get("split_why") or "")
+    joints = [
+        Joint(
+            j["tongue_on"],
+            j["groove_in"],
+            np.asarray(j["point"]),
+            np.asarray(j["normal"]),
+            100 * j["tongue_cm2"],
+            100 * j["section_cm2"],
+            j["gap_mm3"],
+        )
+        for j in e.get("joints") or []
+    ]
+    return PrintPlan(name, pieces, joints, not e.get("split_why"), e.get("split_why") or "")
 
 
 # --- compare and batch -------------------------------------------------------------------------

@@ -201,6 +201,8 @@ BED_TURN_STEP_DEG = 0.5
 #: steeper than OVERHANG_DEG from the vertical need supports as a piece lies.
 BED_MAX_PIECES = 12
 JOINT_TONGUE_MM = 3.0
+#: The pieces of a part together hold its volume less their joints' gaps within this share.
+JOINT_VOLUME_TOLERANCE = 1e-3
 OVERHANG_DEG = 45.0
 #: Printing (parts/slicing.py): per kind of print file the perimeters and infill (%) the
 #: instructions recommend and the slicer slices at; the filament flow (mm^3/s) of the estimate

@@ -344,7 +344,7 @@ def bed_check(meshes: dict, bed: tuple, plans: dict | None = None) -> dict:
     for name, m in printed.items():
         pl = plans.get(name)
         if pl is not None and pl.pieces:
-            s, b = _pieces_on_bed(pl, bed)
+            s, b = _pieces_on_bed(pl, bed, m)
             sizes += s
             bad += b
             continue
@@ -369,10 +369,17 @@ def bed_check(meshes: dict, bed: tuple, plans: dict | None = None) -> dict:
     return _check(f"every printed part fits the {bed_mod.bed_text(bed)} mm bed as its 3MF lies", not bad, detail)
 
 
-def _pieces_on_bed(pl, bed: tuple) -> tuple[list, list]:
+def _pieces_on_bed(pl, bed: tuple, whole: TriMesh) -> tuple[list, list]:
     """(sizes, problems) of the pieces of a print plan on the bed: each must fit it and be one
-    closed, manifold, outward body."""
+    closed, manifold, outward body, and together they must be the `whole` part less the gaps of
+    their joints (within config.JOINT_VOLUME_TOLERANCE of its volume)."""
     sizes, bad = [], []
+    v = sum(counts(m).volume for _, m in pl.pieces)
+    want = counts(whole).volume - sum(j.gap_mm3 for j in pl.joints)
+    if abs(v - want) > config.JOINT_VOLUME_TOLERANCE * abs(want):
+        bad.append(
+            f"the pieces of {pl.part} hold {v / 1000:.2f} cm^3, not {want / 1000:.2f} (the part less its joints)"
+        )
     for name, m in pl.pieces:
         p = bed_pose(m, bed)
         size = f"{p.footprint[0]:.1f} x {p.footprint[1]:.1f} x {p.height:.1f} mm"

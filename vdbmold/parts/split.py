@@ -54,6 +54,7 @@ class Joint:
     normal: np.ndarray
     tongue_area_mm2: float
     section_area_mm2: float
+    gap_mm3: float = 0.0  # the joint's gap: the groove less the tongue
 
     @property
     def kind(self) -> str:
@@ -69,6 +70,7 @@ class Joint:
             "section_cm2": round(self.section_area_mm2 / 100, 2),
             "tongue_cm2": round(self.tongue_area_mm2 / 100, 2),
             "tongue_height_mm": config.JOINT_TONGUE_MM if self.tongue_area_mm2 > 0 else 0.0,
+            "gap_mm3": round(self.gap_mm3, 2),
         }
 
 
@@ -94,6 +96,7 @@ class _Cut:
     normal: np.ndarray
     tongue_area: float
     section_area: float
+    gap: float
 
 
 def plan_parts(parts: dict, bed: tuple, clearance: float, min_wall: float) -> None:
@@ -138,7 +141,7 @@ def _named(j: tuple, ids: dict) -> Joint | None:
     b = [ids[i] for i in far if i in ids]
     if not a or not b:
         return None
-    return Joint(a, b, cut.point, cut.normal, cut.tongue_area, cut.section_area)
+    return Joint(a, b, cut.point, cut.normal, cut.tongue_area, cut.section_area, cut.gap)
 
 
 def _pieces(M: Manifold, bed: tuple, clearance: float, min_wall: float, out: PrintPlan, budget: int):
@@ -231,15 +234,18 @@ def cut_with_joint(M: Manifold, normal: np.ndarray, offset: float, clearance: fl
     section, cut = tongue_section(L, clearance, min_wall)
     tongue_area = float(section.area())
     x0, y0, x1, y1 = cut.bounds()
+    gap = 0.0
     if tongue_area > 0:
+        v0 = below.volume() + above.volume()
         below = mf.Manifold.batch_boolean([below, section.extrude(config.JOINT_TONGUE_MM)], mf.OpType.Add)
         groove = section.offset(clearance).extrude(config.JOINT_TONGUE_MM + clearance)
         above = mf.Manifold.batch_boolean([above, groove], mf.OpType.Subtract)
+        gap = v0 - below.volume() - above.volume()
         if len(below.decompose()) != 1 or len(above.decompose()) != 1:
             return None
     back = _inverse(T)
     centre = back[:, :3] @ np.array([(x0 + x1) / 2, (y0 + y1) / 2, 0.0]) + back[:, 3]
-    return _Cut(below.transform(back), above.transform(back), centre, n, tongue_area, float(cut.area()))
+    return _Cut(below.transform(back), above.transform(back), centre, n, tongue_area, float(cut.area()), gap)
 
 
 def plan_text(pl: PrintPlan) -> str:
