@@ -206,6 +206,15 @@ def box_frame(mesh: TriMesh, down: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return _turn(turns[j]) @ R0, np.array([w[j], d[j], np.ptp(w3[:, 2])])
 
 
+def cached_pose(mesh: TriMesh, bed: tuple | None = None) -> BedPose:
+    """pose(mesh, bed), computed once per mesh and bed (kept on the mesh)."""
+    key = None if bed is None else tuple(float(x) for x in bed)
+    cache = mesh.__dict__.setdefault("_poses", {})
+    if key not in cache:
+        cache[key] = pose(mesh, key)
+    return cache[key]
+
+
 def _placed(pts, down, R0, base, area, turn, bed, fits) -> BedPose:
     """The pose of base `base` turned by `turn` deg: on z = 0, its footprint centred on the bed."""
     R = _turn(turn) @ R0

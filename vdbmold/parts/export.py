@@ -213,12 +213,8 @@ def print_pose(mesh: TriMesh, bed: tuple | None = None) -> tuple[TriMesh, np.nda
 
 
 def bed_pose(mesh: TriMesh, bed: tuple | None = None) -> bed_mod.BedPose:
-    """bed.pose, kept on the mesh per bed."""
-    key = None if bed is None else tuple(float(x) for x in bed)
-    cache = mesh.__dict__.setdefault("_poses", {})
-    if key not in cache:
-        cache[key] = bed_mod.pose(mesh, key)
-    return cache[key]
+    """bed.pose, kept on the mesh per bed (bed.cached_pose)."""
+    return bed_mod.cached_pose(mesh, bed)
 
 
 def print_pieces(name: str, mesh: TriMesh, plan: PrintPlan | None) -> list:

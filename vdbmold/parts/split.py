@@ -112,7 +112,7 @@ def plan(
 ) -> PrintPlan:
     """The print plan of the printed part `name` (its mesh as written; `manifold`: the same solid
     where the mesh is not one manifold3d takes) on `bed` (width, depth, height mm)."""
-    if bed_mod.pose(mesh, bed).fits:
+    if bed_mod.cached_pose(mesh, bed).fits:
         return PrintPlan(name)
     try:
         M = to_manifold(weld(mesh))
@@ -148,7 +148,7 @@ def _pieces(M: Manifold, bed: tuple, clearance: float, min_wall: float, out: Pri
     """[(Manifold, TriMesh)] of pieces of M that each fit the bed, or None; the joints are
     appended to out.joints as (cut, ids of the near pieces, ids of the far pieces)."""
     mesh = slicer_mesh(M)
-    p = bed_mod.pose(mesh, bed)
+    p = bed_mod.cached_pose(mesh, bed)
     if p.fits:
         return [(M, mesh)]
     if budget < 2:
