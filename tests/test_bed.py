@@ -96,3 +96,27 @@ def test_the_3mf_holds_the_part_as_the_pose_lays_it(tmp_path):
     assert np.allclose(m.vertices @ T[:, :3].T + T[:, 3], placed.vertices)
     assert export.print_pose(m, BED)[0] is not placed  # a new mesh each time, from one cached pose
     assert export.bed_pose(m, BED) is export.bed_pose(m, BED)
+
+
+def test_channel_pins_are_packed_in_rows_on_as_few_plates_as_the_bed_takes():
+    # 25 pins of 6 x 6 x 120 mm (a cylinder's box): in a row of a 250 mm bed go 23 (6 mm + 5 mm
+    # gap each, the last without), two rows of 120 mm do not fit its 210 mm depth
+    pins = [_box((120, 6, 6), tilt_deg=17.0 * i) for i in range(25)]
+    plates = bed.pin_plates(pins, 5.0, BED)
+    assert [len(p) for p in plates] == [23, 2]
+    assert sorted(i for p in plates for i, _ in p) == list(range(25))
+    for p in plates:
+        v = np.concatenate([m.vertices for _, m in p])
+        assert np.all(v.min(axis=0) >= -1e-6) and np.all(v.max(axis=0) <= np.asarray(BED) + 1e-6)
+        boxes = [(m.vertices.min(axis=0), m.vertices.max(axis=0)) for _, m in p]
+        for a in range(len(boxes)):
+            lo, hi = boxes[a]
+            assert np.ptp([lo[1], hi[1]]) == pytest.approx(120.0, abs=1e-6)  # long side along y
+            for b in range(a):
+                lo2, hi2 = boxes[b]
+                assert hi[0] + 5.0 <= lo2[0] + 1e-6 or hi2[0] + 5.0 <= lo[0] + 1e-6  # side by side, 5 mm apart
+    files = bed.pin_files([f"pin_{i}" for i in range(25)], pins, 5.0, BED)
+    assert set(files.values()) == {"pins_1.3mf", "pins_2.3mf"}
+    assert set(bed.pin_files(["pin_0", "pin_1"], pins[:2], 5.0, BED).values()) == {"pins.3mf"}
+    c = checks.bed_check({f"pin_{i}": m for i, m in enumerate(pins)}, BED)
+    assert c["ok"] and "pins_1.3mf" in c["detail"] and "pins_2.3mf" in c["detail"]

@@ -375,7 +375,7 @@ def stage_parts(design: Design) -> None:
     pj, fj = describe.describe(design, built, report, chk, det)
     report["timings"]["describe"] = round(time.perf_counter() - t0, 3)
     why = "--slice given: replaced by the slicer's numbers when the folder is written" if p["slice"] else None
-    printing = slicing.printing(slicing.mesh_files(built), p, why or "not sliced: --slice not given")
+    printing = slicing.printing(slicing.mesh_files(built, p["bed"]), p, why or "not sliced: --slice not given")
     design.add(parts=built, parts_report=report, parts_json=pj, fabrication_json=fj, printing=printing)
     for c in chk:
         if not c["ok"]:

@@ -236,22 +236,52 @@ def overhang_mm2(mesh: TriMesh, p: BedPose) -> float:
     return float(placed.face_areas()[down].sum())
 
 
-def side_by_side(meshes: list, gap: float, bed: tuple | None = None) -> list[TriMesh]:
-    """Small parts (the channel pins) on one plate: each on its largest flat face, side by side
-    along x `gap` apart, the plate centred on the bed (at x = y = 0 without one)."""
-    out, x = [], 0.0
+def pin_plates(meshes: list, gap: float, bed: tuple | None = None) -> list[list[tuple[int, TriMesh]]]:
+    """The channel pins on plates: each on its largest flat face, turned to its tightest
+    footprint with its long side along y, in rows along x `gap` apart (the longest pins first),
+    a new row where the bed's width is full and a new plate where its depth is; each plate
+    centred on the bed (at x = y = 0 without one, all on one plate). A pin that fits no bed alone
+    gets a plate of its own. Returns the plates, each [(index into `meshes`, placed TriMesh)]."""
+    W, D = (np.inf, np.inf) if bed is None else (float(bed[0]), float(bed[1]))
+    lying = []
     for m in meshes:
-        placed = pose(m).placed(m)
-        w = float(np.ptp(placed.vertices[:, 0]))
-        out.append(TriMesh(placed.vertices + np.array([x + w / 2, 0.0, 0.0]), placed.faces))
-        x += w + gap
-    if not out:
-        return out
-    v = np.concatenate([m.vertices for m in out])
+        R, ext = box_frame(m, pose(m).down)
+        if ext[0] > ext[1]:
+            R, ext = _turn(90.0) @ R, ext[[1, 0, 2]]
+        v = m.vertices @ R.T
+        lying.append(TriMesh(v - v.min(axis=0), m.faces))
+    order = sorted(range(len(meshes)), key=lambda i: -float(np.ptp(lying[i].vertices[:, 1])))
+    plates, plate, x, y, row = [], [], 0.0, 0.0, 0.0
+    for i in order:
+        w, d = np.ptp(lying[i].vertices[:, :2], axis=0)
+        if plate and x + w > W + FIT_EPS:  # the row is full: the next one
+            x, y, row = 0.0, y + row + gap, 0.0
+        if plate and y + d > D + FIT_EPS:  # the plate is full: the next one
+            plates.append(plate)
+            plate, x, y, row = [], 0.0, 0.0, 0.0
+        plate.append((i, TriMesh(lying[i].vertices + np.array([x, y, 0.0]), lying[i].faces)))
+        x, row = x + w + gap, max(row, d)
+    if plate:
+        plates.append(plate)
+    return [_centred(p, bed) for p in plates]
+
+
+def _centred(plate: list, bed: tuple | None) -> list:
+    v = np.concatenate([m.vertices for _, m in plate])
     lo, hi = v.min(axis=0), v.max(axis=0)
     centre = np.zeros(2) if bed is None else np.array([bed[0], bed[1]], dtype=np.float64) / 2
-    shift = np.array([centre[0] - (lo[0] + hi[0]) / 2, centre[1] - (lo[1] + hi[1]) / 2, 0.0])
-    return [TriMesh(m.vertices + shift, m.faces) for m in out]
+    shift = np.array([centre[0] - (lo[0] + hi[0]) / 2, centre[1] - (lo[1] + hi[1]) / 2, -lo[2]])
+    return [(i, TriMesh(m.vertices + shift, m.faces)) for i, m in plate]
+
+
+def pin_files(names: list, meshes: list, gap: float, bed: tuple | None) -> dict:
+    """{pin name: its plate's print file}: pins.3mf for one plate, else pins_1.3mf, pins_2.3mf..."""
+    plates = pin_plates(meshes, gap, bed)
+    out = {}
+    for k, plate in enumerate(plates, start=1):
+        f = "pins.3mf" if len(plates) == 1 else f"pins_{k}.3mf"
+        out.update({names[i]: f for i, _ in plate})
+    return out
 
 
 def bed_text(bed: tuple) -> str:

@@ -333,7 +333,7 @@ def fabrication_checks(
 
 
 def bed_check(meshes: dict, bed: tuple, plans: dict | None = None) -> dict:
-    """Every printed part (the shells, the metamolds, the pins' plate) fits the bed as its 3MF
+    """Every printed part (the shells, the metamolds, the pins' plates) fits the bed as its 3MF
     lies (parts/bed.py), whole or in the pieces of its print plan (parts/split.py), each piece
     one sound body; a part that fits no way is named with its least size lying flat and the
     smallest bed that would hold it, and why it could not be cut."""
@@ -358,13 +358,15 @@ def bed_check(meshes: dict, bed: tuple, plans: dict | None = None) -> dict:
                 f"{name} fits no way: at least {size} lying flat; the smallest bed that holds it is "
                 f"{bed_mod.bed_text(tuple(round(x, 1) for x in p.least_bed))} mm{why}"
             )
-    if pins:
-        v = np.concatenate([t.vertices for t in bed_mod.side_by_side(pins, PIN_GAP, bed)])
+    plates = bed_mod.pin_plates(pins, PIN_GAP, bed) if pins else []
+    for k, plate in enumerate(plates, start=1):
+        f = "pins.3mf" if len(plates) == 1 else f"pins_{k}.3mf"
+        v = np.concatenate([t.vertices for _, t in plate])
         w, d, h = np.ptp(v, axis=0)
         if w <= bed[0] + bed_mod.FIT_EPS and d <= bed[1] + bed_mod.FIT_EPS and h <= bed[2] + bed_mod.FIT_EPS:
-            sizes.append(f"pins.3mf {w:.1f} x {d:.1f} x {h:.1f} mm")
+            sizes.append(f"{f} {w:.1f} x {d:.1f} x {h:.1f} mm")
         else:
-            bad.append(f"the pins' plate (pins.3mf) is {w:.1f} x {d:.1f} x {h:.1f} mm: print the pins in two goes")
+            bad.append(f"a channel pin on {f} fits no way: that plate is {w:.1f} x {d:.1f} x {h:.1f} mm")
     detail = "; ".join(bad) if bad else (", ".join(sizes) or "no printed part")
     return _check(f"every printed part fits the {bed_mod.bed_text(bed)} mm bed as its 3MF lies", not bad, detail)
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from vdbmold.parts import bed as bed_mod
 from vdbmold.parts import split
-from vdbmold.parts.export import bed_pose
+from vdbmold.parts.export import PIN_GAP, bed_pose
 from vdbmold.parts.meshes import MeshCounts, counts
 from vdbmold.parts.part import Part, object_mesh
 from vdbmold.state import Design
@@ -18,6 +18,10 @@ def describe(design: Design, parts: dict, report: dict, chk: list, det: dict) ->
     """design.json's `parts` and `fabrication`, from the parts and the report of build and the
     checks and details of verify. Returns (parts, fabrication)."""
     out = {name: _part_entry(design, name, pt, report, det) for name, pt in parts.items()}
+    pins = [n for n in parts if n.startswith("pin_")]
+    files = bed_mod.pin_files(pins, [parts[n].mesh for n in pins], PIN_GAP, design.params["bed"]) if pins else {}
+    for n, f in files.items():
+        out[n]["print_file"] = f
     return out, _fabrication(design, report, chk, det)
 
 
@@ -74,7 +78,7 @@ def _silicone(e: dict, design: Design, name: str, c: MeshCounts, det: dict) -> N
 
 def _printed(e: dict, name: str, pt: Part, c: MeshCounts, bed: tuple) -> None:
     """A printed part's entry: its print file, volume, size, the face it lies on and how it fits
-    the bed (the pins: each on its own, their plate is pins.3mf)."""
+    the bed (the pins: each on its own; `describe` names their plate's file)."""
     pose = bed_pose(pt.mesh, None if name.startswith("pin_") else bed)
     e["print_file"] = "pins.3mf" if name.startswith("pin_") else f"{name}.3mf"
     e["print_volume_cm3"] = round(c.volume / 1000, 3)

@@ -26,7 +26,7 @@ from vdbmold.parts.meshes import TriMesh
 from vdbmold.parts.split import PrintPlan
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-#: The gap (mm) between the channel pins on their plate (pins.3mf).
+#: The gap (mm) between the channel pins on their plates (pins.3mf, or pins_1.3mf, pins_2.3mf...).
 PIN_GAP = 5.0
 
 
@@ -233,7 +233,7 @@ def write_parts(
 ) -> list:
     """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base, turned
     to fit `bed` and centred on it (a part cut into pieces for the bed: each piece as STL in
-    place and as 3MF; the pins together on one plate), `object.stl`, and `assembly.glb`.
+    place and as 3MF; the pins together on as few plates as the bed takes), `object.stl`, and `assembly.glb`.
     Returns the files written."""
 
     folder = Path(folder)
@@ -253,9 +253,11 @@ def write_parts(
                 written.append(f"{piece}.3mf")
     pins = [(n, pt.mesh) for n, pt in parts.items() if n.startswith("pin_")]
     if pins:  # each pin lying along x, side by side
-        plate = bed_mod.side_by_side([m for _, m in pins], pin_gap, bed)
-        write_3mf(folder / "pins.3mf", [(n, m) for (n, _), m in zip(pins, plate)])
-        written.append("pins.3mf")
+        plates = bed_mod.pin_plates([m for _, m in pins], pin_gap, bed)
+        for k, plate in enumerate(plates, start=1):
+            f = "pins.3mf" if len(plates) == 1 else f"pins_{k}.3mf"
+            write_3mf(folder / f, [(pins[i][0], m) for i, m in plate])
+            written.append(f)
     scene = [("object", object_mesh, colours["object"])]
     scene += [
         (

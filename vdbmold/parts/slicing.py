@@ -34,7 +34,8 @@ from pathlib import Path
 from vdbmold import config
 from vdbmold.io.atomic import write_atomic
 from vdbmold.parts import materials
-from vdbmold.parts.export import print_pieces, read_stl
+from vdbmold.parts.bed import pin_files
+from vdbmold.parts.export import PIN_GAP, print_pieces, read_stl
 
 #: PrusaSlicer's name on the PATH.
 SLICER = "prusa-slicer"
@@ -195,7 +196,7 @@ def slice_file(exe: str, file: Path, perimeters: int, infill_pct: float, p: dict
 
 
 def groups(parts: dict) -> dict:
-    """{print file: [part or piece names]} of design.json's `parts` (the pins share pins.3mf; a
+    """{print file: [part or piece names]} of design.json's `parts` (the pins share their plates; a
     part cut for the bed prints as its pieces, each with a file of its own)."""
     out = {}
     for name, e in parts.items():
@@ -314,15 +315,17 @@ def slice_folder(folder: str | Path, p: dict, log: Callable[[str, object], None]
     return out
 
 
-def mesh_files(parts: dict) -> dict:
+def mesh_files(parts: dict, bed: tuple | None = None) -> dict:
     """{print file: [TriMesh]} of built parts (name -> Part): what `printing` estimates (a part
-    cut for the bed: each piece's file)."""
+    cut for the bed: each piece's file; the pins: their plates on `bed`)."""
     out = {}
+    pins = [n for n, pt in parts.items() if n.startswith("pin_") and pt.material == "printed"]
+    plates = pin_files(pins, [parts[n].mesh for n in pins], PIN_GAP, bed) if pins else {}
     for name, pt in parts.items():
         if pt.material != "printed":
             continue
         if name.startswith("pin_"):
-            out.setdefault("pins.3mf", []).append(pt.mesh)
+            out.setdefault(plates[name], []).append(pt.mesh)
             continue
         for piece, mesh in print_pieces(name, pt.mesh, pt.plan):
             out.setdefault(f"{piece}.3mf", []).append(mesh)

@@ -233,19 +233,21 @@ def printed_parts(folder: DesignFolder) -> list[dict]:
                 **time_and_filament((folder.get("printing", "files") or {}).get(f)),
             }
         )
-    if any(n.startswith("pin_") for n in parts):  # the pins: one plate, one row
+    plates = {}  # the pins: a row per plate
+    for n, p in parts.items():
+        if n.startswith("pin_"):
+            plates.setdefault(p.get("print_file") or "pins.3mf", []).append(p)
+    for f, pins in sorted(plates.items()):
+        where = "all on one plate" if len(plates) == 1 else f"on plate {f} of {len(plates)}"
         rows.append(
             {
-                "part": "pins",
-                "file": "pins.3mf",
-                "role": f"the {sum(n.startswith('pin_') for n in parts)} channel pins, all on one plate "
-                "(they plug the pour hole and vents)",
+                "part": f.rsplit(".", 1)[0],
+                "file": f,
+                "role": f"{len(pins)} channel pin(s), {where} (they plug the pour hole and vents)",
                 "material": _advice("pins"),
                 "orientation": "lying on the bed, as placed in the file",
-                "print_volume_cm3": sum(
-                    _num(p.get("print_volume_cm3")) or 0 for n, p in parts.items() if n.startswith("pin_")
-                ),
-                **time_and_filament((folder.get("printing", "files") or {}).get("pins.3mf")),
+                "print_volume_cm3": sum(_num(p.get("print_volume_cm3")) or 0 for p in pins),
+                **time_and_filament((folder.get("printing", "files") or {}).get(f)),
             }
         )
     return rows
