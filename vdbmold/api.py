@@ -259,7 +259,7 @@ def _print_plan(out: Path, name: str, e: dict) -> PrintPlan:
             np.asarray(j["normal"]),
             100 * j["tongue_cm2"],
             100 * j["section_cm2"],
-            j["gap_mm3"],
+            j.get("gap_mm3"),
         )
         for j in e.get("joints") or []
     ]

@@ -377,8 +377,9 @@ def _pieces_on_bed(pl, bed: tuple, whole: TriMesh) -> tuple[list, list]:
     their joints (within config.JOINT_VOLUME_TOLERANCE of its volume)."""
     sizes, bad = [], []
     v = sum(counts(m).volume for _, m in pl.pieces)
-    want = counts(whole).volume - sum(j.gap_mm3 for j in pl.joints)
-    if abs(v - want) > config.JOINT_VOLUME_TOLERANCE * abs(want):
+    gaps = [j.gap_mm3 for j in pl.joints]
+    want = counts(whole).volume - sum(g or 0.0 for g in gaps)
+    if None not in gaps and abs(v - want) > config.JOINT_VOLUME_TOLERANCE * abs(want):
         bad.append(
             f"the pieces of {pl.part} hold {v / 1000:.2f} cm^3, not {want / 1000:.2f} (the part less its joints)"
         )

@@ -54,7 +54,7 @@ class Joint:
     normal: np.ndarray
     tongue_area_mm2: float
     section_area_mm2: float
-    gap_mm3: float = 0.0  # the joint's gap: the groove less the tongue
+    gap_mm3: float | None = 0.0  # the joint's gap: the groove less the tongue (None: not known)
 
     @property
     def kind(self) -> str:
@@ -70,7 +70,7 @@ class Joint:
             "section_cm2": round(self.section_area_mm2 / 100, 2),
             "tongue_cm2": round(self.tongue_area_mm2 / 100, 2),
             "tongue_height_mm": config.JOINT_TONGUE_MM if self.tongue_area_mm2 > 0 else 0.0,
-            "gap_mm3": round(self.gap_mm3, 2),
+            "gap_mm3": None if self.gap_mm3 is None else round(self.gap_mm3, 2),
         }
 
 
