@@ -120,3 +120,11 @@ def test_channel_pins_are_packed_in_rows_on_as_few_plates_as_the_bed_takes():
     assert set(bed.pin_files(["pin_0", "pin_1"], pins[:2], 5.0, BED).values()) == {"pins.3mf"}
     c = checks.bed_check({f"pin_{i}": m for i, m in enumerate(pins)}, BED)
     assert c["ok"] and "pins_1.3mf" in c["detail"] and "pins_2.3mf" in c["detail"]
+
+
+def test_a_pin_longer_than_the_bed_is_deep_lies_along_its_width():
+    pins = [_box((230, 6, 6)), _box((100, 6, 6))]
+    (plate,) = bed.pin_plates(pins, 5.0, BED)
+    long = dict(plate)[0]
+    assert np.ptp(long.vertices, axis=0)[:2] == pytest.approx((230, 6), abs=1e-6)
+    assert checks.bed_check({"pin_1": pins[0], "pin_2": pins[1]}, BED)["ok"]

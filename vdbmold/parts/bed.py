@@ -238,7 +238,8 @@ def overhang_mm2(mesh: TriMesh, p: BedPose) -> float:
 
 def pin_plates(meshes: list, gap: float, bed: tuple | None = None) -> list[list[tuple[int, TriMesh]]]:
     """The channel pins on plates: each on its largest flat face, turned to its tightest
-    footprint with its long side along y, in rows along x `gap` apart (the longest pins first),
+    footprint with its long side along y (along x where y is too short, else as the bed's pose
+    turns it), in rows along x `gap` apart (the deepest pins first),
     a new row where the bed's width is full and a new plate where its depth is; each plate
     centred on the bed (at x = y = 0 without one, all on one plate). A pin that fits no bed alone
     gets a plate of its own. Returns the plates, each [(index into `meshes`, placed TriMesh)]."""
@@ -248,6 +249,8 @@ def pin_plates(meshes: list, gap: float, bed: tuple | None = None) -> list[list[
         R, ext = box_frame(m, pose(m).down)
         if ext[0] > ext[1]:
             R, ext = _turn(90.0) @ R, ext[[1, 0, 2]]
+        if ext[1] > D + FIT_EPS:  # too long for the depth: along the width, else as the bed takes it
+            R = _turn(90.0) @ R if ext[1] <= W + FIT_EPS else pose(m, bed).R
         v = m.vertices @ R.T
         lying.append(TriMesh(v - v.min(axis=0), m.faces))
     order = sorted(range(len(meshes)), key=lambda i: -float(np.ptp(lying[i].vertices[:, 1])))
