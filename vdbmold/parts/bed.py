@@ -239,9 +239,8 @@ def overhang_mm2(mesh: TriMesh, p: BedPose) -> float:
 def pin_plates(meshes: list, gap: float, bed: tuple | None = None) -> list[list[tuple[int, TriMesh]]]:
     """The channel pins on plates: each on its largest flat face, turned to its tightest
     footprint with its long side along y (along x where y is too short, else as the bed's pose
-    turns it), in rows along x `gap` apart (the deepest pins first),
-    a new row where the bed's width is full and a new plate where its depth is; each plate
-    centred on the bed (at x = y = 0 without one, all on one plate). A pin that fits no bed alone
+    turns it), in rows along x `gap` apart: the deepest pins first, each in the first row with room,
+    a new row where none has, a new plate where the bed's depth is full; each plate centred on the bed (at x = y = 0 without one, all on one plate). A pin that fits no bed alone
     gets a plate of its own. Returns the plates, each [(index into `meshes`, placed TriMesh)]."""
     W, D = (np.inf, np.inf) if bed is None else (float(bed[0]), float(bed[1]))
     lying = []
@@ -254,19 +253,32 @@ def pin_plates(meshes: list, gap: float, bed: tuple | None = None) -> list[list[
         v = m.vertices @ R.T
         lying.append(TriMesh(v - v.min(axis=0), m.faces))
     order = sorted(range(len(meshes)), key=lambda i: -float(np.ptp(lying[i].vertices[:, 1])))
-    plates, plate, x, y, row = [], [], 0.0, 0.0, 0.0
+    plates = []  # each: (placed pins, rows [y, depth, x used])
     for i in order:
         w, d = np.ptp(lying[i].vertices[:, :2], axis=0)
-        if plate and x + w > W + FIT_EPS:  # the row is full: the next one
-            x, y, row = 0.0, y + row + gap, 0.0
-        if plate and y + d > D + FIT_EPS:  # the plate is full: the next one
-            plates.append(plate)
-            plate, x, y, row = [], 0.0, 0.0, 0.0
-        plate.append((i, TriMesh(lying[i].vertices + np.array([x, y, 0.0]), lying[i].faces)))
-        x, row = x + w + gap, max(row, d)
-    if plate:
-        plates.append(plate)
-    return [_centred(p, bed) for p in plates]
+        spot = _first_fit(plates, w, d, gap, W, D)
+        if spot is None:  # a plate of its own
+            plates.append(([], [[0.0, d, 0.0]]))
+            spot = (len(plates) - 1, 0)
+        k, r = spot
+        row = plates[k][1][r]
+        plates[k][0].append((i, TriMesh(lying[i].vertices + np.array([row[2], row[0], 0.0]), lying[i].faces)))
+        row[2] += w + gap
+    return [_centred(p, bed) for p, _ in plates]
+
+
+def _first_fit(plates: list, w: float, d: float, gap: float, W: float, D: float) -> tuple | None:
+    """(plate, row) where a pin w x d fits: the first row with room along x and depth enough, else
+    a new row below the plate's last one; None when no plate has either."""
+    for k, (_, rows) in enumerate(plates):
+        for r, (_, depth, x) in enumerate(rows):
+            if x + w <= W + FIT_EPS and d <= depth + FIT_EPS:
+                return k, r
+        y = rows[-1][0] + rows[-1][1] + gap
+        if y + d <= D + FIT_EPS:
+            rows.append([y, d, 0.0])
+            return k, len(rows) - 1
+    return None
 
 
 def _centred(plate: list, bed: tuple | None) -> list:
