@@ -8,6 +8,11 @@ cache is left alone): first the design with nothing compiled (every kernel it ca
 is timed, numba's "numba:compile" events), then the same design again (everything from the
 cache), then `vdbmold selftest` with an empty cache followed by the design (what setup leaves
 behind). Prints a table per kernel (seconds, parallel or not, where it is) and the totals.
+
+    .venv/bin/python tools/compile_times.py --selftest-only
+
+only compiles everything `vdbmold selftest` calls, with an empty cache, and prints that run's
+table (what setup pays; a few minutes, where the full run takes three times as long).
 """
 
 import argparse
@@ -69,28 +74,61 @@ def _run(kind: str, cache: str, out: Path, params: dict) -> dict:
     return doc
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--params", default="{}", help="parameters of the design as JSON (default: the defaults)")
-    ap.add_argument("--out", help="write the runs as JSON here")
-    args = ap.parse_args(argv)
-    params = json.loads(args.params)
-    with tempfile.TemporaryDirectory() as tmp:
-        cold = _run("design", f"{tmp}/cache1", Path(tmp) / "a", params)
-        warm = _run("design", f"{tmp}/cache1", Path(tmp) / "b", params)
-        selftest = _run("selftest", f"{tmp}/cache2", Path(tmp) / "c", params)
-        after = _run("design", f"{tmp}/cache2", Path(tmp) / "d", params)
+def _per_kernel(run: dict) -> list:
+    """(kernel, {seconds, specialisations, parallel}) of a run's compiles, the costliest first;
+    prints them."""
     per = {}
-    for c in cold["compiles"]:
+    for c in run["compiles"]:
         k = per.setdefault(c["kernel"], {"seconds": 0.0, "specialisations": 0, "parallel": c["parallel"]})
         k["seconds"] += c["seconds"] or 0.0
         k["specialisations"] += 1
     rows = sorted(per.items(), key=lambda kv: -kv[1]["seconds"])
     for name, k in rows:
         print(f"{k['seconds']:7.2f} s  {k['specialisations']}  {'parallel' if k['parallel'] else '        '}  {name}")
-    compiled = sum(k["seconds"] for k in per.values())
+    return rows
+
+
+def _selftest_only(out: str | None) -> None:
+    """`vdbmold selftest` with an empty cache: its compiles per kernel and its seconds."""
+    with tempfile.TemporaryDirectory() as tmp:
+        run = _run("selftest", f"{tmp}/cache", Path(tmp) / "c", {})
+    rows = _per_kernel(run)
+    compiled = sum(k["seconds"] for _, k in rows)
+    n_par = sum(k["parallel"] for _, k in rows)
+    par_s = sum(k["seconds"] for _, k in rows if k["parallel"])
     print(
-        f"design, nothing compiled: {cold['wall_s']:.1f} s ({compiled:.1f} s compiling {len(per)} kernels); "
+        f"selftest from nothing: {run['wall_s']:.1f} s, {compiled:.1f} s of them compiling {len(rows)} kernels "
+        f"({n_par} parallel: {par_s:.1f} s)"
+    )
+    if out:
+        doc = {
+            "what": "numba compile seconds per kernel in `vdbmold selftest` with an empty cache "
+            "(tools/compile_times.py --selftest-only)",
+            "selftest_cold_s": run["wall_s"],
+            "compile_s": round(compiled, 2),
+            "kernels": dict(rows),
+        }
+        Path(out).write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--params", default="{}", help="parameters of the design as JSON (default: the defaults)")
+    ap.add_argument("--out", help="write the runs as JSON here")
+    ap.add_argument("--selftest-only", action="store_true", help="only the selftest with an empty cache")
+    args = ap.parse_args(argv)
+    params = json.loads(args.params)
+    if args.selftest_only:
+        return _selftest_only(args.out)
+    with tempfile.TemporaryDirectory() as tmp:
+        cold = _run("design", f"{tmp}/cache1", Path(tmp) / "a", params)
+        warm = _run("design", f"{tmp}/cache1", Path(tmp) / "b", params)
+        selftest = _run("selftest", f"{tmp}/cache2", Path(tmp) / "c", params)
+        after = _run("design", f"{tmp}/cache2", Path(tmp) / "d", params)
+    rows = _per_kernel(cold)
+    compiled = sum(k["seconds"] for _, k in rows)
+    print(
+        f"design, nothing compiled: {cold['wall_s']:.1f} s ({compiled:.1f} s compiling {len(rows)} kernels); "
         f"warm: {warm['wall_s']:.1f} s; selftest from nothing: {selftest['wall_s']:.1f} s, "
         f"then the design: {after['wall_s']:.1f} s ({len(after['compiles'])} kernels still compiled)"
     )
