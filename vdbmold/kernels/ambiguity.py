@@ -55,7 +55,7 @@ def _ambiguity_flags(s, i, j, k):
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def _ambiguity_bits(s):
     """_ambiguity_flags of every voxel (uint8) of the sign pattern s < 0 (s a field, or int8 -1
     where a mask is set: no mask of the field is made): the cells whose eight corners agree
@@ -63,7 +63,7 @@ def _ambiguity_bits(s):
     a cell) take the general test."""
     nx, ny, nz = s.shape
     flags = np.zeros((nx, ny, nz), dtype=np.uint8)
-    for i in prange(nx):
+    for i in range(nx):
         for j in range(ny):
             if i + 1 < nx and j + 1 < ny:
                 r00, r10, r01, r11 = s[i, j], s[i + 1, j], s[i, j + 1], s[i + 1, j + 1]
@@ -150,7 +150,7 @@ def ambiguity_marks(s: np.ndarray) -> np.ndarray:
     return mark
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def separate_field(F: np.ndarray, inside: float, outside: float) -> int:
     """fields.separate in place: at the corners of F's ambiguous faces and cells (F < 0 the
     negative voxels), F becomes `inside` where negative and `outside` where not. Returns the
@@ -159,7 +159,7 @@ def separate_field(F: np.ndarray, inside: float, outside: float) -> int:
     flags = _ambiguity_bits(F)  # (of F < 0, without that mask: the doubled fields are the parts' largest)
     count = 0
     rows = np.empty((nx, nz), dtype=np.bool_)  # a row buffer per slab
-    for i in prange(nx):
+    for i in range(nx):
         row = rows[i]
         for j in range(ny):
             n = _marked_row(flags, i, j, row)

@@ -50,7 +50,7 @@ def count_components(mask: np.ndarray) -> int:
     runs along z: each run is joined (union-find) to the runs it overlaps in the rows before it
     along x and along y. Memory goes with the runs, not the voxels (scipy's int32 labels of a
     piece's doubled lattice at 0.5 mm are a gigabyte), and the voxels are read once, in order."""
-    ptr, lo, hi, parent = joined_runs(mask, True)
+    ptr, lo, hi, parent = joined_runs(mask, np.bool_(True))
     nruns = len(parent)
     n = 0
     for q in range(nruns):
@@ -74,7 +74,7 @@ def seeded_mask(solid: np.ndarray, seeds: np.ndarray, at: np.ndarray, min_size: 
     enclosed seeded region, whatever its size; sizes[0] = 0)."""
     nx, ny, nz = solid.shape
     nrows = nx * ny
-    ptr, lo, hi, parent = joined_runs(solid, False)
+    ptr, lo, hi, parent = joined_runs(solid, np.bool_(False))
     nruns = len(parent)
     is_open = np.zeros(nruns, dtype=np.bool_)
     seeded = np.zeros(nruns, dtype=np.bool_)

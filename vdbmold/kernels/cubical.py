@@ -3,12 +3,12 @@ smooth field on the doubled lattice adds Euler characteristic to a voxel complex
 (parts/fields.complex_counts, parts/fields.topology_places)."""
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def cubical_counts(s: np.ndarray) -> tuple[int, int, int, int]:
     """(V, E, F, C) of a voxel set's cubical complex: its voxels, the links between 6-neighbours
     in it, the squares of four and the cubes of eight, in one pass over the grid (the numpy
@@ -18,7 +18,7 @@ def cubical_counts(s: np.ndarray) -> tuple[int, int, int, int]:
     E = 0
     F = 0
     C = 0
-    for i in prange(nx):
+    for i in range(nx):
         for j in range(ny):
             for k in range(nz):
                 if not s[i, j, k]:

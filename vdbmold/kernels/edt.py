@@ -118,16 +118,17 @@ def _squared(seeds, track):
                     if track:
                         feat[i, j, k] = base + last
     # along y, plane by plane; then along x: the same pass on the grid seen as (y, x, z), for
-    # each y over consecutive z (so that the cache lines of a column are shared)
-    _pass(d, feat, track)
+    # each y over consecutive z (so that the cache lines of a column are shared). Both as views
+    # of any layout (the identity transpose): _pass is compiled once, not once per layout
+    _pass(d.transpose(0, 1, 2), feat.transpose(0, 1, 2), track)
     _pass(d.transpose(1, 0, 2), feat.transpose(1, 0, 2), track)
     return d, feat
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def _sqrt_inplace(d, scale):
     flat = d.reshape(-1)
-    for q in prange(flat.size):
+    for q in range(flat.size):
         x = flat[q]
         flat[q] = np.inf if x >= 5e29 else np.sqrt(x) * scale
     return d

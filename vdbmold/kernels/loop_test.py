@@ -224,7 +224,7 @@ def loop_test_graph(
 LOOP_CHUNK = 256
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def loop_test(
     cand_u: np.ndarray,
     cand_v: np.ndarray,
@@ -239,7 +239,7 @@ def loop_test(
     h: float,
     max_loop: int,
 ) -> np.ndarray:
-    """The loop test for every candidate edge (in parallel): 1 when the fan spanning the loop
+    """The loop test for every candidate edge: 1 when the fan spanning the loop
     u -> w_u (u's path), w_u -> w_v (on dH), w_v -> v (v's path), v -> u meets the object, 0
     when not, -1 when the loop does not fit in max_loop points (then the edge is not cut).
     Returns (c,) int8.
@@ -254,7 +254,7 @@ def loop_test(
     key = exit_u * exit_points.shape[0] + exit_v
     order = np.argsort(key)
     n_chunks = (c + LOOP_CHUNK - 1) // LOOP_CHUNK
-    for q in prange(n_chunks):
+    for q in range(n_chunks):
         buf = np.empty((max_loop, 3))
         seg = np.empty((max_loop, 3))
         n_seg = -1
@@ -266,12 +266,12 @@ def loop_test(
                 n_seg = _append_hull_segment(
                     seg, 0, exit_points[exit_u[t]], exit_points[exit_v[t]], phi_h, nx, ny, nz, ox, oy, oz, h
                 )
-            n = _append_path(buf, 0, cand_u[t], parent, nx, ny, nz, ox, oy, oz, h, False)
+            n = _append_path(buf, 0, cand_u[t], parent, nx, ny, nz, ox, oy, oz, h, np.bool_(False))
             if n < 0 or n_seg < 0 or n + n_seg > max_loop:
                 out[t] = -1
                 continue
             buf[n : n + n_seg] = seg[:n_seg]
-            n = _append_path(buf, n + n_seg, cand_v[t], parent, nx, ny, nz, ox, oy, oz, h, True)
+            n = _append_path(buf, n + n_seg, cand_v[t], parent, nx, ny, nz, ox, oy, oz, h, np.bool_(True))
             if n < 0:
                 out[t] = -1
             elif _fan_hits_object(buf, n, phi_m, nx, ny, nz, ox, oy, oz, h, 0.0):
@@ -279,7 +279,7 @@ def loop_test(
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def candidate_edges(
     side: np.ndarray, exit_: np.ndarray, exit_points: np.ndarray, cut: np.ndarray, axis: int, threshold: float
 ) -> np.ndarray:
@@ -297,13 +297,13 @@ def candidate_edges(
     fc = cut.ravel()
     step = ny * nz if axis == 0 else (nz if axis == 1 else 1)
     counts = np.zeros(ex, dtype=np.int64)
-    for i in prange(ex):
+    for i in range(ex):
         counts[i] = _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, counts[:0])
     start = np.zeros(ex + 1, dtype=np.int64)
     for i in range(ex):
         start[i + 1] = start[i] + counts[i]
     u = np.empty(start[ex], dtype=np.int64)
-    for i in prange(ex):
+    for i in range(ex):
         _row_candidates(fs, fe, exit_points, fc, i, ny, nz, ey, ez, step, threshold, u[start[i] : start[i + 1]])
     return u
 

@@ -2,18 +2,18 @@
 doubled fields they mesh (parts/fields.enforce_complex)."""
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def lift_near_zero(f: np.ndarray, tiny: float) -> int:
     """Every value of `f` strictly between -tiny and tiny set to tiny, in place (a surface through
     a sample makes degenerate faces). Returns how many were set."""
     nx, ny, nz = f.shape
     count = 0
-    for i in prange(nx):
+    for i in range(nx):
         n = 0
         for j in range(ny):
             for k in range(nz):
@@ -25,7 +25,7 @@ def lift_near_zero(f: np.ndarray, tiny: float) -> int:
     return count
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def mixed_cubes(f: np.ndarray, mask: np.ndarray) -> int:
     """The cubes of `f` (samples (i..i+1, j..j+1, k..k+1)) with a corner above 0 and one at or
     below it, the cubes marching cubes puts faces in, marked at their upper corner, as
@@ -33,7 +33,7 @@ def mixed_cubes(f: np.ndarray, mask: np.ndarray) -> int:
     each axis False). Returns how many."""
     nx, ny, nz = f.shape
     count = 0
-    for i in prange(nx):
+    for i in range(nx):
         n = 0
         for j in range(ny):
             for k in range(nz):
@@ -91,7 +91,7 @@ def _complex_row(D, inside, zone, eps, i):
     return n
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def complex_signs(D: np.ndarray, inside: np.ndarray, zone: np.ndarray, eps: float) -> int:
     """The doubled field D (2 n - 1 points per axis of the voxel masks, n per axis) given the
     signs of the voxel complex of `inside` at the points whose cell touches `zone` (in place):
@@ -100,6 +100,6 @@ def complex_signs(D: np.ndarray, inside: np.ndarray, zone: np.ndarray, eps: floa
     in the complex when all of them are inside: there D <- min(D, -eps), elsewhere max(D, eps).
     Returns how many points changed sign (parts/fields.enforce_complex)."""
     changed = 0
-    for i in prange(inside.shape[0]):
+    for i in range(inside.shape[0]):
         changed += _complex_row(D, inside, zone, eps, i)
     return changed

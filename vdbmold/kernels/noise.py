@@ -9,9 +9,9 @@ is the same on every machine for the same seed.
 """
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA
 
 _GRAD = np.array(
     [
@@ -55,35 +55,33 @@ def _noise_at(x, y, z, perm, grad):
     return acc
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def perlin_points(points: np.ndarray, perm: np.ndarray, grad: np.ndarray) -> np.ndarray:
     """Noise at points (n, 3) float64 (in lattice units); perm: (512,) int64 (a permutation of
     0..255, twice); grad: (12, 3) float64. Returns (n,) float64."""
     n = points.shape[0]
     out = np.empty(n, dtype=np.float64)
-    for t in prange(n):
+    for t in range(n):
         out[t] = _noise_at(points[t, 0], points[t, 1], points[t, 2], perm, grad)
     return out
 
 
 @njit(**NUMBA)
-def _grad_component(g, i, j, k, a, h):
-    """d g / d axis a at voxel (i, j, k): central differences, one-sided at the grid's border
-    (np.gradient's), in float64."""
-    n = g.shape[a]
-    c = (i, j, k)[a]
-    up = min(c + 1, n - 1)
-    down = max(c - 1, 0)
-    if a == 0:
-        gu, gd = g[up, j, k], g[down, j, k]
-    elif a == 1:
-        gu, gd = g[i, up, k], g[i, down, k]
-    else:
-        gu, gd = g[i, j, up], g[i, j, down]
-    return (np.float64(gu) - np.float64(gd)) / ((up - down) * h)
+def _gradient(g, i, j, k, h):
+    """(d g / dx, d g / dy, d g / dz) at voxel (i, j, k): central differences, one-sided at the
+    grid's border (np.gradient's), in float64. The three axes written out in one function (a
+    helper taking the axis as an argument was compiled once for each literal axis)."""
+    nx, ny, nz = g.shape
+    iu, idn = min(i + 1, nx - 1), max(i - 1, 0)
+    ju, jdn = min(j + 1, ny - 1), max(j - 1, 0)
+    ku, kdn = min(k + 1, nz - 1), max(k - 1, 0)
+    d0 = (np.float64(g[iu, j, k]) - np.float64(g[idn, j, k])) / ((iu - idn) * h)
+    d1 = (np.float64(g[i, ju, k]) - np.float64(g[i, jdn, k])) / ((ju - jdn) * h)
+    d2 = (np.float64(g[i, j, ku]) - np.float64(g[i, j, kdn])) / ((ku - kdn) * h)
+    return d0, d1, d2
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def displace(
     g: np.ndarray,
     w: np.ndarray,
@@ -113,7 +111,7 @@ def displace(
     clamped = np.zeros(max(nblocks, 1), dtype=np.int64)
     steep = np.zeros(max(nblocks, 1), dtype=np.int64)
     half_amp = np.float32(0.5 * amplitude)
-    for b in prange(nblocks):
+    for b in range(nblocks):
         for t in range(b * nzone // nblocks, (b + 1) * nzone // nblocks):
             f = zone[t]
             i = f // (ny * nz)
@@ -122,9 +120,7 @@ def displace(
             noise = _noise_at(
                 (origin[0] + i * h) / feature, (origin[1] + j * h) / feature, (origin[2] + k * h) / feature, perm, grad
             )
-            n0 = _grad_component(g, i, j, k, 0, h)
-            n1 = _grad_component(g, i, j, k, 1, h)
-            n2 = _grad_component(g, i, j, k, 2, h)
+            n0, n1, n2 = _gradient(g, i, j, k, h)
             ln = max(np.sqrt(n0 * n0 + n1 * n1 + n2 * n2), 1e-12)
             margin = min(max((n0 / ln) * sep[0] + (n1 / ln) * sep[1] + (n2 / ln) * sep[2], 0.0), 1.0)
             allowed = margin / np.sqrt(max(1.0 - margin**2, 1e-12)) if margin < 1.0 else np.inf

@@ -1,9 +1,9 @@
 """Kernels of the parting stage: best pair of visibility masks, grid graph shortest paths."""
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA
 
 
 @njit(**NUMBA)
@@ -14,13 +14,13 @@ def _popcount64(x):
     return (x * np.uint64(0x0101010101010101)) >> np.uint64(56)
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def hidden_counts(masks: np.ndarray) -> np.ndarray:
     """For packed visibility masks (k, words) uint64, the number of samples hidden from both
     directions of every pair: (k, k) int64 (diagonal: hidden from that direction alone)."""
     k, words = masks.shape
     out = np.zeros((k, k), dtype=np.int64)
-    for i in prange(k):
+    for i in range(k):
         for j in range(i, k):
             c = 0
             for w in range(words):

@@ -5,7 +5,7 @@ the raise of its doubled field outside the fine zone of a split region (parts/si
 import numpy as np
 from numba import njit, prange
 
-from vdbmold.config import NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
@@ -30,13 +30,13 @@ def planes_max(origin: np.ndarray, h: float, shape: np.ndarray, normals: np.ndar
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
     """|grad G| at every voxel, float32, by np.gradient's differences (central inside, one-sided
     at the border), in one pass without the three component grids."""
     nx, ny, nz = G.shape
     out = np.empty((nx, ny, nz), dtype=np.float32)
-    for i in prange(nx):
+    for i in range(nx):
         for j in range(ny):
             for k in range(nz):
                 if i == 0:
@@ -61,7 +61,7 @@ def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def flange_field(
     sdf_p: np.ndarray, G: np.ndarray, gnorm: np.ndarray, width: float, wall: float, inner: float
 ) -> np.ndarray:
@@ -69,7 +69,7 @@ def flange_field(
     float32, in one pass: the flange's signed field (parts/shell.py)."""
     nx, ny, nz = G.shape
     out = np.empty((nx, ny, nz), dtype=np.float32)
-    for i in prange(nx):
+    for i in range(nx):
         for j in range(ny):
             for k in range(nz):
                 s = sdf_p[i, j, k]
@@ -79,7 +79,7 @@ def flange_field(
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def piece_region_field(
     g: np.ndarray,
     phi_m: np.ndarray,
@@ -95,7 +95,7 @@ def piece_region_field(
     F = max(g, -phi_m, phi_h) (at least `half` on the unreached voxels) is not negative."""
     nx, ny, nz = g.shape
     out = np.empty((nx, ny, nz), dtype=np.float32)
-    for i in prange(nx):
+    for i in range(nx):
         for j in range(ny):
             for k in range(nz):
                 a = g[i, j, k]
@@ -111,7 +111,7 @@ def piece_region_field(
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def outside_zone(D: np.ndarray, zone: np.ndarray, value: float) -> int:
     """On the doubled lattice D (2n - 1 points per axis of the voxel mask `zone`, n per axis),
     every point whose voxels (the one or two nearest along each axis: a point between two voxels
@@ -119,7 +119,7 @@ def outside_zone(D: np.ndarray, zone: np.ndarray, value: float) -> int:
     many points lie outside the zone."""
     nx, ny, nz = D.shape
     count = 0
-    for x in prange(nx):
+    for x in range(nx):
         i0 = x // 2
         i1 = (x + 1) // 2
         n = 0

@@ -57,7 +57,7 @@ def zbuffer(px: np.ndarray, faces: np.ndarray, width: int, height: int) -> tuple
     (int32, -1 where empty), for vertices px (n, 3) in pixel coordinates and faces (m, 3)."""
     depth = np.full((height, width), np.inf)
     ids = np.full((height, width), -1, dtype=np.int32)
-    _zbuffer_into(px, faces, depth, ids, True)
+    _zbuffer_into(px, faces, depth, ids, np.bool_(True))
     return depth, ids
 
 
@@ -103,7 +103,7 @@ def visibility(
             px[v, 0] = (px[v, 0] - lox) / pixel
             px[v, 1] = (px[v, 1] - loy) / pixel
         depth = np.full((height, width), np.inf)
-        _zbuffer_into(px, faces, depth, np.empty((0, 0), dtype=np.int32), False)
+        _zbuffer_into(px, faces, depth, np.empty((0, 0), dtype=np.int32), np.bool_(False))
         for p in range(s):
             x = points[p, 0] * r[0] + points[p, 1] * r[1] + points[p, 2] * r[2]
             y = points[p, 0] * u[0] + points[p, 1] * u[1] + points[p, 2] * u[2]

@@ -151,7 +151,7 @@ def refine_nearest(nid: np.ndarray, cp: np.ndarray, origin: np.ndarray, h: float
     return out_id, out_d
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def seeds_near_sign_change(inside: np.ndarray, mag: np.ndarray, below: float, reach: int) -> np.ndarray:
     """The extension's seeds (solid.extend_distance): voxels with mag < below whose window of
     (2 reach + 1)^3 voxels, clipped to the grid, holds both an inside and an outside voxel (the
@@ -160,7 +160,7 @@ def seeds_near_sign_change(inside: np.ndarray, mag: np.ndarray, below: float, re
     surface), instead of two filters over the whole grid. Returns bool (nx, ny, nz)."""
     nx, ny, nz = inside.shape
     out = np.zeros((nx, ny, nz), dtype=np.bool_)
-    for i in prange(nx):
+    for i in range(nx):
         i0 = max(i - reach, 0)
         i1 = min(i + reach + 1, nx)
         for j in range(ny):

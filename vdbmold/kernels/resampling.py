@@ -4,7 +4,7 @@ lattice twice as fine, and a coarse field upsampled and blended into a fine one 
 import numpy as np
 from numba import njit, prange
 
-from vdbmold.config import NUMBA_PARALLEL
+from vdbmold.config import NUMBA, NUMBA_PARALLEL
 
 
 @njit(**NUMBA_PARALLEL)
@@ -39,7 +39,7 @@ def resample_trilinear(field: np.ndarray, start: np.ndarray, step: float, shape:
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def doubled_field(F: np.ndarray) -> np.ndarray:
     """F on the lattice twice as fine (2n - 1 points per axis): the original values at the even
     points, at the others the mean of the two values either side along x, then along y, then
@@ -47,7 +47,7 @@ def doubled_field(F: np.ndarray) -> np.ndarray:
     nx, ny, nz = F.shape
     out = np.empty((2 * nx - 1, 2 * ny - 1, 2 * nz - 1), dtype=np.float32)
     half = np.float32(0.5)
-    for x in prange(2 * nx - 1):
+    for x in range(2 * nx - 1):
         i0 = x // 2
         i1 = (x + 1) // 2
         for y in range(2 * ny - 1):
@@ -76,7 +76,7 @@ def doubled_field(F: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def blend_upsampled(
     G: np.ndarray, coarse: np.ndarray, factor: float, inside: np.ndarray, ph: np.ndarray, keep: float
 ) -> np.ndarray:
@@ -86,7 +86,7 @@ def blend_upsampled(
     one pass, no full-grid temporaries."""
     nx, ny, nz = G.shape
     cx, cy, cz = coarse.shape
-    for i in prange(nx):
+    for i in range(nx):
         fx = i / factor
         x0 = min(int(fx), cx - 2)
         tx = fx - x0

@@ -247,7 +247,7 @@ def fast_marching(
             if t1 < best_t:
                 best_t = t1
                 best_nb = nb
-            t2, nb = _upwind(T, v, 1)
+            t2, nb = _upwind(T, v, np.int64(1))  # an int64 as sx and sy: one compiled _upwind
             if t2 < best_t:
                 best_t = t2
                 best_nb = nb

@@ -17,9 +17,9 @@ Flat C-order arrays of a box with one empty voxel of margin: neighbours are fixe
 """
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from vdbmold.config import NUMBA, NUMBA_PARALLEL
+from vdbmold.config import NUMBA
 from vdbmold.kernels.runs import z_runs
 from vdbmold.kernels.shortest_paths import heap_pop, heap_push_or_decrease
 from vdbmold.kernels.unionfind import union as _union
@@ -213,7 +213,7 @@ def count_components26(mask: np.ndarray, value: bool) -> int:
     return n
 
 
-@njit(**NUMBA_PARALLEL)
+@njit(**NUMBA)
 def doubled_complex(
     piece: np.ndarray, cx: np.ndarray, cy: np.ndarray, cz: np.ndarray, lo: np.ndarray, hi: np.ndarray, D: np.ndarray
 ) -> tuple[int, int, int, int]:
@@ -238,7 +238,7 @@ def doubled_complex(
     zy = nz - 1
     counts = np.zeros((n0, 4), dtype=np.int64)
     Df[: m1 * m2] = False
-    for a in prange(n0):
+    for a in range(n0):
         i = lo[0] + a
         x_in = a + 1 < n0
         for r in range(2 * a + 1, 2 * a + 3):

@@ -141,7 +141,7 @@ def piece_fields(
         box=box,
         grid=doubled_grid(grid, lo, hi),
         edges=[e - lo for e in membrane_edges(membrane_cuts, side, k)],
-        g=g[box] if k == 1 else np.negative(g[box]),
+        g=np.ascontiguousarray(g[box]) if k == 1 else np.negative(g[box]),  # C for both: one compiled kernel
         phi_m=phi_m[box],
         phi_h=phi_h[box],
         unreached=unreached,
