@@ -69,7 +69,7 @@ def test_shell_inner_face_is_the_faces_on_the_silicone(ct, tmp_path):
 
 
 def _doc():
-    walls = {"thinnest_mm": 0.5, "share_below_minimum": 0.01}
+    walls = {"thinnest_mm": 0.5, "share_below_minimum": 0.01, "p1_mm": 1.1}
     return {
         "timings": {"load": 1.0, "parts": 2.5},
         "fabrication": {
@@ -93,7 +93,7 @@ def _doc():
             },
             "metamold_1": {
                 "material": "printed",
-                "walls": {"thinnest_mm": 1.2, "share_below_minimum": 0.0},
+                "walls": {"thinnest_mm": 1.2, "share_below_minimum": 0.0, "p1_mm": 1.5},
                 "print_size_mm": [300, 100, 50],
                 "bed": {"fits": False},
             },
@@ -126,6 +126,7 @@ def test_row_of_a_design_json(ct):
     assert r["failed_checks"] == [{"name": "fill", "detail": "2 % unfilled"}]
     assert r["thinnest_printed_wall"]["mm"] == 0.5 and r["thinnest_printed_wall"]["part"] == "shell_1"
     assert r["thinnest_printed_wall"]["parts_below_minimum"] == ["shell_1"]
+    assert r["thinnest_printed_wall"]["least_p1_mm"] == 1.1
     assert r["largest_part"] == {"part": "metamold_1", "size_mm": [300, 100, 50]}
     assert r["not_on_bed"] == ["metamold_1"]
     k = r["printing"]["per_kind"]
@@ -135,7 +136,7 @@ def test_row_of_a_design_json(ct):
     assert r["shells"]["shell_1"]["negative_draft_mm2"] == 7.0
     line = ct.markdown_row(r)
     assert line.count("|") == ct.HEADER[0].count("|")
-    assert "1 of 2" in line and "1.6 (est.): 1.0 + 0.5 + 0.1" in line
+    assert "1 of 2" in line and "0.50 (shell_1, 1.00%); p1 1.10" in line and "1.6 (est.): 1.0 + 0.5 + 0.1" in line
     found = "\n".join(ct.findings([r]))
     assert "fill: 2 % unfilled" in found and "metamold_1" in found and "9 mm^2" in found
 

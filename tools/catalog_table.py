@@ -200,6 +200,7 @@ def row(doc: dict | None, run: dict, drafts: dict | None = None) -> dict:
             "mm": walls[thin]["thinnest_mm"],
             "part": thin,
             "share_below_minimum": walls[thin]["share_below_minimum"],
+            "least_p1_mm": min(w.get("p1_mm", np.inf) for w in walls.values()),
             "minimum_mm": minimum,
             "parts_below_minimum": sorted(n for n, w in walls.items() if w["thinnest_mm"] < minimum),
             "largest_share_below_minimum": max(w["share_below_minimum"] for w in walls.values()),
@@ -256,7 +257,7 @@ def collect(work: Path, models: list[str] | None = None) -> list[dict]:
 
 
 HEADER = [
-    "| model | size mm | result | checks failed | thinnest printed wall mm (part, share < min) "
+    "| model | size mm | result | checks failed | thinnest printed wall mm (part, its share < 0.8 mm); least 1st percentile "
     "| shells' negative draft > 3 deg mm^2 (worst deg) | > 1 deg mm^2 (worst deg) | largest part on the bed mm "
     "| every part on the bed | filament g | print h: shells + metamolds + pins | silicone ml | seconds |",
     "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -282,7 +283,7 @@ def markdown_row(r: dict) -> str:
         return f"| {r['model']} | {size} | {_result(r)} |" + " - |" * 9 + f" {r['wall_s']:.0f} |"
     failed = f"{len(r['failed_checks'])} of {r['checks']}"
     t = r.get("thinnest_printed_wall")
-    wall = f"{t['mm']:.2f} ({t['part']}, {t['share_below_minimum']:.2%})" if t else "-"
+    wall = f"{t['mm']:.2f} ({t['part']}, {t['share_below_minimum']:.2%}); p1 {t['least_p1_mm']:.2f}" if t else "-"
     sh = r["shells"]
     d3 = " / ".join(f"{e['negative_draft_mm2']:.0f} ({e['worst_draft_deg']:.1f})" for e in sh.values())
     d1 = " / ".join(
