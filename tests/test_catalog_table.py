@@ -76,6 +76,11 @@ def _doc():
             "checks": [
                 {"name": "a", "ok": True, "detail": "ok"},
                 {"name": "fill", "ok": False, "detail": "2 % unfilled"},
+                {
+                    "name": "every printed part fits the bed",
+                    "ok": False,
+                    "detail": "the pins' plate (pins.3mf) is 300 mm",
+                },
             ]
         },
         "printer": {"min_wall_mm": 0.8, "bed_mm": [250, 210, 220]},
@@ -118,17 +123,18 @@ def _doc():
 
 
 def test_row_of_a_design_json(ct):
-    run = {"model": "m.obj", "size_mm": 150.0, "command": "vdbmold design", "exit_status": 3}
+    run = {"model": "m.obj", "size_mm": 150.0, "command": "vdbmold design M -o /tmp/x/y --size 150", "exit_status": 3}
     run.update(timed_out=False, timeout_s=900.0, wall_s=12.0, stderr_tail=[])
     drafts = {"shell_1": {"beyond_1deg": {"negative_draft_mm2": 9.0, "worst_draft_deg": -4.0}}}
     r = ct.row(_doc(), run, drafts)
-    assert r["design_s"] == 3.5 and r["checks"] == 2
-    assert r["failed_checks"] == [{"name": "fill", "detail": "2 % unfilled"}]
+    assert r["command"] == "vdbmold design M -o OUT --size 150"
+    assert r["design_s"] == 3.5 and r["checks"] == 3
+    assert r["failed_checks"][0] == {"name": "fill", "detail": "2 % unfilled"}
     assert r["thinnest_printed_wall"]["mm"] == 0.5 and r["thinnest_printed_wall"]["part"] == "shell_1"
     assert r["thinnest_printed_wall"]["parts_below_minimum"] == ["shell_1"]
     assert r["thinnest_printed_wall"]["least_p1_mm"] == 1.1
     assert r["largest_part"] == {"part": "metamold_1", "size_mm": [300, 100, 50]}
-    assert r["not_on_bed"] == ["metamold_1"]
+    assert r["not_on_bed"] == ["metamold_1.3mf", "pins.3mf"]
     k = r["printing"]["per_kind"]
     assert k["shell"] == {"filament_g": 100.0, "time_s": 3600.0}
     assert k["metamold"] == {"filament_g": 40.0, "time_s": 1800.0}  # the form printed only
@@ -136,7 +142,7 @@ def test_row_of_a_design_json(ct):
     assert r["shells"]["shell_1"]["negative_draft_mm2"] == 7.0
     line = ct.markdown_row(r)
     assert line.count("|") == ct.HEADER[0].count("|")
-    assert "1 of 2" in line and "0.50 (shell_1, 1.00%); p1 1.10" in line and "1.6 (est.): 1.0 + 0.5 + 0.1" in line
+    assert "2 of 3" in line and "0.50 (shell_1, 1.00%); p1 1.10" in line and "1.6 (est.): 1.0 + 0.5 + 0.1" in line
     found = "\n".join(ct.findings([r]))
     assert "fill: 2 % unfilled" in found and "metamold_1" in found and "9 mm^2" in found
 

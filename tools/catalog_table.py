@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -177,7 +178,7 @@ def row(doc: dict | None, run: dict, drafts: dict | None = None) -> dict:
     r = {
         "model": run["model"],
         "size_mm": run["size_mm"],
-        "command": run["command"],
+        "command": re.sub(r"-o \S+", "-o OUT", run["command"].replace(str(ROOT.parent) + "/", "../")),
         "exit_status": run["exit_status"],
         "timed_out": run["timed_out"],
         "timeout_s": run["timeout_s"],
@@ -220,7 +221,12 @@ def row(doc: dict | None, run: dict, drafts: dict | None = None) -> dict:
         big = max(on_bed, key=lambda n: float(np.prod(on_bed[n]["print_size_mm"])))
         r["largest_part"] = {"part": big, "size_mm": on_bed[big]["print_size_mm"]}
         r["bed_mm"] = (doc.get("printer") or {}).get("bed_mm")
-        r["not_on_bed"] = sorted(n for n, e in on_bed.items() if not e["bed"]["fits"])
+        off = [f"{n}.3mf" for n, e in on_bed.items() if not e["bed"]["fits"]]
+        # the pins lie on one plate (pins.3mf), which the bed check alone measures
+        bed_check = [c for c in fab.get("checks", []) if c["name"].startswith("every printed part fits")]
+        if any(not c["ok"] and "pins.3mf" in c["detail"] for c in bed_check):
+            off.append("pins.3mf")
+        r["not_on_bed"] = sorted(off)
     pr = doc.get("printing")
     if pr:
         tot = pr["total"]
@@ -330,7 +336,8 @@ def findings(rows: list[dict]) -> list[str]:
             if a:
                 bad.append(f"{n}: {a:.0f} mm^2 of negative draft beyond 1 deg along its pull direction")
         if r.get("not_on_bed"):
-            bad.append(f"not on the {'x'.join(f'{x:g}' for x in r['bed_mm'])} mm bed: {', '.join(r['not_on_bed'])}")
+            bed = " x ".join(f"{x:g}" for x in r["bed_mm"])
+            bad.append(f"not on the {bed} mm bed: {', '.join(r['not_on_bed'])}")
         out.append(f"- **{r['model']}**: " + ("all of the above pass" if not bad else bad[0]))
         out += [f"  - {b}" for b in bad[1:]]
     return out
