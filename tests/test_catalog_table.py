@@ -58,14 +58,19 @@ def test_shell_inner_face_is_the_faces_on_the_silicone(ct, tmp_path):
         np.vstack([outer.vertices, inner.vertices]), np.vstack([outer.faces, inner.faces + len(outer.vertices)])
     )
     write_stl(tmp_path / "shell_1.stl", shell)
-    n, a = ct.shell_inner_face(tmp_path, 1)
+    n, a, c = ct.shell_inner_face(tmp_path, 1)
     assert a.sum() == pytest.approx(600.0)
     assert np.allclose(np.abs(n).sum(axis=1), 1.0)  # H's outward normals: the cube's faces
     doc = {"parts": {"shell_1": {"pull_direction": [0.0, 0.0, 1.0]}}}
     d = ct.shell_drafts(tmp_path, doc)["shell_1"]
     assert d["inner_face_mm2"] == pytest.approx(600.0)
+    assert d["beyond_1deg_near_seam_mm2"] is None  # no shell_2.stl
+    assert np.allclose(c.min(axis=0), 0.0, atol=2.0) and np.allclose(c.max(axis=0), 10.0, atol=2.0)
     assert d["beyond_1deg"]["negative_draft_mm2"] == pytest.approx(100.0)  # the cube's bottom faces the pull
     assert d["beyond_1deg"]["worst_draft_deg"] == pytest.approx(-90.0)
+    # a second shell 1 mm below the cube's bottom: all its 100 mm^2 of negative draft lie along the seam
+    write_stl(tmp_path / "shell_2.stl", _box([0, 0, -3], [10, 10, -1]))
+    assert ct.shell_drafts(tmp_path, doc)["shell_1"]["beyond_1deg_near_seam_mm2"] == pytest.approx(100.0)
 
 
 def _doc():
@@ -126,6 +131,7 @@ def test_row_of_a_design_json(ct):
     run = {"model": "m.obj", "size_mm": 150.0, "command": "vdbmold design M -o /tmp/x/y --size 150", "exit_status": 3}
     run.update(timed_out=False, timeout_s=900.0, wall_s=12.0, stderr_tail=[])
     drafts = {"shell_1": {"beyond_1deg": {"negative_draft_mm2": 9.0, "worst_draft_deg": -4.0}}}
+    drafts["shell_1"]["beyond_1deg_near_seam_mm2"] = 2.0
     r = ct.row(_doc(), run, drafts)
     assert r["command"] == "vdbmold design M -o OUT --size 150"
     assert r["design_s"] == 3.5 and r["checks"] == 3
@@ -144,7 +150,12 @@ def test_row_of_a_design_json(ct):
     assert line.count("|") == ct.HEADER[0].count("|")
     assert "2 of 3" in line and "0.50 (shell_1, 1.00%); p1 1.10" in line and "1.6 (est.): 1.0 + 0.5 + 0.1" in line
     found = "\n".join(ct.findings([r]))
-    assert "fill: 2 % unfilled" in found and "metamold_1" in found and "9 mm^2" in found
+    assert (
+        "fill: 2 % unfilled" in found
+        and "metamold_1" in found
+        and "9 mm^2" in found
+        and "(2 of them within 3 mm" in found
+    )
 
 
 def test_row_of_a_design_that_wrote_nothing(ct):

@@ -43,6 +43,7 @@ DRAFT_DEG = 1.0  # issue 32: no negative draft beyond 1 degree on the shells
 # a shell's face lies on H (its inner face, the silicone's outer one) where its centroid is this
 # near a silicone piece's surface, mm: the two are cut from the same H, so they meet exactly
 ON_H_MM = 0.02
+SEAM_MM = 3.0  # negative draft this near the other shell lies along the seam
 
 
 def cases(models: list[str] | None = None) -> list[tuple[str, Path, float | None]]:
@@ -118,15 +119,15 @@ def run_all(work: Path, models: list[str] | None, timeout: float, again: bool) -
         print(f"{name}: {state} after {rec['wall_s']:.0f} s", flush=True)
 
 
-def shell_inner_face(folder: Path, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(outward normals of H, areas) of shell k's faces that lie on H, read from the design
+def shell_inner_face(folder: Path, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(outward normals of H, areas, centroids) of shell k's faces that lie on H, read from the design
     folder's shell_k.stl: the faces whose centroids lie within ON_H_MM of a silicone piece (the
     pieces' outer faces are H). A shell face's outward normal points into H: H's is its negative."""
     shell = read_stl(folder / f"shell_{k}.stl")
     c = shell.vertices[shell.faces].mean(axis=1)
     d = np.minimum(*(closest_distance(c, read_stl(folder / f"silicone_{j}.stl"), cap=4 * ON_H_MM) for j in (1, 2)))
     on = d < ON_H_MM
-    return -shell.face_normals()[on], shell.face_areas()[on]
+    return -shell.face_normals()[on], shell.face_areas()[on], c[on]
 
 
 def draft(normals: np.ndarray, areas: np.ndarray, pull: np.ndarray, tol_deg: float) -> dict:
@@ -157,8 +158,9 @@ def shell_drafts(folder: Path, doc: dict) -> dict:
         e = (doc.get("parts") or {}).get(f"shell_{k}")
         if not e or not (folder / f"shell_{k}.stl").exists():
             continue
-        n, a = shell_inner_face(folder, k)
+        n, a, c = shell_inner_face(folder, k)
         out[f"shell_{k}"] = {
+            "beyond_1deg_near_seam_mm2": _near_seam(folder, k, n, a, c, e["pull_direction"]),
             "inner_face_mm2": round(float(a.sum()), 1),
             "inner_faces": int(len(a)),
             "beyond_1deg": draft(n, a, e["pull_direction"], DRAFT_DEG),
@@ -167,9 +169,28 @@ def shell_drafts(folder: Path, doc: dict) -> dict:
     return out
 
 
+def _near_seam(folder: Path, k: int, n: np.ndarray, a: np.ndarray, c: np.ndarray, pull: list) -> float | None:
+    """The area of shell k's inner faces beyond DRAFT_DEG that lie within SEAM_MM of the other
+    shell (along the seam); None without the other shell's STL."""
+    other = folder / f"shell_{3 - k}.stl"
+    if not other.exists():
+        return None
+    pull = np.asarray(pull, dtype=np.float64) / np.linalg.norm(pull)
+    bad = n @ pull < -np.sin(np.radians(DRAFT_DEG))
+    d = closest_distance(c[bad], read_stl(other), cap=2 * SEAM_MM)
+    return round(float(a[bad][d < SEAM_MM].sum()), 2)
+
+
 def _kind(file: str) -> str:
     """The kind of a print file: shell, metamold (either form) or pins."""
     return "pins" if file.startswith("pins") else file.split("_")[0]
+
+
+def _shown(command: str) -> str:
+    """A run's command as the table shows it: a shared mesh by its name, the output folder OUT."""
+    for folder in {str(MESHES), str(MESHES.resolve())}:
+        command = command.replace(folder + "/", "")
+    return re.sub(r"-o \S+", "-o OUT", command)
 
 
 def row(doc: dict | None, run: dict, drafts: dict | None = None) -> dict:
@@ -178,7 +199,7 @@ def row(doc: dict | None, run: dict, drafts: dict | None = None) -> dict:
     r = {
         "model": run["model"],
         "size_mm": run["size_mm"],
-        "command": re.sub(r"-o \S+", "-o OUT", run["command"].replace(str(ROOT.parent) + "/", "../")),
+        "command": _shown(run["command"]),
         "exit_status": run["exit_status"],
         "timed_out": run["timed_out"],
         "timeout_s": run["timeout_s"],
@@ -334,7 +355,9 @@ def findings(rows: list[dict]) -> list[str]:
         for n, e in r.get("shells", {}).items():
             a = (e.get("beyond_1deg") or {}).get("negative_draft_mm2")
             if a:
-                bad.append(f"{n}: {a:.0f} mm^2 of negative draft beyond 1 deg along its pull direction")
+                seam = e.get("beyond_1deg_near_seam_mm2")
+                near = f" ({seam:.0f} of them within {SEAM_MM:g} mm of the other shell)" if seam is not None else ""
+                bad.append(f"{n}: {a:.0f} mm^2 of negative draft beyond 1 deg along its pull direction{near}")
         if r.get("not_on_bed"):
             bed = " x ".join(f"{x:g}" for x in r["bed_mm"])
             bad.append(f"not on the {bed} mm bed: {', '.join(r['not_on_bed'])}")
