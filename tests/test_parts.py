@@ -205,6 +205,10 @@ def test_closest_distance_matches_brute_force():
         np.all(verify.closest_distance(np.zeros((0, 3)), m) == 0)
         and len(verify.closest_distance(np.zeros((0, 3)), m)) == 0
     )
+    # a mesh of fewer samples than the first search asks for: a 12-triangle box, exact
+    box = _tm(trimesh.creation.box(extents=(2.0, 4.0, 6.0)))
+    q = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [2.0, 3.0, 4.0], [0.5, 0.5, 0.5]])
+    np.testing.assert_allclose(verify.closest_distance(q, box), [1.0, 2.0, np.sqrt(3.0)] + [0.5], atol=1e-9)
 
 
 @pytest.mark.parametrize("method", ["mc", "dual0", "dual"])

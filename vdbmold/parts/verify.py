@@ -282,7 +282,6 @@ def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> 
     cover = edge.copy()  # every point of a triangle lies this near one of its samples
     cover[big] = 2 * np.maximum(np.linalg.norm(u, axis=1) / mu, np.linalg.norm(v, axis=1) / mv)
     tree = cKDTree(samples)
-    best = np.full(len(p), np.inf)
     nt = len(t)
 
     def settle(pi, ti):  # the exact distance for each distinct (point, triangle) pair
@@ -293,7 +292,11 @@ def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> 
             d = np.linalg.norm(p[pp] - closest_on_triangles(p[pp], tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
             np.minimum.at(best, pp, d)
 
-    todo, reach = np.arange(len(p)), None
+    # d_up: the distance to the nearest sample's triangle, at least the true one
+    _, i0 = tree.query(p, k=1, workers=-1)
+    tri = t[owner[i0]]
+    best = np.linalg.norm(p - closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
+    todo, reach = np.arange(len(p)), np.minimum(best, cap) + 2 * s
     for k in (32, 256, None):  # the k nearest samples, until they hold every one in reach
         if k is None or k >= len(samples):  # the few left: every sample in the ball
             hits = tree.query_ball_point(p[todo], reach, workers=-1)
@@ -303,11 +306,6 @@ def closest_distance(points: np.ndarray, mesh: TriMesh, cap: float = np.inf) -> 
             )
             break
         dk, ik = tree.query(p[todo], k=k, workers=-1)
-        if reach is None:  # d_up: the distance to the nearest sample's triangle, at least the true one
-            tri = t[owner[ik[:, 0]]]
-            d_up = np.linalg.norm(p - closest_on_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2]), axis=1)
-            best = d_up.copy()
-            reach = np.minimum(d_up, cap) + 2 * s
         # a triangle can be nearest only if one of its samples is within d_up + its cover
         near = dk <= (reach - 2 * s)[:, None] + cover[owner[ik]]
         settle(np.broadcast_to(todo[:, None], near.shape)[near], owner[ik[near]])
