@@ -140,7 +140,7 @@ def test_row_of_a_design_json(ct):
     assert r["thinnest_printed_wall"]["parts_below_minimum"] == ["shell_1"]
     assert r["thinnest_printed_wall"]["least_p1_mm"] == 1.1
     assert r["largest_part"] == {"part": "metamold_1", "size_mm": [300, 100, 50]}
-    assert r["not_on_bed"] == ["metamold_1.3mf", "pins.3mf"]
+    assert r["not_on_bed"] == ["metamold_1.3mf", "the pins' plate"] and r["pieces"] == {}
     k = r["printing"]["per_kind"]
     assert k["shell"] == {"filament_g": 100.0, "time_s": 3600.0}
     assert k["metamold"] == {"filament_g": 40.0, "time_s": 1800.0}  # the form printed only
@@ -148,6 +148,18 @@ def test_row_of_a_design_json(ct):
     assert r["shells"]["shell_1"]["negative_draft_mm2"] == 7.0
     line = ct.markdown_row(r)
     assert line.count("|") == ct.HEADER[0].count("|")
+    # a part cut for the bed counts by its pieces: one that does not fit is named by its file
+    doc = _doc()
+    doc["parts"]["metamold_1"]["pieces"] = [
+        {"name": "metamold_1_piece_1", "print_file": "metamold_1_piece_1.3mf", "print_size_mm": [200, 100, 50],
+         "bed": {"fits": True}},
+        {"name": "metamold_1_piece_2", "print_file": "metamold_1_piece_2.3mf", "print_size_mm": [260, 100, 50],
+         "bed": {"fits": False}},
+    ]  # fmt: skip
+    r = ct.row(doc, run, drafts)
+    assert r["pieces"] == {"metamold_1": 2} and r["not_on_bed"] == ["metamold_1_piece_2.3mf", "the pins' plate"]
+    assert r["largest_part"] == {"part": "metamold_1_piece_2", "size_mm": [260, 100, 50]}
+    assert "(metamold_1 in 2 pieces)" in ct.markdown_row(r)
     assert "2 of 3" in line and "0.50 (shell_1, 1.00%); p1 1.10" in line and "1.6 (est.): 1.0 + 0.5 + 0.1" in line
     found = "\n".join(ct.findings([r]))
     assert (

@@ -237,16 +237,21 @@ def row(doc: dict | None, run: dict, drafts: dict | None = None) -> dict:
         for n, e in parts.items()
         if n.startswith("shell_")
     }
-    on_bed = {n: e for n, e in printed.items() if "bed" in e}
+    # what is printed: a part whole, or its pieces where it was cut for the bed
+    on_bed = {}
+    for n, e in printed.items():
+        for piece in e.get("pieces") or ([dict(e, name=n, print_file=f"{n}.3mf")] if "bed" in e else []):
+            on_bed[piece["name"]] = piece
     if on_bed:
         big = max(on_bed, key=lambda n: float(np.prod(on_bed[n]["print_size_mm"])))
         r["largest_part"] = {"part": big, "size_mm": on_bed[big]["print_size_mm"]}
         r["bed_mm"] = (doc.get("printer") or {}).get("bed_mm")
-        off = [f"{n}.3mf" for n, e in on_bed.items() if not e["bed"]["fits"]]
-        # the pins lie on one plate (pins.3mf), which the bed check alone measures
+        r["pieces"] = {n: len(e["pieces"]) for n, e in printed.items() if e.get("pieces")}
+        off = [e["print_file"] for e in on_bed.values() if not e["bed"]["fits"]]
+        # the pins lie on plates (pins.3mf or pins_K.3mf), which the bed check alone measures
         bed_check = [c for c in fab.get("checks", []) if c["name"].startswith("every printed part fits")]
-        if any(not c["ok"] and "pins.3mf" in c["detail"] for c in bed_check):
-            off.append("pins.3mf")
+        if any(not c["ok"] and "pins" in c["detail"] for c in bed_check):
+            off.append("the pins' plate")
         r["not_on_bed"] = sorted(off)
     pr = doc.get("printing")
     if pr:
@@ -321,7 +326,10 @@ def markdown_row(r: dict) -> str:
     )
     lp = r.get("largest_part")
     big = f"{' x '.join(f'{x:g}' for x in lp['size_mm'])} ({lp['part']})" if lp else "-"
+    cut = ", ".join(f"{n} in {k}" for n, k in (r.get("pieces") or {}).items())
     bed = ("yes" if not r["not_on_bed"] else "no: " + ", ".join(r["not_on_bed"])) if lp else "-"
+    if lp and cut:
+        bed += f" ({cut} pieces)"
     pr = r.get("printing")
     if pr:
         k = pr["per_kind"]
