@@ -1,11 +1,12 @@
 """Printed parts that fit no way on the bed, cut into pieces that do, joined by a tongue and groove.
 
-A printed part whose every pose overhangs the bed (parts/bed.py) is cut by a plane across its longest
-side (lying on the base of the pose that needs the smallest bed, turned to its tightest
-footprint), halfway along it; a
-half that still fits no way is cut again the same way, up to config.BED_MAX_PIECES pieces. A cut
-is taken only when both halves are one body each; otherwise the same side is tried at 40, 60, 30
-and 70 % of its length, then the next side.
+A printed part whose every pose overhangs the bed (parts/bed.py) is cut by a plane across its
+longest side (the part lying on the base of the pose that needs the smallest bed, turned to its
+tightest footprint: bed.box_frame), halfway along it; a half that still fits no way is cut again
+the same way, up to config.BED_MAX_PIECES pieces. A cut is taken only when both halves are one
+body each; otherwise the same side is tried at 40, 60, 30 and 70 % of its length, then the next
+side. Each joint's gap (the groove less the tongue) is kept, so that the bed check can tell that
+the pieces together are the part (parts/checks.py).
 
 Each cut is a joint sealed by its shape: the piece on the cut's near side carries a tongue, the
 cut's section shrunk by --clearance plus --min-wall on every side (a tongue narrower than
@@ -18,7 +19,8 @@ every half millimetre up to the groove's depth, intersected, so that the groove 
 other piece's walls where they lean. Where the section leaves no tongue (a wall thinner than two
 walls and the clearances), the joint is plain: glue alone seals it, and the joint says so.
 
-Every piece is one body, as a slicer reads it, and lies on the bed in a pose of its own.
+Every piece is one body, as a slicer reads it (meshes.slicer_mesh), and lies on the bed in a pose
+of its own.
 """
 
 from __future__ import annotations
