@@ -239,17 +239,19 @@ def overhang_mm2(mesh: TriMesh, p: BedPose) -> float:
 def pin_plates(meshes: list, gap: float, bed: tuple | None = None) -> list[list[tuple[int, TriMesh]]]:
     """The channel pins on plates: each on its largest flat face, turned to its tightest
     footprint with its long side along y (along x where y is too short, else as the bed's pose
-    turns it), in rows along x `gap` apart: the deepest pins first, each in the first row with room,
-    a new row where none has, a new plate where the bed's depth is full; each plate centred on the bed (at x = y = 0 without one, all on one plate). A pin that fits no bed alone
-    gets a plate of its own. Returns the plates, each [(index into `meshes`, placed TriMesh)]."""
+    turns it), in rows along x `gap` apart: the deepest pins first, each in the first row with
+    room, a new row where none has, a new plate where the bed's depth is full; each plate centred
+    on the bed (at x = y = 0 without one, all on one plate). A pin that fits no bed alone gets a
+    plate of its own. The poses are the cached ones (the checks, design.json, the printing and the
+    3MF files all ask). Returns the plates, each [(index into `meshes`, placed TriMesh)]."""
     W, D = (np.inf, np.inf) if bed is None else (float(bed[0]), float(bed[1]))
     lying = []
     for m in meshes:
-        R, ext = box_frame(m, pose(m).down)
+        R, ext = box_frame(m, cached_pose(m).down)
         if ext[0] > ext[1]:
             R, ext = _turn(90.0) @ R, ext[[1, 0, 2]]
         if ext[1] > D + FIT_EPS:  # too long for the depth: along the width, else as the bed takes it
-            R = _turn(90.0) @ R if ext[1] <= W + FIT_EPS else pose(m, bed).R
+            R = _turn(90.0) @ R if ext[1] <= W + FIT_EPS else cached_pose(m, bed).R
         v = m.vertices @ R.T
         lying.append(TriMesh(v - v.min(axis=0), m.faces))
     order = sorted(range(len(meshes)), key=lambda i: -float(np.ptp(lying[i].vertices[:, 1])))

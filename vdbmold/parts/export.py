@@ -233,8 +233,8 @@ def write_parts(
 ) -> list:
     """Every part as STL (in place, mm), the printed ones also as 3MF on their flat base, turned
     to fit `bed` and centred on it (a part cut into pieces for the bed: each piece as STL in
-    place and as 3MF; the pins together on as few plates as the bed takes), `object.stl`, and `assembly.glb`.
-    Returns the files written."""
+    place and as 3MF; the pins together on as few plates as the bed takes), `object.stl`, and
+    `assembly.glb`. Returns the files written."""
 
     folder = Path(folder)
     written = []
