@@ -855,6 +855,26 @@ def test_a_silicone_channel_whose_cylinder_cuts_its_piece_is_blocked():
     assert gap > radius - 0.5 * np.sqrt(3)  # (within the half diagonal of the voxel a point rounds to)
 
 
+def test_air_pockets_closer_than_the_merge_distance_share_the_higher_ones_vent():
+    """vent_points: pockets snap to the cavity's surface, highest first; one within the pour
+    hole's reach is its, one within VENT_MERGE_MM of a kept vent shares it, others get their own."""
+    surface = np.array([[x, 0.0, z] for x in np.arange(0.0, 40.0, 0.5) for z in (0.0, 1.0, 2.0)])
+    up = np.array([0.0, 0.0, 1.0])
+    pour = np.array([0.0, 0.0, 2.0])
+    pockets = [
+        [2.0, 0.3, 1.9],  # 2 mm from the pour hole (within its 5 mm): the pour hole's
+        [20.0, 0.1, 0.9],  # the lower of a pair 2.24 mm apart: shares the vent at x = 22
+        [22.0, 0.0, 2.1],
+        [26.0, 0.0, 2.0],  # 4 mm from x = 22: a vent of its own
+    ]
+    taken = [pour]
+    got = channels.vent_points(surface, pockets, up, taken, 5.0)
+    assert [(p.tolist(), n) for p, n in got] == [([22.0, 0.0, 2.0], 2), ([26.0, 0.0, 2.0], 1)]
+    assert len(taken) == 3
+    assert config.VENT_MERGE_MM == 3.0
+    assert channels.vent_points(surface, [], up, [pour], 5.0) == []
+
+
 def test_the_prism_contains_the_hull_and_stands_on_its_axis():
     H = _tm(trimesh.creation.icosphere(2, 30.0))
     P = prism.prism(H.vertices, np.array([0.0, 0.0, 1.0]), 5.0)

@@ -12,8 +12,8 @@ from conftest import DEFAULT_MODEL, run_cli
 
 from vdbmold import config, params
 from vdbmold.errors import InputError
-from vdbmold.parts import bed, checks, export, slicing, split
-from vdbmold.parts.meshes import counts, from_manifold, slicer_mesh
+from vdbmold.parts import bed, checks, export, slicing, split, verify
+from vdbmold.parts.meshes import TriMesh, counts, from_manifold, slicer_mesh
 from vdbmold.report.design_folder import DesignFolder
 from vdbmold.report.printing_notes import joining_lines, piece_rows
 
@@ -86,6 +86,25 @@ def test_the_groove_leaves_a_wall_on_either_side_and_the_tongue_fits_it_with_the
     # the tongue's piece: the tongue stands T proud of the cut
     near = cut.near
     assert near.bounding_box()[3] == pytest.approx(T, abs=1e-6)
+
+
+def test_where_the_cut_crosses_a_wall_aslant_the_groove_still_leaves_a_wall_across_it():
+    """A tube sheared so that its top and bottom walls lean 45 degrees through the cut: 5 mm tall
+    in the cut's plane, 3.54 mm across. Every point of the groove's faces lies a wall from every
+    face of the tube, not only in the cut's plane."""
+    M = _tube(100.0).transform([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 1.0, 0.0]])
+    cut = split.cut_with_joint(M, np.array([1.0, 0.0, 0.0]), 0.0, C, W)
+    assert cut is not None and cut.tongue_area > 0
+    far = from_manifold(cut.far)
+    _, pts = verify.thickness(far, 40000, seed=3)  # points uniform over the piece's faces
+    whole = from_manifold(M.split_by_plane([1.0, 0.0, 0.0], 0.0)[0])  # the piece without its groove
+    faces = whole.faces[whole.vertices[whole.faces][:, :, 0].max(axis=1) > 1e-9]  # less the cut's face
+    tube = TriMesh(whole.vertices, faces)
+    groove = pts[(pts[:, 0] > 0.05) & (verify.closest_distance(pts, tube) > 1e-3)]  # not a face of the tube
+    assert len(groove) > 500 and groove[:, 0].max() < T + C + 1e-6
+    assert verify.closest_distance(groove, tube).min() >= W - 0.05  # a wall across the leaning walls too
+    # the straight side walls keep their tongue: 5 mm less a wall and the clearance each side
+    assert cut.tongue_area >= 2 * 0.5 * (30.0 + 2 * C + 2 * W) * (5.0 - 2 * (C + W))
 
 
 def test_a_part_that_fits_is_printed_whole():

@@ -140,6 +140,8 @@ TOPOLOGY_PLACE_ROUNDS = 8
 #: Vents and pour holes tilt at most this far from straight up to miss the object.
 VENT_MAX_TILT_DEG = 45.0
 VENT_ROUTE_CANDIDATES = 2000
+#: Air pockets closer than this (mm) share one vent (the higher one's).
+VENT_MERGE_MM = 3.0
 #: Channels reach this far (mm) beyond the prism wall; the pins stand this much further out.
 CHANNEL_BEYOND_WALL = 3.0
 PIN_HANDLE = 6.0

@@ -55,13 +55,14 @@ class Channel:
     clear: bool = True
     tilt_deg: float = 0.0
     through: list = field(default_factory=list)  # parts it passes through (filled in later)
+    pockets: int = 1  # the air pockets a vent serves (those closer than VENT_MERGE_MM share one)
 
     @property
     def end(self) -> np.ndarray:
         return self.start + self.length * self.direction
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "kind": self.kind,
             "part": self.part,
             "position": self.start.tolist(),
@@ -72,6 +73,9 @@ class Channel:
             "tilt_deg": round(self.tilt_deg, 1),
             "through": list(self.through),
         }
+        if self.kind == "vent":
+            out["pockets"] = int(self.pockets)
+        return out
 
 
 def exit_length(
@@ -169,17 +173,14 @@ def resin_channels(
         d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, object_inside, step, beyond, outer, reach)
         out.append(Channel("pour hole", "resin", top, d, L, params["pour_diameter"], ok, tilt))
 
-    tree = cKDTree(v)
-    for vent in pouring.get("vents", []):
-        if vent.get("part") != "resin" or vent.get("kind") != "vent":
-            continue
-        _, i = tree.query(np.asarray(vent["position"], dtype=np.float64))
-        p = v[int(i)]
-        if min(np.linalg.norm(p - s) for s in seen) < params["pour_diameter"]:
-            continue  # the same maximum as a channel already there
-        seen.append(p)
+    pockets = [
+        vent["position"]
+        for vent in pouring.get("vents", [])
+        if vent.get("part") == "resin" and vent.get("kind") == "vent"
+    ]
+    for p, n in vent_points(v, pockets, u, seen, params["pour_diameter"]):
         d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, object_inside, step, beyond, outer, reach)
-        out.append(Channel("vent", "resin", p, d, L, params["vent_diameter"], ok, tilt))
+        out.append(Channel("vent", "resin", p, d, L, params["vent_diameter"], ok, tilt, pockets=n))
     return out
 
 
@@ -204,16 +205,37 @@ def silicone_channels(
     top = v[int(np.argmax(v @ u))]
     d, L, ok, tilt = route(top, u, prism, params["pour_diameter"] / 2, piece_inside, step, beyond, outer, reach)
     out = [Channel("pour hole", name, top, d, L, params["pour_diameter"], ok, tilt)]
-    if len(pocket_positions):
-        tree = cKDTree(v)
-        for pos in pocket_positions:
-            _, i = tree.query(np.asarray(pos, dtype=np.float64))
-            p = v[int(i)]
-            if np.linalg.norm(p - top) < params["pour_diameter"]:
-                continue
-            d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, piece_inside, step, beyond, outer, reach)
-            out.append(Channel("vent", name, p, d, L, params["vent_diameter"], ok, tilt))
+    for p, n in vent_points(v, pocket_positions, u, [top], params["pour_diameter"]):
+        d, L, ok, tilt = route(p, u, prism, params["vent_diameter"] / 2, piece_inside, step, beyond, outer, reach)
+        out.append(Channel("vent", name, p, d, L, params["vent_diameter"], ok, tilt, pockets=n))
     return out
+
+
+def vent_points(vertices: np.ndarray, pockets: list, up: np.ndarray, taken: list, near: float) -> list:
+    """Where the vents of the air pockets at `pockets` start: each pocket's position snapped to
+    the nearest of `vertices` (the cavity's surface), highest first along `up`. A pocket within
+    `near` mm of a channel already there (`taken`: the pour holes' starts) is served by it; one
+    within config.VENT_MERGE_MM of a vent kept before it (so no lower) shares that vent, two
+    holes that close would merge into one slot in the wall anyway. Returns [(start (3,), the
+    number of pockets it serves)]; `taken` gets the vents' starts appended."""
+    if not len(pockets):
+        return []
+    v = np.asarray(vertices, dtype=np.float64)
+    _, i = cKDTree(v).query(np.asarray(pockets, dtype=np.float64).reshape(-1, 3))
+    pts = v[np.asarray(i, dtype=np.int64)]
+    pts = pts[np.argsort(-(pts @ up), kind="stable")]
+    kept: list = []
+    for p in pts:
+        if min((np.linalg.norm(p - t) for t in taken), default=np.inf) < near:
+            continue
+        d = [np.linalg.norm(p - q) for q, _ in kept]
+        j = int(np.argmin(d)) if d else -1
+        if j >= 0 and d[j] < config.VENT_MERGE_MM:
+            kept[j] = (kept[j][0], kept[j][1] + 1)
+            continue
+        kept.append((p, 1))
+    taken.extend(p for p, _ in kept)
+    return kept
 
 
 def piece_inside(sides: np.ndarray, k: int, grid: Grid) -> Inside:

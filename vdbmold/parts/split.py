@@ -15,8 +15,8 @@ has the matching groove, the tongue grown by the clearance and that much deeper.
 leaves --min-wall of wall on either side of it, the tongue is at least --min-wall wide, and the
 joint's gap runs round a bend: silicone or resin that gets into it meets the glue along the
 tongue, not an open seam. The tongue's section is the section of the part at the cut and at
-every half millimetre up to the groove's depth, intersected, so that the groove stays inside the
-other piece's walls where they lean. Where the section leaves no tongue (a wall thinner than two
+every quarter millimetre up to a wall beyond the groove's depth, intersected, so that the groove
+stays a wall inside the other piece's faces where they lean (tongue_section). Where the section leaves no tongue (a wall thinner than two
 walls and the clearances), the joint is plain: glue alone seals it, and the joint says so.
 
 Every piece is one body, as a slicer reads it (meshes.slicer_mesh), and lies on the bed in a pose
@@ -41,7 +41,7 @@ if TYPE_CHECKING:  # manifold3d is imported late (meshes._manifold3d): for the a
 CUT_FRACTIONS = (0.5, 0.4, 0.6, 0.3, 0.7)
 
 #: The heights (mm) between the sections the tongue is kept inside of.
-SECTION_STEP = 0.5
+SECTION_STEP = 0.25
 
 
 @dataclass
@@ -212,11 +212,17 @@ def _inverse(T: np.ndarray) -> np.ndarray:
 
 def tongue_section(M_local: Manifold, clearance: float, min_wall: float) -> tuple[CrossSection, CrossSection]:
     """The tongue's section for a part placed with its cut at z = 0 (the groove's side above):
-    the part's sections from z = 0 up to the groove's depth, intersected, shrunk by the clearance
-    and a wall, without what is narrower than a wall. Returns (the tongue's section, the cut's)."""
+    the part's sections from z = 0 up to the groove's depth and a wall and a clearance beyond it,
+    intersected, shrunk by the clearance and a wall, without what is narrower than a wall.
+    Returns (the tongue's section, the cut's).
+
+    So every point of the groove lies at least a wall (in 3-D, not only in its own plane) from
+    the groove piece's faces: a face point within a wall of it lies within a wall's height of it,
+    and that height's section keeps the groove a wall inside (a wall the cut crosses aslant is
+    thinner across than in the cut's plane; the sections above shift it over the groove)."""
     mf = _manifold3d()
     depth = config.JOINT_TONGUE_MM + clearance
-    heights = np.arange(0.0, depth + 1e-9, SECTION_STEP)
+    heights = np.arange(0.0, depth + clearance + min_wall + 1e-9, SECTION_STEP)
     sections = [M_local.slice(float(z)) for z in heights]
     inter = mf.CrossSection.batch_boolean(sections, mf.OpType.Intersect) if len(sections) > 1 else sections[0]
     t = inter.offset(-(clearance + min_wall) - min_wall / 2).offset(min_wall / 2)
