@@ -58,8 +58,8 @@ def test_a_tube_too_long_for_the_bed_is_cut_in_two_joined_by_a_tongue_and_groove
     assert abs(j.normal[0]) == pytest.approx(1.0) and j.point[0] == pytest.approx(0.0, abs=1e-9)  # halfway
     assert j.section_area_mm2 == pytest.approx(40**2 - 30**2, abs=1e-6)
     # the tongue: the 5 mm wall shrunk by clearance + wall on each side, opened by half a wall
-    # (the outside's corners rounded by W / 2, the hole's by C + W)
-    m = C + W
+    # (the outside's corners rounded by W / 2, the hole's by C + W and the margin)
+    m = C + W + config.JOINT_WALL_MARGIN
     tongue = _rounded_square_area(40 - 2 * m, W / 2) - _rounded_square_area(30 + 2 * m, m)
     assert j.tongue_area_mm2 == pytest.approx(tongue, abs=1.0)
     # the groove is the tongue grown by the clearance and that much deeper: the pieces together
@@ -82,7 +82,8 @@ def test_the_groove_leaves_a_wall_on_either_side_and_the_tongue_fits_it_with_the
     # the contours' half widths: the tube's faces at 15 and 20, the groove's at 15 + W and 20 - W:
     # a wall of W on either side of it
     half = sorted(float(np.abs(p).max()) for p in polys)
-    assert half == pytest.approx([15.0, 15.0 + W, 20.0 - W, 20.0], abs=1e-3)
+    w = W + config.JOINT_WALL_MARGIN
+    assert half == pytest.approx([15.0, 15.0 + w, 20.0 - w, 20.0], abs=1e-3)
     # the tongue's piece: the tongue stands T proud of the cut
     near = cut.near
     assert near.bounding_box()[3] == pytest.approx(T, abs=1e-6)

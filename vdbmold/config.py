@@ -203,6 +203,9 @@ BED_TURN_STEP_DEG = 0.5
 #: steeper than OVERHANG_DEG from the vertical need supports as a piece lies.
 BED_MAX_PIECES = 12
 JOINT_TONGUE_MM = 3.0
+#: The groove's walls are this much (mm) thicker than --min-wall, so that a wall check's rays
+#: (which start just inside the face) read them at --min-wall or more, not a rounding below it.
+JOINT_WALL_MARGIN = 0.05
 #: The pieces of a part together hold its volume less their joints' gaps within this share.
 JOINT_VOLUME_TOLERANCE = 1e-3
 OVERHANG_DEG = 45.0

@@ -213,7 +213,8 @@ def _inverse(T: np.ndarray) -> np.ndarray:
 def tongue_section(M_local: Manifold, clearance: float, min_wall: float) -> tuple[CrossSection, CrossSection]:
     """The tongue's section for a part placed with its cut at z = 0 (the groove's side above):
     the part's sections from z = 0 up to the groove's depth and a wall and a clearance beyond it,
-    intersected, shrunk by the clearance and a wall, without what is narrower than a wall.
+    intersected, shrunk by the clearance and a wall (and config.JOINT_WALL_MARGIN), without what
+    is narrower than a wall.
     Returns (the tongue's section, the cut's).
 
     So every point of the groove lies at least a wall (in 3-D, not only in its own plane) from
@@ -225,7 +226,7 @@ def tongue_section(M_local: Manifold, clearance: float, min_wall: float) -> tupl
     heights = np.arange(0.0, depth + clearance + min_wall + 1e-9, SECTION_STEP)
     sections = [M_local.slice(float(z)) for z in heights]
     inter = mf.CrossSection.batch_boolean(sections, mf.OpType.Intersect) if len(sections) > 1 else sections[0]
-    t = inter.offset(-(clearance + min_wall) - min_wall / 2).offset(min_wall / 2)
+    t = inter.offset(-(clearance + min_wall + config.JOINT_WALL_MARGIN) - min_wall / 2).offset(min_wall / 2)
     return t, sections[0]
 
 
