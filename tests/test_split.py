@@ -15,7 +15,7 @@ from vdbmold.errors import InputError
 from vdbmold.parts import bed, checks, export, slicing, split, verify
 from vdbmold.parts.meshes import TriMesh, counts, from_manifold, slicer_mesh
 from vdbmold.report.design_folder import DesignFolder
-from vdbmold.report.printing_notes import joining_lines, piece_rows
+from vdbmold.report.printing_notes import joining_lines, measured_wall_lines, piece_rows
 
 BED = (250.0, 210.0, 220.0)
 C, W, T = 0.2, 0.8, config.JOINT_TONGUE_MM
@@ -234,3 +234,41 @@ def test_the_default_design_on_a_small_bed_prints_in_pieces_and_passes_every_che
     # `vdbmold check` reads the pieces from their files
     c = run_cli("check", out)
     assert c.returncode == 0, c.stdout + c.stderr
+
+
+def test_the_instructions_say_what_the_wall_check_measured(tmp_path):
+    walls = {
+        "shell_1": {
+            "share_below_minimum": 0.0018,
+            "thinnest_mm": 0.004,
+            "thinnest_at": [1.0, 2.0, 3.0],
+            "samples": 20000,
+        },
+        "metamold_1": {
+            "share_below_minimum": 0.0065,
+            "thinnest_mm": 0.1,
+            "thinnest_at": [4.0, 5.0, 6.3],
+            "samples": 20000,
+        },
+        "silicone_1": {
+            "share_below_minimum": 0.5,
+            "thinnest_mm": 0.0,
+            "thinnest_at": [0.0, 0.0, 0.0],
+            "samples": 20000,
+        },
+    }
+    doc = {
+        "parameters": {},
+        "parts": {
+            n: {"material": "silicone" if n.startswith("sil") else "printed", "walls": w} for n, w in walls.items()
+        },
+    }
+    (tmp_path / "design.json").write_text(json.dumps(doc))
+    (line,) = measured_wall_lines(DesignFolder(tmp_path), 0.8)
+    assert "0.18% to 0.65%" in line and "the most on metamold_1 (its thinnest 0.10 mm at (4.0, 5.0, 6.3) mm)" in line
+    for w in walls.values():
+        w["share_below_minimum"] = 0.0
+    (tmp_path / "design.json").write_text(json.dumps(doc))
+    assert measured_wall_lines(DesignFolder(tmp_path), 0.8) == [
+        "Measured: no printed part has a wall thinner than 0.8 mm (rays from 20000 points of each)."
+    ]

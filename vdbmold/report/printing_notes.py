@@ -147,9 +147,36 @@ def printer_lines(folder: DesignFolder) -> list[str]:
         "from a test print of a pin in a hole on that printer (larger if the fits bind, smaller if they rattle) and "
         "--min-wall if it prints thinner walls reliably; then `vdbmold slice OUT` for its print times.",
     ]
+    out += measured_wall_lines(folder, float(pr["min_wall_mm"]))
     if isinstance(pr.get("shrinkage_pct"), (int, float)) and pr["shrinkage_pct"] > 0:
         out.append(
             f"The cast's shrinkage ({pr['shrinkage_pct']:g} %, --shrinkage) is built in: the cavity is "
             f"{pr['cavity_scale']:.4f} times the size asked for, so that the cured cast has that size."
         )
     return out
+
+
+def measured_wall_lines(folder: DesignFolder, min_wall: float) -> list[str]:
+    """What the wall check measured on the printed parts (design.json `parts.NAME.walls`): the share
+    of each part's surface thinner than --min-wall and the thinnest, said as it is."""
+    walls = {
+        n: p["walls"]
+        for n, p in folder.parts.items()
+        if p.get("material") == "printed" and isinstance(p.get("walls"), dict) and p["walls"].get("samples")
+    }
+    if not walls:
+        return []
+    worst = max(walls, key=lambda n: walls[n].get("share_below_minimum") or 0.0)
+    w = walls[worst]
+    if not w.get("share_below_minimum"):
+        return [
+            f"Measured: no printed part has a wall thinner than {min_wall:g} mm (rays from {w['samples']} points of each)."
+        ]
+    shares = [v.get("share_below_minimum") or 0.0 for v in walls.values()]
+    at = ", ".join(f"{x:.1f}" for x in w.get("thinnest_at") or [])
+    return [
+        f"Measured (rays from {w['samples']} points of each printed part): {min(shares):.2%} to {max(shares):.2%} "
+        f"of a part's surface is thinner than {min_wall:g} mm, the most on {worst} (its thinnest {w['thinnest_mm']:.2f} "
+        f"mm at ({at}) mm): edges where two faces meet at less than a right angle, which the slicer prints as thin "
+        "as it can or leaves out; look for them in its preview."
+    ]
