@@ -16,8 +16,9 @@ leaves --min-wall of wall on either side of it, the tongue is at least --min-wal
 joint's gap runs round a bend: silicone or resin that gets into it meets the glue along the
 tongue, not an open seam. The tongue's section is the section of the part at the cut and at
 every quarter millimetre up to a wall beyond the groove's depth, intersected, so that the groove
-stays a wall inside the other piece's faces where they lean (tongue_section). Where the section leaves no tongue (a wall thinner than two
-walls and the clearances), the joint is plain: glue alone seals it, and the joint says so.
+stays a wall inside the other piece's faces where they lean (tongue_section). Where the section
+leaves no tongue (a wall thinner than two walls and the clearances), the joint is plain: glue
+alone seals it, and the joint says so.
 
 Every piece is one body, as a slicer reads it (meshes.slicer_mesh), and lies on the bed in a pose
 of its own.
@@ -214,8 +215,7 @@ def tongue_section(M_local: Manifold, clearance: float, min_wall: float) -> tupl
     """The tongue's section for a part placed with its cut at z = 0 (the groove's side above):
     the part's sections from z = 0 up to the groove's depth and a wall and a clearance beyond it,
     intersected, shrunk by the clearance and a wall (and config.JOINT_WALL_MARGIN), without what
-    is narrower than a wall.
-    Returns (the tongue's section, the cut's).
+    is narrower than a wall. Returns (the tongue's section, the cut's).
 
     So every point of the groove lies at least a wall (in 3-D, not only in its own plane) from
     the groove piece's faces: a face point within a wall of it lies within a wall's height of it,
