@@ -21,7 +21,7 @@ from vdbmold import config, pipeline
 from vdbmold.analysis import release
 from vdbmold.errors import InputError, StageError
 from vdbmold.grid import Grid
-from vdbmold.parts import channels, checks, export, fields, metamold, prism, shell, silicone, verify
+from vdbmold.parts import channels, checks, export, fields, metamold, prism, silicone, verify
 from vdbmold.parts.meshes import (
     NotManifold,
     TriMesh,
@@ -255,35 +255,9 @@ def test_gradient_norm_and_flange_kernels_match_numpy():
     got = gradient_norm(G, 0.7)
     assert got.dtype == np.float32
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
-    fl = flange_field(sdf, G, got, 12.0, 3.0, 1.4, 1.5)
-    d = np.abs(G) / np.maximum(got, 1e-3)
-    want = np.maximum(np.maximum(np.maximum(-sdf - 1.4, sdf - 12.0), d - 3.0), sdf - 12.0 + 1.5 - d)
+    fl = flange_field(sdf, G, got, 12.0, 3.0, 1.4)
+    want = np.maximum(np.maximum(-sdf - 1.4, sdf - 12.0), np.abs(G) / np.maximum(got, 1e-3) - 3.0)
     np.testing.assert_allclose(fl, want, rtol=1e-6, atol=1e-6)
-
-
-def test_the_flange_rim_is_chamfered_where_the_split_meets_it():
-    """A plane split 30 degrees off the normal of P's +x face meets the rim (`width` from P) at 60
-    degrees on one half and 120 on the other: both edges are chamfered, the points whose distances
-    to the split and to the rim add up to less than config.FLANGE_RIM_CHAMFER_MM left out; away
-    from the split the rim stays at `width`."""
-    box = np.array([[x, y, z] for x in (-20, 20) for y in (-20, 20) for z in (-20, 20)], float)
-    P = prism.prism(box, np.array([0.0, 0.0, 1.0]), 5.0)
-    g = Grid(0.25, (15.0, -15.0, -4.0), (161, 121, 33))
-    th = np.radians(30.0)
-    m = np.array([np.sin(th), np.cos(th), 0.0])  # the split's unit normal: 60 degrees to the face's
-    x = g.index_to_world(np.argwhere(np.ones(g.shape, bool)))
-    G = ((x - [25.0, 0.0, 0.0]) @ m).reshape(g.shape).astype(np.float32)  # through (25, 0, 0), on P's face
-    W, wall, k = 14.0, 5.0, config.FLANGE_RIM_CHAMFER_MM
-    F = shell.flange_field(P.sdf_grid(g), G, g, W, wall)
-
-    def at(s, gval):  # the field where P's distance is s and the split's signed distance gval
-        q = np.array([25.0 + s, (gval - s * m[0]) / m[1], 0.0])
-        return float(ndimage.map_coordinates(F, g.world_to_index(q[None]).T, order=1)[0])
-
-    for side in (-1.0, 1.0):
-        assert at(W - 0.3, 3.0 * side) < 0 < at(W + 0.3, 3.0 * side)  # the rim away from the split
-        assert at(W - k / 2 - 0.3, k / 2 * side) < 0 < at(W - k / 2 + 0.3, k / 2 * side)  # on the chamfer
-    assert at(W - k - 0.3, 0.0) < 0 < at(W - k + 0.3, 0.0)  # the groove's bottom, on the split
 
 
 def test_blend_upsampled_matches_numpy():

@@ -97,10 +97,6 @@ SHELL_SPLIT_SMOOTHING = 2.0
 SHELL_SPLIT_COARSENING = 2
 #: ... except within this many voxels outside H, where the side field is the labels' own.
 SEAM_KEEP_VOXELS = 1.5
-#: Where the shells' split meets the flange's rim, each half's edge is chamfered: the points whose
-#: distances to the split and to the rim add up to less than this (mm) are left out
-#: (parts/shell.py flange_field).
-FLANGE_RIM_CHAMFER_MM = 1.5
 #: Every voxel keeps its label's sign with at least this margin (voxels).
 SIDE_FIELD_SIGN_MARGIN = 0.02
 #: At the corners of ambiguous cells a side's own voxels get the sign margin, the other side's

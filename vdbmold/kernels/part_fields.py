@@ -63,11 +63,10 @@ def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
 
 @njit(**NUMBA)
 def flange_field(
-    sdf_p: np.ndarray, G: np.ndarray, gnorm: np.ndarray, width: float, wall: float, inner: float, chamfer: float
+    sdf_p: np.ndarray, G: np.ndarray, gnorm: np.ndarray, width: float, wall: float, inner: float
 ) -> np.ndarray:
-    """max(-sdf_p - inner, sdf_p - width, d - wall, sdf_p - width + chamfer - d) at every voxel,
-    d = |G| / max(|grad G|, 1e-3), float32, in one pass: the flange's signed field
-    (parts/shell.py)."""
+    """max(-sdf_p - inner, sdf_p - width, |G| / max(|grad G|, 1e-3) - wall) at every voxel,
+    float32, in one pass: the flange's signed field (parts/shell.py)."""
     nx, ny, nz = G.shape
     out = np.empty((nx, ny, nz), dtype=np.float32)
     for i in range(nx):
@@ -75,8 +74,8 @@ def flange_field(
             for k in range(nz):
                 s = sdf_p[i, j, k]
                 v = max(-s - inner, s - width)
-                d = abs(G[i, j, k]) / max(gnorm[i, j, k], 1e-3)
-                out[i, j, k] = max(max(v, d - wall), s - width + chamfer - d)
+                d = abs(G[i, j, k]) / max(gnorm[i, j, k], 1e-3) - wall
+                out[i, j, k] = max(v, d)
     return out
 
 

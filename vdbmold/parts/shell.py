@@ -63,14 +63,7 @@ def gradient_norm(G: np.ndarray, h: float) -> np.ndarray:
 def flange_field(
     sdf_p: np.ndarray, G: np.ndarray, grid: Grid, width: float, wall: float, gnorm: np.ndarray | None = None
 ) -> np.ndarray:
-    """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known.
-
-    Where the split meets the flange's rim (`width` from P) each half's edge is chamfered: the
-    points whose distances to the split and to the rim add up to less than
-    config.FLANGE_RIM_CHAMFER_MM are left out, a face square to the edge's bisector, so that an
-    edge of angle a becomes two of 90 + a / 2 degrees. A split that leaves P aslant meets the
-    rim at an edge sharper than a right angle on one half, a knife edge (rays from beside it read
-    walls thinner than a printer makes); the chamfers leave a V-groove along the seam instead."""
+    """The flange as a signed field (negative inside); `gnorm`: gradient_norm(G) if known."""
 
     if gnorm is None:
         gnorm = gradient_norm(G, grid.voxel_size)
@@ -82,7 +75,6 @@ def flange_field(
         float(width),
         float(wall),
         2.0 * grid.voxel_size,
-        float(config.FLANGE_RIM_CHAMFER_MM),
     )
 
 
