@@ -1,6 +1,6 @@
 """The printing lines of the instructions: the total print time and filament of the printed parts
-(design.json `printing`: sliced by PrusaSlicer, or estimated) and the printer they are made for
-(design.json `printer`), with what to change for another."""
+(design.json `printing`: sliced by PrusaSlicer, or estimated), the printer they are made for
+(design.json `printer`), with what to change for another, and the walls as measured."""
 
 from __future__ import annotations
 
@@ -133,7 +133,8 @@ def printing_lines(folder: DesignFolder) -> list[str]:
 
 
 def printer_lines(folder: DesignFolder) -> list[str]:
-    """The printer the parts are made for (design.json `printer`) and what to change for another."""
+    """The printer the parts are made for (design.json `printer`), what to change for another, and
+    what the wall check measured on the printed parts (measured_wall_lines)."""
     pr = folder.get("printer")
     if not isinstance(pr, dict) or not pr.get("bed_mm"):
         return []
